@@ -1,0 +1,28 @@
+# Quick start: `make demo` and `make test`. Both build .venv from nothing.
+PYTHON ?= python3
+VENV := .venv
+BIN := $(VENV)/bin
+STAMP := $(VENV)/.installed
+
+.PHONY: venv test lint demo clean
+
+$(STAMP): pyproject.toml
+	$(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install --quiet --upgrade pip
+	$(BIN)/python -m pip install --quiet -e '.[dev]'
+	touch $(STAMP)
+
+venv: $(STAMP)
+
+lint: $(STAMP)
+	$(BIN)/ruff check gesture_prims tests experiments
+
+test: lint
+	$(BIN)/python -m pytest -q
+
+demo: $(STAMP)
+	@echo "make demo: the paper experiment (configs/paper.toml) is not there yet; it lands with the experiments issue."
+	@exit 1
+
+clean:
+	rm -rf $(VENV) build *.egg-info

@@ -1,0 +1,170 @@
+"""Reconstruction from primitives and the density-weighted criterion (paper section 6).
+
+- reconstruction `c(t)`: the cubic spline through the endpoints `t = 0`, `t = 1`
+  and the primitives, with knot values from the mean trajectory;
+- criterion `lambda(t_j) = sum_i w_i beta_i(t_j) (m_i(t_j) - c_i(t_j))^2`
+  (eqs. 11 and 12);
+- total error `E = sum_j lambda(t_j)`.
+
+Knot values at continuous times come from `m~(t)`, the natural cubic spline
+through the N mean samples; at grid times `m~(t_j) = m(t_j)`.
+"""
+
+import functools
+from collections.abc import Sequence
+
+import jax
+import jax.numpy as jnp
+from jaxtyping import Array, Float, Int
+
+from . import _jax  # noqa: F401  (float64)
+from ._errors import InputError
+from ._spline import Boundary, cubic_spline, spline_evaluate, spline_moments
+from ._validate import check_boundary, check_samples, check_weights, float_array, is_traced
+
+DEFAULT_WEIGHTS = (0.25, 0.25, 0.25, 0.25)
+
+
+def sample_grid(n: int, dtype=jnp.float64) -> Float[Array, " N"]:
+    """The normalised time grid `t_j = j / (N - 1)`, shape `(N,)`."""
+    return jnp.arange(n, dtype=dtype) / (n - 1)
+
+
+def mean_curve(
+    mean: Float[Array, "N D"], t: Float[Array, " P"]
+) -> Float[Array, "P D"]:
+    """`m~(t)`: the natural cubic spline through the N mean samples, at times `t` in [0, 1]."""
+    grid = sample_grid(mean.shape[0], mean.dtype)
+    return cubic_spline(grid, mean, t, boundary="natural")
+
+
+def reconstruct_from_indices(
+    mean: Float[Array, "N D"],
+    knots: Int[Array, " M"],
+    n_knots: Int[Array, ""],
+    boundary: Boundary,
+) -> Float[Array, "N D"]:
+    """Reconstruction through grid samples: `knots` are sorted sample indices, the first
+    `n_knots` active and including `0` and `N - 1`. One gesture; used inside jit."""
+    n = mean.shape[0]
+    grid = sample_grid(n, mean.dtype)
+    x = grid[knots]
+    y = mean[knots]
+    moments = spline_moments(x, y, n_knots, boundary)
+    return spline_evaluate(x, y, moments, n_knots, grid)
+
+
+def criterion_values(
+    mean: Float[Array, "N D"], recon: Float[Array, "N D"], wbeta: Float[Array, "N D"]
+) -> Float[Array, " N"]:
+    """`lambda(t_j)` from the weighted density `wbeta = w_i beta_i(t_j)` (eqs. 11, 12)."""
+    return jnp.sum(wbeta * (mean - recon) ** 2, axis=-1)
+
+
+def _reconstruct_one(mean, times, boundary):
+    n = mean.shape[0]
+    k = times.shape[0]
+    valid = ~jnp.isnan(times)
+    inner = jnp.sort(jnp.where(valid, times, jnp.inf))  # valid first, ascending
+    n_knots = 2 + jnp.sum(valid)
+    slot = jnp.arange(k + 2)
+    # knot times: 0, the sorted primitives, 1, then padding (ignored by the spline)
+    x = jnp.concatenate([jnp.zeros(1, mean.dtype), inner, jnp.ones(1, mean.dtype)])
+    x = jnp.where(slot == n_knots - 1, 1.0, x)
+    x = jnp.where(slot >= n_knots, 1.0, x)
+    y = mean_curve(mean, jnp.clip(x, 0.0, 1.0))
+    return cubic_spline(x, y, sample_grid(n, mean.dtype), n_knots, boundary)
+
+
+@functools.partial(jax.jit, static_argnames="boundary")
+def _reconstruct(mean, times, boundary):
+    batch = mean.shape[:-2]
+    flat_mean = mean.reshape((-1,) + mean.shape[-2:])
+    flat_times = times.reshape((-1, times.shape[-1]))
+    out = jax.vmap(_reconstruct_one, in_axes=(0, 0, None))(flat_mean, flat_times, boundary)
+    return out.reshape(batch + mean.shape[-2:])
+
+
+def reconstruct(
+    mean: Float[Array, "... N D"],
+    times: Float[Array, "... K"],
+    boundary: Boundary = "natural",
+) -> Float[Array, "... N D"]:
+    """Rebuild the trajectory from its primitives: the cubic spline through `t = 0`,
+    the primitive times and `t = 1`, with values from the mean, on the N-sample grid.
+
+    **Arguments:**
+
+    - `mean`: mean trajectory, shape `(..., N, D)`, degrees.
+    - `times`: primitive times in `(0, 1)`, shape `(..., K)`, any order; NaN
+      entries are unused primitives and are ignored.
+    - `boundary`: ``"natural"`` (default) or ``"not-a-knot"``.
+
+    **Returns:** `c(t_j)`, shape `(..., N, D)`.
+    """
+    check_boundary(boundary)
+    mean = float_array("mean", mean, 2, "(..., N, D)")
+    times = jnp.asarray(times)
+    if not is_traced(mean):
+        check_samples("mean", mean.shape[-2])
+        if times.shape[:-1] != mean.shape[:-2]:
+            raise InputError(
+                f"times: expected shape {mean.shape[:-2] + ('K',)} to match mean "
+                f"{mean.shape}, got {times.shape}"
+            )
+    if not is_traced(times):
+        t = jnp.where(jnp.isnan(times), 0.5, times)
+        if bool(jnp.any((t <= 0) | (t >= 1))):
+            raise InputError("times: expected primitive times strictly inside (0, 1)")
+        srt = jnp.sort(times, axis=-1)
+        dup = (srt[..., 1:] == srt[..., :-1]) & ~jnp.isnan(srt[..., 1:])
+        if bool(jnp.any(dup)):
+            raise InputError("times: two primitives share one time; expected distinct times")
+    mean = jnp.asarray(mean)
+    return _reconstruct(mean, times.astype(mean.dtype), boundary)
+
+
+def _weighted_density(beta, weights, n_angles, dtype):
+    w = check_weights(DEFAULT_WEIGHTS if weights is None else weights, n_angles)
+    return jnp.asarray(beta) * jnp.asarray(w, dtype)
+
+
+def criterion(
+    mean: Float[Array, "... N D"],
+    recon: Float[Array, "... N D"],
+    beta: Float[Array, "... N D"],
+    weights: Sequence[float] | None = None,
+) -> Float[Array, "... N"]:
+    """The criterion `lambda(t_j) = sum_i w_i beta_i(t_j) (m_i(t_j) - c_i(t_j))^2`
+    (paper eqs. 11 and 12).
+
+    **Arguments:**
+
+    - `mean`: mean trajectory `m`, shape `(..., N, D)`, degrees.
+    - `recon`: reconstruction `c`, shape `(..., N, D)`, degrees.
+    - `beta`: density, shape `(..., N, D)` (see `density_weights`).
+    - `weights`: `w`, D non-negative numbers summing to 1; default 0.25 each.
+
+    **Returns:** `lambda`, shape `(..., N)`.
+    """
+    mean = float_array("mean", mean, 2, "(..., N, D)")
+    recon = float_array("recon", recon, 2, "(..., N, D)")
+    beta = float_array("beta", beta, 2, "(..., N, D)")
+    if not is_traced(mean) and not (mean.shape == recon.shape == beta.shape):
+        raise InputError(
+            f"mean, recon, beta: expected one shape (..., N, D), got {mean.shape}, "
+            f"{recon.shape}, {beta.shape}"
+        )
+    mean = jnp.asarray(mean)
+    wbeta = _weighted_density(beta, weights, mean.shape[-1], mean.dtype)
+    return criterion_values(mean, jnp.asarray(recon), wbeta)
+
+
+def total_error(
+    mean: Float[Array, "... N D"],
+    recon: Float[Array, "... N D"],
+    beta: Float[Array, "... N D"],
+    weights: Sequence[float] | None = None,
+) -> Float[Array, "..."]:
+    """Total error `E = sum_j lambda(t_j)` over the N samples; shape `(...)`."""
+    return jnp.sum(criterion(mean, recon, beta, weights), axis=-1)

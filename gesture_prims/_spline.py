@@ -1,0 +1,184 @@
+"""Cubic splines in JAX with a fixed maximum number of knots and a mask.
+
+A spline is described by `M` knot slots of which the first `n_knots` are active
+and sorted ascending; the remaining slots are padding and never influence the
+result. One compiled function therefore serves every number of knots, which is
+what lets the primitive search compile once for every k.
+
+The spline is solved for its second derivatives `M_i` at the knots (the
+"moments"), a tridiagonal system:
+
+    h_{i-1} M_{i-1} + 2 (h_{i-1} + h_i) M_i + h_i M_{i+1} = 6 (s_i - s_{i-1}),
+
+with `h_i = x_{i+1} - x_i` and `s_i = (y_{i+1} - y_i) / h_i`. Boundaries follow
+`scipy.interpolate.CubicSpline`:
+
+- ``"natural"``: `M_0 = M_{n-1} = 0`.
+- ``"not-a-knot"``: the third derivative is continuous at `x_1` and `x_{n-2}`.
+  `M_0` and `M_{n-1}` are eliminated from the first and last interior rows,
+  which keeps the system tridiagonal (and diagonally dominant). Two knots give
+  the straight line, three the parabola through them.
+
+Everything is differentiable with respect to both the knot values and the knot
+times (the gradient placement needs the latter).
+"""
+
+from typing import Literal
+
+import jax
+import jax.numpy as jnp
+from jax.lax.linalg import tridiagonal_solve
+from jaxtyping import Array, Float, Int
+
+from . import _jax  # noqa: F401  (float64)
+
+Boundary = Literal["natural", "not-a-knot"]
+
+
+def _pad_knots(
+    x: Float[Array, " M"], y: Float[Array, "M D"], n_knots: Int[Array, ""]
+) -> tuple[Float[Array, " M"], Float[Array, "M D"]]:
+    """Replace the padding slots by harmless knots past the last active one.
+
+    Padding slot `i >= n` gets time `x_{n-1} + (i - n + 1)` and value `y_{n-1}`,
+    so every interval has positive width and no NaN can leak into the solve.
+    """
+    slot = jnp.arange(x.shape[0])
+    active = slot < n_knots
+    x_last = x[n_knots - 1]
+    x = jnp.where(active, x, x_last + (slot - n_knots + 1).astype(x.dtype))
+    y = jnp.where(active[:, None], y, y[n_knots - 1])
+    return x, y
+
+
+def spline_moments(
+    x: Float[Array, " M"],
+    y: Float[Array, "M D"],
+    n_knots: Int[Array, ""] | int,
+    boundary: Boundary = "natural",
+) -> Float[Array, "M D"]:
+    """Second derivatives of the interpolating cubic spline at its knots.
+
+    **Arguments:**
+
+    - `x`: knot times, shape `(M,)`; the first `n_knots` strictly increasing.
+    - `y`: knot values, shape `(M, D)`.
+    - `n_knots`: number of active knots, `2 <= n_knots <= M` (may be traced).
+    - `boundary`: ``"natural"`` or ``"not-a-knot"`` (static).
+
+    **Returns:** the moments `M_i`, shape `(M, D)`; zero in padding slots.
+    """
+    n = jnp.asarray(n_knots)
+    x, y = _pad_knots(x, y, n)
+    m = x.shape[0]
+    dtype = y.dtype
+    h = jnp.diff(x).astype(dtype)  # (M-1,)
+    s = jnp.diff(y, axis=0) / h[:, None]  # (M-1, D)
+    one = jnp.ones((1,), dtype)
+    zero_d = jnp.zeros((1, y.shape[1]), dtype)
+    h_prev = jnp.concatenate([one, h])  # h_{i-1} for row i
+    h_next = jnp.concatenate([h, one])  # h_i for row i
+    rhs = 6.0 * (jnp.concatenate([s, zero_d]) - jnp.concatenate([zero_d, s]))
+
+    row = jnp.arange(m)
+    interior = (row >= 1) & (row <= n - 2)
+    lower = jnp.where(interior, h_prev, 0.0)
+    diag = jnp.where(interior, 2.0 * (h_prev + h_next), 1.0)
+    upper = jnp.where(interior, h_next, 0.0)
+
+    if boundary == "not-a-knot":
+        h0, h1 = h_next[0], h_next[1]  # first two intervals
+        a = h_prev[jnp.maximum(n - 2, 0)]  # h_{n-3}
+        b = h_next[jnp.maximum(n - 2, 0)]  # h_{n-2}
+        first = row == 1
+        last = row == n - 2
+        # n >= 4: eliminate M_0 from row 1 and M_{n-1} from row n-2.
+        big = n >= 4
+        diag = jnp.where(big & first, (h0 + h1) * (h0 + 2.0 * h1) / h1, diag)
+        upper = jnp.where(big & first, (h1 * h1 - h0 * h0) / h1, upper)
+        lower = jnp.where(big & first, 0.0, lower)
+        diag = jnp.where(big & last, (a + b) * (2.0 * a + b) / a, diag)
+        lower = jnp.where(big & last, (a * a - b * b) / a, lower)
+        upper = jnp.where(big & last, 0.0, upper)
+        # n == 3: one parabola, M_0 = M_1 = M_2.
+        para = (n == 3) & first
+        diag = jnp.where(para, 3.0 * (h0 + h1), diag)
+        lower = jnp.where(para, 0.0, lower)
+        upper = jnp.where(para, 0.0, upper)
+
+    rhs = jnp.where(interior[:, None], rhs, 0.0)
+    moments = tridiagonal_solve(lower, diag, upper, rhs)
+
+    if boundary == "not-a-knot":
+        h0, h1 = h_next[0], h_next[1]
+        m0 = moments[1] * (1.0 + h0 / h1) - moments[2] * (h0 / h1)
+        i = jnp.maximum(n - 2, 1)
+        a, b = h_prev[i], h_next[i]
+        m_last = moments[i] * (1.0 + b / a) - moments[i - 1] * (b / a)
+        m0 = jnp.where(n == 3, moments[1], m0)
+        m_last = jnp.where(n == 3, moments[1], m_last)
+        m0 = jnp.where(n == 2, 0.0, m0)
+        m_last = jnp.where(n == 2, 0.0, m_last)
+        moments = moments.at[0].set(m0)
+        moments = jnp.where((row == n - 1)[:, None], m_last, moments)
+    return moments
+
+
+def spline_evaluate(
+    x: Float[Array, " M"],
+    y: Float[Array, "M D"],
+    moments: Float[Array, "M D"],
+    n_knots: Int[Array, ""] | int,
+    t: Float[Array, " P"],
+) -> Float[Array, "P D"]:
+    """Evaluate the spline given by its knots and moments at times `t`, shape `(P,)`.
+
+    Times outside `[x_0, x_{n-1}]` extrapolate the end pieces, as SciPy does.
+    Returns shape `(P, D)`.
+    """
+    n = jnp.asarray(n_knots)
+    x, y = _pad_knots(x, y, n)
+    i = jnp.clip(jnp.searchsorted(x, t, side="right") - 1, 0, n - 2)
+    x0, x1 = x[i], x[i + 1]
+    y0, y1 = y[i], y[i + 1]
+    m0, m1 = moments[i], moments[i + 1]
+    h = (x1 - x0)[:, None]
+    dx = (t - x0)[:, None]
+    slope = (y1 - y0) / h - h * (2.0 * m0 + m1) / 6.0
+    return y0 + dx * (slope + dx * (0.5 * m0 + dx * (m1 - m0) / (6.0 * h)))
+
+
+def cubic_spline(
+    x: Float[Array, " M"],
+    y: Float[Array, "M D"],
+    t: Float[Array, " P"],
+    n_knots: Int[Array, ""] | int | None = None,
+    boundary: Boundary = "natural",
+) -> Float[Array, "P D"]:
+    """Interpolate knots `(x, y)` with a cubic spline and evaluate it at `t`.
+
+    **Arguments:**
+
+    - `x`: knot times, shape `(M,)`, the first `n_knots` strictly increasing.
+    - `y`: knot values, shape `(M, D)` (or `(M,)` for one curve).
+    - `t`: evaluation times, shape `(P,)`.
+    - `n_knots`: active knots (the first ones); default all `M`. May be traced,
+      so one compiled function serves every count.
+    - `boundary`: ``"natural"`` or ``"not-a-knot"`` (SciPy's semantics).
+
+    **Returns:** values at `t`, shape `(P, D)` (or `(P,)` if `y` was 1-D).
+    """
+    y = jnp.asarray(y)
+    squeeze = y.ndim == 1
+    if squeeze:
+        y = y[:, None]
+    x = jnp.asarray(x, dtype=y.dtype)
+    t = jnp.asarray(t, dtype=y.dtype)
+    if n_knots is None:
+        n_knots = x.shape[0]
+    moments = spline_moments(x, y, n_knots, boundary)
+    out = spline_evaluate(x, y, moments, n_knots, t)
+    return out[:, 0] if squeeze else out
+
+
+cubic_spline_jit = jax.jit(cubic_spline, static_argnames="boundary")

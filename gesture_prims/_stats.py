@@ -1,0 +1,109 @@
+"""Per-sample statistics of a gesture's repetitions and the density (paper sections 3 and 5)."""
+
+import functools
+from typing import Literal
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+from jaxtyping import Array, Float
+
+from . import _jax  # noqa: F401  (float64)
+from ._errors import InputError
+from ._validate import float_array, is_traced
+
+DensityKind = Literal["det", "diag", "none"]
+EPS = 1e-9
+
+
+class TrajectoryStats(eqx.Module):
+    """Mean trajectory and per-sample covariance of one or more gestures.
+
+    - `mean`: shape `(..., N, D)`, degrees.
+    - `cov`: shape `(..., N, D, D)`, degrees squared, ddof = 1.
+    """
+
+    mean: Float[Array, "... N D"]
+    cov: Float[Array, "... N D D"]
+
+
+@jax.jit
+def _stats(x: Float[Array, "... R N D"]) -> TrajectoryStats:
+    mean = jnp.mean(x, axis=-3)
+    dev = x - mean[..., None, :, :]
+    cov = jnp.einsum("...rni,...rnj->...nij", dev, dev) / (x.shape[-3] - 1)
+    return TrajectoryStats(mean=mean, cov=cov)
+
+
+def trajectory_stats(
+    x: Float[Array, "... R N D"], allow_singular: bool = False
+) -> TrajectoryStats:
+    """Mean and covariance at every sample of the resampled repetitions (paper section 3).
+
+    **Arguments:**
+
+    - `x`: repetitions resampled to a common grid, shape `(..., R, N, D)`: any
+      leading batch axes (gestures), `R` repetitions, `N` samples on
+      `t_j = j / (N - 1)`, `D` angles in degrees.
+    - `allow_singular`: accept `R < D + 1` repetitions, whose covariance is
+      singular; only the `eps` regularisation of `density_weights` then makes
+      the density finite.
+
+    **Returns:** a `TrajectoryStats` with `.mean` `(..., N, D)` and `.cov`
+    `(..., N, D, D)` (ddof = 1).
+    """
+    x = float_array("X", x, 3, "(..., R, N, D)")
+    if not is_traced(x):
+        r, _, d = x.shape[-3:]
+        if r < 2:
+            raise InputError(
+                f"X: {r} repetition(s) along axis -3 of shape {x.shape}; the covariance "
+                "(ddof = 1) needs at least 2, and a full-rank one D + 1"
+            )
+        if r < d + 1 and not allow_singular:
+            raise InputError(
+                f"X: {r} repetitions of {d} angles (shape {x.shape}) give a singular "
+                f"covariance (rank at most {r - 1} < {d}): its determinant is 0 and the "
+                f"density is then set by the regularisation eps = {EPS:g} alone. Record at "
+                f"least {d + 1} repetitions, or pass allow_singular=True if eps is meant to "
+                "make it usable"
+            )
+    return _stats(jnp.asarray(x))
+
+
+@functools.partial(jax.jit, static_argnames="kind")
+def _density(cov: Float[Array, "... N D D"], kind: DensityKind, eps: float):
+    d = cov.shape[-1]
+    if kind == "none":
+        return jnp.ones(cov.shape[:-1], cov.dtype)
+    if kind == "diag":
+        return 1.0 / (jnp.diagonal(cov, axis1=-2, axis2=-1) + eps)
+    # "det": |C + eps I|^(-1/2), paper eq. 2 reduced to V = |C|^(1/2); the density
+    # is the inverse volume, the same for every angle. slogdet avoids underflow.
+    _, logdet = jnp.linalg.slogdet(cov + eps * jnp.eye(d, dtype=cov.dtype))
+    beta = jnp.exp(-0.5 * logdet)
+    return jnp.broadcast_to(beta[..., None], cov.shape[:-1])
+
+
+def density_weights(
+    cov: Float[Array, "... N D D"], kind: DensityKind = "det", eps: float = EPS
+) -> Float[Array, "... N D"]:
+    """The density `beta_i(t_j)` of the training data at every sample (paper section 5).
+
+    **Arguments:**
+
+    - `cov`: per-sample covariance, shape `(..., N, D, D)`, degrees squared.
+    - `kind`: ``"det"``: `|C + eps I|^(-1/2)` for every angle (eq. 2 reduced);
+      ``"diag"``: `1 / (C_ii + eps)`; ``"none"``: 1.
+    - `eps`: regularisation added to the covariance, default `1e-9`.
+
+    **Returns:** `beta`, shape `(..., N, D)`, unnormalised.
+    """
+    if kind not in ("det", "diag", "none"):
+        raise InputError(f"kind: expected 'det', 'diag' or 'none', got {kind!r}")
+    cov = float_array("cov", cov, 3, "(..., N, D, D)")
+    if not is_traced(cov) and cov.shape[-1] != cov.shape[-2]:
+        raise InputError(f"cov: expected shape (..., N, D, D), got {cov.shape}")
+    if not eps >= 0:
+        raise InputError(f"eps: expected a non-negative number, got {eps!r}")
+    return _density(jnp.asarray(cov), kind, eps)

@@ -117,7 +117,10 @@ def find_primitives(
         below = curve < threshold
         n_used = jnp.where(jnp.any(below, axis=1), jnp.argmax(below, axis=1), k).astype(jnp.int32)
         slot = jnp.arange(k)
-        order = jnp.where(slot[None, :] < n_used[:, None], order, -1)
+        # the result is the set with n_used primitives (after local search, earlier
+        # primitives may sit elsewhere than in the K-set)
+        at_n = jnp.take_along_axis(per_k, jnp.maximum(n_used - 1, 0)[:, None, None], axis=1)
+        order = jnp.where(slot[None, :] < n_used[:, None], at_n[:, 0], -1)
         per_k = jnp.where(slot[None, :, None] < n_used[:, None, None], per_k, -1)
         curve = jnp.where(jnp.arange(k + 1)[None, :] <= n_used[:, None], curve, jnp.nan)
 

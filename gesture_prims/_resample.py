@@ -1,0 +1,407 @@
+"""Resampling one repetition of a gesture onto `n` samples (paper section 3).
+
+Each repetition is a sequence of `T` frames: frame times in seconds and `D`
+joint angles in degrees. A cubic spline (`_spline.py`, SciPy's boundary
+semantics) through the angles over the normalised time
+
+    u = (times - times[0]) / (times[-1] - times[0])  in [0, 1]
+
+is evaluated at `n` samples, either
+
+- ``spacing="time"``: uniform in time, `u_j = j / (n - 1)`; or
+- ``spacing="arclength"``: uniform in the arc length of the `D`-dimensional
+  angle path, the paper's "homogeneous re-sampling". The speed `|dS/du|` is
+  integrated by Gauss-Legendre quadrature on cells bounded by a uniform grid
+  of `DENSE_POINTS` values of `u`, the knots and the zeros of each angle's
+  velocity (so every cell sees a smooth integrand); the cumulative length is
+  inverted at the targets `j / (n - 1)` of the total length by linear
+  interpolation refined with Newton steps inside the cell, and the spline is
+  evaluated exactly at the `u` found. Consecutive samples are equidistant along
+  the path to about 1e-9 relative.
+
+The original time of every new sample can be returned as well ("the time and
+velocity information is still available from parameters in the new sample
+points").
+
+Repetitions have different `T`. The knots are padded to a bucket of
+`bucket_size(T)` slots and the true count is passed as a traced `n_knots`, so
+one compiled function serves every `T` in a bucket (and every bucket below 64
+is the same one). Validation runs in NumPy on concrete inputs, outside jit.
+"""
+
+import functools
+from collections.abc import Sequence
+from typing import Literal
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jaxtyping import Array, Float, Int
+
+from . import _jax  # noqa: F401  (float64)
+from ._errors import InputError
+from ._spline import Boundary, _pad_knots, spline_evaluate, spline_moments
+from ._validate import check_boundary, float_array, is_traced
+
+Spacing = Literal["time", "arclength"]
+SPACINGS = ("time", "arclength")
+
+MIN_BUCKET = 64
+"""Smallest knot bucket: every repetition with `T <= 64` frames shares one compilation."""
+
+DENSE_POINTS = 2048
+"""Points of the uniform grid in `u` on which the arc length is integrated. Unused knot slots
+only add empty cells at `u = 1`, so `resample` and `resample_many` (a larger bucket) compute
+the same numbers."""
+
+GAUSS_NODES = 8
+"""Gauss-Legendre nodes per grid cell for the arc-length integral."""
+
+NEWTON_STEPS = 3
+"""Newton steps refining each arc-length sample inside its grid cell."""
+
+
+def bucket_size(n_frames: int) -> int:
+    """Knot slots for a repetition of `n_frames` frames: the next power of two `>= max(T, 64)`."""
+    return max(MIN_BUCKET, 1 << (int(n_frames) - 1).bit_length())
+
+
+def _spline_speed(
+    x: Float[Array, " M"],
+    y: Float[Array, "M D"],
+    moments: Float[Array, "M D"],
+    n_knots: Int[Array, ""],
+    t: Float[Array, "*P"],
+) -> Float[Array, "*P"]:
+    """Speed `|dS/du|` of the spline (degrees per unit `u`) at `t` of any shape."""
+    shape = t.shape
+    t = t.reshape(-1)
+    x, y = _pad_knots(x, y, n_knots)
+    i = jnp.clip(jnp.searchsorted(x, t, side="right") - 1, 0, n_knots - 2)
+    x0, x1 = x[i], x[i + 1]
+    m0, m1 = moments[i], moments[i + 1]
+    h = (x1 - x0)[:, None]
+    dx = (t - x0)[:, None]
+    slope = (y[i + 1] - y[i]) / h - h * (2.0 * m0 + m1) / 6.0
+    velocity = slope + dx * (m0 + dx * (m1 - m0) / (2.0 * h))
+    return jnp.sqrt(jnp.sum(velocity**2, axis=-1)).reshape(shape)
+
+
+def _velocity_zeros(
+    x: Float[Array, " M"],
+    y: Float[Array, "M D"],
+    moments: Float[Array, "M D"],
+    n_knots: Int[Array, ""],
+) -> Float[Array, " 2*M*D"]:
+    """Where each angle's velocity vanishes inside a piece of the spline; 1 in unused slots.
+
+    On piece `i` the velocity of angle `d` is the quadratic
+    `c + b dx + a dx^2` in `dx = u - x_i`, with `a = (M_{i+1} - M_i) / (2 h_i)`,
+    `b = M_i`, `c = (y_{i+1} - y_i) / h_i - h_i (2 M_i + M_{i+1}) / 6`.
+    """
+    x, y = _pad_knots(x, y, n_knots)
+    h = jnp.diff(x)[:, None]  # (M-1, 1)
+    m0, m1 = moments[:-1], moments[1:]
+    a = (m1 - m0) / (2.0 * h)
+    b = m0
+    c = jnp.diff(y, axis=0) / h - h * (2.0 * m0 + m1) / 6.0
+    disc = b * b - 4.0 * a * c
+    # Stable roots: q = -(b + sign(b) sqrt(disc)) / 2, roots q / a and c / q.
+    q = -0.5 * (b + jnp.where(b < 0, -1.0, 1.0) * jnp.sqrt(jnp.maximum(disc, 0.0)))
+    safe_a = jnp.where(a != 0, a, 1.0)
+    safe_q = jnp.where(q != 0, q, 1.0)
+    r1 = jnp.where((a != 0) & (disc >= 0), q / safe_a, jnp.inf)
+    r2 = jnp.where((q != 0) & (disc >= 0), c / safe_q, jnp.inf)  # also the linear case a = 0
+    roots = jnp.stack([r1, r2])  # (2, M-1, D)
+    piece = jnp.arange(h.shape[0])[None, :, None]
+    inside = (roots > 0) & (roots < h) & (piece < n_knots - 1)
+    u = jnp.where(inside, x[:-1][None, :, None] + jnp.where(inside, roots, 0.0), 1.0)
+    u = jnp.clip(u, 0.0, 1.0).reshape(-1)
+    pad = jnp.ones((2 * x.shape[0] * y.shape[1] - u.shape[0],), u.dtype)
+    return jnp.concatenate([u, pad])
+
+
+def _arclength_u(
+    x: Float[Array, " M"],
+    y: Float[Array, "M D"],
+    moments: Float[Array, "M D"],
+    n_knots: Int[Array, ""],
+    fraction: Float[Array, " n"],
+) -> tuple[Float[Array, " n"], Float[Array, ""]]:
+    """The `u` at which the arc length is `fraction` of the total, and the total length.
+
+    `x`, `y`, `moments`: the spline over `u` in `[0, 1]`, shapes `(M,)`, `(M, D)`,
+    `(M, D)`, the first `n_knots` slots active. `fraction`: targets in `[0, 1]`,
+    shape `(n,)`, ascending, starting at 0 and ending at 1.
+
+    The arc length is integrated with `GAUSS_NODES`-point Gauss-Legendre on the
+    cells between the sorted uniform grid, knots and velocity zeros. A first
+    guess from linear interpolation of the cumulative length is refined by
+    Newton steps on the integral from the cell's start, kept inside the cell.
+    """
+    dtype = y.dtype
+    node, weight = np.polynomial.legendre.leggauss(GAUSS_NODES)
+    node = jnp.asarray(0.5 * (node + 1.0), dtype)  # on [0, 1]
+    weight = jnp.asarray(0.5 * weight, dtype)
+
+    def integral(a, b):  # (K,), (K,) -> arc length from a to b, (K,)
+        t = a[:, None] + (b - a)[:, None] * node
+        return (b - a) * (_spline_speed(x, y, moments, n_knots, t) @ weight)
+
+    # Cell edges: the uniform grid, the active knots (where the speed's derivatives jump) and
+    # the zeros of each angle's velocity (where the speed has a kink or a sharp dip). Unused
+    # slots go to u = 1 and only add empty cells at the end.
+    knots = jnp.where(jnp.arange(x.shape[0]) < n_knots, x, 1.0)
+    uniform = jnp.linspace(0.0, 1.0, DENSE_POINTS, dtype=dtype)
+    stops = _velocity_zeros(x, y, moments, n_knots)
+    edge = jnp.sort(jnp.concatenate([uniform, knots, stops]))  # (E,), E = P + M + 2 M D
+    cell = integral(edge[:-1], edge[1:])  # (E - 1,)
+    cum = jnp.concatenate([jnp.zeros((1,), dtype), jnp.cumsum(cell)])  # (E,)
+    length = cum[-1]
+    target = fraction * length
+
+    k = jnp.clip(jnp.searchsorted(cum, target, side="right") - 1, 0, edge.shape[0] - 2)
+    lo, hi = edge[k], edge[k + 1]
+    width = cum[k + 1] - cum[k]
+    frac = jnp.where(width > 0, (target - cum[k]) / jnp.where(width > 0, width, 1.0), 0.0)
+    u = lo + jnp.clip(frac, 0.0, 1.0) * (hi - lo)
+    for _ in range(NEWTON_STEPS):
+        residual = cum[k] + integral(lo, u) - target
+        speed = _spline_speed(x, y, moments, n_knots, u)
+        step = jnp.where(speed > 0, residual / jnp.where(speed > 0, speed, 1.0), 0.0)
+        u = jnp.clip(u - step, lo, hi)
+    u = u.at[0].set(0.0).at[-1].set(1.0)
+    return u, length
+
+
+def _resample_core(
+    x: Float[Array, " M"],
+    y: Float[Array, "M D"],
+    n_knots: Int[Array, ""],
+    n: int,
+    spacing: Spacing,
+    boundary: Boundary,
+) -> tuple[Float[Array, "n D"], Float[Array, " n"], Float[Array, ""]]:
+    """Resample one padded repetition; returns the samples, their `u` and the path length.
+
+    `x` is frame times `(M,)` in seconds, `y` angles `(M, D)`; only the first
+    `n_knots` slots are used. The path length is only computed for arc-length
+    spacing (NaN otherwise).
+    """
+    dtype = y.dtype
+    x = x.astype(dtype)
+    t0 = x[0]
+    span = x[n_knots - 1] - t0
+    u_knots = (x - t0) / span  # padding slots are replaced inside the spline
+    moments = spline_moments(u_knots, y, n_knots, boundary)
+    grid = jnp.arange(n, dtype=dtype) / (n - 1)
+
+    if spacing == "time":
+        u = grid
+        length = jnp.asarray(jnp.nan, dtype)
+    else:
+        u, length = _arclength_u(u_knots, y, moments, n_knots, grid)
+
+    samples = spline_evaluate(u_knots, y, moments, n_knots, u)
+    return samples, u, length
+
+
+_resample_one = jax.jit(_resample_core, static_argnames=("n", "spacing", "boundary"))
+"""One repetition, `(M,)`, `(M, D)`; compiled once per bucket `M`, `D`, `n`, spacing, boundary."""
+
+
+@functools.partial(jax.jit, static_argnames=("n", "spacing", "boundary"))
+def _resample_batch(
+    x: Float[Array, "R M"],
+    y: Float[Array, "R M D"],
+    n_knots: Int[Array, " R"],
+    n: int,
+    spacing: Spacing,
+    boundary: Boundary,
+) -> tuple[Float[Array, "R n D"], Float[Array, "R n"], Float[Array, " R"]]:
+    """`_resample_core` vmapped over `R` repetitions padded to one bucket `M`."""
+    return jax.vmap(lambda a, b, c: _resample_core(a, b, c, n, spacing, boundary))(x, y, n_knots)
+
+
+def _check_options(n, spacing, boundary) -> None:
+    if isinstance(n, bool) or not isinstance(n, int | np.integer):
+        raise InputError(f"n: expected an integer number of samples >= 2, got {n!r}")
+    if n < 2:
+        raise InputError(f"n: expected at least 2 samples (both endpoints), got n = {n}")
+    if spacing not in SPACINGS:
+        raise InputError(f"spacing: expected one of {SPACINGS}, got {spacing!r}")
+    check_boundary(boundary)
+
+
+def _check_repetition(times, angles, label: str = ""):
+    """Validate one repetition; returns `(times (T,), angles (T, D))` as arrays."""
+    tname, aname = f"times{label}", f"angles{label}"
+    times = float_array(tname, times, 1, "(T,)")
+    angles = float_array(aname, angles, 2, "(T, D)")
+    if times.ndim != 1:
+        raise InputError(f"{tname}: expected shape (T,), got shape {times.shape}")
+    if angles.ndim != 2:
+        raise InputError(f"{aname}: expected shape (T, D), got shape {angles.shape}")
+    t = times.shape[0]
+    if angles.shape[0] != t:
+        raise InputError(
+            f"{aname}: expected one row per frame time, shape ({t}, D) to match {tname} of "
+            f"shape {times.shape}, got shape {angles.shape}"
+        )
+    if angles.shape[1] < 1:
+        raise InputError(f"{aname}: expected at least one angle (D >= 1), got shape {angles.shape}")
+    if t < 2:
+        raise InputError(f"{tname}: expected at least T = 2 frames for a spline, got T = {t}")
+    if not is_traced(times):
+        step = np.diff(times)
+        bad = np.flatnonzero(~(step > 0))
+        if bad.size:
+            i = int(bad[0]) + 1
+            raise InputError(
+                f"{tname}: expected strictly increasing frame times, but {tname}[{i}] = "
+                f"{times[i]!r} <= {tname}[{i - 1}] = {times[i - 1]!r}"
+            )
+    return times, angles
+
+
+def _pad(times, angles, slots: int, dtype):
+    """Pad a repetition to `slots` knots by repeating its last frame (the padding is ignored)."""
+    t = times.shape[0]
+    times = jnp.asarray(times, dtype)
+    angles = jnp.asarray(angles, dtype)
+    times = jnp.concatenate([times, jnp.broadcast_to(times[-1], (slots - t,))])
+    angles = jnp.concatenate(
+        [angles, jnp.broadcast_to(angles[-1], (slots - t, angles.shape[1]))], axis=0
+    )
+    return times, angles
+
+
+def _check_length(length, label: str = "") -> None:
+    if is_traced(length):
+        return
+    if not float(length) > 0:
+        raise InputError(
+            f"angles{label}: the angle path has zero length (the repetition does not move); "
+            "arc-length resampling is undefined for a repetition that does not move, use "
+            'spacing="time"'
+        )
+
+
+def _sample_times(u, times_first, times_last):
+    """Original time (seconds) of each sample from its `u`, with the endpoints exact."""
+    out = times_first + u * (times_last - times_first)
+    slot = jnp.arange(u.shape[-1])
+    out = jnp.where(slot == 0, times_first, out)
+    return jnp.where(slot == u.shape[-1] - 1, times_last, out)
+
+
+def resample(
+    times: Float[Array, " T"],
+    angles: Float[Array, "T D"],
+    n: int = 100,
+    spacing: Spacing = "time",
+    boundary: Boundary = "not-a-knot",
+    return_times: bool = False,
+) -> Float[Array, "n D"] | tuple[Float[Array, "n D"], Float[Array, " n"]]:
+    """Resample one repetition onto `n` samples along a cubic spline (paper section 3).
+
+    **Arguments:**
+
+    - `times`: frame times, shape `(T,)`, seconds, finite and strictly increasing,
+      `T >= 2`.
+    - `angles`: joint angles at those frames, shape `(T, D)`, degrees, `D >= 1`.
+    - `n`: number of output samples, an integer `>= 2`; the first and last
+      samples are the first and last frames.
+    - `spacing`: ``"time"`` for samples uniform in time, ``"arclength"`` for
+      samples uniform in the arc length of the `D`-dimensional angle path (the
+      paper's homogeneous re-sampling; a repetition that does not move is
+      rejected).
+    - `boundary`: spline boundary, ``"not-a-knot"`` (SciPy `CubicSpline`'s
+      default) or ``"natural"``.
+    - `return_times`: also return the original time of each sample.
+
+    **Returns:** the samples, shape `(n, D)`, degrees; with `return_times`, the
+    tuple `(samples, sample_times)` where `sample_times`, shape `(n,)`, seconds,
+    runs from `times[0]` to `times[-1]`.
+
+    One compilation serves every `T` in a bucket (`bucket_size`), for each `D`,
+    `n`, `spacing` and `boundary`.
+    """
+    _check_options(n, spacing, boundary)
+    times, angles = _check_repetition(times, angles)
+    dtype = jnp.result_type(times.dtype, angles.dtype, jnp.float32)
+    t = times.shape[0]
+    x, y = _pad(times, angles, bucket_size(t), dtype)
+    samples, u, length = _resample_one(
+        x, y, jnp.asarray(t, jnp.int32), n=int(n), spacing=spacing, boundary=boundary
+    )
+    if spacing == "arclength":
+        _check_length(length)
+    if not return_times:
+        return samples
+    return samples, _sample_times(u, x[0], x[t - 1])
+
+
+def resample_many(
+    times_list: Sequence[Float[Array, " T"]],
+    angles_list: Sequence[Float[Array, "T D"]],
+    n: int = 100,
+    spacing: Spacing = "time",
+    boundary: Boundary = "not-a-knot",
+    return_times: bool = False,
+) -> Float[Array, "R n D"] | tuple[Float[Array, "R n D"], Float[Array, "R n"]]:
+    """Resample `R` repetitions of possibly different lengths in one batched call.
+
+    **Arguments:**
+
+    - `times_list`: `R` arrays of frame times, repetition `r` of shape `(T_r,)`,
+      seconds, strictly increasing, `T_r >= 2`.
+    - `angles_list`: `R` arrays of joint angles, repetition `r` of shape
+      `(T_r, D)`, degrees; the same `D` for all.
+    - `n`, `spacing`, `boundary`, `return_times`: as for `resample`.
+
+    **Returns:** the samples, shape `(R, n, D)`, degrees; with `return_times`,
+    the tuple `(samples, sample_times)` with `sample_times` of shape `(R, n)`,
+    seconds. Row `r` equals `resample(times_list[r], angles_list[r], ...)`.
+
+    Every repetition is padded to the bucket of the longest one and the batch is
+    one vmapped call.
+    """
+    _check_options(n, spacing, boundary)
+    times_list, angles_list = list(times_list), list(angles_list)
+    if len(times_list) != len(angles_list):
+        raise InputError(
+            f"angles_list: expected one angle array per times array, got {len(angles_list)} "
+            f"angle arrays for {len(times_list)} times arrays"
+        )
+    if not times_list:
+        raise InputError("times_list: expected at least one repetition, got none")
+    reps = [
+        _check_repetition(ti, ai, label=f"_list[{r}]")
+        for r, (ti, ai) in enumerate(zip(times_list, angles_list, strict=True))
+    ]
+    d = reps[0][1].shape[1]
+    for r, (_, a) in enumerate(reps):
+        if a.shape[1] != d:
+            raise InputError(
+                f"angles_list[{r}]: expected D = {d} angles like angles_list[0], "
+                f"got shape {a.shape}"
+            )
+    dtype = jnp.result_type(*[a.dtype for rep in reps for a in rep], jnp.float32)
+    counts = [rep[0].shape[0] for rep in reps]
+    slots = bucket_size(max(counts))
+    padded = [_pad(ti, ai, slots, dtype) for ti, ai in reps]
+    x = jnp.stack([p[0] for p in padded])
+    y = jnp.stack([p[1] for p in padded])
+    n_knots = jnp.asarray(counts, jnp.int32)
+    samples, u, length = _resample_batch(
+        x, y, n_knots, n=int(n), spacing=spacing, boundary=boundary
+    )
+    if spacing == "arclength" and not is_traced(length):
+        for r, value in enumerate(np.asarray(length)):
+            _check_length(value, label=f"_list[{r}]")
+    if not return_times:
+        return samples
+    first = x[:, 0]
+    last = x[jnp.arange(len(counts)), n_knots - 1]
+    return samples, _sample_times(u, first[:, None], last[:, None])

@@ -1,0 +1,38 @@
+"""Shared test helpers: random gesture sets and the plain NumPy/SciPy reference."""
+
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+sys.path.insert(0, str(Path(__file__).parent))
+
+SHARED = Path(__file__).resolve().parents[1].parent / "shared"
+MSRC12 = SHARED / "data" / "msrc12"
+
+
+def random_gestures(rng: np.random.Generator, g: int, r: int, n: int, d: int = 4) -> np.ndarray:
+    """`g` random gestures, `r` noisy repetitions each, shape (g, r, n, d), degrees.
+
+    Each gesture's mean is a random smooth curve (a few random sinusoids); the
+    repetitions add a random smooth deviation whose size varies along the curve,
+    so the density varies too.
+    """
+    t = np.linspace(0.0, 1.0, n)
+    out = np.empty((g, r, n, d))
+    for gi in range(g):
+        freq = rng.uniform(0.3, 2.5, size=(3, d))
+        phase = rng.uniform(0, 2 * np.pi, size=(3, d))
+        amp = rng.uniform(10, 60, size=(3, d))
+        mean = np.sum(amp[:, None] * np.sin(2 * np.pi * freq[:, None] * t[None, :, None] + phase[:, None]), axis=0)
+        spread = 0.5 + 4.0 * rng.uniform(size=d) * (1 + np.sin(2 * np.pi * rng.uniform(0.5, 2) * t))[:, None]
+        for ri in range(r):
+            wobble = np.sin(2 * np.pi * rng.uniform(0.5, 3, size=d) * t[:, None] + rng.uniform(0, 6, size=d))
+            out[gi, ri] = mean + spread * (wobble * rng.normal(size=d) + 0.3 * rng.normal(size=(n, d)))
+    return out
+
+
+@pytest.fixture
+def rng():
+    return np.random.default_rng(12345)

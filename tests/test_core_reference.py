@@ -1,0 +1,73 @@
+"""The numerical core against the plain NumPy/SciPy reference in `reference.py`."""
+
+import numpy as np
+import pytest
+from conftest import random_gestures
+from scipy.interpolate import CubicSpline
+
+import gesture_prims as gp
+import reference as ref
+
+
+def test_trajectory_stats_and_density(rng):
+    x = random_gestures(rng, 3, 7, 30)
+    st = gp.trajectory_stats(x)
+    for g in range(3):
+        mean, cov = ref.stats(x[g])
+        np.testing.assert_allclose(st.mean[g], mean, rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(st.cov[g], cov, rtol=1e-10, atol=1e-10)
+        for kind in ("det", "diag", "none"):
+            np.testing.assert_allclose(gp.density_weights(st.cov[g], kind), ref.density(cov, kind),
+                                       rtol=1e-9)
+
+
+@pytest.mark.parametrize("boundary", ["natural", "not-a-knot"])
+def test_reconstruct_and_error_at_continuous_times(boundary, rng):
+    x = random_gestures(rng, 2, 6, 50)
+    st = gp.trajectory_stats(x)
+    beta = gp.density_weights(st.cov)
+    times = np.stack([np.sort(rng.uniform(0.02, 0.98, 5)) for _ in range(2)])
+    times[1, 3] = np.nan  # an unused primitive
+    recon = gp.reconstruct(st.mean, times, boundary=boundary)
+    e = gp.total_error(st.mean, recon, beta)
+    grid = np.arange(50) / 49
+    for g in range(2):
+        mean = np.asarray(st.mean[g])
+        tk = np.concatenate([[0.0], times[g][~np.isnan(times[g])], [1.0]])
+        values = CubicSpline(grid, mean, bc_type="natural")(tk)  # m~(t)
+        expect = CubicSpline(tk, values, bc_type=boundary)(grid)
+        np.testing.assert_allclose(recon[g], expect, atol=1e-9)
+        lam = np.sum(0.25 * np.asarray(beta[g]) * (mean - expect) ** 2, axis=1)
+        np.testing.assert_allclose(e[g], lam.sum(), rtol=1e-9)
+
+
+@pytest.mark.parametrize("method", ["greedy", "local"])
+@pytest.mark.parametrize("boundary", ["natural", "not-a-knot"])
+@pytest.mark.parametrize("kind", ["det", "diag", "none"])
+def test_selection_matches_reference(method, boundary, kind, rng):
+    k = 8
+    x = random_gestures(rng, 4, 6, 40)
+    st = gp.trajectory_stats(x)
+    beta = gp.density_weights(st.cov, kind)
+    weights = (0.4, 0.3, 0.2, 0.1)
+    res = gp.find_primitives(st.mean, beta, k, method=method, boundary=boundary, weights=weights)
+    for g in range(4):
+        order, curve, per_k = ref.select(np.asarray(st.mean[g]), np.asarray(beta[g]), k,
+                                         weights, boundary, local=method == "local")
+        np.testing.assert_array_equal(res.indices[g], order)
+        np.testing.assert_allclose(res.error_curve[g], curve, rtol=1e-8)
+        for i, s in enumerate(per_k):
+            np.testing.assert_array_equal(res.indices_per_k[g, i, : i + 1], s)
+            assert np.all(np.asarray(res.indices_per_k[g, i, i + 1:]) == -1)
+    np.testing.assert_allclose(res.times, np.asarray(res.indices) / 39)
+
+
+def test_error_curve_equals_error_of_reconstruction(rng):
+    x = random_gestures(rng, 3, 6, 60)
+    st = gp.trajectory_stats(x)
+    beta = gp.density_weights(st.cov)
+    res = gp.find_primitives(st.mean, beta, 6, method="local")
+    for i in range(6):
+        recon = gp.reconstruct(st.mean, res.times_per_k[:, i])
+        np.testing.assert_allclose(gp.total_error(st.mean, recon, beta), res.error_curve[:, i + 1],
+                                   rtol=1e-9)

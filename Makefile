@@ -21,8 +21,9 @@ test: lint
 	$(BIN)/python -m pytest -q
 
 demo: $(STAMP)
-	@echo "make demo: the paper experiment (configs/paper.toml) is not there yet; it lands with the experiments issue."
-	@exit 1
+	@echo "The paper experiment (configs/paper.toml) lands with the experiments issue;"
+	@echo "until then the demo runs the numerical core on made-up gestures."
+	$(BIN)/python experiments/core_demo.py --out runs/core-demo
 
 clean:
 	rm -rf $(VENV) build *.egg-info

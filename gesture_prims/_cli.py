@@ -1,0 +1,94 @@
+"""The `gesture-prims` command line. Parsing and files only: the numerics live in the
+package's functions. Bad input prints one line on stderr and exits with status 2."""
+
+import argparse
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from ._errors import InputError
+
+
+def _load_repetitions(path: Path) -> np.ndarray:
+    if not path.is_file():
+        raise InputError(f"{path}: no such file; expected an .npz with an array 'X'")
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            names = list(data.keys())
+            if "X" in names:
+                return np.asarray(data["X"])
+            if len(names) == 1:
+                return np.asarray(data[names[0]])
+    except (OSError, ValueError) as err:
+        raise InputError(f"{path}: not a readable .npz file ({err})") from None
+    raise InputError(f"{path}: expected an array named 'X' of shape (G, R, N, D), found {names}")
+
+
+def _cmd_primitives(args: argparse.Namespace) -> int:
+    from . import density_weights, find_primitives, reconstruct, trajectory_stats
+    from ._files import write_json_atomic
+
+    x = _load_repetitions(Path(args.input))
+    if x.ndim == 3:
+        x = x[None]
+    if x.ndim != 4:
+        raise InputError(f"{args.input}: X must have shape (G, R, N, D) or (R, N, D), got {x.shape}")
+    stats = trajectory_stats(x)
+    beta = density_weights(stats.cov, args.density)
+    res = find_primitives(stats.mean, beta, args.k, method=args.method, boundary=args.boundary)
+    recon = reconstruct(stats.mean, res.times, boundary=args.boundary)
+    rms = np.sqrt(np.mean((np.asarray(stats.mean) - np.asarray(recon)) ** 2, axis=(-2, -1)))
+    out = {
+        "input": str(args.input),
+        "method": args.method,
+        "density": args.density,
+        "boundary": args.boundary,
+        "gestures": [
+            {
+                "indices": np.asarray(res.indices[g]).tolist(),
+                "times": np.asarray(res.times[g]).tolist(),
+                "error_curve": np.asarray(res.error_curve[g]).tolist(),
+                "rms_degrees": float(rms[g]),
+            }
+            for g in range(x.shape[0])
+        ],
+    }
+    path = write_json_atomic(Path(args.out) / "primitives.json", out)
+    print(path)
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    from . import __version__
+
+    parser = argparse.ArgumentParser(
+        prog="gesture-prims", description="Find motion primitives in human body gestures."
+    )
+    parser.add_argument("--version", action="version", version=f"gesture-prims {__version__}")
+    sub = parser.add_subparsers(dest="command", required=True)
+    p = sub.add_parser(
+        "primitives",
+        help="primitives of resampled repetitions in an .npz (array X, shape (G, R, N, D))",
+    )
+    p.add_argument("input", help=".npz file holding X (G, R, N, D) or (R, N, D), degrees")
+    p.add_argument("--out", required=True, help="output folder (primitives.json is written there)")
+    p.add_argument("-k", "--k", type=int, default=10, help="number of primitives (default 10)")
+    p.add_argument("--method", choices=["greedy", "local"], default="local")
+    p.add_argument("--density", choices=["det", "diag", "none"], default="det")
+    p.add_argument("--boundary", choices=["natural", "not-a-knot"], default="natural")
+    p.set_defaults(func=_cmd_primitives)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        return args.func(args)
+    except (InputError, OSError) as err:
+        print(f"gesture-prims {args.command}: error: {err}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

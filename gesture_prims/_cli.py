@@ -33,7 +33,9 @@ def _cmd_primitives(args: argparse.Namespace) -> int:
     if x.ndim == 3:
         x = x[None]
     if x.ndim != 4:
-        raise InputError(f"{args.input}: X must have shape (G, R, N, D) or (R, N, D), got {x.shape}")
+        raise InputError(
+            f"{args.input}: X must have shape (G, R, N, D) or (R, N, D), got {x.shape}"
+        )
     stats = trajectory_stats(x)
     beta = density_weights(stats.cov, args.density)
     res = find_primitives(stats.mean, beta, args.k, method=args.method, boundary=args.boundary)

@@ -182,11 +182,12 @@ def _resample_core(
     spacing: Spacing,
     boundary: Boundary,
 ) -> tuple[Float[Array, "n D"], Float[Array, " n"], Float[Array, ""]]:
-    """Resample one padded repetition; returns the samples, their `u` and the path length.
+    """Resample one padded repetition.
 
-    `x` is frame times `(M,)` in seconds, `y` angles `(M, D)`; only the first
-    `n_knots` slots are used. The path length is only computed for arc-length
-    spacing (NaN otherwise).
+    `x` is frame times `(M,)` in seconds, `y` angles `(M, D)` in degrees; only the
+    first `n_knots` slots are used. Returns the samples `(n, D)`, their original
+    times `(n,)` in seconds and the path length in degrees (only computed for
+    arc-length spacing, NaN otherwise).
     """
     dtype = y.dtype
     x = x.astype(dtype)
@@ -203,7 +204,11 @@ def _resample_core(
         u, length = _arclength_u(u_knots, y, moments, n_knots, grid)
 
     samples = spline_evaluate(u_knots, y, moments, n_knots, u)
-    return samples, u, length
+    # Original time of each sample, seconds, with the endpoints exact.
+    slot = jnp.arange(n)
+    sample_times = jnp.where(slot == n - 1, x[n_knots - 1], t0 + u * span)
+    sample_times = jnp.where(slot == 0, t0, sample_times)
+    return samples, sample_times, length
 
 
 _resample_one = jax.jit(_resample_core, static_argnames=("n", "spacing", "boundary"))
@@ -265,13 +270,17 @@ def _check_repetition(times, angles, label: str = ""):
 
 
 def _pad(times, angles, slots: int, dtype):
-    """Pad a repetition to `slots` knots by repeating its last frame (the padding is ignored)."""
+    """Pad a repetition to `slots` knots by repeating its last frame (the padding is ignored).
+
+    NumPy for concrete inputs, so that no eager JAX operation compiles once per `T`.
+    """
+    xp = jnp if is_traced(times) or is_traced(angles) else np
     t = times.shape[0]
-    times = jnp.asarray(times, dtype)
-    angles = jnp.asarray(angles, dtype)
-    times = jnp.concatenate([times, jnp.broadcast_to(times[-1], (slots - t,))])
-    angles = jnp.concatenate(
-        [angles, jnp.broadcast_to(angles[-1], (slots - t, angles.shape[1]))], axis=0
+    times = xp.asarray(times, dtype)
+    angles = xp.asarray(angles, dtype)
+    times = xp.concatenate([times, xp.broadcast_to(times[-1], (slots - t,))])
+    angles = xp.concatenate(
+        [angles, xp.broadcast_to(angles[-1], (slots - t, angles.shape[1]))], axis=0
     )
     return times, angles
 
@@ -285,14 +294,6 @@ def _check_length(length, label: str = "") -> None:
             "arc-length resampling is undefined for a repetition that does not move, use "
             'spacing="time"'
         )
-
-
-def _sample_times(u, times_first, times_last):
-    """Original time (seconds) of each sample from its `u`, with the endpoints exact."""
-    out = times_first + u * (times_last - times_first)
-    slot = jnp.arange(u.shape[-1])
-    out = jnp.where(slot == 0, times_first, out)
-    return jnp.where(slot == u.shape[-1] - 1, times_last, out)
 
 
 def resample(
@@ -332,14 +333,14 @@ def resample(
     dtype = jnp.result_type(times.dtype, angles.dtype, jnp.float32)
     t = times.shape[0]
     x, y = _pad(times, angles, bucket_size(t), dtype)
-    samples, u, length = _resample_one(
-        x, y, jnp.asarray(t, jnp.int32), n=int(n), spacing=spacing, boundary=boundary
+    samples, sample_times, length = _resample_one(
+        x, y, np.int32(t), n=int(n), spacing=spacing, boundary=boundary
     )
     if spacing == "arclength":
         _check_length(length)
     if not return_times:
         return samples
-    return samples, _sample_times(u, x[0], x[t - 1])
+    return samples, sample_times
 
 
 def resample_many(
@@ -391,10 +392,11 @@ def resample_many(
     counts = [rep[0].shape[0] for rep in reps]
     slots = bucket_size(max(counts))
     padded = [_pad(ti, ai, slots, dtype) for ti, ai in reps]
-    x = jnp.stack([p[0] for p in padded])
-    y = jnp.stack([p[1] for p in padded])
-    n_knots = jnp.asarray(counts, jnp.int32)
-    samples, u, length = _resample_batch(
+    xp = jnp if any(is_traced(a) for p in padded for a in p) else np
+    x = xp.stack([p[0] for p in padded])
+    y = xp.stack([p[1] for p in padded])
+    n_knots = np.asarray(counts, np.int32)
+    samples, sample_times, length = _resample_batch(
         x, y, n_knots, n=int(n), spacing=spacing, boundary=boundary
     )
     if spacing == "arclength" and not is_traced(length):
@@ -402,6 +404,4 @@ def resample_many(
             _check_length(value, label=f"_list[{r}]")
     if not return_times:
         return samples
-    first = x[:, 0]
-    last = x[jnp.arange(len(counts)), n_knots - 1]
-    return samples, _sample_times(u, first[:, None], last[:, None])
+    return samples, sample_times

@@ -52,7 +52,6 @@ def _insert_sorted(knots, n_knots, j):
 
 def _local_search(mean, wbeta, knots, n_knots, order, e_cur, boundary):
     """Best-improvement one-step moves until none lowers E (paper section 6.1)."""
-    n_samples = mean.shape[0]
     m = knots.shape[0]
     rank = jnp.arange(m, dtype=jnp.int32)
     # candidate c = 2 r + (0 for -1, 1 for +1) moves the knot at sorted rank r

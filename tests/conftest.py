@@ -25,11 +25,15 @@ def random_gestures(rng: np.random.Generator, g: int, r: int, n: int, d: int = 4
         freq = rng.uniform(0.3, 2.5, size=(3, d))
         phase = rng.uniform(0, 2 * np.pi, size=(3, d))
         amp = rng.uniform(10, 60, size=(3, d))
-        mean = np.sum(amp[:, None] * np.sin(2 * np.pi * freq[:, None] * t[None, :, None] + phase[:, None]), axis=0)
-        spread = 0.5 + 4.0 * rng.uniform(size=d) * (1 + np.sin(2 * np.pi * rng.uniform(0.5, 2) * t))[:, None]
+        arg = 2 * np.pi * freq[:, None] * t[None, :, None] + phase[:, None]
+        mean = np.sum(amp[:, None] * np.sin(arg), axis=0)
+        swell = 1 + np.sin(2 * np.pi * rng.uniform(0.5, 2) * t)
+        spread = 0.5 + 4.0 * rng.uniform(size=d) * swell[:, None]
         for ri in range(r):
-            wobble = np.sin(2 * np.pi * rng.uniform(0.5, 3, size=d) * t[:, None] + rng.uniform(0, 6, size=d))
-            out[gi, ri] = mean + spread * (wobble * rng.normal(size=d) + 0.3 * rng.normal(size=(n, d)))
+            wobble = np.sin(2 * np.pi * rng.uniform(0.5, 3, size=d) * t[:, None]
+                            + rng.uniform(0, 6, size=d))
+            noise = wobble * rng.normal(size=d) + 0.3 * rng.normal(size=(n, d))
+            out[gi, ri] = mean + spread * noise
     return out
 
 

@@ -2,11 +2,11 @@
 
 import numpy as np
 import pytest
+import reference as ref
 from conftest import random_gestures
 from scipy.interpolate import CubicSpline
 
 import gesture_prims as gp
-import reference as ref
 
 
 def test_trajectory_stats_and_density(rng):

@@ -9,6 +9,7 @@ from . import _jax  # noqa: F401  (float64 before anything else)
 from ._criterion import criterion, mean_curve, reconstruct, sample_grid, total_error
 from ._errors import InputError
 from ._primitives import Primitives, find_primitives
+from ._resample import resample, resample_many
 from ._spline import cubic_spline
 from ._stats import TrajectoryStats, density_weights, trajectory_stats
 
@@ -24,6 +25,8 @@ __all__ = [
     "find_primitives",
     "mean_curve",
     "reconstruct",
+    "resample",
+    "resample_many",
     "sample_grid",
     "total_error",
     "trajectory_stats",

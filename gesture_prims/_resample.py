@@ -17,7 +17,7 @@ is evaluated at `n` samples, either
   inverted at the targets `j / (n - 1)` of the total length by linear
   interpolation refined with Newton steps inside the cell, and the spline is
   evaluated exactly at the `u` found. Consecutive samples are equidistant along
-  the path to about 1e-9 relative.
+  the path to about 1e-9 relative or better.
 
 The original time of every new sample can be returned as well ("the time and
 velocity information is still available from parameters in the new sample
@@ -40,7 +40,7 @@ from jaxtyping import Array, Float, Int
 
 from . import _jax  # noqa: F401  (float64)
 from ._errors import InputError
-from ._spline import Boundary, _pad_knots, spline_evaluate, spline_moments
+from ._spline import Boundary, pad_knots, spline_evaluate, spline_moments
 from ._validate import check_boundary, float_array, is_traced
 
 Spacing = Literal["time", "arclength"]
@@ -51,8 +51,7 @@ MIN_BUCKET = 64
 
 DENSE_POINTS = 2048
 """Points of the uniform grid in `u` on which the arc length is integrated. Unused knot slots
-only add empty cells at `u = 1`, so `resample` and `resample_many` (a larger bucket) compute
-the same numbers."""
+only add empty cells at `u = 1`, so a larger bucket computes the same numbers."""
 
 GAUSS_NODES = 8
 """Gauss-Legendre nodes per grid cell for the arc-length integral."""
@@ -75,15 +74,7 @@ def _spline_speed(
 ) -> Float[Array, "*P"]:
     """Speed `|dS/du|` of the spline (degrees per unit `u`) at `t` of any shape."""
     shape = t.shape
-    t = t.reshape(-1)
-    x, y = _pad_knots(x, y, n_knots)
-    i = jnp.clip(jnp.searchsorted(x, t, side="right") - 1, 0, n_knots - 2)
-    x0, x1 = x[i], x[i + 1]
-    m0, m1 = moments[i], moments[i + 1]
-    h = (x1 - x0)[:, None]
-    dx = (t - x0)[:, None]
-    slope = (y[i + 1] - y[i]) / h - h * (2.0 * m0 + m1) / 6.0
-    velocity = slope + dx * (m0 + dx * (m1 - m0) / (2.0 * h))
+    velocity = spline_evaluate(x, y, moments, n_knots, t.reshape(-1), derivative=1)
     return jnp.sqrt(jnp.sum(velocity**2, axis=-1)).reshape(shape)
 
 
@@ -99,7 +90,7 @@ def _velocity_zeros(
     `c + b dx + a dx^2` in `dx = u - x_i`, with `a = (M_{i+1} - M_i) / (2 h_i)`,
     `b = M_i`, `c = (y_{i+1} - y_i) / h_i - h_i (2 M_i + M_{i+1}) / 6`.
     """
-    x, y = _pad_knots(x, y, n_knots)
+    x, y = pad_knots(x, y, n_knots)
     h = jnp.diff(x)[:, None]  # (M-1, 1)
     m0, m1 = moments[:-1], moments[1:]
     a = (m1 - m0) / (2.0 * h)
@@ -363,7 +354,9 @@ def resample_many(
 
     **Returns:** the samples, shape `(R, n, D)`, degrees; with `return_times`,
     the tuple `(samples, sample_times)` with `sample_times` of shape `(R, n)`,
-    seconds. Row `r` equals `resample(times_list[r], angles_list[r], ...)`.
+    seconds. Row `r` equals `resample(times_list[r], angles_list[r], ...)` up to
+    rounding (batched kernels round differently in the last bit, about 1e-13
+    relative after arc-length resampling).
 
     Every repetition is padded to the bucket of the longest one and the batch is
     one vmapped call.

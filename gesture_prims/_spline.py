@@ -35,7 +35,7 @@ from . import _jax  # noqa: F401  (float64)
 Boundary = Literal["natural", "not-a-knot"]
 
 
-def _pad_knots(
+def pad_knots(
     x: Float[Array, " M"], y: Float[Array, "M D"], n_knots: Int[Array, ""]
 ) -> tuple[Float[Array, " M"], Float[Array, "M D"]]:
     """Replace the padding slots by harmless knots past the last active one.
@@ -69,7 +69,7 @@ def spline_moments(
     **Returns:** the moments `M_i`, shape `(M, D)`; zero in padding slots.
     """
     n = jnp.asarray(n_knots)
-    x, y = _pad_knots(x, y, n)
+    x, y = pad_knots(x, y, n)
     m = x.shape[0]
     dtype = y.dtype
     h = jnp.diff(x).astype(dtype)  # (M-1,)
@@ -130,14 +130,16 @@ def spline_evaluate(
     moments: Float[Array, "M D"],
     n_knots: Int[Array, ""] | int,
     t: Float[Array, " P"],
+    derivative: int = 0,
 ) -> Float[Array, "P D"]:
     """Evaluate the spline given by its knots and moments at times `t`, shape `(P,)`.
 
+    `derivative` (static) is 0 for values, 1 for the first derivative `dS/dt`.
     Times outside `[x_0, x_{n-1}]` extrapolate the end pieces, as SciPy does.
     Returns shape `(P, D)`.
     """
     n = jnp.asarray(n_knots)
-    x, y = _pad_knots(x, y, n)
+    x, y = pad_knots(x, y, n)
     i = jnp.clip(jnp.searchsorted(x, t, side="right") - 1, 0, n - 2)
     x0, x1 = x[i], x[i + 1]
     y0, y1 = y[i], y[i + 1]
@@ -145,6 +147,8 @@ def spline_evaluate(
     h = (x1 - x0)[:, None]
     dx = (t - x0)[:, None]
     slope = (y1 - y0) / h - h * (2.0 * m0 + m1) / 6.0
+    if derivative == 1:
+        return slope + dx * (m0 + dx * (m1 - m0) / (2.0 * h))
     return y0 + dx * (slope + dx * (0.5 * m0 + dx * (m1 - m0) / (6.0 * h)))
 
 

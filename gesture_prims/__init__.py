@@ -8,7 +8,7 @@ mode (``jax_enable_x64``); pass float32 arrays for the accelerator mode.
 from . import _jax  # noqa: F401  (float64 before anything else)
 from ._criterion import criterion, mean_curve, reconstruct, sample_grid, total_error
 from ._errors import InputError
-from ._primitives import Primitives, find_primitives
+from ._primitives import Primitives, find_primitives, solver_message
 from ._resample import resample, resample_many
 from ._spline import cubic_spline
 from ._stats import TrajectoryStats, density_weights, trajectory_stats
@@ -28,6 +28,7 @@ __all__ = [
     "resample",
     "resample_many",
     "sample_grid",
+    "solver_message",
     "total_error",
     "trajectory_stats",
 ]

@@ -20,17 +20,28 @@ suit Levenberg-Marquardt (`optx.least_squares`), the default after the
 comparison in `experiments/compare_solvers.py`; `solver="bfgs"` minimises E
 directly with `optx.minimise` and BFGS.
 
-A solve that fails, or ends no better than its start, keeps the start: the
-result is never worse than the local solution it began from, and it is
-flagged in `Primitives.kept_start` with the solver's code in
+Starts. E has several basins, and the local solution is not always in the
+deepest. Every k is solved from `n_starts` starts at once and the best end
+kept: start 0 is the local solution; for k <= `SEED_MAX_K` the others are the
+best distinct subsets of a coarse-grid exhaustive search (at most
+`SEED_SUBSETS` subsets per k: the full grid for k <= 2 at N = 100, every third
+sample for k = 3), which finds the global basin; for larger k they are the
+local solution jittered by a few samples and random ordered times (fixed seed).
+
+A solve that fails, or whose best end is no better than the local start,
+keeps the local start: the result is never worse than the local solution, and
+such a k is flagged in `Primitives.kept_start` with the solver's code in
 `Primitives.solver_result`.
 """
 
 import functools
+import itertools
+from math import comb
 from typing import Literal
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 import optimistix as optx
 from jaxtyping import Array, Bool, Float, Int
 
@@ -42,6 +53,9 @@ Solver = Literal["levenberg-marquardt", "bfgs"]
 SOLVERS = ("levenberg-marquardt", "bfgs")
 GAP_FRACTION = 0.25  # minimum gap between knots, in sample spacings
 MAX_STEPS = 256
+SEED_MAX_K = 3  # seed starts from a coarse exhaustive search up to this k
+SEED_SUBSETS = 8192  # most subsets evaluated per k for seeding
+JITTER_SAMPLES = 2.0  # standard deviation of the jittered starts, in samples
 
 
 def min_gap(n_samples: int) -> float:
@@ -150,3 +164,74 @@ def refine_times(
         )
 
     return jax.vmap(per_gesture)(mean, wbeta, start)
+
+
+def _coarse_subsets(n: int, k: int) -> np.ndarray:
+    """All k-subsets of the finest grid (every `stride`-th interior sample) with at
+    most `SEED_SUBSETS` of them, lexicographic, shape `(count, k)`, and the stride."""
+    stride = 1
+    while comb(len(range(1, n - 1, stride)), k) > SEED_SUBSETS:
+        stride += 1
+    points = range(1, n - 1, stride)
+    subsets = np.fromiter(itertools.chain.from_iterable(itertools.combinations(points, k)),
+                          np.int32).reshape(-1, k)
+    return subsets, stride
+
+
+def _distinct_best(errors: np.ndarray, subsets: np.ndarray, count: int, spacing: int):
+    """The `count` lowest-error subsets, each differing from every one taken before by
+    more than `spacing` samples in some primitive (one seed per basin)."""
+    taken: list[np.ndarray] = []
+    for i in np.argsort(errors, kind="stable"):
+        if all(np.max(np.abs(subsets[i] - t)) > spacing for t in taken):
+            taken.append(subsets[i])
+            if len(taken) == count:
+                break
+    while len(taken) < count:
+        taken.append(taken[-1])
+    return np.stack(taken)
+
+
+def start_times(
+    mean: Float[Array, "B N D"],
+    wbeta: Float[Array, "B N D"],
+    local_sorted: np.ndarray,
+    n_starts: int,
+    boundary: Boundary,
+    seed: int = 0,
+) -> np.ndarray:
+    """Start times for every gesture, start and k: shape `(B, S, K, K)`, sorted, NaN padded.
+
+    `local_sorted` `(B, K, K)`: row k - 1 the sorted local solution times with k
+    primitives (NaN padded); it is start 0.
+    """
+    from ._exhaustive import _chunk_errors  # noqa: PLC0415 (avoid an import cycle)
+
+    b, k_max, _ = local_sorted.shape
+    n = mean.shape[1]
+    rng = np.random.default_rng(seed)
+    starts = np.repeat(local_sorted[:, None], n_starts, axis=1)
+    if n_starts == 1:
+        return starts
+    spacing = 1.0 / (n - 1)
+    for k in range(1, k_max + 1):
+        if k <= SEED_MAX_K:
+            subsets, stride = _coarse_subsets(n, k)
+            knots = np.zeros((subsets.shape[0], k + 2), np.int32)
+            knots[:, 1:-1] = subsets
+            knots[:, -1] = n - 1
+            errors = np.asarray(_chunk_errors(mean, wbeta, knots, k + 2, boundary))
+            for g in range(b):
+                best = _distinct_best(errors[g], subsets, n_starts - 1, 2 * stride)
+                starts[g, 1:, k - 1, :k] = best / (n - 1)
+            continue
+        base = local_sorted[:, None, k - 1, :k]
+        jitter = base + rng.normal(scale=JITTER_SAMPLES * spacing, size=(b, n_starts - 1, k))
+        uniform = rng.uniform(0.0, 1.0, size=(b, n_starts - 1, k))
+        trial = np.where((np.arange(n_starts - 1) % 2 == 0)[None, :, None], jitter, uniform)
+        # sorted in [0, 1], then squeezed so every gap is at least half a sample (> gap)
+        half = 0.5 * spacing
+        trial = np.sort(np.clip(trial, 0.0, 1.0), axis=-1)
+        trial = trial * (1.0 - (k + 1) * half) + half * (1 + np.arange(k))
+        starts[:, 1:, k - 1, :k] = trial
+    return starts

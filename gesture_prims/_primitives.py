@@ -6,17 +6,19 @@ from typing import Literal
 import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
-from jaxtyping import Array, Float, Int
+from jaxtyping import Array, Bool, Float, Int
 
 from . import _jax  # noqa: F401  (float64)
 from ._criterion import DEFAULT_WEIGHTS
 from ._errors import InputError
+from ._exhaustive import check_feasible, exhaustive_primitives
+from ._gradient import SOLVERS, Solver, refine_times, start_times
 from ._select import capacity, select_primitives
 from ._spline import Boundary
 from ._validate import check_boundary, check_samples, check_weights, float_array
 
-Method = Literal["greedy", "local"]
-METHODS = ("greedy", "local")
+Method = Literal["greedy", "local", "gradient", "exhaustive"]
+METHODS = ("greedy", "local", "gradient", "exhaustive")
 
 
 class Primitives(eqx.Module):
@@ -34,6 +36,15 @@ class Primitives(eqx.Module):
       primitives (selection order, -1 padded). For greedy it is a prefix of
       `indices`; after local optimisation earlier primitives may have moved.
     - `times_per_k`: `(..., K, K)` the same as times (NaN padded).
+    - `solver_result`: `(..., K)` for ``"gradient"``, the optimistix result code
+      of the solve with k primitives (0 = successful, see `solver_message`);
+      0 for the other methods.
+    - `kept_start`: `(..., K)` for ``"gradient"``, True where the solve failed
+      or ended no better than its local start, which was then kept; False for
+      the other methods.
+
+    For ``"gradient"`` the indices are the nearest grid samples of the
+    continuous times; for ``"exhaustive"`` the sets are in ascending order.
     """
 
     indices: Int[Array, "... K"]
@@ -42,6 +53,15 @@ class Primitives(eqx.Module):
     n_used: Int[Array, "..."]
     indices_per_k: Int[Array, "... K K"]
     times_per_k: Float[Array, "... K K"]
+    solver_result: Int[Array, "... K"]
+    kept_start: Bool[Array, "... K"]
+
+
+def solver_message(code: int) -> str:
+    """The optimistix message for a `Primitives.solver_result` code ('' for success)."""
+    import optimistix as optx
+
+    return optx.RESULTS._index_to_message[int(code)]
 
 
 def _index_times(indices, n_samples, dtype):
@@ -56,6 +76,9 @@ def find_primitives(
     boundary: Boundary = "natural",
     weights: Sequence[float] = DEFAULT_WEIGHTS,
     threshold: float | None = None,
+    solver: Solver = "bfgs",
+    n_starts: int = 8,
+    seed: int = 0,
 ) -> Primitives:
     """Find the primitives of one gesture `(N, D)` or of a batch `(..., N, D)` at once.
 
@@ -65,12 +88,19 @@ def find_primitives(
       grid `t_j = j / (N - 1)`.
     - `beta`: density `beta_i(t_j)`, shape `(..., N, D)` (`density_weights`).
     - `n_primitives`: K, the most primitives to place, `1 <= K <= N - 2`.
-    - `method`: ``"greedy"`` (paper section 6) or ``"local"`` (greedy with the
-      one-step local optimisation of section 6.1 after every new primitive).
+    - `method`: ``"greedy"`` (paper section 6); ``"local"`` (greedy with the
+      one-step local optimisation of section 6.1 after every new primitive);
+      ``"gradient"`` (the local solution at every k refined over continuous
+      times with optimistix, never worse than its start); ``"exhaustive"``
+      (the optimum over all sample subsets at every k; small problems only).
     - `boundary`: reconstruction spline boundary, ``"natural"`` or ``"not-a-knot"``.
     - `weights`: the criterion's per-angle weights `w`, summing to 1 (eq. 11).
     - `threshold`: stop as soon as E falls below this (E with 0 primitives
       included); `n_used` then says how many primitives were used.
+    - `solver`: for ``"gradient"``: ``"bfgs"`` (`optx.minimise` with BFGS, the
+      default) or ``"levenberg-marquardt"`` (`optx.least_squares`).
+    - `n_starts`, `seed`: for ``"gradient"``: starts per k (the local solution
+      first, see `_gradient.py`) and the seed of the random ones.
 
     **Returns:** a `Primitives` result; every field has the batch shape of `mean`
     in front.
@@ -101,15 +131,39 @@ def find_primitives(
     if threshold is not None and not np.isfinite(threshold):
         raise InputError(f"threshold: expected a finite number or None, got {threshold!r}")
 
+    if method == "exhaustive":
+        check_feasible(n, k)
+    if solver not in SOLVERS:
+        raise InputError(f"solver: expected one of {SOLVERS}, got {solver!r}")
+    if int(n_starts) != n_starts or n_starts < 1:
+        raise InputError(f"n_starts: expected a positive integer, got {n_starts!r}")
+
     batch = mean.shape[:-2]
     dtype = mean.dtype
     flat_mean = jnp.asarray(mean).reshape((-1, n, d))
     flat_wbeta = (jnp.asarray(beta, dtype) * jnp.asarray(w, dtype)).reshape((-1, n, d))
-    cap = capacity(k)
-    order, per_k, curve = select_primitives(
-        flat_mean, flat_wbeta, jnp.asarray(k), cap, boundary, method == "local"
-    )
-    order, per_k, curve = order[:, :k], per_k[:, :k, :k], curve[:, : k + 1]
+    n_flat = flat_mean.shape[0]
+    solver_result = jnp.zeros((n_flat, k), jnp.int32)
+    kept_start = jnp.zeros((n_flat, k), bool)
+    if method == "exhaustive":
+        per_k, curve = exhaustive_primitives(flat_mean, flat_wbeta, k, boundary)
+        per_k, curve = jnp.asarray(per_k, jnp.int32), jnp.asarray(curve, dtype)
+        order = per_k[:, -1]
+        per_k_times = _index_times(per_k, n, dtype)
+    else:
+        cap = capacity(k)
+        order, per_k, curve = select_primitives(
+            flat_mean, flat_wbeta, jnp.asarray(k), cap, boundary, method != "greedy"
+        )
+        order, per_k, curve = order[:, :k], per_k[:, :k, :k], curve[:, : k + 1]
+        per_k_times = _index_times(per_k, n, dtype)
+    if method == "gradient":
+        per_k_times, curve_k, solver_result, kept_start = _refine(
+            flat_mean, flat_wbeta, per_k, n, boundary, solver, int(n_starts), seed
+        )
+        curve = curve.at[:, 1:].set(curve_k)
+        per_k = jnp.where(per_k >= 0, jnp.rint(per_k_times * (n - 1)).astype(jnp.int32), -1)
+        order = per_k[:, -1]
 
     if threshold is None:
         n_used = jnp.full(order.shape[0], k, jnp.int32)
@@ -119,16 +173,60 @@ def find_primitives(
         slot = jnp.arange(k)
         # the result is the set with n_used primitives (after local search, earlier
         # primitives may sit elsewhere than in the K-set)
-        at_n = jnp.take_along_axis(per_k, jnp.maximum(n_used - 1, 0)[:, None, None], axis=1)
-        order = jnp.where(slot[None, :] < n_used[:, None], at_n[:, 0], -1)
-        per_k = jnp.where(slot[None, :, None] < n_used[:, None, None], per_k, -1)
+        at_n = jnp.maximum(n_used - 1, 0)[:, None, None]
+        row_valid = slot[None, :, None] < n_used[:, None, None]
+        per_k = jnp.where(row_valid, per_k, -1)
+        per_k_times = jnp.where(row_valid, per_k_times, jnp.nan)
+        solver_result = jnp.where(slot[None] < n_used[:, None], solver_result, 0)
+        kept_start = jnp.where(slot[None] < n_used[:, None], kept_start, False)
+        order = jnp.take_along_axis(per_k, at_n, axis=1)[:, 0]
         curve = jnp.where(jnp.arange(k + 1)[None, :] <= n_used[:, None], curve, jnp.nan)
+    times = jnp.take_along_axis(per_k_times, jnp.maximum(n_used - 1, 0)[:, None, None],
+                                axis=1)[:, 0]
+    times = jnp.where(jnp.arange(k)[None] < n_used[:, None], times, jnp.nan)
 
     return Primitives(
         indices=order.reshape(batch + (k,)),
-        times=_index_times(order, n, dtype).reshape(batch + (k,)),
+        times=times.reshape(batch + (k,)),
         error_curve=curve.reshape(batch + (k + 1,)),
         n_used=n_used.reshape(batch),
         indices_per_k=per_k.reshape(batch + (k, k)),
-        times_per_k=_index_times(per_k, n, dtype).reshape(batch + (k, k)),
+        times_per_k=per_k_times.reshape(batch + (k, k)),
+        solver_result=solver_result.reshape(batch + (k,)),
+        kept_start=kept_start.reshape(batch + (k,)),
     )
+
+
+def _refine(mean, wbeta, per_k, n, boundary, solver, n_starts, seed):
+    """Refine from `n_starts` starts at every k, keep the best end; times back in
+    selection order. Start 0 is the local solution, which a failed or no-better
+    best end leaves in place (flagged)."""
+    b, k, _ = per_k.shape
+    cap = capacity(k)
+    valid = per_k >= 0
+    local = jnp.where(valid, per_k.astype(mean.dtype) / (n - 1), jnp.inf)
+    rank = jnp.argsort(jnp.argsort(local, axis=-1), axis=-1)  # sorted position of each slot
+    local = jnp.sort(local, axis=-1)
+    local = np.asarray(jnp.where(jnp.isinf(local), jnp.nan, local))
+    starts = start_times(mean, wbeta, local, n_starts, boundary, seed)  # (B, S, K, K)
+    starts = np.pad(starts, ((0, 0), (0, 0), (0, 0), (0, cap - k)), constant_values=np.nan)
+    rep = lambda a: jnp.repeat(a, n_starts, axis=0)  # noqa: E731
+    times, e, code, kept, _ = refine_times(
+        rep(mean), rep(wbeta), starts.reshape(b * n_starts, k, cap), boundary, solver
+    )
+    times = times.reshape(b, n_starts, k, cap)[..., :k]
+    e = e.reshape(b, n_starts, k)
+    code = code.reshape(b, n_starts, k)
+    e_local = e[:, 0]  # start 0 never ends worse than the local solution
+    best = jnp.argmin(e, axis=1)  # (B, K), first (the local start) on ties
+    pick = lambda a: jnp.take_along_axis(a, best[:, None], axis=1)[:, 0]  # noqa: E731
+    e_best = pick(e)
+    improved = e_best < e_local
+    best = jnp.where(improved, best, 0)
+    kept = jnp.where(improved, False, kept.reshape(b, n_starts, k)[:, 0])
+    times = jnp.take_along_axis(times, best[:, None, :, None], axis=1)[:, 0]
+    times = jnp.take_along_axis(times, rank, axis=-1)
+    times = jnp.where(valid, times, jnp.nan)
+    e_out = jnp.where(improved, e_best, e_local)
+    code = jnp.take_along_axis(code, best[:, None], axis=1)[:, 0]
+    return times, e_out, code.astype(jnp.int32), kept

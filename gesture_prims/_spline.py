@@ -140,7 +140,9 @@ def spline_evaluate(
     """
     n = jnp.asarray(n_knots)
     x, y = pad_knots(x, y, n)
-    i = jnp.clip(jnp.searchsorted(x, t, side="right") - 1, 0, n - 2)
+    # few knots: compare against all (vectorises); many: binary search
+    method = "compare_all" if x.shape[0] <= 64 else "scan"
+    i = jnp.clip(jnp.searchsorted(x, t, side="right", method=method) - 1, 0, n - 2)
     x0, x1 = x[i], x[i + 1]
     y0, y1 = y[i], y[i + 1]
     m0, m1 = moments[i], moments[i + 1]

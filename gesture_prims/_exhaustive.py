@@ -12,7 +12,6 @@ import itertools
 from math import comb
 
 import jax
-import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float, Int
 

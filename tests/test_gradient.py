@@ -6,10 +6,10 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+import reference as ref
 from conftest import random_gestures
 
 import gesture_prims as gp
-import reference as ref
 from gesture_prims._gradient import logits_to_knots, min_gap, refine_times, times_to_logits
 
 

@@ -1,0 +1,246 @@
+"""Four sensors to four arm angles and back (paper section 2).
+
+Frames. Every vector is expressed in the torso frame: +x forward, +y right,
++z down (the FASTRAK convention), so the body's position and orientation
+drop out. `torso_rot` `(T, 3, 3)` holds the torso axes as columns in tracker
+coordinates (a vector `v_torso` is `torso_rot.T @ v_tracker`). It is the torso
+sensor's attitude, or, for position-only data, `torso_frame_from_joints`.
+
+Parametrisation (swing-twist from pointing forward). Let `u` be the unit
+upper-arm direction (shoulder to elbow) and `v` the unit forearm direction
+(elbow to wrist). The *swing* is the smallest rotation taking forward `x` to
+`u`; its rotation vector `(0, s_y, s_z)` lies in the body's y-z plane:
+
+- `elevation = s_y`: -90 hanging down, 0 pointing forward, +90 overhead;
+- `azimuth = s_z`: +90 pointing right, -90 pointing left (across the body);
+
+both degrees, with `|(s_y, s_z)|` the angle between `u` and forward. The map
+is smooth everywhere except pointing straight backwards (180 degrees from
+forward), a direction none of the gestures takes: hanging, forward, right and
+overhead are all 90 degrees or less from it, so there is no gimbal lock.
+
+- `twist`: the humeral rotation, the angle of the forearm about `u`, measured
+  in the frame `b1 = R_s(-z)`, `b2 = R_s(y)` transported by the swing `R_s`:
+  `twist = atan2(v . b2, v . b1)`. 0 means the forearm bends "up" in the
+  transported frame: for the hanging arm, the forearm points forward.
+- `flexion`: the elbow angle between `u` and `v`, 0 = straight, degrees.
+
+Angles are unwrapped over time (no jumps of 360 degrees).
+
+Humeral rotation is undefined with a straight elbow (the forearm lies on the
+upper-arm axis). With `upper_arm_rot` (the elbow sensor's attitude, which
+turns with the humerus) the twist is always defined: it is the angle about
+`u` of that sensor's `twist_axis` projected into the transported frame.
+Without it, frames whose flexion is below `min_flexion` get the twist
+interpolated linearly in time between the nearest frames where it is defined
+(held at the ends, 0 if it is defined nowhere); positions do not depend on the
+twist there, so the round trip to positions stays exact.
+"""
+
+import numpy as np
+from jaxtyping import Float
+
+from .._errors import InputError
+
+ANGLE_NAMES = ("elevation", "azimuth", "twist", "flexion")
+MIN_FLEXION = 1.0  # degrees: below this the forearm does not define the twist
+
+
+def _unit(v: np.ndarray, name: str) -> np.ndarray:
+    norm = np.linalg.norm(v, axis=-1, keepdims=True)
+    if np.any(norm < 1e-9):
+        i = int(np.argmax(norm[..., 0] < 1e-9))
+        raise InputError(f"{name}: zero-length segment at frame {i}; the joints coincide")
+    return v / norm
+
+
+def _skew(s: np.ndarray) -> np.ndarray:
+    z = np.zeros(s.shape[:-1])
+    return np.stack([
+        np.stack([z, -s[..., 2], s[..., 1]], -1),
+        np.stack([s[..., 2], z, -s[..., 0]], -1),
+        np.stack([-s[..., 1], s[..., 0], z], -1),
+    ], -2)
+
+
+def swing_matrix(elevation: np.ndarray, azimuth: np.ndarray) -> np.ndarray:
+    """The swing rotation `R_s` `(..., 3, 3)` for rotation vector `(0, s_y, s_z)`, degrees."""
+    s = np.deg2rad(np.stack([np.zeros_like(elevation), elevation, azimuth], -1))
+    theta = np.linalg.norm(s, axis=-1)[..., None, None]
+    k = _skew(s)
+    # Rodrigues: I + sin(t)/t K + (1 - cos(t))/t^2 K^2, written with sinc for t -> 0
+    a = np.sinc(theta / np.pi)
+    b = 0.5 * np.sinc(theta / (2 * np.pi)) ** 2
+    return np.eye(3) + a * k + b * (k @ k)
+
+
+def _check_points(name: str, x, shape_t: int | None = None) -> np.ndarray:
+    x = np.asarray(x, dtype=float)
+    if x.ndim != 2 or x.shape[1] != 3:
+        raise InputError(f"{name}: expected positions of shape (T, 3), got {x.shape}")
+    if shape_t is not None and x.shape[0] != shape_t:
+        raise InputError(
+            f"{name}: expected {shape_t} frames like the other joints, got {x.shape[0]}"
+        )
+    if not np.all(np.isfinite(x)):
+        i = int(np.argwhere(~np.isfinite(x))[0, 0])
+        raise InputError(f"{name}: NaN or infinite values (first at frame {i}); fill gaps first")
+    return x
+
+
+def _check_rot(name: str, r, t: int) -> np.ndarray:
+    r = np.asarray(r, dtype=float)
+    if r.shape == (3, 3):
+        r = np.broadcast_to(r, (t, 3, 3))
+    if r.shape != (t, 3, 3):
+        raise InputError(f"{name}: expected rotation matrices of shape ({t}, 3, 3) or (3, 3), "
+                         f"got {r.shape}")
+    if not np.all(np.isfinite(r)):
+        raise InputError(f"{name}: NaN or infinite values")
+    err = np.abs(np.swapaxes(r, -1, -2) @ r - np.eye(3)).max()
+    if err > 1e-3:
+        raise InputError(f"{name}: not rotation matrices (|R^T R - I| = {err:.2g})")
+    return r
+
+
+def _fill_undefined(twist: np.ndarray, defined: np.ndarray) -> np.ndarray:
+    if defined.all():
+        return twist
+    if not defined.any():
+        return np.zeros_like(twist)
+    frames = np.arange(twist.shape[0])
+    return np.interp(frames, frames[defined], twist[defined])
+
+
+def arm_angles(
+    torso_rot: Float[np.ndarray, "T 3 3"],
+    shoulder: Float[np.ndarray, "T 3"],
+    elbow: Float[np.ndarray, "T 3"],
+    wrist: Float[np.ndarray, "T 3"],
+    upper_arm_rot: Float[np.ndarray, "T 3 3"] | None = None,
+    twist_axis: int = 2,
+    mirror: bool = False,
+    min_flexion: float = MIN_FLEXION,
+) -> Float[np.ndarray, "T 4"]:
+    """The four arm angles (elevation, azimuth, twist, flexion) per frame, degrees.
+
+    **Arguments:**
+
+    - `torso_rot`: torso axes (forward, right, down) as columns in tracker
+      coordinates, `(T, 3, 3)` or one `(3, 3)`.
+    - `shoulder`, `elbow`, `wrist`: joint positions, `(T, 3)`, any length unit.
+    - `upper_arm_rot`: optional attitude of the elbow (upper-arm) sensor,
+      `(T, 3, 3)`; its column `twist_axis` defines the humeral twist.
+    - `mirror`: True for a left arm: the lateral axis is flipped so that a left
+      arm's angles read like a right arm's.
+    - `min_flexion`: degrees of elbow flexion below which the forearm does not
+      define the twist (see the module docstring).
+
+    **Returns:** `(T, 4)`: elevation, azimuth, twist, flexion, degrees,
+    unwrapped over time.
+    """
+    shoulder = _check_points("shoulder", shoulder)
+    t = shoulder.shape[0]
+    elbow = _check_points("elbow", elbow, t)
+    wrist = _check_points("wrist", wrist, t)
+    rot = _check_rot("torso_rot", torso_rot, t)
+    to_torso = np.swapaxes(rot, -1, -2)
+    flip = np.array([1.0, -1.0, 1.0]) if mirror else np.ones(3)
+    u = _unit(np.einsum("tij,tj->ti", to_torso, elbow - shoulder) * flip, "shoulder->elbow")
+    v = _unit(np.einsum("tij,tj->ti", to_torso, wrist - elbow) * flip, "elbow->wrist")
+
+    lateral = np.hypot(u[:, 1], u[:, 2])
+    theta = np.arctan2(lateral, u[:, 0])
+    ratio = np.where(lateral > 1e-12, theta / np.maximum(lateral, 1e-300), 1.0)
+    elevation = np.rad2deg(-ratio * u[:, 2])
+    azimuth = np.rad2deg(ratio * u[:, 1])
+    swing = swing_matrix(elevation, azimuth)
+    b1 = -swing[:, :, 2]
+    b2 = swing[:, :, 1]
+    flexion = np.rad2deg(np.arccos(np.clip(np.sum(u * v, -1), -1.0, 1.0)))
+    if upper_arm_rot is not None:
+        arm = _check_rot("upper_arm_rot", upper_arm_rot, t)
+        ref = np.einsum("tij,tj->ti", to_torso, arm[:, :, twist_axis]) * flip
+        defined = np.ones(t, bool)
+    else:
+        ref = v
+        defined = flexion >= min_flexion
+    twist = np.rad2deg(np.arctan2(np.sum(ref * b2, -1), np.sum(ref * b1, -1)))
+    twist = np.rad2deg(np.unwrap(np.deg2rad(twist)))
+    twist = _fill_undefined(twist, defined)
+    out = np.stack([elevation, azimuth, twist, flexion], -1)
+    return out
+
+
+def arm_positions(
+    angles: Float[np.ndarray, "T 4"],
+    torso_rot: Float[np.ndarray, "T 3 3"],
+    shoulder: Float[np.ndarray, "T 3"],
+    upper_len: float,
+    fore_len: float,
+    mirror: bool = False,
+) -> tuple[Float[np.ndarray, "T 3"], Float[np.ndarray, "T 3"]]:
+    """Elbow and wrist positions from the four angles: the inverse of `arm_angles`.
+
+    **Arguments:**
+
+    - `angles`: `(T, 4)` elevation, azimuth, twist, flexion, degrees.
+    - `torso_rot`: `(T, 3, 3)` or `(3, 3)` torso axes in tracker coordinates.
+    - `shoulder`: `(T, 3)` shoulder positions in tracker coordinates.
+    - `upper_len`, `fore_len`: segment lengths, in the unit of `shoulder`.
+    - `mirror`: the left-arm convention of `arm_angles`.
+
+    **Returns:** `(elbow (T, 3), wrist (T, 3))` in tracker coordinates.
+    """
+    angles = np.asarray(angles, dtype=float)
+    if angles.ndim != 2 or angles.shape[1] != 4:
+        raise InputError(f"angles: expected shape (T, 4), got {angles.shape}")
+    shoulder = _check_points("shoulder", shoulder, angles.shape[0])
+    rot = _check_rot("torso_rot", torso_rot, angles.shape[0])
+    elevation, azimuth, twist, flexion = np.deg2rad(angles).T
+    swing = swing_matrix(angles[:, 0], angles[:, 1])
+    u = swing[:, :, 0]
+    b1, b2 = -swing[:, :, 2], swing[:, :, 1]
+    perp = np.cos(twist)[:, None] * b1 + np.sin(twist)[:, None] * b2
+    v = np.cos(flexion)[:, None] * u + np.sin(flexion)[:, None] * perp
+    flip = np.array([1.0, -1.0, 1.0]) if mirror else np.ones(3)
+    elbow = shoulder + upper_len * np.einsum("tij,tj->ti", rot, u * flip)
+    wrist = elbow + fore_len * np.einsum("tij,tj->ti", rot, v * flip)
+    return elbow, wrist
+
+
+def torso_frame_from_joints(
+    spine: Float[np.ndarray, "T 3"],
+    shoulder_center: Float[np.ndarray, "T 3"],
+    shoulder_left: Float[np.ndarray, "T 3"],
+    shoulder_right: Float[np.ndarray, "T 3"],
+) -> Float[np.ndarray, "T 3 3"]:
+    """Torso axes (forward, right, down) as columns, from position-only joints.
+
+    "Up" is spine to shoulder centre, "right" is left to right shoulder made
+    orthogonal to it, and forward completes the right-handed frame
+    (`forward = right x down`).
+    """
+    spine = _check_points("spine", spine)
+    t = spine.shape[0]
+    up = _unit(_check_points("shoulder_center", shoulder_center, t) - spine, "spine->neck")
+    right = _check_points("shoulder_right", shoulder_right, t) - _check_points(
+        "shoulder_left", shoulder_left, t)
+    down = -up
+    right = _unit(right - np.sum(right * down, -1, keepdims=True) * down, "shoulders")
+    forward = np.cross(right, down)
+    return np.stack([forward, right, down], -1)
+
+
+def segment_lengths(
+    shoulder: Float[np.ndarray, "T 3"],
+    elbow: Float[np.ndarray, "T 3"],
+    wrist: Float[np.ndarray, "T 3"],
+) -> tuple[float, float]:
+    """Upper-arm and forearm lengths estimated from data: the median joint distances
+    (robust to tracking glitches), in the unit of the positions."""
+    shoulder = _check_points("shoulder", shoulder)
+    elbow = _check_points("elbow", elbow, shoulder.shape[0])
+    wrist = _check_points("wrist", wrist, shoulder.shape[0])
+    return (float(np.median(np.linalg.norm(elbow - shoulder, axis=-1))),
+            float(np.median(np.linalg.norm(wrist - elbow, axis=-1))))

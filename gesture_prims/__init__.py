@@ -5,7 +5,8 @@ Human Body Gestures" (GW 2005). Importing the package turns on JAX's float64
 mode (``jax_enable_x64``); pass float32 arrays for the accelerator mode.
 """
 
-from . import _jax  # noqa: F401  (float64 before anything else)
+from . import _jax  # noqa: F401, I001  (float64 before anything else)
+from . import ingest, kinematics
 from ._criterion import criterion, mean_curve, reconstruct, sample_grid, total_error
 from ._errors import InputError
 from ._primitives import Primitives, find_primitives, solver_message
@@ -16,6 +17,8 @@ from ._stats import TrajectoryStats, density_weights, trajectory_stats
 __version__ = "0.1.0"
 
 __all__ = [
+    "ingest",
+    "kinematics",
     "InputError",
     "Primitives",
     "TrajectoryStats",

@@ -1,0 +1,532 @@
+"""A FASTRAK emulator on a pseudo-terminal, for tests and for trying the recorder without
+a tracker.
+
+`FastrakEmulator` opens a pty with `os.openpty`, puts it in raw mode and serves the
+device side from a background thread; any serial client (pyserial included) opens
+`FastrakEmulator.port`, the pty's slave path, as it would a real port. It implements the
+command subset in `gesture_prims.ingest._commands` (``c C P F f U u O l S ^Y``), starts
+like a real unit (ASCII, inches, output list 2,4,1, continuous output off, every
+emulated station on) and sends records only once the host asks for them.
+
+Clocks. The *stream clock* starts at 0 when continuous output is first switched on
+(``C``) and runs `time_scale` times faster than the wall clock. Frame k belongs to
+stream time ``k / rate`` and carries ``motion(k / rate)``: one record per active station,
+in station order. Frames are never skipped or duplicated because the host was slow: the
+byte stream is a pure function of the settings, the seed and the commands received
+(deterministic for an int `seed`, the default 0; ``seed=None`` draws fresh randomness);
+wall-clock timing only decides when bytes go out. Every fault time below is stream time.
+
+Faults (all off by default):
+
+* ``garbage_every=N``: after every N-th record (or, if that one was cut short, after the
+  next complete one), 1..40 random bytes. They never contain ``'0'`` followed by a
+  station digit, so they cannot start a record.
+* ``truncate_every=N`` (N >= 2): every N-th record is cut short at a random length and the
+  next record follows it directly.
+* ``silences=[(T, S), ...]``: no frames for stream times in [T, T + S) (the unit stalls;
+  its clock keeps running, it resumes by itself).
+* ``vanish_at=T``: at stream time T the device disappears: ``vanish_mode="close"`` closes
+  the pty once the host has read what was already sent (the client's reads then fail),
+  ``"mute"`` keeps it open but never answers again.
+* ``duration=T``: no frames at or after stream time T (the port stays open).
+
+Everything written is logged: `FastrakEmulator.sent` lists each record with its frame,
+station, stream time, bytes, whether it went out complete, and the wall time
+(`time.monotonic`) when its last byte was written; `FastrakEmulator.commands` lists the
+commands received.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import re
+import select
+import struct
+import threading
+import time
+from collections import deque
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from .._errors import InputError
+from ._commands import (
+    ALL_STATIONS,
+    CM_PER_INCH,
+    DEFAULT_ITEMS,
+    STATUS_CHARS,
+    SUPPORTED_ITEMS,
+    check_stations,
+)
+from ._parser import encode_record
+from ._poses import attitude_angles, attitude_matrix
+
+Motion = Callable[[float], tuple[np.ndarray, np.ndarray]]
+
+UPPER_ARM_CM = 30.0
+FOREARM_CM = 28.0
+_TORSO = np.array([45.0, -20.0, 10.0])
+_SHOULDER_OFFSET = np.array([0.0, 18.0, -22.0])
+
+
+def arm_motion(t: float, period: float = 4.0) -> tuple[np.ndarray, np.ndarray]:
+    """The emulator's default motion: a right arm swinging smoothly, torso still.
+
+    Transmitter frame: x forward, y right, z down (Polhemus' convention). Station 1 is
+    on the torso (fixed at (45, -20, 10) cm, angles 0), station 2 on the upper arm at the
+    shoulder (18 cm right of and 22 cm above the torso sensor), station 3 on the forearm
+    at the elbow (30 cm from the shoulder along the upper arm's x axis), station 4 at the
+    wrist (28 cm further along the forearm's x axis). Shoulder azimuth, elevation and
+    roll, elbow flexion and wrist roll are sinusoids with incommensurate phases, so the
+    motion repeats every `period` seconds only roughly.
+
+    Args:
+        t: time in seconds.
+        period: seconds per swing.
+
+    Returns:
+        positions (4, 3) in cm and angles (4, 3) (azimuth, elevation, roll) in degrees,
+        row s - 1 for station s.
+    """
+    w = 2.0 * np.pi * t / period
+    shoulder = _TORSO + _SHOULDER_OFFSET
+    r_upper = attitude_matrix(25.0 * np.sin(w), -40.0 + 25.0 * np.sin(w + 0.7),
+                              30.0 * np.sin(0.5 * w))
+    flex = 45.0 + 25.0 * np.sin(w + 1.3)
+    r_fore = r_upper @ attitude_matrix(0.0, flex, 0.0)
+    elbow = shoulder + UPPER_ARM_CM * r_upper[:, 0]
+    wrist = elbow + FOREARM_CM * r_fore[:, 0]
+    r_wrist = r_fore @ attitude_matrix(0.0, 0.0, 40.0 * np.sin(1.3 * w))
+    positions = np.stack([_TORSO, shoulder, elbow, wrist])
+    angles = np.stack([np.zeros(3), attitude_angles(r_upper), attitude_angles(r_fore),
+                       attitude_angles(r_wrist)])
+    return positions, angles
+
+
+@dataclass(frozen=True, slots=True)
+class SentRecord:
+    """One record the emulator wrote.
+
+    Attributes:
+        frame: frame index k (stream time k / rate).
+        station: station number.
+        t: stream time of the frame, seconds.
+        data: the bytes written (a prefix of the record when truncated).
+        complete: False for a record cut short on purpose.
+        wall: `time.monotonic()` when its last byte was written.
+    """
+
+    frame: int
+    station: int
+    t: float
+    data: bytes
+    complete: bool
+    wall: float
+
+
+def _sanitise_garbage(data: bytes) -> bytes:
+    return re.sub(rb"0(?=[1-4])", b"o", data)
+
+
+class FastrakEmulator:
+    """An emulated FASTRAK serving a pseudo-terminal.
+
+    Args:
+        rate: frames per second of stream time (a real unit gives 120 / number of active
+            stations).
+        stations: receivers plugged in, subset of 1..4 (all on at start).
+        motion: ``motion(t) -> (positions (4, 3) cm, angles (4, 3) degrees)`` for stations
+            1..4 at stream time t seconds; rows of stations not plugged in are ignored.
+            Default `arm_motion`.
+        time_scale: stream seconds per wall second (20 streams 20 times faster than real
+            time).
+        baud: the nominal baud rate (a pty does not pace bytes; reported only).
+        seed: seed of the faults' random bytes and cut lengths (None: fresh randomness).
+        garbage_every, truncate_every, silences, vanish_at, vanish_mode, duration: faults,
+            see the module docstring; times in stream seconds.
+        status: the error-code character put in every record's header.
+        log: keep `sent` and `sent_bytes` (they grow by about 30 MB an hour at 120
+            records/s; the ``emulate`` command turns them off).
+    """
+
+    def __init__(
+        self,
+        *,
+        rate: float = 30.0,
+        stations=ALL_STATIONS,
+        motion: Motion | None = None,
+        time_scale: float = 1.0,
+        baud: int = 115200,
+        seed: int | None = 0,
+        garbage_every: int = 0,
+        truncate_every: int = 0,
+        silences=(),
+        vanish_at: float | None = None,
+        vanish_mode: str = "close",
+        duration: float | None = None,
+        status: str = " ",
+        log: bool = True,
+    ):
+        if not (math.isfinite(rate) and rate > 0):
+            raise InputError(f"rate: expected a positive number of frames per second, got {rate}")
+        if not (math.isfinite(time_scale) and time_scale > 0):
+            raise InputError(f"time_scale: expected a positive number, got {time_scale}")
+        if garbage_every < 0:
+            raise InputError(f"garbage_every: expected 0 (off) or N >= 1, got {garbage_every}")
+        if truncate_every < 0 or truncate_every == 1:
+            raise InputError(f"truncate_every: expected 0 (off) or N >= 2, got {truncate_every}")
+        if len(status) != 1 or ord(status) > 127 or ord(status) not in STATUS_CHARS:
+            raise InputError(f"status: expected a space or an ASCII letter, got {status!r}")
+        if vanish_mode not in ("close", "mute"):
+            raise InputError(f"vanish_mode: expected 'close' or 'mute', got {vanish_mode!r}")
+        self.silences = []
+        for spec in silences:
+            try:
+                start, length = (float(x) for x in spec)
+            except (TypeError, ValueError):
+                raise InputError(f"silences: expected (start, seconds) pairs, got {spec!r}") \
+                    from None
+            if not (start >= 0 and length > 0):
+                raise InputError(f"silences: expected start >= 0 and seconds > 0, got {spec!r}")
+            self.silences.append((start, length))
+        self.rate = float(rate)
+        self.plugged = check_stations(stations)
+        self.motion = motion if motion is not None else arm_motion
+        self.time_scale = float(time_scale)
+        self.baud = int(baud)
+        self.garbage_every = int(garbage_every)
+        self.truncate_every = int(truncate_every)
+        self.vanish_at = vanish_at
+        self.vanish_mode = vanish_mode
+        self.duration = duration
+        self.status = status
+        self.log = bool(log)
+        self._rng = np.random.default_rng(seed)
+        self._lock = threading.Lock()
+        self._sent: list[SentRecord] = []
+        self._sent_bytes = bytearray()
+        self.commands: list[bytes] = []
+        self._master = self._slave = -1
+        self.port = ""
+        self._thread: threading.Thread | None = None
+        self._stop = threading.Event()
+        self.vanished = False
+        self.error: BaseException | None = None
+        self._reset_state()
+
+    # -- public -----------------------------------------------------------------------
+
+    def start(self) -> FastrakEmulator:
+        """Open the pty and start serving it; returns self."""
+        if self._thread is not None:
+            raise RuntimeError("the emulator is already started")
+        import tty  # POSIX only, like os.openpty: imported here so the package imports anywhere
+
+        self._master, self._slave = os.openpty()
+        tty.setraw(self._slave)
+        os.set_blocking(self._master, False)
+        self.port = os.ttyname(self._slave)
+        self._thread = threading.Thread(target=self._serve, name="fastrak-emulator", daemon=True)
+        self._thread.start()
+        return self
+
+    def stop(self) -> None:
+        """Stop serving and close the pty (idempotent)."""
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(timeout=5.0)
+        self._close_fds()
+
+    def __enter__(self) -> FastrakEmulator:
+        return self.start()
+
+    def __exit__(self, *exc) -> None:
+        self.stop()
+
+    @property
+    def running(self) -> bool:
+        """True while the serving thread runs."""
+        return self._thread is not None and self._thread.is_alive()
+
+    @property
+    def sent(self) -> list[SentRecord]:
+        """A snapshot of the records written so far, in order."""
+        with self._lock:
+            return list(self._sent)
+
+    @property
+    def sent_bytes(self) -> bytes:
+        """A snapshot of every byte written so far."""
+        with self._lock:
+            return bytes(self._sent_bytes)
+
+    def complete_records(self) -> list[SentRecord]:
+        """The records written whole (the ones a parser must find)."""
+        return [r for r in self.sent if r.complete]
+
+    def stream_time(self) -> float:
+        """The stream clock now, seconds (0 before continuous output first started)."""
+        if self._stream0 is None:
+            return 0.0
+        return (time.monotonic() - self._stream0) * self.time_scale
+
+    def frames_done(self) -> bool:
+        """True once `duration` has passed on the stream clock (never without one)."""
+        return self.duration is not None and self._stream0 is not None and \
+            self._next_frame / self.rate >= self.duration
+
+    def idle(self) -> bool:
+        """True once `duration` has passed and every queued byte has been written (or the
+        device vanished): nothing more will come."""
+        return self.vanished or (self.frames_done() and not self._out)
+
+    # -- device state -------------------------------------------------------------------
+
+    def _reset_state(self) -> None:
+        self.format = "ascii"
+        self.units = "inches"
+        self.continuous = False
+        self.items = {s: DEFAULT_ITEMS for s in ALL_STATIONS}
+        self.active = {s: s in self.plugged for s in ALL_STATIONS}
+        self._stream0: float | None = getattr(self, "_stream0", None)
+        self._next_frame = getattr(self, "_next_frame", 0)
+        self._cmd = bytearray()
+        self._out: deque[list] = deque()
+        self._n_made = 0
+        self._garbage_due = False
+
+    def _status_record(self) -> bytes:
+        flags = 0x3F0 | (self.format == "binary") | (self.units == "cm") << 1 \
+            | 1 << 2 | self.continuous << 3
+        sensors = sum(1 << (s - 1) for s in self.plugged)
+        text = f"21S{flags:03X}    {'F3'}{sensors:X}    4.05{'gesture-prims FASTRAK emulator':<32}"
+        return text.encode() + b"\r\n"
+
+    def _error_record(self, command: bytes) -> bytes:
+        return b"2 E*ERROR*" + command.replace(b"\r", b"") + b"*ERROR* EC -99\r\n"
+
+    def _handle(self, command: bytes) -> None:
+        self.commands.append(command)
+        head = command[:1]
+        if head == b"c":
+            self.continuous = False
+        elif head == b"C" and not self.continuous:
+            if self._stream0 is None:
+                self._stream0 = time.monotonic()
+                now = 0.0
+            else:
+                now = self.stream_time()
+            self._next_frame = max(self._next_frame, math.ceil(now * self.rate))
+            self.continuous = True
+        elif head == b"C":
+            pass  # already streaming: nothing changes
+        elif head == b"P":
+            k = round(self.stream_time() * self.rate)
+            self._queue_frame(k, k / self.rate, faults=False)
+        elif head in (b"F", b"f"):
+            self.format = "ascii" if head == b"F" else "binary"
+        elif head in (b"U", b"u"):
+            self.units = "inches" if head == b"U" else "cm"
+        elif head == b"S":
+            self._queue(self._status_record())
+        elif head == b"\x19":
+            self._reset_state()
+        elif head == b"l":
+            self._station_command(command)
+        elif head == b"O":
+            self._output_list_command(command)
+        else:
+            self._queue(self._error_record(command))
+
+    def _station_command(self, command: bytes) -> None:
+        parts = command[1:].rstrip(b"\r").split(b",")
+        try:
+            station = int(parts[0])
+            state = int(parts[1]) if len(parts) > 1 and parts[1] else None
+        except ValueError:
+            self._queue(self._error_record(command))
+            return
+        if station not in ALL_STATIONS or state not in (None, 0, 1):
+            self._queue(self._error_record(command))
+            return
+        if state is None:
+            states = "".join("1" if self.active[s] else "0" for s in ALL_STATIONS)
+            self._queue(f"2{station}l{states}\r\n".encode())
+        elif state == 1 and station in self.plugged:
+            self.active[station] = True
+        elif state == 0 and sum(self.active.values()) > 1:
+            self.active[station] = False
+
+    def _output_list_command(self, command: bytes) -> None:
+        parts = command[1:].rstrip(b"\r").split(b",")
+        try:
+            station = int(parts[0])
+            items = tuple(int(p) for p in parts[1:] if p)
+        except ValueError:
+            self._queue(self._error_record(command))
+            return
+        if station not in ALL_STATIONS or any(i not in SUPPORTED_ITEMS for i in items):
+            self._queue(self._error_record(command))
+            return
+        if not items:
+            listing = "".join(f"{i:2d}" for i in self.items[station])
+            self._queue(f"2{station}O{listing}\r\n".encode())
+        else:
+            self.items[station] = items
+
+    # -- output ------------------------------------------------------------------------
+
+    def _queue(self, data: bytes, entry: dict | None = None) -> None:
+        self._out.append([memoryview(data), entry])
+
+    def _silenced(self, t: float) -> bool:
+        return any(start <= t < start + length for start, length in self.silences)
+
+    def _queue_frame(self, k: int, t: float, faults: bool = True) -> None:
+        positions, angles = self.motion(t)
+        positions = np.asarray(positions, dtype=float)
+        angles = np.asarray(angles, dtype=float)
+        if self.units == "inches":
+            positions = positions / CM_PER_INCH
+        for s in ALL_STATIONS:
+            if not self.active[s]:
+                continue
+            data = encode_record(s, positions[s - 1], angles[s - 1], format=self.format,
+                                 items=self.items[s], status=self.status)
+            self._n_made += 1
+            complete = True
+            if faults and self.truncate_every and self._n_made % self.truncate_every == 0:
+                data = data[: int(self._rng.integers(1, len(data)))]
+                complete = False
+            self._queue(data, {"frame": k, "station": s, "t": t, "complete": complete})
+            if faults and self.garbage_every and self._n_made % self.garbage_every == 0:
+                self._garbage_due = True
+            if complete and self._garbage_due:
+                n = int(self._rng.integers(1, 41))
+                self._queue(_sanitise_garbage(self._rng.integers(0, 256, n, dtype=np.uint8)
+                                              .tobytes()))
+                self._garbage_due = False
+
+    def _make_frames(self) -> None:
+        if not self.continuous or self._stream0 is None:
+            return
+        now = self.stream_time()
+        while self._next_frame / self.rate <= now:
+            k = self._next_frame
+            t = k / self.rate
+            if self.duration is not None and t >= self.duration:
+                return
+            if self.vanish_at is not None and t >= self.vanish_at:
+                return
+            if not self._silenced(t):
+                self._queue_frame(k, t)
+            self._next_frame = k + 1  # after queueing: idle() must not see a gap
+
+    def _write(self) -> None:
+        while self._out:
+            view, entry = self._out[0]
+            try:
+                n = os.write(self._master, view)
+            except BlockingIOError:
+                return
+            if self.log:
+                with self._lock:
+                    self._sent_bytes += view[:n]
+            if n < len(view):
+                self._out[0][0] = view[n:]
+                return
+            self._out.popleft()
+            if entry is not None and self.log:
+                data = view.obj if isinstance(view.obj, bytes) else bytes(view)
+                rec = SentRecord(entry["frame"], entry["station"], entry["t"], bytes(data),
+                                 entry["complete"], time.monotonic())
+                with self._lock:
+                    self._sent.append(rec)
+
+    def _read_commands(self) -> None:
+        try:
+            data = os.read(self._master, 4096)
+        except (BlockingIOError, InterruptedError):
+            return
+        except OSError:  # EIO: no process holds the slave open right now
+            return
+        self._cmd += data
+        while self._cmd:
+            head = self._cmd[:1]
+            if head in b"OlX":  # terminated by a carriage return
+                end = self._cmd.find(b"\r")
+                if end < 0:
+                    return
+                command = bytes(self._cmd[: end + 1])
+                del self._cmd[: end + 1]
+            else:
+                command = bytes(head)
+                del self._cmd[:1]
+                if command in (b"\r", b"\n"):
+                    continue
+            self._handle(command)
+
+    def _serve(self) -> None:
+        try:
+            while not self._stop.is_set():
+                if self.vanish_at is not None and self._stream0 is not None \
+                        and self.stream_time() >= self.vanish_at:
+                    self.vanished = True
+                    if self.vanish_mode == "close":
+                        self._drain_then_close()
+                        return
+                    # mute: hold the port, swallow what the host writes, answer nothing
+                    self._out.clear()
+                    readable, _, _ = select.select([self._master], [], [], 0.05)
+                    if readable:
+                        try:
+                            os.read(self._master, 4096)
+                        except OSError:
+                            pass
+                    continue
+                wait = 0.05
+                if self.continuous and self._stream0 is not None:
+                    due = self._next_frame / self.rate - self.stream_time()
+                    wait = min(wait, max(0.0, due / self.time_scale))
+                writers = [self._master] if self._out else []
+                readable, _, _ = select.select([self._master], writers, [], wait)
+                if readable:
+                    self._read_commands()
+                self._make_frames()
+                if self._out:
+                    self._write()
+        except BaseException as err:  # surfaced through .error; the thread must not hang
+            self.error = err
+
+    def _drain_then_close(self, limit: float = 1.0) -> None:
+        """Vanish after the last byte sent has been read (up to `limit` wall seconds), so
+        what counts as sent is what the host could receive; then close the pty."""
+        import fcntl
+        import termios
+
+        deadline = time.monotonic() + limit
+        while self._out and time.monotonic() < deadline:
+            select.select([], [self._master], [], 0.01)
+            self._write()
+        while time.monotonic() < deadline:
+            try:
+                waiting = struct.unpack("i", fcntl.ioctl(self._slave, termios.FIONREAD,
+                                                         b"\0\0\0\0"))[0]
+            except OSError:
+                break
+            if waiting == 0:
+                break
+            time.sleep(0.005)
+        self._close_fds()
+
+    def _close_fds(self) -> None:
+        for name in ("_master", "_slave"):
+            fd = getattr(self, name)
+            if fd >= 0:
+                try:
+                    os.close(fd)
+                except OSError:
+                    pass
+                setattr(self, name, -1)

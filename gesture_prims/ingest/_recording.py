@@ -1,0 +1,504 @@
+"""Raw FASTRAK recordings: the recorder that writes them and `load_recording`.
+
+Recording format (a folder, ``PATH``)
+-------------------------------------
+``raw.bin``
+    Every byte received from the tracker after continuous output was switched on,
+    verbatim and in order, appended with unbuffered writes as each read returns (a
+    killed process loses nothing it had read) and ``os.fsync``-ed at least every 0.5 s
+    while data arrives (a power cut loses at most about half a second). Configuration
+    answers are not in it; the status record is in ``meta.json``.
+``chunks.txt``
+    The receive index, one text line per read: ``TIME OFFSET LENGTH\\n``, where TIME is
+    the host receive time in seconds since ``start_time_unix`` (``time.monotonic``
+    differences, 6 decimals), OFFSET the position of the read's first byte in
+    ``raw.bin`` and LENGTH its byte count. The first line is a ``#`` comment. Appended
+    and synced like ``raw.bin`` (each line after its bytes). A reader keeps the lines up
+    to the first that is cut short, malformed, or inconsistent (OFFSET not the sum of
+    the previous LENGTHs, TIME going back), so a truncated tail cannot break it; bytes of
+    ``raw.bin`` past the last kept line get the last kept TIME.
+``meta.json``
+    Written atomically (temporary file + rename) before streaming starts and again when
+    the recorder stops: ``format_version`` (1), ``package_version``, ``port``, ``baud``,
+    ``stations``, ``output_items``, ``units`` ("cm" | "inches", the device's), ``format``
+    ("ascii" | "binary"), ``record_length``, ``status_record`` (the unit's answer to
+    ``S``), ``start_time_utc`` and ``start_time_unix``; at the end also ``complete``
+    (true), ``stop_reason`` ("duration" | "stopped" | "device_lost"), ``error``,
+    ``end_time_utc``, ``duration_s``, ``n_bytes``, ``n_chunks``, ``n_records``,
+    ``watchdog_fires``. A recording cut short by SIGKILL has ``complete: false``.
+
+Nothing is pickled; everything is plain bytes, text or JSON.
+
+Frames
+------
+`load_recording` parses ``raw.bin`` with `RecordParser` and groups records into frames:
+the unit sends one record per active station per cycle in increasing station order, so
+a record whose station is not above the previous record's starts a new frame. A station
+whose record is missing (cut short, corrupted) is NaN in that frame. (If every record
+from one station's record in frame k up to the same station in frame k+1 were lost, the
+two frames' halves would merge; that takes a dropout of a whole cycle inside a stream,
+which a device silence, between cycles, does not cause.)
+
+Frame times (seconds since ``start_time_unix``). ``timing="arrival"`` (default)
+estimates when the frame's last byte reached the host: a read returning n bytes at time
+t_i, the previous read at t_{i-1} (0, when continuous output was requested, for the
+first read), spreads its bytes back from t_i at ``rate = min(10 / baud, (t_i - t_{i-1})
+/ n)`` seconds per byte, so byte m of the read (0-based) gets ``t_i - (n - 1 - m) *
+rate``: evenly over the gap when the line was busy, packed at line speed against t_i
+after a silence. Times never decrease and are never below 0. ``timing="chunk"`` gives
+the raw receive time t_i of the read that completed the frame.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from datetime import UTC, datetime
+from pathlib import Path
+
+import numpy as np
+from jaxtyping import Float
+
+from .._errors import InputError
+from .._files import write_json_atomic
+from ._commands import (
+    ALL_STATIONS,
+    CM_PER_INCH,
+    DEFAULT_ITEMS,
+    check_format,
+    check_items,
+    check_stations,
+    check_units,
+    record_length,
+)
+from ._device import DeviceLost, Fastrak
+from ._parser import Record, RecordParser
+from ._poses import records_to_poses
+
+RAW_NAME = "raw.bin"
+INDEX_NAME = "chunks.txt"
+META_NAME = "meta.json"
+FORMAT_VERSION = 1
+SYNC_EVERY_S = 0.5
+_INDEX_HEADER = "# gesture-prims FASTRAK chunks v1: receive_time_s byte_offset length\n"
+
+
+def _package_version() -> str:
+    try:
+        from importlib.metadata import version
+
+        return version("gesture-prims")
+    except Exception:  # not installed: running from a source tree
+        return "unknown"
+
+
+def _utc(unix: float) -> str:
+    return datetime.fromtimestamp(unix, UTC).isoformat(timespec="milliseconds")
+
+
+# -- recorder ---------------------------------------------------------------------------
+
+
+@dataclass
+class Progress:
+    """What the recorder has seen so far (passed to the progress callback).
+
+    Attributes:
+        elapsed: seconds since streaming started.
+        n_bytes: bytes written to raw.bin.
+        n_records: records parsed.
+        rate: records per second over the last progress interval.
+        status: last error-code character per station ('' if none seen yet).
+        last_seen: seconds since each station's last record (inf if never).
+        watchdog_fires: times the watchdog acted.
+    """
+
+    elapsed: float
+    n_bytes: int
+    n_records: int
+    rate: float
+    status: dict[int, str]
+    last_seen: dict[int, float]
+    watchdog_fires: int
+
+
+@dataclass
+class RecordingSummary:
+    """How a recording ended: the folder, ``stop_reason`` ("duration" | "stopped" |
+    "device_lost"), ``error`` (the device-lost message or None), and its totals."""
+
+    path: Path
+    stop_reason: str
+    error: str | None
+    elapsed: float
+    n_bytes: int
+    n_chunks: int
+    n_records: int
+    watchdog_fires: int
+
+
+class Recorder:
+    """Record a FASTRAK's raw byte stream to a folder (format in the module docstring).
+
+    Args:
+        out: the recording folder; created if needed, refused if it already holds one.
+            Nothing is written outside it.
+        port, baud, stations, format, units, items, timeout, watchdog, give_up: as for
+            `Fastrak`.
+
+    Attributes while `run` runs (readable from another thread): ``n_bytes``,
+    ``n_records``, ``n_chunks``.
+    """
+
+    def __init__(
+        self,
+        out: str | os.PathLike,
+        port: str,
+        *,
+        baud: int = 115200,
+        stations=ALL_STATIONS,
+        format: str = "ascii",
+        units: str = "cm",
+        items=DEFAULT_ITEMS,
+        timeout: float = 0.05,
+        watchdog: float = 1.0,
+        give_up: float = 5.0,
+    ):
+        self.out = Path(out)
+        self.session = Fastrak(port, baud=baud, stations=stations, format=format, units=units,
+                               items=items, timeout=timeout, watchdog=watchdog, give_up=give_up)
+        self.n_bytes = self.n_chunks = self.n_records = 0
+
+    def _check_out(self) -> None:
+        if self.out.exists() and not self.out.is_dir():
+            raise InputError(f"out: {self.out} exists and is not a folder; expected a new "
+                             "or empty folder for the recording")
+        for name in (RAW_NAME, INDEX_NAME, META_NAME):
+            if (self.out / name).exists():
+                raise InputError(f"out: {self.out} already holds a recording ({name}); "
+                                 "choose a new folder")
+
+    def _meta(self, start_unix: float) -> dict:
+        s = self.session
+        return {
+            "format_version": FORMAT_VERSION,
+            "kind": "gesture-prims FASTRAK raw recording",
+            "package_version": _package_version(),
+            "port": s.port,
+            "baud": s.baud,
+            "stations": list(s.stations),
+            "output_items": list(s.items),
+            "units": s.units,
+            "format": s.format,
+            "record_length": record_length(s.format, s.items),
+            "status_record": s.status_record,
+            "start_time_utc": _utc(start_unix),
+            "start_time_unix": start_unix,
+            "clock": "chunks.txt times: seconds since start_time_unix, host monotonic clock",
+            "complete": False,
+        }
+
+    def run(
+        self,
+        duration: float | None = None,
+        stop: threading.Event | None = None,
+        progress: Callable[[Progress], None] | None = None,
+        progress_every: float = 0.5,
+    ) -> RecordingSummary:
+        """Configure the unit, stream to the folder until `duration` seconds have passed,
+        `stop` is set, or the device is lost; returns the summary.
+
+        Args:
+            duration: seconds of streaming (wall clock); None: until `stop`.
+            stop: an event another thread (or a signal handler) sets to end the recording.
+            progress: called about every `progress_every` seconds with a `Progress`.
+            progress_every: seconds between progress calls.
+
+        Raises `InputError` for a bad folder, port or station set, and `DeviceLost` if the
+        unit does not answer during configuration. Losing the device while streaming is
+        not an error: everything received is kept and the summary says "device_lost".
+        """
+        if duration is not None and not (math.isfinite(duration) and duration > 0):
+            raise InputError(f"duration: expected a positive number of seconds, got {duration}")
+        self._check_out()
+        stop = stop if stop is not None else threading.Event()
+        session = self.session
+        session.open()
+        try:
+            session.configure()
+            self.out.mkdir(parents=True, exist_ok=True)
+            return self._stream(duration, stop, progress, progress_every)
+        finally:
+            session.close()
+
+    def _stream(self, duration, stop, progress, progress_every) -> RecordingSummary:
+        session = self.session
+        parser = RecordParser(session.format, session.items, session.stations)
+        t0, start_unix = time.monotonic(), time.time()  # the recording's time origin
+        meta = self._meta(start_unix)
+        write_json_atomic(self.out / META_NAME, meta)
+        raw = open(self.out / RAW_NAME, "ab", buffering=0)
+        index = open(self.out / INDEX_NAME, "ab", buffering=0)
+        reason, error = "stopped", None
+        status = {s: "" for s in session.stations}
+        seen = {s: -math.inf for s in session.stations}
+        try:
+            _write_all(index, _INDEX_HEADER.encode())
+            last_sync = last_progress = t0
+            records_at_progress = 0
+            dirty = False
+            try:
+                session.start()
+            except DeviceLost as err:
+                reason, error = "device_lost", str(err)
+            while reason != "device_lost" and not stop.is_set():
+                now = time.monotonic()
+                if duration is not None and now - t0 >= duration:
+                    reason = "duration"
+                    break
+                try:
+                    t, data = session.read_chunk()
+                except DeviceLost as err:
+                    reason, error = "device_lost", str(err)
+                    break
+                except KeyboardInterrupt:
+                    break
+                if data:
+                    _write_all(raw, data)
+                    _write_all(index, f"{t - t0:.6f} {self.n_bytes} {len(data)}\n".encode())
+                    self.n_bytes += len(data)
+                    self.n_chunks += 1
+                    dirty = True
+                    for rec in parser.feed(data):
+                        status[rec.station] = rec.status
+                        seen[rec.station] = t
+                    self.n_records = parser.n_records
+                if dirty and t - last_sync >= SYNC_EVERY_S:
+                    os.fsync(raw.fileno())
+                    os.fsync(index.fileno())
+                    last_sync, dirty = t, False
+                if progress is not None and t - last_progress >= progress_every:
+                    rate = (parser.n_records - records_at_progress) / (t - last_progress)
+                    progress(Progress(t - t0, self.n_bytes, parser.n_records, rate, dict(status),
+                                      {s: t - v for s, v in seen.items()},
+                                      session.watchdog_fires))
+                    last_progress, records_at_progress = t, parser.n_records
+            elapsed = time.monotonic() - t0
+            if reason != "device_lost":
+                try:
+                    session.stop()
+                except DeviceLost as err:
+                    reason, error = "device_lost", str(err)
+            parser.flush()
+            self.n_records = parser.n_records
+        finally:
+            for f in (raw, index):
+                try:
+                    f.flush()
+                    os.fsync(f.fileno())
+                finally:
+                    f.close()
+        meta.update({
+            "complete": True,
+            "stop_reason": reason,
+            "error": error,
+            "end_time_utc": _utc(time.time()),
+            "duration_s": elapsed,
+            "n_bytes": self.n_bytes,
+            "n_chunks": self.n_chunks,
+            "n_records": self.n_records,
+            "watchdog_fires": session.watchdog_fires,
+        })
+        write_json_atomic(self.out / META_NAME, meta)
+        return RecordingSummary(self.out, reason, error, elapsed, self.n_bytes, self.n_chunks,
+                                self.n_records, session.watchdog_fires)
+
+
+def _write_all(f, data: bytes) -> None:
+    view = memoryview(data)
+    while view:
+        n = f.write(view)
+        view = view[n:]
+
+
+# -- loading ----------------------------------------------------------------------------
+
+
+@dataclass
+class Recording:
+    """A loaded recording, one row per frame.
+
+    Attributes:
+        times: (T,) frame times in seconds since the recording started (see `timing`).
+        stations: (S,) station numbers, the columns below.
+        positions: (T, S, 3) x, y, z in cm (converted when the unit sent inches); NaN
+            where a station's record is missing.
+        angles: (T, S, 3) azimuth, elevation, roll in degrees; NaN where missing.
+        status: (T, S) the records' error-code characters (' ': no error; '' missing).
+        meta: the recording's meta.json.
+        n_records: records found.
+        n_bytes: bytes in raw.bin.
+        skipped_bytes: bytes of raw.bin that were not part of a record.
+        index_ok: False if the index had a cut or inconsistent tail that was ignored.
+        timing: "arrival" or "chunk", how `times` were computed.
+    """
+
+    times: Float[np.ndarray, " T"]
+    stations: np.ndarray
+    positions: Float[np.ndarray, "T S 3"]
+    angles: Float[np.ndarray, "T S 3"]
+    status: np.ndarray
+    meta: dict = field(repr=False)
+    n_records: int = 0
+    n_bytes: int = 0
+    skipped_bytes: int = 0
+    index_ok: bool = True
+    timing: str = "arrival"
+
+    def poses(self) -> tuple[Float[np.ndarray, "T S 3"], Float[np.ndarray, "T S 3 3"]]:
+        """(positions in cm (T, S, 3), rotation matrices (T, S, 3, 3)); see
+        `records_to_poses`."""
+        return records_to_poses(self.positions, self.angles, units="cm")
+
+
+def _read_index(path: Path, n_raw: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, bool]:
+    times, offsets, lengths = [], [], []
+    ok = True
+    expected = 0
+    last_t = -math.inf
+    try:
+        text = path.read_bytes()
+    except FileNotFoundError:
+        text = b""
+        ok = False
+    lines = text.split(b"\n")
+    complete = lines[:-1]  # the piece after the last newline is cut short (or empty)
+    if lines[-1]:
+        ok = False
+    for line in complete:
+        if line.startswith(b"#"):
+            continue
+        parts = line.split()
+        try:
+            t, off, n = float(parts[0]), int(parts[1]), int(parts[2])
+        except (ValueError, IndexError):
+            ok = False
+            break
+        if len(parts) != 3 or off != expected or n <= 0 or not math.isfinite(t) or t < last_t:
+            ok = False
+            break
+        if off + n > n_raw:  # the index got ahead of raw.bin (a power cut between fsyncs)
+            ok = False
+            break
+        times.append(t)
+        offsets.append(off)
+        lengths.append(n)
+        expected, last_t = off + n, t
+    if expected < n_raw:  # raw bytes without an index line: give them the last time
+        ok = False
+        times.append(times[-1] if times else 0.0)
+        offsets.append(expected)
+        lengths.append(n_raw - expected)
+    return np.array(times, float), np.array(offsets, np.int64), np.array(lengths, np.int64), ok
+
+
+def _byte_times(ends: np.ndarray, times: np.ndarray, offsets: np.ndarray, lengths: np.ndarray,
+                baud: int, timing: str) -> np.ndarray:
+    """Receive-time estimates of the bytes at offsets `ends` (see the module docstring)."""
+    if len(ends) == 0:
+        return np.zeros(0)
+    chunk = np.searchsorted(offsets, ends, side="right") - 1
+    t = times[chunk]
+    if timing == "chunk":
+        return t
+    byte_s = 10.0 / baud
+    gaps = np.diff(times, prepend=0.0)  # time 0: continuous output was requested
+    per_byte = np.minimum(byte_s, gaps / lengths)
+    after = offsets[chunk] + lengths[chunk] - 1 - ends
+    return t - after * per_byte[chunk]
+
+
+def _frames(records: list[Record]) -> list[list[Record]]:
+    frames: list[list[Record]] = []
+    previous = math.inf
+    for rec in records:
+        if rec.station <= previous:
+            frames.append([])
+        frames[-1].append(rec)
+        previous = rec.station
+    return frames
+
+
+def load_recording(path: str | os.PathLike, *, timing: str = "arrival") -> Recording:
+    """Load a recording folder written by `Recorder` (or the ``record`` command).
+
+    Works on recordings cut short (SIGKILL, power loss): a truncated last record, a cut
+    index line or a missing end-of-recording meta update are tolerated.
+
+    Args:
+        path: the recording folder (holding raw.bin, chunks.txt, meta.json).
+        timing: "arrival" (estimated arrival time of each frame's last byte) or "chunk"
+            (receive time of the read that completed the frame); see the module docstring.
+
+    Returns:
+        a `Recording`: times (T,), stations (S,), positions (T, S, 3) cm, angles
+        (T, S, 3) degrees, status (T, S).
+    """
+    if timing not in ("arrival", "chunk"):
+        raise InputError(f"timing: expected 'arrival' or 'chunk', got {timing!r}")
+    folder = Path(path)
+    meta_path = folder / META_NAME
+    if not meta_path.is_file():
+        raise InputError(f"path: {folder} is not a recording (no {META_NAME}); expected a "
+                         "folder written by 'gesture-prims record'")
+    try:
+        meta = json.loads(meta_path.read_text())
+        fmt = check_format(meta["format"])
+        items = check_items(meta["output_items"])
+        stations = check_stations(meta["stations"])
+        units = check_units(meta["units"])
+        baud = int(meta.get("baud", 115200))
+    except (ValueError, KeyError, TypeError) as err:
+        raise InputError(f"path: {meta_path} is not a valid recording meta file ({err})") \
+            from None
+    raw_path = folder / RAW_NAME
+    raw = raw_path.read_bytes() if raw_path.is_file() else b""
+    times, offsets, lengths, index_ok = _read_index(folder / INDEX_NAME, len(raw))
+    parser = RecordParser(fmt, items, stations)
+    records = parser.feed(raw) + parser.flush()
+    frames = _frames(records)
+    n_frames, n_stations = len(frames), len(stations)
+    column = {s: i for i, s in enumerate(stations)}
+    positions = np.full((n_frames, n_stations, 3), np.nan)
+    angles = np.full((n_frames, n_stations, 3), np.nan)
+    status = np.full((n_frames, n_stations), "", dtype="<U1")
+    ends = np.empty(n_frames, np.int64)
+    for f, frame in enumerate(frames):
+        for rec in frame:
+            c = column[rec.station]
+            if rec.position is not None:
+                positions[f, c] = rec.position
+            if rec.angles is not None:
+                angles[f, c] = rec.angles
+            status[f, c] = rec.status
+        ends[f] = frame[-1].offset + parser.length - 1
+    if units == "inches":
+        positions *= CM_PER_INCH
+    return Recording(
+        times=_byte_times(ends, times, offsets, lengths, baud, timing),
+        stations=np.array(stations),
+        positions=positions,
+        angles=angles,
+        status=status,
+        meta=meta,
+        n_records=len(records),
+        n_bytes=len(raw),
+        skipped_bytes=parser.skipped,
+        index_ok=index_ok,
+        timing=timing,
+    )

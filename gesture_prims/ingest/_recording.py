@@ -142,6 +142,96 @@ class RecordingSummary:
     watchdog_fires: int
 
 
+class RecordingWriter:
+    """Appends to a recording folder (format in the module docstring): raw bytes and
+    their receive index, unbuffered, fsync-ed at least every `SYNC_EVERY_S` of receive
+    time; `meta.json` atomically at the start and at `close`. Used by `Recorder` and by
+    the simulator, which writes recordings with simulated receive times.
+
+    Args:
+        out: the recording folder; created if needed, refused if it already holds one.
+        meta: the metadata written at the start (see `Recorder` for the keys).
+    """
+
+    def __init__(self, out: str | os.PathLike, meta: dict):
+        self.out = Path(out)
+        check_new_recording(self.out)
+        self.out.mkdir(parents=True, exist_ok=True)
+        self.meta = dict(meta)
+        write_json_atomic(self.out / META_NAME, self.meta)
+        self._raw = open(self.out / RAW_NAME, "ab", buffering=0)
+        self._index = open(self.out / INDEX_NAME, "ab", buffering=0)
+        _write_all(self._index, _INDEX_HEADER.encode())
+        self.n_bytes = self.n_chunks = 0
+        self._last_sync = 0.0
+        self._dirty = False
+
+    def append(self, t: float, data: bytes) -> None:
+        """Append one read: `data` received at `t` seconds since the recording's start."""
+        _write_all(self._raw, data)
+        _write_all(self._index, f"{t:.6f} {self.n_bytes} {len(data)}\n".encode())
+        self.n_bytes += len(data)
+        self.n_chunks += 1
+        self._dirty = True
+        self.tick(t)
+
+    def tick(self, t: float) -> None:
+        """fsync both files if `SYNC_EVERY_S` has passed since the last sync at time `t`."""
+        if t - self._last_sync >= SYNC_EVERY_S:
+            if self._dirty:
+                os.fsync(self._raw.fileno())
+                os.fsync(self._index.fileno())
+            self._last_sync, self._dirty = t, False
+
+    def close(self, final: dict | None = None) -> None:
+        """Flush, sync and close (again: a no-op); then rewrite `meta.json` with `final`
+        merged in."""
+        for f in (self._raw, self._index):
+            if f.closed:
+                continue
+            try:
+                f.flush()
+                os.fsync(f.fileno())
+            finally:
+                f.close()
+        if final is not None:
+            self.meta.update(final)
+            write_json_atomic(self.out / META_NAME, self.meta)
+
+
+def check_new_recording(out: Path) -> None:
+    """Refuse a path that is a file or already holds a recording."""
+    if out.exists() and not out.is_dir():
+        raise InputError(f"out: {out} exists and is not a folder; expected a new "
+                         "or empty folder for the recording")
+    for name in (RAW_NAME, INDEX_NAME, META_NAME):
+        if (out / name).exists():
+            raise InputError(f"out: {out} already holds a recording ({name}); "
+                             "choose a new folder")
+
+
+def recording_meta(*, port: str, baud: int, stations, items, units: str, format: str,
+                   status_record: str, start_unix: float) -> dict:
+    """The metadata a recording starts with."""
+    return {
+        "format_version": FORMAT_VERSION,
+        "kind": "gesture-prims FASTRAK raw recording",
+        "package_version": _package_version(),
+        "port": port,
+        "baud": baud,
+        "stations": list(stations),
+        "output_items": list(items),
+        "units": units,
+        "format": format,
+        "record_length": record_length(format, items),
+        "status_record": status_record,
+        "start_time_utc": _utc(start_unix),
+        "start_time_unix": start_unix,
+        "clock": "chunks.txt times: seconds since start_time_unix, host monotonic clock",
+        "complete": False,
+    }
+
+
 class Recorder:
     """Record a FASTRAK's raw byte stream to a folder (format in the module docstring).
 
@@ -166,7 +256,7 @@ class Recorder:
         units: str = "cm",
         items=DEFAULT_ITEMS,
         timeout: float = 0.05,
-        watchdog: float = 1.0,
+        watchdog: float = 2.0,
         give_up: float = 5.0,
     ):
         self.out = Path(out)
@@ -174,34 +264,11 @@ class Recorder:
                                items=items, timeout=timeout, watchdog=watchdog, give_up=give_up)
         self.n_bytes = self.n_chunks = self.n_records = 0
 
-    def _check_out(self) -> None:
-        if self.out.exists() and not self.out.is_dir():
-            raise InputError(f"out: {self.out} exists and is not a folder; expected a new "
-                             "or empty folder for the recording")
-        for name in (RAW_NAME, INDEX_NAME, META_NAME):
-            if (self.out / name).exists():
-                raise InputError(f"out: {self.out} already holds a recording ({name}); "
-                                 "choose a new folder")
-
     def _meta(self, start_unix: float) -> dict:
         s = self.session
-        return {
-            "format_version": FORMAT_VERSION,
-            "kind": "gesture-prims FASTRAK raw recording",
-            "package_version": _package_version(),
-            "port": s.port,
-            "baud": s.baud,
-            "stations": list(s.stations),
-            "output_items": list(s.items),
-            "units": s.units,
-            "format": s.format,
-            "record_length": record_length(s.format, s.items),
-            "status_record": s.status_record,
-            "start_time_utc": _utc(start_unix),
-            "start_time_unix": start_unix,
-            "clock": "chunks.txt times: seconds since start_time_unix, host monotonic clock",
-            "complete": False,
-        }
+        return recording_meta(port=s.port, baud=s.baud, stations=s.stations, items=s.items,
+                              units=s.units, format=s.format, status_record=s.status_record,
+                              start_unix=start_unix)
 
     def run(
         self,
@@ -225,13 +292,12 @@ class Recorder:
         """
         if duration is not None and not (math.isfinite(duration) and duration > 0):
             raise InputError(f"duration: expected a positive number of seconds, got {duration}")
-        self._check_out()
+        check_new_recording(self.out)
         stop = stop if stop is not None else threading.Event()
         session = self.session
         session.open()
         try:
             session.configure()
-            self.out.mkdir(parents=True, exist_ok=True)
             return self._stream(duration, stop, progress, progress_every)
         finally:
             session.close()
@@ -240,18 +306,14 @@ class Recorder:
         session = self.session
         parser = RecordParser(session.format, session.items, session.stations)
         t0, start_unix = time.monotonic(), time.time()  # the recording's time origin
-        meta = self._meta(start_unix)
-        write_json_atomic(self.out / META_NAME, meta)
-        raw = open(self.out / RAW_NAME, "ab", buffering=0)
-        index = open(self.out / INDEX_NAME, "ab", buffering=0)
+        writer = RecordingWriter(self.out, self._meta(start_unix))
         reason, error = "stopped", None
         status = {s: "" for s in session.stations}
         seen = {s: -math.inf for s in session.stations}
+        elapsed = 0.0
         try:
-            _write_all(index, _INDEX_HEADER.encode())
-            last_sync = last_progress = t0
+            last_progress = t0
             records_at_progress = 0
-            dirty = False
             try:
                 session.start()
             except DeviceLost as err:
@@ -269,19 +331,14 @@ class Recorder:
                 except KeyboardInterrupt:
                     break
                 if data:
-                    _write_all(raw, data)
-                    _write_all(index, f"{t - t0:.6f} {self.n_bytes} {len(data)}\n".encode())
-                    self.n_bytes += len(data)
-                    self.n_chunks += 1
-                    dirty = True
+                    writer.append(t - t0, data)
+                    self.n_bytes, self.n_chunks = writer.n_bytes, writer.n_chunks
                     for rec in parser.feed(data):
                         status[rec.station] = rec.status
                         seen[rec.station] = t
                     self.n_records = parser.n_records
-                if dirty and t - last_sync >= SYNC_EVERY_S:
-                    os.fsync(raw.fileno())
-                    os.fsync(index.fileno())
-                    last_sync, dirty = t, False
+                else:
+                    writer.tick(t - t0)
                 if progress is not None and t - last_progress >= progress_every:
                     rate = (parser.n_records - records_at_progress) / (t - last_progress)
                     progress(Progress(t - t0, self.n_bytes, parser.n_records, rate, dict(status),
@@ -297,13 +354,8 @@ class Recorder:
             parser.flush()
             self.n_records = parser.n_records
         finally:
-            for f in (raw, index):
-                try:
-                    f.flush()
-                    os.fsync(f.fileno())
-                finally:
-                    f.close()
-        meta.update({
+            writer.close()
+        writer.close({
             "complete": True,
             "stop_reason": reason,
             "error": error,
@@ -314,7 +366,6 @@ class Recorder:
             "n_records": self.n_records,
             "watchdog_fires": session.watchdog_fires,
         })
-        write_json_atomic(self.out / META_NAME, meta)
         return RecordingSummary(self.out, reason, error, elapsed, self.n_bytes, self.n_chunks,
                                 self.n_records, session.watchdog_fires)
 

@@ -64,6 +64,7 @@ def _cmd_primitives(args: argparse.Namespace) -> int:
 def build_parser() -> argparse.ArgumentParser:
     from . import __version__
     from .ingest._cli import add_commands as add_ingest_commands
+    from .simulate._cli import add_commands as add_simulate_commands
 
     parser = argparse.ArgumentParser(
         prog="gesture-prims", description="Find motion primitives in human body gestures."
@@ -82,6 +83,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--boundary", choices=["natural", "not-a-knot"], default="natural")
     p.set_defaults(func=_cmd_primitives)
     add_ingest_commands(sub)
+    add_simulate_commands(sub)
     return parser
 
 

@@ -52,7 +52,7 @@ from ._spline import Boundary, spline_evaluate, spline_moments
 Solver = Literal["levenberg-marquardt", "bfgs"]
 SOLVERS = ("levenberg-marquardt", "bfgs")
 GAP_FRACTION = 0.25  # minimum gap between knots, in sample spacings
-MAX_STEPS = 256
+MAX_STEPS = 128
 SEED_MAX_K = 3  # seed starts from a coarse exhaustive search up to this k
 SEED_SUBSETS = 8192  # most subsets evaluated per k for seeding
 JITTER_SAMPLES = 2.0  # standard deviation of the jittered starts, in samples
@@ -101,7 +101,7 @@ def _residuals(z, args):
     return sqrt_wbeta * (mean - recon)
 
 
-def _refine_one(mean, wbeta, start, k, boundary, solver, rtol, atol):
+def _refine_one(mean, wbeta, start, k, boundary, solver, rtol, atol, max_steps):
     """Refine one gesture's k sorted start times `start[:k]` (`start` has capacity C)."""
     n = mean.shape[0]
     gap = min_gap(n)
@@ -115,13 +115,16 @@ def _refine_one(mean, wbeta, start, k, boundary, solver, rtol, atol):
 
     if solver == "bfgs":
         sol = optx.minimise(energy, optx.BFGS(rtol=rtol, atol=atol), z0, args,
-                            max_steps=MAX_STEPS, throw=False)
+                            max_steps=max_steps, throw=False)
     else:
         sol = optx.least_squares(_residuals, optx.LevenbergMarquardt(rtol=rtol, atol=atol), z0,
-                                 args, max_steps=MAX_STEPS, throw=False)
+                                 args, max_steps=max_steps, throw=False)
     e0 = energy(z0, args)
     e1 = energy(sol.value, args)
-    ok = (sol.result == optx.RESULTS.successful) & jnp.isfinite(e1) & (e1 < e0)
+    # a solve that ran out of steps still moved downhill: keep its end if it is better
+    usable = (sol.result == optx.RESULTS.successful) | (
+        sol.result == optx.RESULTS.nonlinear_max_steps_reached)
+    ok = usable & jnp.isfinite(e1) & (e1 < e0)
     z = jnp.where(ok, sol.value, z0)
     times = logits_to_knots(z, k, gap)[1:-1]
     times = jnp.where(ok, times, start)  # exactly the start when kept
@@ -129,15 +132,16 @@ def _refine_one(mean, wbeta, start, k, boundary, solver, rtol, atol):
     return times, jnp.where(ok, e1, e0), sol.result._value, ~ok, sol.stats["num_steps"]
 
 
-@functools.partial(jax.jit, static_argnames=("boundary", "solver"))
+@functools.partial(jax.jit, static_argnames=("boundary", "solver", "max_steps"))
 def refine_times(
     mean: Float[Array, "B N D"],
     wbeta: Float[Array, "B N D"],
     start: Float[Array, "B K C"],
     boundary: Boundary,
     solver: Solver = "levenberg-marquardt",
-    rtol: float = 1e-10,
-    atol: float = 1e-12,
+    rtol: float = 1e-8,
+    atol: float = 1e-10,
+    max_steps: int = MAX_STEPS,
 ) -> tuple[
     Float[Array, "B K C"], Float[Array, "B K"], Int[Array, "B K"], Bool[Array, "B K"],
     Int[Array, "B K"],
@@ -150,7 +154,9 @@ def refine_times(
     - `wbeta`: weighted density `w_i beta_i(t_j)`, `(B, N, D)`.
     - `start`: row k - 1 holds the k sorted start times (the local solution with
       k primitives), NaN padded to capacity `C >= K`; shape `(B, K, C)`.
-    - `boundary`, `solver`: static; `rtol`, `atol`: solver tolerances.
+    - `boundary`, `solver`, `max_steps`: static; `rtol`, `atol`: solver tolerances.
+      The vmapped solve runs until its slowest problem stops, so `max_steps`
+      bounds the time; a solve stopped by it keeps its end when that is better.
 
     **Returns:** sorted refined times `(B, K, C)` (NaN padded), E `(B, K)`, the
     optimistix result code `(B, K)`, whether the start was kept `(B, K)`, and
@@ -159,8 +165,8 @@ def refine_times(
     ks = jnp.arange(1, start.shape[1] + 1)
 
     def per_gesture(mean, wbeta, start):
-        return jax.vmap(_refine_one, in_axes=(None, None, 0, 0, None, None, None, None))(
-            mean, wbeta, start, ks, boundary, solver, rtol, atol
+        return jax.vmap(_refine_one, in_axes=(None, None, 0, 0) + (None,) * 5)(
+            mean, wbeta, start, ks, boundary, solver, rtol, atol, max_steps
         )
 
     return jax.vmap(per_gesture)(mean, wbeta, start)

@@ -140,18 +140,21 @@ def spline_evaluate(
     """
     n = jnp.asarray(n_knots)
     x, y = pad_knots(x, y, n)
+    # Per-piece polynomial y_i + c1 dx + c2 dx^2 + c3 dx^3 first (O(M D)), so each of the
+    # P points costs a gather and three multiply-adds: several times faster than
+    # evaluating the moment form at every point.
+    h = jnp.diff(x)[:, None]
+    m0, m1 = moments[:-1], moments[1:]
+    c1 = (y[1:] - y[:-1]) / h - h * (2.0 * m0 + m1) / 6.0
+    c2 = 0.5 * m0
+    c3 = (m1 - m0) / (6.0 * h)
     # few knots: compare against all (vectorises); many: binary search
     method = "compare_all" if x.shape[0] <= 64 else "scan"
     i = jnp.clip(jnp.searchsorted(x, t, side="right", method=method) - 1, 0, n - 2)
-    x0, x1 = x[i], x[i + 1]
-    y0, y1 = y[i], y[i + 1]
-    m0, m1 = moments[i], moments[i + 1]
-    h = (x1 - x0)[:, None]
-    dx = (t - x0)[:, None]
-    slope = (y1 - y0) / h - h * (2.0 * m0 + m1) / 6.0
+    dx = (t - x[i])[:, None]
     if derivative == 1:
-        return slope + dx * (m0 + dx * (m1 - m0) / (2.0 * h))
-    return y0 + dx * (slope + dx * (0.5 * m0 + dx * (m1 - m0) / (6.0 * h)))
+        return c1[i] + dx * (2.0 * c2[i] + dx * (3.0 * c3[i]))
+    return y[i] + dx * (c1[i] + dx * (c2[i] + dx * c3[i]))
 
 
 def cubic_spline(

@@ -3,6 +3,7 @@ package's functions. Bad input prints one line on stderr and exits with status 2
 
 import argparse
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -61,6 +62,22 @@ def _cmd_primitives(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_run(args: argparse.Namespace) -> int:
+    from ._config import load_config
+    from ._parallel import enable_compilation_cache
+    from ._run import run_experiment
+
+    cfg = load_config(args.config, args.overrides)
+    enable_compilation_cache(args.cache_dir)
+    out = Path(args.out) if args.out else Path("runs") / Path(args.config).stem
+    start = time.perf_counter()
+    results = run_experiment(cfg, out)
+    print(f"{len(results['gestures'])} gestures, {len(results['variants'])} variants in "
+          f"{time.perf_counter() - start:.1f} s; outputs in {out}/ "
+          "(report.md, results.json, figures/)")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     from . import __version__
     from .ingest._cli import add_commands as add_ingest_commands
@@ -82,6 +99,15 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--density", choices=["det", "diag", "none"], default="det")
     p.add_argument("--boundary", choices=["natural", "not-a-knot"], default="natural")
     p.set_defaults(func=_cmd_primitives)
+    p = sub.add_parser("run", help="run an experiment config through the whole chain")
+    p.add_argument("config", help="TOML config (see configs/)")
+    p.add_argument("--out", help="output folder (default runs/<config name>)")
+    p.add_argument("--cache-dir", default=None,
+                   help="JAX compilation cache folder (default ~/.cache/gesture-prims/jax "
+                        "or $GESTURE_PRIMS_CACHE)")
+    p.add_argument("overrides", nargs="*", metavar="key=value",
+                   help="config overrides, e.g. primitives.k_max=6")
+    p.set_defaults(func=_cmd_run)
     add_ingest_commands(sub)
     add_simulate_commands(sub)
     return parser

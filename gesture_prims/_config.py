@@ -1,0 +1,291 @@
+"""Experiment configs: TOML files with a typed schema.
+
+A config has five tables, each a frozen dataclass below; every key is
+optional and defaults to the value here. Unknown tables or keys, wrong types
+and values outside their choices are `ConfigError`s that name the key and the
+file. ``key=value`` overrides (``primitives.k_max=6``, ``dataset.seed=3``) go
+through the same validation; a value is read as a TOML value, or as a string
+when it is not one (``dataset.source=msrc12``).
+
+    [dataset]       source, path, subjects, reps, seed, rate, side
+    [segmentation]  any field of `SegmentParams` (velocity threshold, ...)
+    [resampling]    n, spacing, boundary
+    [primitives]    k_max, densities, methods, boundary, weights, threshold,
+                    exhaustive_k, n_starts, solver
+    [output]        figures, figure_gesture, figure_k
+"""
+
+import dataclasses
+import math
+import tomllib
+import typing
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from ._errors import InputError
+
+
+class ConfigError(InputError):
+    """A config file or override that does not fit the schema."""
+
+
+@dataclass(frozen=True)
+class DatasetConfig:
+    """Where the repetitions come from.
+
+    - `source`: ``"simulated"`` (the embedded simulator: `subjects`, `reps`,
+      `seed`, `rate`), ``"recordings"`` (a folder of FASTRAK recordings made by
+      `gesture-prims record` or `simulate`, with a manifest.csv naming the
+      gesture of each), ``"msrc12"`` (a folder of MSRC-12 csv/tagstream files)
+      or ``"dataset"`` (a folder saved by `gesture_prims.io.save_dataset`).
+    - `path`: the folder for the non-simulated sources; relative paths are
+      relative to the config file.
+    - `side`: the arm for MSRC-12, ``"right"`` or ``"left"``.
+    """
+
+    source: str = "simulated"
+    path: str = ""
+    subjects: int = 3
+    reps: int = 10
+    seed: int = 0
+    rate: float = 25.0
+    side: str = "right"
+
+
+@dataclass(frozen=True)
+class ResamplingConfig:
+    """`n` samples per repetition, `spacing` ``"time"`` or ``"arclength"``, and the
+    resampling spline's `boundary`."""
+
+    n: int = 100
+    spacing: str = "time"
+    boundary: str = "not-a-knot"
+
+
+@dataclass(frozen=True)
+class PrimitivesConfig:
+    """What to place: up to `k_max` primitives for every density kind in `densities`
+    and every method in `methods`; `exhaustive_k` > 0 adds the exhaustive optimum for
+    k <= exhaustive_k; `threshold` (NaN: none) stops early; `n_starts`, `solver` for
+    the gradient method."""
+
+    k_max: int = 10
+    densities: tuple[str, ...] = ("none", "det")
+    methods: tuple[str, ...] = ("greedy", "local", "gradient")
+    boundary: str = "natural"
+    weights: tuple[float, ...] = (0.25, 0.25, 0.25, 0.25)
+    threshold: float = math.nan
+    exhaustive_k: int = 3
+    n_starts: int = 8
+    solver: str = "bfgs"
+
+
+@dataclass(frozen=True)
+class OutputConfig:
+    """`figures`: draw the figures (needs matplotlib, the ``plots`` extra);
+    `figure_gesture`: the gesture of the reconstruction figures (Figs. 5 and 6);
+    `figure_k`: the primitive counts shown there."""
+
+    figures: bool = True
+    figure_gesture: str = "move_left"
+    figure_k: tuple[int, ...] = (2, 4, 8)
+
+
+def _segment_params_type():
+    from ._segment import SegmentParams
+
+    return SegmentParams
+
+
+@dataclass(frozen=True)
+class Config:
+    """A whole experiment config; `segmentation` holds `SegmentParams` overrides."""
+
+    dataset: DatasetConfig = field(default_factory=DatasetConfig)
+    segmentation: dict = field(default_factory=dict)
+    resampling: ResamplingConfig = field(default_factory=ResamplingConfig)
+    primitives: PrimitivesConfig = field(default_factory=PrimitivesConfig)
+    output: OutputConfig = field(default_factory=OutputConfig)
+    source_file: str = ""
+
+
+CHOICES = {
+    ("dataset", "source"): ("simulated", "recordings", "msrc12", "dataset"),
+    ("dataset", "side"): ("right", "left"),
+    ("resampling", "spacing"): ("time", "arclength"),
+    ("resampling", "boundary"): ("natural", "not-a-knot"),
+    ("primitives", "densities"): ("none", "det", "diag"),
+    ("primitives", "methods"): ("greedy", "local", "gradient"),
+    ("primitives", "boundary"): ("natural", "not-a-knot"),
+    ("primitives", "solver"): ("bfgs", "levenberg-marquardt"),
+}
+TABLES = {"dataset": DatasetConfig, "resampling": ResamplingConfig,
+          "primitives": PrimitivesConfig, "output": OutputConfig}
+
+
+def _coerce(value, kind, where: str):
+    """`value` as the annotated type `kind`, or a ConfigError naming `where`."""
+    origin = typing.get_origin(kind)
+    if origin is tuple:
+        inner = typing.get_args(kind)[0]
+        if not isinstance(value, list | tuple):
+            raise ConfigError(f"{where}: expected a list of {inner.__name__}, got {value!r}")
+        return tuple(_coerce(v, inner, where) for v in value)
+    if kind is bool:
+        if not isinstance(value, bool):
+            raise ConfigError(f"{where}: expected true or false, got {value!r}")
+        return value
+    if kind is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ConfigError(f"{where}: expected an integer, got {value!r}")
+        return value
+    if kind is float:
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise ConfigError(f"{where}: expected a number, got {value!r}")
+        return float(value)
+    if kind is str:
+        if not isinstance(value, str):
+            raise ConfigError(f"{where}: expected a string, got {value!r}")
+        return value
+    raise ConfigError(f"{where}: unsupported type {kind}")  # pragma: no cover
+
+
+def _check_choice(table: str, key: str, value, where: str) -> None:
+    allowed = CHOICES.get((table, key))
+    if allowed is None:
+        return
+    for v in value if isinstance(value, tuple) else (value,):
+        if v not in allowed:
+            raise ConfigError(f"{where}: expected one of {allowed}, got {v!r}")
+
+
+def _build_table(table: str, raw: dict, base, origin: str):
+    cls = TABLES[table]
+    hints = typing.get_type_hints(cls)
+    known = {f.name for f in dataclasses.fields(cls)}
+    values = {}
+    for key, value in raw.items():
+        where = f"{origin}: [{table}] {key}"
+        if key not in known:
+            raise ConfigError(f"{where}: unknown key; expected one of {sorted(known)}")
+        value = _coerce(value, hints[key], where)
+        _check_choice(table, key, value, where)
+        values[key] = value
+    return dataclasses.replace(base, **values)
+
+
+def _build_segmentation(raw: dict, base: dict, origin: str) -> dict:
+    params = _segment_params_type()
+    hints = typing.get_type_hints(params)
+    known = {f.name for f in dataclasses.fields(params)}
+    out = dict(base)
+    for key, value in raw.items():
+        where = f"{origin}: [segmentation] {key}"
+        if key not in known:
+            raise ConfigError(f"{where}: unknown key; expected one of {sorted(known)}")
+        out[key] = _coerce(value, hints[key], where)
+    return out
+
+
+def _check_values(cfg: Config, origin: str) -> Config:
+    p, r = cfg.primitives, cfg.resampling
+    if not 4 <= r.n <= 10_000:
+        raise ConfigError(f"{origin}: [resampling] n: expected 4..10000 samples, got {r.n}")
+    if not 1 <= p.k_max <= r.n - 2:
+        raise ConfigError(f"{origin}: [primitives] k_max: expected 1..N-2 = {r.n - 2}, "
+                          f"got {p.k_max}")
+    if not p.densities or not p.methods:
+        raise ConfigError(f"{origin}: [primitives] densities and methods must not be empty")
+    if abs(sum(p.weights) - 1.0) > 1e-9 or len(p.weights) != 4:
+        raise ConfigError(f"{origin}: [primitives] weights: expected 4 weights summing to 1, "
+                          f"got {list(p.weights)}")
+    if p.exhaustive_k < 0 or p.n_starts < 1:
+        raise ConfigError(f"{origin}: [primitives] exhaustive_k >= 0 and n_starts >= 1 "
+                          f"expected, got {p.exhaustive_k}, {p.n_starts}")
+    d = cfg.dataset
+    if d.source != "simulated" and not d.path:
+        raise ConfigError(f"{origin}: [dataset] path: source {d.source!r} needs a path")
+    if d.subjects < 1 or d.reps < 1:
+        raise ConfigError(f"{origin}: [dataset] subjects and reps must be positive")
+    return cfg
+
+
+def build_config(raw: dict, origin: str = "<config>", base: Config | None = None) -> Config:
+    """A validated `Config` from a parsed TOML mapping (`origin` names it in errors)."""
+    base = base or Config()
+    fields = {}
+    for table, content in raw.items():
+        if table not in (*TABLES, "segmentation"):
+            raise ConfigError(f"{origin}: [{table}]: unknown table; expected one of "
+                              f"{sorted([*TABLES, 'segmentation'])}")
+        if not isinstance(content, dict):
+            raise ConfigError(f"{origin}: {table}: expected a table [{table}]")
+        if table == "segmentation":
+            fields[table] = _build_segmentation(content, base.segmentation, origin)
+        else:
+            fields[table] = _build_table(table, content, getattr(base, table), origin)
+    return _check_values(dataclasses.replace(base, **fields), origin)
+
+
+def load_config(path: str | Path, overrides: typing.Sequence[str] = ()) -> Config:
+    """Read and validate a TOML config, then apply ``table.key=value`` overrides."""
+    path = Path(path)
+    try:
+        text = path.read_text()
+    except OSError as err:
+        raise ConfigError(f"{path}: cannot read the config ({err.strerror})") from None
+    try:
+        raw = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as err:
+        raise ConfigError(f"{path}: not valid TOML ({err})") from None
+    cfg = build_config(raw, str(path))
+    cfg = dataclasses.replace(cfg, source_file=str(path.resolve()))
+    return apply_overrides(cfg, overrides)
+
+
+def apply_overrides(cfg: Config, overrides: typing.Sequence[str]) -> Config:
+    """Apply ``table.key=value`` overrides with the file's validation."""
+    for item in overrides:
+        key, sep, text = item.partition("=")
+        table, dot, name = key.strip().partition(".")
+        if not sep or not dot or not name:
+            raise ConfigError(f"override {item!r}: expected table.key=value, "
+                              "e.g. primitives.k_max=6")
+        try:
+            value = tomllib.loads(f"v = {text.strip()}")["v"]
+        except tomllib.TOMLDecodeError:
+            value = text.strip()
+        cfg = build_config({table: {name: value}}, f"override {item!r}", base=cfg)
+    return cfg
+
+
+def _toml_value(v) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, float):
+        return "nan" if math.isnan(v) else repr(v)
+    if isinstance(v, int):
+        return str(v)
+    if isinstance(v, str):
+        return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+
+
+def config_to_toml(cfg: Config) -> str:
+    """The resolved config as TOML text (every key, defaults included)."""
+    lines = [f"# resolved from {cfg.source_file or 'defaults'}"]
+    for table in ("dataset", "segmentation", "resampling", "primitives", "output"):
+        lines.append(f"\n[{table}]")
+        values = (cfg.segmentation if table == "segmentation"
+                  else dataclasses.asdict(getattr(cfg, table)))
+        for key, value in values.items():
+            lines.append(f"{key} = {_toml_value(value)}")
+    return "\n".join(lines) + "\n"
+
+
+def resolve_path(cfg: Config, path: str) -> Path:
+    """A dataset path from a config, relative to the config file's folder."""
+    p = Path(path).expanduser()
+    if not p.is_absolute() and cfg.source_file:
+        p = Path(cfg.source_file).parent / p
+    return p

@@ -1,0 +1,311 @@
+"""The whole chain for an experiment: data -> repetitions -> statistics -> primitives ->
+results. I/O and orchestration only; every number comes from the package's functions.
+
+    load_repetitions(cfg, workdir)   recordings / MSRC-12 / dataset -> Repetitions
+    analyse(reps, cfg)               all gestures batched per variant -> Analysis
+    results_dict(analysis, ...)      the results.json content
+"""
+
+import csv
+import dataclasses
+import math
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from ._config import Config, resolve_path
+from ._errors import InputError
+
+
+@dataclass
+class Repetitions:
+    """Resampled repetitions grouped by gesture.
+
+    - `names`: `G` gesture names.
+    - `x`: per gesture an array `(R_g, N, 4)` degrees.
+    - `subjects`: per gesture the subject of each repetition.
+    - `sources`: per gesture where each repetition came from (file, frames).
+    """
+
+    names: list[str]
+    x: list[np.ndarray]
+    subjects: list[list[str]]
+    sources: list[list[str]]
+
+
+def _recording_angles(folder: Path) -> tuple[np.ndarray, np.ndarray]:
+    """Frame times and arm angles of a FASTRAK recording (stations 1-4: torso,
+    shoulder, elbow, wrist; the elbow receiver gives the humeral twist)."""
+    from .ingest import load_recording
+    from .kinematics import arm_angles
+
+    rec = load_recording(folder)
+    pos, rot = rec.poses()
+    ok = ~np.isnan(pos).any(axis=(1, 2)) & ~np.isnan(rot).any(axis=(1, 2, 3))
+    if ok.sum() < 10:
+        raise InputError(f"{folder}: fewer than 10 complete frames of stations 1-4")
+    pos, rot, times = pos[ok], rot[ok], rec.times[ok]
+    angles = arm_angles(rot[:, 0], pos[:, 1], pos[:, 2], pos[:, 3], upper_arm_rot=rot[:, 2])
+    return times, angles
+
+
+def _read_manifest(folder: Path) -> list[dict]:
+    path = folder / "manifest.csv"
+    if not path.is_file():
+        raise InputError(f"{folder}: no manifest.csv (columns subject, gesture, repetition, "
+                         "source[, start, stop]) naming the gesture of each recording")
+    with open(path, newline="") as f:
+        rows = list(csv.DictReader(f))
+    missing = {"subject", "gesture", "source"} - set(rows[0] if rows else {})
+    if missing:
+        raise InputError(f"{path}: missing column(s) {sorted(missing)}")
+    return rows
+
+
+def _label_segments(found: np.ndarray, rows: list[dict]) -> list[tuple[dict, int, int]]:
+    """Match found segments to manifest rows: by overlap where the rows give frames, else
+    every segment takes the recording's one gesture."""
+    if rows and rows[0].get("start", "") not in ("", None):
+        truth = np.array([[int(r["start"]), int(r["stop"])] for r in rows])
+        out = []
+        for s, e in found:
+            inter = np.clip(np.minimum(e, truth[:, 1]) - np.maximum(s, truth[:, 0]), 0, None)
+            j = int(np.argmax(inter))
+            if inter[j] > 0:
+                out.append((rows[j], int(s), int(e)))
+        return out
+    gestures = {r["gesture"] for r in rows}
+    if len(gestures) != 1:
+        raise InputError(f"{rows[0]['source']}: several gestures in one recording need "
+                         "start/stop frames in the manifest")
+    return [(rows[0], int(s), int(e)) for s, e in found]
+
+
+def _segments_to_reps(items, cfg: Config) -> Repetitions:
+    """items: (gesture, subject, source, times (T,), angles (T, 4)) -> resampled groups."""
+    from ._resample import resample_many
+
+    names = sorted({g for g, *_ in items}, key=lambda n: [g for g, *_ in items].index(n))
+    x, subjects, sources = [], [], []
+    r = cfg.resampling
+    for name in names:
+        group = [it for it in items if it[0] == name]
+        x.append(np.asarray(resample_many([it[3] for it in group], [it[4] for it in group],
+                                          n=r.n, spacing=r.spacing, boundary=r.boundary)))
+        subjects.append([it[1] for it in group])
+        sources.append([it[2] for it in group])
+    return Repetitions(names, x, subjects, sources)
+
+
+def reps_from_recordings(folder: Path, cfg: Config, skip: list | None = None) -> Repetitions:
+    """Every recording named in `folder/manifest.csv`: angles, segments, labels."""
+    from ._segment import segment_gestures
+
+    rows = _read_manifest(folder)
+    by_source: dict[str, list[dict]] = {}
+    for row in rows:
+        by_source.setdefault(row["source"], []).append(row)
+    items = []
+    for source, source_rows in by_source.items():
+        try:
+            times, angles = _recording_angles(folder / source)
+            found = segment_gestures(times, angles, **cfg.segmentation)
+        except (InputError, OSError) as err:
+            if skip is None:
+                raise
+            skip.append((str(folder / source), str(err)))
+            continue
+        for row, s, e in _label_segments(found, source_rows):
+            items.append((row["gesture"], row["subject"], f"{source}[{s}:{e}]",
+                          times[s:e], angles[s:e]))
+    if not items:
+        raise InputError(f"{folder}: no gesture segments found in any recording")
+    return _segments_to_reps(items, cfg)
+
+
+def reps_from_msrc12(folder: Path, cfg: Config) -> Repetitions:
+    """MSRC-12 recordings: segments that hold a tagged action point, labelled by file."""
+    from ._segment import segment_gestures
+    from .io import load_msrc12_folder
+
+    items = []
+    for rec in load_msrc12_folder(folder, side=cfg.dataset.side):
+        found = segment_gestures(rec.times, rec.angles, **cfg.segmentation)
+        tags = np.asarray(rec.tag_frames)
+        for s, e in found:
+            if np.any((tags >= s) & (tags < e)):
+                items.append((rec.gesture_name, rec.subject, f"{rec.path.name}[{s}:{e}]",
+                              rec.times[s:e], rec.angles[s:e]))
+    if not items:
+        raise InputError(f"{folder}: no MSRC-12 recordings with tagged gestures")
+    return _segments_to_reps(items, cfg)
+
+
+def reps_from_dataset(folder: Path) -> Repetitions:
+    from .io import load_dataset
+
+    ds = load_dataset(folder)
+    x, names = np.asarray(ds.X), [str(n) for n in ds.names]
+    counts = getattr(ds, "counts", None)
+    counts = [x.shape[1]] * len(names) if counts is None else [int(c) for c in counts]
+    return Repetitions(names, [x[g, : counts[g]] for g in range(len(names))],
+                       [["?"] * c for c in counts], [[str(folder)] * c for c in counts])
+
+
+def load_repetitions(cfg: Config, workdir: Path) -> Repetitions:
+    """The config's dataset as resampled repetitions; the simulated one is written to
+    `workdir/data` first (recordings in the recorder's format, the whole chain runs)."""
+    d = cfg.dataset
+    if d.source == "simulated":
+        from .simulate import simulate_dataset
+
+        data = workdir / "data"
+        if not (data / "manifest.csv").exists():
+            simulate_dataset(data, subjects=d.subjects, reps=d.reps, seed=d.seed, rate=d.rate)
+        return reps_from_recordings(data, cfg)
+    path = resolve_path(cfg, d.path)
+    if not path.is_dir():
+        raise InputError(f"dataset.path: {path} is not a folder")
+    if d.source == "recordings":
+        return reps_from_recordings(path, cfg)
+    if d.source == "msrc12":
+        return reps_from_msrc12(path, cfg)
+    return reps_from_dataset(path)
+
+
+@dataclass
+class Analysis:
+    """Everything `analyse` computed; arrays have the gesture axis first.
+
+    - `mean` `(G, N, 4)`, `var` `(G, N, 4)` (per-angle variance), `beta` per density
+      kind `(G, N, 4)`;
+    - `variants`: name ``"method/density"`` -> dict with `error_curve` `(G, K+1)`,
+      `rms` `(G, K+1)` degrees, `times_per_k` `(G, K, K)`, `seconds`.
+    """
+
+    names: list[str]
+    counts: list[int]
+    mean: np.ndarray
+    var: np.ndarray
+    beta: dict
+    variants: dict
+    seconds: dict
+
+
+def _stats(reps: Repetitions, allow_singular: bool):
+    from ._stats import trajectory_stats
+
+    means, covs = [], []
+    for name, x in zip(reps.names, reps.x, strict=True):
+        if x.shape[0] < 2:
+            raise InputError(f"gesture {name!r}: {x.shape[0]} repetition(s); at least 2 "
+                             "are needed for a covariance")
+        st = trajectory_stats(x, allow_singular=allow_singular)
+        means.append(np.asarray(st.mean))
+        covs.append(np.asarray(st.cov))
+    return np.stack(means), np.stack(covs)
+
+
+def rms_curve(mean: np.ndarray, times_per_k: np.ndarray, boundary: str) -> np.ndarray:
+    """RMS reconstruction error, degrees, for k = 0..K: `(G, K + 1)`, in one batched call."""
+    from ._criterion import reconstruct
+
+    g, k, _ = times_per_k.shape
+    times = np.concatenate([np.full((g, 1, k), np.nan), times_per_k], axis=1)  # k = 0 first
+    rep = np.repeat(mean[:, None], k + 1, axis=1).reshape(g * (k + 1), *mean.shape[1:])
+    recon = np.asarray(reconstruct(rep, times.reshape(g * (k + 1), k), boundary))
+    err = (rep - recon).reshape(g, k + 1, -1)
+    return np.sqrt(np.mean(err**2, axis=-1))
+
+
+def analyse(reps: Repetitions, cfg: Config, allow_singular: bool = True) -> Analysis:
+    """Statistics and every variant's primitives, all gestures batched per call."""
+    from ._primitives import find_primitives
+    from ._stats import density_weights
+
+    p = cfg.primitives
+    t0 = time.perf_counter()
+    mean, cov = _stats(reps, allow_singular)
+    seconds = {"statistics": time.perf_counter() - t0}
+    var = np.diagonal(cov, axis1=-2, axis2=-1)
+    beta, variants = {}, {}
+    threshold = None if math.isnan(p.threshold) else p.threshold
+    plan = [(m, kind) for kind in p.densities for m in p.methods]
+    if p.exhaustive_k > 0:
+        plan += [("exhaustive", kind) for kind in p.densities]
+    for method, kind in plan:
+        if kind not in beta:
+            beta[kind] = np.asarray(density_weights(cov, kind))
+        k = min(p.k_max, p.exhaustive_k) if method == "exhaustive" else p.k_max
+        start = time.perf_counter()
+        res = find_primitives(mean, beta[kind], k, method=method, boundary=p.boundary,
+                              weights=p.weights, threshold=threshold, solver=p.solver,
+                              n_starts=p.n_starts)
+        curve = np.asarray(res.error_curve)
+        elapsed = time.perf_counter() - start
+        times_per_k = np.asarray(res.times_per_k)
+        variants[f"{method}/{kind}"] = {
+            "method": method, "density": kind, "error_curve": curve,
+            "rms": rms_curve(mean, times_per_k, p.boundary), "times_per_k": times_per_k,
+            "n_used": np.asarray(res.n_used), "kept_start": np.asarray(res.kept_start),
+            "seconds": elapsed,
+        }
+    seconds["primitives"] = time.perf_counter() - t0 - seconds["statistics"]
+    return Analysis(reps.names, [x.shape[0] for x in reps.x], mean, var, beta, variants,
+                    seconds)
+
+
+def provenance() -> dict:
+    """Package version, git commit, jax version and devices."""
+    import subprocess
+
+    import jax
+
+    from . import __version__
+
+    try:
+        commit = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True,
+                                timeout=5, cwd=Path(__file__).parent).stdout.strip() or None
+    except (OSError, subprocess.SubprocessError):
+        commit = None
+    return {"package_version": __version__, "git_commit": commit, "jax_version": jax.__version__,
+            "jax_backend": jax.default_backend(),
+            "devices": [str(d) for d in jax.devices()],
+            "x64": bool(jax.config.jax_enable_x64)}
+
+
+def _list(a) -> list:
+    return np.asarray(a, dtype=float).tolist()
+
+
+def results_dict(analysis: Analysis, reps: Repetitions, cfg: Config, wall: dict) -> dict:
+    """The content of results.json (schema version 1)."""
+    gestures = []
+    for g, name in enumerate(analysis.names):
+        entry = {"name": name, "repetitions": analysis.counts[g],
+                 "subjects": sorted(set(reps.subjects[g])), "variants": {}}
+        for vname, v in analysis.variants.items():
+            k = v["times_per_k"].shape[1]
+            entry["variants"][vname] = {
+                "error_curve": _list(v["error_curve"][g]),
+                "rms_degrees": _list(v["rms"][g]),
+                "primitive_times": [_list(v["times_per_k"][g, i, : i + 1]) for i in range(k)],
+                "n_used": int(v["n_used"][g]),
+            }
+        gestures.append(entry)
+    return {
+        "schema": "gesture-prims results v1",
+        "config": cfg.source_file,
+        "measure": {"error_curve": "E, the density-weighted criterion summed over samples "
+                    "(its units depend on the density kind)",
+                    "rms_degrees": "RMS over samples and angles of mean minus reconstruction, "
+                    "degrees: one measure for every variant"},
+        "N": int(analysis.mean.shape[1]),
+        "variants": {k: {"method": v["method"], "density": v["density"],
+                         "seconds": v["seconds"]} for k, v in analysis.variants.items()},
+        "gestures": gestures,
+        "provenance": {**provenance(), "wall_seconds": wall},
+        "primitives_config": dataclasses.asdict(cfg.primitives),
+    }

@@ -1,0 +1,105 @@
+"""`gesture-prims run`: one config through the whole chain into an output folder.
+
+    OUT/config.toml    the resolved config (every key)
+    OUT/results.json   per gesture and variant: error curve, RMS error, primitive times;
+                       provenance and wall times
+    OUT/figures/       the paper's Figs. 7, 5-6 and 2 (with matplotlib)
+    OUT/report.md      tables and what the figures show
+    OUT/data/          the simulated dataset's recordings (simulated source only)
+"""
+
+import time
+from pathlib import Path
+
+import numpy as np
+
+from ._config import Config, config_to_toml
+from ._files import write_bytes_atomic, write_json_atomic
+from ._pipeline import Analysis, analyse, load_repetitions, results_dict
+
+
+def _comparison_table(analysis: Analysis, density: str) -> list[str]:
+    """Greedy, local, gradient and exhaustive E, median over gestures, with the median
+    gap to the exhaustive optimum where it exists."""
+    methods = [m for m in ("greedy", "local", "gradient", "exhaustive")
+               if f"{m}/{density}" in analysis.variants]
+    if not methods:
+        return []
+    opt = analysis.variants.get(f"exhaustive/{density}")
+    k_max = analysis.variants[f"{methods[0]}/{density}"]["error_curve"].shape[1] - 1
+    lines = [f"| k | {' | '.join(methods)} |", "|---" * (len(methods) + 1) + "|"]
+    for k in range(1, k_max + 1):
+        cells = []
+        for m in methods:
+            curve = analysis.variants[f"{m}/{density}"]["error_curve"]
+            if k >= curve.shape[1]:
+                cells.append("-")
+                continue
+            cell = f"{np.nanmedian(curve[:, k]):.4g}"
+            if opt is not None and k < opt["error_curve"].shape[1] and m != "exhaustive":
+                gap = curve[:, k] / opt["error_curve"][:, k] - 1
+                cell += f" ({np.nanmedian(gap):+.1%})"
+            cells.append(cell)
+        lines.append(f"| {k} | {' | '.join(cells)} |")
+    return lines
+
+
+def report_text(analysis: Analysis, cfg: Config, figures: list[Path], wall: dict,
+                note: str = "") -> str:
+    n = analysis.mean.shape[1]
+    lines = [
+        "# gesture-prims run", "",
+        f"Config: `{cfg.source_file or 'defaults'}`; dataset source `{cfg.dataset.source}`; "
+        f"{len(analysis.names)} gestures, {sum(analysis.counts)} repetitions, N = {n}.", "",
+        "Measures: `E` is the paper's criterion summed over the samples (density-weighted, "
+        "so its scale differs between density kinds); the comparable measure across all "
+        "variants, used in Fig. 7, is the RMS reconstruction error in degrees "
+        "(mean minus spline over samples and angles).", "",
+        "## RMS reconstruction error (degrees), mean over gestures", "",
+    ]
+    ks = [k for k in (1, 2, 4, 6, 8, 10) if k <= cfg.primitives.k_max]
+    lines += ["| variant | " + " | ".join(f"k={k}" for k in ks) + " | seconds |",
+              "|---" * (len(ks) + 2) + "|"]
+    for name, v in analysis.variants.items():
+        rms = np.nanmean(v["rms"], axis=0)
+        cells = [f"{rms[k]:.3g}" if k < rms.shape[0] else "-" for k in ks]
+        lines.append(f"| {name} | " + " | ".join(cells) + f" | {v['seconds']:.2f} |")
+    for density in cfg.primitives.densities:
+        table = _comparison_table(analysis, density)
+        if table:
+            lines += ["", f"## Placement methods compared (E, density {density})", "",
+                      "Median over gestures; in brackets the median gap to the exhaustive "
+                      "optimum.", ""] + table
+    lines += ["", "## Figures", ""]
+    lines += [f"- `figures/{p.name}`" for p in figures] or ["- none drawn (" + note + ")"]
+    lines += ["", f"Wall time: {', '.join(f'{k} {v:.1f} s' for k, v in wall.items())}.", ""]
+    return "\n".join(lines)
+
+
+def run_experiment(cfg: Config, out: Path) -> dict:
+    """Run `cfg` into `out` (created); returns the results.json content."""
+    out.mkdir(parents=True, exist_ok=True)
+    write_bytes_atomic(out / "config.toml", config_to_toml(cfg).encode())
+    wall = {}
+    t0 = time.perf_counter()
+    reps = load_repetitions(cfg, out)
+    wall["data"] = time.perf_counter() - t0
+    t1 = time.perf_counter()
+    analysis = analyse(reps, cfg)
+    wall["analysis"] = time.perf_counter() - t1
+    figures, note = [], ""
+    if cfg.output.figures:
+        t2 = time.perf_counter()
+        try:
+            from ._figures import draw_figures
+
+            figures = draw_figures(analysis, cfg, out / "figures")
+        except ImportError:
+            note = "matplotlib is not installed: pip install 'gesture-prims[plots]'"
+        wall["figures"] = time.perf_counter() - t2
+    wall["total"] = time.perf_counter() - t0
+    results = results_dict(analysis, reps, cfg, wall)
+    write_json_atomic(out / "results.json", results)
+    write_bytes_atomic(out / "report.md", report_text(analysis, cfg, figures, wall, note)
+                       .encode())
+    return results

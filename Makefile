@@ -21,9 +21,8 @@ test: lint
 	$(BIN)/python -m pytest -q
 
 demo: $(STAMP)
-	@echo "The paper experiment (configs/paper.toml) lands with the experiments issue;"
-	@echo "until then the demo runs the numerical core on made-up gestures."
-	$(BIN)/python experiments/core_demo.py --out runs/core-demo
+	$(BIN)/gesture-prims run configs/paper.toml --out runs/paper
+	@echo "Outputs: runs/paper/report.md, runs/paper/results.json, runs/paper/figures/"
 
 clean:
 	rm -rf $(VENV) build *.egg-info

@@ -63,15 +63,22 @@ def _skew(s: np.ndarray) -> np.ndarray:
     ], -2)
 
 
-def swing_matrix(elevation: np.ndarray, azimuth: np.ndarray) -> np.ndarray:
-    """The swing rotation `R_s` `(..., 3, 3)` for rotation vector `(0, s_y, s_z)`, degrees."""
-    s = np.deg2rad(np.stack([np.zeros_like(elevation), elevation, azimuth], -1))
-    theta = np.linalg.norm(s, axis=-1)[..., None, None]
-    k = _skew(s)
-    # Rodrigues: I + sin(t)/t K + (1 - cos(t))/t^2 K^2, written with sinc for t -> 0
+def rotvec_matrix(rotvec: np.ndarray) -> np.ndarray:
+    """Rotation matrices `(..., 3, 3)` from rotation vectors `(..., 3)` (axis times angle,
+    radians), by Rodrigues' formula `I + sin(t)/t K + (1 - cos(t))/t^2 K^2`."""
+    rotvec = np.asarray(rotvec, dtype=float)
+    theta = np.linalg.norm(rotvec, axis=-1)[..., None, None]
+    k = _skew(rotvec)
+    # sinc keeps both coefficients exact as t -> 0
     a = np.sinc(theta / np.pi)
     b = 0.5 * np.sinc(theta / (2 * np.pi)) ** 2
     return np.eye(3) + a * k + b * (k @ k)
+
+
+def swing_matrix(elevation: np.ndarray, azimuth: np.ndarray) -> np.ndarray:
+    """The swing rotation `R_s` `(..., 3, 3)` for rotation vector `(0, s_y, s_z)`, degrees."""
+    return rotvec_matrix(
+        np.deg2rad(np.stack([np.zeros_like(elevation), elevation, azimuth], -1)))
 
 
 def _check_points(name: str, x, shape_t: int | None = None) -> np.ndarray:

@@ -244,7 +244,9 @@ def load_config(path: str | Path, overrides: typing.Sequence[str] = ()) -> Confi
 
 
 def apply_overrides(cfg: Config, overrides: typing.Sequence[str]) -> Config:
-    """Apply ``table.key=value`` overrides with the file's validation."""
+    """Apply ``table.key=value`` overrides with the file's validation (all together, so
+    ``dataset.source=msrc12 dataset.path=...`` is one consistent change)."""
+    raw: dict[str, dict] = {}
     for item in overrides:
         key, sep, text = item.partition("=")
         table, dot, name = key.strip().partition(".")
@@ -255,8 +257,10 @@ def apply_overrides(cfg: Config, overrides: typing.Sequence[str]) -> Config:
             value = tomllib.loads(f"v = {text.strip()}")["v"]
         except tomllib.TOMLDecodeError:
             value = text.strip()
-        cfg = build_config({table: {name: value}}, f"override {item!r}", base=cfg)
-    return cfg
+        raw.setdefault(table, {})[name] = value
+    if not raw:
+        return cfg
+    return build_config(raw, "override " + " ".join(repr(o) for o in overrides), base=cfg)
 
 
 def _toml_value(v) -> str:

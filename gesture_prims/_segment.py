@@ -1,0 +1,568 @@
+"""Cutting a continuous recording into gestures (paper section 3, made robust).
+
+The paper finds a gesture's endpoints with a velocity threshold: every gesture
+starts and stops with the arm hanging relaxed, and the small movements made
+between gestures belong to neither. Real tracker data needs more than one
+threshold: the angles jitter, the elbow glitches, a gesture may stop at a key
+pose, and some subjects never quite return to hanging. The steps, each tuned
+by a field of `SegmentParams`:
+
+1. **Smoothing.** A running median over `despike_s` seconds removes glitches
+   of a few frames; a local quadratic fit with Gaussian weights of width
+   `smooth_s` seconds, on the real (jittering) frame times, gives smoothed
+   angles and their time derivatives.
+2. **Speed**, degrees/second: `sqrt(de^2 + da^2 + (sin(f) dtw)^2 + df^2)` over
+   elevation `e`, azimuth `a`, twist `tw` and flexion `f`. The twist term is
+   scaled by `sin(flexion)`, which is how far the twist moves the forearm, so
+   the humeral twist, which position-only trackers cannot see while the elbow
+   is straight, does not turn noise into speed (`twist_by_flexion`).
+3. **Rest pose**, estimated from the recording itself: the still frames
+   (slower than `stop_speed`) whose elevation lies within `rest_band` degrees
+   of the lowest still elevation (its 5th percentile) are the rest frames; the
+   rest pose is their mean upper-arm direction and median flexion. A subject
+   who keeps the elbow bent between repetitions (MSRC-12 "change weapon") gets
+   that as the rest pose.
+4. **Rest distance** of every frame, degrees: `sqrt(d_u^2 + (w d_f)^2)`, with
+   `d_u` the angle between the upper arm and its rest direction, `d_f` the
+   flexion difference and `w = flexion_weight`. The twist is left out: it is
+   unseen with a straight elbow, and free while the arm hangs.
+5. **Velocity threshold with hysteresis.** A motion run is a maximal run of
+   frames faster than `stop_speed` (dips shorter than `min_rest_s` bridged)
+   that is faster than `start_speed` somewhere and takes the arm at least
+   `min_excursion` degrees from rest. Starting where the speed first exceeds
+   `stop_speed` keeps a gesture's slow onset.
+6. **Rest-aware merging.** Consecutive runs belong to one gesture unless the
+   still gap between them lasts `min_rest_s` or more and comes within
+   `rest_distance` degrees of the rest pose: a stop at a key pose away from
+   rest never ends a gesture, however long it lasts.
+7. **Valley splitting.** A merged segment is split where its rest distance
+   has a clear valley: a local minimum below `rest_distance` with the rest
+   distance rising `valley_prominence` degrees or more on both sides (the arm
+   swings back near rest between repetitions without stopping). The cut goes
+   in the middle of the valley's slow part; deepest valleys first, no piece
+   shorter than `min_gesture_s`.
+8. **Local rest.** A piece longer than `max_gesture_s` seconds, which no rest
+   gap or valley split, is segmented again (steps 5-7) with a rest pose taken
+   from its own slowest fifth of the frames away from rest: the subject has
+   taken up another rest pose there, e.g. keeps the arm half raised.
+9. **Clean-up.** Still, near-rest frames are trimmed from both ends; pieces
+   shorter than `min_gesture_s` are dropped, and so is one that the end of
+   the recording cuts away from rest (`drop_cut_end`). With three or more
+   segments, one that stays nearer rest than `clear_excursion` degrees and
+   than `min_relative_excursion` times the median excursion is a half-hearted
+   movement between repetitions and is dropped. Finally every segment is
+   widened by `pad_s` seconds each side, into the gaps.
+
+The defaults work at 25-30 Hz for FASTRAK-grade noise (a degree or less) and
+for Kinect v1 joints (2 cm jitter, elbow glitches): see `SegmentParams` and
+the tests on simulated streams and on MSRC-12.
+"""
+
+import dataclasses
+
+import numpy as np
+
+from ._errors import InputError
+from ._resample import resample_many
+from ._validate import float_array
+from .kinematics import swing_matrix
+
+
+@dataclasses.dataclass(frozen=True)
+class SegmentParams:
+    """Tunables of `segment_gestures`; every field a plain number, settable by name.
+
+    Speeds are degrees/second of the combined angle-space speed, distances
+    degrees from the rest pose, durations seconds.
+    """
+
+    despike_s: float = 0.2
+    """Running-median window, seconds (7 frames at 30 Hz, 5 at 25 Hz): removes tracker
+    glitches up to 3 (2) frames long before any derivative is taken. 0 turns it off."""
+
+    smooth_s: float = 0.06
+    """Gaussian width (sigma), seconds, of the local quadratic fit that smooths the angles
+    and gives their derivatives (about 2 frames at 30 Hz; the support is 3 sigma each
+    side). Wider is quieter but blurs the ends of fast gestures."""
+
+    start_speed: float = 45.0
+    """Upper hysteresis threshold, degrees/second: a motion run must exceed it somewhere.
+    Arm gestures peak at 100-400 deg/s; a hanging arm's smoothed tracker noise stays
+    below about 20."""
+
+    stop_speed: float = 20.0
+    """Lower hysteresis threshold, degrees/second: a motion run ends where the speed falls
+    below it. Also the speed below which frames are still, for the rest-pose estimate."""
+
+    rest_band: float = 20.0
+    """Degrees of elevation above the lowest still level (5th percentile of the still
+    frames' elevation) within which still frames count as rest for the rest estimate."""
+
+    flexion_weight: float = 0.5
+    """Weight of the elbow angle against the upper-arm direction in the rest distance:
+    the upper arm decides whether the arm hangs, a bent elbow counts half."""
+
+    rest_distance: float = 35.0
+    """Degrees: a pose within this rest distance of the rest pose is near rest. Only a
+    still gap, or a valley, that near rest separates two gestures."""
+
+    min_excursion: float = 30.0
+    """Degrees: a motion run, or a segment, that never takes the arm this far from rest is
+    not a gesture (a fidget, a shrug, a tracking glitch)."""
+
+    clear_excursion: float = 50.0
+    """Degrees: a segment that takes the arm this far from rest is always a gesture. One
+    that stays nearer must pass `min_relative_excursion`."""
+
+    min_relative_excursion: float = 0.5
+    """A segment whose farthest pose from rest is below `clear_excursion` and below this
+    fraction of the median over the recording's segments (3 or more) is dropped: a
+    half-hearted movement between repetitions, not one of them. 0 turns it off."""
+
+    valley_prominence: float = 20.0
+    """Degrees: a valley of the rest distance must lie this far below the segment's
+    maximum on each side of it to split the segment."""
+
+    min_rest_s: float = 0.15
+    """Seconds: a still gap near rest shorter than this does not end a gesture, and a dip
+    of the speed below `stop_speed` shorter than this does not end a motion run."""
+
+    min_gesture_s: float = 0.3
+    """Seconds: shorter segments are dropped, and a valley split never leaves a shorter
+    piece. Kept short so that a gesture cut by the recording's start or end survives."""
+
+    max_gesture_s: float = 10.0
+    """Seconds: a segment longer than this that no rest gap or valley splits is segmented
+    again with a rest pose estimated from its own frames (the subject has taken up another
+    rest pose, e.g. keeps the arm half raised between repetitions)."""
+
+    pad_s: float = 0.08
+    """Seconds added at each end of every segment (never past the middle of the gap to the
+    next one): the thresholds cut a gesture's slow onset and settling, which belong to it."""
+
+    drop_cut_end: bool = True
+    """Drop a segment that the end of the recording cuts while the arm is away from rest
+    (its return is missing). One cut by the recording's start is kept."""
+
+    twist_by_flexion: bool = True
+    """Scale the twist velocity by sin(flexion) in the speed (see step 2)."""
+
+    def __post_init__(self):
+        for field in dataclasses.fields(self):
+            name, value = field.name, getattr(self, field.name)
+            if field.type in (bool, "bool"):
+                if not isinstance(value, bool | np.bool_):
+                    raise InputError(f"{name}: expected True or False, got {value!r}")
+                continue
+            if isinstance(value, bool | np.bool_) or not isinstance(
+                value, int | float | np.integer | np.floating
+            ):
+                raise InputError(f"{name}: expected a number, got {value!r}")
+            if not np.isfinite(value) or value < 0:
+                raise InputError(f"{name}: expected a finite number >= 0, got {value!r}")
+        if self.stop_speed > self.start_speed:
+            raise InputError(
+                f"stop_speed: expected at most start_speed = {self.start_speed} (hysteresis), "
+                f"got {self.stop_speed}"
+            )
+        if self.smooth_s <= 0:
+            raise InputError(f"smooth_s: expected a width > 0 seconds, got {self.smooth_s}")
+
+
+@dataclasses.dataclass(frozen=True)
+class SegmentSignals:
+    """The intermediate signals of `segment_gestures`, for plots and diagnostics.
+
+    - `smoothed`: `(T, 4)` degrees, the despiked and smoothed angles.
+    - `velocity`: `(T, 4)` degrees/second, their time derivatives.
+    - `speed`: `(T,)` degrees/second, the combined speed (step 2).
+    - `rest_pose`: `(3,)` degrees: elevation, azimuth and flexion of the rest pose.
+    - `rest_distance`: `(T,)` degrees from the rest pose (step 4).
+    - `upper_distance`: `(T,)` degrees, the angle between the upper arm and its rest
+      direction.
+    - `rest_frames`: `(T,)` bool, the frames the rest pose was estimated from.
+    - `upper`: `(T, 3)` unit upper-arm direction in the torso frame.
+    """
+
+    smoothed: np.ndarray
+    velocity: np.ndarray
+    speed: np.ndarray
+    rest_pose: np.ndarray
+    rest_distance: np.ndarray
+    upper_distance: np.ndarray
+    rest_frames: np.ndarray
+    upper: np.ndarray
+
+
+_FIELDS = tuple(f.name for f in dataclasses.fields(SegmentParams))
+
+
+def _params(params: SegmentParams | None, overrides: dict) -> SegmentParams:
+    """`params` (None: the defaults) with `overrides` applied; unknown names raise."""
+    if params is None:
+        params = SegmentParams()
+    elif not isinstance(params, SegmentParams):
+        raise InputError(f"params: expected a SegmentParams or None, got {type(params).__name__}")
+    unknown = sorted(set(overrides) - set(_FIELDS))
+    if unknown:
+        raise InputError(
+            f"segment_gestures: unknown parameter(s) {unknown}; expected fields of "
+            f"SegmentParams: {list(_FIELDS)}"
+        )
+    return dataclasses.replace(params, **overrides) if overrides else params
+
+
+def _check_stream(times, angles) -> tuple[np.ndarray, np.ndarray]:
+    times = float_array("times", times, 1, "(T,)")
+    angles = float_array("angles", angles, 2, "(T, 4)")
+    if times.ndim != 1:
+        raise InputError(f"times: expected shape (T,), got shape {times.shape}")
+    if angles.ndim != 2 or angles.shape[1] != 4:
+        raise InputError(
+            f"angles: expected shape (T, 4) (elevation, azimuth, twist, flexion in degrees), "
+            f"got shape {angles.shape}"
+        )
+    if angles.shape[0] != times.shape[0]:
+        raise InputError(
+            f"angles: expected one row per frame time, ({times.shape[0]}, 4), "
+            f"got shape {angles.shape}"
+        )
+    bad = np.flatnonzero(~(np.diff(times) > 0))
+    if bad.size:
+        i = int(bad[0]) + 1
+        raise InputError(
+            f"times: expected strictly increasing seconds, but times[{i}] = {times[i]!r} <= "
+            f"times[{i - 1}] = {times[i - 1]!r}"
+        )
+    return times.astype(np.float64), angles.astype(np.float64)
+
+
+def _running_median(x: np.ndarray, width: int) -> np.ndarray:
+    """Median over `width` (odd) frames centred on each frame, edges padded by repetition."""
+    if width < 3 or x.shape[0] < width:
+        return x
+    half = width // 2
+    padded = np.concatenate([np.repeat(x[:1], half, 0), x, np.repeat(x[-1:], half, 0)])
+    windows = np.lib.stride_tricks.sliding_window_view(padded, width, axis=0)
+    return np.median(windows, axis=-1)
+
+
+def smooth_derivative(
+    times: np.ndarray, values: np.ndarray, sigma: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Local quadratic fit with Gaussian weights on non-uniform times.
+
+    **Arguments:**
+
+    - `times`: `(T,)` seconds, strictly increasing.
+    - `values`: `(T, D)`, any unit.
+    - `sigma`: the Gaussian weight's width, seconds.
+
+    **Returns:** `(smoothed (T, D), derivative (T, D) per second)`: the fit's value and
+    slope at each frame. At the ends the window is one-sided, which the fit handles.
+    """
+    t = times.shape[0]
+    dt = float(np.median(np.diff(times)))
+    half = max(2, int(np.ceil(3.0 * sigma / dt)))
+    offsets = np.arange(-half, half + 1)
+    idx = np.arange(t)[:, None] + offsets[None, :]
+    valid = (idx >= 0) & (idx < t)
+    idx = np.clip(idx, 0, t - 1)
+    h = np.where(valid, times[idx] - times[:, None], 0.0) / sigma  # (T, W), in sigmas
+    w = np.where(valid, np.exp(-0.5 * h**2), 0.0)
+    basis = np.stack([np.ones_like(h), h, h * h], -1)  # (T, W, 3)
+    normal = np.einsum("tw,twi,twj->tij", w, basis, basis) + 1e-9 * np.eye(3)
+    rhs = np.einsum("tw,twi,twd->tid", w, basis, values[idx])
+    coef = np.linalg.solve(normal, rhs)  # (T, 3, D)
+    return coef[:, 0], coef[:, 1] / sigma
+
+
+def _runs(mask: np.ndarray) -> np.ndarray:
+    """`(K, 2)` [start, stop) of the runs of True in a boolean `(T,)` mask."""
+    edges = np.diff(np.concatenate([[0], mask.astype(np.int8), [0]]))
+    return np.stack([np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)], -1)
+
+
+def segment_signals(
+    times, angles, params: SegmentParams | None = None, **overrides
+) -> SegmentSignals:
+    """The smoothed angles, speed and rest distance that `segment_gestures` thresholds.
+
+    Arguments as for `segment_gestures`.
+    """
+    p = _params(params, overrides)
+    times, angles = _check_stream(times, angles)
+    return _signals(times, angles, p)
+
+
+def _signals(times: np.ndarray, angles: np.ndarray, p: SegmentParams) -> SegmentSignals:
+    t = times.shape[0]
+    if t < 3:
+        raise InputError(f"times: expected at least 3 frames to segment, got T = {t}")
+    dt = float(np.median(np.diff(times)))
+    width = int(round(p.despike_s / dt)) if p.despike_s > 0 else 1
+    width += 1 - width % 2  # odd
+    despiked = _running_median(angles, width)
+    smoothed, velocity = smooth_derivative(times, despiked, p.smooth_s)
+    vel = velocity.copy()
+    if p.twist_by_flexion:
+        vel[:, 2] *= np.sin(np.deg2rad(np.clip(smoothed[:, 3], 0.0, 180.0)))
+    speed = np.sqrt(np.sum(vel**2, axis=-1))
+    upper = swing_matrix(smoothed[:, 0], smoothed[:, 1])[:, :, 0]  # (T, 3) unit, torso frame
+    return _rest(smoothed, velocity, speed, upper, p)
+
+
+def _rest(smoothed, velocity, speed, upper, p: SegmentParams, among=None) -> SegmentSignals:
+    """Estimate the rest pose and measure every frame's distance to it.
+
+    By default the rest frames are the still frames (slower than `stop_speed`; the slowest
+    fifth if fewer than 3 are) within `rest_band` of the lowest still elevation. With a
+    boolean mask `among`, they are the slowest fifth of those frames instead."""
+    if among is None:
+        still = speed < p.stop_speed
+        if np.count_nonzero(still) < 3:
+            still = speed <= np.quantile(speed, 0.2)
+        lowest = np.percentile(smoothed[still, 0], 5)
+        rest = still & (smoothed[:, 0] <= lowest + p.rest_band)
+    else:
+        rest = among & (speed <= np.quantile(speed[among], 0.2))
+    rest_dir = upper[rest].mean(0)
+    rest_dir /= np.linalg.norm(rest_dir)
+    rest_flex = float(np.median(smoothed[rest, 3]))
+    d_u = np.rad2deg(np.arccos(np.clip(upper @ rest_dir, -1.0, 1.0)))
+    dist = np.hypot(d_u, p.flexion_weight * (smoothed[:, 3] - rest_flex))
+    rest_pose = np.array([float(np.median(smoothed[rest, 0])),
+                          float(np.median(smoothed[rest, 1])), rest_flex])
+    return SegmentSignals(smoothed, velocity, speed, rest_pose, dist, d_u, rest, upper)
+
+
+def _split_valleys(
+    seg: tuple[int, int], dist: np.ndarray, speed: np.ndarray, times: np.ndarray,
+    p: SegmentParams,
+) -> list[tuple[int, int]]:
+    """Split `[s, e)` at the deepest clear valley of `dist`, recursively.
+
+    The cut goes at the slowest frame of the valley (the frames around its minimum that
+    stay within half a prominence of it)."""
+    s, e = seg
+    if e - s < 5:
+        return [seg]
+    d = dist[s:e]
+    inner = np.arange(1, e - s - 1)
+    is_min = (d[inner] <= d[inner - 1]) & (d[inner] <= d[inner + 1]) & (d[inner] <= p.rest_distance)
+    cand = inner[is_min]
+    if cand.size == 0:
+        return [seg]
+    left_peak = np.maximum.accumulate(d)[cand]
+    right_peak = np.maximum.accumulate(d[::-1])[::-1][cand]
+    tt = times[s:e]
+    ok = (
+        (left_peak - d[cand] >= p.valley_prominence)
+        & (right_peak - d[cand] >= p.valley_prominence)
+        & (tt[cand] - tt[0] >= p.min_gesture_s)
+        & (tt[-1] - tt[cand] >= p.min_gesture_s)
+    )
+    cand = cand[ok]
+    if cand.size == 0:
+        return [seg]
+    m = int(cand[np.argmin(d[cand])])
+    level = d[m] + 0.5 * p.valley_prominence
+    lo, hi = m, m + 1
+    while lo > 0 and d[lo - 1] <= level:
+        lo -= 1
+    while hi < d.size and d[hi] <= level:
+        hi += 1
+    slowest = s + lo + int(np.argmin(speed[s + lo:s + hi]))
+    a, b = slowest, slowest + 1  # the slow part of the valley around its slowest frame
+    while a > s + lo and speed[a - 1] < p.start_speed:
+        a -= 1
+    while b < s + hi and speed[b] < p.start_speed:
+        b += 1
+    k = min(max((a + b) // 2, s + 2), e - 2)
+    return (_split_valleys((s, k), dist, speed, times, p)
+            + _split_valleys((k, e), dist, speed, times, p))
+
+
+def _find(times: np.ndarray, sig: SegmentSignals, p: SegmentParams, top: bool):
+    """Segments `[start, stop)` of one stretch, with that stretch's rest estimate in `sig`.
+
+    `top` is True for the whole recording; a stretch re-segmented with its own rest
+    pose (`max_gesture_s`) is not re-segmented again."""
+    speed, dist = sig.speed, sig.rest_distance
+    t = times.shape[0]
+    moving = speed > p.stop_speed
+    for a, b in _runs(~moving):  # dips shorter than min_rest_s do not stop a run
+        if 0 < a and b < t and times[b] - times[a - 1] < p.min_rest_s:
+            moving[a:b] = True
+    runs = [
+        (int(a), int(b))
+        for a, b in _runs(moving)
+        if np.any(speed[a:b] > p.start_speed) and dist[a:b].max() >= p.min_excursion
+    ]
+    merged: list[tuple[int, int]] = []
+    for a, b in runs:
+        if merged:
+            pa, pb = merged[-1]
+            gap_rest = (times[a] - times[pb - 1] >= p.min_rest_s
+                        and dist[pb:a].min() <= p.rest_distance)
+            if not gap_rest:
+                merged[-1] = (pa, b)
+                continue
+        merged.append((a, b))
+
+    out: list[tuple[int, int]] = []
+    pieces = [piece for seg in merged for piece in _split_valleys(seg, dist, speed, times, p)]
+    for s, e in pieces:
+        if top and times[e - 1] - times[s] > p.max_gesture_s:
+            away = dist[s:e] > p.rest_distance
+            inner = []
+            if np.count_nonzero(away) >= 10:
+                sub = _rest(sig.smoothed[s:e], sig.velocity[s:e], speed[s:e], sig.upper[s:e],
+                            p, among=away)
+                inner = _find(times[s:e], sub, p, top=False)
+            if len(inner) > 1:
+                out.extend((a + s, b + s) for a, b in inner)
+                continue
+        s, e = _trim(s, e, speed, dist, p)
+        if e - s < 2 or times[e - 1] - times[s] < p.min_gesture_s:
+            continue
+        if dist[s:e].max() < p.min_excursion:
+            continue
+        if p.drop_cut_end and e == t and dist[e - 1] > p.rest_distance:
+            continue
+        out.append((s, e))
+    if top and len(out) >= 3 and p.min_relative_excursion > 0:
+        peaks = np.array([dist[s:e].max() for s, e in out])
+        keep = (peaks >= p.clear_excursion) | (
+            peaks >= p.min_relative_excursion * np.median(peaks))
+        out = [seg for seg, k in zip(out, keep, strict=True) if k]
+    return out
+
+
+def _pad(segs: list[tuple[int, int]], times: np.ndarray, pad_s: float):
+    """Widen each segment by `pad_s` seconds each side, never past the middle of a gap."""
+    t = times.shape[0]
+    out = []
+    for i, (s, e) in enumerate(segs):
+        lo_lim = 0 if i == 0 else (segs[i - 1][1] + s + 1) // 2
+        hi_lim = t if i == len(segs) - 1 else (e + segs[i + 1][0] + 1) // 2
+        s2 = int(np.searchsorted(times, times[s] - pad_s, side="left"))
+        e2 = int(np.searchsorted(times, times[e - 1] + pad_s, side="right"))
+        out.append((max(s2, lo_lim, 0), min(e2, hi_lim, t)))
+    return out
+
+
+def segment_gestures(
+    times, angles, params: SegmentParams | None = None, **overrides
+) -> np.ndarray:
+    """Find the gestures in a continuous recording of one arm.
+
+    **Arguments:**
+
+    - `times`: `(T,)` frame times, seconds, strictly increasing (they may jitter).
+    - `angles`: `(T, 4)` elevation, azimuth, twist, flexion, degrees
+      (`gesture_prims.kinematics.arm_angles`; elevation -90 is hanging).
+    - `params`: a `SegmentParams`, None for the defaults.
+    - `**overrides`: fields of `SegmentParams` to change, e.g. `start_speed=60.0`.
+
+    **Returns:** `(M, 2)` int64, `[start, stop)` frame indices of the `M` gestures in
+    time order, not overlapping; `(0, 2)` if there is none.
+
+    See the module docstring for the method.
+    """
+    p = _params(params, overrides)
+    times, angles = _check_stream(times, angles)
+    if times.shape[0] < 3:
+        return np.zeros((0, 2), np.int64)
+    sig = _signals(times, angles, p)
+    segs = _pad(_find(times, sig, p, top=True), times, p.pad_s)
+    return np.asarray(segs, dtype=np.int64).reshape(-1, 2)
+
+
+def _trim(s: int, e: int, speed: np.ndarray, dist: np.ndarray, p: SegmentParams):
+    """Drop the still, near-rest frames at both ends of `[s, e)`."""
+    quiet = (speed <= p.stop_speed) & (dist <= p.rest_distance)
+    while s < e and quiet[s]:
+        s += 1
+    while e > s and quiet[e - 1]:
+        e -= 1
+    return s, e
+
+
+def split_repetitions(
+    times,
+    angles,
+    segments=None,
+    n: int = 100,
+    spacing: str = "time",
+    boundary: str = "not-a-knot",
+    params: SegmentParams | None = None,
+    **overrides,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Cut a continuous recording into repetitions and resample each onto `n` samples.
+
+    **Arguments:**
+
+    - `times`, `angles`: `(T,)` seconds and `(T, D)` degrees, the whole recording.
+    - `segments`: `(M, 2)` `[start, stop)` frame indices, or None to find them with
+      `segment_gestures(times, angles, params, **overrides)` (then `D` must be 4).
+    - `n`, `spacing`, `boundary`: as for `gesture_prims.resample_many`.
+
+    **Returns:** `(X (M, n, D) degrees, segments (M, 2))`. Raises `InputError` when no
+    segment is found or a segment has fewer than 2 frames.
+    """
+    if segments is None:
+        segments = segment_gestures(times, angles, params, **overrides)
+    times = float_array("times", times, 1, "(T,)")
+    angles = float_array("angles", angles, 2, "(T, D)")
+    segments = _check_segments(segments, times.shape[0])
+    if segments.shape[0] == 0:
+        raise InputError("segments: no gesture found in the recording; expected at least one")
+    x = resample_many(
+        [times[a:b] for a, b in segments],
+        [angles[a:b] for a, b in segments],
+        n=n, spacing=spacing, boundary=boundary,
+    )
+    return np.asarray(x), segments
+
+
+def _check_segments(segments, t: int) -> np.ndarray:
+    """`segments` as an `(M, 2)` int64 array of valid `[start, stop)` indices into `T = t`."""
+    seg = np.asarray(segments)
+    if seg.size == 0:
+        return np.zeros((0, 2), np.int64)
+    if seg.ndim != 2 or seg.shape[1] != 2:
+        raise InputError(f"segments: expected shape (M, 2) [start, stop), got shape {seg.shape}")
+    if not np.issubdtype(seg.dtype, np.integer):
+        if not (np.issubdtype(seg.dtype, np.floating) and np.all(np.mod(seg, 1) == 0)):
+            raise InputError(f"segments: expected integer frame indices, got {seg.dtype} values")
+    seg = seg.astype(np.int64)
+    for i, (a, b) in enumerate(seg):
+        if not (0 <= a and a + 2 <= b <= t):
+            raise InputError(
+                f"segments[{i}]: expected 0 <= start, stop <= {t} and at least 2 frames, "
+                f"got [{a}, {b})"
+            )
+    return seg
+
+
+def segment_overlap(found, truth) -> np.ndarray:
+    """How well found segments match true ones: intersection over union.
+
+    **Arguments:** `found` `(M, 2)` and `truth` `(K, 2)`, `[start, stop)` frame indices.
+
+    **Returns:** `(K,)`: for each true interval, its intersection over union (in frames)
+    with the found segment that overlaps it most; 0 where none does.
+    """
+    found = np.asarray(found, dtype=float).reshape(-1, 2)
+    truth = np.asarray(truth, dtype=float).reshape(-1, 2)
+    if found.shape[0] == 0:
+        return np.zeros(truth.shape[0])
+    lo = np.maximum(truth[:, None, 0], found[None, :, 0])
+    hi = np.minimum(truth[:, None, 1], found[None, :, 1])
+    inter = np.clip(hi - lo, 0, None)
+    size_t = truth[:, 1] - truth[:, 0]
+    size_f = found[:, 1] - found[:, 0]
+    union = size_t[:, None] + size_f[None, :] - inter
+    iou = np.where(union > 0, inter / np.where(union > 0, union, 1), 0.0)
+    return iou.max(axis=1)

@@ -1,0 +1,52 @@
+"""Real motion-capture files and the dataset format.
+
+- MSRC-12 Kinect recordings (`load_msrc12`, `load_msrc12_folder`), see `_msrc12.py`.
+- BVH skeletons (`load_bvh`, `bvh_arm_angles`), see `_bvh.py`.
+- Datasets of resampled repetitions on disk (`save_dataset`, `load_dataset`,
+  `build_dataset`, `msrc12_dataset`), see `_dataset.py`.
+
+Plain Python/NumPy; nothing here runs under jit.
+"""
+
+from ._bvh import BvhMotion, bvh_arm_angles, bvh_arm_joints, load_bvh
+from ._dataset import (
+    Dataset,
+    ManifestRow,
+    Recording,
+    build_dataset,
+    load_dataset,
+    msrc12_dataset,
+    save_dataset,
+)
+from ._msrc12 import (
+    GESTURE_NAMES,
+    JOINT_NAMES,
+    Msrc12Recording,
+    list_msrc12,
+    load_msrc12,
+    load_msrc12_folder,
+    read_msrc12_csv,
+    read_msrc12_tags,
+)
+
+__all__ = [
+    "GESTURE_NAMES",
+    "JOINT_NAMES",
+    "BvhMotion",
+    "Dataset",
+    "ManifestRow",
+    "Msrc12Recording",
+    "Recording",
+    "build_dataset",
+    "bvh_arm_angles",
+    "bvh_arm_joints",
+    "list_msrc12",
+    "load_bvh",
+    "load_dataset",
+    "load_msrc12",
+    "load_msrc12_folder",
+    "msrc12_dataset",
+    "read_msrc12_csv",
+    "read_msrc12_tags",
+    "save_dataset",
+]

@@ -78,6 +78,20 @@ def _cmd_run(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_reprocess(args: argparse.Namespace) -> int:
+    from ._config import Config, apply_overrides, load_config
+    from ._parallel import enable_compilation_cache
+    from ._reprocess import reprocess
+
+    cfg = load_config(args.config, args.overrides) if args.config else apply_overrides(
+        Config(), args.overrides)
+    enable_compilation_cache(args.cache_dir)
+    summary = reprocess(Path(args.input), Path(args.out), cfg)
+    print(f"{len(summary['done'])} processed, {len(summary['skipped'])} up to date, "
+          f"{len(summary['failed'])} failed; outputs in {args.out}/")
+    return 1 if summary["failed"] else 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     from . import __version__
     from .ingest._cli import add_commands as add_ingest_commands
@@ -108,6 +122,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("overrides", nargs="*", metavar="key=value",
                    help="config overrides, e.g. primitives.k_max=6")
     p.set_defaults(func=_cmd_run)
+    p = sub.add_parser("reprocess", help="every recording set or dataset under a folder")
+    p.add_argument("input", help="folder searched for recordings, recording sets, datasets")
+    p.add_argument("--out", required=True, help="output folder")
+    p.add_argument("--config", help="TOML config (default: the built-in defaults)")
+    p.add_argument("--cache-dir", default=None, help="JAX compilation cache folder")
+    p.add_argument("overrides", nargs="*", metavar="key=value", help="config overrides")
+    p.set_defaults(func=_cmd_reprocess)
     add_ingest_commands(sub)
     add_simulate_commands(sub)
     return parser

@@ -83,75 +83,64 @@ def _label_segments(found: np.ndarray, rows: list[dict]) -> list[tuple[dict, int
     return [(rows[0], int(s), int(e)) for s, e in found]
 
 
-def _segments_to_reps(items, cfg: Config) -> Repetitions:
-    """items: (gesture, subject, source, times (T,), angles (T, 4)) -> resampled groups."""
-    from ._resample import resample_many
-
-    names = sorted({g for g, *_ in items}, key=lambda n: [g for g, *_ in items].index(n))
-    x, subjects, sources = [], [], []
-    r = cfg.resampling
-    for name in names:
-        group = [it for it in items if it[0] == name]
-        x.append(np.asarray(resample_many([it[3] for it in group], [it[4] for it in group],
-                                          n=r.n, spacing=r.spacing, boundary=r.boundary)))
-        subjects.append([it[1] for it in group])
-        sources.append([it[2] for it in group])
+def reps_from_dataset_object(ds) -> Repetitions:
+    """`Repetitions` from a `gesture_prims.io.Dataset` (loaded or built in memory)."""
+    names = [str(n) for n in ds.names]
+    rows = {name: sorted((r for r in ds.manifest if r.gesture == name), key=lambda r: r.index)
+            for name in names}
+    x = [np.asarray(ds.repetitions(g)) for g in range(len(names))]
+    subjects = [[r.subject or "?" for r in rows[n]] or ["?"] * len(x[g])
+                for g, n in enumerate(names)]
+    sources = [[f"{r.source}[{r.start}:{r.stop}]" for r in rows[n]] or [""] * len(x[g])
+               for g, n in enumerate(names)]
     return Repetitions(names, x, subjects, sources)
 
 
-def reps_from_recordings(folder: Path, cfg: Config, skip: list | None = None) -> Repetitions:
-    """Every recording named in `folder/manifest.csv`: angles, segments, labels."""
-    from ._segment import segment_gestures
+def reps_from_recordings(folder: Path, cfg: Config) -> Repetitions:
+    """Every recording named in `folder/manifest.csv`: angles, segments, labels (by
+    overlap with the manifest's frames where it has them), resampled."""
+    from ._segment import segment_gestures, split_repetitions
 
     rows = _read_manifest(folder)
     by_source: dict[str, list[dict]] = {}
     for row in rows:
         by_source.setdefault(row["source"], []).append(row)
-    items = []
+    groups: dict[str, tuple[list, list, list]] = {}
+    r = cfg.resampling
     for source, source_rows in by_source.items():
-        try:
-            times, angles = _recording_angles(folder / source)
-            found = segment_gestures(times, angles, **cfg.segmentation)
-        except (InputError, OSError) as err:
-            if skip is None:
-                raise
-            skip.append((str(folder / source), str(err)))
+        times, angles = _recording_angles(folder / source)
+        found = segment_gestures(times, angles, **cfg.segmentation)
+        labelled = _label_segments(found, source_rows)
+        if not labelled:
             continue
-        for row, s, e in _label_segments(found, source_rows):
-            items.append((row["gesture"], row["subject"], f"{source}[{s}:{e}]",
-                          times[s:e], angles[s:e]))
-    if not items:
+        segs = np.array([[s, e] for _, s, e in labelled])
+        x, _ = split_repetitions(times, angles, segs, n=r.n, spacing=r.spacing,
+                                 boundary=r.boundary)
+        for (row, s, e), rep in zip(labelled, x, strict=True):
+            xs, subjects, sources = groups.setdefault(row["gesture"], ([], [], []))
+            xs.append(rep)
+            subjects.append(row["subject"])
+            sources.append(f"{source}[{s}:{e}]")
+    if not groups:
         raise InputError(f"{folder}: no gesture segments found in any recording")
-    return _segments_to_reps(items, cfg)
+    names = list(groups)
+    return Repetitions(names, [np.stack(groups[n][0]) for n in names],
+                       [groups[n][1] for n in names], [groups[n][2] for n in names])
 
 
 def reps_from_msrc12(folder: Path, cfg: Config) -> Repetitions:
-    """MSRC-12 recordings: segments that hold a tagged action point, labelled by file."""
-    from ._segment import segment_gestures
-    from .io import load_msrc12_folder
+    """MSRC-12 recordings, one gesture per MSRC gesture id (`io.msrc12_dataset`)."""
+    from .io import msrc12_dataset
 
-    items = []
-    for rec in load_msrc12_folder(folder, side=cfg.dataset.side):
-        found = segment_gestures(rec.times, rec.angles, **cfg.segmentation)
-        tags = np.asarray(rec.tag_frames)
-        for s, e in found:
-            if np.any((tags >= s) & (tags < e)):
-                items.append((rec.gesture_name, rec.subject, f"{rec.path.name}[{s}:{e}]",
-                              rec.times[s:e], rec.angles[s:e]))
-    if not items:
-        raise InputError(f"{folder}: no MSRC-12 recordings with tagged gestures")
-    return _segments_to_reps(items, cfg)
+    r = cfg.resampling
+    return reps_from_dataset_object(msrc12_dataset(folder, n=r.n, side=cfg.dataset.side,
+                                                   spacing=r.spacing, **cfg.segmentation))
 
 
 def reps_from_dataset(folder: Path) -> Repetitions:
     from .io import load_dataset
 
-    ds = load_dataset(folder)
-    x, names = np.asarray(ds.X), [str(n) for n in ds.names]
-    counts = getattr(ds, "counts", None)
-    counts = [x.shape[1]] * len(names) if counts is None else [int(c) for c in counts]
-    return Repetitions(names, [x[g, : counts[g]] for g in range(len(names))],
-                       [["?"] * c for c in counts], [[str(folder)] * c for c in counts])
+    return reps_from_dataset_object(load_dataset(folder))
 
 
 def load_repetitions(cfg: Config, workdir: Path) -> Repetitions:

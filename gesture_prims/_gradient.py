@@ -15,10 +15,15 @@ so the times stay ordered inside (0, 1), at least `gap` apart, for any z.
 start. Knot values come from `m~(t)` (the natural spline through the N mean
 samples), so E is smooth in the times.
 
-Residuals `r_ij = sqrt(w_i beta_i(t_j)) (m_i(t_j) - c_i(t_j))` with `E = sum r^2`
-suit Levenberg-Marquardt (`optx.least_squares`), the default after the
-comparison in `experiments/compare_solvers.py`; `solver="bfgs"` minimises E
-directly with `optx.minimise` and BFGS.
+Solvers. The residuals `r_ij = sqrt(w_i beta_i(t_j)) (m_i(t_j) - c_i(t_j))`, with
+`E = sum r^2`, suit Levenberg-Marquardt (`optx.least_squares`,
+``solver="levenberg-marquardt"``); BFGS (`optx.minimise`, ``solver="bfgs"``, the
+default) minimises E directly. `experiments/compare_methods.py` runs both on the same
+problems (the simulated eight gestures, density "det", k = 1..10, one start at the
+local solution, 2-core CPU, after compilation): BFGS 0.26 s, LM 3.6 s, the same
+median E / E_local at k = 10 (0.729), and the same worst case. Earlier runs on other
+data had LM ending higher (0.85-0.89 against BFGS 0.83) and hitting its step limit.
+BFGS is the default: as good, about ten times faster.
 
 Starts. E has several basins, and the local solution is not always in the
 deepest. Every k is solved from `n_starts` starts at once and the best end

@@ -100,3 +100,18 @@ def test_simulate_command(tmp_path):
     assert (tmp_path / "d" / "recordings" / "s1" / "raw.bin").stat().st_size > 0
     again = subprocess.run(run, capture_output=True, text=True, timeout=120)
     assert again.returncode == 2 and "already holds" in again.stderr
+
+
+def test_segmentation_finds_every_simulated_gesture(sessions):
+    """Acceptance: on the simulator's continuous streams (angles from noisy receivers)
+    every gesture is found with IoU >= 0.8 and there are no extra segments."""
+    import gesture_prims as gp
+
+    for session, rng in sessions:
+        stream = sensor_stream(session, rng)
+        pos, rot = stream.positions, stream.rotations
+        angles = arm_angles(rot[:, 0], pos[:, 1], pos[:, 2], pos[:, 3], upper_arm_rot=rot[:, 2])
+        found = gp.segment_gestures(session.times, angles)
+        assert len(found) == len(session.segments)  # no extra, none missing
+        iou = gp._segment.segment_overlap(found, session.segments[:, 1:])
+        assert iou.min() >= 0.8, iou.min()

@@ -34,6 +34,14 @@ def float_array(name: str, x, min_ndim: int, dims: str) -> np.ndarray | jax.Arra
         raise InputError(f"{name}: expected shape {dims}, got shape {arr.shape}")
     if not np.issubdtype(arr.dtype, np.floating):
         arr = arr.astype(np.float64)
+    elif isinstance(x, jax.Array):
+        _check_finite(name, arr)
+        return x  # checked on a host copy; the device array (and its sharding) is kept
+    _check_finite(name, arr)
+    return arr
+
+
+def _check_finite(name: str, arr: np.ndarray) -> None:
     n_bad = int(np.size(arr) - np.count_nonzero(np.isfinite(arr)))
     if n_bad:
         first = tuple(int(i) for i in np.argwhere(~np.isfinite(arr))[0])
@@ -41,7 +49,6 @@ def float_array(name: str, x, min_ndim: int, dims: str) -> np.ndarray | jax.Arra
             f"{name}: {n_bad} value(s) are NaN or infinite (first at index {first}); "
             "expected finite numbers (drop or interpolate missing samples first)"
         )
-    return arr
 
 
 def check_boundary(boundary: str) -> str:

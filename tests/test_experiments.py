@@ -1,0 +1,148 @@
+"""Config validation, `gesture-prims run` (results.json schema), and `reprocess`."""
+
+import json
+import math
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from gesture_prims._config import ConfigError, apply_overrides, config_to_toml, load_config
+
+SMALL = ["dataset.subjects=2", "dataset.reps=3", "primitives.k_max=4",
+         "primitives.exhaustive_k=1", "primitives.n_starts=2", "resampling.n=40"]
+
+
+def _cli(*args, timeout=600):
+    return subprocess.run([sys.executable, "-m", "gesture_prims", *args], capture_output=True,
+                          text=True, timeout=timeout)
+
+
+def test_paper_config_mirrors_the_paper():
+    cfg = load_config("configs/paper.toml")
+    assert (cfg.dataset.subjects, cfg.dataset.reps, cfg.primitives.k_max) == (3, 10, 10)
+    assert set(cfg.primitives.densities) == {"none", "det"}
+    assert set(cfg.primitives.methods) == {"greedy", "local", "gradient"}
+    assert load_config("configs/msrc12.toml").dataset.source == "msrc12"
+
+
+@pytest.mark.parametrize("text,words", [
+    ("[dataset]\nsubjectz = 3\n", "[dataset] subjectz: unknown key"),
+    ("[primitives]\nk_max = 'ten'\n", "[primitives] k_max: expected an integer"),
+    ("[primitives]\nmethods = ['greedy', 'simplex']\n", "expected one of"),
+    ("[primitives]\nweights = [0.5, 0.5, 0.5, 0.5]\n", "summing to 1"),
+    ("[plots]\nx = 1\n", "[plots]: unknown table"),
+    ("[segmentation]\nstart_sped = 3.0\n", "[segmentation] start_sped: unknown key"),
+    ("[output]\nfigures = 1\n", "expected true or false"),
+    ("not toml at all", "not valid TOML"),
+])
+def test_config_errors_name_the_key_and_the_file(tmp_path, text, words):
+    path = tmp_path / "bad.toml"
+    path.write_text(text)
+    with pytest.raises(ConfigError) as info:
+        load_config(path)
+    assert words in str(info.value) and str(path) in str(info.value)
+
+
+def test_overrides_use_the_same_validation(tmp_path):
+    cfg = load_config("configs/paper.toml", ["primitives.k_max=6", "dataset.source=msrc12",
+                                             "dataset.path=somewhere",
+                                             "segmentation.start_speed=50"])
+    assert cfg.primitives.k_max == 6 and cfg.dataset.source == "msrc12"
+    assert cfg.segmentation == {"start_speed": 50.0}
+    for bad, words in [("primitives.k_max=six", "expected an integer"),
+                       ("primitives.kmax=6", "unknown key"), ("k_max=6", "table.key=value"),
+                       ("dataset.source=nowhere", "expected one of")]:
+        with pytest.raises(ConfigError, match=words):
+            apply_overrides(cfg, [bad])
+    # the resolved TOML reads back to the same config
+    path = tmp_path / "resolved.toml"
+    path.write_text(config_to_toml(cfg))
+    again = load_config(path)
+    # the same config (compared as text: the NaN threshold is not equal to itself)
+    assert config_to_toml(again).splitlines()[1:] == config_to_toml(cfg).splitlines()[1:]
+    assert again.segmentation == cfg.segmentation and again.dataset == cfg.dataset
+
+
+@pytest.fixture(scope="module")
+def small_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("run") / "paper"
+    proc = _cli("run", "configs/paper.toml", "--out", str(out),
+                "--cache-dir", str(out.parent / "cache"), *SMALL)
+    assert proc.returncode == 0, proc.stderr
+    return out, proc
+
+
+def test_run_writes_the_results_schema(small_run):
+    out, proc = small_run
+    assert str(out) in proc.stdout
+    res = json.loads((out / "results.json").read_text())
+    assert res["schema"] == "gesture-prims results v1"
+    assert {"package_version", "git_commit", "jax_version", "devices", "wall_seconds"} <= set(
+        res["provenance"])
+    names = [g["name"] for g in res["gestures"]]
+    assert len(names) == 8 and "move_left" in names
+    expect = {f"{m}/{d}" for m in ("greedy", "local", "gradient", "exhaustive")
+              for d in ("none", "det")}
+    assert set(res["variants"]) == expect
+    for g in res["gestures"]:
+        assert g["repetitions"] == 6  # 2 subjects x 3 repetitions, all segmented
+        for name, v in g["variants"].items():
+            k = 1 if name.startswith("exhaustive") else 4
+            assert len(v["error_curve"]) == k + 1 and len(v["rms_degrees"]) == k + 1
+            assert [len(t) for t in v["primitive_times"]] == list(range(1, k + 1))
+            assert all(0 < t < 1 for ts in v["primitive_times"] for t in ts)
+            assert all(math.isfinite(e) for e in v["error_curve"])
+        # optimisation never loses to greedy, gradient never to local
+        local, grad = g["variants"]["local/det"], g["variants"]["gradient/det"]
+        assert all(b <= a * (1 + 1e-9) for a, b in zip(local["error_curve"],
+                                                          grad["error_curve"], strict=True))
+    assert (out / "config.toml").read_text().startswith("# resolved from")
+    assert "k_max = 4" in (out / "config.toml").read_text()
+    report = (out / "report.md").read_text()
+    assert "RMS reconstruction error" in report and "fig7_error.png" in report
+    for fig in ("fig7_error.png", "fig5_6_reconstruction.png", "fig2_density.png"):
+        assert (out / "figures" / fig).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_run_rejects_bad_input_in_one_line(tmp_path):
+    proc = _cli("run", "configs/paper.toml", "primitives.k_max=zero", "--out", str(tmp_path))
+    assert proc.returncode == 2 and len(proc.stderr.strip().splitlines()) == 1
+    assert "k_max" in proc.stderr and "Traceback" not in proc.stderr
+    proc = _cli("run", str(tmp_path / "missing.toml"))
+    assert proc.returncode == 2 and "cannot read" in proc.stderr
+
+
+def test_reprocess_resume_and_corrupt_input(small_run, tmp_path):
+    from gesture_prims.io import save_dataset
+
+    run_out, _ = small_run
+    inputs = tmp_path / "inputs"
+    # a recording set (the run's simulated data), a dataset, and a corrupt dataset
+    import shutil
+
+    shutil.copytree(run_out / "data", inputs / "lab")
+    rng = np.random.default_rng(0)
+    x = rng.normal(size=(2, 6, 40, 4)).cumsum(axis=2)
+    save_dataset(inputs / "saved", x, ["a", "b"])
+    (inputs / "broken").mkdir()
+    (inputs / "broken" / "dataset.npz").write_bytes(b"this is not a zip file")
+    out = tmp_path / "out"
+    args = ["reprocess", str(inputs), "--out", str(out), *SMALL]
+    first = _cli(*args)
+    assert first.returncode == 1  # one input failed
+    assert "broken" in first.stderr and "Traceback" not in first.stderr
+    assert "2 processed, 0 up to date, 1 failed" in first.stdout
+    lab = json.loads((out / "lab" / "results.json").read_text())
+    assert len(lab["gestures"]) == 8
+    saved = json.loads((out / "saved" / "results.json").read_text())
+    assert [g["name"] for g in saved["gestures"]] == ["a", "b"]
+    stamps = {p: p.stat().st_mtime_ns for p in out.rglob("*") if p.is_file()}
+    second = _cli(*args)
+    assert "0 processed, 2 up to date, 1 failed" in second.stdout
+    assert {p: p.stat().st_mtime_ns for p in out.rglob("*") if p.is_file()} == stamps
+    # a changed config is a new key: reprocessed
+    third = _cli("reprocess", str(inputs), "--out", str(out), *SMALL, "primitives.k_max=3")
+    assert "2 processed" in third.stdout
+    assert not list(out.rglob("*.tmp"))

@@ -6,7 +6,7 @@ mode (``jax_enable_x64``); pass float32 arrays for the accelerator mode.
 """
 
 from . import _jax  # noqa: F401, I001  (float64 before anything else)
-from . import ingest, io, kinematics
+from . import ingest, io, kinematics, recognition
 from ._criterion import criterion, mean_curve, reconstruct, sample_grid, total_error
 from ._errors import InputError
 from ._primitives import Primitives, find_primitives, solver_message
@@ -21,6 +21,7 @@ __all__ = [
     "ingest",
     "io",
     "kinematics",
+    "recognition",
     "InputError",
     "Primitives",
     "SegmentParams",

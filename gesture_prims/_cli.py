@@ -95,6 +95,7 @@ def _cmd_reprocess(args: argparse.Namespace) -> int:
 def build_parser() -> argparse.ArgumentParser:
     from . import __version__
     from .ingest._cli import add_commands as add_ingest_commands
+    from .recognition._cli import add_commands as add_recognition_commands
     from .simulate._cli import add_commands as add_simulate_commands
 
     parser = argparse.ArgumentParser(
@@ -131,6 +132,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_cmd_reprocess)
     add_ingest_commands(sub)
     add_simulate_commands(sub)
+    add_recognition_commands(sub)
     return parser
 
 

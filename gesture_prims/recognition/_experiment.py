@@ -1,0 +1,719 @@
+"""The recognition experiment: leave-one-subject-out accuracy against the number of primitives.
+
+    load_labelled(cfg, workdir)          a config's dataset as labelled repetitions, with the
+                                         raw segments (for DTW) and whole streams
+    evaluate(data, rcfg)                 every variant and baseline, every fold -> results
+    run_recognition(cfg, rcfg, out)      the above, written to OUT (json, md, png)
+
+Protocol. Each subject in turn is the test subject; the models are fitted on the
+other subjects' repetitions (their subjects calibrate the reject thresholds,
+leave-one-subject-out inside the training set). One placement with K = k_max per
+fold and variant gives every k through `PrimitiveModel.at_k` (the k-subsets of
+`Primitives.times_per_k`). Accuracy is pooled over the folds: correct answers of
+the nearest class over all test repetitions. Rejection ("none of these") is
+reported separately: the fraction of true gestures of known classes rejected,
+and (open set) the fraction of a class left out of training that is rejected.
+With fewer than two subjects (a saved dataset without subjects), `folds` folds
+by repetition index replace the subjects.
+"""
+
+import csv
+import dataclasses
+import math
+import re
+import time
+import tomllib
+import typing
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .._config import (
+    Config,
+    ConfigError,
+    DatasetConfig,
+    _coerce,
+    apply_overrides,
+    build_config,
+    config_to_toml,
+    resolve_path,
+)
+from .._errors import InputError
+from .._files import write_bytes_atomic, write_json_atomic
+from ._dtw import dtw_distances, nearest_neighbour_scores
+from ._model import METHODS, fit, fit_trajectory, recognition_from_scores
+from ._stream import StreamRecogniser, _recording_stream, recognise_stream
+
+SCHEMA = "gesture-prims recognition v1"
+
+
+@dataclass(frozen=True)
+class RecognitionConfig:
+    """The ``[recognition]`` table of a config (every key optional).
+
+    - `k_max`: primitives per class, k = 1..k_max evaluated.
+    - `methods`, `densities`: the placement variants (every combination).
+    - `uniform`: also evaluate k evenly spaced times (a placement control).
+    - `tolerance`, `n_offsets`, `shrinkage`, `min_std`, `reject_quantile`, `reject_scale`,
+      `n_starts`: as for `fit`.
+    - `trajectory`: the full-trajectory Mahalanobis baseline (without a time tolerance, and
+      with `tolerance`).
+    - `dtw`, `dtw_band`: the 1-NN DTW baseline on the raw segments; band NaN = none.
+    - `table_k`: the k of the confusion matrices, open-set and streaming checks.
+    - `open_set`: leave each class out of training in turn and count its rejections.
+    - `stream`, `stream_method`, `stream_density`, `stream_hop_s`: run the held-out
+      subjects' whole recordings through a `StreamRecogniser`.
+    - `folds`: folds by repetition when there are fewer than two subjects.
+    - `figure`: draw recognition.png (matplotlib).
+    """
+
+    k_max: int = 10
+    methods: tuple[str, ...] = ("greedy", "local", "gradient")
+    densities: tuple[str, ...] = ("none", "det")
+    uniform: bool = True
+    tolerance: float = 0.05
+    n_offsets: int = 11
+    shrinkage: float = 0.1
+    min_std: float = 1.0
+    reject_quantile: float = 0.99
+    reject_scale: float = 1.5
+    n_starts: int = 8
+    trajectory: bool = True
+    dtw: bool = True
+    dtw_band: float = math.nan
+    table_k: int = 6
+    open_set: bool = True
+    stream: bool = True
+    stream_method: str = "local"
+    stream_density: str = "det"
+    stream_hop_s: float = 0.5
+    folds: int = 3
+    figure: bool = True
+
+
+_CHOICES = {"methods": METHODS[:4], "densities": ("none", "det", "diag"),
+            "stream_method": METHODS, "stream_density": ("none", "det", "diag")}
+
+
+def recognition_config(raw: dict, origin: str, base: RecognitionConfig | None = None
+                       ) -> RecognitionConfig:
+    """A validated `RecognitionConfig` from a ``[recognition]`` mapping."""
+    base = base or RecognitionConfig()
+    hints = typing.get_type_hints(RecognitionConfig)
+    values = {}
+    for key, value in raw.items():
+        where = f"{origin}: [recognition] {key}"
+        if key not in hints:
+            raise ConfigError(f"{where}: unknown key; expected one of {sorted(hints)}")
+        value = _coerce(value, hints[key], where)
+        for v in value if isinstance(value, tuple) else (value,):
+            if key in _CHOICES and v not in _CHOICES[key]:
+                raise ConfigError(f"{where}: expected one of {_CHOICES[key]}, got {v!r}")
+        values[key] = value
+    rc = dataclasses.replace(base, **values)
+    if not 1 <= rc.k_max <= 50 or not 1 <= rc.table_k <= rc.k_max:
+        raise ConfigError(f"{origin}: [recognition] expected 1 <= table_k <= k_max <= 50, got "
+                          f"table_k = {rc.table_k}, k_max = {rc.k_max}")
+    if not 0 <= rc.tolerance < 0.5 or rc.n_offsets < 1 or rc.n_starts < 1 or rc.folds < 2:
+        raise ConfigError(f"{origin}: [recognition] expected 0 <= tolerance < 0.5, n_offsets, "
+                          "n_starts >= 1 and folds >= 2")
+    if not 0 <= rc.shrinkage <= 1 or rc.min_std < 0 or not 0 < rc.reject_quantile <= 1 \
+            or not rc.reject_scale > 0:
+        raise ConfigError(f"{origin}: [recognition] expected shrinkage in [0, 1], min_std >= 0, "
+                          "reject_quantile in (0, 1], reject_scale > 0")
+    return rc
+
+
+def load_recognition_config(path, overrides=()) -> tuple[Config, RecognitionConfig]:
+    """Read a TOML config: the experiment tables of `gesture_prims._config` plus an
+    optional ``[recognition]`` table; ``table.key=value`` overrides, ``recognition.*``
+    included."""
+    path = Path(path)
+    try:
+        raw = tomllib.loads(path.read_text())
+    except OSError as err:
+        raise ConfigError(f"{path}: cannot read the config ({err.strerror})") from None
+    except tomllib.TOMLDecodeError as err:
+        raise ConfigError(f"{path}: not valid TOML ({err})") from None
+    rec_raw = raw.pop("recognition", {})
+    if not isinstance(rec_raw, dict):
+        raise ConfigError(f"{path}: recognition: expected a table [recognition]")
+    cfg = dataclasses.replace(build_config(raw, str(path)), source_file=str(path.resolve()))
+    rcfg = recognition_config(rec_raw, str(path))
+    return apply_recognition_overrides(cfg, rcfg, overrides)
+
+
+def apply_recognition_overrides(cfg: Config, rcfg: RecognitionConfig, overrides
+                                ) -> tuple[Config, RecognitionConfig]:
+    """Split ``recognition.key=value`` overrides from the others and apply both."""
+    rest = []
+    for item in overrides:
+        key, sep, text = item.partition("=")
+        if key.strip().startswith("recognition.") and sep:
+            name = key.strip().partition(".")[2]
+            try:
+                value = tomllib.loads(f"v = {text.strip()}")["v"]
+            except tomllib.TOMLDecodeError:
+                value = text.strip()
+            rcfg = recognition_config({name: value}, f"override {item!r}", base=rcfg)
+        else:
+            rest.append(item)
+    return apply_overrides(cfg, rest), rcfg
+
+
+def config_for_data(path: Path) -> Config:
+    """A default config reading the data folder `path`: a saved dataset (dataset.npz), a
+    recordings folder (manifest.csv) or an MSRC-12 folder (.csv + .tagstream)."""
+    path = Path(path).resolve()
+    if not path.is_dir():
+        raise InputError(f"{path}: expected a TOML config file or a data folder")
+    if (path / "dataset.npz").is_file():  # gesture_prims.io.save_dataset
+        source = "dataset"
+    elif (path / "manifest.csv").is_file():
+        source = "recordings"
+    elif any(path.glob("*.tagstream")):
+        source = "msrc12"
+    else:
+        raise InputError(f"{path}: not a data folder; expected a recordings folder with "
+                         "manifest.csv, MSRC-12 .csv/.tagstream files or a saved dataset "
+                         "(dataset.npz)")
+    return Config(dataset=DatasetConfig(source=source, path=str(path)), source_file="")
+
+
+def recognition_toml(cfg: Config, rcfg: RecognitionConfig) -> str:
+    """The resolved config, the ``[recognition]`` table included."""
+    from .._config import _toml_value
+
+    lines = [config_to_toml(cfg).rstrip("\n"), "", "[recognition]"]
+    lines += [f"{k} = {_toml_value(v)}" for k, v in dataclasses.asdict(rcfg).items()]
+    return "\n".join(lines) + "\n"
+
+
+# --- data ---------------------------------------------------------------------------------
+
+
+@dataclass
+class Stream:
+    """A whole recording of one subject, for the streaming check.
+
+    - `times` `(T,)` seconds, `angles` `(T, 4)` degrees.
+    - `truth`: `(label, start, stop)` frames of each true repetition, where known.
+    - `tags`: `(label, frame)` action points (MSRC-12), where known.
+    """
+
+    subject: str
+    name: str
+    times: np.ndarray
+    angles: np.ndarray
+    truth: list = field(default_factory=list)
+    tags: list = field(default_factory=list)
+
+
+@dataclass
+class LabelledData:
+    """Labelled repetitions of one dataset.
+
+    - `x`: `(M, N, 4)` resampled repetitions, degrees; `labels`, `subjects`: `(M,)` str.
+    - `raw`: the `M` raw segments `(T_i, 4)` at the recording's frame rate, or None.
+    - `sources`: where each repetition came from; `classes`: class names in order.
+    - `streams`: the whole recordings (empty for a saved dataset).
+    """
+
+    description: str
+    x: np.ndarray
+    labels: np.ndarray
+    subjects: np.ndarray
+    raw: list | None
+    sources: list
+    classes: list
+    streams: list
+
+
+_SOURCE = re.compile(r"^(?P<file>.*)\[(?P<start>\d+):(?P<stop>\d+)\]$")
+
+
+def _manifest_truth(folder: Path) -> dict[str, list]:
+    """`(gesture, start, stop)` frames per recording source, from a recordings manifest."""
+    path = folder / "manifest.csv"
+    if not path.is_file():
+        return {}
+    out: dict[str, list] = {}
+    with open(path, newline="") as f:
+        for row in csv.DictReader(f):
+            if row.get("start", "") not in ("", None) and row.get("stop", "") not in ("", None):
+                out.setdefault(row["source"], []).append(
+                    (row["gesture"], int(row["start"]), int(row["stop"])))
+    return out
+
+
+def _streams_and_raw(cfg: Config, folder: Path, sources: list, subjects: list,
+                     labels: list) -> tuple[list | None, list]:
+    """The raw segment of every repetition (from its source ``file[start:stop]``) and the
+    whole recordings; (None, []) where the sources do not name readable recordings."""
+    parsed = [_SOURCE.match(str(s)) for s in sources]
+    if not parsed or not all(parsed):
+        return None, []
+    files = list(dict.fromkeys(m["file"] for m in parsed))
+    loaded: dict[str, tuple] = {}
+    streams = []
+    try:
+        if cfg.dataset.source in ("simulated", "recordings"):
+            truth = _manifest_truth(folder)
+            for f in files:
+                times, angles = _recording_stream(folder / f)
+                index = np.arange(len(times))
+                loaded[f] = (times, angles, index)
+                subject = next(s for s, m in zip(subjects, parsed, strict=True)
+                               if m["file"] == f)
+                streams.append(Stream(subject, f, times, angles, truth=truth.get(f, [])))
+        elif cfg.dataset.source == "msrc12":
+            from ..io import load_msrc12
+
+            for f in files:
+                rec = load_msrc12(folder / f, side=cfg.dataset.side)
+                loaded[f] = (rec.times, rec.angles, np.asarray(rec.frames))
+                label = next(lab for lab, m in zip(labels, parsed, strict=True)
+                             if m["file"] == f)
+                streams.append(Stream(rec.subject, f, rec.times, rec.angles,
+                                      tags=[(label, int(t)) for t in rec.tag_frames]))
+        else:
+            return None, []
+    except (InputError, OSError):
+        return None, []
+    raw = []
+    for m in parsed:
+        times, angles, index = loaded[m["file"]]
+        a = int(np.searchsorted(index, int(m["start"])))
+        b = int(np.searchsorted(index, int(m["stop"])))
+        if b - a < 2:
+            return None, streams
+        raw.append(angles[a:b])
+    return raw, streams
+
+
+def load_labelled(cfg: Config, workdir: Path) -> LabelledData:
+    """The config's dataset as labelled repetitions, exactly as
+    `gesture_prims._pipeline.load_repetitions` segments and resamples them, plus the raw
+    segments (read back from the recordings their sources name) and the whole
+    recordings. The simulated dataset is written to `workdir/data` first."""
+    from .._pipeline import load_repetitions
+
+    d = cfg.dataset
+    if d.source == "simulated":
+        folder = workdir / "data"
+        description = (f"simulated: {d.subjects} subjects x {d.reps} repetitions, seed {d.seed},"
+                       f" {d.rate:g} Hz, through FASTRAK recordings")
+    else:
+        folder = resolve_path(cfg, d.path)
+        description = f"{d.source}: {folder}"
+    reps = load_repetitions(cfg, workdir)
+    x = np.concatenate(reps.x)
+    labels = np.concatenate([[n] * len(v) for n, v in zip(reps.names, reps.x, strict=True)])
+    subjects = [str(s) for group in reps.subjects for s in group]
+    sources = [str(s) for group in reps.sources for s in group]
+    raw, streams = _streams_and_raw(cfg, folder, sources, subjects, labels.tolist())
+    return LabelledData(description, x, labels.astype(str), np.asarray(subjects), raw,
+                        sources, list(reps.names), streams)
+
+
+# --- evaluation ---------------------------------------------------------------------------
+
+
+def _folds(data: LabelledData, n_folds: int) -> tuple[str, list[tuple[str, np.ndarray]]]:
+    subjects = list(dict.fromkeys(data.subjects.tolist()))
+    if len(subjects) >= 2 and "?" not in subjects:
+        return "leave-one-subject-out", [(s, data.subjects == s) for s in subjects]
+    index = np.zeros(len(data.labels), int)
+    for c in data.classes:
+        idx = np.flatnonzero(data.labels == c)
+        index[idx] = np.arange(len(idx)) % n_folds
+    return f"{n_folds}-fold by repetition", [(f"fold {f}", index == f) for f in range(n_folds)]
+
+
+def _confusion(truth: np.ndarray, pred: np.ndarray, classes: list) -> list:
+    pos = {c: i for i, c in enumerate(classes)}
+    m = np.zeros((len(classes), len(classes)), int)
+    for t, p in zip(truth, pred, strict=True):
+        if p in pos:
+            m[pos[t], pos[p]] += 1
+    return m.tolist()
+
+
+def _errors(truth: np.ndarray, pred: np.ndarray) -> dict:
+    """Misclassifications as ``{"truth -> answer": count}``, most frequent first."""
+    pairs: dict[str, int] = {}
+    for t, p in zip(truth, pred, strict=True):
+        if t != p:
+            key = f"{t} -> {p}"
+            pairs[key] = pairs.get(key, 0) + 1
+    return dict(sorted(pairs.items(), key=lambda kv: -kv[1]))
+
+
+def _fit_kwargs(rcfg: RecognitionConfig) -> dict:
+    return dict(tolerance=rcfg.tolerance, n_offsets=rcfg.n_offsets, shrinkage=rcfg.shrinkage,
+                min_std=rcfg.min_std, reject_quantile=rcfg.reject_quantile,
+                reject_scale=rcfg.reject_scale)
+
+
+def _match_events(events, stream: Stream) -> dict:
+    """Events against the truth: intervals (max overlap) or action-point tags."""
+    if stream.truth:
+        truth = [(lab, s, e) for lab, s, e in stream.truth]
+    else:
+        truth = [(lab, f, f + 1) for lab, f in stream.tags]
+    hit = np.zeros(len(truth), bool)
+    out = {"truth": len(truth), "events": len(events), "correct": 0, "wrong": 0, "none": 0,
+           "spurious": 0, "spurious_none": 0, "duplicates": 0}
+    for ev in events:
+        a, b = ev.frames
+        inter = [max(0, min(b, e) - max(a, s)) for _, s, e in truth]
+        j = int(np.argmax(inter)) if truth else -1
+        if j < 0 or inter[j] == 0:
+            out["spurious"] += 1
+            out["spurious_none"] += not ev.accepted
+            continue
+        if hit[j]:
+            out["duplicates"] += 1
+            continue
+        hit[j] = True
+        if ev.label == truth[j][0]:
+            out["correct"] += 1
+        elif not ev.accepted:
+            out["none"] += 1
+        else:
+            out["wrong"] += 1
+    out["missed"] = int((~hit).sum())
+    return out
+
+
+def evaluate(data: LabelledData, rcfg: RecognitionConfig, spacing: str = "time",
+             boundary: str = "not-a-knot", log=print) -> dict:
+    """Every variant and baseline over every fold; returns the results dict (schema v1).
+    `spacing`, `boundary`: how `data.x` was resampled (for the streaming check)."""
+    protocol, folds = _folds(data, rcfg.folds)
+    classes, kmax = data.classes, rcfg.k_max
+    y = data.labels
+    variants = [(m, dens) for dens in rcfg.densities for m in rcfg.methods]
+    if rcfg.uniform:
+        variants.append(("uniform", "none"))
+    names = [m if m == "uniform" else f"{m}/{dens}" for m, dens in variants]
+    pred = {n: np.full((kmax, len(y)), "", dtype=object) for n in names}
+    accepted = {n: np.zeros((kmax, len(y)), bool) for n in names}
+    times_at = {n: [] for n in names}
+    near_ends = {n: np.zeros(kmax) for n in names}  # primitives with t < 0.1 or t > 0.9
+    base_pred: dict[str, np.ndarray] = {}
+    base_acc: dict[str, np.ndarray] = {}
+    seconds: dict[str, float] = {n: 0.0 for n in names}
+    kw = _fit_kwargs(rcfg)
+    if rcfg.trajectory:
+        for b in ("trajectory", "trajectory+tolerance"):
+            base_pred[b] = np.full(len(y), "", dtype=object)
+            base_acc[b] = np.zeros(len(y), bool)
+            seconds[b] = 0.0
+    dist = None
+    if rcfg.dtw and data.raw is not None:
+        t0 = time.perf_counter()
+        band = None if math.isnan(rcfg.dtw_band) else rcfg.dtw_band
+        dist = dtw_distances(data.raw, band=band)
+        seconds["dtw"] = time.perf_counter() - t0
+        base_pred["dtw"] = np.full(len(y), "", dtype=object)
+        base_acc["dtw"] = np.ones(len(y), bool)
+        log(f"  DTW, {len(y)} x {len(y)} distances: {seconds['dtw']:.1f} s")
+    open_set = {"rejected": 0, "of": 0, "per_class": {}}
+    ratios: dict[str, list] = {"known": [], "unknown": []}  # d_best / (99 % quantile)
+    stream_counts: list[dict] = []
+    fold_info = []
+    for name, test in folds:
+        train = ~test
+        if not test.any() or not train.any():
+            continue
+        xtr, ytr, gtr, xte = data.x[train], y[train], data.subjects[train], data.x[test]
+        fold_info.append({"test": name, "n_train": int(train.sum()), "n_test": int(test.sum())})
+        present = [c for c in classes if c in set(ytr)]
+        for (method, dens), vname in zip(variants, names, strict=True):
+            t0 = time.perf_counter()
+            model = fit(xtr, ytr, n_primitives=kmax, method=method, density=dens, groups=gtr,
+                        n_starts=rcfg.n_starts, **kw)
+            for k in range(1, kmax + 1):
+                mk = model.at_k(k)
+                t_k = np.asarray(mk.times)[np.asarray(mk.mask)]
+                near_ends[vname][k - 1] += np.mean((t_k < 0.1) | (t_k > 0.9)) / len(folds)
+                rec = mk.classify(xte)
+                pred[vname][k - 1, test] = rec.best
+                accepted[vname][k - 1, test] = rec.accepted
+                if k == rcfg.table_k:
+                    times_at[vname].append({c: np.asarray(mk.times[i]).tolist()
+                                            for i, c in enumerate(mk.classes)})
+            seconds[vname] += time.perf_counter() - t0
+        if rcfg.trajectory:
+            for b, tol in (("trajectory", 0.0), ("trajectory+tolerance", rcfg.tolerance)):
+                t0 = time.perf_counter()
+                tm = fit_trajectory(xtr, ytr, groups=gtr, **{**kw, "tolerance": tol})
+                rec = tm.classify(xte)
+                base_pred[b][test], base_acc[b][test] = rec.best, rec.accepted
+                seconds[b] += time.perf_counter() - t0
+        if dist is not None:
+            sc = nearest_neighbour_scores(dist[np.ix_(test, train)], ytr, present)
+            base_pred["dtw"][test] = recognition_from_scores(sc, present).best
+        sm = None
+        if (rcfg.open_set and len(present) >= 3) or (rcfg.stream and data.streams):
+            sm = fit(xtr, ytr, n_primitives=rcfg.table_k, method=rcfg.stream_method,
+                     density=rcfg.stream_density, groups=gtr, n_starts=rcfg.n_starts, **kw)
+        if rcfg.open_set and len(present) >= 3:
+            t0 = time.perf_counter()
+            known = sm.classify(xte)
+            base = np.asarray(sm.threshold) / rcfg.reject_scale
+            best = np.array([sm.classes.index(b) for b in known.best])
+            ratios["known"] += (known.scores[np.arange(len(best)), best] / base[best]).tolist()
+            for c in present:
+                keep = ytr != c
+                om = fit(xtr[keep], ytr[keep], n_primitives=rcfg.table_k,
+                         method=rcfg.stream_method, density=rcfg.stream_density,
+                         groups=gtr[keep], n_starts=rcfg.n_starts, **kw)
+                unknown = test & (y == c)
+                if unknown.any():
+                    rec = om.classify(data.x[unknown])
+                    rej = ~rec.accepted
+                    ob = np.asarray(om.threshold) / rcfg.reject_scale
+                    bi = np.array([om.classes.index(b) for b in rec.best])
+                    ratios["unknown"] += (rec.scores[np.arange(len(bi)), bi] / ob[bi]).tolist()
+                    open_set["rejected"] += int(rej.sum())
+                    open_set["of"] += int(rej.size)
+                    pc = open_set["per_class"].setdefault(c, [0, 0])
+                    pc[0] += int(rej.sum())
+                    pc[1] += int(rej.size)
+            seconds["open_set"] = seconds.get("open_set", 0.0) + time.perf_counter() - t0
+        if rcfg.stream and data.streams:
+            t0 = time.perf_counter()
+            for st in data.streams:
+                if st.subject != name:
+                    continue
+                rec = StreamRecogniser(sm, hop_s=rcfg.stream_hop_s, spacing=spacing,
+                                       boundary=boundary)
+                events = recognise_stream(rec, st.times, st.angles)
+                counts = _match_events(events, st)
+                counts["stream"] = st.name
+                stream_counts.append(counts)
+            seconds["stream"] = seconds.get("stream", 0.0) + time.perf_counter() - t0
+        log(f"  fold {name}: " + ", ".join(
+            f"{n} {np.mean(pred[n][rcfg.table_k - 1, test] == y[test]):.2f}" for n in names)
+            + "".join(f", {b} {np.mean(base_pred[b][test] == y[test]):.2f}" for b in base_pred))
+
+    def per_fold(p):
+        return [float(np.mean(p[test] == y[test])) for _, test in folds if test.any()]
+
+    out_variants = {}
+    for (method, dens), vname in zip(variants, names, strict=True):
+        p = pred[vname]
+        out_variants[vname] = {
+            "kind": "primitives", "method": method, "density": dens,
+            "accuracy": [float(np.mean(p[k] == y)) for k in range(kmax)],
+            "accuracy_per_fold": [per_fold(p[k]) for k in range(kmax)],
+            "rejected": [float(np.mean(~accepted[vname][k])) for k in range(kmax)],
+            "accuracy_with_reject": [float(np.mean((p[k] == y) & accepted[vname][k]))
+                                     for k in range(kmax)],
+            "confusion_table_k": _confusion(y, p[rcfg.table_k - 1], classes),
+            "errors_per_k": [_errors(y, p[k]) for k in range(kmax)],
+            "primitive_times_table_k": times_at[vname],
+            "near_ends": near_ends[vname].tolist(),
+            "seconds": seconds[vname],
+        }
+    for b, p in base_pred.items():
+        out_variants[b] = {
+            "kind": "baseline", "accuracy": float(np.mean(p == y)), "accuracy_per_fold":
+            per_fold(p), "rejected": float(np.mean(~base_acc[b])),
+            "confusion": _confusion(y, p, classes), "seconds": seconds[b]}
+    result = {
+        "schema": SCHEMA, "protocol": protocol, "folds": fold_info, "classes": classes,
+        "counts": {c: int(np.sum(y == c)) for c in classes},
+        "subjects": sorted(set(data.subjects.tolist())), "N": int(data.x.shape[1]),
+        "k": list(range(1, kmax + 1)), "variants": out_variants,
+        "settings": {k: (None if isinstance(v, float) and math.isnan(v) else v)
+                     for k, v in dataclasses.asdict(rcfg).items()},
+    }
+    if open_set["of"]:
+        scales = [0.5, 0.75, 1.0, 1.5, 2.0, 3.0, 5.0]
+        kn, un = np.asarray(ratios["known"]), np.asarray(ratios["unknown"])
+        open_set["threshold_sweep"] = [
+            {"reject_scale": sc, "known_rejected": float(np.mean(kn > sc)),
+             "unknown_rejected": float(np.mean(un > sc))} for sc in scales]
+        result["open_set"] = {**open_set, "rate": open_set["rejected"] / open_set["of"],
+                              "variant": f"{rcfg.stream_method}/{rcfg.stream_density}",
+                              "k": rcfg.table_k}
+    if stream_counts:
+        total = {k: sum(c[k] for c in stream_counts) for k in stream_counts[0] if k != "stream"}
+        result["stream"] = {"variant": f"{rcfg.stream_method}/{rcfg.stream_density}",
+                            "k": rcfg.table_k, "total": total, "per_stream": stream_counts}
+    result["seconds"] = seconds
+    return result
+
+
+# --- outputs ------------------------------------------------------------------------------
+
+
+def _pct(v: float) -> str:
+    return f"{100 * v:.1f}"
+
+
+def report_markdown(res: dict, title: str, commands: str = "") -> str:
+    """recognition.md: the accuracy table and what the run measured."""
+    ks = res["k"]
+    tk = res["settings"]["table_k"]
+    n = sum(res["counts"].values())
+    lines = [f"# Recognition: {title}", "",
+             f"{res['protocol']}; {len(res['classes'])} classes, {n} repetitions "
+             f"({', '.join(f'{c}: {v}' for c, v in res['counts'].items())}), subjects "
+             f"{', '.join(res['subjects'])}; N = {res['N']}.", ""]
+    if commands:
+        lines += ["Command:", "", "```", commands, "```", ""]
+    lines += ["## Accuracy (%) against the number of primitives k", "",
+              "Pooled over the folds, nearest class (no rejection).", "",
+              "| variant | " + " | ".join(f"k={k}" for k in ks) + " | seconds |",
+              "|---" * (len(ks) + 2) + "|"]
+    for name, v in res["variants"].items():
+        if v["kind"] == "primitives":
+            lines.append(f"| {name} | " + " | ".join(_pct(a) for a in v["accuracy"])
+                         + f" | {v['seconds']:.1f} |")
+    lines += ["", "| baseline | accuracy (%) | per fold (%) | seconds |", "|---|---|---|---|"]
+    for name, v in res["variants"].items():
+        if v["kind"] == "baseline":
+            lines.append(f"| {name} | {_pct(v['accuracy'])} | "
+                         f"{' / '.join(_pct(a) for a in v['accuracy_per_fold'])} | "
+                         f"{v['seconds']:.1f} |")
+    lines += ["", f"## At k = {tk}", "",
+              "| variant | accuracy (%) | per fold (%) | known gestures rejected (%) | "
+              "correct and accepted (%) | primitives within 0.1 of an end (%) |",
+              "|---|---|---|---|---|---|"]
+    for name, v in res["variants"].items():
+        if v["kind"] == "primitives":
+            lines.append(f"| {name} | {_pct(v['accuracy'][tk - 1])} | "
+                         f"{' / '.join(_pct(a) for a in v['accuracy_per_fold'][tk - 1])} | "
+                         f"{_pct(v['rejected'][tk - 1])} | "
+                         f"{_pct(v['accuracy_with_reject'][tk - 1])} | "
+                         f"{_pct(v['near_ends'][tk - 1])} |")
+        else:
+            lines.append(f"| {name} | {_pct(v['accuracy'])} | "
+                         f"{' / '.join(_pct(a) for a in v['accuracy_per_fold'])} | "
+                         f"{_pct(v['rejected']) if 'dtw' not in name else '-'} | - | - |")
+    if "open_set" in res:
+        o = res["open_set"]
+        lines += ["", f"Open set ({o['variant']}, k = {o['k']}): each class left out of "
+                  f"training in turn, its held-out repetitions answered \"none\": "
+                  f"{o['rejected']} of {o['of']} ({_pct(o['rate'])} %); per class: "
+                  + ", ".join(f"{c} {a}/{b}" for c, (a, b) in o["per_class"].items()) + ".",
+                  "", "Threshold sweep (the threshold is `reject_scale` x the 99 % quantile of "
+                  "held-out own-class distances):", "",
+                  "| reject_scale | known gestures rejected (%) | unknown class rejected (%) |",
+                  "|---|---|---|"]
+        lines += [f"| {r['reject_scale']:g} | {_pct(r['known_rejected'])} | "
+                  f"{_pct(r['unknown_rejected'])} |" for r in o["threshold_sweep"]]
+    if "stream" in res:
+        s = res["stream"]["total"]
+        lines += ["", f"Streaming ({res['stream']['variant']}, k = {res['stream']['k']}, the "
+                  "held-out subject's whole recordings through `StreamRecogniser`): "
+                  f"{s['truth']} true gestures, {s['events']} events: {s['correct']} correct, "
+                  f"{s['wrong']} wrong class, {s['none']} answered none, {s['missed']} missed, "
+                  f"{s['duplicates']} duplicates, {s['spurious']} spurious "
+                  f"({s['spurious_none']} of them answered none)."]
+    lines += ["", "## Confusion", ""]
+    best = max((v for v in res["variants"].values() if v["kind"] == "primitives"),
+               key=lambda v: v["accuracy"][tk - 1], default=None)
+    shown = []
+    if best is not None:
+        shown.append((f"{best['method']}/{best['density']} at k = {tk}",
+                      best["confusion_table_k"]))
+    if "trajectory" in res["variants"]:
+        shown.append(("trajectory", res["variants"]["trajectory"]["confusion"]))
+    for label, m in shown:
+        lines += [f"{label} (rows: truth, columns: answer):", "",
+                  "| | " + " | ".join(res["classes"]) + " |",
+                  "|---" * (len(res["classes"]) + 1) + "|"]
+        lines += [f"| {c} | " + " | ".join(str(v) for v in row) + " |"
+                  for c, row in zip(res["classes"], m, strict=True)]
+        lines.append("")
+    lines += ["Accuracy per variant against k: `recognition.png`; every number: "
+              "`recognition.json`.", "",
+              "Wall time: " + ", ".join(f"{k} {v:.1f} s" for k, v in res["wall_seconds"].items())
+              + ".", ""]
+    return "\n".join(lines)
+
+
+def accuracy_figure(res: dict, path: Path, title: str) -> Path:
+    """recognition.png: accuracy against k, a line per variant, baselines horizontal."""
+    import io
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(7.5, 4.8))
+    colours = {"greedy": "C0", "local": "C1", "gradient": "C2", "exhaustive": "C4",
+               "uniform": "C7"}
+    styles = {"none": "--", "det": "-", "diag": ":"}
+    ks = res["k"]
+    for name, v in res["variants"].items():
+        if v["kind"] != "primitives":
+            continue
+        ax.plot(ks, 100 * np.asarray(v["accuracy"]), styles.get(v["density"], "-"),
+                color=colours.get(v["method"], "k"), marker="o", ms=3,
+                label=name if v["method"] != "uniform" else "uniform times (control)")
+    base_style = {"trajectory": ("k", "-."), "trajectory+tolerance": ("0.45", ":"),
+                  "dtw": ("C3", "-.")}
+    for name, v in res["variants"].items():
+        if v["kind"] == "baseline":
+            colour, style = base_style.get(name, ("k", ":"))
+            ax.axhline(100 * v["accuracy"], color=colour, ls=style, lw=1.4,
+                       label=f"{name} ({_pct(v['accuracy'])} %)")
+    ax.axhline(100 / len(res["classes"]), color="0.7", lw=0.8, label="chance")
+    ax.set_xlabel("primitives per gesture, k")
+    ax.set_ylabel("accuracy, %")
+    ax.set_xticks(ks)
+    ax.set_title(f"{title}: {res['protocol']}")
+    ax.legend(fontsize=7, ncol=2, loc="lower right")
+    ax.grid(alpha=0.3)
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=110, bbox_inches="tight")
+    plt.close(fig)
+    return write_bytes_atomic(path, buf.getvalue())
+
+
+def run_recognition(cfg: Config, rcfg: RecognitionConfig, out: Path, title: str | None = None,
+                    command: str = "", log=print) -> dict:
+    """Load, evaluate, write `out/recognition.json`, `recognition.md`, `recognition.png` and
+    the resolved `config.toml`; returns the results."""
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    write_bytes_atomic(out / "config.toml", recognition_toml(cfg, rcfg).encode())
+    wall = {}
+    t0 = time.perf_counter()
+    data = load_labelled(cfg, out)
+    wall["data"] = time.perf_counter() - t0
+    log(f"{data.description}: {len(data.labels)} repetitions, {len(data.classes)} classes")
+    t1 = time.perf_counter()
+    res = evaluate(data, rcfg, spacing=cfg.resampling.spacing,
+                   boundary=cfg.resampling.boundary, log=log)
+    wall["evaluation"] = time.perf_counter() - t1
+    title = title or cfg.dataset.source
+    res["dataset"] = data.description
+    res["config"] = cfg.source_file
+    res["command"] = command
+    figure_note = ""
+    if rcfg.figure:
+        t2 = time.perf_counter()
+        try:
+            accuracy_figure(res, out / "recognition.png", title)
+        except ImportError:
+            figure_note = "matplotlib is not installed: pip install 'gesture-prims[plots]'"
+        wall["figure"] = time.perf_counter() - t2
+    wall["total"] = time.perf_counter() - t0
+    res["wall_seconds"] = wall
+    if figure_note:
+        res["figure_note"] = figure_note
+    from .._pipeline import provenance
+
+    res["provenance"] = provenance()
+    write_json_atomic(out / "recognition.json", res)
+    write_bytes_atomic(out / "recognition.md", report_markdown(res, title, command).encode())
+    return res

@@ -13,8 +13,10 @@ from gesture_prims import InputError
 from gesture_prims.ingest import (
     STATUS_CHARS,
     RecordParser,
+    encode_frames,
     encode_record,
     parse_records,
+    record_arrays,
     record_length,
 )
 
@@ -123,6 +125,54 @@ def test_binary_phantom_from_truncation_is_not_emitted():
     assert [r.raw for r in got] == [before, nxt, before]
 
 
+def test_encode_frames_is_encode_record_per_station():
+    rng = np.random.default_rng(3)
+    pos = rng.uniform(-1100, 1100, (200, 3, 3))
+    ang = rng.uniform(-180, 180, (200, 3, 3))
+    # ties at the rounding digit, values that round to -0.00, the clipping limits
+    pos[:4] = np.array([[0.125, -0.005, 999.995], [-999.995, 1000.0, -0.001],
+                        [0.005, 2.675, -2.675], [1e-9, -1e-9, 999.99]])[:, None, :]
+    ang[:3] = np.array([-0.004, 179.995, -89.995])
+    frames = encode_frames((1, 2, 4), pos, ang)
+    expected = [b"".join(encode_record(s, pos[t, i], ang[t, i]) for i, s in enumerate((1, 2, 4)))
+                for t in range(200)]
+    assert frames == expected
+    only_angles = encode_frames((3,), None, ang[:, :1], items=(4, 0, 1))
+    assert only_angles == [encode_record(3, None, ang[t, 0], items=(4, 0, 1)) for t in range(200)]
+    with pytest.raises(InputError, match="position"):
+        encode_frames((1,), None, ang[:, :1])
+
+
+def _assert_same_records(arrays, records, items=(2, 4, 1)):
+    assert arrays.offset.tolist() == [r.offset for r in records]
+    assert arrays.station.tolist() == [r.station for r in records]
+    assert arrays.status.tolist() == [r.status for r in records]
+    for item, name in ((2, "position"), (4, "angles")):
+        got = getattr(arrays, name)
+        if item in items:  # bit for bit: the same doubles as float() of the fields
+            assert np.array_equal(got.reshape(-1, 3), np.array(
+                [getattr(r, name) for r in records], float).reshape(-1, 3))
+        else:
+            assert got is None
+
+
+def test_record_arrays_on_a_long_noisy_stream():
+    rng = np.random.default_rng(4)
+    pos = rng.uniform(-300, 300, (500, 4, 3))
+    ang = rng.uniform([-185, -95, -185], [185, 95, 185], (500, 4, 3))  # some implausible
+    stream = bytearray(b"".join(encode_frames((1, 2, 3, 4), pos, ang)))
+    for k in rng.integers(0, len(stream), 300):
+        stream[k] = int(rng.choice(list(b"0123 .-+\r\nDx")))
+    stream = bytes(stream)
+    records = parse_records(stream)
+    assert 1000 < len(records) < 2000
+    _assert_same_records(record_arrays(stream), records)
+    short = encode_record(1, None, (1.0, 2.0, 3.0), items=(4, 0, 1)) * 3
+    _assert_same_records(record_arrays(short, items=(4, 0, 1)),
+                         parse_records(short, items=(4, 0, 1)), items=(4, 0, 1))
+    assert record_arrays(b"").offset.shape == (0,)
+
+
 def test_bad_settings_raise_input_error():
     with pytest.raises(InputError, match="items"):
         RecordParser(items=(2, 4, 7))
@@ -227,3 +277,17 @@ def test_property_ascii_loses_nothing_to_any_noise(case, data):
     for lo, hi in zip([0, *cuts], [*cuts, len(stream)], strict=True):
         got += parser.feed(stream[lo:hi])
     assert [r.raw for r in got + parser.flush()] == expected
+
+
+@settings(max_examples=100, deadline=None)
+@given(case=ascii_streams_any_noise())
+def test_property_record_arrays_is_parse_records_ascii(case):
+    stream, _ = case
+    _assert_same_records(record_arrays(stream), parse_records(stream))
+
+
+@settings(max_examples=50, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(data=st.data())
+def test_property_record_arrays_is_parse_records_binary(data):
+    stream, _ = data.draw(streams("binary"))
+    _assert_same_records(record_arrays(stream, "binary"), parse_records(stream, "binary"))

@@ -22,7 +22,15 @@ from ._commands import (
 )
 from ._device import DeviceLost, Fastrak
 from ._emulator import FOREARM_CM, UPPER_ARM_CM, FastrakEmulator, SentRecord, arm_motion
-from ._parser import Record, RecordParser, encode_record, parse_records
+from ._parser import (
+    Record,
+    RecordArrays,
+    RecordParser,
+    encode_frames,
+    encode_record,
+    parse_records,
+    record_arrays,
+)
 from ._poses import attitude_angles, attitude_matrix, records_to_poses
 from ._recording import (
     Progress,
@@ -43,6 +51,7 @@ __all__ = [
     "FastrakEmulator",
     "Progress",
     "Record",
+    "RecordArrays",
     "RecordParser",
     "Recorder",
     "Recording",
@@ -51,9 +60,11 @@ __all__ = [
     "arm_motion",
     "attitude_angles",
     "attitude_matrix",
+    "encode_frames",
     "encode_record",
     "load_recording",
     "parse_records",
+    "record_arrays",
     "record_length",
     "records_to_poses",
     "status_flags",

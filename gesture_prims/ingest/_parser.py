@@ -36,6 +36,8 @@ import re
 import struct
 from dataclasses import dataclass
 
+import numpy as np
+
 from .._errors import InputError
 from ._commands import (
     DEFAULT_ITEMS,
@@ -314,3 +316,157 @@ def parse_records(data: bytes, format: str = "ascii", items=DEFAULT_ITEMS,
     """All records in the complete byte stream `data` (see `RecordParser`)."""
     parser = RecordParser(format, items, stations)
     return parser.feed(data) + parser.flush()
+
+
+# -- whole streams as arrays -------------------------------------------------------------
+
+@dataclass(frozen=True)
+class RecordArrays:
+    """The records of a whole stream as arrays (n records, in stream order).
+
+    Attributes:
+        offset: (n,) byte offset of each record's first byte.
+        station: (n,) station numbers.
+        status: (n,) one-character error codes.
+        position: (n, 3) or None without item 2.
+        angles: (n, 3) degrees, or None without item 4.
+        length: bytes per record.
+    """
+
+    offset: np.ndarray
+    station: np.ndarray
+    status: np.ndarray
+    position: np.ndarray | None
+    angles: np.ndarray | None
+    length: int
+
+    @classmethod
+    def from_records(cls, records: list[Record], length: int, items) -> RecordArrays:
+        def values(attr):
+            return np.array([getattr(r, attr) for r in records], float).reshape(-1, 3)
+
+        return cls(
+            offset=np.array([r.offset for r in records], np.int64),
+            station=np.array([r.station for r in records], np.int64),
+            status=np.array([r.status for r in records], "<U1"),
+            position=values("position") if ITEM_POSITION in items else None,
+            angles=values("angles") if ITEM_ANGLES in items else None,
+            length=length,
+        )
+
+
+def _ascii_fields(chars: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Which 7-byte fields `chars` `(..., 7)` are well-formed ASCII numbers (`' *[-+]?
+    [0-9]{1,3}\\.[0-9]{2}'`), and their values (where well formed, else garbage)."""
+    digit = (chars >= 48) & (chars <= 57)
+    space = chars == 32
+    sign = (chars == 43) | (chars == 45)
+    d, s, g = (lambda i: digit[..., i]), (lambda i: space[..., i]), (lambda i: sign[..., i])
+    # the four bytes before the point: spaces, an optional sign, then 1-3 digits
+    head = (d(3) & ((g(0) | s(0)) & d(1) & d(2)
+                    | s(0) & (g(1) | s(1)) & d(2)
+                    | s(0) & s(1) & (g(2) | s(2))))
+    ok = head & (chars[..., 4] == 46) & d(5) & d(6)
+    n = np.where(digit, chars.astype(np.int32) - 48, 0)
+    # the digits as an integer count of hundredths: n / 100 is the double nearest the
+    # decimal, which is what float() of the field gives
+    value = (n[..., 1] * 10_000 + n[..., 2] * 1_000 + n[..., 3] * 100 + n[..., 5] * 10
+             + n[..., 6]) / 100.0
+    return ok, np.where(np.any(chars == 45, axis=-1), -value, value)
+
+
+def _ascii_arrays(parser: RecordParser, data: bytes) -> RecordArrays | None:
+    """The records of the complete ASCII stream `data` without a Python loop per record,
+    or None where they are not simply its valid windows.
+
+    Every valid window starts with a header. Where no two valid windows overlap, the
+    streaming parser emits every one of them and nothing else (module docstring), so
+    the records are the valid windows, found here for all headers at once."""
+    buf = np.frombuffer(data, np.uint8)
+    length = parser.length
+    station_ok = np.zeros(256, bool)
+    station_ok[list(parser._digits)] = True
+    status_ok = np.zeros(256, bool)
+    status_ok[list(STATUS_CHARS)] = True
+    k = np.arange(max(buf.shape[0] - length + 1, 0))
+    head = (buf[k] == 48) & station_ok[buf[k + 1]] & status_ok[buf[k + 2]]
+    starts = np.flatnonzero(head)
+    # the fixed bytes first (decimal points, CR LF), then whole windows of what is left
+    for item, off, _ in parser._layout:
+        fixed = {ITEM_SPACE: [(0, 32)], ITEM_CRLF: [(0, 13), (1, 10)]}.get(
+            item, [(4, 46), (11, 46), (18, 46)])
+        for at, byte in fixed:
+            starts = starts[buf[starts + off + at] == byte]
+    windows = buf[starts[:, None] + np.arange(length)]
+    ok = np.ones(starts.shape[0], bool)
+    values = {}
+    for item, off, _ in parser._layout:
+        if item == ITEM_SPACE:
+            ok &= windows[:, off] == 32
+        elif item == ITEM_CRLF:
+            ok &= (windows[:, off] == 13) & (windows[:, off + 1] == 10)
+        else:
+            good, values[item] = _ascii_fields(windows[:, off : off + 21].reshape(-1, 3, 7))
+            ok &= np.all(good, axis=1)
+    if ITEM_POSITION in values:
+        ok &= np.all(np.abs(values[ITEM_POSITION]) <= _POSITION_LIMIT, axis=1)
+    if ITEM_ANGLES in values:
+        ok &= np.all(np.abs(values[ITEM_ANGLES]) <= np.array(_ANGLE_LIMITS), axis=1)
+    if np.any(np.diff(starts[ok]) < length):
+        return None  # overlapping valid windows: the streaming parser decides
+    return RecordArrays(
+        offset=starts[ok],
+        station=windows[ok, 1].astype(np.int64) - 48,
+        status=windows[ok, 2].view("S1").astype("<U1"),
+        position=values[ITEM_POSITION][ok] if ITEM_POSITION in values else None,
+        angles=values[ITEM_ANGLES][ok] if ITEM_ANGLES in values else None,
+        length=length,
+    )
+
+
+def record_arrays(data: bytes, format: str = "ascii", items=DEFAULT_ITEMS,
+                  stations=(1, 2, 3, 4)) -> RecordArrays:
+    """The records of the complete byte stream `data`, as arrays: exactly the records of
+    `parse_records`, found without a Python loop per record for ASCII streams."""
+    parser = RecordParser(format, items, stations)
+    if parser.format == "ascii":
+        found = _ascii_arrays(parser, bytes(data))
+        if found is not None:
+            return found
+    return RecordArrays.from_records(parser.feed(data) + parser.flush(), parser.length,
+                                     parser.items)
+
+
+def encode_frames(stations, positions, angles, items=DEFAULT_ITEMS) -> list[bytes]:
+    """ASCII records of whole frames at once: per frame, one record per station in the
+    order given, byte for byte what `encode_record` gives (status ``' '``).
+
+    Args:
+        stations: (S,) station numbers.
+        positions: (T, S, 3) in the device's units (needed when `items` holds 2).
+        angles: (T, S, 3) degrees (needed when `items` holds 4).
+        items: the output list.
+
+    Returns:
+        T bytes objects, one per frame.
+    """
+    items = check_items(items)
+    stations = check_stations(stations)
+    parts, values = [], []
+    for i, s in enumerate(stations):
+        parts.append(b"0" + str(s).encode() + b" ")
+        for item in items:
+            if item == ITEM_SPACE:
+                parts.append(b" ")
+            elif item == ITEM_CRLF:
+                parts.append(b"\r\n")
+            else:
+                source = positions if item == ITEM_POSITION else angles
+                if source is None:
+                    raise InputError(f"{'position' if item == ITEM_POSITION else 'angles'}: "
+                                     f"expected (T, S, 3) values for output-list item {item}")
+                parts.append(b"%7.2f%7.2f%7.2f")
+                values.append(np.asarray(source, float)[:, i, :])
+    table = np.clip(np.concatenate(values, axis=1), -_ASCII_MAX, _ASCII_MAX)
+    fmt = b"".join(parts)
+    return [fmt % tuple(row) for row in table.tolist()]

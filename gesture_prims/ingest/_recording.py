@@ -31,7 +31,8 @@ Nothing is pickled; everything is plain bytes, text or JSON.
 
 Frames
 ------
-`load_recording` parses ``raw.bin`` with `RecordParser` and groups records into frames:
+`load_recording` parses ``raw.bin`` (`record_arrays`: the records of `RecordParser`, found
+with array operations for ASCII) and groups records into frames:
 the unit sends one record per active station per cycle in increasing station order, so
 a record whose station is not above the previous record's starts a new frame. A station
 whose record is missing (cut short, corrupted) is NaN in that frame. (If every record
@@ -77,7 +78,7 @@ from ._commands import (
     record_length,
 )
 from ._device import DeviceLost, Fastrak
-from ._parser import Record, RecordParser
+from ._parser import RecordParser, record_arrays
 from ._poses import records_to_poses
 
 RAW_NAME = "raw.bin"
@@ -174,6 +175,27 @@ class RecordingWriter:
         self.n_chunks += 1
         self._dirty = True
         self.tick(t)
+
+    def append_many(self, times, lengths, data: bytes) -> None:
+        """Append many reads at once (simulated recordings): their receive times `times`
+        (n,) seconds, byte counts `lengths` (n,), and their bytes back to back `data`.
+        One write per file, then both are synced."""
+        times = np.asarray(times, float)
+        lengths = np.asarray(lengths, np.int64)
+        if times.shape != lengths.shape or times.ndim != 1 or int(lengths.sum()) != len(data):
+            raise InputError(f"append_many: expected times and lengths of one shape (n,) "
+                             f"with lengths summing to len(data) = {len(data)}")
+        offsets = self.n_bytes + np.cumsum(lengths) - lengths
+        lines = "".join(f"{t:.6f} {o} {n}\n" for t, o, n in
+                        zip(times.tolist(), offsets.tolist(), lengths.tolist(), strict=True))
+        _write_all(self._raw, data)
+        _write_all(self._index, lines.encode())
+        self.n_bytes += len(data)
+        self.n_chunks += int(lengths.shape[0])
+        for f in (self._raw, self._index):
+            os.fsync(f.fileno())
+        if times.size:
+            self._last_sync, self._dirty = float(times[-1]), False
 
     def tick(self, t: float) -> None:
         """fsync both files if `SYNC_EVERY_S` has passed since the last sync at time `t`."""
@@ -474,17 +496,6 @@ def _byte_times(ends: np.ndarray, times: np.ndarray, offsets: np.ndarray, length
     return t - after * per_byte[chunk]
 
 
-def _frames(records: list[Record]) -> list[list[Record]]:
-    frames: list[list[Record]] = []
-    previous = math.inf
-    for rec in records:
-        if rec.station <= previous:
-            frames.append([])
-        frames[-1].append(rec)
-        previous = rec.station
-    return frames
-
-
 def load_recording(path: str | os.PathLike, *, timing: str = "arrival") -> Recording:
     """Load a recording folder written by `Recorder` (or the ``record`` command).
 
@@ -520,24 +531,22 @@ def load_recording(path: str | os.PathLike, *, timing: str = "arrival") -> Recor
     raw_path = folder / RAW_NAME
     raw = raw_path.read_bytes() if raw_path.is_file() else b""
     times, offsets, lengths, index_ok = _read_index(folder / INDEX_NAME, len(raw))
-    parser = RecordParser(fmt, items, stations)
-    records = parser.feed(raw) + parser.flush()
-    frames = _frames(records)
-    n_frames, n_stations = len(frames), len(stations)
-    column = {s: i for i, s in enumerate(stations)}
+    found = record_arrays(raw, fmt, items, stations)
+    n_records, n_stations = found.offset.shape[0], len(stations)
+    # a record whose station is not above the previous one's starts a frame
+    frame = np.cumsum(np.diff(found.station, prepend=np.iinfo(np.int64).max) <= 0) - 1
+    n_frames = int(frame[-1]) + 1 if n_records else 0
+    column = np.searchsorted(np.array(stations), found.station)
     positions = np.full((n_frames, n_stations, 3), np.nan)
     angles = np.full((n_frames, n_stations, 3), np.nan)
     status = np.full((n_frames, n_stations), "", dtype="<U1")
-    ends = np.empty(n_frames, np.int64)
-    for f, frame in enumerate(frames):
-        for rec in frame:
-            c = column[rec.station]
-            if rec.position is not None:
-                positions[f, c] = rec.position
-            if rec.angles is not None:
-                angles[f, c] = rec.angles
-            status[f, c] = rec.status
-        ends[f] = frame[-1].offset + parser.length - 1
+    if found.position is not None:
+        positions[frame, column] = found.position
+    if found.angles is not None:
+        angles[frame, column] = found.angles
+    status[frame, column] = found.status
+    last = np.flatnonzero(np.diff(frame, append=n_frames))  # each frame's last record
+    ends = found.offset[last] + found.length - 1
     if units == "inches":
         positions *= CM_PER_INCH
     return Recording(
@@ -547,9 +556,9 @@ def load_recording(path: str | os.PathLike, *, timing: str = "arrival") -> Recor
         angles=angles,
         status=status,
         meta=meta,
-        n_records=len(records),
+        n_records=n_records,
         n_bytes=len(raw),
-        skipped_bytes=parser.skipped,
+        skipped_bytes=len(raw) - n_records * found.length,
         index_ok=index_ok,
         timing=timing,
     )

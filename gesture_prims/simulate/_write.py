@@ -23,7 +23,8 @@ import numpy as np
 
 from .._errors import InputError
 from .._files import write_bytes_atomic
-from ..ingest import attitude_angles, encode_record
+from ..ingest import attitude_angles
+from ..ingest._parser import encode_frames
 from ..ingest._recording import RecordingWriter, recording_meta
 from ._gestures import GESTURE_NAMES
 from ._performer import Session, make_subjects, perform
@@ -46,27 +47,36 @@ class SimulatedDataset:
 def frame_bytes(positions: np.ndarray, rotations: np.ndarray) -> list[bytes]:
     """ASCII records (items 2,4,1) of every frame: `positions` `(T, 4, 3)` cm and
     `rotations` `(T, 4, 3, 3)` -> one bytes object per frame (four records)."""
-    angles = attitude_angles(rotations)  # (T, 4, 3) degrees
-    return [
-        b"".join(encode_record(s, positions[k, i], angles[k, i]) for i, s in enumerate(STATIONS))
-        for k in range(positions.shape[0])
-    ]
+    return encode_frames(STATIONS, positions, attitude_angles(rotations))
 
 
 def write_recording(out: Path, times: np.ndarray, frames: list[bytes],
                     rng: np.random.Generator, port: str = "simulated") -> None:
     """Write frames sent at `times` (seconds) as a recording, in 1-3 reads per frame
-    arriving 2-8 ms after the frame time."""
+    arriving 2-8 ms after the frame time, 1 ms apart."""
     meta = recording_meta(port=port, baud=115200, stations=STATIONS, items=(2, 4, 1),
                           units="cm", format="ascii", status_record=STATUS_RECORD,
                           start_unix=START_UNIX)
+    size = np.array([len(f) for f in frames], np.int64)
+    if np.any(size < 3):
+        raise InputError("frames: expected frames of at least 3 bytes")
+    n = size.shape[0]
+    # 0, 1 or 2 cuts per frame at distinct places inside it
+    n_cuts = rng.integers(0, 3, n)
+    first = rng.integers(1, size)
+    second = rng.integers(1, size - 1)
+    second += second >= first
+    lo, hi = np.minimum(first, second), np.maximum(first, second)
+    bounds = np.stack([np.zeros(n, np.int64), np.where(n_cuts == 2, lo, first),
+                       np.where(n_cuts == 2, hi, size), size], axis=1)
+    bounds[:, 1] = np.where(n_cuts == 0, size, bounds[:, 1])
+    pieces = np.diff(bounds, axis=1)  # (n, 3) read sizes, 0 past the last read
+    arrival = np.asarray(times, float) + rng.uniform(0.002, 0.008, n)
+    read_times = arrival[:, None] + 0.001 * np.arange(3)[None, :]
+    keep = pieces > 0
     writer = RecordingWriter(out, meta)
     try:
-        for t, data in zip(times, frames, strict=True):
-            cuts = np.sort(rng.choice(np.arange(1, len(data)), rng.integers(0, 3), replace=False))
-            arrival = t + rng.uniform(0.002, 0.008)
-            for i, piece in enumerate(np.split(np.frombuffer(data, np.uint8), cuts)):
-                writer.append(arrival + 0.001 * i, piece.tobytes())
+        writer.append_many(read_times[keep], pieces[keep], b"".join(frames))
     finally:
         writer.close()
     writer.close({"complete": True, "stop_reason": "duration", "error": None,

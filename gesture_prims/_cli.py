@@ -2,6 +2,7 @@
 package's functions. Bad input prints one line on stderr and exits with status 2."""
 
 import argparse
+import os
 import sys
 import time
 from pathlib import Path
@@ -24,6 +25,19 @@ def _load_repetitions(path: Path) -> np.ndarray:
     except (OSError, ValueError) as err:
         raise InputError(f"{path}: not a readable .npz file ({err})") from None
     raise InputError(f"{path}: expected an array named 'X' of shape (G, R, N, D), found {names}")
+
+
+def _process_age() -> float:
+    """Seconds since this process started (Linux: from /proc; elsewhere 0, the time
+    from here on)."""
+    try:
+        with open("/proc/self/stat") as f:
+            started = int(f.read().rsplit(")", 1)[1].split()[19])  # field 22, clock ticks
+        with open("/proc/uptime") as f:
+            uptime = float(f.read().split()[0])
+        return max(uptime - started / os.sysconf("SC_CLK_TCK"), 0.0)
+    except (OSError, ValueError, IndexError):
+        return 0.0
 
 
 def _cmd_primitives(args: argparse.Namespace) -> int:
@@ -71,7 +85,13 @@ def _cmd_run(args: argparse.Namespace) -> int:
     enable_compilation_cache(args.cache_dir)
     out = Path(args.out) if args.out else Path("runs") / Path(args.config).stem
     start = time.perf_counter()
-    results = run_experiment(cfg, out)
+    launched = start - _process_age()
+
+    def progress(step: str, seconds: float) -> None:
+        print(f"  {step}: {seconds:.2f} s ({time.perf_counter() - launched:.1f} s after "
+              "the process started)", flush=True)
+
+    results = run_experiment(cfg, out, progress=progress)
     print(f"{len(results['gestures'])} gestures, {len(results['variants'])} variants in "
           f"{time.perf_counter() - start:.1f} s; outputs in {out}/ "
           "(report.md, results.json, figures/)")

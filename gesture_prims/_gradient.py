@@ -39,7 +39,6 @@ such a k is flagged in `Primitives.kept_start` with the solver's code in
 `Primitives.solver_result`.
 """
 
-import functools
 import itertools
 from math import comb
 from typing import Literal
@@ -52,6 +51,7 @@ from jaxtyping import Array, Bool, Float, Int
 
 from . import _jax  # noqa: F401  (float64)
 from ._criterion import sample_grid
+from ._select import JIT_OPTIONS
 from ._spline import Boundary, spline_evaluate, spline_moments
 
 Solver = Literal["levenberg-marquardt", "bfgs"]
@@ -137,8 +137,7 @@ def _refine_one(mean, wbeta, start, k, boundary, solver, rtol, atol, max_steps):
     return times, jnp.where(ok, e1, e0), sol.result._value, ~ok, sol.stats["num_steps"]
 
 
-@functools.partial(jax.jit, static_argnames=("boundary", "solver", "max_steps"))
-def refine_times(
+def refine_batch(
     mean: Float[Array, "B N D"],
     wbeta: Float[Array, "B N D"],
     start: Float[Array, "B K C"],
@@ -175,6 +174,12 @@ def refine_times(
         )
 
     return jax.vmap(per_gesture)(mean, wbeta, start)
+
+
+refine_times = jax.jit(refine_batch, static_argnames=("boundary", "solver", "max_steps"),
+                       compiler_options=JIT_OPTIONS or None)
+"""`refine_batch` compiled (with the selection's `JIT_OPTIONS`); inside another jit (the
+per-device blocks of `gesture_prims._parallel`) call `refine_batch`."""
 
 
 def _coarse_subsets(n: int, k: int) -> np.ndarray:

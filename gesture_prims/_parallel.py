@@ -1,75 +1,218 @@
-"""Compile once, run everywhere: JAX's persistent compilation cache and the gesture
-axis sharded over local devices.
+"""Scale-out over devices and compile-time control, with JAX's own machinery.
 
-- `enable_compilation_cache(path)`: compiled programs are kept on disk, so a second
-  `gesture-prims run` skips compilation. The CLI calls it.
-- `gesture_mesh`, `shard_gestures`, `find_primitives_sharded`: the leading gesture
-  axis split over every local device with `jax.sharding.Mesh` and `NamedSharding`
-  (padded to a multiple of the device count); jit then runs each shard on its own
-  device and the numbers equal the one-device call. For several hosts, call
-  `jax.distributed.initialize()` on every host first: `jax.devices()` then lists all
-  hosts' devices and the same mesh spans them.
+- `enable_compilation_cache`: JAX's persistent compilation cache in a folder of ours,
+  so that a second process (a second ``gesture-prims run``) loads the compiled
+  selection loops instead of compiling them again.
+- `use_host_devices`: split the CPU into several XLA host devices (before JAX starts
+  its backend), so that the sharded path below runs one device per core.
+- `gesture_mesh`, `shard_gestures`, `find_primitives_sharded`: the gesture axis
+  sharded over all local devices (`jax.sharding.Mesh` with one axis ``"gestures"``
+  and `NamedSharding`). Gestures are independent, so every device runs the
+  selection's work queue on its own block of gestures (`jax.shard_map`); the
+  numbers are exactly those of the one-device call.
+
+Multi-host: after `jax.distributed.initialize()` in every process, `jax.devices()`
+lists the devices of all hosts. With `gesture_mesh(jax.devices())` and the same
+input in every process, `shard_gestures` builds the global array from each
+process's own blocks (`jax.make_array_from_callback`), and ``"greedy"`` and
+``"local"`` run across hosts; results are global arrays (fetch them with
+`jax.experimental.multihost_utils.process_allgather`). ``"gradient"`` and
+``"exhaustive"`` gather intermediate results on the host and need one process.
 """
 
+import functools
 import os
+from collections.abc import Sequence
 from pathlib import Path
 
 import jax
 import numpy as np
-from jax.sharding import Mesh, NamedSharding, PartitionSpec
+from jax.sharding import Mesh, NamedSharding
+from jax.sharding import PartitionSpec as P
+from jaxtyping import Array, Float
 
 from . import _jax  # noqa: F401  (float64)
+from ._criterion import DEFAULT_WEIGHTS
+from ._gradient import Solver, refine_times
+from ._primitives import Method, Primitives, solve_flat, unflatten, validate_inputs
+from ._select import JIT_OPTIONS, select_batch
+from ._spline import Boundary
 
 AXIS = "gestures"
+CACHE_ENV = "GESTURE_PRIMS_CACHE"
+
+
+# --- persistent compilation cache ------------------------------------------------------------
 
 
 def default_cache_dir() -> Path:
-    """``$GESTURE_PRIMS_CACHE`` or ``~/.cache/gesture-prims/jax``."""
-    env = os.environ.get("GESTURE_PRIMS_CACHE")
+    """`$GESTURE_PRIMS_CACHE` if set, else `~/.cache/gesture-prims/jax`."""
+    env = os.environ.get(CACHE_ENV)
     return Path(env).expanduser() if env else Path.home() / ".cache" / "gesture-prims" / "jax"
 
 
 def enable_compilation_cache(path: str | os.PathLike | None = None) -> Path:
-    """Keep compiled programs in `path` (default `default_cache_dir()`); idempotent.
+    """Turn on JAX's persistent compilation cache in `path` (created if missing).
 
-    Every compilation is cached (no minimum compile time or size), so the many small
-    programs of a run are reused by the next one.
+    **Arguments:**
+
+    - `path`: the cache folder; default `default_cache_dir()`.
+
+    Every compilation is cached, however short or small (the thresholds
+    `jax_persistent_cache_min_compile_time_secs` and
+    `jax_persistent_cache_min_entry_size_bytes` are lowered to 0), since the point
+    is a fast second start. Calling it again with the same folder does nothing;
+    with another folder it switches to that one.
+
+    **Returns:** the cache folder, absolute.
     """
-    folder = Path(path).expanduser() if path else default_cache_dir()
+    from jax.experimental.compilation_cache import compilation_cache as cc
+
+    folder = (Path(path).expanduser() if path is not None else default_cache_dir()).resolve()
     folder.mkdir(parents=True, exist_ok=True)
-    jax.config.update("jax_compilation_cache_dir", str(folder))
+    if jax.config.jax_compilation_cache_dir != str(folder):
+        if jax.config.jax_compilation_cache_dir is not None:
+            cc.reset_cache()  # the cache object keeps its folder once it is first used
+        jax.config.update("jax_compilation_cache_dir", str(folder))
+    jax.config.update("jax_enable_compilation_cache", True)
     jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
     jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
     return folder
 
 
-def gesture_mesh(devices=None) -> Mesh:
-    """A one-axis mesh named ``"gestures"`` over `devices` (default: all local devices)."""
-    devices = jax.devices() if devices is None else list(devices)
-    return Mesh(np.asarray(devices), (AXIS,))
+# --- devices and sharding --------------------------------------------------------------------
 
 
-def shard_gestures(x, mesh: Mesh) -> tuple[jax.Array, int]:
-    """Pad the leading (gesture) axis of `x` to a multiple of the mesh size by repeating
-    the last gesture and place it sharded over the mesh; returns `(array, original B)`."""
+def use_host_devices(count: int | None = None) -> int:
+    """Ask XLA for `count` CPU devices (default: one per core), for the sharded path.
+
+    XLA reads this (``--xla_force_host_platform_device_count`` in `XLA_FLAGS`) when JAX
+    starts its backends, so it must run before the first computation; it leaves an
+    existing setting in `XLA_FLAGS` alone. Accelerator devices are not affected.
+
+    **Returns:** the number of CPU devices asked for, or 0 if it is too late (the
+    backends are running) or `XLA_FLAGS` already says.
+    """
+    from jax._src import xla_bridge
+
+    flag = "--xla_force_host_platform_device_count"
+    flags = os.environ.get("XLA_FLAGS", "")
+    if flag in flags or xla_bridge.backends_are_initialized():
+        return 0
+    count = count or os.cpu_count() or 1
+    os.environ["XLA_FLAGS"] = f"{flags} {flag}={int(count)}".strip()
+    return int(count)
+
+
+def gesture_mesh(devices: Sequence[jax.Device] | None = None) -> Mesh:
+    """A one-axis mesh (axis ``"gestures"``) over `devices` (default: all local devices)."""
+    devices = jax.local_devices() if devices is None else list(devices)
+    return Mesh(np.array(devices), (AXIS,))
+
+
+def padded_size(n_gestures: int, mesh: Mesh) -> int:
+    """`n_gestures` rounded up to a multiple of the mesh's device count."""
+    size = mesh.devices.size
+    return -(-n_gestures // size) * size
+
+
+def shard_gestures(x: Float[Array, "B ..."], mesh: Mesh) -> tuple[Float[Array, "B2 ..."], int]:
+    """Put `x` on the mesh, its leading (gesture) axis split over the devices.
+
+    **Arguments:**
+
+    - `x`: an array with the gestures on its first axis, shape `(B, ...)`.
+    - `mesh`: from `gesture_mesh`.
+
+    **Returns:** `(array, B)`: the array with `NamedSharding(mesh, P("gestures"))`,
+    padded to `padded_size(B, mesh)` gestures by repeating the last one, and the
+    original `B` (strip the padding from results with `[:B]`).
+    """
     x = np.asarray(x)
     b = x.shape[0]
-    n_dev = mesh.devices.size
-    pad = (-b) % n_dev
+    pad = padded_size(b, mesh) - b
     if pad:
         x = np.concatenate([x, np.repeat(x[-1:], pad, axis=0)])
-    spec = PartitionSpec(AXIS, *([None] * (x.ndim - 1)))
-    return jax.device_put(x, NamedSharding(mesh, spec)), b
+    sharding = NamedSharding(mesh, P(AXIS))
+    if jax.process_count() == 1:
+        return jax.device_put(x, sharding), b
+    return jax.make_array_from_callback(x.shape, sharding, lambda index: x[index]), b
 
 
-def find_primitives_sharded(mean, beta, n_primitives: int = 10, mesh: Mesh | None = None,
-                            **kwargs):
-    """`find_primitives` with the gesture axis `(B, N, D)` sharded over `mesh` (default
-    all local devices); the padding is removed from the result."""
-    from ._primitives import find_primitives
+@functools.cache
+def _sharded_select(mesh: Mesh, cap: int, boundary: Boundary, local: bool):
+    spec = P(AXIS)
 
+    def block(mean, wbeta, k):
+        return select_batch(mean, wbeta, k, cap, boundary, local)
+
+    run = jax.shard_map(block, mesh=mesh, in_specs=(spec, spec, P()),
+                        out_specs=(spec, spec, spec), check_vma=False)
+    return jax.jit(run, compiler_options=JIT_OPTIONS or None)
+
+
+def find_primitives_sharded(
+    mean: Float[Array, "... N D"],
+    beta: Float[Array, "... N D"],
+    n_primitives: int = 10,
+    mesh: Mesh | None = None,
+    *,
+    method: Method = "greedy",
+    boundary: Boundary = "natural",
+    weights: Sequence[float] = DEFAULT_WEIGHTS,
+    threshold: float | None = None,
+    solver: Solver = "bfgs",
+    n_starts: int = 8,
+    seed: int = 0,
+) -> Primitives:
+    """`find_primitives` with the gestures sharded over the devices of `mesh`.
+
+    **Arguments:** those of `gesture_prims.find_primitives` (the same meaning, shapes
+    and checks), and `mesh`: default `gesture_mesh()` (all local devices).
+
+    Each device runs the selection on its own block of gestures (`jax.shard_map`, a
+    work queue per device); the gradient refinement is one jit partitioned over the
+    sharded gesture axis. The blocks are padded to equal size with copies of the
+    last gesture, which are removed from the result.
+
+    **Returns:** the same `Primitives`, with the same numbers as the one-device call;
+    its arrays are sharded over the mesh along the (flattened) gesture axis.
+    """
     mesh = gesture_mesh() if mesh is None else mesh
-    mean_s, b = shard_gestures(mean, mesh)
-    beta_s, _ = shard_gestures(beta, mesh)
-    res = find_primitives(mean_s, beta_s, n_primitives, **kwargs)
-    return jax.tree_util.tree_map(lambda a: a[:b], res)
+    mean, beta, w, k = validate_inputs(mean, beta, n_primitives, method, boundary, weights,
+                                       threshold, solver, n_starts)
+    batch = mean.shape[:-2]
+    n, d = mean.shape[-2:]
+    dtype = mean.dtype
+    flat_mean = np.asarray(mean).reshape((-1, n, d))
+    flat_wbeta = (np.asarray(beta, dtype) * np.asarray(w, dtype)).reshape((-1, n, d))
+
+    def select(mean, wbeta, k, cap, boundary, local):
+        return _sharded_select(mesh, cap, boundary, local)(mean, wbeta, k)
+
+    def refine(mean, wbeta, start, boundary, solver):
+        # optimistix does not run inside shard_map (its linear operators compare
+        # shapes with shardings); jit partitions the vmapped solve over the sharded
+        # gesture axis instead
+        start = jax.device_put(start, NamedSharding(mesh, P(AXIS)))
+        return refine_times(mean, wbeta, start, boundary, solver)
+
+    placed_mean, n_flat = shard_gestures(flat_mean, mesh)
+    placed_wbeta, _ = shard_gestures(flat_wbeta, mesh)
+    flat = solve_flat(placed_mean, placed_wbeta, k, method, boundary, threshold, solver,
+                      int(n_starts), seed, select=select, refine=refine)
+    flat = jax.tree.map(lambda a: a[:n_flat], flat)
+    return unflatten(flat, batch)
+
+
+__all__ = [
+    "AXIS",
+    "default_cache_dir",
+    "enable_compilation_cache",
+    "find_primitives_sharded",
+    "gesture_mesh",
+    "padded_size",
+    "shard_gestures",
+    "use_host_devices",
+]
+

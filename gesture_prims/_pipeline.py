@@ -10,6 +10,7 @@ import csv
 import dataclasses
 import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -209,8 +210,12 @@ def rms_curve(mean: np.ndarray, times_per_k: np.ndarray, boundary: str) -> np.nd
     return np.sqrt(np.mean(err**2, axis=-1))
 
 
-def analyse(reps: Repetitions, cfg: Config, allow_singular: bool = True) -> Analysis:
-    """Statistics and every variant's primitives, all gestures batched per call."""
+def analyse(reps: Repetitions, cfg: Config, allow_singular: bool = True,
+            progress: Callable[[str, float], None] | None = None) -> Analysis:
+    """Statistics and every variant's primitives, all gestures batched per call.
+
+    `progress`, if given, is called after each variant with its name
+    ("greedy/none", ...) and its seconds."""
     from ._primitives import find_primitives
     from ._stats import density_weights
 
@@ -241,6 +246,8 @@ def analyse(reps: Repetitions, cfg: Config, allow_singular: bool = True) -> Anal
             "n_used": np.asarray(res.n_used), "kept_start": np.asarray(res.kept_start),
             "seconds": elapsed,
         }
+        if progress is not None:
+            progress(f"{method}/{kind}", elapsed)
     seconds["primitives"] = time.perf_counter() - t0 - seconds["statistics"]
     return Analysis(reps.names, [x.shape[0] for x in reps.x], mean, var, beta, variants,
                     seconds)

@@ -4,6 +4,7 @@ from collections.abc import Sequence
 from typing import Literal
 
 import equinox as eqx
+import jax
 import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Bool, Float, Int
@@ -68,6 +69,43 @@ def _index_times(indices, n_samples, dtype):
     return jnp.where(indices >= 0, indices.astype(dtype) / (n_samples - 1), jnp.nan)
 
 
+def validate_inputs(mean, beta, n_primitives, method, boundary, weights, threshold, solver,
+                    n_starts):
+    """Check the arguments of `find_primitives` (raising `InputError`); returns `mean` and
+    `beta` as arrays, the weights `w` `(D,)` and `K`."""
+    if method not in METHODS:
+        raise InputError(f"method: expected one of {METHODS}, got {method!r}")
+    check_boundary(boundary)
+    mean = float_array("mean", mean, 2, "(..., N, D)")
+    beta = float_array("beta", beta, 2, "(..., N, D)")
+    if mean.shape != beta.shape:
+        raise InputError(
+            f"beta: expected the shape of mean {mean.shape}, got {beta.shape}"
+        )
+    n, d = mean.shape[-2:]
+    check_samples("mean", n)
+    w = check_weights(weights, d)
+    if np.any(beta < 0):
+        raise InputError("beta: expected a non-negative density, found negative values")
+    k = int(n_primitives)
+    if k != n_primitives or not 1 <= k <= n - 2:
+        raise InputError(
+            f"n_primitives: expected an integer from 1 to N - 2 = {n - 2} "
+            f"(interior samples), got {n_primitives!r}"
+        )
+    if threshold is not None and not np.isfinite(threshold):
+        raise InputError(f"threshold: expected a finite number or None, got {threshold!r}")
+
+    if method == "exhaustive":
+        check_feasible(n, k)
+    if solver not in SOLVERS:
+        raise InputError(f"solver: expected one of {SOLVERS}, got {solver!r}")
+    if int(n_starts) != n_starts or n_starts < 1:
+        raise InputError(f"n_starts: expected a positive integer, got {n_starts!r}")
+
+    return mean, beta, w, k
+
+
 def find_primitives(
     mean: Float[Array, "... N D"],
     beta: Float[Array, "... N D"],
@@ -105,43 +143,44 @@ def find_primitives(
     **Returns:** a `Primitives` result; every field has the batch shape of `mean`
     in front.
 
-    Calling this for every K up to 16 compiles once per method and boundary
-    (then once per doubling of K).
+    Calling this for every K up to 10 compiles once per method and boundary
+    (then once per doubling of K: see `_select.capacity`).
     """
-    if method not in METHODS:
-        raise InputError(f"method: expected one of {METHODS}, got {method!r}")
-    check_boundary(boundary)
-    mean = float_array("mean", mean, 2, "(..., N, D)")
-    beta = float_array("beta", beta, 2, "(..., N, D)")
-    if mean.shape != beta.shape:
-        raise InputError(
-            f"beta: expected the shape of mean {mean.shape}, got {beta.shape}"
-        )
+    mean, beta, w, k = validate_inputs(mean, beta, n_primitives, method, boundary, weights,
+                                       threshold, solver, n_starts)
     n, d = mean.shape[-2:]
-    check_samples("mean", n)
-    w = check_weights(weights, d)
-    if np.any(beta < 0):
-        raise InputError("beta: expected a non-negative density, found negative values")
-    k = int(n_primitives)
-    if k != n_primitives or not 1 <= k <= n - 2:
-        raise InputError(
-            f"n_primitives: expected an integer from 1 to N - 2 = {n - 2} "
-            f"(interior samples), got {n_primitives!r}"
-        )
-    if threshold is not None and not np.isfinite(threshold):
-        raise InputError(f"threshold: expected a finite number or None, got {threshold!r}")
-
-    if method == "exhaustive":
-        check_feasible(n, k)
-    if solver not in SOLVERS:
-        raise InputError(f"solver: expected one of {SOLVERS}, got {solver!r}")
-    if int(n_starts) != n_starts or n_starts < 1:
-        raise InputError(f"n_starts: expected a positive integer, got {n_starts!r}")
-
     batch = mean.shape[:-2]
-    dtype = mean.dtype
     flat_mean = jnp.asarray(mean).reshape((-1, n, d))
-    flat_wbeta = (jnp.asarray(beta, dtype) * jnp.asarray(w, dtype)).reshape((-1, n, d))
+    flat_wbeta = (jnp.asarray(beta, mean.dtype) * jnp.asarray(w, mean.dtype)).reshape((-1, n, d))
+    flat = solve_flat(flat_mean, flat_wbeta, k, method, boundary, threshold, solver,
+                      int(n_starts), seed)
+    return unflatten(flat, batch)
+
+
+def unflatten(flat: Primitives, batch: tuple[int, ...]) -> Primitives:
+    """A result for a flat batch `(B, ...)` reshaped to the batch shape `batch`."""
+    return jax.tree.map(lambda a: a.reshape(batch + a.shape[1:]), flat)
+
+
+def solve_flat(
+    flat_mean: Float[Array, "B N D"],
+    flat_wbeta: Float[Array, "B N D"],
+    k: int,
+    method: Method,
+    boundary: Boundary,
+    threshold: float | None,
+    solver: Solver,
+    n_starts: int,
+    seed: int,
+    select=select_primitives,
+    refine=refine_times,
+) -> Primitives:
+    """`find_primitives` on validated input: a flat batch of means `(B, N, D)` and
+    weighted densities `w_i beta_i` `(B, N, D)`; every field of the result has the
+    leading axis `B`. `select` and `refine` stand in for `select_primitives` and
+    `refine_times` (same signatures): `gesture_prims._parallel` passes sharded ones."""
+    n = flat_mean.shape[1]
+    dtype = flat_mean.dtype
     n_flat = flat_mean.shape[0]
     solver_result = jnp.zeros((n_flat, k), jnp.int32)
     kept_start = jnp.zeros((n_flat, k), bool)
@@ -152,14 +191,14 @@ def find_primitives(
         per_k_times = _index_times(per_k, n, dtype)
     else:
         cap = capacity(k)
-        order, per_k, curve = select_primitives(
+        order, per_k, curve = select(
             flat_mean, flat_wbeta, jnp.asarray(k), cap, boundary, method != "greedy"
         )
         order, per_k, curve = order[:, :k], per_k[:, :k, :k], curve[:, : k + 1]
         per_k_times = _index_times(per_k, n, dtype)
     if method == "gradient":
         per_k_times, curve_k, solver_result, kept_start = _refine(
-            flat_mean, flat_wbeta, per_k, n, boundary, solver, int(n_starts), seed
+            flat_mean, flat_wbeta, per_k, n, boundary, solver, n_starts, seed, refine
         )
         curve = curve.at[:, 1:].set(curve_k)
         per_k = jnp.where(per_k >= 0, jnp.rint(per_k_times * (n - 1)).astype(jnp.int32), -1)
@@ -186,18 +225,18 @@ def find_primitives(
     times = jnp.where(jnp.arange(k)[None] < n_used[:, None], times, jnp.nan)
 
     return Primitives(
-        indices=order.reshape(batch + (k,)),
-        times=times.reshape(batch + (k,)),
-        error_curve=curve.reshape(batch + (k + 1,)),
-        n_used=n_used.reshape(batch),
-        indices_per_k=per_k.reshape(batch + (k, k)),
-        times_per_k=per_k_times.reshape(batch + (k, k)),
-        solver_result=solver_result.reshape(batch + (k,)),
-        kept_start=kept_start.reshape(batch + (k,)),
+        indices=order,
+        times=times,
+        error_curve=curve,
+        n_used=n_used,
+        indices_per_k=per_k,
+        times_per_k=per_k_times,
+        solver_result=solver_result,
+        kept_start=kept_start,
     )
 
 
-def _refine(mean, wbeta, per_k, n, boundary, solver, n_starts, seed):
+def _refine(mean, wbeta, per_k, n, boundary, solver, n_starts, seed, refine=refine_times):
     """Refine from `n_starts` starts at every k, keep the best end; times back in
     selection order. Start 0 is the local solution, which a failed or no-better
     best end leaves in place (flagged)."""
@@ -211,7 +250,7 @@ def _refine(mean, wbeta, per_k, n, boundary, solver, n_starts, seed):
     starts = start_times(mean, wbeta, local, n_starts, boundary, seed)  # (B, S, K, K)
     starts = np.pad(starts, ((0, 0), (0, 0), (0, 0), (0, cap - k)), constant_values=np.nan)
     rep = lambda a: jnp.repeat(a, n_starts, axis=0)  # noqa: E731
-    times, e, code, kept, _ = refine_times(
+    times, e, code, kept, _ = refine(
         rep(mean), rep(wbeta), starts.reshape(b * n_starts, k, cap), boundary, solver
     )
     times = times.reshape(b, n_starts, k, cap)[..., :k]

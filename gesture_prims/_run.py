@@ -9,6 +9,7 @@
 """
 
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -76,16 +77,22 @@ def report_text(analysis: Analysis, cfg: Config, figures: list[Path], wall: dict
     return "\n".join(lines)
 
 
-def run_experiment(cfg: Config, out: Path) -> dict:
-    """Run `cfg` into `out` (created); returns the results.json content."""
+def run_experiment(cfg: Config, out: Path,
+                   progress: Callable[[str, float], None] | None = None) -> dict:
+    """Run `cfg` into `out` (created); returns the results.json content.
+
+    `progress`, if given, is called with the name and seconds of each step as it ends:
+    "data", each variant ("greedy/none", ...), "figures"."""
     out.mkdir(parents=True, exist_ok=True)
     write_bytes_atomic(out / "config.toml", config_to_toml(cfg).encode())
     wall = {}
     t0 = time.perf_counter()
     reps = load_repetitions(cfg, out)
     wall["data"] = time.perf_counter() - t0
+    if progress is not None:
+        progress("data", wall["data"])
     t1 = time.perf_counter()
-    analysis = analyse(reps, cfg)
+    analysis = analyse(reps, cfg, progress=progress)
     wall["analysis"] = time.perf_counter() - t1
     figures, note = [], ""
     if cfg.output.figures:
@@ -97,6 +104,8 @@ def run_experiment(cfg: Config, out: Path) -> dict:
         except ImportError:
             note = "matplotlib is not installed: pip install 'gesture-prims[plots]'"
         wall["figures"] = time.perf_counter() - t2
+        if progress is not None:
+            progress("figures", wall["figures"])
     wall["total"] = time.perf_counter() - t0
     results = results_dict(analysis, reps, cfg, wall)
     write_json_atomic(out / "results.json", results)

@@ -27,7 +27,6 @@ from typing import Literal
 
 import jax
 import jax.numpy as jnp
-from jax.lax.linalg import tridiagonal_solve
 from jaxtyping import Array, Float, Int
 
 from . import _jax  # noqa: F401  (float64)
@@ -51,6 +50,182 @@ def pad_knots(
     return x, y
 
 
+def tridiagonal_solve(
+    lower: Float[Array, " M"],
+    diag: Float[Array, " M"],
+    upper: Float[Array, " M"],
+    rhs: Float[Array, "M K"],
+    unroll: int | bool = 1,
+) -> Float[Array, "M K"]:
+    """Solve a tridiagonal system `lower_i x_{i-1} + diag_i x_i + upper_i x_{i+1} = rhs_i`
+    (`lower_0` and `upper_{M-1}` ignored) by Gaussian elimination without pivoting.
+
+    The spline systems here are diagonally dominant, where this is LAPACK's `gtsv`
+    step for step (gtsv pivots only where a subdiagonal entry exceeds the pivot), as
+    two `lax.scan`s over the rows (forward elimination, back substitution). It is
+    plain JAX on purpose: jaxlib's CPU `tridiagonal_solve` splits large batches over
+    XLA's intra-op thread pool and blocks on them, which deadlocks when several host
+    devices (`--xla_force_host_platform_device_count`) run programs on that pool at
+    once (seen with 2 devices on 2 cores and 1024 gestures per device). The scans
+    also compile faster than unrolled elimination; `unroll` (`lax.scan`'s) trades
+    compile time for run time in hot loops. Differentiable by JAX's rules.
+    """
+    def forward(carry, row):
+        d_prev, b_prev, u_prev = carry
+        low, dia, up, r = row
+        fact = low / d_prev
+        d_i = dia - fact * u_prev
+        b_i = r - fact[..., None] * b_prev
+        return (d_i, b_i, up), (d_i, b_i)
+
+    first = (diag[0], rhs[0], upper[0])
+    _, (d, b) = jax.lax.scan(forward, first, (lower[1:], diag[1:], upper[1:], rhs[1:]),
+                             unroll=unroll)
+    d = jnp.concatenate([diag[:1], d])
+    b = jnp.concatenate([rhs[:1], b])
+
+    def backward(x_next, row):
+        d_i, b_i, u_i = row
+        x_i = (b_i - u_i[..., None] * x_next) / d_i[..., None]
+        return x_i, x_i
+
+    last = b[-1] / d[-1][..., None]
+    _, xs = jax.lax.scan(backward, last, (d[:-1], b[:-1], upper[:-1]), reverse=True,
+                         unroll=unroll)
+    return jnp.concatenate([xs, last[None]])
+
+
+def spline_system(
+    x: Float[Array, " M"],
+    y: Float[Array, "M D"],
+    n_knots: Int[Array, ""] | int,
+    boundary: Boundary = "natural",
+) -> tuple[Float[Array, " M"], Float[Array, " M"], Float[Array, " M"], Float[Array, "M D"]]:
+    """The tridiagonal system for the moments, before the not-a-knot end moments.
+
+    **Arguments:** as for `spline_moments`, with `x` and `y` already passed through
+    `pad_knots` (every interval of positive width).
+
+    **Returns:** `(lower, diag, upper, rhs)`, shapes `(M,)` x 3 and `(M, D)`: row `i`
+    reads `lower_i z_{i-1} + diag_i z_i + upper_i z_{i+1} = rhs_i`. Rows 0, `n - 1`
+    and the padding rows are identity rows with zero right-hand side; its solution
+    `z` gives the moments through `moments_from_solution`.
+    """
+    n = jnp.asarray(n_knots)
+    m = x.shape[0]
+    dtype = y.dtype
+    h = jnp.diff(x).astype(dtype)  # (M-1,)
+    s = jnp.diff(y, axis=0) / h[:, None]  # (M-1, D)
+    one = jnp.ones((1,), dtype)
+    zero_d = jnp.zeros((1, y.shape[1]), dtype)
+    h_prev = jnp.concatenate([one, h])  # h_{i-1} for row i
+    h_next = jnp.concatenate([h, one])  # h_i for row i
+    s_prev = jnp.concatenate([zero_d, s])
+    s_next = jnp.concatenate([s, zero_d])
+    i = jnp.maximum(n - 2, 0)
+    ends = (h_next[0], h_next[1], h_prev[i], h_next[i])
+    return system_rows(jnp.arange(m), h_prev, h_next, s_prev, s_next, n, ends, boundary)
+
+
+def system_rows(
+    row: Int[Array, "*R"],
+    h_prev: Float[Array, "*R"],
+    h_next: Float[Array, "*R"],
+    s_prev: Float[Array, "*R D"],
+    s_next: Float[Array, "*R D"],
+    n_knots: Int[Array, ""] | int,
+    ends: tuple[Float[Array, "*R"], Float[Array, "*R"], Float[Array, "*R"], Float[Array, "*R"]],
+    boundary: Boundary = "natural",
+) -> tuple[Float[Array, "*R"], Float[Array, "*R"], Float[Array, "*R"], Float[Array, "*R D"]]:
+    """Rows `row` (any shape `R`) of the system of `spline_system`.
+
+    **Arguments:**
+
+    - `row`: the row indices `i`.
+    - `h_prev`, `h_next`: the knot spacings `h_{i-1}` and `h_i` of each row (1 where
+      the index is out of range).
+    - `s_prev`, `s_next`: the slopes `(y_i - y_{i-1}) / h_{i-1}` and
+      `(y_{i+1} - y_i) / h_i`, shape `R + (D,)` (0 out of range).
+    - `n_knots`: active knots; `ends`: `(h_0, h_1, h_{n-3}, h_{n-2})` (the spacings
+      next to the ends, for ``"not-a-knot"``; `h_{n-3}` taken at row `max(n - 2, 0)`).
+
+    **Returns:** `(lower, diag, upper, rhs)` of those rows.
+    """
+    n = jnp.asarray(n_knots)
+    interior = (row >= 1) & (row <= n - 2)
+    lower = jnp.where(interior, h_prev, 0.0)
+    diag = jnp.where(interior, 2.0 * (h_prev + h_next), 1.0)
+    upper = jnp.where(interior, h_next, 0.0)
+
+    if boundary == "not-a-knot":
+        h0, h1, a, b = ends  # first two intervals, last two intervals
+        first = row == 1
+        last = row == n - 2
+        # n >= 4: eliminate M_0 from row 1 and M_{n-1} from row n-2.
+        big = n >= 4
+        diag = jnp.where(big & first, (h0 + h1) * (h0 + 2.0 * h1) / h1, diag)
+        upper = jnp.where(big & first, (h1 * h1 - h0 * h0) / h1, upper)
+        lower = jnp.where(big & first, 0.0, lower)
+        diag = jnp.where(big & last, (a + b) * (2.0 * a + b) / a, diag)
+        lower = jnp.where(big & last, (a * a - b * b) / a, lower)
+        upper = jnp.where(big & last, 0.0, upper)
+        # n == 3: one parabola, M_0 = M_1 = M_2.
+        para = (n == 3) & first
+        diag = jnp.where(para, 3.0 * (h0 + h1), diag)
+        lower = jnp.where(para, 0.0, lower)
+        upper = jnp.where(para, 0.0, upper)
+
+    rhs = jnp.where(interior[..., None], 6.0 * (s_next - s_prev), 0.0)
+    return lower, diag, upper, rhs
+
+
+def moments_from_solution(
+    z: Float[Array, "M D"],
+    x: Float[Array, " M"],
+    n_knots: Int[Array, ""] | int,
+    boundary: Boundary = "natural",
+) -> Float[Array, "M D"]:
+    """The moments from the solution `z` of `spline_system` (padded knot times `x`):
+    `z` itself for ``"natural"``; for ``"not-a-knot"`` the end moments `M_0` and
+    `M_{n-1}` filled in from the third-derivative conditions."""
+    if boundary != "not-a-knot":
+        return z
+    n = jnp.asarray(n_knots)
+    row = jnp.arange(x.shape[0])
+    m0, m_last = not_a_knot_ends(z, x, n)
+    z = z.at[0].set(m0)
+    return jnp.where((row == n - 1)[:, None], m_last, z)
+
+
+def not_a_knot_ends(
+    z: Float[Array, "M D"], x: Float[Array, " M"], n_knots: Int[Array, ""] | int
+) -> tuple[Float[Array, " D"], Float[Array, " D"]]:
+    """The not-a-knot end moments `(M_0, M_{n-1})` from the solution `z` of
+    `spline_system` (padded knot times `x`)."""
+    n = jnp.asarray(n_knots)
+    dtype = z.dtype
+    h = jnp.diff(x).astype(dtype)
+    one = jnp.ones((1,), dtype)
+    h_prev = jnp.concatenate([one, h])
+    h_next = jnp.concatenate([h, one])
+    i = jnp.maximum(n - 2, 1)
+    return end_moments(z[1], z[2], z[i], z[i - 1], h_next[0], h_next[1], h_prev[i], h_next[i], n)
+
+
+def end_moments(z1, z2, zi, zim1, h0, h1, a, b, n_knots):
+    """`(M_0, M_{n-1})` of a not-a-knot spline from the solution rows 1, 2, `i` and
+    `i - 1` (`i = max(n - 2, 1)`) and the spacings `h_0`, `h_1`, `a = h_{i-1}`, `b = h_i`
+    (arrays of any matching shapes)."""
+    n = jnp.asarray(n_knots)
+    m0 = z1 * (1.0 + h0 / h1) - z2 * (h0 / h1)
+    m_last = zi * (1.0 + b / a) - zim1 * (b / a)
+    m0 = jnp.where(n == 3, z1, m0)
+    m_last = jnp.where(n == 3, z1, m_last)
+    m0 = jnp.where(n == 2, 0.0, m0)
+    m_last = jnp.where(n == 2, 0.0, m_last)
+    return m0, m_last
+
+
 def spline_moments(
     x: Float[Array, " M"],
     y: Float[Array, "M D"],
@@ -70,58 +245,9 @@ def spline_moments(
     """
     n = jnp.asarray(n_knots)
     x, y = pad_knots(x, y, n)
-    m = x.shape[0]
-    dtype = y.dtype
-    h = jnp.diff(x).astype(dtype)  # (M-1,)
-    s = jnp.diff(y, axis=0) / h[:, None]  # (M-1, D)
-    one = jnp.ones((1,), dtype)
-    zero_d = jnp.zeros((1, y.shape[1]), dtype)
-    h_prev = jnp.concatenate([one, h])  # h_{i-1} for row i
-    h_next = jnp.concatenate([h, one])  # h_i for row i
-    rhs = 6.0 * (jnp.concatenate([s, zero_d]) - jnp.concatenate([zero_d, s]))
-
-    row = jnp.arange(m)
-    interior = (row >= 1) & (row <= n - 2)
-    lower = jnp.where(interior, h_prev, 0.0)
-    diag = jnp.where(interior, 2.0 * (h_prev + h_next), 1.0)
-    upper = jnp.where(interior, h_next, 0.0)
-
-    if boundary == "not-a-knot":
-        h0, h1 = h_next[0], h_next[1]  # first two intervals
-        a = h_prev[jnp.maximum(n - 2, 0)]  # h_{n-3}
-        b = h_next[jnp.maximum(n - 2, 0)]  # h_{n-2}
-        first = row == 1
-        last = row == n - 2
-        # n >= 4: eliminate M_0 from row 1 and M_{n-1} from row n-2.
-        big = n >= 4
-        diag = jnp.where(big & first, (h0 + h1) * (h0 + 2.0 * h1) / h1, diag)
-        upper = jnp.where(big & first, (h1 * h1 - h0 * h0) / h1, upper)
-        lower = jnp.where(big & first, 0.0, lower)
-        diag = jnp.where(big & last, (a + b) * (2.0 * a + b) / a, diag)
-        lower = jnp.where(big & last, (a * a - b * b) / a, lower)
-        upper = jnp.where(big & last, 0.0, upper)
-        # n == 3: one parabola, M_0 = M_1 = M_2.
-        para = (n == 3) & first
-        diag = jnp.where(para, 3.0 * (h0 + h1), diag)
-        lower = jnp.where(para, 0.0, lower)
-        upper = jnp.where(para, 0.0, upper)
-
-    rhs = jnp.where(interior[:, None], rhs, 0.0)
-    moments = tridiagonal_solve(lower, diag, upper, rhs)
-
-    if boundary == "not-a-knot":
-        h0, h1 = h_next[0], h_next[1]
-        m0 = moments[1] * (1.0 + h0 / h1) - moments[2] * (h0 / h1)
-        i = jnp.maximum(n - 2, 1)
-        a, b = h_prev[i], h_next[i]
-        m_last = moments[i] * (1.0 + b / a) - moments[i - 1] * (b / a)
-        m0 = jnp.where(n == 3, moments[1], m0)
-        m_last = jnp.where(n == 3, moments[1], m_last)
-        m0 = jnp.where(n == 2, 0.0, m0)
-        m_last = jnp.where(n == 2, 0.0, m_last)
-        moments = moments.at[0].set(m0)
-        moments = jnp.where((row == n - 1)[:, None], m_last, moments)
-    return moments
+    lower, diag, upper, rhs = spline_system(x, y, n, boundary)
+    z = tridiagonal_solve(lower, diag, upper, rhs)
+    return moments_from_solution(z, x, n, boundary)
 
 
 def spline_evaluate(

@@ -1,0 +1,609 @@
+"""Benchmarks: gesture-prims against a plain NumPy/SciPy implementation, on one machine,
+in one run.
+
+    python experiments/benchmarks/run_benchmarks.py [--quick] [--out runs/benchmarks]
+
+What is measured (README.md next to this file says how long it takes):
+
+- Throughput (gestures per second, after compilation) of the package for greedy and
+  local placement at B = 8, 64, 256, 512, 4096 gestures and for gradient placement at
+  B = 8, 64 (N = 100 samples, K = 10 primitives, D = 4 angles, density "det",
+  float64), against the straightforward SciPy version below: a Python loop over
+  gestures calling `scipy.interpolate.CubicSpline`, timed on a subset of gestures
+  (its throughput does not depend on B). Before any timing the two must agree:
+  the same primitive indices for greedy and local on the subset.
+- float32 against float64 (throughput; agreement of the indices).
+- The gesture axis sharded over 2 host devices (`find_primitives_sharded`, both cores).
+- Time to the first result in a fresh process: cold (empty compilation cache) and
+  warm (the cache filled by the cold run), and the same for
+  `gesture-prims run configs/paper.toml`.
+- Peak memory (VmHWM) of a fresh process per configuration.
+
+Outputs `benchmarks.json` and `benchmarks.md` in `--out` and prints the ratios. No
+assertion on timings: this reports. The script exits with status 1 if the package and
+SciPy disagree.
+"""
+
+import argparse
+import json
+import os
+import platform
+import re
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[2]
+N_SAMPLES, K, N_ANGLES, N_REPS = 100, 10, 4, 10
+WEIGHTS = np.full(N_ANGLES, 0.25)
+
+
+# --- data --------------------------------------------------------------------------------------
+
+
+def make_gestures(seed: int, g: int, r: int = N_REPS, n: int = N_SAMPLES, d: int = N_ANGLES):
+    """`g` random smooth gestures with `r` noisy repetitions each, `(g, r, n, d)` degrees
+    (the generator of the tests' `random_gestures`, vectorised)."""
+    rng = np.random.default_rng(seed)
+    t = np.linspace(0.0, 1.0, n)
+    freq = rng.uniform(0.3, 2.5, size=(g, 3, 1, d))
+    phase = rng.uniform(0, 2 * np.pi, size=(g, 3, 1, d))
+    amp = rng.uniform(10, 60, size=(g, 3, 1, d))
+    mean = np.sum(amp * np.sin(2 * np.pi * freq * t[None, None, :, None] + phase), axis=1)
+    swell = 1 + np.sin(2 * np.pi * rng.uniform(0.5, 2, size=(g, 1)) * t[None, :])
+    spread = 0.5 + 4.0 * rng.uniform(size=(g, 1, d)) * swell[:, :, None]  # (g, n, d)
+    wob_f = rng.uniform(0.5, 3, size=(g, r, 1, d))
+    wob_p = rng.uniform(0, 6, size=(g, r, 1, d))
+    wobble = np.sin(2 * np.pi * wob_f * t[None, None, :, None] + wob_p)
+    noise = wobble * rng.normal(size=(g, r, 1, d)) + 0.3 * rng.normal(size=(g, r, n, d))
+    return mean[:, None] + spread[:, None] * noise
+
+
+def problem(b: int, dtype=np.float64, seed: int = 0):
+    """Mean `(b, N, D)` and density "det" `(b, N, D)` of `b` gestures, as NumPy arrays."""
+    import gesture_prims as gp
+
+    st = gp.trajectory_stats(make_gestures(seed, b))
+    beta = gp.density_weights(st.cov, "det")
+    return np.asarray(st.mean, dtype), np.asarray(beta, dtype)
+
+
+# --- the plain SciPy implementation (what a researcher would write) ---------------------------
+
+
+def sp_criterion(mean, beta, knots, bc):
+    from scipy.interpolate import CubicSpline
+
+    n = mean.shape[0]
+    t = np.arange(n) / (n - 1)
+    knots = sorted(knots)
+    recon = CubicSpline(t[knots], mean[knots], bc_type=bc)(t)
+    return np.sum(WEIGHTS * beta * (mean - recon) ** 2, axis=1)
+
+
+def sp_error(mean, beta, knots, bc):
+    return float(sp_criterion(mean, beta, knots, bc).sum())
+
+
+def sp_local_search(mean, beta, knots, order, e, bc):
+    """Best single one-sample move (time order, -1 before +1, first on ties) until none
+    lowers E."""
+    knots, order = list(knots), list(order)
+    while True:
+        best_e, best = np.inf, None
+        for r in range(1, len(knots) - 1):
+            for step in (-1, 1):
+                new = knots[r] + step
+                if new == knots[r - 1] or new == knots[r + 1]:
+                    continue
+                trial = knots.copy()
+                trial[r] = new
+                e_trial = sp_error(mean, beta, trial, bc)
+                if e_trial < best_e:
+                    best_e, best = e_trial, (r, new)
+        if best is None or not best_e < e:
+            return knots, order, e
+        r, new = best
+        order[order.index(knots[r])] = new
+        knots[r] = new
+        e = best_e
+
+
+def sp_select(mean, beta, k, bc="natural", local=False):
+    """Greedy (optionally + local): order (k,), error curve (k + 1,), sets per k."""
+    n = mean.shape[0]
+    knots, order = [0, n - 1], []
+    curve = [sp_error(mean, beta, knots, bc)]
+    per_k = []
+    for _ in range(k):
+        lam = sp_criterion(mean, beta, knots, bc)
+        lam[knots] = -np.inf
+        j = int(np.argmax(lam))
+        order.append(j)
+        knots = sorted(knots + [j])
+        e = sp_error(mean, beta, knots, bc)
+        if local:
+            knots, order, e = sp_local_search(mean, beta, knots, order, e, bc)
+        curve.append(e)
+        per_k.append(list(order))
+    return np.array(order), np.array(curve), per_k
+
+
+def sp_gradient(mean, beta, per_k, bc="natural"):
+    """Continuous times from the local solution at every k: `scipy.optimize.minimize` with
+    SLSQP (finite-difference gradient) under the ordering constraints t_{i+1} - t_i >=
+    gap, knot values from the natural spline through the mean; never worse than the
+    start. Returns E at k = 1..K. (L-BFGS-B with only bounds stops after one step here:
+    its line search runs into knots that cross.)"""
+    from scipy.interpolate import CubicSpline
+    from scipy.optimize import LinearConstraint, minimize
+
+    n = mean.shape[0]
+    t = np.arange(n) / (n - 1)
+    m_tilde = CubicSpline(t, mean, bc_type="natural")
+    gap = 0.25 / (n - 1)
+
+    def energy(times):
+        knots = np.concatenate([[0.0], times, [1.0]])
+        if np.min(np.diff(knots)) <= 0:
+            return 1e30
+        recon = CubicSpline(knots, m_tilde(knots), bc_type=bc)(t)
+        return float(np.sum(WEIGHTS * beta * (mean - recon) ** 2))
+
+    out = []
+    for idx in per_k:
+        k = len(idx)
+        x0 = np.sort(np.asarray(idx, float) / (n - 1))
+        a = np.zeros((k + 1, k))  # rows: t_1 - 0, t_2 - t_1, ..., 1 - t_k (>= gap)
+        a[np.arange(k), np.arange(k)] = 1.0
+        a[np.arange(1, k), np.arange(k - 1)] = -1.0
+        a[k, k - 1] = -1.0
+        lower = np.full(k + 1, gap)
+        lower[k] = gap - 1.0
+        res = minimize(energy, x0, method="SLSQP", constraints=[LinearConstraint(a, lower)],
+                       options={"maxiter": 128, "ftol": 1e-12})
+        out.append(min(energy(x0), float(res.fun)))
+    return np.array(out)
+
+
+# --- timing helpers ----------------------------------------------------------------------------
+
+
+def block(res):
+    import jax
+
+    jax.block_until_ready((res.indices, res.error_curve, res.indices_per_k))
+    return res
+
+
+def time_package(mean, beta, method, repeats, **kw):
+    """Seconds of `find_primitives` after a first (compiling) call: (first, median, min)."""
+    import gesture_prims as gp
+
+    t0 = time.perf_counter()
+    res = block(gp.find_primitives(mean, beta, K, method=method, **kw))
+    first = time.perf_counter() - t0
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        block(gp.find_primitives(mean, beta, K, method=method, **kw))
+        times.append(time.perf_counter() - t0)
+    return res, first, float(np.median(times)), float(np.min(times))
+
+
+def load() -> list[float]:
+    return [round(x, 2) for x in os.getloadavg()]
+
+
+# --- child processes ---------------------------------------------------------------------------
+
+
+def _vm(field: str) -> int:
+    """A `/proc/self/status` field in bytes (0 where not available)."""
+    try:
+        for line in Path("/proc/self/status").read_text().splitlines():
+            if line.startswith(field + ":"):
+                return int(line.split()[1]) * 1024
+    except OSError:
+        pass
+    return 0
+
+
+def child_main(args) -> None:
+    """One configuration in a fresh process; prints one JSON line."""
+    t_start = time.perf_counter()
+    if args.cache:
+        from gesture_prims._parallel import enable_compilation_cache
+
+        enable_compilation_cache(args.cache)
+    import jax
+
+    import gesture_prims as gp
+
+    t_import = time.perf_counter() - t_start
+    dtype = np.float32 if args.dtype == "float32" else np.float64
+    mean, beta = problem(args.b, dtype)
+    rss_setup = _vm("VmRSS")
+    out = {"b": args.b, "method": args.method, "dtype": args.dtype,
+           "devices": len(jax.devices()), "import_s": t_import}
+    t0 = time.perf_counter()
+    if args.child == "sharded":
+        from gesture_prims._parallel import find_primitives_sharded, gesture_mesh
+
+        mesh = gesture_mesh()
+
+        def run():
+            return block(find_primitives_sharded(mean, beta, K, mesh=mesh, method=args.method))
+    else:
+        def run():
+            return block(gp.find_primitives(mean, beta, K, method=args.method))
+    res = run()
+    out["first_s"] = time.perf_counter() - t0
+    out["first_since_start_s"] = time.perf_counter() - t_start
+    times = []
+    for _ in range(args.repeats):
+        t0 = time.perf_counter()
+        res = run()
+        times.append(time.perf_counter() - t0)
+    if times:
+        out["median_s"] = float(np.median(times))
+        out["min_s"] = float(np.min(times))
+    out["rss_setup_bytes"] = rss_setup
+    out["peak_rss_bytes"] = _vm("VmHWM")
+    out["curve_sum"] = float(np.nansum(np.asarray(res.error_curve, np.float64)))
+    out["indices"] = np.asarray(res.indices).tolist() if args.b <= 64 else None
+    print("RESULT " + json.dumps(out))
+
+
+def run_child(kind: str, b: int, method: str, dtype="float64", repeats=0, cache=None,
+              env_extra=None, timeout=1800) -> dict:
+    cmd = [sys.executable, __file__, "--child", kind, "--b", str(b), "--method", method,
+           "--dtype", dtype, "--repeats", str(repeats)]
+    if cache:
+        cmd += ["--cache", str(cache)]
+    env = dict(os.environ, JAX_PLATFORMS="cpu", **(env_extra or {}))
+    proc = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=timeout,
+                          cwd=ROOT)
+    if proc.returncode != 0:
+        raise RuntimeError(f"child {kind} {method} B={b} failed:\n{proc.stderr[-3000:]}")
+    line = [ln for ln in proc.stdout.splitlines() if ln.startswith("RESULT ")][-1]
+    return json.loads(line[len("RESULT "):])
+
+
+def paper_run(cache: Path, out: Path) -> dict:
+    """`gesture-prims run configs/paper.toml` in a fresh process: its wall time, and the
+    seconds after the process started at which each step ended, from the command's
+    progress lines (`data`, then each variant, `figures`); the first result is the
+    first variant's."""
+    cmd = [sys.executable, "-m", "gesture_prims", "run", "configs/paper.toml", "--out",
+           str(out), "--cache-dir", str(cache)]
+    t0 = time.perf_counter()
+    proc = subprocess.run(cmd, capture_output=True, text=True, cwd=ROOT, timeout=1800,
+                          env=dict(os.environ, JAX_PLATFORMS="cpu"))
+    wall = time.perf_counter() - t0
+    if proc.returncode != 0:
+        raise RuntimeError(f"paper run failed:\n{proc.stderr[-3000:]}")
+    steps = {}
+    for line in proc.stdout.splitlines():
+        m = re.match(r"\s+(\S+): ([0-9.]+) s \(([0-9.]+) s after the process started\)", line)
+        if m:
+            steps[m[1]] = {"seconds": float(m[2]), "after_start_s": float(m[3])}
+    variants = [name for name in steps if "/" in name]
+    if not variants:
+        raise RuntimeError(f"paper run printed no progress lines:\n{proc.stdout[-2000:]}")
+    return {"process_wall_s": wall, "total_s": wall, "steps": steps,
+            "first_result_s": steps[variants[0]]["after_start_s"],
+            "first_variant": variants[0]}
+
+
+# --- the benchmark -----------------------------------------------------------------------------
+
+
+def check_agreement(mean, beta, n_check: int) -> dict:
+    """Package and SciPy: the same indices for greedy and local on `n_check` gestures."""
+    import gesture_prims as gp
+
+    out = {}
+    for method in ("greedy", "local"):
+        res = gp.find_primitives(mean[:n_check], beta[:n_check], K, method=method)
+        same, worst = 0, 0.0
+        for g in range(n_check):
+            order, curve, _ = sp_select(mean[g], beta[g], K, local=method == "local")
+            same += int(np.array_equal(np.asarray(res.indices[g]), order))
+            rel = np.abs(np.asarray(res.error_curve[g]) - curve) / np.abs(curve)
+            worst = max(worst, float(rel.max()))
+        out[method] = {"gestures": n_check, "identical_indices": same,
+                       "max_rel_curve_diff": worst}
+    return out
+
+
+def scipy_throughput(mean, beta, subset: dict) -> dict:
+    out = {}
+    for method in ("greedy", "local"):
+        b = subset[method]
+        t0 = time.perf_counter()
+        for g in range(b):
+            sp_select(mean[g], beta[g], K, local=method == "local")
+        dt = time.perf_counter() - t0
+        out[method] = {"gestures": b, "seconds": dt, "per_second": b / dt}
+    b = subset["gradient"]
+    per_k_all = [sp_select(mean[g], beta[g], K, local=True)[2] for g in range(b)]
+    t0 = time.perf_counter()
+    energies = [sp_gradient(mean[g], beta[g], per_k_all[g]) for g in range(b)]
+    dt = time.perf_counter() - t0
+    out["gradient"] = {"gestures": b, "seconds": dt, "per_second": b / dt,
+                       "note": "local solution from SciPy (not timed), then SLSQP per k",
+                       "energies": np.asarray(energies).tolist()}
+    return out
+
+
+def fmt_rate(x: float) -> str:
+    return f"{x:,.0f}" if x >= 100 else f"{x:,.1f}" if x >= 1 else f"{x:.3f}"
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="small B only (a few minutes)")
+    ap.add_argument("--out", default="runs/benchmarks", help="output folder")
+    ap.add_argument("--child", default=None, help=argparse.SUPPRESS)
+    ap.add_argument("--b", type=int, default=8, help=argparse.SUPPRESS)
+    ap.add_argument("--method", default="greedy", help=argparse.SUPPRESS)
+    ap.add_argument("--dtype", default="float64", help=argparse.SUPPRESS)
+    ap.add_argument("--repeats", type=int, default=0, help=argparse.SUPPRESS)
+    ap.add_argument("--cache", default=None, help=argparse.SUPPRESS)
+    args = ap.parse_args()
+    if args.child:
+        child_main(args)
+        return
+
+    import jax
+    import jaxlib
+    import scipy
+
+    import gesture_prims as gp
+
+    quick = args.quick
+    sizes = [8, 64] if quick else [8, 64, 256, 512, 4096]
+    grad_sizes = [8] if quick else [8, 64]
+    subset = {"greedy": 8, "local": 4, "gradient": 2} if quick else {
+        "greedy": 64, "local": 16, "gradient": 8}
+    out_dir = (ROOT / args.out) if not Path(args.out).is_absolute() else Path(args.out)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    report: dict = {
+        "command": " ".join([Path(sys.executable).name, "experiments/benchmarks/run_benchmarks.py"]
+                            + sys.argv[1:]),
+        "machine": {"cpus": os.cpu_count(), "processor": platform.processor() or
+                    platform.machine(), "python": platform.python_version(),
+                    "jax": jax.__version__, "jaxlib": jaxlib.__version__,
+                    "numpy": np.__version__, "scipy": scipy.__version__,
+                    "devices": [str(d) for d in jax.devices()],
+                    "load_average_start": load()},
+        "problem": {"N": N_SAMPLES, "K": K, "D": N_ANGLES, "repetitions": N_REPS,
+                    "density": "det", "boundary": "natural", "dtype": "float64"},
+        "quick": quick,
+    }
+    t_all = time.perf_counter()
+    print(f"gesture-prims benchmarks ({'quick' if quick else 'full'}), {os.cpu_count()} CPUs, "
+          f"jax {jax.__version__}, load {load()}")
+
+    b_max = max(sizes + grad_sizes + list(subset.values()))
+    mean_all, beta_all = problem(b_max)
+
+    # 1. agreement before timing
+    n_check = max(subset["greedy"], subset["local"])
+    agree = check_agreement(mean_all, beta_all, n_check)
+    report["agreement"] = agree
+    ok = all(v["identical_indices"] == v["gestures"] for v in agree.values())
+    print(f"agreement with SciPy on {n_check} gestures: "
+          + ", ".join(f"{m} {v['identical_indices']}/{v['gestures']} identical, curves within "
+                      f"{v['max_rel_curve_diff']:.1e}" for m, v in agree.items()))
+    if not ok:
+        (out_dir / "benchmarks.json").write_text(json.dumps(report, indent=1))
+        sys.exit("package and SciPy disagree: no timings")
+
+    # 2. the SciPy loop
+    print("timing the SciPy loop ...", flush=True)
+    sp = scipy_throughput(mean_all, beta_all, subset)
+    report["scipy"] = sp
+    for m, v in sp.items():
+        print(f"  SciPy {m:8s}: {v['gestures']} gestures in {v['seconds']:.2f} s = "
+              f"{fmt_rate(v['per_second'])} gestures/s")
+
+    # 3. the package, in this process, after compilation
+    rows = []
+    for method, bs in (("greedy", sizes), ("local", sizes), ("gradient", grad_sizes)):
+        for b in bs:
+            for dtype in ((np.float64, np.float32) if method != "gradient" else (np.float64,)):
+                mean, beta = mean_all[:b].astype(dtype), beta_all[:b].astype(dtype)
+                if b > mean_all.shape[0]:
+                    mean, beta = problem(b, dtype)
+                repeats = 5 if b <= 512 else 3
+                if method == "gradient":
+                    repeats = 3
+                res, first, med, mn = time_package(mean, beta, method, repeats)
+                row = {"method": method, "b": b, "dtype": np.dtype(dtype).name,
+                       "first_call_s": first, "median_s": med, "min_s": mn,
+                       "per_second": b / med, "ratio_vs_scipy": (b / med) / sp[method][
+                           "per_second"]}
+                if dtype == np.float32:
+                    ref = next(r for r in rows if r["method"] == method and r["b"] == b
+                               and r["dtype"] == "float64")
+                    row["indices_equal_float64"] = float(np.mean(np.all(
+                        np.asarray(res.indices) == np.asarray(ref.pop("_indices")), axis=1)))
+                    row["ratio_vs_float64"] = row["per_second"] / ref["per_second"]
+                elif method != "gradient":
+                    row["_indices"] = np.asarray(res.indices)
+                if method == "gradient" and b >= subset["gradient"]:
+                    e_pkg = np.asarray(res.error_curve)[: subset["gradient"], 1:]
+                    e_sp = np.asarray(sp["gradient"]["energies"])
+                    row["e_package_over_scipy_mean"] = float(np.mean(e_pkg / e_sp))
+                rows.append(row)
+                print(f"  {method:8s} B={b:5d} {row['dtype']}: median {med:.4f} s = "
+                      f"{fmt_rate(row['per_second'])} gestures/s = "
+                      f"{row['ratio_vs_scipy']:.1f}x SciPy"
+                      + (f", E package / E SciPy {row['e_package_over_scipy_mean']:.3f}"
+                         if "e_package_over_scipy_mean" in row else "")
+                      + (f", {row['ratio_vs_float64']:.2f}x float64, indices as float64 in "
+                         f"{100 * row['indices_equal_float64']:.1f}% of gestures"
+                         if dtype == np.float32 else ""), flush=True)
+    for r in rows:
+        r.pop("_indices", None)
+    # the gradient with a single start (like the SciPy baseline)
+    for b in grad_sizes:
+        res, first, med, mn = time_package(mean_all[:b], beta_all[:b], "gradient", 3,
+                                           n_starts=1)
+        e_pkg = np.asarray(res.error_curve)[: subset["gradient"], 1:]
+        rows.append({"method": "gradient (1 start)", "b": b, "dtype": "float64",
+                     "first_call_s": first, "median_s": med, "min_s": mn,
+                     "per_second": b / med,
+                     "ratio_vs_scipy": (b / med) / sp["gradient"]["per_second"],
+                     "e_package_over_scipy_mean": float(np.mean(
+                         e_pkg / np.asarray(sp["gradient"]["energies"])))})
+        print(f"  gradient, 1 start, B={b}: {fmt_rate(b / med)} gestures/s = "
+              f"{rows[-1]['ratio_vs_scipy']:.1f}x SciPy, E package / E SciPy "
+              f"{rows[-1]['e_package_over_scipy_mean']:.3f}")
+    report["package"] = rows
+
+    # 4. both cores: the gesture axis over 2 host devices
+    print("sharded over 2 host devices (fresh processes) ...", flush=True)
+    sharded = []
+    for method, b in ((("greedy", 64), ("local", 64)) if quick else
+                      (("greedy", 4096), ("local", 256), ("local", 4096))):
+        r = run_child("sharded", b, method, repeats=3 if b <= 512 else 2, env_extra={
+            "XLA_FLAGS": "--xla_force_host_platform_device_count=2"})
+        one = next(x for x in rows if x["method"] == method and x["b"] == b
+                   and x["dtype"] == "float64")
+        r["per_second"] = b / r["median_s"]
+        r["speedup_vs_one_device"] = r["per_second"] / one["per_second"]
+        r["ratio_vs_scipy"] = r["per_second"] / sp[method]["per_second"]
+        sharded.append(r)
+        print(f"  {method} B={b}: {fmt_rate(r['per_second'])} gestures/s on {r['devices']} "
+              f"devices = {r['speedup_vs_one_device']:.2f}x one device = "
+              f"{r['ratio_vs_scipy']:.0f}x SciPy")
+    report["sharded"] = sharded
+
+    # 5. time to first result: cold and warm compilation cache, fresh processes
+    print("time to first result, cold and warm cache (fresh processes) ...", flush=True)
+    first = []
+    cache_root = Path(tempfile.mkdtemp(prefix="gp-bench-cache-"))
+    try:
+        for method in ("greedy", "local", "gradient"):
+            cache = cache_root / method
+            cold = run_child("first", 8, method, repeats=1, cache=cache)
+            warm = run_child("first", 8, method, repeats=1, cache=cache)
+            nocache = run_child("first", 8, method, repeats=1)
+            for label, r in (("cold", cold), ("warm", warm), ("no cache", nocache)):
+                first.append({"method": method, "b": 8, "cache": label,
+                              "import_s": r["import_s"], "first_call_s": r["first_s"],
+                              "run_s": r["median_s"],
+                              "first_result_since_start_s": r["first_since_start_s"]})
+            print(f"  {method:8s} B=8: first call {cold['first_s']:.2f} s cold, "
+                  f"{warm['first_s']:.2f} s warm (run alone {warm['median_s']:.3f} s)")
+        report["first_result"] = first
+        if not quick:
+            cache = cache_root / "paper"
+            runs = {}
+            for label in ("cold", "warm"):
+                runs[label] = paper_run(cache, cache_root / "paper-out")
+                print(f"  gesture-prims run configs/paper.toml ({label} cache): first result "
+                      f"after {runs[label]['first_result_s']:.1f} s, whole run "
+                      f"{runs[label]['process_wall_s']:.1f} s")
+            report["paper_run"] = runs
+    finally:
+        shutil.rmtree(cache_root, ignore_errors=True)
+
+    # 6. peak memory, one fresh process per configuration
+    print("peak memory (fresh processes) ...", flush=True)
+    memory = []
+    for method, b in ((("greedy", 64), ("local", 64), ("gradient", 8)) if quick else
+                      (("greedy", 4096), ("local", 4096), ("gradient", 64))):
+        r = run_child("memory", b, method)
+        memory.append({"method": method, "b": b, "peak_rss_bytes": r["peak_rss_bytes"],
+                       "rss_after_setup_bytes": r["rss_setup_bytes"]})
+        print(f"  {method} B={b}: peak {r['peak_rss_bytes'] / 2**20:.0f} MiB (after imports "
+              f"and data {r['rss_setup_bytes'] / 2**20:.0f} MiB)")
+    report["memory"] = memory
+
+    report["machine"]["load_average_end"] = load()
+    report["total_s"] = time.perf_counter() - t_all
+    (out_dir / "benchmarks.json").write_text(json.dumps(report, indent=1))
+    (out_dir / "benchmarks.md").write_text(markdown(report))
+    print(f"wrote {out_dir / 'benchmarks.json'} and {out_dir / 'benchmarks.md'} "
+          f"({report['total_s'] / 60:.1f} min)")
+    del gp
+
+
+def markdown(rep: dict) -> str:
+    m = rep["machine"]
+    sp = rep["scipy"]
+    lines = [
+        "# gesture-prims benchmarks",
+        "",
+        f"Command: `{rep['command']}`",
+        f"Machine: {m['cpus']} CPUs ({m['processor']}), Python {m['python']}, jax "
+        f"{m['jax']}, numpy {m['numpy']}, scipy {m['scipy']}; load average "
+        f"{m['load_average_start']} at the start, {m.get('load_average_end')} at the end.",
+        f"Problem: N = {rep['problem']['N']}, K = {rep['problem']['K']}, D = "
+        f"{rep['problem']['D']}, density det, natural boundary.",
+        "",
+        "SciPy: a Python loop over gestures with `scipy.interpolate.CubicSpline` "
+        "(greedy and local as in the paper, gradient by SLSQP from the local solution), "
+        "timed on a subset: "
+        + ", ".join(f"{k} {v['gestures']} gestures, {fmt_rate(v['per_second'])} gestures/s"
+                    for k, v in sp.items()) + ". Its throughput does not depend on B; the "
+        "ratios below are package throughput over SciPy throughput.",
+        "",
+        "Agreement before timing: " + ", ".join(
+            f"{k}: {v['identical_indices']}/{v['gestures']} gestures with identical indices, "
+            f"error curves within {v['max_rel_curve_diff']:.1e} relative"
+            for k, v in rep["agreement"].items()) + ".",
+        "",
+        "## Throughput after compilation (one device, float64 and float32)",
+        "",
+        "| method | B | dtype | median s | gestures/s | x SciPy | notes |",
+        "|---|---:|---|---:|---:|---:|---|",
+    ]
+    for r in rep["package"]:
+        note = ""
+        if "ratio_vs_float64" in r:
+            note = (f"{r['ratio_vs_float64']:.2f}x float64; indices as float64 in "
+                    f"{100 * r['indices_equal_float64']:.1f}% of gestures")
+        if "e_package_over_scipy_mean" in r:
+            note = f"E package / E SciPy = {r['e_package_over_scipy_mean']:.3f} (mean)"
+        lines.append(f"| {r['method']} | {r['b']} | {r['dtype']} | {r['median_s']:.4f} | "
+                     f"{fmt_rate(r['per_second'])} | {r['ratio_vs_scipy']:.1f} | {note} |")
+    lines += ["", "## Both cores: gestures sharded over 2 host devices", "",
+              "| method | B | gestures/s | x one device | x SciPy |", "|---|---:|---:|---:|---:|"]
+    for r in rep["sharded"]:
+        lines.append(f"| {r['method']} | {r['b']} | {fmt_rate(r['per_second'])} | "
+                     f"{r['speedup_vs_one_device']:.2f} | {r['ratio_vs_scipy']:.0f} |")
+    lines += ["", "## Time to first result (fresh process, B = 8)", "",
+              "| method | cache | import s | first call s | run alone s | since start s |",
+              "|---|---|---:|---:|---:|---:|"]
+    for r in rep["first_result"]:
+        lines.append(f"| {r['method']} | {r['cache']} | {r['import_s']:.2f} | "
+                     f"{r['first_call_s']:.2f} | {r['run_s']:.3f} | "
+                     f"{r['first_result_since_start_s']:.2f} |")
+    if "paper_run" in rep:
+        lines += ["", "`gesture-prims run configs/paper.toml`, fresh process:", ""]
+        for label, r in rep["paper_run"].items():
+            lines.append(f"- {label} cache: first result ({r['first_variant']}) after "
+                         f"{r['first_result_s']:.1f} s, whole run {r['process_wall_s']:.1f} s; "
+                         "steps: " + ", ".join(f"{k} {v['seconds']:.2f} s"
+                                               for k, v in r["steps"].items()))
+    lines += ["", "## Peak memory (VmHWM of a fresh process)", "",
+              "| method | B | peak MiB | after imports and data MiB |", "|---|---:|---:|---:|"]
+    for r in rep["memory"]:
+        lines.append(f"| {r['method']} | {r['b']} | {r['peak_rss_bytes'] / 2**20:.0f} | "
+                     f"{r['rss_after_setup_bytes'] / 2**20:.0f} |")
+    lines += ["", f"Total benchmark time: {rep['total_s'] / 60:.1f} min.", ""]
+    return "\n".join(lines)
+
+
+if __name__ == "__main__":
+    main()

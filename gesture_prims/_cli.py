@@ -40,6 +40,17 @@ def _process_age() -> float:
         return 0.0
 
 
+def _use_devices(args: argparse.Namespace) -> None:
+    """`--host-devices N`: split the CPU into N XLA devices (before JAX starts)."""
+    if args.host_devices is None:
+        return
+    from ._parallel import use_host_devices
+
+    if args.host_devices < 1:
+        raise InputError(f"--host-devices: expected a positive count, got {args.host_devices}")
+    use_host_devices(args.host_devices)
+
+
 def _cmd_primitives(args: argparse.Namespace) -> int:
     from . import density_weights, find_primitives, reconstruct, trajectory_stats
     from ._files import write_json_atomic
@@ -82,6 +93,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     from ._run import run_experiment
 
     cfg = load_config(args.config, args.overrides)
+    _use_devices(args)
     enable_compilation_cache(args.cache_dir)
     out = Path(args.out) if args.out else Path("runs") / Path(args.config).stem
     start = time.perf_counter()
@@ -105,6 +117,7 @@ def _cmd_reprocess(args: argparse.Namespace) -> int:
 
     cfg = load_config(args.config, args.overrides) if args.config else apply_overrides(
         Config(), args.overrides)
+    _use_devices(args)
     enable_compilation_cache(args.cache_dir)
     summary = reprocess(Path(args.input), Path(args.out), cfg)
     print(f"{len(summary['done'])} processed, {len(summary['skipped'])} up to date, "
@@ -140,6 +153,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--cache-dir", default=None,
                    help="JAX compilation cache folder (default ~/.cache/gesture-prims/jax "
                         "or $GESTURE_PRIMS_CACHE)")
+    p.add_argument("--host-devices", type=int, default=None, metavar="N",
+                   help="split the CPU into N XLA devices and shard the gestures over them "
+                        "(accelerators: all local devices are used anyway)")
     p.add_argument("overrides", nargs="*", metavar="key=value",
                    help="config overrides, e.g. primitives.k_max=6")
     p.set_defaults(func=_cmd_run)
@@ -148,6 +164,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", required=True, help="output folder")
     p.add_argument("--config", help="TOML config (default: the built-in defaults)")
     p.add_argument("--cache-dir", default=None, help="JAX compilation cache folder")
+    p.add_argument("--host-devices", type=int, default=None, metavar="N",
+                   help="split the CPU into N XLA devices and shard the gestures over them "
+                        "(accelerators: all local devices are used anyway)")
     p.add_argument("overrides", nargs="*", metavar="key=value", help="config overrides")
     p.set_defaults(func=_cmd_reprocess)
     add_ingest_commands(sub)

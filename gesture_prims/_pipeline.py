@@ -216,6 +216,9 @@ def analyse(reps: Repetitions, cfg: Config, allow_singular: bool = True,
 
     `progress`, if given, is called after each variant with its name
     ("greedy/none", ...) and its seconds."""
+    import jax
+
+    from ._parallel import find_primitives_sharded
     from ._primitives import find_primitives
     from ._stats import density_weights
 
@@ -234,9 +237,13 @@ def analyse(reps: Repetitions, cfg: Config, allow_singular: bool = True,
             beta[kind] = np.asarray(density_weights(cov, kind))
         k = min(p.k_max, p.exhaustive_k) if method == "exhaustive" else p.k_max
         start = time.perf_counter()
-        res = find_primitives(mean, beta[kind], k, method=method, boundary=p.boundary,
-                              weights=p.weights, threshold=threshold, solver=p.solver,
-                              n_starts=p.n_starts)
+        # with several local devices the gestures are split over them (same numbers); the
+        # exhaustive search runs its subset loop on the host and stays on one device
+        solve = find_primitives_sharded if jax.local_device_count() > 1 and \
+            method != "exhaustive" else find_primitives
+        res = solve(mean, beta[kind], k, method=method, boundary=p.boundary,
+                    weights=p.weights, threshold=threshold, solver=p.solver,
+                    n_starts=p.n_starts)
         curve = np.asarray(res.error_curve)
         elapsed = time.perf_counter() - start
         times_per_k = np.asarray(res.times_per_k)

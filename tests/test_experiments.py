@@ -2,6 +2,7 @@
 
 import json
 import math
+import re
 import subprocess
 import sys
 
@@ -77,6 +78,14 @@ def small_run(tmp_path_factory):
 def test_run_writes_the_results_schema(small_run):
     out, proc = small_run
     assert str(out) in proc.stdout
+    # a progress line per step as it ends, with the time since the process started
+    steps = re.findall(r"^  (\S+): [0-9.]+ s \(([0-9.]+) s after the process started\)$",
+                       proc.stdout, re.M)
+    assert [name for name, _ in steps] == ["data", *(f"{m}/{d}" for d in ("none", "det") for m in
+                                                     ("greedy", "local", "gradient")),
+                                           "exhaustive/none", "exhaustive/det", "figures"]
+    since = [float(t) for _, t in steps]
+    assert since == sorted(since) and since[0] > 0
     res = json.loads((out / "results.json").read_text())
     assert res["schema"] == "gesture-prims results v1"
     assert {"package_version", "git_commit", "jax_version", "devices", "wall_seconds"} <= set(
@@ -146,3 +155,16 @@ def test_reprocess_resume_and_corrupt_input(small_run, tmp_path):
     third = _cli("reprocess", str(inputs), "--out", str(out), *SMALL, "primitives.k_max=3")
     assert "2 processed" in third.stdout
     assert not list(out.rglob("*.tmp"))
+    # the gestures sharded over two CPU devices: the numbers of one device
+    two = tmp_path / "two"
+    fourth = _cli("reprocess", str(inputs), "--out", str(two), "--host-devices", "2", *SMALL,
+                  'primitives.methods=["greedy", "local"]', "primitives.exhaustive_k=0")
+    assert "2 processed" in fourth.stdout
+    sharded = json.loads((two / "lab" / "results.json").read_text())
+    assert len(sharded["provenance"]["devices"]) == 2
+    for g1, g2 in zip(lab["gestures"], sharded["gestures"], strict=True):
+        assert set(g2["variants"]) == {"greedy/none", "local/none", "greedy/det", "local/det"}
+        for name, v in g2["variants"].items():
+            np.testing.assert_allclose(v["error_curve"], g1["variants"][name]["error_curve"],
+                                       rtol=1e-10)
+            assert v["primitive_times"] == g1["variants"][name]["primitive_times"]

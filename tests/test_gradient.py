@@ -109,6 +109,38 @@ def test_exhaustive_matches_brute_force(boundary, rng):
     assert np.all(np.asarray(res.error_curve) <= np.asarray(loc.error_curve) * (1 + 1e-12))
 
 
+@pytest.mark.parametrize("boundary", ["natural", "not-a-knot"])
+def test_piece_tables_give_the_error_of_every_subset(boundary, rng, monkeypatch):
+    """E from the per-piece sums (O(k) a subset) is E of the spline evaluated on the grid,
+    for random subsets of every size the exhaustive search uses, gesture blocks too."""
+    from gesture_prims import _exhaustive
+
+    n, g = 30, 5
+    mean, beta = _problem(rng, "diag", g=g, n=n)
+    wbeta = np.asarray(beta) * 0.25
+    w = np.full(4, 0.25)
+    for k in (1, 2, 3):
+        subsets = np.sort(np.stack([rng.choice(np.arange(1, n - 1), k, replace=False)
+                                    for _ in range(40)]), axis=1)
+        knots = np.zeros((40, 5), np.int32)
+        knots[:, 1 : k + 1] = subsets
+        knots[:, k + 1] = n - 1  # slots past k + 2 hold garbage (zeros)
+        monkeypatch.setattr(_exhaustive, "GESTURE_BLOCK", 2)  # three blocks of gestures
+        got = _exhaustive.grid_subset_errors(jnp.asarray(mean), jnp.asarray(wbeta), knots,
+                                             k + 2, boundary)
+        assert got.shape == (g, 40)
+        for j in range(g):
+            want = [ref.error(np.asarray(mean[j]), np.asarray(beta[j]), w,
+                              [0, *s, n - 1], boundary) for s in subsets]
+            np.testing.assert_allclose(got[j], want, rtol=1e-11)
+    # blocks of gestures give the result of one block
+    full = _exhaustive.exhaustive_primitives(jnp.asarray(mean), jnp.asarray(wbeta), 2, boundary)
+    monkeypatch.setattr(_exhaustive, "GESTURE_BLOCK", 100)
+    one = _exhaustive.exhaustive_primitives(jnp.asarray(mean), jnp.asarray(wbeta), 2, boundary)
+    np.testing.assert_array_equal(full[0], one[0])
+    np.testing.assert_allclose(full[1], one[1], rtol=1e-13)  # other batch shapes: rounding
+
+
 def test_exhaustive_refuses_large_problems(rng):
     mean, beta = _problem(rng, "det", g=1, n=100)
     with pytest.raises(ValueError, match=r"exhaustive.*exceed the limit"):

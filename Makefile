@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: venv test lint demo clean
+.PHONY: venv test lint demo bench bench-quick clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -23,6 +23,13 @@ test: lint
 demo: $(STAMP)
 	$(BIN)/gesture-prims run configs/paper.toml --out runs/paper
 	@echo "Outputs: runs/paper/report.md, runs/paper/results.json, runs/paper/figures/"
+
+# benchmarks against a plain SciPy loop: figures and ratios in runs/benchmarks/
+bench: $(STAMP)
+	$(BIN)/python experiments/benchmarks/run_benchmarks.py --out runs/benchmarks
+
+bench-quick: $(STAMP)
+	$(BIN)/python experiments/benchmarks/run_benchmarks.py --quick --out runs/benchmarks
 
 clean:
 	rm -rf $(VENV) build *.egg-info

@@ -17,8 +17,12 @@ venv: $(STAMP)
 lint: $(STAMP)
 	$(BIN)/ruff check gesture_prims tests experiments
 
+# two pytest workers (one per core; each file's tests stay on one worker, so module
+# fixtures run once): about 8 min here instead of 11; PYTEST_WORKERS=0 runs in-process
+PYTEST_WORKERS ?= 2
+
 test: lint
-	$(BIN)/python -m pytest -q
+	$(BIN)/python -m pytest -q -n $(PYTEST_WORKERS) --dist loadfile
 
 demo: $(STAMP)
 	$(BIN)/gesture-prims run configs/paper.toml --out runs/paper

@@ -427,23 +427,25 @@ class FastrakEmulator:
     def _write(self) -> None:
         while self._out:
             view, entry = self._out[0]
-            try:
-                n = os.write(self._master, view)
-            except BlockingIOError:
-                return
-            if self.log:
-                with self._lock:
+            # the lock is held from the write until the log has it: a reader that got the
+            # bytes and then asks for `sent` waits for the lock, so it never sees a record
+            # it has received missing from the log
+            with self._lock:
+                try:
+                    n = os.write(self._master, view)
+                except BlockingIOError:
+                    return
+                if self.log:
                     self._sent_bytes += view[:n]
-            if n < len(view):
-                self._out[0][0] = view[n:]
-                return
-            self._out.popleft()
-            if entry is not None and self.log:
-                data = view.obj if isinstance(view.obj, bytes) else bytes(view)
-                rec = SentRecord(entry["frame"], entry["station"], entry["t"], bytes(data),
-                                 entry["complete"], time.monotonic())
-                with self._lock:
-                    self._sent.append(rec)
+                if n < len(view):
+                    self._out[0][0] = view[n:]
+                    return
+                self._out.popleft()
+                if entry is not None and self.log:
+                    data = view.obj if isinstance(view.obj, bytes) else bytes(view)
+                    self._sent.append(SentRecord(entry["frame"], entry["station"], entry["t"],
+                                                 bytes(data), entry["complete"],
+                                                 time.monotonic()))
 
     def _read_commands(self) -> None:
         try:

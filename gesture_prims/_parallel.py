@@ -139,6 +139,16 @@ def shard_gestures(x: Float[Array, "B ..."], mesh: Mesh) -> tuple[Float[Array, "
     return jax.make_array_from_callback(x.shape, sharding, lambda index: x[index]), b
 
 
+def _shard_map(f, **kw):
+    """`jax.shard_map` without its replication checks (`jax.experimental.shard_map` on
+    the jax versions before it was public)."""
+    if hasattr(jax, "shard_map"):
+        return jax.shard_map(f, check_vma=False, **kw)
+    from jax.experimental.shard_map import shard_map  # noqa: PLC0415
+
+    return shard_map(f, check_rep=False, **kw)
+
+
 @functools.cache
 def _sharded_select(mesh: Mesh, cap: int, boundary: Boundary, local: bool):
     spec = P(AXIS)
@@ -146,8 +156,7 @@ def _sharded_select(mesh: Mesh, cap: int, boundary: Boundary, local: bool):
     def block(mean, wbeta, k):
         return select_batch(mean, wbeta, k, cap, boundary, local)
 
-    run = jax.shard_map(block, mesh=mesh, in_specs=(spec, spec, P()),
-                        out_specs=(spec, spec, spec), check_vma=False)
+    run = _shard_map(block, mesh=mesh, in_specs=(spec, spec, P()), out_specs=(spec, spec, spec))
     return jax.jit(run, compiler_options=JIT_OPTIONS or None)
 
 

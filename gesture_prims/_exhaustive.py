@@ -31,7 +31,7 @@ import numpy as np
 from jaxtyping import Array, Float, Int
 
 from . import _jax  # noqa: F401  (float64)
-from ._criterion import reconstruct_from_indices, sample_grid
+from ._criterion import criterion_values, reconstruct_from_indices, sample_grid
 from ._errors import InputError
 from ._spline import Boundary, spline_moments
 
@@ -101,8 +101,9 @@ piece_sums = jax.jit(jax.vmap(_piece_sums_one))
 """`_piece_sums_one` over a batch of gestures: `(B, N, D)` twice -> `(B, N, 6, N, D)`."""
 
 
-def grid_subset_errors(mean, wbeta, knots, n_knots: int, boundary: Boundary) -> np.ndarray:
-    """`subset_errors` from the data, in blocks of `GESTURE_BLOCK` gestures: `(B, C)`."""
+def errors_of_subsets(mean, wbeta, knots, n_knots: int, boundary: Boundary) -> np.ndarray:
+    """`subset_errors` from `mean` and `wbeta` `(B, N, D)` (the piece tables built here), in
+    blocks of `GESTURE_BLOCK` gestures: `(B, C)`."""
     return np.concatenate([
         np.asarray(subset_errors(piece_sums(mean[i : i + GESTURE_BLOCK],
                                             wbeta[i : i + GESTURE_BLOCK]),
@@ -139,7 +140,7 @@ def _set_errors(
     """E on the grid of each gesture's own knot set (as the other methods evaluate it)."""
     def one(mean, wbeta, kn):
         recon = reconstruct_from_indices(mean, kn, n_knots, boundary)
-        return jnp.sum(wbeta * (mean - recon) ** 2)
+        return criterion_values(mean, recon, wbeta).sum()
 
     return jax.vmap(one)(mean, wbeta, knots)
 

@@ -221,7 +221,7 @@ def start_times(
     `local_sorted` `(B, K, K)`: row k - 1 the sorted local solution times with k
     primitives (NaN padded); it is start 0.
     """
-    from ._exhaustive import grid_subset_errors  # noqa: PLC0415 (avoid an import cycle)
+    from ._exhaustive import errors_of_subsets  # noqa: PLC0415 (avoid an import cycle)
 
     b, k_max, _ = local_sorted.shape
     n = mean.shape[1]
@@ -236,7 +236,7 @@ def start_times(
             knots = np.zeros((subsets.shape[0], k + 2), np.int32)
             knots[:, 1:-1] = subsets
             knots[:, -1] = n - 1
-            errors = grid_subset_errors(mean, wbeta, knots, k + 2, boundary)
+            errors = errors_of_subsets(mean, wbeta, knots, k + 2, boundary)
             for g in range(b):
                 best = _distinct_best(errors[g], subsets, n_starts - 1, 2 * stride)
                 starts[g, 1:, k - 1, :k] = best / (n - 1)

@@ -45,12 +45,14 @@ import jax.numpy as jnp
 from jaxtyping import Array, Float, Int
 
 from . import _jax  # noqa: F401  (float64)
-from ._criterion import criterion_values, reconstruct_from_indices, sample_grid
+from ._criterion import criterion_values, sample_grid
 from ._spline import (
     Boundary,
     end_moments,
     moments_from_solution,
     pad_knots,
+    piece_polynomials,
+    system_inputs,
     system_rows,
     tridiagonal_solve,
 )
@@ -101,15 +103,6 @@ def queue_slots(n_gestures: int) -> int:
     return max(1, min(n_gestures, MAX_SLOTS, max(MIN_SLOTS, n_gestures // GESTURES_PER_SLOT)))
 
 
-def _error(mean, wbeta, knots, n_knots, boundary):
-    """`lambda(t_j)` `(N,)` of the reconstruction through the grid samples `knots` (sorted,
-    the first `n_knots` active). (The exhaustive search's evaluation: under its two
-    vmaps, over gestures and subsets, XLA runs these separate gathers faster than the
-    stacked one of `_spline_on_grid`.)"""
-    recon = reconstruct_from_indices(mean, knots, n_knots, boundary)
-    return criterion_values(mean, recon, wbeta)
-
-
 def _insert_sorted(knots, n_knots, j):
     """Insert sample index `j` into the first `n_knots` (sorted) entries of `knots`."""
     slot = jnp.arange(knots.shape[0])
@@ -131,25 +124,18 @@ def _spline_on_grid(mean, wbeta, knots, n_knots, boundary):
     times `x` and values `y`, spacings `h`, system rows, solution `z`, moments `mom`,
     piece of every sample `piece` and its offset `dx` into the piece, `lam` (N,)).
 
-    The same spline and evaluation as `_error` (to rounding); the piece of a grid
+    The spline of `reconstruct_from_indices` (to rounding); the piece of a grid
     sample is counted from the integer knots, one compare per knot, and the piece
     polynomials are gathered in one step."""
-    n_samples, n_angles = mean.shape
+    n_samples = mean.shape[0]
     m = knots.shape[0]
-    dtype = mean.dtype
     n = n_knots
-    grid = sample_grid(n_samples, dtype)
+    grid = sample_grid(n_samples, mean.dtype)
     x, y = pad_knots(grid[knots], mean[knots], n)
-    h = jnp.diff(x)
-    one = jnp.ones((1,), dtype)
-    zero_d = jnp.zeros((1, n_angles), dtype)
-    slopes = jnp.diff(y, axis=0) / h[:, None]
-    h_prev, h_next = jnp.concatenate([one, h]), jnp.concatenate([h, one])
-    s_prev, s_next = jnp.concatenate([zero_d, slopes]), jnp.concatenate([slopes, zero_d])
-    i_end = jnp.maximum(n - 2, 0)
-    lower, diag, upper, rhs = system_rows(
-        jnp.arange(m), h_prev, h_next, s_prev, s_next, n,
-        (h_next[0], h_next[1], h_prev[i_end], h_next[i_end]), boundary)
+    inp = system_inputs(x, y, n)
+    lower, diag, upper, rhs = system_rows(jnp.arange(m), inp["h_prev"], inp["h_next"],
+                                          inp["s_prev"], inp["s_next"], n, inp["ends"],
+                                          boundary)
     z = tridiagonal_solve(lower, diag, upper, rhs, unroll=UNROLL)
     mom = moments_from_solution(z, x, n, boundary)
     slot = jnp.arange(m)
@@ -158,18 +144,14 @@ def _spline_on_grid(mean, wbeta, knots, n_knots, boundary):
     # knots major, samples minor: the count over knots vectorises over samples
     piece = jnp.sum((knots[:, None] <= sample[None, :]) & inner[:, None], axis=0,
                     dtype=jnp.int32)  # (N,)
-    hc = h[:, None]
-    m0, m1 = mom[:-1], mom[1:]
-    c1 = (y[1:] - y[:-1]) / hc - hc * (2.0 * m0 + m1) / 6.0
-    c2 = 0.5 * m0
-    c3 = (m1 - m0) / (6.0 * hc)
     dx = grid - x[piece]
     dxc = dx[:, None]
-    coef = jnp.stack([y[:-1], c1, c2, c3], axis=1)[piece]  # (N, 4, D): one gather
+    coef = jnp.stack(piece_polynomials(x, y, mom), axis=1)[piece]  # (N, 4, D): one gather
     recon = coef[:, 0] + dxc * (coef[:, 1] + dxc * (coef[:, 2] + dxc * coef[:, 3]))
     lam = criterion_values(mean, recon, wbeta)
-    return dict(x=x, y=y, h=h, h_prev=h_prev, h_next=h_next, s_prev=s_prev, s_next=s_next,
-                lower=lower, diag=diag, upper=upper, z=z, mom=mom, piece=piece, dx=dx, lam=lam)
+    return dict(x=x, y=y, h=inp["h"], h_prev=inp["h_prev"], h_next=inp["h_next"],
+                s_prev=inp["s_prev"], s_next=inp["s_next"], lower=lower, diag=diag,
+                upper=upper, z=z, mom=mom, piece=piece, dx=dx, lam=lam)
 
 
 def _select_one(

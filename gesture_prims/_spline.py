@@ -95,6 +95,30 @@ def tridiagonal_solve(
     return jnp.concatenate([xs, last[None]])
 
 
+def _spacings(x: Float[Array, " M"], dtype) -> tuple[Array, Array, Array]:
+    """`h` `(M - 1,)` and per row `h_{i-1}`, `h_i` `(M,)` (1 out of range)."""
+    h = jnp.diff(x).astype(dtype)
+    one = jnp.ones((1,), dtype)
+    return h, jnp.concatenate([one, h]), jnp.concatenate([h, one])
+
+
+def system_inputs(
+    x: Float[Array, " M"], y: Float[Array, "M D"], n_knots: Int[Array, ""] | int
+) -> dict:
+    """What the rows of the moment system are built from (`system_rows`), for padded
+    knots `x`, `y` (see `pad_knots`): a dict of the spacings `h` `(M - 1,)`, per row
+    `h_prev`, `h_next` `(M,)` (1 out of range) and `s_prev`, `s_next` `(M, D)` (the
+    slopes either side, 0 out of range), and `ends`, the spacings next to the ends."""
+    n = jnp.asarray(n_knots)
+    h, h_prev, h_next = _spacings(x, y.dtype)
+    s = jnp.diff(y, axis=0) / h[:, None]  # (M-1, D)
+    zero_d = jnp.zeros((1, y.shape[1]), y.dtype)
+    i = jnp.maximum(n - 2, 0)
+    return dict(h=h, h_prev=h_prev, h_next=h_next, s_prev=jnp.concatenate([zero_d, s]),
+                s_next=jnp.concatenate([s, zero_d]),
+                ends=(h_next[0], h_next[1], h_prev[i], h_next[i]))
+
+
 def spline_system(
     x: Float[Array, " M"],
     y: Float[Array, "M D"],
@@ -111,20 +135,9 @@ def spline_system(
     and the padding rows are identity rows with zero right-hand side; its solution
     `z` gives the moments through `moments_from_solution`.
     """
-    n = jnp.asarray(n_knots)
-    m = x.shape[0]
-    dtype = y.dtype
-    h = jnp.diff(x).astype(dtype)  # (M-1,)
-    s = jnp.diff(y, axis=0) / h[:, None]  # (M-1, D)
-    one = jnp.ones((1,), dtype)
-    zero_d = jnp.zeros((1, y.shape[1]), dtype)
-    h_prev = jnp.concatenate([one, h])  # h_{i-1} for row i
-    h_next = jnp.concatenate([h, one])  # h_i for row i
-    s_prev = jnp.concatenate([zero_d, s])
-    s_next = jnp.concatenate([s, zero_d])
-    i = jnp.maximum(n - 2, 0)
-    ends = (h_next[0], h_next[1], h_prev[i], h_next[i])
-    return system_rows(jnp.arange(m), h_prev, h_next, s_prev, s_next, n, ends, boundary)
+    inp = system_inputs(x, y, n_knots)
+    return system_rows(jnp.arange(x.shape[0]), inp["h_prev"], inp["h_next"], inp["s_prev"],
+                       inp["s_next"], n_knots, inp["ends"], boundary)
 
 
 def system_rows(
@@ -203,11 +216,7 @@ def not_a_knot_ends(
     """The not-a-knot end moments `(M_0, M_{n-1})` from the solution `z` of
     `spline_system` (padded knot times `x`)."""
     n = jnp.asarray(n_knots)
-    dtype = z.dtype
-    h = jnp.diff(x).astype(dtype)
-    one = jnp.ones((1,), dtype)
-    h_prev = jnp.concatenate([one, h])
-    h_next = jnp.concatenate([h, one])
+    _, h_prev, h_next = _spacings(x, z.dtype)
     i = jnp.maximum(n - 2, 1)
     return end_moments(z[1], z[2], z[i], z[i - 1], h_next[0], h_next[1], h_prev[i], h_next[i], n)
 
@@ -269,18 +278,26 @@ def spline_evaluate(
     # Per-piece polynomial y_i + c1 dx + c2 dx^2 + c3 dx^3 first (O(M D)), so each of the
     # P points costs a gather and three multiply-adds: several times faster than
     # evaluating the moment form at every point.
-    h = jnp.diff(x)[:, None]
-    m0, m1 = moments[:-1], moments[1:]
-    c1 = (y[1:] - y[:-1]) / h - h * (2.0 * m0 + m1) / 6.0
-    c2 = 0.5 * m0
-    c3 = (m1 - m0) / (6.0 * h)
+    c0, c1, c2, c3 = piece_polynomials(x, y, moments)
     # few knots: compare against all (vectorises); many: binary search
     method = "compare_all" if x.shape[0] <= 64 else "scan"
     i = jnp.clip(jnp.searchsorted(x, t, side="right", method=method) - 1, 0, n - 2)
     dx = (t - x[i])[:, None]
     if derivative == 1:
         return c1[i] + dx * (2.0 * c2[i] + dx * (3.0 * c3[i]))
-    return y[i] + dx * (c1[i] + dx * (c2[i] + dx * c3[i]))
+    return c0[i] + dx * (c1[i] + dx * (c2[i] + dx * c3[i]))
+
+
+def piece_polynomials(
+    x: Float[Array, " M"], y: Float[Array, "M D"], moments: Float[Array, "M D"]
+) -> tuple[Float[Array, "M-1 D"], ...]:
+    """Coefficients `(c0, c1, c2, c3)`, each `(M - 1, D)`, of every piece in powers of
+    the offset from its left knot: `S(t) = c0 + c1 dx + c2 dx^2 + c3 dx^3` on
+    `[x_i, x_{i+1}]` (padded knots `x`, values `y`, moments `M`)."""
+    h = jnp.diff(x)[:, None]
+    m0, m1 = moments[:-1], moments[1:]
+    c1 = (y[1:] - y[:-1]) / h - h * (2.0 * m0 + m1) / 6.0
+    return y[:-1], c1, 0.5 * m0, (m1 - m0) / (6.0 * h)
 
 
 def cubic_spline(

@@ -126,7 +126,7 @@ def test_piece_tables_give_the_error_of_every_subset(boundary, rng, monkeypatch)
         knots[:, 1 : k + 1] = subsets
         knots[:, k + 1] = n - 1  # slots past k + 2 hold garbage (zeros)
         monkeypatch.setattr(_exhaustive, "GESTURE_BLOCK", 2)  # three blocks of gestures
-        got = _exhaustive.grid_subset_errors(jnp.asarray(mean), jnp.asarray(wbeta), knots,
+        got = _exhaustive.errors_of_subsets(jnp.asarray(mean), jnp.asarray(wbeta), knots,
                                              k + 2, boundary)
         assert got.shape == (g, 40)
         for j in range(g):

@@ -296,7 +296,7 @@ def paper_run(cache: Path, out: Path) -> dict:
     variants = [name for name in steps if "/" in name]
     if not variants:
         raise RuntimeError(f"paper run printed no progress lines:\n{proc.stdout[-2000:]}")
-    return {"process_wall_s": wall, "total_s": wall, "steps": steps,
+    return {"process_wall_s": wall, "steps": steps,
             "first_result_s": steps[variants[0]]["after_start_s"],
             "first_variant": variants[0]}
 

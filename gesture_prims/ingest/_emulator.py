@@ -312,16 +312,15 @@ class FastrakEmulator:
         head = command[:1]
         if head == b"c":
             self.continuous = False
-        elif head == b"C" and not self.continuous:
-            if self._stream0 is None:
-                self._stream0 = time.monotonic()
-                now = 0.0
-            else:
-                now = self.stream_time()
-            self._next_frame = max(self._next_frame, math.ceil(now * self.rate))
-            self.continuous = True
         elif head == b"C":
-            pass  # already streaming: nothing changes
+            if not self.continuous:  # while streaming it changes nothing
+                if self._stream0 is None:
+                    self._stream0 = time.monotonic()
+                    now = 0.0
+                else:
+                    now = self.stream_time()
+                self._next_frame = max(self._next_frame, math.ceil(now * self.rate))
+                self.continuous = True
         elif head == b"P":
             k = round(self.stream_time() * self.rate)
             self._queue_frame(k, k / self.rate, faults=False)

@@ -67,9 +67,9 @@ def write_recording(out: Path, times: np.ndarray, frames: list[bytes],
     second = rng.integers(1, size - 1)
     second += second >= first
     lo, hi = np.minimum(first, second), np.maximum(first, second)
-    bounds = np.stack([np.zeros(n, np.int64), np.where(n_cuts == 2, lo, first),
-                       np.where(n_cuts == 2, hi, size), size], axis=1)
-    bounds[:, 1] = np.where(n_cuts == 0, size, bounds[:, 1])
+    cut1 = np.select([n_cuts == 0, n_cuts == 1], [size, first], lo)
+    cut2 = np.where(n_cuts == 2, hi, size)
+    bounds = np.stack([np.zeros(n, np.int64), cut1, cut2, size], axis=1)
     pieces = np.diff(bounds, axis=1)  # (n, 3) read sizes, 0 past the last read
     arrival = np.asarray(times, float) + rng.uniform(0.002, 0.008, n)
     read_times = arrival[:, None] + 0.001 * np.arange(3)[None, :]

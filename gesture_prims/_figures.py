@@ -2,19 +2,64 @@
 
 - `fig7_error.png`: RMS reconstruction error (degrees, one measure for every variant)
   against the number of primitives, log scale, mean over gestures (Fig. 7);
-- `fig5_6_reconstruction.png`: the figure gesture's four angles with 2, 4 and 8
-  primitives, without (greedy) and with the optimisation (local): mean, spline,
+- `fig5_6_reconstruction.png`: the figure gesture's D = 4 x L angles (one row each) with
+  2, 4 and 8 primitives, without (greedy) and with the optimisation (local): mean, spline,
   one-standard-deviation band, primitives and endpoints (Figs. 5 and 6);
 - `fig2_density.png`: the density `|C|^(-1/2)` along each gesture's mean trajectory,
-  log scale, with the primitives of the local method at k = 4 (Fig. 2).
+  log scale, with the primitives of the local method at k = 4 (Fig. 2);
+- `poses_<gesture>.png`: per gesture its own Fig. 7 curve and stick figures of the whole
+  body at each primitive time (see `_poses_figure`).
+
+Panels that draw the same quantity side by side share its axis scale.
 """
 
 from pathlib import Path
 
 import numpy as np
 
-from ._criterion import reconstruct
+from ._poses_figure import poses_figures
 from .kinematics import ANGLE_NAMES
+
+CAPTIONS = {
+    "fig7_error": "RMS reconstruction error (degrees) against the number of primitives, "
+                  "mean over gestures, every variant (paper Fig. 7).",
+    "fig5_6_reconstruction": "the figure gesture's angles (one row per angle) with the "
+                             "spline through 2, 4 and 8 primitives, greedy and optimised "
+                             "(paper Figs. 5 and 6).",
+    "fig2_density": "the density |C|^(-1/2) along each gesture's mean trajectory, log "
+                    "scale, with the local primitives at k = 4 (paper Fig. 2).",
+    "poses": "primitives as poses, one file per gesture: the gesture's own Fig. 7 curve "
+             "and a stick figure of the whole body (front view from behind and side view "
+             "from the right, one scale for all) at each primitive time, posed from the "
+             "mean angles; the limbs analysed in colour with their wrist / ankle path, the "
+             "others hanging in grey.",
+}
+
+
+def angle_labels(d: int, limbs: tuple[str, ...] = ("right_arm",)) -> list[str]:
+    """Row labels for `d` angles: the angle names for one limb, ``"<limb> <angle>"`` for
+    several, ``"angle i"`` when `d` is not 4 x len(limbs)."""
+    if d != 4 * len(limbs):
+        return [f"angle {i}" for i in range(d)]
+    if len(limbs) == 1:
+        return list(ANGLE_NAMES)
+    return [f"{limb} {a}" for limb in limbs for a in ANGLE_NAMES]
+
+
+def figure_lines(paths: list[Path]) -> list[str]:
+    """Markdown bullets naming each figure file with what it shows; the per-gesture
+    poses files in one bullet."""
+    lines, poses = [], []
+    for p in paths:
+        if p.name.startswith("poses_"):
+            poses.append(p)
+            continue
+        caption = CAPTIONS.get(p.stem)
+        lines.append(f"- `figures/{p.name}`" + (f": {caption}" if caption else ""))
+    if poses:
+        names = ", ".join(f"`figures/{p.name}`" for p in poses)
+        lines.append(f"- {names}: {CAPTIONS['poses']}")
+    return lines
 
 
 def _plt():
@@ -38,16 +83,17 @@ def _save(fig, path: Path) -> Path:
 
 
 def error_figure(analysis, path: Path) -> Path:
+    """Fig. 7: every variant's RMS error (degrees, `rms` `(G, K+1)`) against k, mean over
+    gestures, log scale."""
+    from ._poses_figure import _variant_style
+
     plt = _plt()
     fig, ax = plt.subplots(figsize=(7, 4.5))
-    styles = {"greedy": "-", "local": "-.", "gradient": ":", "exhaustive": "--"}
     for v in analysis.variants.values():
         rms = np.nanmean(v["rms"], axis=0)
         k = np.arange(rms.shape[0])
-        color = "C0" if v["density"] == "none" else ("C1" if v["density"] == "det" else "C2")
-        marker = "o" if v["method"] == "exhaustive" else None
-        ax.plot(k[1:], rms[1:], styles.get(v["method"], "-"), color=color, marker=marker,
-                label=f"{v['method']}, density {v['density']}")
+        ax.plot(k[1:], rms[1:], label=f"{v['method']}, density {v['density']}",
+                **{**_variant_style(v), "ms": 6})
     ax.set_yscale("log")
     ax.set_xlabel("number of primitives k")
     ax.set_ylabel("RMS reconstruction error (degrees, mean over gestures)")
@@ -57,19 +103,39 @@ def error_figure(analysis, path: Path) -> Path:
     return _save(fig, path)
 
 
+def _draw_angle(ax, t, mean, sd, recon, knots, idx) -> None:
+    """One angle's panel: `t` `(N,)`, `mean`, `sd`, `recon` `(N,)` degrees; `knots` the
+    endpoints and primitive times, `idx` their nearest samples."""
+    ax.fill_between(t, mean - sd, mean + sd, color="0.85", label="mean +- 1 sd")
+    ax.plot(t, mean, "k-", lw=1.2, label="mean")
+    ax.plot(t, recon, "C3--", lw=1.2, label="spline")
+    ax.plot(knots, recon[idx], "o", mfc="none", color="C0", label="primitives")
+
+
 def reconstruction_figure(analysis, gesture: str, ks, boundary: str, density: str,
-                          path: Path) -> Path | None:
+                          path: Path, limbs: tuple[str, ...] = ("right_arm",)) -> Path | None:
+    """Figs. 5 and 6: gesture `gesture`'s D angles (rows; `analysis.mean` `(G, N, D)`
+    degrees) reconstructed with each k of `ks` (columns), greedy and local; the rows share
+    their y scale across the columns. None if the gesture or both methods are missing."""
+    from ._criterion import reconstruct
+
     if gesture not in analysis.names:
         return None
-    g = analysis.names.index(gesture)
-    plt = _plt()
     methods = [m for m in ("greedy", "local") if f"{m}/{density}" in analysis.variants]
-    ks = [k for k in ks if k <= analysis.variants[f"{methods[0]}/{density}"]["times_per_k"]
-          .shape[1]]
-    fig, axes = plt.subplots(4, len(ks) * len(methods), figsize=(3.2 * len(ks) * len(methods),
-                                                                  9), sharex=True)
-    axes = np.atleast_2d(axes).reshape(4, -1)
-    n = analysis.mean.shape[1]
+    if not methods:
+        return None
+    g = analysis.names.index(gesture)
+    k_avail = analysis.variants[f"{methods[0]}/{density}"]["times_per_k"].shape[1]
+    ks = [k for k in ks if 1 <= k <= k_avail]
+    if not ks:
+        return None
+    n, d = analysis.mean.shape[1:]
+    labels = angle_labels(d, limbs)
+    cols = len(ks) * len(methods)
+    plt = _plt()
+    height = 2.25 * d + 0.6
+    fig, axes = plt.subplots(d, cols, figsize=(3.2 * cols, height), sharex=True,
+                             sharey="row", squeeze=False)
     t = np.arange(n) / (n - 1)
     mean, sd = analysis.mean[g], np.sqrt(analysis.var[g])
     col = 0
@@ -77,36 +143,38 @@ def reconstruction_figure(analysis, gesture: str, ks, boundary: str, density: st
         v = analysis.variants[f"{method}/{density}"]
         for k in ks:
             times = v["times_per_k"][g, k - 1, :k]
+            times = times[np.isfinite(times)]
             recon = np.asarray(reconstruct(mean, times, boundary))
             knots = np.concatenate([[0.0], np.sort(times), [1.0]])
             idx = np.clip(np.rint(knots * (n - 1)).astype(int), 0, n - 1)
-            for i in range(4):
-                ax = axes[i, col]
-                ax.fill_between(t, mean[:, i] - sd[:, i], mean[:, i] + sd[:, i], color="0.85",
-                                label="mean +- 1 sd")
-                ax.plot(t, mean[:, i], "k-", lw=1.2, label="mean")
-                ax.plot(t, recon[:, i], "C3--", lw=1.2, label="spline")
-                ax.plot(knots, recon[idx, i], "o", mfc="none", color="C0", label="primitives")
-                if col == 0:
-                    ax.set_ylabel(f"{ANGLE_NAMES[i]} (deg)")
+            for i in range(d):
+                _draw_angle(axes[i, col], t, mean[:, i], sd[:, i], recon[:, i], knots, idx)
             label = "optimised (local)" if method == "local" else "greedy"
             axes[0, col].set_title(f"{label}, k = {k}", fontsize=9)
-            axes[3, col].set_xlabel("t")
+            axes[-1, col].set_xlabel("t")
             col += 1
+    for i in range(d):
+        axes[i, 0].set_ylabel(f"{labels[i]} (deg)", fontsize=9 if d <= 4 else 8)
     axes[0, 0].legend(fontsize=7, loc="best")
     fig.suptitle(f"{gesture}: reconstruction from primitives, density {density} "
                  "(paper Figs. 5 and 6)")
+    fig.tight_layout(rect=(0, 0, 1, 1 - 0.4 / height))
     return _save(fig, path)
 
 
 def density_figure(analysis, path: Path, k: int = 4) -> Path | None:
+    """Fig. 2: the det density (`analysis.beta["det"]` `(G, N, D)`, equal for every angle)
+    along each gesture's mean, log scale, one panel per gesture sharing both axes; the
+    local/det primitives at `k` dashed. None without the det density."""
     if "det" not in analysis.beta:
         return None
     plt = _plt()
     g_count = len(analysis.names)
-    cols = 4
+    cols = min(4, g_count)
     rows = int(np.ceil(g_count / cols))
-    fig, axes = plt.subplots(rows, cols, figsize=(3.4 * cols, 2.6 * rows), squeeze=False)
+    height = 2.6 * rows + 0.4
+    fig, axes = plt.subplots(rows, cols, figsize=(3.4 * cols, height),
+                             squeeze=False, sharex=True, sharey=True)
     n = analysis.mean.shape[1]
     t = np.arange(n) / (n - 1)
     local = analysis.variants.get("local/det")
@@ -118,22 +186,34 @@ def density_figure(analysis, path: Path, k: int = 4) -> Path | None:
             for tk in local["times_per_k"][g, k - 1, :k]:
                 ax.axvline(tk, color="C0", lw=0.8, ls="--")
         ax.set_title(name, fontsize=9)
-        ax.set_xlabel("t")
     for j in range(g_count, rows * cols):
         axes[j // cols, j % cols].axis("off")
-    axes[0, 0].set_ylabel("density |C|^(-1/2)")
+    for c in range(cols):  # the x axis labelled under the lowest panel of each column
+        last = max(r for r in range(rows) if r * cols + c < g_count)
+        axes[last, c].set_xlabel("t")
+        axes[last, c].xaxis.set_tick_params(labelbottom=True)
+    for r in range(rows):
+        axes[r, 0].set_ylabel("density |C|^(-1/2)")
     fig.suptitle(f"Density along each mean trajectory; dashed: local primitives at k = {k} "
                  "(paper Fig. 2)")
-    fig.tight_layout()
+    fig.tight_layout(rect=(0, 0, 1, 1 - 0.35 / height))
     return _save(fig, path)
 
 
-def draw_figures(analysis, cfg, folder: Path) -> list[Path]:
-    """Every figure into `folder`; returns the paths written."""
+def draw_figures(analysis, cfg, folder: Path, limbs: tuple[str, ...] | None = None) -> list[Path]:
+    """Every figure into `folder`; returns the paths written.
+
+    - `analysis`: a `_pipeline.Analysis`, angles `(G, N, D)` with D = 4 x len(limbs).
+    - `cfg`: the run's `Config` (primitives, output, dataset.limbs).
+    - `limbs`: the limb set of the angles; default `cfg.dataset.limbs` (or one right arm).
+    """
+    if limbs is None:
+        limbs = tuple(getattr(cfg.dataset, "limbs", ("right_arm",)))
     out = [error_figure(analysis, folder / "fig7_error.png")]
     density = "det" if "det" in cfg.primitives.densities else cfg.primitives.densities[0]
     rec = reconstruction_figure(analysis, cfg.output.figure_gesture, cfg.output.figure_k,
                                 cfg.primitives.boundary, density,
-                                folder / "fig5_6_reconstruction.png")
+                                folder / "fig5_6_reconstruction.png", limbs=limbs)
     dens = density_figure(analysis, folder / "fig2_density.png")
-    return out + [p for p in (rec, dens) if p is not None]
+    out += [p for p in (rec, dens) if p is not None]
+    return out + poses_figures(analysis, folder, limbs, _save)

@@ -3,8 +3,9 @@
 A dataset is a folder:
 
 - ``dataset.npz`` (plain arrays, never pickles; read with ``allow_pickle=False``):
-  - ``X``: `(G, R, N, 4)` float64, degrees: `G` gestures, up to `R` repetitions
-    each, `N` samples (elevation, azimuth, twist, flexion) per repetition;
+  - ``X``: `(G, R, N, D)` float64, degrees: `G` gestures, up to `R` repetitions
+    each, `N` samples of `D = 4 x L` angles (elevation, azimuth, twist, flexion of
+    each of the `L` limbs in ``meta["limbs"]``) per repetition;
   - ``names``: `(G,)` unicode, the gesture names, unique;
   - ``counts``: `(G,)` int64, the repetitions gesture `g` really has. Gestures with
     fewer than `R` keep their repetitions in rows `0 .. counts[g] - 1`; the rows
@@ -15,7 +16,9 @@ A dataset is a folder:
   empty), the recording it was cut from (a path relative to the folder, or any
   name), and its `[start, stop)` frames in that recording (empty when unknown).
 - ``meta.json``: ``format`` (``"gesture-prims dataset"``), ``format_version``,
-  ``units`` (``"degrees"``), ``angle_names``, ``n_gestures``, ``max_repetitions``,
+  ``units`` (``"degrees"``), ``limbs`` (the limb set, e.g. ``["right_arm"]``; a file
+  without it holds the paper's one right arm), ``angle_names``
+  (`gesture_prims.kinematics.limb_angle_names`), ``n_gestures``, ``max_repetitions``,
   ``n_samples``, ``spacing`` (``"time"`` or ``"arclength"``, how the repetitions
   were resampled), ``package_version``, and the caller's ``extra``.
 
@@ -25,7 +28,8 @@ the manifest's ``source``; the format does not require them.
 Every file is written atomically (temporary file + rename), ``meta.json`` last.
 `load_dataset` checks everything and raises `InputError` saying what is wrong and
 what was expected: the files, shapes and dtypes, the units field, NaN outside the
-padding, angles beyond +-3600 degrees, data that look like radians (every value
+padding, non-periodic angles beyond +-3600 degrees (the twist is periodic: whole
+turns are allowed), data that look like radians (every value
 within +-2 pi although the units say degrees: a real gesture set in degrees
 always holds the hanging arm, elevation near -90), and the manifest against `X`.
 """
@@ -43,7 +47,14 @@ import numpy as np
 
 from .._errors import InputError
 from .._files import write_bytes_atomic, write_json_atomic
-from ..kinematics import ANGLE_NAMES
+from ..kinematics import (
+    DEFAULT_LIMBS,
+    check_limbs,
+    limb_angle_names,
+    limb_periods,
+    limbs_from_angle_names,
+)
+from ._msrc12 import Skipped
 
 FORMAT = "gesture-prims dataset"
 FORMAT_VERSION = 1
@@ -81,7 +92,7 @@ class ManifestRow:
 class Dataset:
     """A loaded (or built) dataset; see the module docstring for the fields' meaning.
 
-    - `X`: `(G, R, N, 4)` degrees, NaN in the padding rows.
+    - `X`: `(G, R, N, D)` degrees, NaN in the padding rows.
     - `names`: the `G` gesture names.
     - `counts`: `(G,)` repetitions present per gesture.
     - `manifest`: one `ManifestRow` per repetition present.
@@ -95,11 +106,18 @@ class Dataset:
     manifest: tuple[ManifestRow, ...]
     meta: dict
     folder: Path | None = None
+    skipped: tuple[Skipped, ...] = ()
+    """Inputs a builder could not use (e.g. MSRC-12 files), with the reason; not saved."""
 
     def repetitions(self, gesture: int | str) -> np.ndarray:
-        """The repetitions present of one gesture (by index or name), `(counts[g], N, 4)`."""
+        """The repetitions present of one gesture (by index or name), `(counts[g], N, D)`."""
         g = self.names.index(gesture) if isinstance(gesture, str) else int(gesture)
         return self.X[g, : int(self.counts[g])]
+
+    @property
+    def limbs(self) -> tuple[str, ...]:
+        """The limb set of `X`'s `D = 4 x L` angles."""
+        return tuple(self.meta.get("limbs", DEFAULT_LIMBS))
 
 
 def _package_version() -> str:
@@ -113,14 +131,15 @@ def _package_version() -> str:
         return __version__
 
 
-def _check_x(x, where: str) -> np.ndarray:
+def _check_x(x, where: str, limbs: tuple[str, ...]) -> np.ndarray:
     x = np.asarray(x)
     if x.dtype == object or not np.issubdtype(x.dtype, np.floating):
         raise InputError(f"{where}: expected a float array of degrees, got dtype {x.dtype}")
-    if x.ndim != 4 or x.shape[-1] != len(ANGLE_NAMES) or x.shape[2] < 2 or x.shape[1] < 1:
+    d = 4 * len(limbs)
+    if x.ndim != 4 or x.shape[-1] != d or x.shape[2] < 2 or x.shape[1] < 1:
         raise InputError(
-            f"{where}: expected shape (G, R, N, 4) (gestures, repetitions, samples >= 2, "
-            f"angles {', '.join(ANGLE_NAMES)}), got {x.shape}"
+            f"{where}: expected shape (G, R, N, {d}) (gestures, repetitions, samples >= 2, "
+            f"4 angles of each limb of {list(limbs)}), got {x.shape}"
         )
     if np.any(np.isinf(x)):
         g, r, n, d = (int(i) for i in np.argwhere(np.isinf(x))[0])
@@ -150,7 +169,8 @@ def _infer_counts(x: np.ndarray) -> np.ndarray:
                     dtype=np.int64)
 
 
-def _check_counts(counts, x: np.ndarray, names: Sequence[str], where: str) -> np.ndarray:
+def _check_counts(counts, x: np.ndarray, names: Sequence[str], where: str,
+                  angle_names: Sequence[str]) -> np.ndarray:
     g, r = x.shape[:2]
     c = np.asarray(counts)
     if not np.issubdtype(c.dtype, np.integer) or c.shape != (g,):
@@ -169,7 +189,7 @@ def _check_counts(counts, x: np.ndarray, names: Sequence[str], where: str) -> np
             ri, ni, di = (int(i) for i in np.argwhere(np.isnan(kept))[0])
             raise InputError(
                 f"X: NaN in gesture {names[gi]!r} repetition {ri} sample {ni} "
-                f"({ANGLE_NAMES[di]}), which counts = {c[gi]} says is present; expected finite "
+                f"({angle_names[di]}), which counts = {c[gi]} says is present; expected finite "
                 "angles in the repetitions present and NaN only in the padding after them"
             )
         if pad.size and not np.all(np.isnan(pad)):
@@ -181,13 +201,18 @@ def _check_counts(counts, x: np.ndarray, names: Sequence[str], where: str) -> np
     return c
 
 
-def _check_degrees(x: np.ndarray, counts: np.ndarray, where: str) -> None:
-    present = np.concatenate([x[g, : counts[g]].ravel() for g in range(x.shape[0])])
+def _check_degrees(x: np.ndarray, counts: np.ndarray, where: str,
+                   limbs: tuple[str, ...]) -> None:
+    present = np.concatenate([x[g, : counts[g]].reshape(-1, x.shape[-1])
+                              for g in range(x.shape[0])])
     peak = float(np.max(np.abs(present)))
-    if peak > MAX_ABS_DEGREES:
+    # a periodic angle (the twist) may sit any whole number of turns away
+    fixed = np.array([p is None for p in limb_periods(limbs)])
+    fixed_peak = float(np.max(np.abs(present[:, fixed])))
+    if fixed_peak > MAX_ABS_DEGREES:
         raise InputError(
-            f"{where}: angles reach {peak:.4g} degrees; expected within +-{MAX_ABS_DEGREES:g} "
-            "(not degrees, or not angles?)"
+            f"{where}: non-periodic angles reach {fixed_peak:.4g} degrees; expected within "
+            f"+-{MAX_ABS_DEGREES:g} (not degrees, or not angles?)"
         )
     if peak < 2 * np.pi:
         raise InputError(
@@ -291,6 +316,7 @@ def save_dataset(
     counts=None,
     spacing: str = "time",
     extra: dict | None = None,
+    limbs: Sequence[str] | str = DEFAULT_LIMBS,
 ) -> Path:
     """Write a dataset folder (see the module docstring), atomically file by file.
 
@@ -298,8 +324,8 @@ def save_dataset(
 
     - `folder`: the dataset folder, created if missing; existing dataset files in it
       are replaced.
-    - `X`: `(G, R, N, 4)` degrees; gestures with fewer than `R` repetitions padded
-      with NaN rows after their own.
+    - `X`: `(G, R, N, D)` degrees, `D = 4 x L` angles of the limb set `limbs`;
+      gestures with fewer than `R` repetitions padded with NaN rows after their own.
     - `names`: `G` unique gesture names.
     - `manifest`: one `ManifestRow` (or mapping with its fields) per repetition
       present; None writes rows with only the gesture and index.
@@ -307,15 +333,18 @@ def save_dataset(
       without NaN.
     - `spacing`: how the repetitions were resampled, ``"time"`` or ``"arclength"``.
     - `extra`: JSON-serialisable metadata stored under ``meta["extra"]``.
+    - `limbs`: the limb set of `X`'s angles (default the paper's one right arm).
 
     **Returns:** the folder. Raises `InputError` (and writes nothing) when the
     arguments break the format.
     """
-    x = _check_x(X, "X")
+    limbs = check_limbs(limbs)
+    x = _check_x(X, "X", limbs)
     g, r, n, _ = x.shape
     names_t = _check_names(np.asarray(list(names), dtype=str), g, "names")
-    c = _check_counts(_infer_counts(x) if counts is None else counts, x, names_t, "counts")
-    _check_degrees(x, c, "X")
+    c = _check_counts(_infer_counts(x) if counts is None else counts, x, names_t, "counts",
+                      limb_angle_names(limbs))
+    _check_degrees(x, c, "X", limbs)
     if spacing not in SPACINGS:
         raise InputError(f"spacing: expected one of {SPACINGS}, got {spacing!r}")
     if manifest is None:
@@ -323,7 +352,7 @@ def save_dataset(
     else:
         rows = _as_rows(manifest)
     rows_t = _check_manifest(rows, names_t, c, "manifest")
-    meta = _meta(g, r, n, spacing, extra)
+    meta = _meta(g, r, n, spacing, extra, limbs)
     try:
         json.dumps(meta, allow_nan=False)
     except (TypeError, ValueError) as e:
@@ -354,9 +383,22 @@ def _read_meta(path: Path) -> dict:
                          f"version of gesture-prims reads version {FORMAT_VERSION}")
     if meta.get("units") != "degrees":
         raise InputError(f"{path}: units is {meta.get('units')!r}; expected 'degrees'")
-    if meta.get("angle_names") != list(ANGLE_NAMES):
-        raise InputError(f"{path}: angle_names is {meta.get('angle_names')!r}; expected "
-                         f"{list(ANGLE_NAMES)}")
+    raw = meta.get("limbs", list(DEFAULT_LIMBS))
+    if not isinstance(raw, list) or not all(isinstance(x, str) for x in raw):
+        raise InputError(f"{path}: limbs is {raw!r}; expected a list of limb names")
+    try:
+        limbs = check_limbs(raw)
+    except InputError as err:
+        raise InputError(f"{path}: {err}") from None
+    names = meta.get("angle_names")
+    try:
+        ok = isinstance(names, list) and limbs_from_angle_names(names) == limbs
+    except InputError:
+        ok = False
+    if not ok:
+        raise InputError(f"{path}: angle_names is {names!r}; expected "
+                         f"{list(limb_angle_names(limbs))} for the limbs {list(limbs)}")
+    meta["limbs"] = list(limbs)
     if meta.get("spacing") not in SPACINGS:
         raise InputError(f"{path}: spacing is {meta.get('spacing')!r}; expected one of "
                          f"{SPACINGS}")
@@ -423,13 +465,14 @@ def load_dataset(folder: str | os.PathLike) -> Dataset:
     missing = sorted({"X", "names"} - set(arrays))
     if missing:
         raise InputError(f"{data_path}: no array {missing}; expected X, names and counts")
-    x = _check_x(arrays["X"], f"{data_path}: X")
+    limbs = tuple(meta["limbs"])
+    x = _check_x(arrays["X"], f"{data_path}: X", limbs)
     names = _check_names(arrays["names"], x.shape[0], f"{data_path}: names")
     counts = arrays.get("counts")
     if counts is None:
         counts = np.full(x.shape[0], x.shape[1], np.int64)
-    counts = _check_counts(counts, x, names, f"{data_path}: counts")
-    _check_degrees(x, counts, f"{data_path}: X")
+    counts = _check_counts(counts, x, names, f"{data_path}: counts", limb_angle_names(limbs))
+    _check_degrees(x, counts, f"{data_path}: X", limbs)
     for key, value in (("n_gestures", x.shape[0]), ("max_repetitions", x.shape[1]),
                        ("n_samples", x.shape[2])):
         if meta.get(key) != value:
@@ -440,12 +483,14 @@ def load_dataset(folder: str | os.PathLike) -> Dataset:
     return Dataset(X=x, names=names, counts=counts, manifest=rows, meta=meta, folder=folder)
 
 
-def _meta(g: int, r: int, n: int, spacing: str, extra: dict | None) -> dict:
+def _meta(g: int, r: int, n: int, spacing: str, extra: dict | None,
+          limbs: tuple[str, ...] = DEFAULT_LIMBS) -> dict:
     return {
         "format": FORMAT,
         "format_version": FORMAT_VERSION,
         "units": "degrees",
-        "angle_names": list(ANGLE_NAMES),
+        "limbs": list(limbs),
+        "angle_names": list(limb_angle_names(limbs)),
         "n_gestures": g,
         "max_repetitions": r,
         "n_samples": n,
@@ -460,9 +505,12 @@ class Recording:
     """One continuous recording to cut into repetitions with `build_dataset`.
 
     - `gesture`: the gesture's name; `subject`: who; `source`: where it came from.
-    - `times`: `(T,)` seconds; `angles`: `(T, 4)` degrees.
+    - `times`: `(T,)` seconds; `angles`: `(T, D)` degrees, the dataset's limb set.
     - `frames`: optional `(T,)` frame numbers in the source (e.g. csv lines) for the
       manifest's start/stop; None uses the indices into `times`.
+    - `motion`: optional `(T, 4 x L')` degrees, the angles `segment_gestures` cuts the
+      recording by (e.g. every limb, so that a bow or a kick is found while the
+      dataset keeps one arm); None segments by `angles`.
     """
 
     gesture: str
@@ -471,6 +519,7 @@ class Recording:
     times: np.ndarray
     angles: np.ndarray
     frames: np.ndarray | None = None
+    motion: np.ndarray | None = None
 
 
 def build_dataset(
@@ -479,6 +528,8 @@ def build_dataset(
     spacing: str = "time",
     params=None,
     extra: dict | None = None,
+    limbs: Sequence[str] | str = DEFAULT_LIMBS,
+    skip_bad: bool = False,
     **overrides,
 ) -> Dataset:
     """Segment continuous recordings, resample every repetition and stack them by gesture.
@@ -491,23 +542,38 @@ def build_dataset(
     - `params`, `**overrides`: the `gesture_prims.SegmentParams` for
       `segment_gestures`; they are recorded in ``meta["extra"]["segment_params"]``.
     - `extra`: more metadata for ``meta["extra"]``.
+    - `limbs`: the limb set of the recordings' `angles` (`D = 4 x L`).
+    - `skip_bad`: False: a recording in which no gesture is found raises `InputError`
+      naming its source; True: it goes to the dataset's `skipped` with the reason.
 
     **Returns:** an in-memory `Dataset` (`folder` None), gestures in order of first
-    appearance, repetitions in recording order; save it with `save_dataset`. A
-    recording in which no gesture is found raises `InputError` naming its source.
+    appearance, repetitions in recording order; save it with `save_dataset`.
     """
     from .._segment import _params, segment_gestures, split_repetitions
 
+    limbs = check_limbs(limbs)
     p = _params(params, overrides)
     if spacing not in SPACINGS:
         raise InputError(f"spacing: expected one of {SPACINGS}, got {spacing!r}")
     by_gesture: dict[str, list[np.ndarray]] = {}
     rows: list[ManifestRow] = []
+    skipped: list[Skipped] = []
     for rec in recordings:
-        segs = segment_gestures(rec.times, rec.angles, p)
-        if segs.shape[0] == 0:
-            raise InputError(f"{rec.source}: no gesture found in the recording")
-        x, segs = split_repetitions(rec.times, rec.angles, segs, n=n, spacing=spacing)
+        try:
+            angles = np.asarray(rec.angles)
+            if angles.ndim != 2 or angles.shape[1] != 4 * len(limbs):
+                raise InputError(f"angles: expected shape (T, {4 * len(limbs)}), the limbs "
+                                 f"{list(limbs)}, got {angles.shape}")
+            motion = angles if rec.motion is None else rec.motion
+            segs = segment_gestures(rec.times, motion, p)
+            if segs.shape[0] == 0:
+                raise InputError("no gesture found in the recording")
+            x, segs = split_repetitions(rec.times, angles, segs, n=n, spacing=spacing)
+        except InputError as err:
+            if not skip_bad:
+                raise InputError(f"{rec.source}: {err}") from err
+            skipped.append(Skipped(Path(rec.source), str(err)))
+            continue
         reps = by_gesture.setdefault(rec.gesture, [])
         frames = np.arange(len(rec.times)) if rec.frames is None else np.asarray(rec.frames)
         for k, (a, b) in enumerate(segs):
@@ -515,40 +581,69 @@ def build_dataset(
                                     int(frames[a]), int(frames[b - 1]) + 1))
             reps.append(x[k])
     if not by_gesture:
-        raise InputError("recordings: expected at least one recording, got none")
+        why = f" ({skipped[0].path}: {skipped[0].reason})" if skipped else ""
+        raise InputError(f"recordings: expected at least one recording with gestures, got "
+                         f"none{why}")
     names = tuple(by_gesture)
     counts = np.array([len(v) for v in by_gesture.values()], np.int64)
-    X = np.full((len(names), int(counts.max()), n, len(ANGLE_NAMES)), np.nan)
+    X = np.full((len(names), int(counts.max()), n, 4 * len(limbs)), np.nan)
     for g, reps in enumerate(by_gesture.values()):
         X[g, : len(reps)] = np.stack(reps)
     info = {"segment_params": dataclasses.asdict(p), **dict(extra or {})}
-    _check_degrees(X, counts, "X")
+    _check_degrees(X, counts, "X", limbs)
     return Dataset(X=X, names=names, counts=counts, manifest=tuple(rows),
-                   meta=_meta(len(names), X.shape[1], n, spacing, info))
+                   meta=_meta(len(names), X.shape[1], n, spacing, info, limbs),
+                   skipped=tuple(skipped))
 
 
 def msrc12_dataset(
     folder: str | os.PathLike,
     n: int = 100,
-    side: str = "right",
+    limbs: Sequence[str] | str = DEFAULT_LIMBS,
     spacing: str = "time",
     params=None,
+    per_subject: bool = False,
+    gesture: int | None = None,
+    subjects: Sequence[str] | None = None,
     **overrides,
 ) -> Dataset:
     """A dataset from a folder of MSRC-12 recordings: one gesture per MSRC gesture id,
     every subject's repetitions as found by `segment_gestures`.
 
+    **Arguments:**
+
+    - `folder`: the folder of csv + tagstream pairs (e.g. the published
+      ``MicrosoftGestureDataset-RC/data``).
+    - `n`, `spacing`, `params`, `**overrides`: as for `build_dataset`.
+    - `limbs`: the limb set whose angles the dataset holds; the recordings are cut by
+      the motion of every limb (`Recording.motion`), whichever limbs the gesture uses.
+    - `per_subject`: one gesture per gesture id and subject, named
+      ``"G3 Push right/p05"``, instead of one per gesture id over all subjects.
+    - `gesture`, `subjects`: only this gesture id, only these subjects.
+
     Gesture names are ``"G<id> <name>"``, e.g. ``"G3 Push right"``; the manifest's
-    `source` is the csv file name and `start`/`stop` its 0-based lines. Arguments as
-    for `build_dataset` and `load_msrc12`.
+    `source` is the csv file name and `start`/`stop` its 0-based lines. Files that
+    cannot be loaded, or in which no gesture is found, are in the dataset's
+    `skipped`; tags dropped from a file are in ``meta["extra"]["notes"]``.
     """
+    from ..kinematics import LIMBS
     from ._msrc12 import load_msrc12_folder
 
-    recs = sorted(load_msrc12_folder(folder, side=side), key=lambda r: (r.gesture, r.name))
-    return build_dataset(
-        (Recording(f"G{r.gesture} {r.gesture_name}", r.subject, r.path.name, r.times,
-                   r.angles, r.frames) for r in recs),
-        n=n, spacing=spacing, params=params,
-        extra={"source": "MSRC-12", "side": side, "folder": str(Path(folder))},
+    limbs = check_limbs(limbs)
+    found = load_msrc12_folder(folder, limbs=LIMBS, gesture=gesture, subjects=subjects)
+    cols = np.concatenate([np.arange(4) + 4 * LIMBS.index(limb) for limb in limbs])
+    recs = sorted(found.recordings, key=lambda r: (r.gesture, r.subject, r.name))
+
+    def name(r) -> str:
+        base = f"G{r.gesture} {r.gesture_name}"
+        return f"{base}/{r.subject}" if per_subject else base
+
+    ds = build_dataset(
+        (Recording(name(r), r.subject, r.path.name, r.times, r.angles[:, cols], r.frames,
+                   motion=r.angles) for r in recs),
+        n=n, spacing=spacing, params=params, limbs=limbs, skip_bad=True,
+        extra={"source": "MSRC-12", "folder": str(Path(folder)),
+               "notes": [f"{x.path.name}: {x.reason}" for x in found.notes]},
         **overrides,
     )
+    return dataclasses.replace(ds, skipped=found.skipped + ds.skipped)

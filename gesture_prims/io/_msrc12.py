@@ -12,26 +12,40 @@ One recording is a pair of files with the same stem:
   converts to the csv time base by ``t_us = (tick * 1000 + 49875 // 2) // 49875``
   (integer arithmetic); the tag's frame is the kept frame nearest in time.
 
-The file name ``P<A>_<B>_<C>_p<D>`` gives the instruction modality (A_B), the
-gesture id (C) and the subject (D).
+The file name ``P<A>_<B>_<C>_p<D>`` or ``P<A>_<B>_<C>A_p<D>`` gives the
+instruction modality (A_B; the ``A`` after the gesture id marks the sequences
+recorded with two instructions, e.g. text and video, per the dataset's
+``MSRC_12_gesture_dataset.pdf``), the gesture id (C) and the subject (D). The
+published dataset spells one tagstream with a lower-case ``p``
+(``p2_1_2A_p12.tagstream``): the tagstream is matched to its csv ignoring case.
 
-Arm angles: the torso frame comes from SPINE, SHOULDER_CENTER and the two
-shoulders (`torso_frame_from_joints`); the arm chain is SHOULDER, ELBOW, WRIST
-of the chosen side, the left arm mirrored so its angles read like a right
-arm's. Kinect gives positions only, so the humeral twist is defined by the
-forearm and is interpolated where the elbow is straight (see
-`gesture_prims.kinematics`).
+Limb angles: the torso frame comes from SPINE, SHOULDER_CENTER and the two
+shoulders (`torso_frame_from_joints`); each limb's chain is SHOULDER, ELBOW,
+WRIST or HIP, KNEE, ANKLE of its side, the left limbs mirrored so their angles
+read like the right ones (`gesture_prims.kinematics.limb_set_angles`). Kinect
+gives positions only, so a limb's twist is defined by its lower segment and is
+measured from `KINECT_MIN_FLEXION` degrees of flexion on (interpolated where the
+limb is straighter, never accumulating turns: see `gesture_prims.kinematics`).
+
+The dataset (Fothergill, Mentis, Kohli, Nowozin, CHI 2012) is for research use:
+cite the paper. Never copy its files into a repository.
 """
 
 import dataclasses
 import os
 import re
+from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
 
 from .._errors import InputError
-from ..kinematics import arm_angles, torso_frame_from_joints
+from ..kinematics import (
+    DEFAULT_LIMBS,
+    check_limbs,
+    limb_set_angles,
+    torso_frame_from_joints,
+)
 
 JOINT_NAMES = (
     "HIP_CENTER", "SPINE", "SHOULDER_CENTER", "HEAD",
@@ -62,8 +76,16 @@ N_COLUMNS = 1 + 4 * len(JOINT_NAMES)
 TICKS_PER_MS = 49875
 """Tagstream ticks per millisecond: `t_us = (tick * 1000 + 49875 // 2) // 49875`."""
 
-_ARM = {"right": (8, 9, 10), "left": (4, 5, 6)}
-_STEM = re.compile(r"^P(\d+)_(\d+)_(\d+)_p(\d+)$")
+LIMB_JOINTS = {"right_arm": (8, 9, 10), "left_arm": (4, 5, 6),
+               "right_leg": (16, 17, 18), "left_leg": (12, 13, 14)}
+"""Each limb's (upper, middle, end) joints in `JOINT_NAMES` order."""
+KINECT_MIN_FLEXION = 15.0
+"""Degrees of flexion from which Kinect v1 joints define a limb's twist (measured on
+MSRC-12: the frame-to-frame twist change has a median of 38 degrees below 2 degrees of
+flexion, 6 at 5-10, 3 at 10-15, 1.7-3 above 15, motion included)."""
+TAG_SLACK_US = 100_000
+"""A tag up to this many microseconds outside the recording's frames still counts as in it."""
+_STEM = re.compile(r"^P(\d+)_(\d+)_(\d+)(A?)_p(\d+)$", re.IGNORECASE)
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -76,16 +98,21 @@ class Msrc12Recording:
     - `timestamps`: `(T,)` int64, the csv timestamps in microseconds.
     - `frames`: `(T,)` int, the csv line (0-based) of each kept frame.
     - `joints`: `(T, 20, 3)` metres, Kinect camera space, `JOINT_NAMES` order.
-    - `angles`: `(T, 4)` degrees, elevation, azimuth, twist, flexion of the
-      `side` arm (`gesture_prims.kinematics.arm_angles`).
-    - `side`: ``"right"`` or ``"left"``.
+    - `angles`: `(T, 4 x L)` degrees, elevation, azimuth, twist, flexion of each
+      limb of `limbs` (`gesture_prims.kinematics.limb_set_angles`).
+    - `limbs`: the limb set, e.g. ``("right_arm",)``.
     - `tag_times`: `(K,)` seconds on the `times` axis, one action point per
-      tagged repetition, in file order.
+      tagged repetition, in file order (tags outside the recording dropped, see
+      `dropped_tags`).
     - `tag_frames`: `(K,)` int, index into `times` of the frame nearest each tag.
     - `tag_names`: the tags' text, e.g. ``"G3  Push right"``.
     - `gesture`: gesture id (1..12) from the file name; `gesture_name` its name.
     - `subject`: subject id from the file name, e.g. ``"p05"``.
-    - `instruction`: instruction-modality code from the file name, e.g. ``"2_2"``.
+    - `instruction`: instruction-modality code from the file name, e.g. ``"2_2"``,
+      or ``"2_2A"`` for a sequence recorded with two instructions.
+    - `tag_path`: the ``.tagstream`` file read (None with `tags=False`).
+    - `dropped_tags`: `(J,)` int, the 1-based tagstream lines' tags (counting the
+      header as line 1) that lay outside the recording and were dropped.
     """
 
     path: Path
@@ -94,7 +121,7 @@ class Msrc12Recording:
     frames: np.ndarray
     joints: np.ndarray
     angles: np.ndarray
-    side: str
+    limbs: tuple[str, ...]
     tag_times: np.ndarray
     tag_frames: np.ndarray
     tag_names: tuple[str, ...]
@@ -102,6 +129,9 @@ class Msrc12Recording:
     gesture_name: str
     subject: str
     instruction: str
+    tag_path: Path | None = None
+    dropped_tags: np.ndarray = dataclasses.field(
+        default_factory=lambda: np.zeros(0, np.int64))
 
     @property
     def name(self) -> str:
@@ -201,45 +231,68 @@ def _parse_stem(path: Path) -> tuple[str, int, str]:
     m = _STEM.match(path.stem)
     if not m:
         raise InputError(
-            f"{path}: expected an MSRC-12 file name P<A>_<B>_<C>_p<D> (e.g. P2_2_3_p05), "
-            f"got {path.stem!r}"
+            f"{path}: expected an MSRC-12 file name P<A>_<B>_<C>_p<D> or P<A>_<B>_<C>A_p<D> "
+            f"(e.g. P2_2_3_p05, P1_1_1A_p19), got {path.stem!r}"
         )
-    a, b, c, d = m.groups()
-    return f"{a}_{b}", int(c), f"p{d}"
+    a, b, c, two, d = m.groups()
+    return f"{a}_{b}{two.upper()}", int(c), f"p{d}"
+
+
+def find_tagstream(csv: str | os.PathLike) -> Path | None:
+    """The ``.tagstream`` next to an MSRC-12 csv: the same stem, or the same stem in
+    another case (the published ``p2_1_2A_p12.tagstream``); None if there is none."""
+    csv = Path(csv)
+    exact = csv.with_suffix(".tagstream")
+    if exact.is_file():
+        return exact
+    want = exact.name.lower()
+    try:
+        for p in csv.parent.iterdir():
+            if p.name.lower() == want and p.is_file():
+                return p
+    except OSError:
+        return None
+    return None
 
 
 def load_msrc12(
     path: str | os.PathLike,
-    side: str = "right",
+    limbs: Sequence[str] | str = DEFAULT_LIMBS,
     tags: bool = True,
+    outside_tags: str = "error",
 ) -> Msrc12Recording:
-    """Load one MSRC-12 recording and compute the arm angles of one side.
+    """Load one MSRC-12 recording and compute the angles of a limb set.
 
     **Arguments:**
 
     - `path`: the ``.csv`` file, its ``.tagstream`` or the stem without suffix.
-    - `side`: ``"right"`` (default) or ``"left"``: whose arm gives `angles`
-      (the left arm mirrored, `mirror=True`).
+    - `limbs`: the limb set whose angles fill `angles`, from ``"right_arm"`` (the
+      default, the paper's), ``"left_arm"``, ``"right_leg"``, ``"left_leg"``.
     - `tags`: read the ``.tagstream`` next to the csv (an `InputError` if it is
       missing); False to skip it (empty tag arrays).
+    - `outside_tags`: what a tag more than 0.1 s outside the recording's frames does:
+      ``"error"`` (an `InputError` naming it) or ``"drop"`` (left out, its line in
+      `dropped_tags`).
 
     **Returns:** an `Msrc12Recording`.
 
     Raises `InputError` naming the file for a missing file, a malformed line,
-    a recording without any skeleton frame, non-increasing timestamps or a
-    tag outside the recording.
+    a recording without any skeleton frame, non-increasing timestamps or (with
+    ``outside_tags="error"``) a tag outside the recording.
     """
-    if side not in _ARM:
-        raise InputError(f"side: expected 'right' or 'left', got {side!r}")
+    limbs = check_limbs(limbs)
+    if outside_tags not in ("error", "drop"):
+        raise InputError(f"outside_tags: expected 'error' or 'drop', got {outside_tags!r}")
     path = Path(path)
-    if path.suffix in (".csv", ".tagstream"):
+    if path.suffix.lower() in (".csv", ".tagstream"):
         path = path.with_suffix("")
     csv = path.with_name(path.name + ".csv")
     instruction, gesture, subject = _parse_stem(csv)
     stamps, joints = read_msrc12_csv(csv)
     kept = np.flatnonzero(np.abs(joints).sum(axis=(1, 2)) > 0)
     if kept.size < 2:
-        raise InputError(f"{csv}: {kept.size} frame(s) with a skeleton; expected at least 2")
+        raise InputError(f"{csv}: {kept.size} frame(s) with a skeleton (of {len(stamps)}); "
+                         "expected at least 2")
     stamps, joints = stamps[kept], joints[kept]
     step = np.diff(stamps)
     if np.any(step <= 0):
@@ -249,27 +302,35 @@ def load_msrc12(
             f"(previous frame {stamps[i - 1]}); expected strictly increasing microseconds"
         )
     times = (stamps - stamps[0]) / 1e6
-    s, e, w = _ARM[side]
-    torso = torso_frame_from_joints(joints[:, 1], joints[:, 2], joints[:, 4], joints[:, 8])
     try:
-        angles = arm_angles(torso, joints[:, s], joints[:, e], joints[:, w],
-                            mirror=side == "left")
+        torso = torso_frame_from_joints(joints[:, 1], joints[:, 2], joints[:, 4], joints[:, 8])
+        chains = {limb: tuple(joints[:, j] for j in LIMB_JOINTS[limb]) for limb in limbs}
+        angles = limb_set_angles(torso, chains, limbs, min_flexion=KINECT_MIN_FLEXION)
     except InputError as err:
         raise InputError(f"{csv}: {err}") from err
 
     tag_us = np.zeros(0, np.int64)
     tag_names: tuple[str, ...] = ()
+    tag_path = None
+    dropped = np.zeros(0, np.int64)
     if tags:
-        tag_path = path.with_name(path.name + ".tagstream")
+        tag_path = find_tagstream(csv)
+        if tag_path is None:
+            raise InputError(f"{csv.with_suffix('.tagstream')}: MSRC-12 tagstream file not "
+                             "found (the csv's action-point tags)")
         tag_us, tag_names = read_msrc12_tags(tag_path)
         span_lo, span_hi = stamps[0], stamps[-1]
-        outside = (tag_us < span_lo - 100_000) | (tag_us > span_hi + 100_000)
+        outside = (tag_us < span_lo - TAG_SLACK_US) | (tag_us > span_hi + TAG_SLACK_US)
         if np.any(outside):
             k = int(np.argmax(outside))
-            raise InputError(
-                f"{tag_path}: tag {k + 1} at {tag_us[k]} us lies outside the recording "
-                f"({span_lo}..{span_hi} us in {csv.name}); expected the tags of this csv"
-            )
+            if outside_tags == "error":
+                raise InputError(
+                    f"{tag_path}: tag {k + 1} at {tag_us[k]} us lies outside the recording "
+                    f"({span_lo}..{span_hi} us in {csv.name}); expected the tags of this csv"
+                )
+            dropped = np.flatnonzero(outside).astype(np.int64) + 2
+            tag_us = tag_us[~outside]
+            tag_names = tuple(n for n, o in zip(tag_names, outside, strict=True) if not o)
     tag_frames = _nearest(stamps, tag_us)
     name = tag_names[0].split(None, 1)[-1] if tag_names else GESTURE_NAMES.get(gesture, "")
     return Msrc12Recording(
@@ -279,7 +340,7 @@ def load_msrc12(
         frames=kept,
         joints=joints,
         angles=angles,
-        side=side,
+        limbs=limbs,
         tag_times=(tag_us - stamps[0]) / 1e6,
         tag_frames=tag_frames,
         tag_names=tag_names,
@@ -287,6 +348,8 @@ def load_msrc12(
         gesture_name=name,
         subject=subject,
         instruction=instruction,
+        tag_path=tag_path,
+        dropped_tags=dropped,
     )
 
 
@@ -299,33 +362,104 @@ def _nearest(stamps: np.ndarray, t: np.ndarray) -> np.ndarray:
 
 
 def list_msrc12(folder: str | os.PathLike) -> list[Path]:
-    """The MSRC-12 ``.csv`` files in `folder` (named ``P<A>_<B>_<C>_p<D>.csv``), sorted
+    """The MSRC-12 ``.csv`` files in `folder` (named ``P<A>_<B>_<C>[A]_p<D>.csv``), sorted
     by name. Raises `InputError` if the folder does not exist or holds none."""
     folder = Path(folder)
     if not folder.is_dir():
         raise InputError(f"{folder}: MSRC-12 folder not found")
-    files = sorted(p for p in folder.glob("*.csv") if _STEM.match(p.stem))
+    files = sorted(p for p in folder.iterdir()
+                   if p.suffix.lower() == ".csv" and _STEM.match(p.stem))
     if not files:
-        raise InputError(f"{folder}: no MSRC-12 recordings (P<A>_<B>_<C>_p<D>.csv) in it")
+        raise InputError(f"{folder}: no MSRC-12 recordings (P<A>_<B>_<C>[A]_p<D>.csv) in it")
     return files
+
+
+@dataclasses.dataclass(frozen=True)
+class Skipped:
+    """A file a folder loader could not use: `path` and the `reason`, one line."""
+
+    path: Path
+    reason: str
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class Msrc12Folder:
+    """What `load_msrc12_folder` found.
+
+    - `recordings`: every recording that loaded, sorted by file name.
+    - `skipped`: every file that did not, with the reason: a csv that cannot be
+      read or has no skeleton, a csv without its tagstream, a tagstream without
+      its csv.
+    - `notes`: files that loaded with something left out (tags outside the
+      recording, dropped), one line each.
+    """
+
+    recordings: tuple[Msrc12Recording, ...]
+    skipped: tuple[Skipped, ...]
+    notes: tuple[Skipped, ...] = ()
+
+    def __iter__(self):
+        return iter(self.recordings)
+
+    def __len__(self) -> int:
+        return len(self.recordings)
+
+    def report(self) -> str:
+        """One line per skipped file and per note, or "" when every file loaded whole."""
+        return "\n".join([f"skipped {s.path.name}: {s.reason}" for s in self.skipped]
+                         + [f"note {s.path.name}: {s.reason}" for s in self.notes])
 
 
 def load_msrc12_folder(
     folder: str | os.PathLike,
-    side: str = "right",
+    limbs: Sequence[str] | str = DEFAULT_LIMBS,
     gesture: int | None = None,
-) -> list[Msrc12Recording]:
-    """Every MSRC-12 recording in `folder`, sorted by file name.
+    subjects: Sequence[str] | None = None,
+) -> Msrc12Folder:
+    """Every MSRC-12 recording in `folder` that can be loaded, and the reason for each
+    file that cannot: one bad file never stops the others.
 
     **Arguments:**
 
-    - `folder`: a folder of ``.csv`` + ``.tagstream`` pairs.
-    - `side`: as for `load_msrc12`.
+    - `folder`: a folder of ``.csv`` + ``.tagstream`` pairs (e.g. the published
+      ``MicrosoftGestureDataset-RC/data``).
+    - `limbs`: as for `load_msrc12`.
     - `gesture`: only this gesture id (1..12); None for all.
+    - `subjects`: only these subjects (e.g. ``["p05"]``); None for all.
+
+    **Returns:** an `Msrc12Folder` (iterating it gives the recordings). Tags outside a
+    recording are dropped and noted. Raises `InputError` only when the folder is
+    missing or none of its files is an MSRC-12 recording of the selection.
     """
+    limbs = check_limbs(limbs)
     files = list_msrc12(folder)
-    if gesture is not None:
-        files = [p for p in files if _parse_stem(p)[1] == gesture]
-        if not files:
-            raise InputError(f"{folder}: no recording of gesture {gesture} in it")
-    return [load_msrc12(p, side=side) for p in files]
+    stems = {p.stem.lower() for p in files}
+    orphans = sorted(p for p in Path(folder).iterdir()
+                     if p.suffix.lower() == ".tagstream" and p.stem.lower() not in stems)
+    keep = []
+    for p in [*files, *orphans]:
+        m = _STEM.match(p.stem)
+        if m and ((gesture is None or int(m.group(3)) == gesture)
+                  and (subjects is None or f"p{m.group(5)}" in subjects)):
+            keep.append(p)
+    if not keep:
+        raise InputError(f"{folder}: no recording of gesture {gesture} and subjects "
+                         f"{subjects} in it")
+    recs, skipped, notes = [], [], []
+    for p in keep:
+        if p.suffix.lower() == ".tagstream":
+            skipped.append(Skipped(p, f"no csv {p.stem}.csv next to the tagstream (the "
+                                      "recording's skeleton frames are missing)"))
+            continue
+        try:
+            rec = load_msrc12(p, limbs=limbs, outside_tags="drop")
+        except InputError as err:
+            skipped.append(Skipped(p, str(err).replace(f"{p}: ", "")))
+            continue
+        if rec.dropped_tags.size:
+            notes.append(Skipped(p, f"{rec.dropped_tags.size} tag(s) outside the recording "
+                                    f"dropped (tagstream lines {rec.dropped_tags.tolist()})"))
+        if rec.tag_path is not None and rec.tag_path.name != p.with_suffix(".tagstream").name:
+            notes.append(Skipped(p, f"tagstream found as {rec.tag_path.name}"))
+        recs.append(rec)
+    return Msrc12Folder(tuple(recs), tuple(skipped), tuple(notes))

@@ -1,6 +1,7 @@
-"""Arm kinematics: four sensors (torso, shoulder, elbow, wrist) to four angles and back.
+"""Limb kinematics: joint positions (or sensors) to four angles per limb and back.
 
-See `_angles.py` for the frames and the swing-twist parametrisation.
+See `_angles.py` for the frames and the swing-twist parametrisation, `_limbs.py`
+for the limbs (arms and legs) and limb sets.
 """
 
 from ._angles import (
@@ -12,15 +13,37 @@ from ._angles import (
     segment_lengths,
     swing_matrix,
     torso_frame_from_joints,
+    twist_without_drift,
+)
+from ._limbs import (
+    DEFAULT_LIMBS,
+    LIMBS,
+    TWIST_PERIOD,
+    check_limbs,
+    leg_angles,
+    limb_angle_names,
+    limb_periods,
+    limb_set_angles,
+    limbs_from_angle_names,
 )
 
 __all__ = [
     "ANGLE_NAMES",
+    "DEFAULT_LIMBS",
+    "LIMBS",
     "MIN_FLEXION",
+    "TWIST_PERIOD",
     "arm_angles",
     "arm_positions",
+    "check_limbs",
+    "leg_angles",
+    "limb_angle_names",
+    "limb_periods",
+    "limb_set_angles",
+    "limbs_from_angle_names",
     "rotvec_matrix",
     "segment_lengths",
     "swing_matrix",
     "torso_frame_from_joints",
+    "twist_without_drift",
 ]

@@ -25,16 +25,30 @@ overhead are all 90 degrees or less from it, so there is no gimbal lock.
   transported frame: for the hanging arm, the forearm points forward.
 - `flexion`: the elbow angle between `u` and `v`, 0 = straight, degrees.
 
-Angles are unwrapped over time (no jumps of 360 degrees).
-
 Humeral rotation is undefined with a straight elbow (the forearm lies on the
 upper-arm axis). With `upper_arm_rot` (the elbow sensor's attitude, which
 turns with the humerus) the twist is always defined: it is the angle about
 `u` of that sensor's `twist_axis` projected into the transported frame.
-Without it, frames whose flexion is below `min_flexion` get the twist
-interpolated linearly in time between the nearest frames where it is defined
-(held at the ends, 0 if it is defined nowhere); positions do not depend on the
-twist there, so the round trip to positions stays exact.
+Without it, the twist is measured only on frames whose flexion is at least
+`min_flexion`; on the others it is interpolated linearly in time between the
+nearest measured frames (held at the ends, 0 if it is measured nowhere).
+
+The twist is periodic (360 degrees) and never accumulates turns over a
+recording (`twist_without_drift`): it is unwrapped (each frame on the branch
+nearest the previous one) only inside a run of consecutive measured frames,
+and each run is then shifted by whole turns so that its mean lies within 180
+degrees of the circular mean of every measured frame. A human shoulder or hip
+turns its segment through less than a full turn, so one branch holds every
+pose; what is undefined (the straight limb) cannot add turns. Elevation,
+azimuth and flexion are not periodic and need no unwrapping.
+
+Position-only trackers choose `min_flexion` from their noise: with Kinect v1
+joints (2 cm jitter) the frame-to-frame twist change on MSRC-12 has a median
+of 38 degrees below 2 degrees of flexion, 6 at 5-10, 3 at 10-15 and 1.7-3 at
+every flexion above 15 (motion included), so the MSRC-12 loader measures the
+twist from 15 degrees of flexion on (`gesture_prims.io.KINECT_MIN_FLEXION`).
+The default 1 degree suits noise-free or sensor-attitude data; positions
+barely depend on the twist below it, so the round trip to positions stays exact.
 """
 
 import numpy as np
@@ -110,13 +124,49 @@ def _check_rot(name: str, r, t: int) -> np.ndarray:
     return r
 
 
-def _fill_undefined(twist: np.ndarray, defined: np.ndarray) -> np.ndarray:
-    if defined.all():
-        return twist
-    if not defined.any():
+MAX_TWIST_STEP = 90.0
+"""Degrees: a twist change this large from one frame to the next is a glitch, not motion."""
+
+
+def twist_without_drift(
+    twist: Float[np.ndarray, " T"], measured: Float[np.ndarray, " T"],
+    max_step: float = MAX_TWIST_STEP,
+) -> Float[np.ndarray, " T"]:
+    """A periodic twist over time that never accumulates turns (module docstring).
+
+    **Arguments:**
+
+    - `twist`: `(T,)` degrees, any branch per frame (e.g. `atan2` output).
+    - `measured`: `(T,)` bool, the frames where the twist is defined.
+    - `max_step`: degrees; a frame-to-frame change this large (on the nearest branch)
+      starts a new run.
+
+    **Returns:** `(T,)` degrees: unwrapped inside each run of measured frames, each run
+    shifted by whole turns to lie within 180 degrees of the circular mean of all
+    measured frames, unmeasured frames interpolated linearly in time (held at the
+    ends, 0 where nothing is measured). Shifting any frame by whole turns changes
+    nothing.
+    """
+    twist = np.asarray(twist, dtype=float)
+    measured = np.asarray(measured, dtype=bool)
+    if not measured.any():
         return np.zeros_like(twist)
+    rad = np.deg2rad(twist)
+    centre = np.rad2deg(np.arctan2(np.sin(rad[measured]).mean(), np.cos(rad[measured]).mean()))
+    out = np.empty_like(twist)
+    # a run breaks where the twist is not measured or jumps by max_step or more in a frame
+    # (a tracker glitch: its direction is ambiguous, so following it could add a turn)
+    step = np.abs((np.diff(twist) + 180.0) % 360.0 - 180.0)
+    starts = np.flatnonzero(measured & np.concatenate([[True], ~measured[:-1] | (step >= max_step)]))
+    stops = np.append(starts[1:], twist.shape[0])
+    for a, b in zip(starts, stops, strict=True):
+        b = a + int(np.argmin(measured[a:b])) if not measured[a:b].all() else b
+        run = np.rad2deg(np.unwrap(rad[a:b]))
+        out[a:b] = run + 360.0 * np.round((centre - run.mean()) / 360.0)
+    if measured.all():
+        return out
     frames = np.arange(twist.shape[0])
-    return np.interp(frames, frames[defined], twist[defined])
+    return np.interp(frames, frames[measured], out[measured])
 
 
 def arm_angles(
@@ -143,8 +193,8 @@ def arm_angles(
     - `min_flexion`: degrees of elbow flexion below which the forearm does not
       define the twist (see the module docstring).
 
-    **Returns:** `(T, 4)`: elevation, azimuth, twist, flexion, degrees,
-    unwrapped over time.
+    **Returns:** `(T, 4)`: elevation, azimuth, twist, flexion, degrees; the twist
+    continuous inside runs of measured frames and without accumulated turns.
     """
     shoulder = _check_points("shoulder", shoulder)
     t = shoulder.shape[0]
@@ -173,8 +223,7 @@ def arm_angles(
         ref = v
         defined = flexion >= min_flexion
     twist = np.rad2deg(np.arctan2(np.sum(ref * b2, -1), np.sum(ref * b1, -1)))
-    twist = np.rad2deg(np.unwrap(np.deg2rad(twist)))
-    twist = _fill_undefined(twist, defined)
+    twist = twist_without_drift(twist, defined)
     out = np.stack([elevation, azimuth, twist, flexion], -1)
     return out
 

@@ -1,0 +1,130 @@
+"""Limbs and limb sets: which four angles a column of `(T, D)` holds.
+
+A limb is a three-joint chain seen from the body: an arm (shoulder, elbow, wrist)
+or a leg (hip, knee, ankle). Each gives the paper's four angles (elevation,
+azimuth, twist of the upper segment in the torso frame, flexion of the middle
+joint), with the left limbs mirrored so they read like the right ones. A limb
+set concatenates its limbs' four angles in the order given: `D = 4 x L`.
+
+The legs use the torso frame too, so a hip angle is the thigh relative to the
+trunk (a bow raises both thighs forward, as the hips flex); elevation -90 is the
+standing leg, the knee's flexion 0 a straight leg.
+"""
+
+from collections.abc import Sequence
+
+import numpy as np
+from jaxtyping import Float
+
+from .._errors import InputError
+from ._angles import ANGLE_NAMES, MIN_FLEXION, arm_angles
+
+LIMBS = ("right_arm", "left_arm", "right_leg", "left_leg")
+"""Every limb, in a fixed order."""
+DEFAULT_LIMBS = ("right_arm",)
+"""The paper's limb set: one arm."""
+TWIST_PERIOD = 360.0
+"""The twist's period, degrees; the other three angles are not periodic."""
+
+
+def check_limbs(limbs: Sequence[str] | str, name: str = "limbs") -> tuple[str, ...]:
+    """`limbs` as a tuple of known, distinct limb names (a single name is a set of one)."""
+    if isinstance(limbs, str):
+        limbs = (limbs,)
+    out = tuple(limbs)
+    if not out:
+        raise InputError(f"{name}: expected at least one of {list(LIMBS)}, got none")
+    bad = [x for x in out if x not in LIMBS]
+    if bad:
+        raise InputError(f"{name}: unknown limb(s) {bad}; expected some of {list(LIMBS)}")
+    if len(set(out)) != len(out):
+        raise InputError(f"{name}: {list(out)} names a limb twice; expected distinct limbs")
+    return out
+
+
+def limb_angle_names(limbs: Sequence[str] | str = DEFAULT_LIMBS) -> tuple[str, ...]:
+    """The `D = 4 x L` column names of a limb set: `ANGLE_NAMES` for the paper's one
+    right arm, else ``"<limb>.<angle>"``, e.g. ``"right_leg.flexion"``."""
+    limbs = check_limbs(limbs)
+    if limbs == DEFAULT_LIMBS:
+        return ANGLE_NAMES
+    return tuple(f"{limb}.{a}" for limb in limbs for a in ANGLE_NAMES)
+
+
+def limb_periods(limbs: Sequence[str] | str = DEFAULT_LIMBS) -> tuple[float | None, ...]:
+    """The period of each of the `D` angles of a limb set, degrees, None where an angle is
+    not periodic: `(None, None, 360, None)` per limb (only the twist is)."""
+    return tuple(TWIST_PERIOD if a == "twist" else None
+                 for _ in check_limbs(limbs) for a in ANGLE_NAMES)
+
+
+def limbs_from_angle_names(names: Sequence[str]) -> tuple[str, ...]:
+    """The limb set whose `limb_angle_names` are `names`; `InputError` if there is none."""
+    names = tuple(str(n) for n in names)
+    if names == ANGLE_NAMES:
+        return DEFAULT_LIMBS
+    if len(names) % 4 == 0 and names:
+        limbs = tuple(n.partition(".")[0] for n in names[::4])
+        if all(x in LIMBS for x in limbs) and len(set(limbs)) == len(limbs) \
+                and limb_angle_names(limbs) == names:
+            return limbs
+    raise InputError(f"angle names {list(names)}: expected the four angles "
+                     f"{list(ANGLE_NAMES)} of each limb, named '<limb>.<angle>' with limbs "
+                     f"from {list(LIMBS)}")
+
+
+def leg_angles(
+    body_rot: Float[np.ndarray, "T 3 3"],
+    hip: Float[np.ndarray, "T 3"],
+    knee: Float[np.ndarray, "T 3"],
+    ankle: Float[np.ndarray, "T 3"],
+    thigh_rot: Float[np.ndarray, "T 3 3"] | None = None,
+    twist_axis: int = 2,
+    mirror: bool = False,
+    min_flexion: float = MIN_FLEXION,
+) -> Float[np.ndarray, "T 4"]:
+    """The four leg angles (elevation, azimuth, twist of the thigh, knee flexion), degrees.
+
+    The same chain and conventions as `arm_angles`, hip for shoulder, knee for elbow,
+    ankle for wrist, in the torso frame `body_rot` (forward, right, down as columns):
+    elevation -90 is the standing leg, 0 the thigh raised forward; the twist is the
+    thigh's rotation, defined by the shank (or by `thigh_rot`, a sensor on the thigh)
+    and measured only where the knee bends `min_flexion` degrees or more; flexion 0 is
+    a straight knee. `mirror=True` for a left leg.
+
+    **Returns:** `(T, 4)` degrees.
+    """
+    return arm_angles(body_rot, hip, knee, ankle, upper_arm_rot=thigh_rot,
+                      twist_axis=twist_axis, mirror=mirror, min_flexion=min_flexion)
+
+
+def limb_set_angles(
+    body_rot: Float[np.ndarray, "T 3 3"],
+    chains: dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]],
+    limbs: Sequence[str] | str = DEFAULT_LIMBS,
+    min_flexion: float = MIN_FLEXION,
+) -> Float[np.ndarray, "T D"]:
+    """The `(T, 4 x L)` angles of a limb set from joint positions.
+
+    **Arguments:**
+
+    - `body_rot`: `(T, 3, 3)` torso axes (forward, right, down) as columns.
+    - `chains`: for each limb of the set, its `(upper, middle, end)` joint positions,
+      each `(T, 3)`: shoulder, elbow, wrist or hip, knee, ankle.
+    - `limbs`: the limb set, in column order.
+    - `min_flexion`: as for `arm_angles`.
+
+    **Returns:** `(T, 4 x L)` degrees, limb after limb, `limb_angle_names(limbs)` order.
+    """
+    limbs = check_limbs(limbs)
+    out = []
+    for limb in limbs:
+        if limb not in chains:
+            raise InputError(f"chains: no joints for {limb!r}; expected {list(limbs)}")
+        a, b, c = chains[limb]
+        try:
+            out.append(arm_angles(body_rot, a, b, c, mirror=limb.startswith("left"),
+                                  min_flexion=min_flexion))
+        except InputError as err:
+            raise InputError(f"{limb}: {err}") from err
+    return np.concatenate(out, axis=-1)

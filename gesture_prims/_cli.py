@@ -120,9 +120,10 @@ def _cmd_reprocess(args: argparse.Namespace) -> int:
     _use_devices(args)
     enable_compilation_cache(args.cache_dir)
     summary = reprocess(Path(args.input), Path(args.out), cfg)
+    files = f", {len(summary['bad_files'])} file(s) skipped" if summary["bad_files"] else ""
     print(f"{len(summary['done'])} processed, {len(summary['skipped'])} up to date, "
-          f"{len(summary['failed'])} failed; outputs in {args.out}/")
-    return 1 if summary["failed"] else 0
+          f"{len(summary['failed'])} failed{files}; outputs in {args.out}/")
+    return 1 if summary["failed"] or summary["bad_files"] else 0
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -7,7 +7,7 @@ file. ``key=value`` overrides (``primitives.k_max=6``, ``dataset.seed=3``) go
 through the same validation; a value is read as a TOML value, or as a string
 when it is not one (``dataset.source=msrc12``).
 
-    [dataset]       source, path, subjects, reps, seed, rate, side
+    [dataset]       source, path, limbs, per_subject, subjects, reps, seed, rate
     [segmentation]  any field of `SegmentParams` (velocity threshold, ...)
     [resampling]    n, spacing, boundary
     [primitives]    k_max, densities, methods, boundary, weights, threshold,
@@ -36,20 +36,29 @@ class DatasetConfig:
     - `source`: ``"simulated"`` (the embedded simulator: `subjects`, `reps`,
       `seed`, `rate`), ``"recordings"`` (a folder of FASTRAK recordings made by
       `gesture-prims record` or `simulate`, with a manifest.csv naming the
-      gesture of each), ``"msrc12"`` (a folder of MSRC-12 csv/tagstream files)
-      or ``"dataset"`` (a folder saved by `gesture_prims.io.save_dataset`).
-    - `path`: the folder for the non-simulated sources; relative paths are
-      relative to the config file.
-    - `side`: the arm for MSRC-12, ``"right"`` or ``"left"``.
+      gesture of each), ``"msrc12"`` (a folder of MSRC-12 csv/tagstream files),
+      ``"bvh"`` (BVH motion capture: a folder of .bvh files with a manifest.csv, or
+      one .bvh file of repetitions; `gesture_prims.io.bvh_dataset`) or ``"dataset"``
+      (a folder saved by `gesture_prims.io.save_dataset`).
+    - `path`: the folder (or BVH file) for the non-simulated sources; relative
+      paths are relative to the config file.
+    - `limbs`: the limb set whose angles the primitives use, from ``"right_arm"``
+      (the paper's), ``"left_arm"``, ``"right_leg"``, ``"left_leg"``: `D = 4 x L`
+      angles (MSRC-12 and BVH; FASTRAK recordings have one arm). Recordings are
+      cut into gestures by the motion of every limb they have.
+    - `per_subject`: one gesture per gesture and subject (MSRC-12), named
+      ``"G3 Push right/p05"``, instead of one over all subjects.
+    - `subjects`, `reps`, `seed`, `rate`: the simulator's.
     """
 
     source: str = "simulated"
     path: str = ""
+    limbs: tuple[str, ...] = ("right_arm",)
+    per_subject: bool = False
     subjects: int = 3
     reps: int = 10
     seed: int = 0
     rate: float = 25.0
-    side: str = "right"
 
 
 @dataclass(frozen=True)
@@ -67,13 +76,13 @@ class PrimitivesConfig:
     """What to place: up to `k_max` primitives for every density kind in `densities`
     and every method in `methods`; `exhaustive_k` > 0 adds the exhaustive optimum for
     k <= exhaustive_k; `threshold` (NaN: none) stops early; `n_starts`, `solver` for
-    the gradient method."""
+    the gradient method; `weights`: one per angle summing to 1, empty for `1/D` each."""
 
     k_max: int = 10
     densities: tuple[str, ...] = ("none", "det")
     methods: tuple[str, ...] = ("greedy", "local", "gradient")
     boundary: str = "natural"
-    weights: tuple[float, ...] = (0.25, 0.25, 0.25, 0.25)
+    weights: tuple[float, ...] = ()
     threshold: float = math.nan
     exhaustive_k: int = 3
     n_starts: int = 8
@@ -110,8 +119,8 @@ class Config:
 
 
 CHOICES = {
-    ("dataset", "source"): ("simulated", "recordings", "msrc12", "dataset"),
-    ("dataset", "side"): ("right", "left"),
+    ("dataset", "source"): ("simulated", "recordings", "msrc12", "bvh", "dataset"),
+    ("dataset", "limbs"): ("right_arm", "left_arm", "right_leg", "left_leg"),
     ("resampling", "spacing"): ("time", "arclength"),
     ("resampling", "boundary"): ("natural", "not-a-knot"),
     ("primitives", "densities"): ("none", "det", "diag"),
@@ -166,6 +175,10 @@ def _build_table(table: str, raw: dict, base, origin: str):
     values = {}
     for key, value in raw.items():
         where = f"{origin}: [{table}] {key}"
+        if (table, key) == ("dataset", "side"):
+            raise ConfigError(f"{where}: replaced by limbs, e.g. limbs = "
+                              f"[\"{value}_arm\"]" if value in ("left", "right") else
+                              f"{where}: replaced by limbs, e.g. limbs = [\"right_arm\"]")
         if key not in known:
             raise ConfigError(f"{where}: unknown key; expected one of {sorted(known)}")
         value = _coerce(value, hints[key], where)
@@ -196,13 +209,23 @@ def _check_values(cfg: Config, origin: str) -> Config:
                           f"got {p.k_max}")
     if not p.densities or not p.methods:
         raise ConfigError(f"{origin}: [primitives] densities and methods must not be empty")
-    if abs(sum(p.weights) - 1.0) > 1e-9 or len(p.weights) != 4:
-        raise ConfigError(f"{origin}: [primitives] weights: expected 4 weights summing to 1, "
-                          f"got {list(p.weights)}")
+    d = cfg.dataset
+    if not d.limbs or len(set(d.limbs)) != len(d.limbs):
+        raise ConfigError(f"{origin}: [dataset] limbs: expected distinct limbs, at least one, "
+                          f"got {list(d.limbs)}")
+    n_angles = 4 * len(d.limbs)
+    if p.weights and (abs(sum(p.weights) - 1.0) > 1e-9 or len(p.weights) != n_angles
+                      or min(p.weights) < 0):
+        raise ConfigError(f"{origin}: [primitives] weights: expected {n_angles} non-negative "
+                          f"weights summing to 1 (4 per limb of {list(d.limbs)}), or none for "
+                          f"1/{n_angles} each, got {list(p.weights)}")
     if p.exhaustive_k < 0 or p.n_starts < 1:
         raise ConfigError(f"{origin}: [primitives] exhaustive_k >= 0 and n_starts >= 1 "
                           f"expected, got {p.exhaustive_k}, {p.n_starts}")
-    d = cfg.dataset
+    if d.source in ("simulated", "recordings") and d.limbs != ("right_arm",):
+        raise ConfigError(f"{origin}: [dataset] limbs: source {d.source!r} records one arm "
+                          f"(FASTRAK: torso, shoulder, elbow, wrist); expected [\"right_arm\"], "
+                          f"got {list(d.limbs)}")
     if d.source != "simulated" and not d.path:
         raise ConfigError(f"{origin}: [dataset] path: source {d.source!r} needs a path")
     if d.subjects < 1 or d.reps < 1:

@@ -22,7 +22,8 @@ from ._errors import InputError
 from ._spline import Boundary, cubic_spline, spline_evaluate, spline_moments
 from ._validate import check_boundary, check_samples, check_weights, float_array, is_traced
 
-DEFAULT_WEIGHTS = (0.25, 0.25, 0.25, 0.25)
+DEFAULT_WEIGHTS = None
+"""The criterion's default weights: None, `1/D` for each of the `D` angles."""
 
 
 def sample_grid(n: int, dtype=jnp.float64) -> Float[Array, " N"]:
@@ -125,7 +126,7 @@ def reconstruct(
 
 
 def _weighted_density(beta, weights, n_angles, dtype):
-    w = check_weights(DEFAULT_WEIGHTS if weights is None else weights, n_angles)
+    w = check_weights(weights, n_angles)
     return jnp.asarray(beta) * jnp.asarray(w, dtype)
 
 

@@ -24,15 +24,15 @@ CAPTIONS = {
     "fig7_error": "RMS reconstruction error (degrees) against the number of primitives, "
                   "mean over gestures, every variant (paper Fig. 7).",
     "fig5_6_reconstruction": "the figure gesture's angles (one row per angle) with the "
-                             "spline through 2, 4 and 8 primitives, greedy and optimised "
-                             "(paper Figs. 5 and 6).",
+                             "spline through k primitives for each k of output.figure_k, "
+                             "greedy and optimised (paper Figs. 5 and 6).",
     "fig2_density": "the density |C|^(-1/2) along each gesture's mean trajectory, log "
                     "scale, with the local primitives at k = 4 (paper Fig. 2).",
     "poses": "primitives as poses, one file per gesture: the gesture's own Fig. 7 curve "
              "and a stick figure of the whole body (front view from behind and side view "
-             "from the right, one scale for all) at each primitive time, posed from the "
-             "mean angles; the limbs analysed in colour with their wrist / ankle path, the "
-             "others hanging in grey.",
+             "from the right, one scale for all) at each primitive time (local/det, or the "
+             "first variant, at k = min(k_max, 6)), posed from the mean angles; the limbs "
+             "analysed in colour with their wrist / ankle path, the others hanging in grey.",
 }
 
 
@@ -85,7 +85,7 @@ def _save(fig, path: Path) -> Path:
 def error_figure(analysis, path: Path) -> Path:
     """Fig. 7: every variant's RMS error (degrees, `rms` `(G, K+1)`) against k, mean over
     gestures, log scale."""
-    from ._poses_figure import _variant_style
+    from ._poses_figure import _variant_style, plain_log_labels
 
     plt = _plt()
     fig, ax = plt.subplots(figsize=(7, 4.5))
@@ -94,7 +94,11 @@ def error_figure(analysis, path: Path) -> Path:
         k = np.arange(rms.shape[0])
         ax.plot(k[1:], rms[1:], label=f"{v['method']}, density {v['density']}",
                 **{**_variant_style(v), "ms": 6})
+    from matplotlib.ticker import MaxNLocator
+
     ax.set_yscale("log")
+    plain_log_labels(ax)
+    ax.xaxis.set_major_locator(MaxNLocator(integer=True))
     ax.set_xlabel("number of primitives k")
     ax.set_ylabel("RMS reconstruction error (degrees, mean over gestures)")
     ax.set_title("Error vs number of primitives (paper Fig. 7)")

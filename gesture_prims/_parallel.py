@@ -168,7 +168,7 @@ def find_primitives_sharded(
     *,
     method: Method = "greedy",
     boundary: Boundary = "natural",
-    weights: Sequence[float] = DEFAULT_WEIGHTS,
+    weights: Sequence[float] | None = DEFAULT_WEIGHTS,
     threshold: float | None = None,
     solver: Solver = "bfgs",
     n_starts: int = 8,

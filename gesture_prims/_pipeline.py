@@ -25,15 +25,19 @@ class Repetitions:
     """Resampled repetitions grouped by gesture.
 
     - `names`: `G` gesture names.
-    - `x`: per gesture an array `(R_g, N, 4)` degrees.
+    - `x`: per gesture an array `(R_g, N, D)` degrees, `D = 4 x L`.
     - `subjects`: per gesture the subject of each repetition.
     - `sources`: per gesture where each repetition came from (file, frames).
+    - `limbs`: the limb set of the `D` angles.
+    - `skipped`: inputs that could not be used, `(path, reason)` each.
     """
 
     names: list[str]
     x: list[np.ndarray]
     subjects: list[list[str]]
     sources: list[list[str]]
+    limbs: tuple[str, ...] = ("right_arm",)
+    skipped: list[tuple[str, str]] = dataclasses.field(default_factory=list)
 
 
 def _recording_angles(folder: Path) -> tuple[np.ndarray, np.ndarray]:
@@ -94,7 +98,8 @@ def reps_from_dataset_object(ds) -> Repetitions:
                 for g, n in enumerate(names)]
     sources = [[f"{r.source}[{r.start}:{r.stop}]" for r in rows[n]] or [""] * len(x[g])
                for g, n in enumerate(names)]
-    return Repetitions(names, x, subjects, sources)
+    return Repetitions(names, x, subjects, sources, ds.limbs,
+                       [(str(s.path), s.reason) for s in ds.skipped])
 
 
 def reps_from_recordings(folder: Path, cfg: Config) -> Repetitions:
@@ -130,12 +135,23 @@ def reps_from_recordings(folder: Path, cfg: Config) -> Repetitions:
 
 
 def reps_from_msrc12(folder: Path, cfg: Config) -> Repetitions:
-    """MSRC-12 recordings, one gesture per MSRC gesture id (`io.msrc12_dataset`)."""
+    """MSRC-12 recordings, one gesture per MSRC gesture id (and subject, with
+    `per_subject`), bad files skipped and named (`io.msrc12_dataset`)."""
     from .io import msrc12_dataset
 
+    r, d = cfg.resampling, cfg.dataset
+    return reps_from_dataset_object(msrc12_dataset(
+        folder, n=r.n, limbs=d.limbs, spacing=r.spacing, per_subject=d.per_subject,
+        **cfg.segmentation))
+
+
+def reps_from_bvh(path: Path, cfg: Config) -> Repetitions:
+    """BVH motion capture (`io.bvh_dataset`): a folder with a manifest, or one file."""
+    from .io import bvh_dataset
+
     r = cfg.resampling
-    return reps_from_dataset_object(msrc12_dataset(folder, n=r.n, side=cfg.dataset.side,
-                                                   spacing=r.spacing, **cfg.segmentation))
+    return reps_from_dataset_object(bvh_dataset(path, n=r.n, limbs=cfg.dataset.limbs,
+                                                spacing=r.spacing, **cfg.segmentation))
 
 
 def reps_from_dataset(folder: Path) -> Repetitions:
@@ -156,8 +172,12 @@ def load_repetitions(cfg: Config, workdir: Path) -> Repetitions:
             simulate_dataset(data, subjects=d.subjects, reps=d.reps, seed=d.seed, rate=d.rate)
         return reps_from_recordings(data, cfg)
     path = resolve_path(cfg, d.path)
+    if d.source == "bvh" and path.is_file():
+        return reps_from_bvh(path, cfg)
     if not path.is_dir():
         raise InputError(f"dataset.path: {path} is not a folder")
+    if d.source == "bvh":
+        return reps_from_bvh(path, cfg)
     if d.source == "recordings":
         return reps_from_recordings(path, cfg)
     if d.source == "msrc12":
@@ -169,8 +189,9 @@ def load_repetitions(cfg: Config, workdir: Path) -> Repetitions:
 class Analysis:
     """Everything `analyse` computed; arrays have the gesture axis first.
 
-    - `mean` `(G, N, 4)`, `var` `(G, N, 4)` (per-angle variance), `beta` per density
-      kind `(G, N, 4)`;
+    - `mean` `(G, N, D)`, `var` `(G, N, D)` (per-angle variance), `beta` per density
+      kind `(G, N, D)`;
+    - `limbs`: the limb set of the `D = 4 x L` angles;
     - `variants`: name ``"method/density"`` -> dict with `error_curve` `(G, K+1)`,
       `rms` `(G, K+1)` degrees, `times_per_k` `(G, K, K)`, `seconds`.
     """
@@ -182,17 +203,20 @@ class Analysis:
     beta: dict
     variants: dict
     seconds: dict
+    limbs: tuple[str, ...] = ("right_arm",)
 
 
 def _stats(reps: Repetitions, allow_singular: bool):
     from ._stats import trajectory_stats
+    from .kinematics import limb_periods
 
+    period = limb_periods(reps.limbs)
     means, covs = [], []
     for name, x in zip(reps.names, reps.x, strict=True):
         if x.shape[0] < 2:
             raise InputError(f"gesture {name!r}: {x.shape[0]} repetition(s); at least 2 "
                              "are needed for a covariance")
-        st = trajectory_stats(x, allow_singular=allow_singular)
+        st = trajectory_stats(x, period=period, allow_singular=allow_singular)
         means.append(np.asarray(st.mean))
         covs.append(np.asarray(st.cov))
     return np.stack(means), np.stack(covs)
@@ -242,7 +266,7 @@ def analyse(reps: Repetitions, cfg: Config, allow_singular: bool = True,
         solve = find_primitives_sharded if jax.local_device_count() > 1 and \
             method != "exhaustive" else find_primitives
         res = solve(mean, beta[kind], k, method=method, boundary=p.boundary,
-                    weights=p.weights, threshold=threshold, solver=p.solver,
+                    weights=p.weights or None, threshold=threshold, solver=p.solver,
                     n_starts=p.n_starts)
         curve = np.asarray(res.error_curve)
         elapsed = time.perf_counter() - start
@@ -257,7 +281,7 @@ def analyse(reps: Repetitions, cfg: Config, allow_singular: bool = True,
             progress(f"{method}/{kind}", elapsed)
     seconds["primitives"] = time.perf_counter() - t0 - seconds["statistics"]
     return Analysis(reps.names, [x.shape[0] for x in reps.x], mean, var, beta, variants,
-                    seconds)
+                    seconds, tuple(reps.limbs))
 
 
 def provenance() -> dict:
@@ -306,6 +330,8 @@ def results_dict(analysis: Analysis, reps: Repetitions, cfg: Config, wall: dict)
                     "rms_degrees": "RMS over samples and angles of mean minus reconstruction, "
                     "degrees: one measure for every variant"},
         "N": int(analysis.mean.shape[1]),
+        "limbs": list(analysis.limbs),
+        "skipped": [{"input": path, "reason": why} for path, why in reps.skipped],
         "variants": {k: {"method": v["method"], "density": v["density"],
                          "seconds": v["seconds"]} for k, v in analysis.variants.items()},
         "gestures": gestures,

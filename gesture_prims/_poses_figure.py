@@ -214,6 +214,20 @@ def _variant_style(v: dict) -> dict:
             "marker": "o" if v["method"] == "exhaustive" else None, "ms": 3}
 
 
+def plain_log_labels(ax) -> None:
+    """Label a log y axis with plain numbers (1, 2, 3, 5, 10, 20, ...) instead of powers;
+    the other minor ticks stay unlabelled."""
+    from matplotlib.ticker import FuncFormatter
+
+    def minor(y, _):
+        lead = round(y / 10 ** np.floor(np.log10(y))) if y > 0 else 0
+        return f"{y:g}" if lead in (2, 3, 5) else ""
+
+    ax.yaxis.set_major_formatter(FuncFormatter(lambda y, _: f"{y:g}"))
+    ax.yaxis.set_minor_formatter(FuncFormatter(minor))
+    ax.tick_params(axis="y", which="minor", labelsize=8)
+
+
 def draw_curve(ax, analysis, g: int, chosen: str, k: int) -> None:
     """Gesture `g`'s RMS error (degrees) against k for every variant, log y; the drawn
     variant's point at `k` ringed."""
@@ -226,7 +240,11 @@ def draw_curve(ax, analysis, g: int, chosen: str, k: int) -> None:
     if 0 < k < rms.shape[0] and rms[k] > 0:
         ax.plot([k], [rms[k]], "o", ms=10, mfc="none", mec="k", mew=1.2,
                 label=f"drawn: {chosen}, k = {k}")
+    from matplotlib.ticker import MaxNLocator
+
     ax.set_yscale("log")
+    plain_log_labels(ax)
+    ax.xaxis.set_major_locator(MaxNLocator(integer=True))
     ax.set_xlabel("number of primitives k")
     ax.set_ylabel("RMS reconstruction error (deg)")
     ax.set_title("this gesture's Fig. 7", fontsize=9)
@@ -312,13 +330,17 @@ def pose_figure(analysis, g: int, limbs: tuple[str, ...], limits, variant: str |
             if c == 0:
                 ax.set_ylabel("front view" if view == "front" else "side view", fontsize=9)
     handles = [Line2D([], [], color=LIMB_COLOURS[limb], lw=2.6, label=limb) for limb in limbs]
-    handles.append(Line2D([], [], color="0.78", lw=1.8, label="not in the limb set (neutral)"))
+    if len(set(limbs)) < len(LIMBS):
+        handles.append(Line2D([], [], color="0.78", lw=1.8,
+                              label="not in the limb set (neutral)"))
     fig.legend(handles=handles, loc="upper left", ncol=len(handles), fontsize=8,
                frameon=False, bbox_to_anchor=lay["legend"])
     fig.text(*lay["caption"], pose_caption(lay["width"]), fontsize=7.5, ha="left", va="top",
              color="0.25")
-    fig.suptitle(f"{analysis.names[g]}: the {k} primitives of {variant} as poses of the "
-                 "mean trajectory, sorted in time", fontsize=11, y=lay["title"])
+    what = {0: f"{variant} placed no primitives; the mean pose at t = 0",
+            1: f"the primitive of {variant} as a pose of the mean trajectory"}.get(
+        k, f"the {k} primitives of {variant} as poses of the mean trajectory, sorted in time")
+    fig.suptitle(f"{analysis.names[g]}: {what}", fontsize=11, y=lay["title"])
     return fig
 
 
@@ -355,9 +377,10 @@ def pose_caption(width: float = 0.0) -> str:
 
     text = ("Top: front view (the body's right to the right, as seen from behind); bottom: "
             "side view from the body's right (forward to the right; the left limbs, behind, "
-            "lighter). Same scale in every panel. Coloured: the limbs analysed, posed from the mean angles at each "
-            "primitive time; faint line: the path of their wrist / ankle over the whole "
-            "gesture; grey horizontal line: the floor under the standing body.")
+            "lighter). Same scale in every panel. Coloured: the limbs analysed, posed from "
+            "the mean angles at each primitive time; faint line: the path of their wrist / "
+            "ankle over the whole gesture; grey horizontal line: the floor under the standing "
+            "body.")
     return textwrap.fill(text, int(width * 16)) if width else text
 
 

@@ -112,7 +112,7 @@ def find_primitives(
     n_primitives: int = 10,
     method: Method = "greedy",
     boundary: Boundary = "natural",
-    weights: Sequence[float] = DEFAULT_WEIGHTS,
+    weights: Sequence[float] | None = DEFAULT_WEIGHTS,
     threshold: float | None = None,
     solver: Solver = "bfgs",
     n_starts: int = 8,

@@ -8,7 +8,10 @@ Inputs found under INPUT_DIR (searched recursively, the first match wins per fol
   them, or your own with a manifest naming each recording's gesture);
 - a folder with ``raw.bin`` and ``meta.json`` outside such a set: one recording of one
   gesture, repeated; the gesture is named after the folder;
-- an MSRC-12 ``.csv`` file with its ``.tagstream``.
+- a folder holding MSRC-12 ``.csv`` / ``.tagstream`` files (e.g. the published
+  ``MicrosoftGestureDataset-RC/data``): one input, one gesture per MSRC-12 gesture id
+  over all subjects (or per gesture and subject with ``dataset.per_subject``); its
+  files that cannot be used are named, skipped, and make the exit status 1.
 
 Each input's output goes to ``OUT/<input path, '/' -> '__'>/`` (results.json,
 report.md, key.txt). The key is a SHA-256 of the input's bytes and the resolved
@@ -19,6 +22,7 @@ all inputs go through each variant in one batched call. Files are written atomic
 
 import dataclasses
 import hashlib
+import json
 import sys
 import time
 from pathlib import Path
@@ -30,6 +34,7 @@ from ._pipeline import (
     Repetitions,
     analyse,
     reps_from_dataset,
+    reps_from_msrc12,
     reps_from_recordings,
     results_dict,
 )
@@ -49,21 +54,28 @@ def find_inputs(root: Path) -> list[tuple[str, Path]]:
                 kind = "recordings"
             elif (path / "raw.bin").is_file() and (path / "meta.json").is_file():
                 kind = "recording"
+            elif _holds_msrc12(path):
+                kind = "msrc12"
             else:
                 continue
             found.append((kind, path))
             claimed.append(path)
-        elif path.suffix == ".csv" and path.with_suffix(".tagstream").is_file():
-            found.append(("msrc12", path))
     return found
+
+
+def _holds_msrc12(folder: Path) -> bool:
+    from .io._msrc12 import _STEM
+
+    return any(p.suffix.lower() in (".csv", ".tagstream") and _STEM.match(p.stem)
+               for p in folder.iterdir())
 
 
 def input_key(kind: str, path: Path, cfg: Config) -> str:
     """SHA-256 of every file of the input (names and bytes) and the resolved config."""
     h = hashlib.sha256(config_to_toml(dataclasses.replace(cfg, source_file="")).encode())
     h.update(kind.encode())
-    files = [path, path.with_suffix(".tagstream")] if kind == "msrc12" else sorted(
-        p for p in path.rglob("*") if p.is_file())
+    files = sorted(p for p in (path.iterdir() if kind == "msrc12" else path.rglob("*"))
+                   if p.is_file())
     for f in files:
         h.update(str(f.relative_to(path.parent)).encode())
         with open(f, "rb") as fh:
@@ -79,7 +91,7 @@ def _load(kind: str, path: Path, cfg: Config) -> Repetitions:
         return reps_from_recordings(path, cfg)
     if kind == "recording":
         return _single_recording(path, cfg)
-    return _msrc12_file(path, cfg)
+    return reps_from_msrc12(path, cfg)
 
 
 def _single_recording(path: Path, cfg: Config) -> Repetitions:
@@ -94,18 +106,6 @@ def _single_recording(path: Path, cfg: Config) -> Repetitions:
     return reps_from_dataset_object(ds)
 
 
-def _msrc12_file(path: Path, cfg: Config) -> Repetitions:
-    from ._pipeline import reps_from_dataset_object
-    from .io import Recording, build_dataset, load_msrc12
-
-    rec = load_msrc12(path, side=cfg.dataset.side)
-    r = cfg.resampling
-    ds = build_dataset([Recording(f"G{rec.gesture} {rec.gesture_name}", rec.subject,
-                                  path.name, rec.times, rec.angles, rec.frames)],
-                       n=r.n, spacing=r.spacing, **cfg.segmentation)
-    return reps_from_dataset_object(ds)
-
-
 def _progress(i: int, n: int, label: str) -> None:
     width = 24
     done = int(width * i / max(n, 1))
@@ -114,8 +114,10 @@ def _progress(i: int, n: int, label: str) -> None:
 
 
 def reprocess(root: Path, out: Path, cfg: Config) -> dict:
-    """Reprocess every input under `root` into `out`; returns counts of done, skipped
-    (up to date) and failed inputs, with the failures' messages."""
+    """Reprocess every input under `root` into `out`; returns the inputs done, skipped
+    (up to date) and failed (with the messages), and the files inside inputs that could
+    not be used (`bad_files`, e.g. an MSRC-12 recording without a skeleton), with the
+    reasons; those are named again when their input is up to date."""
     root, out = Path(root), Path(out)
     if not root.is_dir():
         raise InputError(f"INPUT_DIR: {root} is not a folder")
@@ -123,7 +125,7 @@ def reprocess(root: Path, out: Path, cfg: Config) -> dict:
     if not inputs:
         raise InputError(f"INPUT_DIR: {root} holds no recordings, recording sets, datasets "
                          "or MSRC-12 files")
-    todo, skipped, failed = [], [], []
+    todo, skipped, failed, bad_files = [], [], [], []
     for i, (kind, path) in enumerate(inputs):
         _progress(i, len(inputs), f"loading {path.name}")
         name = str(path.relative_to(root)).replace("/", "__") or root.name
@@ -133,12 +135,19 @@ def reprocess(root: Path, out: Path, cfg: Config) -> dict:
             if (dest / "key.txt").is_file() and (dest / "key.txt").read_text().strip() == key \
                     and (dest / "results.json").is_file():
                 skipped.append(name)
+                # the input's own bad files, named again: the status stays 1 on a resume
+                for item in json.loads((dest / "results.json").read_text()).get("skipped", []):
+                    bad_files.append((item["input"], item["reason"]))
+                    sys.stderr.write(f"\rskipped {item['input']}: {item['reason']}\n")
                 continue
             reps = _load(kind, path, cfg)
         except (InputError, OSError, ValueError) as err:
             failed.append((str(path), str(err)))
             sys.stderr.write(f"\rskipped {path}: {err}\n")
             continue
+        for file, why in reps.skipped:  # the input's own files that could not be used
+            bad_files.append((file, why))
+            sys.stderr.write(f"\rskipped {file}: {why}\n")
         todo.append((name, dest, key, reps))
     _progress(len(inputs), len(inputs), "analysing")
     if todo:
@@ -163,10 +172,11 @@ def reprocess(root: Path, out: Path, cfg: Config) -> dict:
 
             write_bytes_atomic(dest / "report.md",
                                report_text(part, cfg, [], {"analysis_batch": seconds},
-                                           "reprocess draws no figures").encode())
+                                           "reprocess draws no figures", reps.skipped).encode())
             write_bytes_atomic(dest / "key.txt", (key + "\n").encode())
     sys.stderr.write("\n")
-    return {"done": [t[0] for t in todo], "skipped": skipped, "failed": failed}
+    return {"done": [t[0] for t in todo], "skipped": skipped, "failed": failed,
+            "bad_files": bad_files}
 
 
 def _slice_analysis(a, lo: int, hi: int, names: list[str]):
@@ -176,4 +186,4 @@ def _slice_analysis(a, lo: int, hi: int, names: list[str]):
                                              "kept_start") else v[f]) for f in v}
                 for k, v in a.variants.items()}
     return Analysis(names, a.counts[lo:hi], a.mean[lo:hi], a.var[lo:hi],
-                    {k: b[lo:hi] for k, b in a.beta.items()}, variants, a.seconds)
+                    {k: b[lo:hi] for k, b in a.beta.items()}, variants, a.seconds, a.limbs)

@@ -3,7 +3,8 @@
     OUT/config.toml    the resolved config (every key)
     OUT/results.json   per gesture and variant: error curve, RMS error, primitive times;
                        provenance and wall times
-    OUT/figures/       the paper's Figs. 7, 5-6 and 2 (with matplotlib)
+    OUT/figures/       the paper's Figs. 7, 5-6 and 2, and per gesture its primitives
+                       as poses (poses_<gesture>.png), with matplotlib
     OUT/report.md      tables and what the figures show
     OUT/data/          the simulated dataset's recordings (simulated source only)
 """
@@ -46,12 +47,15 @@ def _comparison_table(analysis: Analysis, density: str) -> list[str]:
 
 
 def report_text(analysis: Analysis, cfg: Config, figures: list[Path], wall: dict,
-                note: str = "") -> str:
+                note: str = "", skipped=()) -> str:
+    """report.md: the tables, the figures and what they show, the inputs skipped
+    (`skipped`: `(path, reason)` pairs) and the wall times."""
     n = analysis.mean.shape[1]
     lines = [
         "# gesture-prims run", "",
         f"Config: `{cfg.source_file or 'defaults'}`; dataset source `{cfg.dataset.source}`; "
-        f"{len(analysis.names)} gestures, {sum(analysis.counts)} repetitions, N = {n}.", "",
+        f"{len(analysis.names)} gestures, {sum(analysis.counts)} repetitions, N = {n}; "
+        f"limbs {', '.join(analysis.limbs)} (D = {analysis.mean.shape[-1]}).", "",
         "Measures: `E` is the paper's criterion summed over the samples (density-weighted, "
         "so its scale differs between density kinds); the comparable measure across all "
         "variants, used in Fig. 7, is the RMS reconstruction error in degrees "
@@ -72,7 +76,15 @@ def report_text(analysis: Analysis, cfg: Config, figures: list[Path], wall: dict
                       "Median over gestures; in brackets the median gap to the exhaustive "
                       "optimum.", ""] + table
     lines += ["", "## Figures", ""]
-    lines += [f"- `figures/{p.name}`" for p in figures] or ["- none drawn (" + note + ")"]
+    if figures:
+        from ._figures import figure_lines
+
+        lines += figure_lines(figures)
+    else:
+        lines += ["- none drawn (" + (note or "output.figures = false") + ")"]
+    if skipped:
+        lines += ["", f"## Inputs skipped ({len(skipped)})", ""]
+        lines += [f"- `{Path(path).name}`: {why}" for path, why in skipped]
     lines += ["", f"Wall time: {', '.join(f'{k} {v:.1f} s' for k, v in wall.items())}.", ""]
     return "\n".join(lines)
 
@@ -109,6 +121,6 @@ def run_experiment(cfg: Config, out: Path,
     wall["total"] = time.perf_counter() - t0
     results = results_dict(analysis, reps, cfg, wall)
     write_json_atomic(out / "results.json", results)
-    write_bytes_atomic(out / "report.md", report_text(analysis, cfg, figures, wall, note)
-                       .encode())
+    write_bytes_atomic(out / "report.md", report_text(analysis, cfg, figures, wall, note,
+                                                      reps.skipped).encode())
     return results

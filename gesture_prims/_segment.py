@@ -147,6 +147,22 @@ class SegmentParams:
     twist_by_flexion: bool = True
     """Scale the twist velocity by sin(flexion) in the speed (see step 2)."""
 
+    noise_quantile: float = 0.1
+    """A limb's noise level is this quantile of its speed over the recording (a tenth of
+    a recording is between gestures, or slow, even when its gestures follow closely)."""
+
+    activity_quantile: float = 0.95
+    """A limb's motion level is this quantile of its speed over the recording."""
+
+    min_activity_ratio: float = 8.0
+    """A limb counts (its speed and rest distance enter the combined ones) when its motion
+    level exceeds `start_speed` and this many times its noise level, and its reach
+    exceeds `limb_excursion`."""
+
+    limb_excursion: float = 30.0
+    """Degrees: a limb counts only if its reach, the `activity_quantile` quantile of its
+    rest distance, is this far from its rest pose."""
+
     def __post_init__(self):
         for field in dataclasses.fields(self):
             name, value = field.name, getattr(self, field.name)
@@ -173,25 +189,39 @@ class SegmentParams:
 class SegmentSignals:
     """The intermediate signals of `segment_gestures`, for plots and diagnostics.
 
-    - `smoothed`: `(T, 4)` degrees, the despiked and smoothed angles.
-    - `velocity`: `(T, 4)` degrees/second, their time derivatives.
-    - `speed`: `(T,)` degrees/second, the combined speed (step 2).
-    - `rest_pose`: `(3,)` degrees: elevation, azimuth and flexion of the rest pose.
-    - `rest_distance`: `(T,)` degrees from the rest pose (step 4).
-    - `upper_distance`: `(T,)` degrees, the angle between the upper arm and its rest
-      direction.
-    - `rest_frames`: `(T,)` bool, the frames the rest pose was estimated from.
-    - `upper`: `(T, 3)` unit upper-arm direction in the torso frame.
+    `L = D / 4` limbs, in the column order of the angles.
+
+    - `smoothed`: `(T, D)` degrees, the despiked and smoothed angles.
+    - `velocity`: `(T, D)` degrees/second, their time derivatives.
+    - `limb_speed`: `(T, L)` degrees/second, each limb's speed (step 2).
+    - `upper`: `(T, L, 3)` unit direction of each limb's upper segment, torso frame.
+    - `rest_frames`: `(T, L)` bool, the frames each limb's rest pose was estimated from.
+    - `rest_pose`: `(L, 3)` degrees: elevation, azimuth and flexion of each limb's rest
+      pose (step 3).
+    - `upper_distance`: `(T, L)` degrees, the angle between each limb's upper segment and
+      its rest direction.
+    - `limb_distance`: `(T, L)` degrees, each limb's distance from its rest pose (step 4).
+    - `noise`: `(L,)` degrees/second, each limb's noise level (step 5).
+    - `activity`: `(L,)` degrees/second, each limb's motion level (step 5).
+    - `moving`: `(L,)` bool, the limbs that count (step 5); at least one.
+    - `speed`: `(T,)` degrees/second, the combined speed of the moving limbs (step 6).
+    - `rest_distance`: `(T,)` degrees, the combined rest distance of the moving limbs
+      (step 6).
     """
 
     smoothed: np.ndarray
     velocity: np.ndarray
-    speed: np.ndarray
-    rest_pose: np.ndarray
-    rest_distance: np.ndarray
-    upper_distance: np.ndarray
-    rest_frames: np.ndarray
+    limb_speed: np.ndarray
     upper: np.ndarray
+    rest_frames: np.ndarray
+    rest_pose: np.ndarray
+    upper_distance: np.ndarray
+    limb_distance: np.ndarray
+    noise: np.ndarray
+    activity: np.ndarray
+    moving: np.ndarray
+    speed: np.ndarray
+    rest_distance: np.ndarray
 
 
 _FIELDS = tuple(f.name for f in dataclasses.fields(SegmentParams))
@@ -214,17 +244,17 @@ def _params(params: SegmentParams | None, overrides: dict) -> SegmentParams:
 
 def _check_stream(times, angles) -> tuple[np.ndarray, np.ndarray]:
     times = float_array("times", times, 1, "(T,)")
-    angles = float_array("angles", angles, 2, "(T, 4)")
+    angles = float_array("angles", angles, 2, "(T, 4 x L)")
     if times.ndim != 1:
         raise InputError(f"times: expected shape (T,), got shape {times.shape}")
-    if angles.ndim != 2 or angles.shape[1] != 4:
+    if angles.ndim != 2 or angles.shape[1] == 0 or angles.shape[1] % 4:
         raise InputError(
-            f"angles: expected shape (T, 4) (elevation, azimuth, twist, flexion in degrees), "
-            f"got shape {angles.shape}"
+            f"angles: expected shape (T, 4 x L) (elevation, azimuth, twist, flexion in degrees "
+            f"of each of L limbs), got shape {angles.shape}"
         )
     if angles.shape[0] != times.shape[0]:
         raise InputError(
-            f"angles: expected one row per frame time, ({times.shape[0]}, 4), "
+            f"angles: expected one row per frame time, ({times.shape[0]}, {angles.shape[1]}), "
             f"got shape {angles.shape}"
         )
     bad = np.flatnonzero(~(np.diff(times) > 0))
@@ -299,41 +329,66 @@ def _signals(times: np.ndarray, angles: np.ndarray, p: SegmentParams) -> Segment
     t = times.shape[0]
     if t < 3:
         raise InputError(f"times: expected at least 3 frames to segment, got T = {t}")
+    n_limbs = angles.shape[1] // 4
     dt = float(np.median(np.diff(times)))
     width = int(round(p.despike_s / dt)) if p.despike_s > 0 else 1
     width += 1 - width % 2  # odd
     despiked = _running_median(angles, width)
     smoothed, velocity = smooth_derivative(times, despiked, p.smooth_s)
-    vel = velocity.copy()
+    sm = smoothed.reshape(t, n_limbs, 4)
+    vel = velocity.reshape(t, n_limbs, 4).copy()
     if p.twist_by_flexion:
-        vel[:, 2] *= np.sin(np.deg2rad(np.clip(smoothed[:, 3], 0.0, 180.0)))
-    speed = np.sqrt(np.sum(vel**2, axis=-1))
-    upper = swing_matrix(smoothed[:, 0], smoothed[:, 1])[:, :, 0]  # (T, 3) unit, torso frame
-    return _rest(smoothed, velocity, speed, upper, p)
+        vel[:, :, 2] *= np.sin(np.deg2rad(np.clip(sm[:, :, 3], 0.0, 180.0)))
+    limb_speed = np.sqrt(np.sum(vel**2, axis=-1))  # (T, L)
+    upper = swing_matrix(sm[:, :, 0], sm[:, :, 1])[..., 0]  # (T, L, 3) unit, torso frame
+    rest = _rest_frames(sm, limb_speed, p)
+    return _combine(smoothed, velocity, limb_speed, upper, rest, p)
 
 
-def _rest(smoothed, velocity, speed, upper, p: SegmentParams, among=None) -> SegmentSignals:
-    """Estimate the rest pose and measure every frame's distance to it.
-
-    By default the rest frames are the still frames (slower than `stop_speed`; the slowest
-    fifth if fewer than 3 are) within `rest_band` of the lowest still elevation. With a
-    boolean mask `among`, they are the slowest fifth of those frames instead."""
-    if among is None:
+def _rest_frames(sm: np.ndarray, limb_speed: np.ndarray, p: SegmentParams) -> np.ndarray:
+    """`(T, L)` bool, each limb's rest frames: its still frames (slower than `stop_speed`;
+    its slowest fifth if fewer than 3 are) within `rest_band` of its lowest still
+    elevation (5th percentile)."""
+    rest = np.zeros(limb_speed.shape, bool)
+    for k in range(limb_speed.shape[1]):
+        speed = limb_speed[:, k]
         still = speed < p.stop_speed
         if np.count_nonzero(still) < 3:
             still = speed <= np.quantile(speed, 0.2)
-        lowest = np.percentile(smoothed[still, 0], 5)
-        rest = still & (smoothed[:, 0] <= lowest + p.rest_band)
-    else:
-        rest = among & (speed <= np.quantile(speed[among], 0.2))
-    rest_dir = upper[rest].mean(0)
-    rest_dir /= np.linalg.norm(rest_dir)
-    rest_flex = float(np.median(smoothed[rest, 3]))
-    d_u = np.rad2deg(np.arccos(np.clip(upper @ rest_dir, -1.0, 1.0)))
-    dist = np.hypot(d_u, p.flexion_weight * (smoothed[:, 3] - rest_flex))
-    rest_pose = np.array([float(np.median(smoothed[rest, 0])),
-                          float(np.median(smoothed[rest, 1])), rest_flex])
-    return SegmentSignals(smoothed, velocity, speed, rest_pose, dist, d_u, rest, upper)
+        lowest = np.percentile(sm[still, k, 0], 5)
+        rest[:, k] = still & (sm[:, k, 0] <= lowest + p.rest_band)
+    return rest
+
+
+def _combine(smoothed, velocity, limb_speed, upper, rest, p: SegmentParams,
+             moving=None) -> SegmentSignals:
+    """Rest pose and rest distance of every limb from its rest frames `rest` `(T, L)`,
+    the limbs that move (unless given), and the combined speed and rest distance."""
+    t, n_limbs = limb_speed.shape
+    sm = smoothed.reshape(t, n_limbs, 4)
+    rest_pose = np.zeros((n_limbs, 3))
+    d_u = np.zeros((t, n_limbs))
+    dist = np.zeros((t, n_limbs))
+    for k in range(n_limbs):
+        r = rest[:, k]
+        rest_dir = upper[r, k].mean(0)
+        rest_dir /= np.linalg.norm(rest_dir)
+        rest_flex = float(np.median(sm[r, k, 3]))
+        d_u[:, k] = np.rad2deg(np.arccos(np.clip(upper[:, k] @ rest_dir, -1.0, 1.0)))
+        dist[:, k] = np.hypot(d_u[:, k], p.flexion_weight * (sm[:, k, 3] - rest_flex))
+        rest_pose[k] = (float(np.median(sm[r, k, 0])), float(np.median(sm[r, k, 1])), rest_flex)
+    noise = np.quantile(limb_speed, p.noise_quantile, axis=0)
+    activity = np.quantile(limb_speed, p.activity_quantile, axis=0)
+    reach = np.quantile(dist, p.activity_quantile, axis=0)
+    if moving is None:
+        moving = ((activity >= p.start_speed) & (activity >= p.min_activity_ratio * noise)
+                  & (reach >= p.limb_excursion))
+        if not moving.any():
+            moving[np.argmax(activity / np.maximum(noise, 1e-9))] = True
+    speed = limb_speed[:, moving].max(axis=1)
+    combined = dist[:, moving].max(axis=1)
+    return SegmentSignals(smoothed, velocity, limb_speed, upper, rest, rest_pose, d_u, dist,
+                          noise, activity, moving, speed, combined)
 
 
 def _split_valleys(
@@ -417,8 +472,10 @@ def _find(times: np.ndarray, sig: SegmentSignals, p: SegmentParams, top: bool):
             away = dist[s:e] > p.rest_distance
             inner = []
             if np.count_nonzero(away) >= 10:
-                sub = _rest(sig.smoothed[s:e], sig.velocity[s:e], speed[s:e], sig.upper[s:e],
-                            p, among=away)
+                rest = away & (speed[s:e] <= np.quantile(speed[s:e][away], 0.2))
+                sub = _combine(sig.smoothed[s:e], sig.velocity[s:e], sig.limb_speed[s:e],
+                               sig.upper[s:e], np.repeat(rest[:, None], sig.moving.size, 1),
+                               p, moving=sig.moving)
                 inner = _find(times[s:e], sub, p, top=False)
             if len(inner) > 1:
                 out.extend((a + s, b + s) for a, b in inner)

@@ -6,6 +6,7 @@ from typing import Literal
 import equinox as eqx
 import jax
 import jax.numpy as jnp
+import numpy as np
 from jaxtyping import Array, Float
 
 from . import _jax  # noqa: F401  (float64)
@@ -28,15 +29,65 @@ class TrajectoryStats(eqx.Module):
 
 
 @jax.jit
-def _stats(x: Float[Array, "... R N D"]) -> TrajectoryStats:
+def align_periods(x: Float[Array, "... R N D"], period: Float[Array, " D"]
+                  ) -> Float[Array, "... R N D"]:
+    """Shift each repetition of each periodic angle by whole periods toward the others.
+
+    Repetition r of angle i (period `P_i > 0`) moves by `n_ri * P_i`, the whole number
+    of periods that brings its mean over the samples `mu_ri` nearest to the circular
+    mean of all repetitions' means `c_i` (DESIGN.md): `n_ri = round((c_i - mu_ri) / P_i)`.
+    Angles with `P_i = 0` are not periodic and stay as they are. A repetition shifted by
+    whole periods beforehand comes out the same.
+
+    - `x`: `(..., R, N, D)` degrees; `period`: `(D,)` degrees, 0 for "not periodic".
+    """
+    periodic = period > 0
+    p = jnp.where(periodic, period, 1.0)
+    mu = jnp.mean(x, axis=-2, keepdims=True)  # (..., R, 1, D)
+    phase = 2 * jnp.pi * mu / p
+    centre = jnp.arctan2(jnp.mean(jnp.sin(phase), axis=-3, keepdims=True),
+                         jnp.mean(jnp.cos(phase), axis=-3, keepdims=True)) * p / (2 * jnp.pi)
+    turns = jnp.round((centre - mu) / p)
+    return x + jnp.where(periodic, turns * p, 0.0)
+
+
+@jax.jit
+def _stats(x: Float[Array, "... R N D"], period: Float[Array, " D"]) -> TrajectoryStats:
+    x = align_periods(x, period)
     mean = jnp.mean(x, axis=-3)
     dev = x - mean[..., None, :, :]
     cov = jnp.einsum("...rni,...rnj->...nij", dev, dev) / (x.shape[-3] - 1)
     return TrajectoryStats(mean=mean, cov=cov)
 
 
+def check_period(period, d: int) -> np.ndarray:
+    """`period` (None, or `D` entries each None or a positive number of degrees) as a
+    `(D,)` float array with 0 for "not periodic"."""
+    if period is None:
+        return np.zeros(d)
+    items = list(period) if isinstance(period, list | tuple) else None
+    if items is None:
+        arr = np.asarray(period)
+        if arr.ndim != 1 or arr.dtype == object:
+            raise InputError(f"period: expected None or {d} periods (degrees, or None per "
+                             f"angle), got {period!r}")
+        items = arr.tolist()
+    if len(items) != d:
+        raise InputError(f"period: expected {d} entries, one per angle, got {len(items)}")
+    out = np.zeros(d)
+    for i, v in enumerate(items):
+        if v is None or (isinstance(v, float) and np.isnan(v)):
+            continue
+        if isinstance(v, bool) or not isinstance(v, int | float | np.integer | np.floating) \
+                or not np.isfinite(v) or v < 0:
+            raise InputError(f"period[{i}]: expected None or a positive number of degrees "
+                             f"(360 for an angle that wraps), got {v!r}")
+        out[i] = float(v)
+    return out
+
+
 def trajectory_stats(
-    x: Float[Array, "... R N D"], allow_singular: bool = False
+    x: Float[Array, "... R N D"], period=None, allow_singular: bool = False
 ) -> TrajectoryStats:
     """Mean and covariance at every sample of the resampled repetitions (paper section 3).
 
@@ -45,6 +96,12 @@ def trajectory_stats(
     - `x`: repetitions resampled to a common grid, shape `(..., R, N, D)`: any
       leading batch axes (gestures), `R` repetitions, `N` samples on
       `t_j = j / (N - 1)`, `D` angles in degrees.
+    - `period`: None (no angle is periodic) or `D` entries, each the angle's period in
+      degrees or None: `gesture_prims.kinematics.limb_periods(limbs)` gives 360 for
+      every twist. Each repetition of a periodic angle is first shifted by the whole
+      number of periods that brings its mean nearest to the circular mean of all the
+      repetitions' means (`align_periods`), so a repetition a whole turn away from the
+      others changes neither the mean nor the covariance.
     - `allow_singular`: accept `R < D + 1` repetitions, whose covariance is
       singular; only the `eps` regularisation of `density_weights` then makes
       the density finite.
@@ -53,6 +110,7 @@ def trajectory_stats(
     `(..., N, D, D)` (ddof = 1).
     """
     x = float_array("X", x, 3, "(..., R, N, D)")
+    per = check_period(period, x.shape[-1])
     if not is_traced(x):
         r, _, d = x.shape[-3:]
         if r < 2:
@@ -68,7 +126,7 @@ def trajectory_stats(
                 f"least {d + 1} repetitions, or pass allow_singular=True if eps is meant to "
                 "make it usable"
             )
-    return _stats(jnp.asarray(x))
+    return _stats(jnp.asarray(x), jnp.asarray(per, dtype=x.dtype))
 
 
 @functools.partial(jax.jit, static_argnames="kind")

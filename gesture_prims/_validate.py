@@ -57,8 +57,11 @@ def check_boundary(boundary: str) -> str:
     return boundary
 
 
-def check_weights(weights: Sequence[float], n_angles: int) -> np.ndarray:
-    """The criterion's angle weights: D non-negative numbers summing to 1 (paper eq. 11)."""
+def check_weights(weights: Sequence[float] | None, n_angles: int) -> np.ndarray:
+    """The criterion's angle weights: D non-negative numbers summing to 1 (paper eq. 11);
+    None gives `1/D` each (0.25 for the paper's one arm)."""
+    if weights is None:
+        return np.full(n_angles, 1.0 / n_angles)
     w = np.asarray(weights, dtype=np.float64)
     if w.shape != (n_angles,):
         raise InputError(

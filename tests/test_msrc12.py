@@ -8,13 +8,15 @@ from conftest import MSRC12
 from gesture_prims._errors import InputError
 from gesture_prims.io import (
     JOINT_NAMES,
+    KINECT_MIN_FLEXION,
+    LIMB_JOINTS,
     list_msrc12,
     load_msrc12,
     load_msrc12_folder,
     read_msrc12_csv,
     read_msrc12_tags,
 )
-from gesture_prims.kinematics import arm_angles, torso_frame_from_joints
+from gesture_prims.kinematics import LIMBS, arm_angles, torso_frame_from_joints
 
 needs_data = pytest.mark.skipif(
     not MSRC12.is_dir(), reason=f"MSRC-12 data not found at {MSRC12} (a clone without ../shared)"
@@ -110,7 +112,7 @@ def test_small_file_round_trip(small):
 
 def test_left_side_is_mirrored(small):
     csv, _, joints, _, side, _ = small
-    rec = load_msrc12(csv, side="left")
+    rec = load_msrc12(csv, limbs="left_arm")
     # the left arm out to the subject's left reads like a right arm pointing right
     np.testing.assert_allclose(rec.angles[side, 1], 90.0, atol=2.0)
     np.testing.assert_allclose(rec.angles[side, 0], 0.0, atol=2.0)
@@ -134,6 +136,7 @@ def test_folder_listing(small, tmp_path):
     assert [p.name for p in list_msrc12(tmp_path)] == ["P1_1_1_p02.csv", "P1_2_3_p07.csv"]
     recs = load_msrc12_folder(tmp_path)
     assert [r.name for r in recs] == ["P1_1_1_p02", "P1_2_3_p07"]
+    assert recs.skipped == () and recs.report() == ""
     assert [r.name for r in load_msrc12_folder(tmp_path, gesture=3)] == ["P1_2_3_p07"]
     with pytest.raises(InputError, match="no recording of gesture 5"):
         load_msrc12_folder(tmp_path, gesture=5)
@@ -172,10 +175,10 @@ def test_bad_names_and_sides(tmp_path, small):
     with pytest.raises(InputError, match="not found"):
         load_msrc12(tmp_path / "P1_1_1_p99.csv")
     path = _bad_csv(tmp_path, _row(1) + "\n", name="recording")
-    with pytest.raises(InputError, match="P<A>_<B>_<C>_p<D>"):
+    with pytest.raises(InputError, match="P<A>_<B>_<C>A_p<D>"):
         load_msrc12(path)
-    with pytest.raises(InputError, match="side"):
-        load_msrc12(small[0], side="middle")
+    with pytest.raises(InputError, match="unknown limb"):
+        load_msrc12(small[0], limbs=("right_arm", "tail"))
 
 
 def test_coinciding_joints_name_the_file(tmp_path):
@@ -232,7 +235,8 @@ def test_every_real_file_loads():
         assert np.median(rec.joints[:, 2, 1] - rec.joints[:, 1, 1]) > 0.1
         j = rec.joints
         torso = torso_frame_from_joints(j[:, 1], j[:, 2], j[:, 4], j[:, 8])
-        np.testing.assert_allclose(rec.angles, arm_angles(torso, j[:, 8], j[:, 9], j[:, 10]))
+        np.testing.assert_allclose(rec.angles, arm_angles(torso, j[:, 8], j[:, 9], j[:, 10],
+                                                          min_flexion=KINECT_MIN_FLEXION))
         # tags: one per tagstream line, the formula, the nearest kept frame
         ticks = [int(line.split(";")[0]) for line in
                  rec.path.with_suffix(".tagstream").read_text().splitlines()[1:] if line]
@@ -256,10 +260,92 @@ def test_real_arm_comes_back_to_hanging():
 @needs_data
 def test_real_left_side_uses_the_left_joints():
     rec = load_msrc12_folder(MSRC12, gesture=1)[0]  # "lift outstretched arms": both arms
-    left = load_msrc12(rec.path, side="left")
+    left = load_msrc12(rec.path, limbs="left_arm")
     j = left.joints
     torso = torso_frame_from_joints(j[:, 1], j[:, 2], j[:, 4], j[:, 8])
     np.testing.assert_allclose(left.angles,
-                               arm_angles(torso, j[:, 4], j[:, 5], j[:, 6], mirror=True))
+                               arm_angles(torso, j[:, 4], j[:, 5], j[:, 6], mirror=True,
+                                          min_flexion=KINECT_MIN_FLEXION))
     # both arms rise together: the elevations correlate
     assert np.corrcoef(rec.angles[:, 0], left.angles[:, 0])[0, 1] > 0.8
+
+
+# --- file names, limbs and the folder report -------------------------------------------------
+
+
+def test_both_file_name_forms_and_a_lower_case_tagstream(tmp_path):
+    """The published names: P<A>_<B>_<C>_p<D> and P<A>_<B>_<C>A_p<D> (two instructions);
+    one tagstream of the dataset is spelt with a lower-case p."""
+    rng = np.random.default_rng(3)
+    stamps = 1_000_000 + 33000 * np.arange(12)
+    _write(tmp_path, "P1_1_1A_p19", stamps, _skeleton(12, rng)[0], tags=[_ticks(stamps[4])])
+    _write(tmp_path, "P2_1_2A_p12", stamps, _skeleton(12, rng)[0], tags=[_ticks(stamps[6])])
+    (tmp_path / "P2_1_2A_p12.tagstream").rename(tmp_path / "p2_1_2A_p12.tagstream")
+    _write(tmp_path, "P3_2_10_p05", stamps, _skeleton(12, rng)[0], tags=[_ticks(stamps[2])])
+    a = load_msrc12(tmp_path / "P1_1_1A_p19.csv")
+    assert (a.gesture, a.subject, a.instruction) == (1, "p19", "1_1A")
+    b = load_msrc12(tmp_path / "P2_1_2A_p12")
+    assert (b.gesture, b.instruction) == (2, "2_1A")
+    assert b.tag_path.name == "p2_1_2A_p12.tagstream" and list(b.tag_frames) == [6]
+    c = load_msrc12(tmp_path / "P3_2_10_p05.csv")
+    assert (c.gesture, c.instruction) == (10, "3_2")
+    found = load_msrc12_folder(tmp_path)
+    assert [r.name for r in found] == ["P1_1_1A_p19", "P2_1_2A_p12", "P3_2_10_p05"]
+    assert found.skipped == ()
+    assert [n.reason for n in found.notes] == ["tagstream found as p2_1_2A_p12.tagstream"]
+    assert [r.name for r in load_msrc12_folder(tmp_path, subjects=["p05"])] == ["P3_2_10_p05"]
+
+
+def test_folder_names_and_steps_over_every_failure_kind(tmp_path):
+    """Each kind the published dataset has: no skeleton, a tagstream without its csv (the
+    missing blob), a csv without a tagstream, tags outside the recording, plus a malformed
+    line. The good files load; each bad one is named with its reason."""
+    rng = np.random.default_rng(4)
+    stamps = 1_000_000 + 33000 * np.arange(12)
+    good = _write(tmp_path, "P1_1_3_p01", stamps, _skeleton(12, rng)[0],
+                  tags=[_ticks(stamps[3])])
+    _write(tmp_path, "P1_1_3_p02", stamps, np.zeros((12, 20, 3)), tags=[_ticks(stamps[3])])
+    _write(tmp_path, "P1_1_3_p03", stamps, _skeleton(12, rng)[0]).unlink()  # tagstream only
+    _write(tmp_path, "P1_1_3_p04", stamps, _skeleton(12, rng)[0])
+    (tmp_path / "P1_1_3_p04.tagstream").unlink()  # csv only
+    _write(tmp_path, "P1_1_3_p05", stamps, _skeleton(12, rng)[0],
+           tags=[_ticks(stamps[0] - 700_000), _ticks(stamps[5]), _ticks(stamps[8])])
+    bad = _write(tmp_path, "P1_1_3_p06", stamps, _skeleton(12, rng)[0])
+    bad.write_text(bad.read_text().replace("\n", "\n1 2 3\n", 1))
+    found = load_msrc12_folder(tmp_path, limbs=LIMBS)
+    assert [r.name for r in found] == ["P1_1_3_p01", "P1_1_3_p05"]
+    assert found.recordings[0].path == good and found.recordings[0].angles.shape == (12, 16)
+    reasons = {s.path.name: s.reason for s in found.skipped}
+    assert set(reasons) == {"P1_1_3_p02.csv", "P1_1_3_p03.tagstream", "P1_1_3_p04.csv",
+                            "P1_1_3_p06.csv"}
+    assert "0 frame(s) with a skeleton" in reasons["P1_1_3_p02.csv"]
+    assert "no csv" in reasons["P1_1_3_p03.tagstream"]
+    assert "tagstream file not found" in reasons["P1_1_3_p04.csv"]
+    assert "line 2 has 3 values" in reasons["P1_1_3_p06.csv"]
+    # the early tag is dropped (and noted), the other two kept
+    late = found.recordings[1]
+    assert list(late.tag_frames) == [5, 8] and list(late.dropped_tags) == [2]
+    assert [n.path.name for n in found.notes] == ["P1_1_3_p05.csv"]
+    report = found.report().splitlines()
+    assert len(report) == 5 and report[0].startswith("skipped P1_1_3_p02.csv: ")
+    # a single file stays strict unless told to drop
+    with pytest.raises(InputError, match="outside the recording"):
+        load_msrc12(tmp_path / "P1_1_3_p05.csv")
+
+
+def test_limb_sets_concatenate_each_limbs_angles(small):
+    csv, _, joints, fwd, side, _ = small
+    every = load_msrc12(csv, limbs=LIMBS)
+    assert every.limbs == LIMBS and every.angles.shape == (len(joints), 16)
+    for i, limb in enumerate(LIMBS):
+        one = load_msrc12(csv, limbs=limb)
+        np.testing.assert_allclose(every.angles[:, 4 * i: 4 * i + 4], one.angles)
+        j = one.joints
+        torso = torso_frame_from_joints(j[:, 1], j[:, 2], j[:, 4], j[:, 8])
+        a, b, c = LIMB_JOINTS[limb]
+        np.testing.assert_allclose(one.angles, arm_angles(
+            torso, j[:, a], j[:, b], j[:, c], mirror=limb.startswith("left"),
+            min_flexion=KINECT_MIN_FLEXION))
+    # the standing legs hang straight down, like a hanging arm
+    np.testing.assert_allclose(every.angles[:, [8, 12]], -90.0, atol=2.0)
+    np.testing.assert_allclose(every.angles[:, [11, 15]], 0.0, atol=2.0)

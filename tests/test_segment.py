@@ -129,7 +129,7 @@ def test_bent_elbow_between_repetitions_still_separates():
     assert segment_overlap(seg, truth).min() >= 0.8
     # the rest estimate is the recording's own: most rest frames have the bent elbow
     sig = segment_signals(times, angles)
-    assert abs(sig.rest_pose[2] - 60.0) < 10.0
+    assert sig.rest_pose.shape == (1, 3) and abs(sig.rest_pose[0, 2] - 60.0) < 10.0
 
 
 def test_plain_threshold_splits_at_the_key_pose_stop():

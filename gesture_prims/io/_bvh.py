@@ -1,4 +1,4 @@
-"""BVH (Biovision hierarchy) motion files, and the arm angles of CMU-style skeletons.
+"""BVH (Biovision hierarchy) motion files: limb angles of CMU-style skeletons, datasets.
 
 A small self-contained reader (NumPy only). The format:
 
@@ -35,18 +35,54 @@ compose from the root down:
 
 An `End Site` becomes a joint named ``<parent>_End`` without channels.
 Lengths are in the file's own unit (CMU files: inches times 1/0.45); the
-arm angles do not depend on it.
+limb angles do not depend on it.
+
+Limb angles (`bvh_limb_angles`) follow the package's conventions exactly as the
+MSRC-12 loader does (`gesture_prims.kinematics.limb_set_angles`): one torso frame
+for every limb, "up" from the spine joint to the neck, "lateral" between the two
+upper-arm joints; per limb the elevation, azimuth and twist of the upper segment
+and the flexion of the middle joint, left limbs mirrored. The chains
+(`bvh_limb_joints`): arm = upper arm, forearm, hand joints (CMU ``RightArm``,
+``RightForeArm``, ``RightHand``); leg = thigh, shin, foot joints (CMU
+``RightUpLeg``, ``RightLeg``, ``RightFoot``: hip, knee, ankle).
+
+The twist comes from the BVH rotations by default (``twist="rotations"``): in a
+BVH the middle joint's OFFSET lies in its parent's frame, so that parent's world
+orientation turns with the upper segment (the humerus, the femur), and its roll
+about the bone is the segment's twist even while the limb is straight, where
+positions cannot see it (they leave it undefined and interpolate). Its zero is
+put where the positions' convention puts it: the lower segment's mean direction
+about the bone in the upper joint's frame (its perpendicular parts summed over the
+frames bent `min_flexion` or more, so each frame counts by sin(flexion)). For the
+hinge that the elbow and the knee are (CMU: one degree of freedom), the rotation
+twist then equals the positions' twist on every bent frame, and stays defined and
+noise-free on the straight ones. A limb that never bends takes its zero from a
+fixed axis of the upper joint (the local axis most perpendicular to the bone), so
+the files of one skeleton still agree with each other. ``twist="positions"``
+computes it from positions only, like the position-only sources.
+
+Datasets of BVH files: `bvh_dataset` (see there for the layouts and the manifest).
 """
 
+import csv
 import dataclasses
+import io
 import os
 import re
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 
 import numpy as np
 
 from .._errors import InputError
-from ..kinematics import arm_angles, torso_frame_from_joints
+from ..kinematics import (
+    DEFAULT_LIMBS,
+    LIMBS,
+    MIN_FLEXION,
+    arm_angles,
+    check_limbs,
+    torso_frame_from_joints,
+)
 
 _ROT = {"xrotation": 0, "yrotation": 1, "zrotation": 2}
 _POS = {"xposition": 0, "yposition": 1, "zposition": 2}
@@ -310,20 +346,37 @@ def _forward_kinematics(joints: list, values: np.ndarray) -> tuple[np.ndarray, n
     return pos, rot
 
 
-# Joint-name variants of common skeletons (CMU, Mixamo, Poser/DAZ, MotionBuilder),
-# compared case-insensitively after dropping a namespace prefix such as "mixamorig:".
-_ARM_NAMES = {
-    "shoulder": ("{S}Arm", "{S}UpArm", "{S}UpperArm", "{s}Shldr", "{S}_UpperArm", "{s}_shoulder",
-                 "{S}Shoulder1"),
-    "elbow": ("{S}ForeArm", "{S}LowArm", "{S}LowerArm", "{s}ForeArm", "{S}_Forearm",
-              "{S}Elbow", "{s}_elbow"),
-    "wrist": ("{S}Hand", "{s}Hand", "{S}Wrist", "{S}_Hand", "{s}_wrist"),
+# Joint-name variants of common skeletons (CMU MotionBuilder- and 3dsMax-friendly
+# releases, Mixamo, Poser/DAZ, Unity, Blender Rigify), compared case-insensitively after
+# dropping a namespace prefix such as "mixamorig:". Only the middle and end joints of a
+# limb are found by name: the upper joint is the middle joint's parent (the joint whose
+# frame holds the upper segment), whatever the skeleton calls it (CMU RightArm or
+# RightShoulder, LeftUpLeg, LeftHip, LeftThigh, lThigh, ...).
+_MIDDLE_NAMES = {
+    "arm": ("{S}ForeArm", "{S}LowArm", "{S}LowerArm", "{S}_Forearm", "{S}Elbow",
+            "{s}_elbow", "forearm.{s}", "lowerarm_{s}"),
+    "leg": ("{S}Leg", "{S}Shin", "{s}Shin", "{S}Knee", "{S}LowerLeg", "{S}LowLeg",
+            "{S}_Calf", "{S}Calf", "{s}_knee", "shin.{s}", "calf_{s}"),
+}
+_END_NAMES = {
+    "arm": ("{S}Hand", "{s}Hand", "{S}Wrist", "{S}_Hand", "{s}_wrist", "hand.{s}", "hand_{s}"),
+    "leg": ("{S}Foot", "{s}Foot", "{S}Ankle", "{S}_Foot", "{s}_ankle", "foot.{s}", "foot_{s}"),
 }
 _SIDE = {"right": {"S": "Right", "s": "r"}, "left": {"S": "Left", "s": "l"}}
 _TORSO_NAMES = {
     "spine": ("Spine", "abdomen", "LowerBack", "Spine0", "torso", "Hips", "pelvis"),
     "neck": ("Neck", "Neck1", "neck", "Spine2", "chest", "Spine3", "upperchest"),
 }
+TORSO_ROLES = ("spine", "neck", "left", "right")
+"""The torso frame's joints: `spine` to `neck` is "up", `left` to `right` (the upper-arm
+joints by default) "lateral"."""
+LIMB_ROLES = {"right_arm": ("shoulder", "elbow", "wrist"), "left_arm": ("shoulder", "elbow", "wrist"),
+              "right_leg": ("hip", "knee", "ankle"), "left_leg": ("hip", "knee", "ankle")}
+"""Each limb's chain roles (upper, middle, end), named ``"<limb>.<role>"`` in `joints=`."""
+TWIST_SOURCES = ("rotations", "positions")
+MAX_BONE_SPREAD = 2.0
+"""Degrees: with ``twist="rotations"``, the upper segment must keep its direction in the
+upper joint's frame within this (the joint turns with the segment)."""
 
 
 def _short(name: str) -> str:
@@ -341,75 +394,261 @@ def _find_joint(bvh: BvhMotion, role: str, candidates: tuple[str, ...]) -> int:
     )
 
 
-_ROLES = ("shoulder", "elbow", "wrist", "spine", "neck", "left", "right")
+def _depth_below(bvh: BvhMotion, joint: int, ancestor: int) -> int | None:
+    """How many levels `joint` lies below `ancestor`, None if it is not a descendant."""
+    depth = 0
+    while joint >= 0:
+        if joint == ancestor:
+            return depth
+        joint = int(bvh.parents[joint])
+        depth += 1
+    return None
 
 
-def bvh_arm_joints(
-    bvh: BvhMotion, side: str = "right", joints: dict[str, str] | None = None
+def _upper_of(bvh: BvhMotion, middle: int, label: str) -> int:
+    """The joint whose frame holds the upper segment: the middle joint's parent (above
+    any joints at the middle joint's own position, OFFSET 0)."""
+    j = middle
+    while np.linalg.norm(bvh.offsets[j]) < 1e-9 and bvh.parents[j] >= 0:
+        j = int(bvh.parents[j])
+    if bvh.parents[j] < 0:
+        raise InputError(f"{bvh.path}: the {label} joint {bvh.names[middle]!r} has no parent "
+                         "joint for the upper segment (pass joints= to name it)")
+    return int(bvh.parents[j])
+
+
+def _end_of(bvh: BvhMotion, middle: int, label: str, candidates: tuple[str, ...]) -> int:
+    """The nearest descendant of `middle` with one of the candidate names (the earlier
+    name on a tie); else its only child."""
+    short = [_short(n) for n in bvh.names]
+    best = None
+    for rank, cand in enumerate(candidates):
+        for j, s in enumerate(short):
+            if s == cand.lower():
+                depth = _depth_below(bvh, j, middle)
+                if depth and (best is None or (depth, rank) < best[:2]):
+                    best = (depth, rank, j)
+    if best is not None:
+        return best[2]
+    children = np.flatnonzero(bvh.parents == middle)
+    if children.size == 1:
+        return int(children[0])
+    raise InputError(
+        f"{bvh.path}: no joint for the {label} below {bvh.names[middle]!r}; expected one of "
+        f"{list(candidates)} (pass joints= to name it)"
+    )
+
+
+def _chain(bvh: BvhMotion, limb: str, joints: Mapping[str, str]) -> tuple[int, int, int]:
+    side, part = limb.split("_")
+    upper_role, middle_role, end_role = LIMB_ROLES[limb]
+    fmt = _SIDE[side]
+    key = f"{limb}.{middle_role}"
+    if key in joints:
+        middle = bvh.index(joints[key])
+    else:
+        middle = _find_joint(bvh, f"{side} {middle_role} ({key})",
+                             tuple(p.format(**fmt) for p in _MIDDLE_NAMES[part]))
+    key = f"{limb}.{upper_role}"
+    upper = bvh.index(joints[key]) if key in joints else _upper_of(
+        bvh, middle, f"{side} {middle_role}")
+    key = f"{limb}.{end_role}"
+    end = bvh.index(joints[key]) if key in joints else _end_of(
+        bvh, middle, f"{side} {end_role} ({key})",
+        tuple(p.format(**fmt) for p in _END_NAMES[part]))
+    return upper, middle, end
+
+
+def bvh_limb_joints(
+    bvh: BvhMotion,
+    limbs: Sequence[str] | str = DEFAULT_LIMBS,
+    joints: Mapping[str, str] | None = None,
 ) -> dict[str, int]:
-    """Indices of the joints `bvh_arm_angles` uses, by role.
+    """Indices of the joints `bvh_limb_angles` uses, by role.
 
-    Roles: ``shoulder``, ``elbow``, ``wrist`` of `side`; ``spine`` and ``neck`` (the
-    torso's up axis); ``left`` and ``right`` shoulders (its lateral axis). Each is
-    found by the common names of CMU-style skeletons unless `joints` names it.
+    **Arguments:**
+
+    - `bvh`: a `BvhMotion` from `load_bvh`.
+    - `limbs`: the limb set (`gesture_prims.kinematics.LIMBS`).
+    - `joints`: optional joint names (exact, as in the file) overriding the automatic
+      choice, by role: ``"<limb>.<role>"`` with the roles of `LIMB_ROLES`
+      (``"right_arm.shoulder"``, ``"right_arm.elbow"``, ``"right_arm.wrist"``,
+      ``"left_leg.hip"``, ``"left_leg.knee"``, ``"left_leg.ankle"``, ...) and the torso
+      roles ``"spine"``, ``"neck"``, ``"left"``, ``"right"``. Roles of limbs outside the
+      set are allowed (and unused).
+
+    Found automatically: the middle joint of each limb by name (CMU ``RightForeArm``,
+    ``RightLeg``; 3dsMax-friendly CMU ``RightElbow``, ``RightKnee``; ``RightShin``,
+    ``rShin``, ``RightLowerLeg``, ...), its upper joint as its parent (``RightArm``,
+    ``RightUpLeg``, ``RightThigh``, ...), its end joint as the nearest descendant named
+    like a hand or a foot (``RightHand``, ``RightWrist``, ``RightFoot``, ``RightAnkle``,
+    ...) or else its only child; ``spine`` and ``neck`` by name (CMU ``Spine``,
+    ``Neck``); ``left`` and ``right`` are the arms' upper joints.
+
+    **Returns:** a dict role -> joint index with the torso roles and the three roles of
+    every limb of the set. Raises `InputError` naming what is missing or unknown.
     """
-    if side not in _SIDE:
-        raise InputError(f"side: expected 'right' or 'left', got {side!r}")
+    limbs = check_limbs(limbs)
     joints = dict(joints or {})
-    unknown = sorted(set(joints) - set(_ROLES))
+    valid = [*TORSO_ROLES, *(f"{limb}.{r}" for limb in LIMBS for r in LIMB_ROLES[limb])]
+    unknown = sorted(set(joints) - set(valid))
     if unknown:
-        raise InputError(f"joints: unknown role(s) {unknown}; expected some of {list(_ROLES)}")
-    candidates = {role: tuple(p.format(**_SIDE[side]) for p in pattern)
-                  for role, pattern in _ARM_NAMES.items()}
-    for s in ("left", "right"):
-        candidates[s] = tuple(p.format(**_SIDE[s]) for p in _ARM_NAMES["shoulder"])
-    candidates.update(_TORSO_NAMES)
-    out = {}
-    for role in _ROLES:
-        if role in joints:
-            out[role] = bvh.index(joints[role])
-        else:
-            label = f"{side} {role}" if role in _ARM_NAMES else role
-            out[role] = _find_joint(bvh, label, candidates[role])
+        raise InputError(f"joints: unknown role(s) {unknown}; expected some of {valid}")
+    out: dict[str, int] = {}
+    for role in ("spine", "neck"):
+        out[role] = (bvh.index(joints[role]) if role in joints
+                     else _find_joint(bvh, role, _TORSO_NAMES[role]))
     if out["spine"] == out["neck"]:
         raise InputError(
             f"{bvh.path}: the spine and neck joints coincide ({bvh.names[out['spine']]}); "
             "expected two joints along the spine"
         )
+    chains = {limb: _chain(bvh, limb, joints) for limb in limbs}
+    for side in ("left", "right"):
+        if side in joints:
+            out[side] = bvh.index(joints[side])
+        else:
+            arm = f"{side}_arm"
+            out[side] = (chains[arm] if arm in chains else _chain(bvh, arm, joints))[0]
+    for limb, chain in chains.items():
+        for role, j in zip(LIMB_ROLES[limb], chain, strict=True):
+            out[f"{limb}.{role}"] = j
     return out
+
+
+def _upper_rotations(bvh: BvhMotion, upper: int, middle: int, end: int, label: str,
+                     min_flexion: float) -> np.ndarray:
+    """`(T, 3, 3)` world orientations of the upper segment whose column 1 is the twist
+    reference (see the module docstring): the upper joint's orientation times a fixed
+    local frame (bone axis, reference, their cross product)."""
+    rot = bvh.rotations[:, upper]
+    p = bvh.positions
+    bone = np.einsum("tji,tj->ti", rot, p[:, middle] - p[:, upper])
+    lower = np.einsum("tji,tj->ti", rot, p[:, end] - p[:, middle])
+    for name, v in (("upper", bone), ("lower", lower)):
+        if np.any(np.linalg.norm(v, axis=-1) < 1e-9):
+            raise InputError(f"{label}: zero-length {name} segment (its joints coincide)")
+    bone /= np.linalg.norm(bone, axis=-1, keepdims=True)
+    lower /= np.linalg.norm(lower, axis=-1, keepdims=True)
+    axis = bone.mean(0)
+    axis /= np.linalg.norm(axis)
+    spread = float(np.rad2deg(np.arccos(np.clip(bone @ axis, -1.0, 1.0))).max())
+    if spread > MAX_BONE_SPREAD:
+        raise InputError(
+            f"{label}: the upper segment turns {spread:.1f} degrees in the frame of its joint "
+            f"{bvh.names[upper]!r}, which therefore does not turn with it; name the joint "
+            "whose frame holds the segment (joints=) or use twist='positions'"
+        )
+    flexion = np.rad2deg(np.arccos(np.clip(np.sum(bone * lower, -1), -1.0, 1.0)))
+    perp = lower - (lower @ axis)[:, None] * axis
+    ref = perp[flexion >= min_flexion].sum(0)
+    if np.linalg.norm(ref) < 1e-6:  # never bent: a fixed axis of the joint
+        ref = np.eye(3)[int(np.argmin(np.abs(axis)))]
+        ref = ref - (ref @ axis) * axis
+    ref /= np.linalg.norm(ref)
+    local = np.stack([axis, ref, np.cross(axis, ref)], -1)
+    return rot @ local
+
+
+def bvh_limb_angles(
+    bvh: BvhMotion,
+    limbs: Sequence[str] | str = DEFAULT_LIMBS,
+    joints: Mapping[str, str] | None = None,
+    twist: str = "rotations",
+    min_flexion: float = MIN_FLEXION,
+) -> np.ndarray:
+    """The four angles of each limb of a limb set, from a BVH skeleton, `(T, 4 x L)` degrees.
+
+    **Arguments:**
+
+    - `bvh`: a `BvhMotion` from `load_bvh`.
+    - `limbs`: the limb set, in column order, from ``"right_arm"``, ``"left_arm"``,
+      ``"right_leg"``, ``"left_leg"`` (left limbs mirrored to read like right ones).
+    - `joints`: optional joint names by role (see `bvh_limb_joints`).
+    - `twist`: ``"rotations"`` (default) measures each upper segment's twist from its
+      joint's BVH rotation, defined on every frame; ``"positions"`` from the joint
+      positions only (undefined, interpolated, while the limb is straighter than
+      `min_flexion`). See the module docstring.
+    - `min_flexion`: degrees; the frames bent less do not define the twist
+      (``"positions"``) or its zero (``"rotations"``).
+
+    The torso frame is `torso_frame_from_joints(spine, neck, left, right)` (CMU
+    ``Spine``, ``Neck``, ``LeftArm``, ``RightArm``), the same for every limb; each limb's
+    chain goes to `gesture_prims.kinematics.arm_angles` (legs as `leg_angles`: standing
+    is elevation -90, the thigh raised forward elevation 0, a straight knee flexion 0).
+
+    **Returns:** `(T, 4 x L)` elevation, azimuth, twist, flexion of each limb, degrees,
+    `gesture_prims.kinematics.limb_angle_names(limbs)` order.
+    """
+    limbs = check_limbs(limbs)
+    if twist not in TWIST_SOURCES:
+        raise InputError(f"twist: expected one of {TWIST_SOURCES}, got {twist!r}")
+    idx = bvh_limb_joints(bvh, limbs, joints)
+    p = bvh.positions
+    try:
+        torso = torso_frame_from_joints(p[:, idx["spine"]], p[:, idx["neck"]],
+                                        p[:, idx["left"]], p[:, idx["right"]])
+        out = []
+        for limb in limbs:
+            upper, middle, end = (idx[f"{limb}.{r}"] for r in LIMB_ROLES[limb])
+            rot = None if twist == "positions" else _upper_rotations(
+                bvh, upper, middle, end, limb, min_flexion)
+            try:
+                out.append(arm_angles(torso, p[:, upper], p[:, middle], p[:, end],
+                                      upper_arm_rot=rot, twist_axis=1,
+                                      mirror=limb.startswith("left"), min_flexion=min_flexion))
+            except InputError as err:
+                raise InputError(f"{limb}: {err}") from err
+    except InputError as err:
+        raise InputError(f"{bvh.path}: {err}") from err
+    return np.concatenate(out, axis=-1)
+
+
+_ARM_ROLES = ("shoulder", "elbow", "wrist")
+
+
+def _arm_joints(side: str, joints: Mapping[str, str] | None) -> tuple[str, dict[str, str]]:
+    """The limb of `side` and `joints` with the arm roles renamed ``"<limb>.<role>"``."""
+    if side not in _SIDE:
+        raise InputError(f"side: expected 'right' or 'left', got {side!r}")
+    limb = f"{side}_arm"
+    joints = dict(joints or {})
+    unknown = sorted(set(joints) - set(_ARM_ROLES) - set(TORSO_ROLES))
+    if unknown:
+        raise InputError(f"joints: unknown role(s) {unknown}; expected some of "
+                         f"{[*_ARM_ROLES, *TORSO_ROLES]}")
+    return limb, {f"{limb}.{k}" if k in _ARM_ROLES else k: v for k, v in joints.items()}
+
+
+def bvh_arm_joints(
+    bvh: BvhMotion, side: str = "right", joints: Mapping[str, str] | None = None
+) -> dict[str, int]:
+    """Indices of the joints `bvh_arm_angles` uses, by role: ``shoulder``, ``elbow``,
+    ``wrist`` of `side`, and the torso's ``spine``, ``neck``, ``left``, ``right``
+    (`bvh_limb_joints` for the one arm; `joints` by these role names)."""
+    limb, named = _arm_joints(side, joints)
+    idx = bvh_limb_joints(bvh, (limb,), named)
+    return {**{r: idx[f"{limb}.{r}"] for r in _ARM_ROLES}, **{r: idx[r] for r in TORSO_ROLES}}
 
 
 def bvh_arm_angles(
     bvh: BvhMotion,
     side: str = "right",
-    joints: dict[str, str] | None = None,
+    joints: Mapping[str, str] | None = None,
+    twist: str = "rotations",
 ) -> np.ndarray:
-    """The four arm angles of one arm of a BVH skeleton, `(T, 4)` degrees.
+    """The four arm angles of one arm of a BVH skeleton, `(T, 4)` degrees:
+    `bvh_limb_angles` of the limb ``"<side>_arm"``.
 
     **Arguments:**
 
     - `bvh`: a `BvhMotion` from `load_bvh`.
     - `side`: ``"right"`` or ``"left"`` (mirrored to read like a right arm).
-    - `joints`: optional joint names overriding the automatic choice, by role:
-      ``shoulder``, ``elbow``, ``wrist``, ``spine``, ``neck``, ``left``, ``right``
-      (see `bvh_arm_joints`).
-
-    The torso frame is `torso_frame_from_joints(spine, neck, left shoulder, right
-    shoulder)`: "up" from the spine joint (CMU ``Spine``) to the neck (``Neck``),
-    "lateral" between the two upper-arm joints (``LeftArm``, ``RightArm``). The arm
-    chain is shoulder (``RightArm``), elbow (``RightForeArm``), wrist (``RightHand``);
-    `gesture_prims.kinematics.arm_angles` does the rest from positions only, as for
-    the other position-only sources (the twist is interpolated where the elbow is
-    straight).
+    - `joints`: optional joint names by role: ``shoulder``, ``elbow``, ``wrist``,
+      ``spine``, ``neck``, ``left``, ``right`` (see `bvh_arm_joints`).
+    - `twist`: ``"rotations"`` or ``"positions"``, as for `bvh_limb_angles`.
 
     **Returns:** `(T, 4)` elevation, azimuth, twist, flexion, degrees.
     """
-    idx = bvh_arm_joints(bvh, side, joints)
-    p = bvh.positions
-    try:
-        torso = torso_frame_from_joints(p[:, idx["spine"]], p[:, idx["neck"]],
-                                        p[:, idx["left"]], p[:, idx["right"]])
-        return arm_angles(torso, p[:, idx["shoulder"]], p[:, idx["elbow"]], p[:, idx["wrist"]],
-                          mirror=side == "left")
-    except InputError as err:
-        raise InputError(f"{bvh.path}: {err}") from err
+    limb, named = _arm_joints(side, joints)
+    return bvh_limb_angles(bvh, (limb,), named, twist=twist)

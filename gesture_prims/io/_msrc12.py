@@ -404,6 +404,9 @@ class Msrc12Folder:
     def __len__(self) -> int:
         return len(self.recordings)
 
+    def __getitem__(self, i: int) -> Msrc12Recording:
+        return self.recordings[i]
+
     def report(self) -> str:
         """One line per skipped file and per note, or "" when every file loaded whole."""
         return "\n".join([f"skipped {s.path.name}: {s.reason}" for s in self.skipped]

@@ -157,7 +157,8 @@ def twist_without_drift(
     # a run breaks where the twist is not measured or jumps by max_step or more in a frame
     # (a tracker glitch: its direction is ambiguous, so following it could add a turn)
     step = np.abs((np.diff(twist) + 180.0) % 360.0 - 180.0)
-    starts = np.flatnonzero(measured & np.concatenate([[True], ~measured[:-1] | (step >= max_step)]))
+    new_run = np.concatenate([[True], ~measured[:-1] | (step >= max_step)])
+    starts = np.flatnonzero(measured & new_run)
     stops = np.append(starts[1:], twist.shape[0])
     for a, b in zip(starts, stops, strict=True):
         b = a + int(np.argmin(measured[a:b])) if not measured[a:b].all() else b

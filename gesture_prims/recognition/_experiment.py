@@ -271,7 +271,7 @@ def _streams_and_raw(cfg: Config, folder: Path, sources: list, subjects: list,
             from ..io import load_msrc12
 
             for f in files:
-                rec = load_msrc12(folder / f, side=cfg.dataset.side)
+                rec = load_msrc12(folder / f, limbs=cfg.dataset.limbs, outside_tags="drop")
                 loaded[f] = (rec.times, rec.angles, np.asarray(rec.frames))
                 label = next(lab for lab, m in zip(labels, parsed, strict=True)
                              if m["file"] == f)

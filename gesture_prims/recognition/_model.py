@@ -490,7 +490,7 @@ def fit(
     none_label: str = "none",
     periods: Sequence[float] | None = None,
     boundary: str = "natural",
-    weights: Sequence[float] = DEFAULT_WEIGHTS,
+    weights: Sequence[float] | None = DEFAULT_WEIGHTS,
     n_starts: int = 8,
     solver: str = "bfgs",
 ) -> PrimitiveModel:

@@ -222,10 +222,6 @@ def _check_values(cfg: Config, origin: str) -> Config:
     if p.exhaustive_k < 0 or p.n_starts < 1:
         raise ConfigError(f"{origin}: [primitives] exhaustive_k >= 0 and n_starts >= 1 "
                           f"expected, got {p.exhaustive_k}, {p.n_starts}")
-    if d.source in ("simulated", "recordings") and d.limbs != ("right_arm",):
-        raise ConfigError(f"{origin}: [dataset] limbs: source {d.source!r} records one arm "
-                          f"(FASTRAK: torso, shoulder, elbow, wrist); expected [\"right_arm\"], "
-                          f"got {list(d.limbs)}")
     if d.source != "simulated" and not d.path:
         raise ConfigError(f"{origin}: [dataset] path: source {d.source!r} needs a path")
     if d.subjects < 1 or d.reps < 1:

@@ -107,6 +107,10 @@ def reps_from_recordings(folder: Path, cfg: Config) -> Repetitions:
     overlap with the manifest's frames where it has them), resampled."""
     from ._segment import segment_gestures, split_repetitions
 
+    if cfg.dataset.limbs != ("right_arm",):
+        raise InputError(f"{folder}: FASTRAK recordings hold one arm (torso, shoulder, elbow, "
+                         f"wrist); expected dataset.limbs = [\"right_arm\"], got "
+                         f"{list(cfg.dataset.limbs)}")
     rows = _read_manifest(folder)
     by_source: dict[str, list[dict]] = {}
     for row in rows:

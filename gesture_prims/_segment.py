@@ -119,6 +119,12 @@ class SegmentParams:
     fraction of the median over the recording's segments (3 or more) is dropped: a
     half-hearted movement between repetitions, not one of them. 0 turns it off."""
 
+    rest_fraction: float = 0.5
+    """..."""
+
+    valley_fraction: float = 0.6
+    """..."""
+
     valley_prominence: float = 20.0
     """Degrees: a valley of the rest distance must lie this far below the segment's
     maximum on each side of it to split the segment."""
@@ -135,6 +141,9 @@ class SegmentParams:
     """Seconds: a segment longer than this that no rest gap or valley splits is segmented
     again with a rest pose estimated from its own frames (the subject has taken up another
     rest pose, e.g. keeps the arm half raised between repetitions)."""
+
+    local_rest_speed: float = 30.0
+    """..."""
 
     pad_s: float = 0.08
     """Seconds added at each end of every segment (never past the middle of the gap to the
@@ -159,7 +168,7 @@ class SegmentParams:
     level exceeds `start_speed` and this many times its noise level, and its reach
     exceeds `limb_excursion`."""
 
-    limb_excursion: float = 30.0
+    limb_excursion: float = 20.0
     """Degrees: a limb counts only if its reach, the `activity_quantile` quantile of its
     rest distance, is this far from its rest pose."""
 
@@ -341,23 +350,22 @@ def _signals(times: np.ndarray, angles: np.ndarray, p: SegmentParams) -> Segment
         vel[:, :, 2] *= np.sin(np.deg2rad(np.clip(sm[:, :, 3], 0.0, 180.0)))
     limb_speed = np.sqrt(np.sum(vel**2, axis=-1))  # (T, L)
     upper = swing_matrix(sm[:, :, 0], sm[:, :, 1])[..., 0]  # (T, L, 3) unit, torso frame
-    rest = _rest_frames(sm, limb_speed, p)
+    rest = np.stack([_rest_frames(sm[:, [k]], limb_speed[:, [k]], p)
+                     for k in range(n_limbs)], -1)
     return _combine(smoothed, velocity, limb_speed, upper, rest, p)
 
 
 def _rest_frames(sm: np.ndarray, limb_speed: np.ndarray, p: SegmentParams) -> np.ndarray:
-    """`(T, L)` bool, each limb's rest frames: its still frames (slower than `stop_speed`;
-    its slowest fifth if fewer than 3 are) within `rest_band` of its lowest still
-    elevation (5th percentile)."""
-    rest = np.zeros(limb_speed.shape, bool)
-    for k in range(limb_speed.shape[1]):
-        speed = limb_speed[:, k]
-        still = speed < p.stop_speed
-        if np.count_nonzero(still) < 3:
-            still = speed <= np.quantile(speed, 0.2)
-        lowest = np.percentile(sm[still, k, 0], 5)
-        rest[:, k] = still & (sm[:, k, 0] <= lowest + p.rest_band)
-    return rest
+    """`(T,)` bool, the rest frames of a group of limbs (`sm` `(T, L, 4)` smoothed angles,
+    `limb_speed` `(T, L)`): the frames where every limb of the group is still (slower than
+    `stop_speed`; the slowest fifth if fewer than 3 are) and lies within `rest_band` of
+    that limb's lowest still elevation (5th percentile)."""
+    speed = limb_speed.max(axis=1)
+    still = speed < p.stop_speed
+    if np.count_nonzero(still) < 3:
+        still = speed <= np.quantile(speed, 0.2)
+    lowest = np.percentile(sm[still, :, 0], 5, axis=0)
+    return still & np.all(sm[:, :, 0] <= lowest + p.rest_band, axis=1)
 
 
 def _combine(smoothed, velocity, limb_speed, upper, rest, p: SegmentParams,
@@ -384,7 +392,7 @@ def _combine(smoothed, velocity, limb_speed, upper, rest, p: SegmentParams,
         moving = ((activity >= p.start_speed) & (activity >= p.min_activity_ratio * noise)
                   & (reach >= p.limb_excursion))
         if not moving.any():
-            moving[np.argmax(activity / np.maximum(noise, 1e-9))] = True
+            moving[np.argmax(activity)] = True
     speed = limb_speed[:, moving].max(axis=1)
     combined = dist[:, moving].max(axis=1)
     return SegmentSignals(smoothed, velocity, limb_speed, upper, rest, rest_pose, d_u, dist,
@@ -393,7 +401,7 @@ def _combine(smoothed, velocity, limb_speed, upper, rest, p: SegmentParams,
 
 def _split_valleys(
     seg: tuple[int, int], dist: np.ndarray, speed: np.ndarray, times: np.ndarray,
-    p: SegmentParams,
+    p: SegmentParams, near: float,
 ) -> list[tuple[int, int]]:
     """Split `[s, e)` at the deepest clear valley of `dist`, recursively.
 
@@ -404,15 +412,17 @@ def _split_valleys(
         return [seg]
     d = dist[s:e]
     inner = np.arange(1, e - s - 1)
-    is_min = (d[inner] <= d[inner - 1]) & (d[inner] <= d[inner + 1]) & (d[inner] <= p.rest_distance)
+    is_min = (d[inner] <= d[inner - 1]) & (d[inner] <= d[inner + 1])
     cand = inner[is_min]
     if cand.size == 0:
         return [seg]
     left_peak = np.maximum.accumulate(d)[cand]
     right_peak = np.maximum.accumulate(d[::-1])[::-1][cand]
     tt = times[s:e]
+    deep = (d[cand] <= near) | (d[cand] <= p.valley_fraction * np.minimum(left_peak, right_peak))
     ok = (
-        (left_peak - d[cand] >= p.valley_prominence)
+        deep
+        & (left_peak - d[cand] >= p.valley_prominence)
         & (right_peak - d[cand] >= p.valley_prominence)
         & (tt[cand] - tt[0] >= p.min_gesture_s)
         & (tt[-1] - tt[cand] >= p.min_gesture_s)
@@ -434,8 +444,8 @@ def _split_valleys(
     while b < s + hi and speed[b] < p.start_speed:
         b += 1
     k = min(max((a + b) // 2, s + 2), e - 2)
-    return (_split_valleys((s, k), dist, speed, times, p)
-            + _split_valleys((k, e), dist, speed, times, p))
+    return (_split_valleys((s, k), dist, speed, times, p, near)
+            + _split_valleys((k, e), dist, speed, times, p, near))
 
 
 def _find(times: np.ndarray, sig: SegmentSignals, p: SegmentParams, top: bool):
@@ -454,38 +464,43 @@ def _find(times: np.ndarray, sig: SegmentSignals, p: SegmentParams, top: bool):
         for a, b in _runs(moving)
         if np.any(speed[a:b] > p.start_speed) and dist[a:b].max() >= p.min_excursion
     ]
+    near = p.rest_distance
+    if runs and p.rest_fraction > 0:
+        near = min(near, p.rest_fraction * float(np.median([dist[a:b].max() for a, b in runs])))
     merged: list[tuple[int, int]] = []
     for a, b in runs:
         if merged:
             pa, pb = merged[-1]
             gap_rest = (times[a] - times[pb - 1] >= p.min_rest_s
-                        and dist[pb:a].min() <= p.rest_distance)
+                        and dist[pb:a].min() <= near)
             if not gap_rest:
                 merged[-1] = (pa, b)
                 continue
         merged.append((a, b))
 
     out: list[tuple[int, int]] = []
-    pieces = [piece for seg in merged for piece in _split_valleys(seg, dist, speed, times, p)]
+    pieces = [piece for seg in merged
+              for piece in _split_valleys(seg, dist, speed, times, p, near)]
     for s, e in pieces:
         if top and times[e - 1] - times[s] > p.max_gesture_s:
             away = dist[s:e] > p.rest_distance
             inner = []
             if np.count_nonzero(away) >= 10:
                 rest = away & (speed[s:e] <= np.quantile(speed[s:e][away], 0.2))
-                sub = _combine(sig.smoothed[s:e], sig.velocity[s:e], sig.limb_speed[s:e],
-                               sig.upper[s:e], np.repeat(rest[:, None], sig.moving.size, 1),
-                               p, moving=sig.moving)
-                inner = _find(times[s:e], sub, p, top=False)
+                if np.median(speed[s:e][rest]) <= p.local_rest_speed:
+                    sub = _combine(sig.smoothed[s:e], sig.velocity[s:e], sig.limb_speed[s:e],
+                                   sig.upper[s:e], np.repeat(rest[:, None], sig.moving.size, 1),
+                                   p, moving=sig.moving)
+                    inner = _find(times[s:e], sub, p, top=False)
             if len(inner) > 1:
                 out.extend((a + s, b + s) for a, b in inner)
                 continue
-        s, e = _trim(s, e, speed, dist, p)
+        s, e = _trim(s, e, speed, dist, p, near)
         if e - s < 2 or times[e - 1] - times[s] < p.min_gesture_s:
             continue
         if dist[s:e].max() < p.min_excursion:
             continue
-        if p.drop_cut_end and e == t and dist[e - 1] > p.rest_distance:
+        if p.drop_cut_end and e == t and dist[e - 1] > near:
             continue
         out.append((s, e))
     if top and len(out) >= 3 and p.min_relative_excursion > 0:
@@ -536,9 +551,9 @@ def segment_gestures(
     return np.asarray(segs, dtype=np.int64).reshape(-1, 2)
 
 
-def _trim(s: int, e: int, speed: np.ndarray, dist: np.ndarray, p: SegmentParams):
-    """Drop the still, near-rest frames at both ends of `[s, e)`."""
-    quiet = (speed <= p.stop_speed) & (dist <= p.rest_distance)
+def _trim(s: int, e: int, speed: np.ndarray, dist: np.ndarray, p: SegmentParams, near: float):
+    """Drop the still, near-rest frames (within `near` degrees) at both ends of `[s, e)`."""
+    quiet = (speed <= p.stop_speed) & (dist <= near)
     while s < e and quiet[s]:
         s += 1
     while e > s and quiet[e - 1]:

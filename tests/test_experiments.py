@@ -5,9 +5,11 @@ import math
 import re
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import MSRC12
 
 from gesture_prims._config import ConfigError, apply_overrides, config_to_toml, load_config
 
@@ -36,6 +38,11 @@ def test_paper_config_mirrors_the_paper():
     ("[plots]\nx = 1\n", "[plots]: unknown table"),
     ("[segmentation]\nstart_sped = 3.0\n", "[segmentation] start_sped: unknown key"),
     ("[output]\nfigures = 1\n", "expected true or false"),
+    ("[dataset]\nside = 'left'\n", 'replaced by limbs, e.g. limbs = ["left_arm"]'),
+    ("[dataset]\nlimbs = ['right_arm', 'tail']\n", "expected one of"),
+    ("[dataset]\nsource = 'msrc12'\npath = 'x'\nlimbs = ['right_arm', 'left_arm']\n"
+     "[primitives]\nweights = [0.25, 0.25, 0.25, 0.25]\n", "expected 8 non-negative weights"),
+
     ("not toml at all", "not valid TOML"),
 ])
 def test_config_errors_name_the_key_and_the_file(tmp_path, text, words):
@@ -168,3 +175,50 @@ def test_reprocess_resume_and_corrupt_input(small_run, tmp_path):
             np.testing.assert_allclose(v["error_curve"], g1["variants"][name]["error_curve"],
                                        rtol=1e-10)
             assert v["primitive_times"] == g1["variants"][name]["primitive_times"]
+
+
+@pytest.mark.skipif(not MSRC12.is_dir(),
+                    reason=f"MSRC-12 data not found at {MSRC12} (a clone without ../shared)")
+def test_reprocess_an_msrc12_folder_names_and_skips_its_bad_files(tmp_path):
+    """The shared recordings (linked, not copied) plus the dataset's failure kinds: a csv
+    without a skeleton and a tagstream without its csv. One input, every gesture of it,
+    both limbs sets' angles, the bad files named, exit status 1, and again on a resume."""
+    data = tmp_path / "MicrosoftGestureDataset-RC" / "data"
+    data.mkdir(parents=True)
+    for f in MSRC12.iterdir():
+        if f.suffix in (".csv", ".tagstream"):
+            (data / f.name).symlink_to(f)
+    (data / "P1_1_12A_p19.csv").write_text(" ".join(["1000"] + ["0"] * 80) + "\n" +
+                                          " ".join(["34000"] + ["0"] * 80) + "\n")
+    (data / "P1_1_12A_p19.tagstream").write_text("XQPCTick;Tag\n")
+    (data / "P1_2_5_p04.tagstream").write_text("XQPCTick;Tag\n99;G5 Wind it up\n")
+    out = tmp_path / "out"
+    args = ["reprocess", str(tmp_path), "--out", str(out), "primitives.k_max=4",
+            'primitives.methods=["greedy", "local"]', 'primitives.densities=["det"]',
+            "primitives.exhaustive_k=0", "resampling.n=40",
+            'dataset.limbs=["right_arm", "left_arm"]']
+    first = _cli(*args)
+    assert first.returncode == 1, first.stderr
+    assert "Traceback" not in first.stderr
+    for name in ("P1_1_12A_p19.csv", "P1_2_5_p04.tagstream"):
+        assert name in first.stderr
+    assert "1 processed, 0 up to date, 0 failed, 2 file(s) skipped" in first.stdout
+    res = json.loads((out / "MicrosoftGestureDataset-RC__data" / "results.json").read_text())
+    assert [g["name"] for g in res["gestures"]] == [
+        "G1 lift outstretched arms", "G3 Push right", "G8 Throw", "G10 Change weapon"]
+    assert res["limbs"] == ["right_arm", "left_arm"]
+    assert sorted(Path(s["input"]).name for s in res["skipped"]) == [
+        "P1_1_12A_p19.csv", "P1_2_5_p04.tagstream"]
+    for g in res["gestures"]:
+        assert g["subjects"] == ["p05", "p09", "p25"] and g["repetitions"] >= 25
+        assert len(g["variants"]["local/det"]["rms_degrees"]) == 5
+    report = (out / "MicrosoftGestureDataset-RC__data" / "report.md").read_text()
+    assert "## Inputs skipped (2)" in report and "P1_1_12A_p19.csv" in report
+    second = _cli(*args)
+    assert second.returncode == 1 and "0 processed, 1 up to date" in second.stdout
+    assert "P1_1_12A_p19.csv" in second.stderr
+    # one gesture per gesture and subject
+    third = _cli(*args, "dataset.per_subject=true")
+    res = json.loads((out / "MicrosoftGestureDataset-RC__data" / "results.json").read_text())
+    assert third.returncode == 1 and len(res["gestures"]) == 12
+    assert res["gestures"][0]["name"] == "G1 lift outstretched arms/p05"

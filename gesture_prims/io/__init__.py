@@ -8,7 +8,15 @@
 Plain Python/NumPy; nothing here runs under jit.
 """
 
-from ._bvh import BvhMotion, bvh_arm_angles, bvh_arm_joints, load_bvh
+from ._bvh import (
+    BvhMotion,
+    bvh_arm_angles,
+    bvh_arm_joints,
+    bvh_dataset,
+    bvh_limb_angles,
+    bvh_limb_joints,
+    load_bvh,
+)
 from ._dataset import (
     Dataset,
     ManifestRow,
@@ -50,6 +58,9 @@ __all__ = [
     "build_dataset",
     "bvh_arm_angles",
     "bvh_arm_joints",
+    "bvh_dataset",
+    "bvh_limb_angles",
+    "bvh_limb_joints",
     "list_msrc12",
     "load_bvh",
     "load_dataset",

@@ -56,10 +56,12 @@ about the bone in the upper joint's frame (its perpendicular parts summed over t
 frames bent `min_flexion` or more, so each frame counts by sin(flexion)). For the
 hinge that the elbow and the knee are (CMU: one degree of freedom), the rotation
 twist then equals the positions' twist on every bent frame, and stays defined and
-noise-free on the straight ones. A limb that never bends takes its zero from a
-fixed axis of the upper joint (the local axis most perpendicular to the bone), so
-the files of one skeleton still agree with each other. ``twist="positions"``
-computes it from positions only, like the position-only sources.
+noise-free on the straight ones (CMU takes in the 3dsMax-friendly conversion and
+retargeted to Reallusion's Character Creator rig: a median difference of 0.1-0.7
+degrees on the frames bent 20 degrees or more, every limb). A limb that never bends
+takes its zero from a fixed axis of the upper joint (the local axis most
+perpendicular to the bone), so the files of one skeleton still agree with each other.
+``twist="positions"`` computes it from positions only, like the position-only sources.
 
 Datasets of BVH files: `bvh_dataset` (see there for the layouts and the manifest).
 """
@@ -79,10 +81,12 @@ from ..kinematics import (
     DEFAULT_LIMBS,
     LIMBS,
     MIN_FLEXION,
-    arm_angles,
     check_limbs,
+    limb_set_angles,
     torso_frame_from_joints,
 )
+from ._dataset import Dataset, Recording, build_dataset
+from ._msrc12 import Skipped
 
 _ROT = {"xrotation": 0, "yrotation": 1, "zrotation": 2}
 _POS = {"xposition": 0, "yposition": 1, "zposition": 2}
@@ -347,31 +351,38 @@ def _forward_kinematics(joints: list, values: np.ndarray) -> tuple[np.ndarray, n
 
 
 # Joint-name variants of common skeletons (CMU MotionBuilder- and 3dsMax-friendly
-# releases, Mixamo, Poser/DAZ, Unity, Blender Rigify), compared case-insensitively after
-# dropping a namespace prefix such as "mixamorig:". Only the middle and end joints of a
-# limb are found by name: the upper joint is the middle joint's parent (the joint whose
-# frame holds the upper segment), whatever the skeleton calls it (CMU RightArm or
-# RightShoulder, LeftUpLeg, LeftHip, LeftThigh, lThigh, ...).
+# releases and the ASF names of direct AMC conversions, Mixamo, Poser/DAZ, Unity,
+# Reallusion Character Creator, Blender Rigify), compared case-insensitively with the
+# joint's name after any namespace ("mixamorig:", "Armature|"), either whole or as its
+# end after a separator ("CC_Base_R_Forearm" ends in "_r_forearm"). Only the middle and
+# end joints of a limb are found by name: the upper joint is the middle joint's parent
+# (the joint whose frame holds the upper segment), whatever the skeleton calls it (CMU
+# RightArm or RightShoulder, LeftUpLeg, LeftHip, LeftThigh, lThigh, lfemur, ...).
 _MIDDLE_NAMES = {
-    "arm": ("{S}ForeArm", "{S}LowArm", "{S}LowerArm", "{S}_Forearm", "{S}Elbow",
-            "{s}_elbow", "forearm.{s}", "lowerarm_{s}"),
+    "arm": ("{S}ForeArm", "{S}LowArm", "{S}LowerArm", "{S}_Forearm", "{s}_forearm",
+            "{S}Elbow", "{s}_elbow", "{s}radius", "forearm.{s}", "lowerarm_{s}"),
     "leg": ("{S}Leg", "{S}Shin", "{s}Shin", "{S}Knee", "{S}LowerLeg", "{S}LowLeg",
-            "{S}_Calf", "{S}Calf", "{s}_knee", "shin.{s}", "calf_{s}"),
+            "{S}_Calf", "{S}Calf", "{s}_calf", "{s}_knee", "{s}tibia", "shin.{s}", "calf_{s}"),
 }
 _END_NAMES = {
-    "arm": ("{S}Hand", "{s}Hand", "{S}Wrist", "{S}_Hand", "{s}_wrist", "hand.{s}", "hand_{s}"),
-    "leg": ("{S}Foot", "{s}Foot", "{S}Ankle", "{S}_Foot", "{s}_ankle", "foot.{s}", "foot_{s}"),
+    "arm": ("{S}Hand", "{s}Hand", "{S}Wrist", "{S}_Hand", "{s}_hand", "{s}wrist", "{s}_wrist",
+            "hand.{s}", "hand_{s}"),
+    "leg": ("{S}Foot", "{s}Foot", "{S}Ankle", "{S}_Foot", "{s}_foot", "{s}_ankle", "foot.{s}",
+            "foot_{s}"),
 }
 _SIDE = {"right": {"S": "Right", "s": "r"}, "left": {"S": "Left", "s": "l"}}
 _TORSO_NAMES = {
-    "spine": ("Spine", "abdomen", "LowerBack", "Spine0", "torso", "Hips", "pelvis"),
-    "neck": ("Neck", "Neck1", "neck", "Spine2", "chest", "Spine3", "upperchest"),
+    "spine": ("Spine", "abdomen", "LowerBack", "Spine0", "Spine01", "torso", "Hips", "pelvis"),
+    "neck": ("Neck", "Neck1", "lowerneck", "Spine2", "chest", "Spine3", "upperchest",
+             "NeckTwist01"),
 }
 TORSO_ROLES = ("spine", "neck", "left", "right")
 """The torso frame's joints: `spine` to `neck` is "up", `left` to `right` (the upper-arm
 joints by default) "lateral"."""
-LIMB_ROLES = {"right_arm": ("shoulder", "elbow", "wrist"), "left_arm": ("shoulder", "elbow", "wrist"),
-              "right_leg": ("hip", "knee", "ankle"), "left_leg": ("hip", "knee", "ankle")}
+LIMB_ROLES = {
+    "right_arm": ("shoulder", "elbow", "wrist"), "left_arm": ("shoulder", "elbow", "wrist"),
+    "right_leg": ("hip", "knee", "ankle"), "left_leg": ("hip", "knee", "ankle"),
+}
 """Each limb's chain roles (upper, middle, end), named ``"<limb>.<role>"`` in `joints=`."""
 TWIST_SOURCES = ("rotations", "positions")
 MAX_BONE_SPREAD = 2.0
@@ -383,11 +394,21 @@ def _short(name: str) -> str:
     return name.rsplit(":", 1)[-1].rsplit("|", 1)[-1].lower()
 
 
-def _find_joint(bvh: BvhMotion, role: str, candidates: tuple[str, ...]) -> int:
+def _named(bvh: BvhMotion, candidate: str) -> list[int]:
+    """The joints called `candidate` (see `_MIDDLE_NAMES`), whole names first."""
+    cand = candidate.lower()
     short = [_short(n) for n in bvh.names]
+    whole = [j for j, s in enumerate(short) if s == cand]
+    ends = [j for j, s in enumerate(short)
+            if len(s) > len(cand) and s.endswith(cand) and s[-len(cand) - 1] in "_.- "]
+    return whole + ends
+
+
+def _find_joint(bvh: BvhMotion, role: str, candidates: tuple[str, ...]) -> int:
     for cand in candidates:
-        if cand.lower() in short:
-            return short.index(cand.lower())
+        found = _named(bvh, cand)
+        if found:
+            return found[0]
     raise InputError(
         f"{bvh.path}: no joint for the {role}; expected one of {list(candidates)}, the "
         f"skeleton has {list(bvh.names)} (pass joints= to name them)"
@@ -420,14 +441,12 @@ def _upper_of(bvh: BvhMotion, middle: int, label: str) -> int:
 def _end_of(bvh: BvhMotion, middle: int, label: str, candidates: tuple[str, ...]) -> int:
     """The nearest descendant of `middle` with one of the candidate names (the earlier
     name on a tie); else its only child."""
-    short = [_short(n) for n in bvh.names]
     best = None
     for rank, cand in enumerate(candidates):
-        for j, s in enumerate(short):
-            if s == cand.lower():
-                depth = _depth_below(bvh, j, middle)
-                if depth and (best is None or (depth, rank) < best[:2]):
-                    best = (depth, rank, j)
+        for j in _named(bvh, cand):
+            depth = _depth_below(bvh, j, middle)
+            if depth and (best is None or (depth, rank) < best[:2]):
+                best = (depth, rank, j)
     if best is not None:
         return best[2]
     children = np.flatnonzero(bvh.parents == middle)
@@ -588,20 +607,14 @@ def bvh_limb_angles(
     try:
         torso = torso_frame_from_joints(p[:, idx["spine"]], p[:, idx["neck"]],
                                         p[:, idx["left"]], p[:, idx["right"]])
-        out = []
-        for limb in limbs:
-            upper, middle, end = (idx[f"{limb}.{r}"] for r in LIMB_ROLES[limb])
-            rot = None if twist == "positions" else _upper_rotations(
-                bvh, upper, middle, end, limb, min_flexion)
-            try:
-                out.append(arm_angles(torso, p[:, upper], p[:, middle], p[:, end],
-                                      upper_arm_rot=rot, twist_axis=1,
-                                      mirror=limb.startswith("left"), min_flexion=min_flexion))
-            except InputError as err:
-                raise InputError(f"{limb}: {err}") from err
+        chain = {limb: tuple(idx[f"{limb}.{r}"] for r in LIMB_ROLES[limb]) for limb in limbs}
+        rots = {} if twist == "positions" else {
+            limb: _upper_rotations(bvh, *chain[limb], limb, min_flexion) for limb in limbs}
+        return limb_set_angles(torso, {limb: tuple(p[:, j] for j in chain[limb])
+                                       for limb in limbs}, limbs, min_flexion=min_flexion,
+                               upper_rots=rots, twist_axis=1)
     except InputError as err:
         raise InputError(f"{bvh.path}: {err}") from err
-    return np.concatenate(out, axis=-1)
 
 
 _ARM_ROLES = ("shoulder", "elbow", "wrist")
@@ -652,3 +665,197 @@ def bvh_arm_angles(
     """
     limb, named = _arm_joints(side, joints)
     return bvh_limb_angles(bvh, (limb,), named, twist=twist)
+
+
+MANIFEST = "manifest.csv"
+MANIFEST_COLUMNS = ("file", "gesture", "subject", "start", "stop")
+"""A BVH folder's ``manifest.csv`` columns; ``file`` and ``gesture`` are required."""
+
+
+@dataclasses.dataclass(frozen=True)
+class _Stretch:
+    """A labelled recording: `file` (`source` as the manifest names it), its `[start, stop)`
+    frames (`span`, None for the whole file) and the manifest `line` giving it."""
+
+    file: Path
+    source: str
+    gesture: str
+    subject: str = ""
+    span: tuple[int, int] | None = None
+    line: int | None = None
+
+
+def _frame(value: str, what: str) -> int | None:
+    if value == "":
+        return None
+    if not re.fullmatch(r"\d+", value):
+        raise InputError(f"{what}: expected a frame number (an integer >= 0), got {value!r}")
+    return int(value)
+
+
+def _read_bvh_manifest(folder: Path) -> list[_Stretch]:
+    path = folder / MANIFEST
+    try:
+        text = path.read_text(encoding="utf-8-sig")
+    except UnicodeDecodeError as e:
+        raise InputError(f"{path}: not UTF-8 text (byte {e.start})") from None
+    reader = csv.DictReader(io.StringIO(text))
+    header = [h.strip() for h in (reader.fieldnames or [])]
+    unknown = sorted(set(header) - set(MANIFEST_COLUMNS))
+    missing = [c for c in ("file", "gesture") if c not in header]
+    if unknown or missing or len(set(header)) != len(header):
+        raise InputError(f"{path}: header {header}; expected the columns file, gesture and "
+                         "optionally subject, start, stop (each once)")
+    if ("start" in header) != ("stop" in header):
+        raise InputError(f"{path}: header {header}; expected both start and stop, or neither")
+    rows = []
+    for line, rec in enumerate(reader, start=2):
+        if None in rec or any(v is None for v in rec.values()):
+            raise InputError(f"{path}: line {line}: expected {len(header)} columns")
+        rec = {k.strip(): v.strip() for k, v in rec.items()}
+        if not any(rec.values()):
+            continue
+        where = f"{path}: line {line}"
+        if not rec["file"] or not rec["gesture"]:
+            raise InputError(f"{where}: expected a file and a gesture name, got {rec}")
+        start = _frame(rec.get("start", ""), f"{where}: start")
+        stop = _frame(rec.get("stop", ""), f"{where}: stop")
+        if start is None and stop is None:
+            span = None
+        elif start is not None and stop is not None and start < stop:
+            span = (start, stop)
+        else:
+            raise InputError(f"{where}: start {rec.get('start')!r}, stop {rec.get('stop')!r}; "
+                             "expected both empty (the whole file) or start < stop")
+        rows.append(_Stretch(folder / rec["file"], Path(rec["file"]).as_posix(), rec["gesture"],
+                             rec.get("subject", ""), span, line))
+    if not rows:
+        raise InputError(f"{path}: no rows; expected one row per labelled file or stretch")
+    return rows
+
+
+def _bvh_files(folder: Path) -> list[Path]:
+    return sorted(p for p in folder.iterdir() if p.suffix.lower() == ".bvh" and p.is_file())
+
+
+def _layout(path: Path) -> tuple[str, list[_Stretch], list[str]]:
+    """How `bvh_dataset` reads `path`: the layout, the stretches, notes."""
+    if path.is_file():
+        return "file", [_Stretch(path, path.name, path.stem)], []
+    if not path.is_dir():
+        raise InputError(f"{path}: BVH file or folder not found")
+    if (path / MANIFEST).is_file():
+        rows = _read_bvh_manifest(path)
+        named = {r.file.resolve() for r in rows}
+        unnamed = [p for p in _bvh_files(path) if p.resolve() not in named]
+        notes = [f"{p.name}: not in {MANIFEST}, left out" for p in unnamed]
+        return "manifest", rows, notes
+    rows = [_Stretch(p, p.name, p.stem) for p in _bvh_files(path)]
+    for sub in sorted(p for p in path.iterdir() if p.is_dir()):
+        rows += [_Stretch(p, f"{sub.name}/{p.name}", sub.name) for p in _bvh_files(sub)]
+    if not rows:
+        raise InputError(f"{path}: no .bvh files in it (or in its sub-folders) and no "
+                         f"{MANIFEST}")
+    return "folders", rows, []
+
+
+def _file_angles(path: Path, cols: np.ndarray, limbs: tuple[str, ...],
+                 joints: Mapping[str, str] | None, twist: str):
+    """`(times, angles of the set, motion)` of one BVH file (see `bvh_dataset`)."""
+    bvh = load_bvh(path)
+    try:
+        motion = bvh_limb_angles(bvh, LIMBS, joints, twist=twist)
+        return bvh.times, motion[:, cols], motion
+    except InputError:  # a skeleton without every limb: cut by the set's own
+        angles = bvh_limb_angles(bvh, limbs, joints, twist=twist)
+        return bvh.times, angles, angles
+
+
+def bvh_dataset(
+    path: str | os.PathLike,
+    n: int = 100,
+    limbs: Sequence[str] | str = DEFAULT_LIMBS,
+    spacing: str = "time",
+    params=None,
+    joints: Mapping[str, str] | None = None,
+    twist: str = "rotations",
+    **overrides,
+) -> Dataset:
+    """A dataset from BVH motion capture: every repetition `segment_gestures` finds.
+
+    **Arguments:**
+
+    - `path`, one of:
+      - a folder with a ``manifest.csv``: one row per labelled file or stretch, columns
+        ``file`` (the .bvh file, relative to the folder), ``gesture`` (its name),
+        optionally ``subject`` and ``start``, ``stop`` (`[start, stop)` frames of the
+        file, 0-based MOTION lines, both empty for the whole file). A file may have
+        several rows (several stretches, of one or several gestures); each stretch is
+        cut into repetitions on its own, so it should start and end at rest. Files in
+        the folder that the manifest does not name are left out (noted in
+        ``meta["extra"]["notes"]``);
+      - a single ``.bvh`` file of repetitions of one gesture, named after the file stem;
+      - a folder without a manifest: each ``.bvh`` file in it is one gesture named after
+        its stem, and each sub-folder holding ``.bvh`` files is one gesture named after
+        the sub-folder, its files the gesture's takes (``wave/take1.bvh``,
+        ``wave/take2.bvh``). A CMU-style name such as ``02_05.bvh`` is a take, not a
+        gesture: label such files with a manifest.
+    - `n`, `spacing`, `params`, `**overrides`: as for `build_dataset` (samples per
+      repetition, their spacing, the `SegmentParams`).
+    - `limbs`: the limb set whose angles the dataset holds (`D = 4 x L`); the recordings
+      are cut by the motion of all four limbs (`Recording.motion`), so that a kick is
+      found while the dataset keeps one arm, or, for a skeleton without all four (an
+      upper body), by the set's own.
+    - `joints`, `twist`: as for `bvh_limb_angles`, for every file.
+
+    Frame times come from each file's Frame Time. The manifest's `source` is the file
+    (relative to the folder), `start`/`stop` its frames. Files that cannot be read (or
+    lack a joint), stretches past a file's end and recordings in which no gesture is
+    found are in the dataset's `skipped`, with the reason; the others are used.
+
+    **Returns:** an in-memory `Dataset`; `save_dataset` writes it. Raises `InputError`
+    for a missing path, a malformed manifest, or when no file gives a repetition.
+    """
+    limbs = check_limbs(limbs)
+    if twist not in TWIST_SOURCES:
+        raise InputError(f"twist: expected one of {TWIST_SOURCES}, got {twist!r}")
+    path = Path(path)
+    layout, stretches, notes = _layout(path)
+    cols = np.concatenate([np.arange(4) + 4 * LIMBS.index(limb) for limb in limbs])
+    loaded: dict[Path, tuple | Skipped] = {}
+    skipped: list[Skipped] = []
+    recordings = []
+    for s in stretches:
+        got = loaded.get(s.file)
+        if got is None:
+            try:
+                got = _file_angles(s.file, cols, limbs, joints, twist)
+            except InputError as err:
+                got = Skipped(s.file, str(err).replace(f"{s.file}: ", ""))
+                skipped.append(got)
+            loaded[s.file] = got
+        if isinstance(got, Skipped):
+            continue
+        times, angles, motion = got
+        frames = np.arange(times.shape[0])
+        if s.span is not None:
+            start, stop = s.span
+            if stop > times.shape[0]:
+                skipped.append(Skipped(s.file, f"{MANIFEST} line {s.line}: frames "
+                                       f"[{start}, {stop}) run past the file's "
+                                       f"{times.shape[0]} frames"))
+                continue
+            times, angles, motion, frames = (x[start:stop] for x in (times, angles, motion,
+                                                                     frames))
+        recordings.append(Recording(s.gesture, s.subject, s.source, times, angles, frames,
+                                    motion=motion))
+    if not recordings:
+        why = f" ({skipped[0].path}: {skipped[0].reason})" if skipped else ""
+        raise InputError(f"{path}: no BVH recording could be used{why}")
+    ds = build_dataset(
+        recordings, n=n, spacing=spacing, params=params, limbs=limbs, skip_bad=True,
+        extra={"source": "BVH", "path": str(path), "layout": layout, "twist": twist,
+               "notes": notes},
+        **overrides,
+    )
+    return dataclasses.replace(ds, skipped=tuple(skipped) + ds.skipped)

@@ -11,7 +11,7 @@ trunk (a bow raises both thighs forward, as the hips flex); elevation -90 is the
 standing leg, the knee's flexion 0 a straight leg.
 """
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 
 import numpy as np
 from jaxtyping import Float
@@ -100,9 +100,11 @@ def leg_angles(
 
 def limb_set_angles(
     body_rot: Float[np.ndarray, "T 3 3"],
-    chains: dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]],
+    chains: Mapping[str, tuple[np.ndarray, np.ndarray, np.ndarray]],
     limbs: Sequence[str] | str = DEFAULT_LIMBS,
     min_flexion: float = MIN_FLEXION,
+    upper_rots: Mapping[str, np.ndarray] | None = None,
+    twist_axis: int = 2,
 ) -> Float[np.ndarray, "T D"]:
     """The `(T, 4 x L)` angles of a limb set from joint positions.
 
@@ -111,19 +113,24 @@ def limb_set_angles(
     - `body_rot`: `(T, 3, 3)` torso axes (forward, right, down) as columns.
     - `chains`: for each limb of the set, its `(upper, middle, end)` joint positions,
       each `(T, 3)`: shoulder, elbow, wrist or hip, knee, ankle.
-    - `limbs`: the limb set, in column order.
+    - `limbs`: the limb set, in column order; the left limbs are mirrored.
     - `min_flexion`: as for `arm_angles`.
+    - `upper_rots`: optional attitudes `(T, 3, 3)` of a limb's upper segment (a sensor
+      on it, a BVH joint), by limb; their column `twist_axis` defines that limb's twist
+      (`arm_angles`' `upper_arm_rot`).
 
     **Returns:** `(T, 4 x L)` degrees, limb after limb, `limb_angle_names(limbs)` order.
     """
     limbs = check_limbs(limbs)
+    upper_rots = dict(upper_rots or {})
     out = []
     for limb in limbs:
         if limb not in chains:
             raise InputError(f"chains: no joints for {limb!r}; expected {list(limbs)}")
         a, b, c = chains[limb]
         try:
-            out.append(arm_angles(body_rot, a, b, c, mirror=limb.startswith("left"),
+            out.append(arm_angles(body_rot, a, b, c, upper_arm_rot=upper_rots.get(limb),
+                                  twist_axis=twist_axis, mirror=limb.startswith("left"),
                                   min_flexion=min_flexion))
         except InputError as err:
             raise InputError(f"{limb}: {err}") from err

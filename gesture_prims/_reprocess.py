@@ -126,6 +126,7 @@ def reprocess(root: Path, out: Path, cfg: Config) -> dict:
         raise InputError(f"INPUT_DIR: {root} holds no recordings, recording sets, datasets "
                          "or MSRC-12 files")
     todo, skipped, failed, bad_files = [], [], [], []
+    load_s: dict[str, float] = {}
     for i, (kind, path) in enumerate(inputs):
         _progress(i, len(inputs), f"loading {path.name}")
         name = str(path.relative_to(root)).replace("/", "__") or root.name
@@ -140,7 +141,9 @@ def reprocess(root: Path, out: Path, cfg: Config) -> dict:
                     bad_files.append((item["input"], item["reason"]))
                     sys.stderr.write(f"\rskipped {item['input']}: {item['reason']}\n")
                 continue
+            loading = time.perf_counter()
             reps = _load(kind, path, cfg)
+            load_s[name] = time.perf_counter() - loading
         except (InputError, OSError, ValueError) as err:
             failed.append((str(path), str(err)))
             sys.stderr.write(f"\rskipped {path}: {err}\n")
@@ -165,13 +168,15 @@ def reprocess(root: Path, out: Path, cfg: Config) -> dict:
             g = len(reps.names)
             part = _slice_analysis(analysis, offset, offset + g, reps.names)
             offset += g
-            results = results_dict(part, reps, cfg, {"analysis_batch": seconds})
+            results = results_dict(part, reps, cfg, {"load": load_s[name],
+                                                     "analysis_batch": seconds})
             results["input"] = name
             write_json_atomic(dest / "results.json", results)
             from ._run import report_text
 
             write_bytes_atomic(dest / "report.md",
-                               report_text(part, cfg, [], {"analysis_batch": seconds},
+                               report_text(part, cfg, [], {"load": load_s[name],
+                                                           "analysis_batch": seconds},
                                            "reprocess draws no figures", reps.skipped).encode())
             write_bytes_atomic(dest / "key.txt", (key + "\n").encode())
     sys.stderr.write("\n")

@@ -4,58 +4,79 @@ The paper finds a gesture's endpoints with a velocity threshold: every gesture
 starts and stops with the arm hanging relaxed, and the small movements made
 between gestures belong to neither. Real tracker data needs more than one
 threshold: the angles jitter, the elbow glitches, a gesture may stop at a key
-pose, and some subjects never quite return to hanging. The steps, each tuned
-by a field of `SegmentParams`:
+pose, and some subjects never quite return to hanging. And a recording may hold
+several limbs, `angles` `(T, 4 x L)` (e.g. both arms and both legs of an
+MSRC-12 skeleton), of which a gesture moves some: a push moves one arm, a bow
+raises both thighs relative to the trunk, a kick moves one leg. The segmenter
+uses the limbs that move and ignores the others, and their noise. The steps,
+each tuned by a field of `SegmentParams`:
 
 1. **Smoothing.** A running median over `despike_s` seconds removes glitches
    of a few frames; a local quadratic fit with Gaussian weights of width
    `smooth_s` seconds, on the real (jittering) frame times, gives smoothed
-   angles and their time derivatives.
-2. **Speed**, degrees/second: `sqrt(de^2 + da^2 + (sin(f) dtw)^2 + df^2)` over
-   elevation `e`, azimuth `a`, twist `tw` and flexion `f`. The twist term is
-   scaled by `sin(flexion)`, which is how far the twist moves the forearm, so
-   the humeral twist, which position-only trackers cannot see while the elbow
-   is straight, does not turn noise into speed (`twist_by_flexion`).
-3. **Rest pose**, estimated from the recording itself: the still frames
-   (slower than `stop_speed`) whose elevation lies within `rest_band` degrees
-   of the lowest still elevation (its 5th percentile) are the rest frames; the
-   rest pose is their mean upper-arm direction and median flexion. A subject
-   who keeps the elbow bent between repetitions (MSRC-12 "change weapon") gets
-   that as the rest pose.
-4. **Rest distance** of every frame, degrees: `sqrt(d_u^2 + (w d_f)^2)`, with
-   `d_u` the angle between the upper arm and its rest direction, `d_f` the
+   angles and their time derivatives, every column alike.
+2. **Limb speed**, degrees/second, per limb: `sqrt(de^2 + da^2 + (sin(f) dtw)^2 +
+   df^2)` over elevation `e`, azimuth `a`, twist `tw` and flexion `f`. The twist
+   term is scaled by `sin(flexion)`, which is how far the twist moves the lower
+   segment, so the twist, which position-only trackers cannot see while the limb is
+   straight, does not turn noise into speed (`twist_by_flexion`).
+3. **Rest pose** per limb, estimated from the recording itself: the limb's still
+   frames (slower than `stop_speed`) whose elevation lies within `rest_band`
+   degrees of its lowest still elevation (its 5th percentile) are its rest
+   frames; the rest pose is their mean upper-segment direction and median
+   flexion. A subject who keeps the elbow bent between repetitions (MSRC-12
+   "change weapon") gets that as the rest pose; a standing leg's rest is straight.
+4. **Limb rest distance** of every frame, degrees: `sqrt(d_u^2 + (w d_f)^2)`, with
+   `d_u` the angle between the upper segment and its rest direction, `d_f` the
    flexion difference and `w = flexion_weight`. The twist is left out: it is
-   unseen with a straight elbow, and free while the arm hangs.
-5. **Velocity threshold with hysteresis.** A motion run is a maximal run of
+   unseen with a straight limb, and free while the arm hangs.
+5. **Limbs that move.** A limb's noise level is the `noise_quantile` quantile of
+   its speed over the recording, its activity the `activity_quantile` quantile,
+   its reach the `activity_quantile` quantile of its rest distance. It counts when
+   its activity exceeds `start_speed` and `min_activity_ratio` times its noise,
+   and its reach exceeds `limb_excursion`: a limb that only jitters (a noisy or
+   occluded Kinect leg) or shifts a little (weight on the other foot) does not. The
+   most active limb counts when none passes, so one limb (D = 4) always counts.
+6. **Combined speed and rest distance**: the largest over the limbs that count,
+   frame by frame, so the thresholds below read as for one limb: a frame is
+   still when every moving limb is, near rest when every moving limb is.
+7. **Velocity threshold with hysteresis.** A motion run is a maximal run of
    frames faster than `stop_speed` (dips shorter than `min_rest_s` bridged)
-   that is faster than `start_speed` somewhere and takes the arm at least
+   that is faster than `start_speed` somewhere and takes the limbs at least
    `min_excursion` degrees from rest. Starting where the speed first exceeds
    `stop_speed` keeps a gesture's slow onset.
-6. **Rest-aware merging.** Consecutive runs belong to one gesture unless the
-   still gap between them lasts `min_rest_s` or more and comes within
-   `rest_distance` degrees of the rest pose: a stop at a key pose away from
-   rest never ends a gesture, however long it lasts.
-7. **Valley splitting.** A merged segment is split where its rest distance
-   has a clear valley: a local minimum below `rest_distance` with the rest
-   distance rising `valley_prominence` degrees or more on both sides (the arm
-   swings back near rest between repetitions without stopping). The cut goes
-   in the middle of the valley's slow part; deepest valleys first, no piece
-   shorter than `min_gesture_s`.
-8. **Local rest.** A piece longer than `max_gesture_s` seconds, which no rest
-   gap or valley split, is segmented again (steps 5-7) with a rest pose taken
-   from its own slowest fifth of the frames away from rest: the subject has
-   taken up another rest pose there, e.g. keeps the arm half raised.
-9. **Clean-up.** Still, near-rest frames are trimmed from both ends; pieces
-   shorter than `min_gesture_s` are dropped, and so is one that the end of
-   the recording cuts away from rest (`drop_cut_end`). With three or more
-   segments, one that stays nearer rest than `clear_excursion` degrees and
-   than `min_relative_excursion` times the median excursion is a half-hearted
-   movement between repetitions and is dropped. Finally every segment is
-   widened by `pad_s` seconds each side, into the gaps.
+8. **Near rest** means within `rest_distance` degrees of the rest pose, and within
+   `rest_fraction` times the runs' median excursion: a subject whose gestures reach
+   only 45 degrees from rest pauses at 30 degrees mid-gesture, not at rest.
+9. **Rest-aware merging.** Consecutive runs belong to one gesture unless the
+   still gap between them lasts `min_rest_s` or more and comes near rest: a stop
+   at a key pose away from rest never ends a gesture, however long it lasts.
+10. **Valley splitting.** A merged segment is split where its rest distance
+    has a clear valley: a local minimum that is near rest, or below
+    `valley_fraction` times the lower of the highest rest distances on either
+    side, with the rest distance rising `valley_prominence` degrees or more on
+    both sides (the limbs swing back towards rest between repetitions without
+    stopping). The cut goes in the middle of the valley's slow part; deepest
+    valleys first, no piece shorter than `min_gesture_s`.
+11. **Local rest.** A piece longer than `max_gesture_s` seconds, which no rest
+    gap or valley split, is segmented again (steps 6-10) with a rest pose taken
+    from its own slowest fifth of the frames away from rest, if those are still
+    (median speed at most `local_rest_speed`): the subject has taken up another
+    rest pose there, e.g. keeps the arms raised and shoots from there. Motions
+    from a held pose are smaller: `min_excursion` and `rest_distance` are scaled
+    by `local_scale` there.
+12. **Clean-up.** Still, near-rest frames are trimmed from both ends; pieces
+    shorter than `min_gesture_s` are dropped, and so is one that the end of
+    the recording cuts away from rest (`drop_cut_end`). With three or more
+    segments, one that stays nearer rest than `clear_excursion` degrees and
+    than `min_relative_excursion` times the median excursion is a half-hearted
+    movement between repetitions and is dropped. Finally every segment is
+    widened by `pad_s` seconds each side, into the gaps.
 
 The defaults work at 25-30 Hz for FASTRAK-grade noise (a degree or less) and
-for Kinect v1 joints (2 cm jitter, elbow glitches): see `SegmentParams` and
-the tests on simulated streams and on MSRC-12.
+for Kinect v1 joints (2 cm jitter, elbow glitches, occluded legs): see
+`SegmentParams`, the tests on simulated streams and on MSRC-12, and
+`experiments/segmentation_msrc12.py` for the whole published MSRC-12.
 """
 
 import dataclasses
@@ -72,8 +93,9 @@ from .kinematics import swing_matrix
 class SegmentParams:
     """Tunables of `segment_gestures`; every field a plain number, settable by name.
 
-    Speeds are degrees/second of the combined angle-space speed, distances
-    degrees from the rest pose, durations seconds.
+    Speeds are degrees/second of a limb's (or the combined) angle-space speed,
+    distances degrees from the rest pose, durations seconds. The step numbers refer to
+    the module docstring.
     """
 
     despike_s: float = 0.2
@@ -88,30 +110,54 @@ class SegmentParams:
     start_speed: float = 45.0
     """Upper hysteresis threshold, degrees/second: a motion run must exceed it somewhere.
     Arm gestures peak at 100-400 deg/s; a hanging arm's smoothed tracker noise stays
-    below about 20."""
+    below about 20. Also the least activity of a limb that counts (step 5)."""
 
     stop_speed: float = 20.0
     """Lower hysteresis threshold, degrees/second: a motion run ends where the speed falls
     below it. Also the speed below which frames are still, for the rest-pose estimate."""
 
     rest_band: float = 20.0
-    """Degrees of elevation above the lowest still level (5th percentile of the still
-    frames' elevation) within which still frames count as rest for the rest estimate."""
+    """Degrees of elevation above a limb's lowest still level (5th percentile of its still
+    frames' elevation) within which its still frames count as rest (step 3)."""
 
     flexion_weight: float = 0.5
-    """Weight of the elbow angle against the upper-arm direction in the rest distance:
-    the upper arm decides whether the arm hangs, a bent elbow counts half."""
+    """Weight of the elbow (knee) angle against the upper segment's direction in the rest
+    distance: the upper segment decides whether the limb hangs, a bend counts half."""
+
+    noise_quantile: float = 0.1
+    """A limb's noise level is this quantile of its speed over the recording (step 5): a
+    tenth of the frames are still even where the repetitions follow closely."""
+
+    activity_quantile: float = 0.95
+    """A limb's activity is this quantile of its speed over the recording, its reach this
+    quantile of its rest distance (step 5): high enough to see gestures that fill a
+    tenth of the recording, low enough to ignore a few glitches."""
+
+    min_activity_ratio: float = 8.0
+    """A limb counts only if its activity is this many times its noise level (step 5): a
+    jittering limb (an occluded Kinect leg) is fast all the time, a moving one only
+    while it gestures."""
+
+    limb_excursion: float = 20.0
+    """Degrees: a limb counts only if its reach is this far from its rest pose (step 5).
+    Kinect legs of subjects making arm gestures reach 5-20 degrees (weight shifts,
+    jitter); a kick, a bow or a crouch 40-130."""
 
     rest_distance: float = 35.0
-    """Degrees: a pose within this rest distance of the rest pose is near rest. Only a
-    still gap, or a valley, that near rest separates two gestures."""
+    """Degrees: a pose within this rest distance of the rest pose is near rest (step 8).
+    Only a still gap, or a valley, that near rest separates two gestures."""
+
+    rest_fraction: float = 0.5
+    """Near rest also means within this fraction of the median excursion of the
+    recording's motion runs (step 8), for subjects whose gestures stay near rest. 0
+    turns it off."""
 
     min_excursion: float = 30.0
-    """Degrees: a motion run, or a segment, that never takes the arm this far from rest is
-    not a gesture (a fidget, a shrug, a tracking glitch)."""
+    """Degrees: a motion run, or a segment, that never takes the limbs this far from rest
+    is not a gesture (a fidget, a shrug, a tracking glitch)."""
 
     clear_excursion: float = 50.0
-    """Degrees: a segment that takes the arm this far from rest is always a gesture. One
+    """Degrees: a segment that takes the limbs this far from rest is always a gesture. One
     that stays nearer must pass `min_relative_excursion`."""
 
     min_relative_excursion: float = 0.5
@@ -119,15 +165,15 @@ class SegmentParams:
     fraction of the median over the recording's segments (3 or more) is dropped: a
     half-hearted movement between repetitions, not one of them. 0 turns it off."""
 
-    rest_fraction: float = 0.5
-    """..."""
+    valley_prominence: float = 25.0
+    """Degrees: a valley of the rest distance must lie this far below the segment's
+    maximum on each side of it to split the segment (step 10)."""
 
     valley_fraction: float = 0.6
-    """..."""
-
-    valley_prominence: float = 20.0
-    """Degrees: a valley of the rest distance must lie this far below the segment's
-    maximum on each side of it to split the segment."""
+    """A valley that is not near rest splits a segment too if it lies below this fraction
+    of the lower of the two maxima on its sides (step 10): a subject who swings the arms
+    from 100 degrees back to 50 between repetitions, never quite to rest. 0 turns it
+    off."""
 
     min_rest_s: float = 0.15
     """Seconds: a still gap near rest shorter than this does not end a gesture, and a dip
@@ -139,38 +185,30 @@ class SegmentParams:
 
     max_gesture_s: float = 10.0
     """Seconds: a segment longer than this that no rest gap or valley splits is segmented
-    again with a rest pose estimated from its own frames (the subject has taken up another
-    rest pose, e.g. keeps the arm half raised between repetitions)."""
+    again with a rest pose estimated from its own frames (step 11: the subject has taken
+    up another rest pose, e.g. keeps the arms raised between repetitions)."""
 
     local_rest_speed: float = 30.0
-    """..."""
+    """Degrees/second: the local rest of step 11 is used only if the frames it is taken
+    from (the slowest fifth of the segment's frames away from rest) have a median speed
+    at most this: a subject who holds a pose, not one who keeps moving (a long dance of
+    the raised arms stays one segment)."""
+
+    local_scale: float = 0.5
+    """Factor on `min_excursion` and `rest_distance` while segmenting from a local rest
+    (step 11): motions from a held pose (a shot from raised arms) are smaller than those
+    from hanging arms."""
 
     pad_s: float = 0.08
     """Seconds added at each end of every segment (never past the middle of the gap to the
     next one): the thresholds cut a gesture's slow onset and settling, which belong to it."""
 
     drop_cut_end: bool = True
-    """Drop a segment that the end of the recording cuts while the arm is away from rest
+    """Drop a segment that the end of the recording cuts while the limbs are away from rest
     (its return is missing). One cut by the recording's start is kept."""
 
     twist_by_flexion: bool = True
     """Scale the twist velocity by sin(flexion) in the speed (see step 2)."""
-
-    noise_quantile: float = 0.1
-    """A limb's noise level is this quantile of its speed over the recording (a tenth of
-    a recording is between gestures, or slow, even when its gestures follow closely)."""
-
-    activity_quantile: float = 0.95
-    """A limb's motion level is this quantile of its speed over the recording."""
-
-    min_activity_ratio: float = 8.0
-    """A limb counts (its speed and rest distance enter the combined ones) when its motion
-    level exceeds `start_speed` and this many times its noise level, and its reach
-    exceeds `limb_excursion`."""
-
-    limb_excursion: float = 20.0
-    """Degrees: a limb counts only if its reach, the `activity_quantile` quantile of its
-    rest distance, is this far from its rest pose."""
 
     def __post_init__(self):
         for field in dataclasses.fields(self):
@@ -192,15 +230,21 @@ class SegmentParams:
             )
         if self.smooth_s <= 0:
             raise InputError(f"smooth_s: expected a width > 0 seconds, got {self.smooth_s}")
+        for name in ("noise_quantile", "activity_quantile"):
+            if getattr(self, name) > 1:
+                raise InputError(f"{name}: expected a quantile in [0, 1], got "
+                                 f"{getattr(self, name)}")
 
 
 @dataclasses.dataclass(frozen=True)
 class SegmentSignals:
     """The intermediate signals of `segment_gestures`, for plots and diagnostics.
 
-    `L = D / 4` limbs, in the column order of the angles.
+    `L = D / 4` limbs, in the column order of the angles; step numbers refer to the
+    module docstring. For one limb (D = 4) the per-limb arrays have L = 1 and the
+    combined `speed` and `rest_distance` are that limb's.
 
-    - `smoothed`: `(T, D)` degrees, the despiked and smoothed angles.
+    - `smoothed`: `(T, D)` degrees, the despiked and smoothed angles (step 1).
     - `velocity`: `(T, D)` degrees/second, their time derivatives.
     - `limb_speed`: `(T, L)` degrees/second, each limb's speed (step 2).
     - `upper`: `(T, L, 3)` unit direction of each limb's upper segment, torso frame.
@@ -209,13 +253,12 @@ class SegmentSignals:
       pose (step 3).
     - `upper_distance`: `(T, L)` degrees, the angle between each limb's upper segment and
       its rest direction.
-    - `limb_distance`: `(T, L)` degrees, each limb's distance from its rest pose (step 4).
-    - `noise`: `(L,)` degrees/second, each limb's noise level (step 5).
-    - `activity`: `(L,)` degrees/second, each limb's motion level (step 5).
+    - `limb_distance`: `(T, L)` degrees, each limb's rest distance (step 4).
+    - `noise`, `activity`: `(L,)` degrees/second, each limb's noise level and activity;
+      `reach`: `(L,)` degrees, how far from rest it goes (step 5).
     - `moving`: `(L,)` bool, the limbs that count (step 5); at least one.
     - `speed`: `(T,)` degrees/second, the combined speed of the moving limbs (step 6).
-    - `rest_distance`: `(T,)` degrees, the combined rest distance of the moving limbs
-      (step 6).
+    - `rest_distance`: `(T,)` degrees, their combined rest distance (step 6).
     """
 
     smoothed: np.ndarray
@@ -228,6 +271,7 @@ class SegmentSignals:
     limb_distance: np.ndarray
     noise: np.ndarray
     activity: np.ndarray
+    reach: np.ndarray
     moving: np.ndarray
     speed: np.ndarray
     rest_distance: np.ndarray
@@ -325,9 +369,9 @@ def _runs(mask: np.ndarray) -> np.ndarray:
 def segment_signals(
     times, angles, params: SegmentParams | None = None, **overrides
 ) -> SegmentSignals:
-    """The smoothed angles, speed and rest distance that `segment_gestures` thresholds.
+    """The smoothed angles, speeds and rest distances that `segment_gestures` thresholds.
 
-    Arguments as for `segment_gestures`.
+    Arguments as for `segment_gestures`; see `SegmentSignals` for what it holds.
     """
     p = _params(params, overrides)
     times, angles = _check_stream(times, angles)
@@ -335,6 +379,7 @@ def segment_signals(
 
 
 def _signals(times: np.ndarray, angles: np.ndarray, p: SegmentParams) -> SegmentSignals:
+    """Steps 1-6 on the whole recording."""
     t = times.shape[0]
     if t < 3:
         raise InputError(f"times: expected at least 3 frames to segment, got T = {t}")
@@ -350,28 +395,25 @@ def _signals(times: np.ndarray, angles: np.ndarray, p: SegmentParams) -> Segment
         vel[:, :, 2] *= np.sin(np.deg2rad(np.clip(sm[:, :, 3], 0.0, 180.0)))
     limb_speed = np.sqrt(np.sum(vel**2, axis=-1))  # (T, L)
     upper = swing_matrix(sm[:, :, 0], sm[:, :, 1])[..., 0]  # (T, L, 3) unit, torso frame
-    rest = np.stack([_rest_frames(sm[:, [k]], limb_speed[:, [k]], p)
-                     for k in range(n_limbs)], -1)
-    return _combine(smoothed, velocity, limb_speed, upper, rest, p)
+    rest = np.stack([_rest_frames(sm[:, k], limb_speed[:, k], p) for k in range(n_limbs)], -1)
+    return _rest_signals(smoothed, velocity, limb_speed, upper, rest, p)
 
 
-def _rest_frames(sm: np.ndarray, limb_speed: np.ndarray, p: SegmentParams) -> np.ndarray:
-    """`(T,)` bool, the rest frames of a group of limbs (`sm` `(T, L, 4)` smoothed angles,
-    `limb_speed` `(T, L)`): the frames where every limb of the group is still (slower than
-    `stop_speed`; the slowest fifth if fewer than 3 are) and lies within `rest_band` of
-    that limb's lowest still elevation (5th percentile)."""
-    speed = limb_speed.max(axis=1)
+def _rest_frames(sm: np.ndarray, speed: np.ndarray, p: SegmentParams) -> np.ndarray:
+    """`(T,)` bool, one limb's rest frames (step 3) from its smoothed angles `sm` `(T, 4)`
+    and speed `(T,)`: still frames (slower than `stop_speed`; the slowest fifth if fewer
+    than 3 are) within `rest_band` of the lowest still elevation (5th percentile)."""
     still = speed < p.stop_speed
     if np.count_nonzero(still) < 3:
         still = speed <= np.quantile(speed, 0.2)
-    lowest = np.percentile(sm[still, :, 0], 5, axis=0)
-    return still & np.all(sm[:, :, 0] <= lowest + p.rest_band, axis=1)
+    lowest = np.percentile(sm[still, 0], 5)
+    return still & (sm[:, 0] <= lowest + p.rest_band)
 
 
-def _combine(smoothed, velocity, limb_speed, upper, rest, p: SegmentParams,
-             moving=None) -> SegmentSignals:
-    """Rest pose and rest distance of every limb from its rest frames `rest` `(T, L)`,
-    the limbs that move (unless given), and the combined speed and rest distance."""
+def _rest_signals(smoothed, velocity, limb_speed, upper, rest, p: SegmentParams,
+                  moving=None) -> SegmentSignals:
+    """Steps 3-6 from the limbs' rest frames `rest` `(T, L)`: each limb's rest pose and
+    rest distance, the limbs that move (unless `moving` gives them), the combination."""
     t, n_limbs = limb_speed.shape
     sm = smoothed.reshape(t, n_limbs, 4)
     rest_pose = np.zeros((n_limbs, 3))
@@ -384,7 +426,7 @@ def _combine(smoothed, velocity, limb_speed, upper, rest, p: SegmentParams,
         rest_flex = float(np.median(sm[r, k, 3]))
         d_u[:, k] = np.rad2deg(np.arccos(np.clip(upper[:, k] @ rest_dir, -1.0, 1.0)))
         dist[:, k] = np.hypot(d_u[:, k], p.flexion_weight * (sm[:, k, 3] - rest_flex))
-        rest_pose[k] = (float(np.median(sm[r, k, 0])), float(np.median(sm[r, k, 1])), rest_flex)
+        rest_pose[k] = (np.median(sm[r, k, 0]), np.median(sm[r, k, 1]), rest_flex)
     noise = np.quantile(limb_speed, p.noise_quantile, axis=0)
     activity = np.quantile(limb_speed, p.activity_quantile, axis=0)
     reach = np.quantile(dist, p.activity_quantile, axis=0)
@@ -393,27 +435,75 @@ def _combine(smoothed, velocity, limb_speed, upper, rest, p: SegmentParams,
                   & (reach >= p.limb_excursion))
         if not moving.any():
             moving[np.argmax(activity)] = True
-    speed = limb_speed[:, moving].max(axis=1)
-    combined = dist[:, moving].max(axis=1)
-    return SegmentSignals(smoothed, velocity, limb_speed, upper, rest, rest_pose, d_u, dist,
-                          noise, activity, moving, speed, combined)
+    return SegmentSignals(
+        smoothed=smoothed, velocity=velocity, limb_speed=limb_speed, upper=upper,
+        rest_frames=rest, rest_pose=rest_pose, upper_distance=d_u, limb_distance=dist,
+        noise=noise, activity=activity, reach=reach, moving=moving,
+        speed=limb_speed[:, moving].max(axis=1), rest_distance=dist[:, moving].max(axis=1))
+
+
+def _local_signals(sig: SegmentSignals, s: int, e: int, p: SegmentParams):
+    """The signals of frames `[s, e)` against a local rest pose (step 11), or None when
+    those frames hold no still pose away from rest."""
+    speed = sig.speed[s:e]
+    away = sig.rest_distance[s:e] > p.rest_distance
+    if np.count_nonzero(away) < 10:
+        return None
+    rest = away & (speed <= np.quantile(speed[away], 0.2))
+    if np.median(speed[rest]) > p.local_rest_speed:
+        return None
+    return _rest_signals(sig.smoothed[s:e], sig.velocity[s:e], sig.limb_speed[s:e],
+                         sig.upper[s:e], np.repeat(rest[:, None], sig.moving.size, 1), p,
+                         moving=sig.moving)
+
+
+def _motion_runs(times, speed, dist, p: SegmentParams) -> list[tuple[int, int]]:
+    """Step 7: the motion runs `[start, stop)`, hysteresis on the combined speed."""
+    t = times.shape[0]
+    fast = speed > p.stop_speed
+    for a, b in _runs(~fast):  # dips shorter than min_rest_s do not stop a run
+        if 0 < a and b < t and times[b] - times[a - 1] < p.min_rest_s:
+            fast[a:b] = True
+    return [(int(a), int(b)) for a, b in _runs(fast)
+            if np.any(speed[a:b] > p.start_speed) and dist[a:b].max() >= p.min_excursion]
+
+
+def _near_rest(runs, dist, p: SegmentParams) -> float:
+    """Step 8: the rest distance, degrees, within which a pose is near rest."""
+    if not runs or p.rest_fraction <= 0:
+        return p.rest_distance
+    typical = float(np.median([dist[a:b].max() for a, b in runs]))
+    return min(p.rest_distance, p.rest_fraction * typical)
+
+
+def _merge(runs, times, dist, p: SegmentParams, near: float) -> list[tuple[int, int]]:
+    """Step 9: consecutive runs joined unless a still gap near rest separates them."""
+    merged: list[tuple[int, int]] = []
+    for a, b in runs:
+        if merged:
+            pa, pb = merged[-1]
+            if times[a] - times[pb - 1] < p.min_rest_s or dist[pb:a].min() > near:
+                merged[-1] = (pa, b)
+                continue
+        merged.append((a, b))
+    return merged
 
 
 def _split_valleys(
     seg: tuple[int, int], dist: np.ndarray, speed: np.ndarray, times: np.ndarray,
     p: SegmentParams, near: float,
 ) -> list[tuple[int, int]]:
-    """Split `[s, e)` at the deepest clear valley of `dist`, recursively.
+    """Step 10: split `[s, e)` at the deepest clear valley of `dist`, recursively.
 
-    The cut goes at the slowest frame of the valley (the frames around its minimum that
-    stay within half a prominence of it)."""
+    The cut goes in the middle of the valley's slow part (the frames around its slowest
+    frame slower than `start_speed`, among those within half a prominence of its
+    minimum)."""
     s, e = seg
     if e - s < 5:
         return [seg]
     d = dist[s:e]
     inner = np.arange(1, e - s - 1)
-    is_min = (d[inner] <= d[inner - 1]) & (d[inner] <= d[inner + 1])
-    cand = inner[is_min]
+    cand = inner[(d[inner] <= d[inner - 1]) & (d[inner] <= d[inner + 1])]
     if cand.size == 0:
         return [seg]
     left_peak = np.maximum.accumulate(d)[cand]
@@ -449,49 +539,25 @@ def _split_valleys(
 
 
 def _find(times: np.ndarray, sig: SegmentSignals, p: SegmentParams, top: bool):
-    """Segments `[start, stop)` of one stretch, with that stretch's rest estimate in `sig`.
+    """Steps 7-12 (but the padding): the segments `[start, stop)` of one stretch, with
+    that stretch's rest estimate in `sig`.
 
     `top` is True for the whole recording; a stretch re-segmented with its own rest
-    pose (`max_gesture_s`) is not re-segmented again."""
+    pose (step 11) is not re-segmented again."""
     speed, dist = sig.speed, sig.rest_distance
     t = times.shape[0]
-    moving = speed > p.stop_speed
-    for a, b in _runs(~moving):  # dips shorter than min_rest_s do not stop a run
-        if 0 < a and b < t and times[b] - times[a - 1] < p.min_rest_s:
-            moving[a:b] = True
-    runs = [
-        (int(a), int(b))
-        for a, b in _runs(moving)
-        if np.any(speed[a:b] > p.start_speed) and dist[a:b].max() >= p.min_excursion
-    ]
-    near = p.rest_distance
-    if runs and p.rest_fraction > 0:
-        near = min(near, p.rest_fraction * float(np.median([dist[a:b].max() for a, b in runs])))
-    merged: list[tuple[int, int]] = []
-    for a, b in runs:
-        if merged:
-            pa, pb = merged[-1]
-            gap_rest = (times[a] - times[pb - 1] >= p.min_rest_s
-                        and dist[pb:a].min() <= near)
-            if not gap_rest:
-                merged[-1] = (pa, b)
-                continue
-        merged.append((a, b))
-
-    out: list[tuple[int, int]] = []
-    pieces = [piece for seg in merged
+    runs = _motion_runs(times, speed, dist, p)
+    near = _near_rest(runs, dist, p)
+    pieces = [piece for seg in _merge(runs, times, dist, p, near)
               for piece in _split_valleys(seg, dist, speed, times, p, near)]
+    out: list[tuple[int, int]] = []
     for s, e in pieces:
         if top and times[e - 1] - times[s] > p.max_gesture_s:
-            away = dist[s:e] > p.rest_distance
-            inner = []
-            if np.count_nonzero(away) >= 10:
-                rest = away & (speed[s:e] <= np.quantile(speed[s:e][away], 0.2))
-                if np.median(speed[s:e][rest]) <= p.local_rest_speed:
-                    sub = _combine(sig.smoothed[s:e], sig.velocity[s:e], sig.limb_speed[s:e],
-                                   sig.upper[s:e], np.repeat(rest[:, None], sig.moving.size, 1),
-                                   p, moving=sig.moving)
-                    inner = _find(times[s:e], sub, p, top=False)
+            local = _local_signals(sig, s, e, p)
+            inner = [] if local is None else _find(
+                times[s:e], local, dataclasses.replace(
+                    p, min_excursion=p.local_scale * p.min_excursion,
+                    rest_distance=p.local_scale * p.rest_distance), top=False)
             if len(inner) > 1:
                 out.extend((a + s, b + s) for a, b in inner)
                 continue
@@ -527,13 +593,16 @@ def _pad(segs: list[tuple[int, int]], times: np.ndarray, pad_s: float):
 def segment_gestures(
     times, angles, params: SegmentParams | None = None, **overrides
 ) -> np.ndarray:
-    """Find the gestures in a continuous recording of one arm.
+    """Find the gestures in a continuous recording of one limb or several.
 
     **Arguments:**
 
     - `times`: `(T,)` frame times, seconds, strictly increasing (they may jitter).
-    - `angles`: `(T, 4)` elevation, azimuth, twist, flexion, degrees
-      (`gesture_prims.kinematics.arm_angles`; elevation -90 is hanging).
+    - `angles`: `(T, 4 x L)` degrees, elevation, azimuth, twist, flexion of each of `L`
+      limbs in any order (`gesture_prims.kinematics.arm_angles`, `leg_angles`,
+      `limb_set_angles`; elevation -90 is a hanging arm or a standing leg, flexion 0 a
+      straight one). The limbs that move count, the others are ignored (module
+      docstring, step 5); `(T, 4)` is one arm, as in the paper.
     - `params`: a `SegmentParams`, None for the defaults.
     - `**overrides`: fields of `SegmentParams` to change, e.g. `start_speed=60.0`.
 
@@ -577,7 +646,7 @@ def split_repetitions(
 
     - `times`, `angles`: `(T,)` seconds and `(T, D)` degrees, the whole recording.
     - `segments`: `(M, 2)` `[start, stop)` frame indices, or None to find them with
-      `segment_gestures(times, angles, params, **overrides)` (then `D` must be 4).
+      `segment_gestures(times, angles, params, **overrides)` (then `D` is `4 x L`).
     - `n`, `spacing`, `boundary`: as for `gesture_prims.resample_many`.
 
     **Returns:** `(X (M, n, D) degrees, segments (M, 2))`. Raises `InputError` when no
@@ -638,3 +707,5 @@ def segment_overlap(found, truth) -> np.ndarray:
     union = size_t[:, None] + size_f[None, :] - inter
     iou = np.where(union > 0, inter / np.where(union > 0, union, 1), 0.0)
     return iou.max(axis=1)
+
+

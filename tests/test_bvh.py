@@ -698,3 +698,41 @@ def test_dataset_of_an_upper_body_skeleton(tmp_path):
     with pytest.raises(InputError, match="right knee") as err:
         bvh_dataset(path, n=20, limbs="right_leg")
     assert "upper.bvh" in str(err.value)
+
+
+def test_gesture_prims_run_on_a_bvh_folder_end_to_end(tmp_path):
+    """A config with `source = "bvh"` through `gesture-prims run`: two gestures named in a
+    manifest, both arms' and a leg's angles (D = 12), every placement method, the report
+    and its figures."""
+    import json
+    import subprocess
+    import sys
+
+    folder = tmp_path / "mocap"
+    folder.mkdir()
+    for kind in ("front", "side"):
+        frames, _ = _gesture_frames(kind, 5)
+        write_bvh(folder / f"s1_{kind}.bvh", frames, frame_time=1 / RATE)
+    (folder / "manifest.csv").write_text("file,gesture,subject\ns1_front.bvh,raise front,s1\n"
+                                         "s1_side.bvh,raise side,s1\n")
+    config = tmp_path / "bvh.toml"
+    config.write_text('[dataset]\nsource = "bvh"\npath = "mocap"\n'
+                      'limbs = ["right_arm", "left_arm", "right_leg"]\n'
+                      "[resampling]\nn = 40\n"
+                      '[primitives]\nk_max = 4\nexhaustive_k = 2\nn_starts = 2\n'
+                      '[output]\nfigure_gesture = "raise front"\n')
+    out = tmp_path / "out"
+    proc = subprocess.run([sys.executable, "-m", "gesture_prims", "run", str(config),
+                           "--out", str(out)], capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr
+    res = json.loads((out / "results.json").read_text())
+    assert res["limbs"] == ["right_arm", "left_arm", "right_leg"]
+    assert [(g["name"], g["repetitions"]) for g in res["gestures"]] == [
+        ("raise front", 5), ("raise side", 5)]
+    for g in res["gestures"]:
+        for name in ("greedy/det", "local/det", "gradient/det", "exhaustive/det"):
+            rms = g["variants"][name]["rms_degrees"]
+            assert rms[0] > rms[-1] >= 0  # primitives rebuild the gesture
+    assert (out / "figures" / "fig7_error.png").is_file()
+    assert len(list((out / "figures").glob("poses_*.png"))) == 2
+    assert "right_leg" in (out / "report.md").read_text()

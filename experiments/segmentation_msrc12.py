@@ -11,13 +11,18 @@ does) and segmented; the tags (one action point per repetition) are the truth:
 - "extra %": segments without any tag, in percent of the tags.
 
     python experiments/segmentation_msrc12.py FOLDER [--limbs right_arm,left_arm]
-        [--cache /tmp/msrc12_angles.npz] [--processes 2] [--worst 10] [key=value ...]
+        [--cache /tmp/msrc12_angles.npz] [--processes 2] [--worst 10] [--slack S]
+        [key=value ...]
 
 `--limbs` segments with only those limbs' columns (default: all four); `key=value` sets
 a `gp.SegmentParams` field (e.g. ``start_speed=60``). `--cache` keeps the loaded angles
-and tags in an .npz (loading the whole set takes ~15 s; segmenting it ~1 min on 2
-processes); it is rebuilt when missing. `--worst N` lists the N recordings with the most
-tags not in their own segment plus extra segments.
+and tags in an .npz (loading the whole set takes ~15 s, segmenting it ~5 s on 2
+processes); it is rebuilt when missing or made from another folder (delete it after a
+change to the loader). `--worst N` lists the N recordings with the most
+tags not in their own segment plus extra segments. `--slack S` adds the two columns
+again with every segment's end moved S seconds later (never past the next segment's
+start), a diagnostic for tags placed after the motion (MSRC-12 "Bow" tags its action
+point after the subject is upright again).
 """
 
 import argparse
@@ -61,7 +66,8 @@ def load(folder: Path, cache: Path | None) -> dict[str, np.ndarray]:
 
 
 def score(seg: np.ndarray, tags: np.ndarray) -> tuple[int, int]:
-    """(tags in their own segment, segments without a tag)."""
+    """(tags in their own segment, segments without a tag): a tag is in its own segment
+    when it lies in exactly one segment and that segment holds no other tag."""
     per_segment = np.array([np.sum((tags >= a) & (tags < b)) for a, b in seg], np.int64)
     own = 0
     for k in tags:
@@ -70,10 +76,28 @@ def score(seg: np.ndarray, tags: np.ndarray) -> tuple[int, int]:
     return own, int(np.sum(per_segment == 0))
 
 
+def widen(seg: np.ndarray, times: np.ndarray, slack: float) -> np.ndarray:
+    """`seg` with every stop moved `slack` seconds later, never past the next start."""
+    out = seg.copy()
+    for i, (_, b) in enumerate(seg):
+        limit = seg[i + 1, 0] if i + 1 < len(seg) else len(times)
+        out[i, 1] = min(int(np.searchsorted(times, times[b - 1] + slack, side="right")), limit)
+    return out
+
+
 def _work(job):
-    times, angles, tags, overrides = job
+    times, angles, tags, overrides, slack = job
     seg = segment_gestures(times, angles, **overrides)
-    return (*score(seg, tags), len(seg))
+    return (*score(seg, tags), len(seg), *score(widen(seg, times, slack), tags))
+
+
+def _cells(res: np.ndarray, tags: int, slack: float) -> str:
+    """The own % and extra % cells of a table row (and the widened ones with a slack)."""
+    own, extra, _, own_w, extra_w = res.sum(0)
+    out = f"{100 * own / tags:>6.1f} {100 * extra / tags:>7.1f}"
+    if slack:
+        out += f"  {'':>7} {100 * own_w / tags:>6.1f} {100 * extra_w / tags:>7.1f}"
+    return out
 
 
 def columns(limbs: tuple[str, ...]) -> np.ndarray:
@@ -102,7 +126,10 @@ def main(argv=None) -> int:
     ap.add_argument("--cache", type=Path, default=None,
                     help="an .npz to keep the loaded angles in (e.g. /tmp/msrc12_angles.npz)")
     ap.add_argument("--processes", type=int, default=2)
-    ap.add_argument("--worst", type=int, default=0)
+    ap.add_argument("--worst", type=int, default=0,
+                    help="list this many recordings with the most misses")
+    ap.add_argument("--slack", type=float, default=0.0,
+                    help="also score with segment ends moved this many seconds later")
     ap.add_argument("overrides", nargs="*", help="SegmentParams fields, key=value")
     args = ap.parse_args(argv)
     limbs = gp.kinematics.check_limbs(tuple(x.strip() for x in args.limbs.split(",")))
@@ -114,7 +141,8 @@ def main(argv=None) -> int:
     cols = columns(limbs)
     fo, to = d["frame_offsets"], d["tag_offsets"]
     jobs = [(d["times"][fo[i]:fo[i + 1]], d["angles"][fo[i]:fo[i + 1]][:, cols],
-             d["tags"][to[i]:to[i + 1]], overrides) for i in range(len(d["names"]))]
+             d["tags"][to[i]:to[i + 1]], overrides, args.slack)
+            for i in range(len(d["names"]))]
     t0 = time.perf_counter()
     if args.processes > 1:
         with multiprocessing.Pool(args.processes) as pool:
@@ -122,7 +150,7 @@ def main(argv=None) -> int:
     else:
         results = [_work(j) for j in jobs]
     t_seg = time.perf_counter() - t0
-    res = np.array(results, np.int64).reshape(-1, 3)  # own, extra, segments
+    res = np.array(results, np.int64).reshape(-1, 5)  # own, extra, segments, widened
     n_tags = np.diff(to)
 
     print(f"MSRC-12 segmentation, limbs {','.join(limbs)}"
@@ -130,6 +158,8 @@ def main(argv=None) -> int:
           + f": {len(jobs)} recordings ({int(d['n_skipped'])} files skipped), "
           f"load {t_load:.1f} s, segment {t_seg:.1f} s")
     head = f"{'gesture':<28} {'files':>5} {'tags':>5} {'own %':>6} {'extra %':>7}"
+    if args.slack:
+        head += f"  {f'+{args.slack:g} s:':>7} {'own %':>6} {'extra %':>7}"
     print(head)
     print("-" * len(head))
     for g in sorted(gp.io.GESTURE_NAMES):
@@ -137,13 +167,11 @@ def main(argv=None) -> int:
         if not m.any():
             continue
         tags = int(n_tags[m].sum())
-        own, extra = res[m, 0].sum(), res[m, 1].sum()
         print(f"{f'G{g} ' + gp.io.GESTURE_NAMES[g]:<28} {int(m.sum()):>5} {tags:>5} "
-              f"{100 * own / tags:>6.1f} {100 * extra / tags:>7.1f}")
+              + _cells(res[m], tags, args.slack))
     print("-" * len(head))
     tags = int(n_tags.sum())
-    print(f"{'all':<28} {len(jobs):>5} {tags:>5} {100 * res[:, 0].sum() / tags:>6.1f} "
-          f"{100 * res[:, 1].sum() / tags:>7.1f}")
+    print(f"{'all':<28} {len(jobs):>5} {tags:>5} " + _cells(res, tags, args.slack))
     if args.worst:
         bad = (n_tags - res[:, 0]) + res[:, 1]
         print(f"\nworst {args.worst} recordings (tags, own, extra, segments):")

@@ -31,12 +31,15 @@ each tuned by a field of `SegmentParams`:
    flexion difference and `w = flexion_weight`. The twist is left out: it is
    unseen with a straight limb, and free while the arm hangs.
 5. **Limbs that move.** A limb's noise level is the `noise_quantile` quantile of
-   its speed over the recording, its activity the `activity_quantile` quantile,
-   its reach the `activity_quantile` quantile of its rest distance. It counts when
-   its activity exceeds `start_speed` and `min_activity_ratio` times its noise,
-   and its reach exceeds `limb_excursion`: a limb that only jitters (a noisy or
-   occluded Kinect leg) or shifts a little (weight on the other foot) does not. The
-   most active limb counts when none passes, so one limb (D = 4) always counts.
+   its speed over the recording; its activity and its reach are the
+   `activity_quantile` quantiles of its sustained speed (the speed of its angles
+   median-filtered over `sustain_s`, median-filtered again) and of its sustained
+   rest distance, so that glitches of a few frames leave no trace in them. It
+   counts when its activity exceeds `start_speed` and `min_activity_ratio` times
+   its noise, and its reach exceeds `limb_excursion`: a limb that only jitters or
+   glitches (a noisy or occluded Kinect leg) or shifts a little (weight on the
+   other foot) does not. A single limb (D = 4) always counts; of several, when
+   none passes, none counts and no gesture is found.
 6. **Combined speed and rest distance**: the largest over the limbs that count,
    frame by frame, so the thresholds below read as for one limb: a frame is
    still when every moving limb is, near rest when every moving limb is.
@@ -59,7 +62,7 @@ each tuned by a field of `SegmentParams`:
     stopping). The cut goes in the middle of the valley's slow part; deepest
     valleys first, no piece shorter than `min_gesture_s`.
 11. **Local rest.** A piece longer than `max_gesture_s` seconds, which no rest
-    gap or valley split, is segmented again (steps 6-10) with a rest pose taken
+    gap or valley split, is segmented again (steps 4 and 6-10) with a rest pose taken
     from its own slowest fifth of the frames away from rest, if those are still
     (median speed at most `local_rest_speed`): the subject has taken up another
     rest pose there, e.g. keeps the arms raised and shoots from there. Motions
@@ -76,7 +79,10 @@ each tuned by a field of `SegmentParams`:
 The defaults work at 25-30 Hz for FASTRAK-grade noise (a degree or less) and
 for Kinect v1 joints (2 cm jitter, elbow glitches, occluded legs): see
 `SegmentParams`, the tests on simulated streams and on MSRC-12, and
-`experiments/segmentation_msrc12.py` for the whole published MSRC-12.
+`experiments/segmentation_msrc12.py` for the whole published MSRC-12 (all four
+limbs: 93 % of the tags in their own segment, 9 % extra segments; the tags of
+"Bow" lie after the subject is upright again, and those of continuous "Wind it
+up" circles at the lowest point, where the cuts go).
 """
 
 import dataclasses
@@ -128,12 +134,19 @@ class SegmentParams:
     """A limb's noise level is this quantile of its speed over the recording (step 5): a
     tenth of the frames are still even where the repetitions follow closely."""
 
-    activity_quantile: float = 0.95
-    """A limb's activity is this quantile of its speed over the recording, its reach this
-    quantile of its rest distance (step 5): high enough to see gestures that fill a
-    tenth of the recording, low enough to ignore a few glitches."""
+    sustain_s: float = 0.5
+    """Seconds: a limb's activity and reach (step 5) are taken from its sustained speed
+    (the speed of its angles median-filtered over this window, median-filtered again)
+    and its rest distance median-filtered over this window, so that a tracker glitch
+    shorter than half of it (a Kinect leg jumping for a few frames) leaves no trace in
+    them. 0 turns it off."""
 
-    min_activity_ratio: float = 8.0
+    activity_quantile: float = 0.95
+    """A limb's activity is this quantile of its sustained speed over the recording, its
+    reach this quantile of its sustained rest distance (step 5, `sustain_s`): gestures
+    that fill a tenth of the recording show."""
+
+    min_activity_ratio: float = 4.0
     """A limb counts only if its activity is this many times its noise level (step 5): a
     jittering limb (an occluded Kinect leg) is fast all the time, a moving one only
     while it gestures."""
@@ -256,7 +269,7 @@ class SegmentSignals:
     - `limb_distance`: `(T, L)` degrees, each limb's rest distance (step 4).
     - `noise`, `activity`: `(L,)` degrees/second, each limb's noise level and activity;
       `reach`: `(L,)` degrees, how far from rest it goes (step 5).
-    - `moving`: `(L,)` bool, the limbs that count (step 5); at least one.
+    - `moving`: `(L,)` bool, the limbs that count (step 5); a single limb always does.
     - `speed`: `(T,)` degrees/second, the combined speed of the moving limbs (step 6).
     - `rest_distance`: `(T,)` degrees, their combined rest distance (step 6).
     """
@@ -385,18 +398,36 @@ def _signals(times: np.ndarray, angles: np.ndarray, p: SegmentParams) -> Segment
         raise InputError(f"times: expected at least 3 frames to segment, got T = {t}")
     n_limbs = angles.shape[1] // 4
     dt = float(np.median(np.diff(times)))
-    width = int(round(p.despike_s / dt)) if p.despike_s > 0 else 1
-    width += 1 - width % 2  # odd
-    despiked = _running_median(angles, width)
-    smoothed, velocity = smooth_derivative(times, despiked, p.smooth_s)
+    smoothed, velocity = smooth_derivative(
+        times, _running_median(angles, _odd_frames(p.despike_s, dt)), p.smooth_s)
+    limb_speed = _limb_speed(smoothed, velocity, p)
     sm = smoothed.reshape(t, n_limbs, 4)
-    vel = velocity.reshape(t, n_limbs, 4).copy()
-    if p.twist_by_flexion:
-        vel[:, :, 2] *= np.sin(np.deg2rad(np.clip(sm[:, :, 3], 0.0, 180.0)))
-    limb_speed = np.sqrt(np.sum(vel**2, axis=-1))  # (T, L)
     upper = swing_matrix(sm[:, :, 0], sm[:, :, 1])[..., 0]  # (T, L, 3) unit, torso frame
     rest = np.stack([_rest_frames(sm[:, k], limb_speed[:, k], p) for k in range(n_limbs)], -1)
-    return _rest_signals(smoothed, velocity, limb_speed, upper, rest, p)
+    # step 5 looks at the sustained motion: angles and speed median-filtered over sustain_s
+    sustain = _odd_frames(p.sustain_s, dt)
+    steady, steady_velocity = smooth_derivative(
+        times, _running_median(angles, sustain), p.smooth_s)
+    sustained = _running_median(_limb_speed(steady, steady_velocity, p), sustain)
+    return _rest_signals(smoothed, velocity, limb_speed, upper, rest, p,
+                         sustained=sustained, sustain=sustain)
+
+
+def _odd_frames(seconds: float, dt: float) -> int:
+    """The odd number of frames nearest `seconds` at frame spacing `dt` (at least 1)."""
+    n = int(round(seconds / dt)) if seconds > 0 else 1
+    return max(1, n + 1 - n % 2)
+
+
+def _limb_speed(smoothed: np.ndarray, velocity: np.ndarray, p: SegmentParams) -> np.ndarray:
+    """Step 2: `(T, L)` degrees/second, each limb's speed from `(T, 4 x L)` smoothed angles
+    and their velocities."""
+    t, d = smoothed.shape
+    sm = smoothed.reshape(t, d // 4, 4)
+    vel = velocity.reshape(t, d // 4, 4).copy()
+    if p.twist_by_flexion:
+        vel[:, :, 2] *= np.sin(np.deg2rad(np.clip(sm[:, :, 3], 0.0, 180.0)))
+    return np.sqrt(np.sum(vel**2, axis=-1))
 
 
 def _rest_frames(sm: np.ndarray, speed: np.ndarray, p: SegmentParams) -> np.ndarray:
@@ -411,9 +442,11 @@ def _rest_frames(sm: np.ndarray, speed: np.ndarray, p: SegmentParams) -> np.ndar
 
 
 def _rest_signals(smoothed, velocity, limb_speed, upper, rest, p: SegmentParams,
-                  moving=None) -> SegmentSignals:
+                  moving=None, sustained=None, sustain: int = 1) -> SegmentSignals:
     """Steps 3-6 from the limbs' rest frames `rest` `(T, L)`: each limb's rest pose and
-    rest distance, the limbs that move (unless `moving` gives them), the combination."""
+    rest distance, the limbs that move (unless `moving` gives them), the combination.
+    `sustained`: `(T, L)` the limbs' sustained speeds for the activity (None: their
+    speeds); `sustain`: the running-median window, frames (odd), for the reach."""
     t, n_limbs = limb_speed.shape
     sm = smoothed.reshape(t, n_limbs, 4)
     rest_pose = np.zeros((n_limbs, 3))
@@ -428,18 +461,18 @@ def _rest_signals(smoothed, velocity, limb_speed, upper, rest, p: SegmentParams,
         dist[:, k] = np.hypot(d_u[:, k], p.flexion_weight * (sm[:, k, 3] - rest_flex))
         rest_pose[k] = (np.median(sm[r, k, 0]), np.median(sm[r, k, 1]), rest_flex)
     noise = np.quantile(limb_speed, p.noise_quantile, axis=0)
-    activity = np.quantile(limb_speed, p.activity_quantile, axis=0)
-    reach = np.quantile(dist, p.activity_quantile, axis=0)
+    activity = np.quantile(limb_speed if sustained is None else sustained,
+                           p.activity_quantile, axis=0)
+    reach = np.quantile(_running_median(dist, sustain), p.activity_quantile, axis=0)
     if moving is None:
         moving = ((activity >= p.start_speed) & (activity >= p.min_activity_ratio * noise)
-                  & (reach >= p.limb_excursion))
-        if not moving.any():
-            moving[np.argmax(activity)] = True
+                  & (reach >= p.limb_excursion)) | (n_limbs == 1)
     return SegmentSignals(
         smoothed=smoothed, velocity=velocity, limb_speed=limb_speed, upper=upper,
         rest_frames=rest, rest_pose=rest_pose, upper_distance=d_u, limb_distance=dist,
         noise=noise, activity=activity, reach=reach, moving=moving,
-        speed=limb_speed[:, moving].max(axis=1), rest_distance=dist[:, moving].max(axis=1))
+        speed=limb_speed[:, moving].max(axis=1, initial=0.0),
+        rest_distance=dist[:, moving].max(axis=1, initial=0.0))
 
 
 def _local_signals(sig: SegmentSignals, s: int, e: int, p: SegmentParams):

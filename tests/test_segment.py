@@ -177,6 +177,136 @@ def test_gesture_cut_by_the_recording_start_is_kept_and_by_the_end_dropped():
     assert len(seg_all) == len(truth)
 
 
+# --- several limbs (D = 4 x L) -----------------------------------------------------------------
+
+HANGING_ARM = np.array([-88.0, 5.0, 0.0, 10.0])
+STANDING_LEG = np.array([-95.0, 5.0, 0.0, 5.0])
+
+
+def still_limb(rng, t, pose, noise=0.8):
+    """`(t, 4)` angles of a limb held at `pose` with tracker noise (a straight limb's twist
+    is noise, as with position-only trackers)."""
+    angles = pose + rng.normal(0.0, noise, (t, 4))
+    angles[:, 2] += rng.normal(0.0, 15.0, t)
+    return angles
+
+
+def noisy_kinect_leg(rng, t, jitter=3.0, glitches=8):
+    """`(t, 4)` angles of a standing leg as an occluded Kinect sees it: jitter of
+    `jitter` degrees on every angle, a wild twist, and `glitches` jumps of 20-40 degrees
+    in every angle that last 3-7 frames."""
+    angles = STANDING_LEG + rng.normal(0.0, jitter, (t, 4))
+    angles[:, 2] += rng.normal(0.0, 30.0, t)
+    for _ in range(glitches):
+        j, n = int(rng.integers(0, t - 10)), int(rng.integers(3, 8))
+        angles[j:j + n] += rng.uniform(20, 40) * rng.choice([-1.0, 1.0], 4)
+    return angles
+
+
+@pytest.mark.parametrize("n_limbs", [2, 4])
+def test_still_limbs_change_nothing(n_limbs):
+    """D = 8 and D = 16: the moving arm's block, wherever it lies among still limbs, gives
+    exactly the segments of that arm alone (D = 4), and only that limb counts."""
+    rng = np.random.default_rng(n_limbs)
+    times, arm, truth = make_stream(rng, 30.0)
+    alone = segment_gestures(times, arm)
+    assert len(alone) == len(truth)
+    for k in range(n_limbs):
+        blocks = [still_limb(rng, len(times), HANGING_ARM if j % 2 else STANDING_LEG)
+                  for j in range(n_limbs - 1)]
+        blocks.insert(k, arm)
+        angles = np.concatenate(blocks, axis=1)
+        assert angles.shape == (len(times), 4 * n_limbs)
+        seg = segment_gestures(times, angles)
+        _check_segments(seg, len(times))
+        np.testing.assert_array_equal(seg, alone)
+        sig = segment_signals(times, angles)
+        assert sig.limb_speed.shape == (len(times), n_limbs)
+        assert sig.rest_pose.shape == (n_limbs, 3)
+        assert sig.limb_distance.shape == (len(times), n_limbs)
+        assert sig.smoothed.shape == angles.shape and sig.speed.shape == (len(times),)
+        np.testing.assert_array_equal(sig.moving, np.arange(n_limbs) == k)
+        np.testing.assert_array_equal(sig.speed, sig.limb_speed[:, k])
+
+
+def test_both_arms_moving_count_both():
+    """Two arms making the same gestures (the other slightly delayed): both count, and the
+    segments match the gestures."""
+    rng = np.random.default_rng(7)
+    times, right, truth = make_stream(rng, 30.0)
+    left = np.roll(right, 3, axis=0) + rng.normal(0.0, 0.8, right.shape)
+    sig = segment_signals(times, np.concatenate([right, left], 1))
+    assert sig.moving.tolist() == [True, True]
+    seg = segment_gestures(times, np.concatenate([right, left], 1))
+    assert len(seg) == len(truth)
+    assert segment_overlap(seg, truth).min() >= 0.8
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_a_leg_motion_is_found_with_all_limbs(seed):
+    """A kick-like motion made only with the left leg (block 4 of 4), both arms and the
+    other leg still: found when all limbs are passed; the right arm alone finds nothing."""
+    rng = np.random.default_rng([seed, 12])
+    times, leg, truth = make_stream(rng, 30.0, rest=STANDING_LEG.copy())
+    t = len(times)
+    angles = np.concatenate([still_limb(rng, t, HANGING_ARM), still_limb(rng, t, HANGING_ARM),
+                             still_limb(rng, t, STANDING_LEG), leg], axis=1)
+    seg = segment_gestures(times, angles)
+    _check_segments(seg, t)
+    assert len(seg) == len(truth), (seg, truth)
+    assert segment_overlap(seg, truth).min() >= 0.8
+    assert segment_signals(times, angles).moving.tolist() == [False, False, False, True]
+    assert len(segment_gestures(times, angles[:, :4])) == 0
+
+
+def test_a_bow_moves_both_legs():
+    """Both thighs rise together (a bow, seen in the torso frame), the arms hang: the legs
+    count, the arms do not, and every bow is found."""
+    rng = np.random.default_rng(21)
+    times, right_leg, truth = make_stream(rng, 30.0, rest=STANDING_LEG.copy())
+    left_leg = right_leg + rng.normal(0.0, 1.0, right_leg.shape)
+    t = len(times)
+    angles = np.concatenate([still_limb(rng, t, HANGING_ARM), still_limb(rng, t, HANGING_ARM),
+                             right_leg, left_leg], axis=1)
+    assert segment_signals(times, angles).moving.tolist() == [False, False, True, True]
+    seg = segment_gestures(times, angles)
+    assert len(seg) == len(truth)
+    assert segment_overlap(seg, truth).min() >= 0.8
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2, 3])
+def test_noisy_kinect_legs_make_no_segment(seed):
+    """Arm gestures with both legs jittering and glitching (occlusion): the legs do not
+    count and the segments are those of the arm alone. Without the sustained activity
+    (`sustain_s=0`) the glitches make the legs look active."""
+    rng = np.random.default_rng([seed, 16])
+    times, arm, truth = make_stream(rng, 30.0)
+    t = len(times)
+    angles = np.concatenate([arm, still_limb(rng, t, HANGING_ARM), noisy_kinect_leg(rng, t),
+                             noisy_kinect_leg(rng, t)], axis=1)
+    sig = segment_signals(times, angles)
+    assert sig.moving.tolist() == [True, False, False, False]
+    assert np.all(sig.activity[2:] < SegmentParams().start_speed)
+    seg = segment_gestures(times, angles)
+    np.testing.assert_array_equal(seg, segment_gestures(times, arm))
+    assert len(seg) == len(truth)
+    raw = segment_signals(times, angles, sustain_s=0.0)
+    assert np.all(raw.activity[2:] > 2 * SegmentParams().start_speed)
+
+
+def test_no_limb_moving_gives_no_segment():
+    rng = np.random.default_rng(9)
+    times = np.cumsum(rng.uniform(0.03, 0.04, 600))
+    angles = np.concatenate([still_limb(rng, 600, HANGING_ARM), still_limb(rng, 600, HANGING_ARM),
+                             noisy_kinect_leg(rng, 600), noisy_kinect_leg(rng, 600)], axis=1)
+    sig = segment_signals(times, angles)
+    assert not sig.moving.any()
+    assert np.all(sig.speed == 0) and np.all(sig.rest_distance == 0)
+    assert segment_gestures(times, angles).shape == (0, 2)
+    # a limb passed alone always counts, glitches and all
+    assert segment_signals(times, angles[:, 8:12]).moving.tolist() == [True]
+
+
 # --- parameters -------------------------------------------------------------------------------
 
 
@@ -207,6 +337,7 @@ def test_overrides_and_params_agree():
     ({"rest_distance": float("nan")}, "rest_distance"),
     ({"min_rest_s": "0.2"}, "min_rest_s"),
     ({"drop_cut_end": 1}, "drop_cut_end"),
+    ({"activity_quantile": 1.5}, "activity_quantile"),
 ])
 def test_bad_params_raise(kwargs, match):
     times = np.arange(50) / 25.0
@@ -217,6 +348,7 @@ def test_bad_params_raise(kwargs, match):
 
 @pytest.mark.parametrize("times, angles, match", [
     (np.arange(10.0), np.zeros((10, 3)), "angles"),
+    (np.arange(10.0), np.zeros((10, 6)), r"4 x L"),
     (np.arange(10.0), np.zeros((9, 4)), "angles"),
     (np.zeros((10, 1)), np.zeros((10, 4)), "times"),
     (np.r_[0.0, 1.0, 1.0, 2.0], np.zeros((4, 4)), "increasing"),
@@ -286,3 +418,34 @@ def test_msrc12_tags_fall_in_their_own_segment(name):
     extra = int(np.sum(per_segment == 0))
     assert own / len(tags) >= 0.95, f"{name}: {own}/{len(tags)} tags in their own segment"
     assert extra / len(tags) < 0.05, f"{name}: {extra} segments without a tag"
+
+
+LIMB_SETS = [("right_arm",), ("right_arm", "left_arm"),
+             ("right_arm", "left_arm", "right_leg", "left_leg")]
+
+
+@pytest.mark.skipif(not MSRC12.is_dir(),
+                    reason=f"MSRC-12 data not found at {MSRC12} (a clone without ../shared)")
+@pytest.mark.parametrize("name", _msrc_files() or ["none"])
+def test_msrc12_every_limb_set_keeps_the_tags_in_their_own_segments(name):
+    """The same acceptance for the right arm alone, both arms and all four limbs (what
+    the dataset builder passes, `Recording.motion`): the legs and the idle arm of these
+    arm gestures add no segment."""
+    from gesture_prims.io import load_msrc12
+    from gesture_prims.kinematics import LIMBS
+
+    rec = load_msrc12(MSRC12 / f"{name}.csv", limbs=LIMBS)
+    assert rec.angles.shape == (len(rec.times), 16)
+    tags = rec.tag_frames
+    for limbs in LIMB_SETS:
+        cols = np.concatenate([np.arange(4 * LIMBS.index(x), 4 * LIMBS.index(x) + 4)
+                               for x in limbs])
+        seg = segment_gestures(rec.times, rec.angles[:, cols])
+        _check_segments(seg, len(rec.times))
+        per_segment = np.array([np.sum((tags >= a) & (tags < b)) for a, b in seg])
+        own = sum(int(np.sum((seg[:, 0] <= k) & (k < seg[:, 1])) == 1
+                      and per_segment[np.argmax((seg[:, 0] <= k) & (k < seg[:, 1]))] == 1)
+                  for k in tags)
+        extra = int(np.sum(per_segment == 0))
+        assert own / len(tags) >= 0.95, f"{name} {limbs}: {own}/{len(tags)} tags own"
+        assert extra / len(tags) <= 0.1, f"{name} {limbs}: {extra} segments without a tag"

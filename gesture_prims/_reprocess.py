@@ -153,31 +153,33 @@ def reprocess(root: Path, out: Path, cfg: Config) -> dict:
             sys.stderr.write(f"\rskipped {file}: {why}\n")
         todo.append((name, dest, key, reps))
     _progress(len(inputs), len(inputs), "analysing")
-    if todo:
-        # all gestures of all inputs in one batch per variant
+    # all gestures of all inputs with the same limb set (the same D) in one batch per variant
+    groups: dict[tuple[str, ...], list] = {}
+    for item in todo:
+        groups.setdefault(tuple(item[3].limbs), []).append(item)
+    for limbs, group in groups.items():
         merged = Repetitions(
-            [f"{n}::{g}" for n, _, _, r in todo for g in r.names],
-            [x for *_, r in todo for x in r.x],
-            [s for *_, r in todo for s in r.subjects],
-            [s for *_, r in todo for s in r.sources])
+            [f"{n}::{g}" for n, _, _, r in group for g in r.names],
+            [x for *_, r in group for x in r.x],
+            [s for *_, r in group for s in r.subjects],
+            [s for *_, r in group for s in r.sources], limbs)
         start = time.perf_counter()
         analysis = analyse(merged, cfg)
         seconds = time.perf_counter() - start
         offset = 0
-        for name, dest, key, reps in todo:
+        for name, dest, key, reps in group:
             g = len(reps.names)
             part = _slice_analysis(analysis, offset, offset + g, reps.names)
             offset += g
-            results = results_dict(part, reps, cfg, {"load": load_s[name],
-                                                     "analysis_batch": seconds})
+            wall = {"load": load_s[name], "analysis_batch": seconds}
+            results = results_dict(part, reps, cfg, wall)
             results["input"] = name
             write_json_atomic(dest / "results.json", results)
             from ._run import report_text
 
             write_bytes_atomic(dest / "report.md",
-                               report_text(part, cfg, [], {"load": load_s[name],
-                                                           "analysis_batch": seconds},
-                                           "reprocess draws no figures", reps.skipped).encode())
+                               report_text(part, cfg, [], wall, "reprocess draws no figures",
+                                           reps.skipped).encode())
             write_bytes_atomic(dest / "key.txt", (key + "\n").encode())
     sys.stderr.write("\n")
     return {"done": [t[0] for t in todo], "skipped": skipped, "failed": failed,

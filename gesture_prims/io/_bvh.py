@@ -82,6 +82,7 @@ from ..kinematics import (
     LIMBS,
     MIN_FLEXION,
     check_limbs,
+    limb_columns,
     limb_set_angles,
     torso_frame_from_joints,
 )
@@ -821,7 +822,7 @@ def bvh_dataset(
         raise InputError(f"twist: expected one of {TWIST_SOURCES}, got {twist!r}")
     path = Path(path)
     layout, stretches, notes = _layout(path)
-    cols = np.concatenate([np.arange(4) + 4 * LIMBS.index(limb) for limb in limbs])
+    cols = limb_columns(limbs)
     loaded: dict[Path, tuple | Skipped] = {}
     skipped: list[Skipped] = []
     recordings = []

@@ -51,6 +51,7 @@ from ..kinematics import (
     DEFAULT_LIMBS,
     check_limbs,
     limb_angle_names,
+    limb_columns,
     limb_periods,
     limbs_from_angle_names,
 )
@@ -642,7 +643,7 @@ def msrc12_dataset(
 
     limbs = check_limbs(limbs)
     found = load_msrc12_folder(folder, limbs=LIMBS, gesture=gesture, subjects=subjects)
-    cols = np.concatenate([np.arange(4) + 4 * LIMBS.index(limb) for limb in limbs])
+    cols = limb_columns(limbs)
     recs = sorted(found.recordings, key=lambda r: (r.gesture, r.subject, r.name))
 
     def name(r) -> str:

@@ -58,6 +58,16 @@ def limb_periods(limbs: Sequence[str] | str = DEFAULT_LIMBS) -> tuple[float | No
                  for _ in check_limbs(limbs) for a in ANGLE_NAMES)
 
 
+def limb_columns(limbs: Sequence[str] | str, among: Sequence[str] | str = LIMBS) -> np.ndarray:
+    """The columns of `limbs`' angles in angles of the limb set `among`, `(4 x L,)` int:
+    e.g. the right leg's four in the `(T, 16)` angles of every limb."""
+    limbs, among = check_limbs(limbs), check_limbs(among, "among")
+    missing = [x for x in limbs if x not in among]
+    if missing:
+        raise InputError(f"limbs: {missing} not among {list(among)}")
+    return np.concatenate([np.arange(4) + 4 * among.index(limb) for limb in limbs])
+
+
 def limbs_from_angle_names(names: Sequence[str]) -> tuple[str, ...]:
     """The limb set whose `limb_angle_names` are `names`; `InputError` if there is none."""
     names = tuple(str(n) for n in names)

@@ -64,9 +64,9 @@ def find_inputs(root: Path) -> list[tuple[str, Path]]:
 
 
 def _holds_msrc12(folder: Path) -> bool:
-    from .io._msrc12 import _STEM
+    from .io import is_msrc12_name
 
-    return any(p.suffix.lower() in (".csv", ".tagstream") and _STEM.match(p.stem)
+    return any(p.suffix.lower() in (".csv", ".tagstream") and is_msrc12_name(p)
                for p in folder.iterdir())
 
 

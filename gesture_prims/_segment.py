@@ -8,8 +8,10 @@ pose, and some subjects never quite return to hanging. And a recording may hold
 several limbs, `angles` `(T, 4 x L)` (e.g. both arms and both legs of an
 MSRC-12 skeleton), of which a gesture moves some: a push moves one arm, a bow
 raises both thighs relative to the trunk, a kick moves one leg. The segmenter
-uses the limbs that move and ignores the others, and their noise. The steps,
-each tuned by a field of `SegmentParams`:
+uses the limbs that move and ignores the others, and their noise. A gap of
+more than `max_gap_s` seconds between frames (a tracker that lost the body)
+splits the recording first: each piece goes through the steps on its own, so no
+gesture spans the gap. The steps, each tuned by a field of `SegmentParams`:
 
 1. **Smoothing.** A running median over `despike_s` seconds removes glitches
    of a few frames; a local quadratic fit with Gaussian weights of width
@@ -195,6 +197,11 @@ class SegmentParams:
     min_gesture_s: float = 0.3
     """Seconds: shorter segments are dropped, and a valley split never leaves a shorter
     piece. Kept short so that a gesture cut by the recording's start or end survives."""
+
+    max_gap_s: float = 0.5
+    """Seconds: a longer gap between frame times (a tracker that lost the body, e.g.
+    Kinect frames without a skeleton, dropped) splits the recording; each piece is
+    segmented on its own and no gesture spans the gap."""
 
     max_gesture_s: float = 10.0
     """Seconds: a segment longer than this that no rest gap or valley splits is segmented
@@ -646,10 +653,13 @@ def segment_gestures(
     """
     p = _params(params, overrides)
     times, angles = _check_stream(times, angles)
-    if times.shape[0] < 3:
-        return np.zeros((0, 2), np.int64)
-    sig = _signals(times, angles, p)
-    segs = _pad(_find(times, sig, p, top=True), times, p.pad_s)
+    cuts = np.flatnonzero(np.diff(times) > p.max_gap_s) + 1
+    segs = []
+    for a, b in zip([0, *cuts], [*cuts, times.shape[0]], strict=True):
+        if b - a >= 3:
+            sig = _signals(times[a:b], angles[a:b], p)
+            piece = _pad(_find(times[a:b], sig, p, top=True), times[a:b], p.pad_s)
+            segs.extend((s + a, e + a) for s, e in piece)
     return np.asarray(segs, dtype=np.int64).reshape(-1, 2)
 
 

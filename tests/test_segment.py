@@ -119,6 +119,25 @@ def test_elbow_glitches_make_no_segment():
     assert segment_overlap(seg, truth).min() >= 0.8
 
 
+def test_no_gesture_spans_a_gap_in_the_frames():
+    """Frames the tracker dropped (Kinect lost the skeleton): the frames of the middle of
+    one gesture are missing; no segment may bridge the gap, the others stay as they are."""
+    rng = np.random.default_rng(7)
+    times, angles, truth = make_stream(rng, 30.0)
+    a, b = truth[2]
+    hole = np.arange(a + (b - a) // 3, a + 2 * (b - a) // 3)
+    keep = np.setdiff1d(np.arange(len(times)), hole)
+    t2, a2 = times[keep], angles[keep]
+    gap = times[hole[-1] + 1] - times[hole[0] - 1]
+    assert gap > SegmentParams().max_gap_s
+    seg = segment_gestures(t2, a2)
+    cut = int(np.searchsorted(t2, times[hole[-1] + 1]))  # first frame after the gap
+    assert not np.any((seg[:, 0] < cut) & (seg[:, 1] > cut)), seg
+    # bridging it (a gap limit longer than the gap) gives one segment across it
+    bridged = segment_gestures(t2, a2, max_gap_s=gap + 1.0)
+    assert np.any((bridged[:, 0] < cut) & (bridged[:, 1] > cut))
+
+
 def test_bent_elbow_between_repetitions_still_separates():
     """MSRC-12 'change weapon': the upper arm comes down, the elbow stays bent at 60."""
     rng = np.random.default_rng(3)

@@ -66,9 +66,6 @@ MANIFEST_COLUMNS = ("gesture", "index", "subject", "repetition", "source", "star
 MAX_ABS_DEGREES = 3600.0
 """Largest plausible |angle|, degrees (unwrapped angles can exceed 360, not by this much)."""
 SPACINGS = ("time", "arclength")
-MAX_GAP_S = 0.5
-"""Seconds: a longer gap between frames (a tracker that lost the body, e.g. Kinect
-frames without a skeleton) splits a recording; no repetition spans it."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -547,8 +544,6 @@ def build_dataset(
       `segment_gestures`; they are recorded in ``meta["extra"]["segment_params"]``.
     - `extra`: more metadata for ``meta["extra"]``.
     - `limbs`: the limb set of the recordings' `angles` (`D = 4 x L`).
-    - A recording is segmented piece by piece between gaps of more than `MAX_GAP_S`
-      seconds without frames, so no repetition spans such a gap.
     - `skip_bad`: False: a recording in which no gesture is found raises `InputError`
       naming its source; True: it goes to the dataset's `skipped` with the reason.
 
@@ -571,13 +566,7 @@ def build_dataset(
                 raise InputError(f"angles: expected shape (T, {4 * len(limbs)}), the limbs "
                                  f"{list(limbs)}, got {angles.shape}")
             motion = angles if rec.motion is None else np.asarray(rec.motion)
-            times = np.asarray(rec.times, dtype=float)
-            # the tracker lost the body (frames dropped): no gesture spans the gap
-            pieces = np.split(np.arange(times.shape[0]),
-                              np.flatnonzero(np.diff(times) > MAX_GAP_S) + 1)
-            segs = np.concatenate([
-                segment_gestures(times[i], motion[i], p) + i[0] for i in pieces
-                if i.size >= 3] + [np.zeros((0, 2), np.int64)])
+            segs = segment_gestures(rec.times, motion, p)
             if segs.shape[0] == 0:
                 raise InputError("no gesture found in the recording")
             x, segs = split_repetitions(rec.times, angles, segs, n=n, spacing=spacing)

@@ -263,6 +263,11 @@ def _parse_stem(path: Path) -> tuple[str, int, str]:
     return f"{a}_{b}{two.upper()}", int(c), f"p{d}"
 
 
+def is_msrc12_name(path: str | os.PathLike) -> bool:
+    """Whether `path`'s stem is an MSRC-12 name, ``P<A>_<B>_<C>[A]_p<D>`` (any case)."""
+    return bool(_STEM.match(Path(path).stem))
+
+
 def find_tagstream(csv: str | os.PathLike) -> Path | None:
     """The ``.tagstream`` next to an MSRC-12 csv: the same stem, or the same stem in
     another case (the published ``p2_1_2A_p12.tagstream``); None if there is none."""

@@ -8,7 +8,9 @@ does) and segmented; the tags (one action point per repetition) are the truth:
 - "own %": tags that lie in exactly one segment which holds no other tag, in percent of
   the tags (a missed repetition, two merged ones or a tag outside every segment all
   lose it);
-- "extra %": segments without any tag, in percent of the tags.
+- "extra %": segments without any tag, in percent of the tags;
+- "at rest %": tags that lie where the body is still and back at rest (`at_rest`), which
+  no segment of the motion holds: the limit of "own %" for segments without rest.
 
     python experiments/segmentation_msrc12.py FOLDER [--limbs right_arm,left_arm]
         [--cache /tmp/msrc12_angles.npz] [--processes 2] [--worst 10] [--slack S]
@@ -34,7 +36,7 @@ from pathlib import Path
 import numpy as np
 
 import gesture_prims as gp
-from gesture_prims._segment import segment_gestures
+from gesture_prims._segment import segment_gestures, segment_signals
 
 
 def load(folder: Path, cache: Path | None) -> dict[str, np.ndarray]:
@@ -85,24 +87,35 @@ def widen(seg: np.ndarray, times: np.ndarray, slack: float) -> np.ndarray:
     return out
 
 
+def at_rest(times, angles, tags, overrides) -> int:
+    """How many tags lie where the body is still and back at rest: every frame within
+    0.1 s slower than `stop_speed` and the rest distance below a fifth of the
+    recording's 95th percentile. A segmenter of the motion cannot hold such a tag
+    without taking rest into the repetition."""
+    p = gp.SegmentParams(**overrides)
+    sig = segment_signals(times, angles, p)
+    near = 0.2 * np.percentile(sig.rest_distance, 95)
+    count = 0
+    for k in tags:
+        w = (times >= times[k] - 0.1) & (times <= times[k] + 0.1)
+        count += int(sig.speed[w].max() < p.stop_speed and sig.rest_distance[k] < near)
+    return count
+
+
 def _work(job):
     times, angles, tags, overrides, slack = job
     seg = segment_gestures(times, angles, **overrides)
-    return (*score(seg, tags), len(seg), *score(widen(seg, times, slack), tags))
+    return (*score(seg, tags), len(seg), *score(widen(seg, times, slack), tags),
+            at_rest(times, angles, tags, overrides))
 
 
 def _cells(res: np.ndarray, tags: int, slack: float) -> str:
     """The own % and extra % cells of a table row (and the widened ones with a slack)."""
-    own, extra, _, own_w, extra_w = res.sum(0)
-    out = f"{100 * own / tags:>6.1f} {100 * extra / tags:>7.1f}"
+    own, extra, _, own_w, extra_w, rest = res.sum(0)
+    out = f"{100 * own / tags:>6.1f} {100 * extra / tags:>7.1f} {100 * rest / tags:>9.1f}"
     if slack:
         out += f"  {'':>7} {100 * own_w / tags:>6.1f} {100 * extra_w / tags:>7.1f}"
     return out
-
-
-def columns(limbs: tuple[str, ...]) -> np.ndarray:
-    idx = [gp.kinematics.LIMBS.index(x) for x in limbs]
-    return np.concatenate([np.arange(4 * i, 4 * i + 4) for i in idx])
 
 
 def parse_overrides(items: list[str]) -> dict:
@@ -138,7 +151,7 @@ def main(argv=None) -> int:
     t0 = time.perf_counter()
     d = load(args.folder, args.cache)
     t_load = time.perf_counter() - t0
-    cols = columns(limbs)
+    cols = gp.kinematics.limb_columns(limbs)
     fo, to = d["frame_offsets"], d["tag_offsets"]
     jobs = [(d["times"][fo[i]:fo[i + 1]], d["angles"][fo[i]:fo[i + 1]][:, cols],
              d["tags"][to[i]:to[i + 1]], overrides, args.slack)
@@ -150,14 +163,16 @@ def main(argv=None) -> int:
     else:
         results = [_work(j) for j in jobs]
     t_seg = time.perf_counter() - t0
-    res = np.array(results, np.int64).reshape(-1, 5)  # own, extra, segments, widened
+    # own, extra, segments, widened own and extra, tags at rest
+    res = np.array(results, np.int64).reshape(-1, 6)
     n_tags = np.diff(to)
 
     print(f"MSRC-12 segmentation, limbs {','.join(limbs)}"
           + (f", {' '.join(args.overrides)}" if args.overrides else "")
           + f": {len(jobs)} recordings ({int(d['n_skipped'])} files skipped), "
           f"load {t_load:.1f} s, segment {t_seg:.1f} s")
-    head = f"{'gesture':<28} {'files':>5} {'tags':>5} {'own %':>6} {'extra %':>7}"
+    head = (f"{'gesture':<28} {'files':>5} {'tags':>5} {'own %':>6} {'extra %':>7} "
+            f"{'at rest %':>9}")
     if args.slack:
         head += f"  {f'+{args.slack:g} s:':>7} {'own %':>6} {'extra %':>7}"
     print(head)

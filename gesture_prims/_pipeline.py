@@ -102,6 +102,22 @@ def reps_from_dataset_object(ds) -> Repetitions:
                        [(str(s.path), s.reason) for s in ds.skipped])
 
 
+def drop_unusable(reps: Repetitions) -> Repetitions:
+    """`reps` without the gestures of fewer than 2 repetitions (no covariance), each
+    named in `skipped` (e.g. one MSRC-12 subject who did a gesture once)."""
+    keep = [g for g, x in enumerate(reps.x) if x.shape[0] >= 2]
+    if not keep:
+        raise InputError(f"no gesture has 2 or more repetitions (of {len(reps.names)}); "
+                         "the covariance needs at least 2")
+    skipped = reps.skipped + [
+        (f"gesture {name!r}", f"{x.shape[0]} repetition(s); at least 2 are needed for a "
+                              "covariance") for name, x in zip(reps.names, reps.x, strict=True)
+        if x.shape[0] < 2]
+    return Repetitions([reps.names[g] for g in keep], [reps.x[g] for g in keep],
+                       [reps.subjects[g] for g in keep], [reps.sources[g] for g in keep],
+                       reps.limbs, skipped)
+
+
 def reps_from_recordings(folder: Path, cfg: Config) -> Repetitions:
     """Every recording named in `folder/manifest.csv`: angles, segments, labels (by
     overlap with the manifest's frames where it has them), resampled."""
@@ -165,8 +181,13 @@ def reps_from_dataset(folder: Path) -> Repetitions:
 
 
 def load_repetitions(cfg: Config, workdir: Path) -> Repetitions:
-    """The config's dataset as resampled repetitions; the simulated one is written to
-    `workdir/data` first (recordings in the recorder's format, the whole chain runs)."""
+    """The config's dataset as resampled repetitions (gestures of fewer than 2 named in
+    `skipped` and left out); the simulated one is written to `workdir/data` first
+    (recordings in the recorder's format, the whole chain runs)."""
+    return drop_unusable(_load_repetitions(cfg, workdir))
+
+
+def _load_repetitions(cfg: Config, workdir: Path) -> Repetitions:
     d = cfg.dataset
     if d.source == "simulated":
         from .simulate import simulate_dataset

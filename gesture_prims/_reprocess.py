@@ -33,6 +33,7 @@ from ._files import write_bytes_atomic, write_json_atomic
 from ._pipeline import (
     Repetitions,
     analyse,
+    drop_unusable,
     reps_from_dataset,
     reps_from_msrc12,
     reps_from_recordings,
@@ -85,6 +86,10 @@ def input_key(kind: str, path: Path, cfg: Config) -> str:
 
 
 def _load(kind: str, path: Path, cfg: Config) -> Repetitions:
+    return drop_unusable(_load_kind(kind, path, cfg))
+
+
+def _load_kind(kind: str, path: Path, cfg: Config) -> Repetitions:
     if kind == "dataset":
         return reps_from_dataset(path)
     if kind == "recordings":
@@ -129,7 +134,8 @@ def reprocess(root: Path, out: Path, cfg: Config) -> dict:
     load_s: dict[str, float] = {}
     for i, (kind, path) in enumerate(inputs):
         _progress(i, len(inputs), f"loading {path.name}")
-        name = str(path.relative_to(root)).replace("/", "__") or root.name
+        rel = path.relative_to(root)
+        name = root.name if rel == Path(".") else str(rel).replace("/", "__")
         dest = out / name
         try:
             key = input_key(kind, path, cfg)

@@ -84,7 +84,7 @@ def report_text(analysis: Analysis, cfg: Config, figures: list[Path], wall: dict
         lines += ["- none drawn (" + (note or "output.figures = false") + ")"]
     if skipped:
         lines += ["", f"## Inputs skipped ({len(skipped)})", ""]
-        lines += [f"- `{Path(path).name}`: {why}" for path, why in skipped]
+        lines += [f"- `{path}`: {why}" for path, why in skipped]
     lines += ["", f"Wall time: {', '.join(f'{k} {v:.1f} s' for k, v in wall.items())}.", ""]
     return "\n".join(lines)
 

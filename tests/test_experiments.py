@@ -222,3 +222,23 @@ def test_reprocess_an_msrc12_folder_names_and_skips_its_bad_files(tmp_path):
     res = json.loads((out / "MicrosoftGestureDataset-RC__data" / "results.json").read_text())
     assert third.returncode == 1 and len(res["gestures"]) == 12
     assert res["gestures"][0]["name"] == "G1 lift outstretched arms/p05"
+
+
+def test_a_gesture_of_one_repetition_is_named_and_left_out():
+    """Per subject, one MSRC-12 subject did "Beat both" once: that gesture cannot have a
+    covariance and must not stop the others."""
+    from gesture_prims._errors import InputError
+    from gesture_prims._pipeline import Repetitions, drop_unusable
+
+    rng = np.random.default_rng(0)
+    reps = Repetitions(["a", "b/p23", "c"], [rng.normal(size=(r, 20, 4)) for r in (5, 1, 3)],
+                       [["p1"] * 5, ["p23"], ["p2"] * 3], [[""] * 5, [""], [""] * 3],
+                       skipped=[("x.csv", "no skeleton")])
+    kept = drop_unusable(reps)
+    assert kept.names == ["a", "c"] and [x.shape[0] for x in kept.x] == [5, 3]
+    assert kept.subjects == [["p1"] * 5, ["p2"] * 3]
+    assert kept.skipped == [("x.csv", "no skeleton"),
+                            ("gesture 'b/p23'", "1 repetition(s); at least 2 are needed for "
+                                                "a covariance")]
+    with pytest.raises(InputError, match="no gesture has 2 or more"):
+        drop_unusable(Repetitions(["b"], [rng.normal(size=(1, 20, 4))], [["p"]], [[""]]))

@@ -9,6 +9,7 @@ from . import _jax  # noqa: F401, I001  (float64 before anything else)
 from . import ingest, io, kinematics, recognition
 from ._criterion import criterion, mean_curve, reconstruct, sample_grid, total_error
 from ._errors import InputError
+from ._gradient import Gradient
 from ._primitives import Primitives, find_primitives, solver_message
 from ._resample import resample, resample_many
 from ._segment import SegmentParams, segment_gestures, split_repetitions
@@ -22,6 +23,7 @@ __all__ = [
     "io",
     "kinematics",
     "recognition",
+    "Gradient",
     "InputError",
     "Primitives",
     "SegmentParams",

@@ -2,36 +2,49 @@
 
 The paper moves primitives in one-sample steps (section 6.1) and notes that the
 result is a local minimum only. Here the k primitive times are continuous and
-refined with optimistix, for every k and every gesture in one vmapped solve.
+refined by a second-order least-squares solve, for every k, every start and every
+gesture of a batch in one compiled work queue.
 
 Parametrisation. The k interior times split [0, 1] into k + 1 gaps. With
 logits `z_0..z_k` (`z_k` pinned to 0, which removes the softmax's shift
 invariance) the gaps are
 
-    g_i = gap + (1 - (k + 1) gap) softmax(z)_i,      t_r = g_0 + ... + g_{r-1},
+    g_i = h + (1 - (k + 1) h) softmax(z)_i,      t_r = g_0 + ... + g_{r-1},
 
-so the times stay ordered inside (0, 1), at least `gap` apart, for any z.
-`gap` is a quarter of the sample spacing, below the spacing of any discrete
-start. Knot values come from `m~(t)` (the natural spline through the N mean
-samples), so E is smooth in the times.
+so for any z the times are ordered, at least one sample spacing `h = 1/(N - 1)`
+apart and at least `h` from the endpoints (DESIGN.md). Nearest samples of such
+times, rounded half up, are distinct interior samples (`nearest_samples`). Two
+knots closer than a sample would act as a derivative constraint, which the
+discrete methods cannot express; with `h` as the floor the result is a set. Knot
+values come from `m~(t)` (the natural spline through the N mean samples), so E is
+smooth in z. A start at adjacent samples (a gap of exactly `h`, an infinite logit)
+is moved apart by `START_FLOOR` of a sample first; the never-worse test below
+compares with E at the exact start.
 
-Solvers. The residuals `r_ij = sqrt(w_i beta_i(t_j)) (m_i(t_j) - c_i(t_j))`, with
-`E = sum r^2`, suit Levenberg-Marquardt (`optx.least_squares`,
-``solver="levenberg-marquardt"``); BFGS (`optx.minimise`, ``solver="bfgs"``, the
-default) minimises E directly. `experiments/compare_methods.py` runs both on the same
-problems (the simulated eight gestures, density "det", k = 1..10, one start at the
-local solution, 2-core CPU, after compilation): BFGS 0.26 s, LM 3.6 s, the same
-median E / E_local at k = 10 (0.729), and the same worst case. Earlier runs on other
-data had LM ending higher (0.85-0.89 against BFGS 0.83) and hitting its step limit.
-BFGS is the default: as good, about ten times faster.
+Solvers (`Gradient.solver`). The residuals `r_ij = sqrt(w_i beta_i(t_j)) (m_i(t_j) -
+c_i(t_j))`, `E = sum r^2`:
+
+- ``"levenberg-marquardt"`` (default): `_solver.CholeskyLevenbergMarquardt`, the
+  exact Jacobian (forward mode) and the k x k normal equations, Nielsen's damping.
+  It stops when an accepted step lowers E by at most `rtol E + atol`.
+- ``"bfgs"``: `optx.BFGS` on E (the gradient by reverse mode, a backtracking line
+  search); `rtol`, `atol` as optimistix's Cauchy test.
+
+`experiments/compare_methods.py` runs both on the same starts (steps, wall time, E).
+
+Work queue. Problems (gesture, start, k) need from 3 to over a hundred steps. A
+vmapped `while_loop` would run every problem as long as the slowest; here a fixed
+number of slots runs one loop (`solve_queue`): each iteration is one solver step
+of every slot, and a slot whose problem has ended writes its result and takes the
+next problem (the solver's `init` only builds the state, so a restart costs
+nothing). The slowest problem then holds up one slot, not the batch.
 
 Starts. E has several basins, and the local solution is not always in the
-deepest. Every k is solved from `n_starts` starts at once and the best end
-kept: start 0 is the local solution; for k <= `SEED_MAX_K` the others are the
-best distinct subsets of a coarse-grid exhaustive search (at most
-`SEED_SUBSETS` subsets per k: the full grid for k <= 2 at N = 100, every third
-sample for k = 3), which finds the global basin; for larger k they are the
-local solution jittered by a few samples and random ordered times (fixed seed).
+deepest. Every k is solved from `n_starts` starts and the best end kept: start 0
+is the local solution; for k <= `SEED_MAX_K` the others are the best distinct
+subsets of a coarse-grid exhaustive search (at most `SEED_SUBSETS` subsets per k),
+which finds the global basin; for larger k they are the local solution jittered by
+a few samples and random ordered times (`seed`).
 
 A solve that fails, or whose best end is no better than the local start,
 keeps the local start: the result is never worse than the local solution, and
@@ -39,7 +52,10 @@ such a k is flagged in `Primitives.kept_start` with the solver's code in
 `Primitives.solver_result`.
 """
 
+import dataclasses
+import functools
 import itertools
+from collections.abc import Callable
 from math import comb
 from typing import Literal
 
@@ -51,135 +67,383 @@ from jaxtyping import Array, Bool, Float, Int
 
 from . import _jax  # noqa: F401  (float64)
 from ._criterion import sample_grid
-from ._select import JIT_OPTIONS
+from ._errors import InputError
+from ._solver import CholeskyLevenbergMarquardt
 from ._spline import Boundary, spline_evaluate, spline_moments
 
 Solver = Literal["levenberg-marquardt", "bfgs"]
 SOLVERS = ("levenberg-marquardt", "bfgs")
-GAP_FRACTION = 0.25  # minimum gap between knots, in sample spacings
+GAP_FRACTION = 1.0  # minimum gap between knots (and to the endpoints), in sample spacings
+START_FLOOR = 0.01  # a start's gaps are widened to at least (1 + this) sample spacings
 MAX_STEPS = 128
 SEED_MAX_K = 3  # seed starts from a coarse exhaustive search up to this k
-SEED_SUBSETS = 8192  # most subsets evaluated per k for seeding
+SEED_SUBSETS = 512  # most subsets evaluated per k for seeding (a grid of every few samples)
 JITTER_SAMPLES = 2.0  # standard deviation of the jittered starts, in samples
+MAX_SLOTS = 256  # slots of the work queue: one per 8 problems, at least 16, at most this
+MIN_SLOTS = 16
+BUCKET_K = 5  # k up to this in a queue of its own, of capacity BUCKET_K
+PROBLEMS_PER_SLOT = 8
+
+
+@dataclasses.dataclass(frozen=True)
+class Gradient:
+    """The gradient method and its options: pass it as `find_primitives(...,
+    method=gp.Gradient(...))`; ``method="gradient"`` is `Gradient()`.
+
+    - `solver`: ``"levenberg-marquardt"`` (default) or ``"bfgs"`` (see `_gradient.py`).
+    - `n_starts`: starts per k, the local solution first (default 8).
+    - `seed`: seed of the random starts (default 0).
+    - `rtol`, `atol`: the solve of one start ends when a step lowers E by at most
+      `rtol * E + atol` (Levenberg-Marquardt; defaults 1e-6 and 0: E to about six
+      digits, far below the differences between basins), or by optimistix's Cauchy
+      test with these tolerances (BFGS).
+    - `max_steps`: the most solver steps per start (default 128); a start that
+      reaches it keeps its end when that is better (its code says so).
+    - `race_steps`, `survivors`: after `race_steps` steps of every start (default 10),
+      only the local start and the `survivors - 1` lowest-E others of each k go on
+      (default 3 in all); `race_steps = 0` runs every start to its end.
+    """
+
+    solver: Solver = "levenberg-marquardt"
+    n_starts: int = 8
+    seed: int = 0
+    rtol: float = 1e-6
+    atol: float = 0.0
+    max_steps: int = MAX_STEPS
+    race_steps: int = 10
+    survivors: int = 3
+
+    def __post_init__(self):
+        if self.solver not in SOLVERS:
+            raise InputError(f"solver: expected one of {SOLVERS}, got {self.solver!r}")
+        for name in ("n_starts", "max_steps", "survivors"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < 1:
+                raise InputError(f"{name}: expected a positive integer, got {value!r}")
+        for name in ("seed", "race_steps"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int | np.integer) or (
+                    name == "race_steps" and value < 0):
+                raise InputError(f"{name}: expected an integer{' >= 0' * (name != 'seed')}, "
+                                 f"got {value!r}")
+        for name in ("rtol", "atol"):
+            value = getattr(self, name)
+            if (isinstance(value, bool) or not isinstance(value, int | float | np.floating)
+                    or not np.isfinite(value) or value < 0):
+                raise InputError(f"{name}: expected a finite number >= 0, got {value!r}")
+        if self.rtol == 0 and self.atol == 0:
+            raise InputError("rtol, atol: expected at least one > 0 (else no solve ends "
+                             "before max_steps)")
+
+    def optimistix_solver(self):
+        """The optimistix solver object this configures."""
+        if self.solver == "bfgs":
+            return optx.BFGS(rtol=self.rtol, atol=self.atol)
+        return CholeskyLevenbergMarquardt(rtol=self.rtol, atol=self.atol)
 
 
 def min_gap(n_samples: int) -> float:
-    """Smallest distance the parametrisation allows between two knots."""
+    """Smallest distance the parametrisation allows between two knots (and to the ends)."""
     return GAP_FRACTION / (n_samples - 1)
 
 
-def times_to_logits(
-    times: Float[Array, " C"], k: Int[Array, ""], gap: float
+def times_to_params(
+    times: Float[Array, " C"], k: Int[Array, ""], gap: float, floor: float = 0.0
 ) -> Float[Array, " C+1"]:
-    """Logits of sorted times `times[:k]` (the rest ignored), `z_k = 0` (inverse of
-    `logits_to_knots`)."""
+    """Parameters `q` `(C + 1,)` of sorted times `times[:k]` (the rest ignored; inverse of
+    `params_to_knots`, `q` normalised to unit length, zero past k). Gaps narrower than
+    `gap + floor` are widened to that first (then the times are those of the widened
+    gaps, renormalised to sum to 1)."""
     cap = times.shape[0]
     slot = jnp.arange(cap + 1)
     inner = jnp.where(jnp.arange(cap) < k, times, 1.0)
     knots = jnp.concatenate([jnp.zeros(1, times.dtype), inner, jnp.ones(1, times.dtype)])
     gaps = jnp.diff(knots)  # (cap + 1,), gap r between knot r and r + 1; zero past k
-    free = jnp.maximum(gaps - gap, 1e-300)
-    z = jnp.log(free) - jnp.log(free[k])
-    return jnp.where(slot < k, z, 0.0)
+    free = jnp.where(slot <= k, jnp.maximum(gaps - gap, floor), 0.0)
+    return jnp.sqrt(free / jnp.sum(free))
 
 
-def logits_to_knots(
-    z: Float[Array, " C+1"], k: Int[Array, ""], gap: float
+def params_to_knots(
+    q: Float[Array, " C+1"], k: Int[Array, ""], gap: float
 ) -> Float[Array, " C+2"]:
-    """Knot times `0, t_1, ..., t_k, 1` (then padding) from gap logits."""
-    slot = jnp.arange(z.shape[0])
+    """Knot times `0, t_1, ..., t_k, 1` (then padding) from the parameters `q`: gap `i`
+    is `h + (1 - (k + 1) h) q_i^2 / sum_j q_j^2` (j <= k)."""
+    slot = jnp.arange(q.shape[0])
     active = slot <= k
-    z = jnp.where(slot == k, 0.0, z)
-    p = jax.nn.softmax(jnp.where(active, z, -jnp.inf))
+    w = jnp.where(active, q * q, 0.0)
+    p = w / (jnp.sum(w) + jnp.finfo(q.dtype).tiny)
     gaps = jnp.where(active, gap + (1.0 - (k + 1) * gap) * p, 0.0)
-    knots = jnp.concatenate([jnp.zeros(1, z.dtype), jnp.cumsum(gaps)])
+    knots = jnp.concatenate([jnp.zeros(1, q.dtype), jnp.cumsum(gaps)])
     return jnp.where(jnp.arange(knots.shape[0]) >= k + 1, 1.0, knots)
 
 
-def _residuals(z, args):
-    mean, sqrt_wbeta, mean_moments, k, gap, boundary = args
-    grid = sample_grid(mean.shape[0], mean.dtype)
-    x = logits_to_knots(z, k, gap)
-    y = spline_evaluate(grid, mean, mean_moments, mean.shape[0], x)  # m~(x)
+def nearest_samples(times: Float[Array, "... K"], n_samples: int) -> Int[Array, "... K"]:
+    """The nearest grid sample of each primitive time, half a sample rounded up, -1 for NaN.
+
+    For times at least one sample spacing apart and from the endpoints (every result of
+    the gradient method) these are distinct interior samples: `u = t (N - 1)` gives
+    `u_{r+1} >= u_r + 1`, so `floor(u_{r+1} + 1/2) >= floor(u_r + 1/2) + 1`. A last pass
+    keeps them distinct where rounding of the times breaks that by an ulp."""
+    times = jnp.asarray(times)
+    valid = ~jnp.isnan(times)
+    u = jnp.where(valid, times, 2.0) * (n_samples - 1)
+    order = jnp.argsort(u, axis=-1)
+    srt = jnp.take_along_axis(u, order, axis=-1)
+    idx = jnp.floor(srt + 0.5).astype(jnp.int32)
+    rank = jnp.arange(idx.shape[-1], dtype=jnp.int32)
+    idx = jax.lax.cummax(idx - rank, axis=idx.ndim - 1) + rank  # strictly increasing
+    idx = jnp.clip(idx, 1, n_samples - 2)
+    out = jnp.zeros_like(idx)
+    out = jnp.put_along_axis(out, order, idx, axis=-1, inplace=False)
+    return jnp.where(valid, out, -1)
+
+
+def _mean_at(mean: Float[Array, "N D"], moments: Float[Array, "N D"],
+             x: Float[Array, " M"]) -> Float[Array, "M D"]:
+    """`m~(x)`: the natural spline through the mean samples (moments `moments`) at times
+    `x` in [0, 1]; the grid is uniform, so the piece of `x` is `floor(x (N - 1))`."""
+    n = mean.shape[0]
+    h = 1.0 / (n - 1)
+    i = jnp.clip(jnp.floor(x * (n - 1)).astype(jnp.int32), 0, n - 2)
+    u = (x - i * h) / h
+    v = 1.0 - u
+    return (mean[i] * v[:, None] + mean[i + 1] * u[:, None]
+            + h * h / 6.0 * (moments[i] * (v * v * v - v)[:, None]
+                             + moments[i + 1] * (u * u * u - u)[:, None]))
+
+
+def _knot_residuals(x, mean, sqrt_wbeta, mean_moments, k, boundary):
+    """`sqrt(w beta) (m - c)` `(N, D)` of the reconstruction through knot times `x`
+    `(C + 2,)` (`0, t_1..t_k, 1`, padding) with values `m~(x)`."""
+    n = mean.shape[0]
+    grid = sample_grid(n, mean.dtype)
+    y = _mean_at(mean, mean_moments, x)
     moments = spline_moments(x, y, k + 2, boundary)
     recon = spline_evaluate(x, y, moments, k + 2, grid)
     return sqrt_wbeta * (mean - recon)
 
 
-def _refine_one(mean, wbeta, start, k, boundary, solver, rtol, atol, max_steps):
-    """Refine one gesture's k sorted start times `start[:k]` (`start` has capacity C)."""
-    n = mean.shape[0]
-    gap = min_gap(n)
-    grid = sample_grid(n, mean.dtype)
-    mean_moments = spline_moments(grid, mean, n, "natural")
-    args = (mean, jnp.sqrt(wbeta), mean_moments, k, gap, boundary)
-    z0 = times_to_logits(start, k, gap)
+def _residuals(z, args, gap, boundary):
+    """The residuals `(N, D)` at logits `z`; `args = (mean, sqrt_wbeta, mean_moments, k)`
+    of one problem, `gap` and `boundary` static."""
+    mean, sqrt_wbeta, mean_moments, k = args
+    return _knot_residuals(params_to_knots(z, k, gap), mean, sqrt_wbeta, mean_moments, k,
+                           boundary)
 
-    def energy(z, args):
-        return jnp.sum(_residuals(z, args) ** 2)
 
-    if solver == "bfgs":
-        sol = optx.minimise(energy, optx.BFGS(rtol=rtol, atol=atol), z0, args,
-                            max_steps=max_steps, throw=False)
-    else:
-        sol = optx.least_squares(_residuals, optx.LevenbergMarquardt(rtol=rtol, atol=atol), z0,
-                                 args, max_steps=max_steps, throw=False)
-    e0 = energy(z0, args)
-    e1 = energy(sol.value, args)
-    # a solve that ran out of steps still moved downhill: keep its end if it is better
-    usable = (sol.result == optx.RESULTS.successful) | (
-        sol.result == optx.RESULTS.nonlinear_max_steps_reached)
-    ok = usable & jnp.isfinite(e1) & (e1 < e0)
-    z = jnp.where(ok, sol.value, z0)
-    times = logits_to_knots(z, k, gap)[1:-1]
-    times = jnp.where(ok, times, start)  # exactly the start when kept
-    times = jnp.where(jnp.arange(times.shape[0]) < k, times, jnp.nan)
-    return times, jnp.where(ok, e1, e0), sol.result._value, ~ok, sol.stats["num_steps"]
+def _times_energy(times, k, mean, sqrt_wbeta, mean_moments, boundary):
+    """E at the exact sorted times `times[:k]` `(C,)` (NaN padded)."""
+    cap = times.shape[0]
+    inner = jnp.where(jnp.arange(cap) < k, times, 1.0)
+    x = jnp.concatenate([jnp.zeros(1, times.dtype), inner, jnp.ones(1, times.dtype)])
+    r = _knot_residuals(x, mean, sqrt_wbeta, mean_moments, k, boundary)
+    return jnp.sum(r * r)
+
+
+def queue_slots(n_problems: int) -> int:
+    """Slots of the work queue for `n_problems` (static)."""
+    return max(1, min(n_problems, MAX_SLOTS, max(MIN_SLOTS, n_problems // PROBLEMS_PER_SLOT)))
+
+
+def solve_queue(
+    solver: optx.AbstractLeastSquaresSolver | optx.AbstractMinimiser,
+    fn: Callable,
+    y0: Float[Array, "P n"],
+    load: Callable[[Int[Array, " S"]], object],
+    max_steps: int,
+    slots: int,
+) -> tuple[Float[Array, "P n"], Int[Array, " P"], Int[Array, " P"]]:
+    """Run an optimistix solver on `P` problems, `slots` at a time (a work queue).
+
+    **Arguments:**
+
+    - `solver`: an optimistix least-squares solver or minimiser whose state is a pytree
+      of arrays (`CholeskyLevenbergMarquardt`, `optx.BFGS`).
+    - `fn`: `fn(y, args) -> (out, aux)`, as optimistix's solvers call it.
+    - `y0`: `(P, n)` the start of each problem.
+    - `load`: problem indices `(S,)` -> the `args` of those problems (leading axis S).
+    - `max_steps`: the most steps of one problem; `slots`: static.
+
+    **Returns:** `(y (P, n), result code (P,), steps (P,))`: each problem's end (the
+    solver's `postprocess`), its optimistix result code (`nonlinear_max_steps_reached`
+    where `max_steps` stopped it) and the steps it took.
+    """
+    n_problems = y0.shape[0]
+    tags = frozenset()
+    args0 = load(jnp.zeros(1, jnp.int32))
+    f_struct, aux_struct = jax.eval_shape(
+        lambda: fn(y0[0], jax.tree.map(lambda a: a[0], args0)))
+
+    def init(y, args):
+        return solver.init(fn, y, args, {}, f_struct, aux_struct, tags)
+
+    def step(y, args, state):
+        y, state, _ = solver.step(fn, y, args, {}, state, tags)
+        done, result = solver.terminate(fn, y, args, {}, state, tags)
+        end, _, _ = solver.postprocess(fn, y, None, args, {}, state, tags, result)
+        return y, state, done, result._value, end
+
+    def where(mask, new, old):
+        return jax.tree.map(
+            lambda a, b: jnp.where(mask.reshape((-1,) + (1,) * (a.ndim - 1)), a, b), new, old)
+
+    index = jnp.arange(slots, dtype=jnp.int32)
+    src = jnp.clip(index, 0, n_problems - 1)
+    lane = dict(y=y0[src], state=jax.vmap(init)(y0[src], load(src)), problem=src,
+                steps=jnp.zeros(slots, jnp.int32), active=index < n_problems)
+    out = (jnp.zeros_like(y0), jnp.zeros(n_problems, jnp.int32),
+           jnp.zeros(n_problems, jnp.int32))
+    capped = optx.RESULTS.nonlinear_max_steps_reached._value
+
+    def body(carry):
+        lane, out, next_problem = carry
+        # the arguments are gathered again every step (cheaper than carrying them)
+        y, state, done, code, end = jax.vmap(step)(lane["y"], load(lane["problem"]),
+                                                   lane["state"])
+        steps = lane["steps"] + 1
+        over = ~done & (steps >= max_steps)
+        finish = lane["active"] & (done | over)
+        code = jnp.where(over, capped, code)
+        dest = jnp.where(finish, lane["problem"], n_problems)  # out of range: dropped
+        out = (out[0].at[dest].set(end, mode="drop"),
+               out[1].at[dest].set(code.astype(jnp.int32), mode="drop"),
+               out[2].at[dest].set(steps, mode="drop"))
+        nxt = next_problem + jnp.cumsum(finish, dtype=jnp.int32) - 1
+        src = jnp.clip(nxt, 0, n_problems - 1)
+        new_y = y0[src]
+        lane = dict(
+            y=where(finish, new_y, y),
+            state=where(finish, jax.vmap(init)(new_y, load(src)), state),
+            problem=jnp.where(finish, src, lane["problem"]),
+            steps=jnp.where(finish, 0, steps),
+            active=jnp.where(finish, nxt < n_problems, lane["active"]),
+        )
+        return lane, out, next_problem + jnp.sum(finish, dtype=jnp.int32)
+
+    _, out, _ = jax.lax.while_loop(lambda c: jnp.any(c[0]["active"]), body,
+                                   (lane, out, jnp.asarray(slots, jnp.int32)))
+    return out
 
 
 def refine_batch(
     mean: Float[Array, "B N D"],
     wbeta: Float[Array, "B N D"],
-    start: Float[Array, "B K C"],
+    start: Float[Array, "B S K C"],
     boundary: Boundary,
-    solver: Solver = "levenberg-marquardt",
-    rtol: float = 1e-8,
-    atol: float = 1e-10,
-    max_steps: int = MAX_STEPS,
+    options: Gradient = Gradient(),
 ) -> tuple[
-    Float[Array, "B K C"], Float[Array, "B K"], Int[Array, "B K"], Bool[Array, "B K"],
-    Int[Array, "B K"],
+    Float[Array, "B S K C"], Float[Array, "B S K"], Int[Array, "B S K"], Bool[Array, "B S K"],
+    Int[Array, "B S K"],
 ]:
-    """Refine the start times of every gesture and every k = 1..K in one vmapped solve.
+    """Refine the start times of every gesture, start and k = 1..K in one work queue.
 
     **Arguments:**
 
     - `mean`: mean trajectories, `(B, N, D)`, degrees.
     - `wbeta`: weighted density `w_i beta_i(t_j)`, `(B, N, D)`.
-    - `start`: row k - 1 holds the k sorted start times (the local solution with
-      k primitives), NaN padded to capacity `C >= K`; shape `(B, K, C)`.
-    - `boundary`, `solver`, `max_steps`: static; `rtol`, `atol`: solver tolerances.
-      The vmapped solve runs until its slowest problem stops, so `max_steps`
-      bounds the time; a solve stopped by it keeps its end when that is better.
+    - `start`: `start[b, s, k - 1]` holds the k sorted start times of start s, NaN
+      padded to capacity `C >= K`; shape `(B, S, K, C)`.
+    - `boundary`, `options` (a `Gradient`): static.
 
-    **Returns:** sorted refined times `(B, K, C)` (NaN padded), E `(B, K)`, the
-    optimistix result code `(B, K)`, whether the start was kept `(B, K)`, and
-    the solver steps taken `(B, K)`.
+    **Returns:** sorted refined times `(B, S, K, C)` (NaN padded; exactly the start where
+    the solve did not lower E below E at the start), E `(B, S, K)`, the optimistix
+    result code `(B, S, K)`, whether the start was kept `(B, S, K)`, and the solver
+    steps taken `(B, S, K)`.
     """
-    ks = jnp.arange(1, start.shape[1] + 1)
+    b, n_starts, k_max, cap = start.shape
+    n = mean.shape[1]
+    gap = min_gap(n)
+    grid = sample_grid(n, mean.dtype)
+    mean_moments = jax.vmap(lambda m: spline_moments(grid, m, n, "natural"))(mean)
+    sqrt_wbeta = jnp.sqrt(wbeta)
+    solver = options.optimistix_solver()
+    parts = []
+    for lo, hi in _k_buckets(k_max):
+        # the problems with lo <= k <= hi, in a queue of capacity hi (a step's cost grows
+        # with the capacity: parameters, knots, Jacobian columns)
+        n_k = hi - lo + 1
+        n_problems = b * n_starts * n_k
+        gesture = jnp.arange(n_problems, dtype=jnp.int32) // (n_starts * n_k)
+        ks = jnp.arange(n_problems, dtype=jnp.int32) % n_k + lo
+        flat_start = start[:, :, lo - 1:hi, :hi].reshape(n_problems, hi)
+        z0 = jax.vmap(lambda t, k: times_to_params(t, k, gap, START_FLOOR * gap))(
+            flat_start, ks)
 
-    def per_gesture(mean, wbeta, start):
-        return jax.vmap(_refine_one, in_axes=(None, None, 0, 0) + (None,) * 5)(
-            mean, wbeta, start, ks, boundary, solver, rtol, atol, max_steps
-        )
+        def load(index, gesture=gesture, ks=ks):
+            g = gesture[index]
+            return (mean[g], sqrt_wbeta[g], mean_moments[g], ks[index])
 
-    return jax.vmap(per_gesture)(mean, wbeta, start)
+        if options.solver == "bfgs":
+            def fn(z, args):
+                return jnp.sum(_residuals(z, args, gap, boundary) ** 2), None
+        else:
+            def fn(z, args):
+                return _residuals(z, args, gap, boundary), None
+        race = options.race_steps
+        if n_starts <= options.survivors or not 0 < race < options.max_steps:
+            z, code, steps = solve_queue(solver, fn, z0, load, options.max_steps,
+                                         queue_slots(n_problems))
+        else:
+            z, code, steps = _race(
+                solver, fn, z0, load, options, (b, n_starts, n_k),
+                lambda z, p, load=load: jnp.sum(_residuals(z, load(p), gap, boundary) ** 2))
+
+        def finish(z, t0, k, code, g):
+            args = (mean[g], sqrt_wbeta[g], mean_moments[g], k)
+            e0 = _times_energy(t0, k, mean[g], sqrt_wbeta[g], mean_moments[g], boundary)
+            e1 = jnp.sum(_residuals(z, args, gap, boundary) ** 2)
+            # a solve that ran out of steps still moved downhill: keep its end if better
+            usable = (code == optx.RESULTS.successful._value) | (
+                code == optx.RESULTS.nonlinear_max_steps_reached._value)
+            ok = usable & jnp.isfinite(e1) & (e1 < e0)
+            times = jnp.where(ok, params_to_knots(z, k, gap)[1:-1], t0)
+            times = jnp.where(jnp.arange(times.shape[0]) < k, times, jnp.nan)
+            return jnp.pad(times, (0, cap - times.shape[0]), constant_values=jnp.nan), \
+                jnp.where(ok, e1, e0), ~ok
+
+        times, e, kept = jax.vmap(finish)(z, flat_start, ks, code, gesture)
+        shape = (b, n_starts, n_k)
+        parts.append((times.reshape(shape + (cap,)), e.reshape(shape), code.reshape(shape),
+                      kept.reshape(shape), steps.reshape(shape)))
+    return tuple(jnp.concatenate(arrays, axis=2) for arrays in zip(*parts, strict=True))
 
 
-refine_times = jax.jit(refine_batch, static_argnames=("boundary", "solver", "max_steps"),
-                       compiler_options=JIT_OPTIONS or None)
-"""`refine_batch` compiled (with the selection's `JIT_OPTIONS`); inside another jit (the
-per-device blocks of `gesture_prims._parallel`) call `refine_batch`."""
+def _k_buckets(k_max: int) -> list[tuple[int, int]]:
+    """The ranges `(lo, hi)` of k solved together: k <= 5 in one queue, the rest in
+    another, when there are more than 5."""
+    split = BUCKET_K
+    return [(1, k_max)] if k_max <= split else [(1, split), (split + 1, k_max)]
+
+
+def _race(solver, fn, z0, load, options: Gradient, shape, energy):
+    """`solve_queue` in two rounds: every start for `race_steps` steps, then only the
+    local start (start 0) and the `survivors - 1` lowest-E others of each (gesture, k)
+    that had not ended, to the end (successive halving: the starts that trail after a
+    few steps rarely win, and they are the slow ones). A start left out keeps the end
+    of its first round, with the code `nonlinear_max_steps_reached`."""
+    b, n_starts, k_max = shape
+    n_problems = z0.shape[0]
+    capped = optx.RESULTS.nonlinear_max_steps_reached._value
+    z1, code1, steps1 = solve_queue(solver, fn, z0, load, options.race_steps,
+                                    queue_slots(n_problems))
+    e1 = jax.vmap(energy)(z1, jnp.arange(n_problems, dtype=jnp.int32)).reshape(shape)
+    running = (code1 == capped).reshape(shape)
+    start = jnp.arange(n_starts)[None, :, None]
+    key = jnp.where(start == 0, -jnp.inf, jnp.where(running & jnp.isfinite(e1), e1, jnp.inf))
+    pick = jnp.argsort(key, axis=1)[:, : options.survivors]  # (B, m, K)
+    problem = ((jnp.arange(b)[:, None, None] * n_starts + pick) * k_max
+               + jnp.arange(k_max)[None, None, :]).reshape(-1).astype(jnp.int32)
+    z2, code2, steps2 = solve_queue(solver, fn, z1[problem], lambda i: load(problem[i]),
+                                    options.max_steps - options.race_steps,
+                                    queue_slots(problem.shape[0]))
+    return (z1.at[problem].set(z2), code1.at[problem].set(code2),
+            steps1.at[problem].add(steps2))
+
+
+refine_times = jax.jit(refine_batch, static_argnames=("boundary", "options"))
+"""`refine_batch` compiled; inside another jit (the per-device blocks of
+`gesture_prims._parallel`) call `refine_batch`. (The selection's `JIT_OPTIONS` make
+this loop slower: its Jacobian products want the fusions they turn off.)"""
 
 
 def _coarse_subsets(n: int, k: int) -> np.ndarray:
@@ -192,6 +456,25 @@ def _coarse_subsets(n: int, k: int) -> np.ndarray:
     subsets = np.fromiter(itertools.chain.from_iterable(itertools.combinations(points, k)),
                           np.int32).reshape(-1, k)
     return subsets, stride
+
+
+@functools.partial(jax.jit, static_argnames="boundary")
+def _subset_energies(
+    mean: Float[Array, "B N D"], wbeta: Float[Array, "B N D"], times: Float[Array, "C k"],
+    boundary: Boundary,
+) -> Float[Array, "B C"]:
+    """E of every gesture for every set of `k` sorted primitive times `times` (rows)."""
+    n = mean.shape[1]
+    grid = sample_grid(n, mean.dtype)
+    k = times.shape[1]
+
+    def one(mean, wbeta):
+        moments = spline_moments(grid, mean, n, "natural")
+        sqrt_wbeta = jnp.sqrt(wbeta)
+        return jax.vmap(lambda t: _times_energy(t, k, mean, sqrt_wbeta, moments, boundary))(
+            times)
+
+    return jax.vmap(one)(mean, wbeta)
 
 
 def _distinct_best(errors: np.ndarray, subsets: np.ndarray, count: int, spacing: int):
@@ -221,8 +504,6 @@ def start_times(
     `local_sorted` `(B, K, K)`: row k - 1 the sorted local solution times with k
     primitives (NaN padded); it is start 0.
     """
-    from ._exhaustive import errors_of_subsets  # noqa: PLC0415 (avoid an import cycle)
-
     b, k_max, _ = local_sorted.shape
     n = mean.shape[1]
     rng = np.random.default_rng(seed)
@@ -233,10 +514,8 @@ def start_times(
     for k in range(1, k_max + 1):
         if k <= SEED_MAX_K:
             subsets, stride = _coarse_subsets(n, k)
-            knots = np.zeros((subsets.shape[0], k + 2), np.int32)
-            knots[:, 1:-1] = subsets
-            knots[:, -1] = n - 1
-            errors = errors_of_subsets(mean, wbeta, knots, k + 2, boundary)
+            errors = np.asarray(_subset_energies(mean, wbeta, jnp.asarray(subsets / (n - 1)),
+                                                 boundary))
             for g in range(b):
                 best = _distinct_best(errors[g], subsets, n_starts - 1, 2 * stride)
                 starts[g, 1:, k - 1, :k] = best / (n - 1)
@@ -245,9 +524,10 @@ def start_times(
         jitter = base + rng.normal(scale=JITTER_SAMPLES * spacing, size=(b, n_starts - 1, k))
         uniform = rng.uniform(0.0, 1.0, size=(b, n_starts - 1, k))
         trial = np.where((np.arange(n_starts - 1) % 2 == 0)[None, :, None], jitter, uniform)
-        # sorted in [0, 1], then squeezed so every gap is at least half a sample (> gap)
-        half = 0.5 * spacing
+        # sorted in [0, 1], then squeezed so every gap (and the distance to each end) is
+        # at least one sample spacing, the floor of the parametrisation
+        wide = min((1.0 + START_FLOOR) * spacing, 1.0 / (k + 1))
         trial = np.sort(np.clip(trial, 0.0, 1.0), axis=-1)
-        trial = trial * (1.0 - (k + 1) * half) + half * (1 + np.arange(k))
+        trial = trial * (1.0 - (k + 1) * wide) + wide * (1 + np.arange(k))
         starts[:, 1:, k - 1, :k] = trial
     return starts

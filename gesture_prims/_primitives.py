@@ -13,7 +13,7 @@ from . import _jax  # noqa: F401  (float64)
 from ._criterion import DEFAULT_WEIGHTS
 from ._errors import InputError
 from ._exhaustive import check_feasible, exhaustive_primitives
-from ._gradient import SOLVERS, Solver, refine_times, start_times
+from ._gradient import Gradient, Solver, nearest_samples, refine_times, start_times
 from ._select import capacity, select_primitives
 from ._spline import Boundary
 from ._validate import check_boundary, check_samples, check_weights, float_array
@@ -69,10 +69,29 @@ def _index_times(indices, n_samples, dtype):
     return jnp.where(indices >= 0, indices.astype(dtype) / (n_samples - 1), jnp.nan)
 
 
-def validate_inputs(mean, beta, n_primitives, method, boundary, weights, threshold, solver,
-                    n_starts):
-    """Check the arguments of `find_primitives` (raising `InputError`); returns `mean` and
-    `beta` as arrays, the weights `w` `(D,)` and `K`."""
+def method_options(method, solver=None, n_starts=None, seed=None) -> tuple[str, Gradient]:
+    """`(method name, Gradient options)` from `find_primitives`' `method` (a name or a
+    `Gradient`) and its `solver`, `n_starts`, `seed` (None: the default)."""
+    given = {k: v for k, v in (("solver", solver), ("n_starts", n_starts), ("seed", seed))
+             if v is not None}
+    if isinstance(method, Gradient):
+        if given:
+            raise InputError(f"{', '.join(given)}: expected inside method=Gradient(...), "
+                             "not beside it")
+        return "gradient", method
+    if isinstance(method, str) and method in METHODS:
+        if given and method != "gradient":
+            raise InputError(f"{', '.join(given)}: options of method 'gradient', got "
+                             f"method={method!r}")
+        return method, Gradient(**given)
+    raise InputError(f"method: expected one of {METHODS} or a gp.Gradient(...), got "
+                     f"{method!r}")
+
+
+def validate_inputs(mean, beta, n_primitives, method, boundary, weights, threshold):
+    """Check the arguments of `find_primitives` (raising `InputError`; `method` a name,
+    see `method_options`); returns `mean` and `beta` as arrays, the weights `w` `(D,)`
+    and `K`."""
     if method not in METHODS:
         raise InputError(f"method: expected one of {METHODS}, got {method!r}")
     check_boundary(boundary)
@@ -98,11 +117,6 @@ def validate_inputs(mean, beta, n_primitives, method, boundary, weights, thresho
 
     if method == "exhaustive":
         check_feasible(n, k)
-    if solver not in SOLVERS:
-        raise InputError(f"solver: expected one of {SOLVERS}, got {solver!r}")
-    if int(n_starts) != n_starts or n_starts < 1:
-        raise InputError(f"n_starts: expected a positive integer, got {n_starts!r}")
-
     return mean, beta, w, k
 
 
@@ -110,13 +124,13 @@ def find_primitives(
     mean: Float[Array, "... N D"],
     beta: Float[Array, "... N D"],
     n_primitives: int = 10,
-    method: Method = "greedy",
+    method: Method | Gradient = "greedy",
     boundary: Boundary = "natural",
     weights: Sequence[float] | None = DEFAULT_WEIGHTS,
     threshold: float | None = None,
-    solver: Solver = "bfgs",
-    n_starts: int = 8,
-    seed: int = 0,
+    solver: Solver | None = None,
+    n_starts: int | None = None,
+    seed: int | None = None,
 ) -> Primitives:
     """Find the primitives of one gesture `(N, D)` or of a batch `(..., N, D)` at once.
 
@@ -129,16 +143,16 @@ def find_primitives(
     - `method`: ``"greedy"`` (paper section 6); ``"local"`` (greedy with the
       one-step local optimisation of section 6.1 after every new primitive);
       ``"gradient"`` (the local solution at every k refined over continuous
-      times with optimistix, never worse than its start); ``"exhaustive"``
-      (the optimum over all sample subsets at every k; small problems only).
+      times, never worse than its start: `Gradient()`, or a `gp.Gradient(...)` with
+      its options, see `Gradient`); ``"exhaustive"`` (the optimum over all sample
+      subsets at every k; small problems only).
     - `boundary`: reconstruction spline boundary, ``"natural"`` or ``"not-a-knot"``.
     - `weights`: the criterion's per-angle weights `w`, summing to 1 (eq. 11).
     - `threshold`: stop as soon as E falls below this (E with 0 primitives
       included); `n_used` then says how many primitives were used.
-    - `solver`: for ``"gradient"``: ``"bfgs"`` (`optx.minimise` with BFGS, the
-      default) or ``"levenberg-marquardt"`` (`optx.least_squares`).
-    - `n_starts`, `seed`: for ``"gradient"``: starts per k (the local solution
-      first, see `_gradient.py`) and the seed of the random ones.
+    - `solver`, `n_starts`, `seed`: for ``"gradient"``, shorthands for
+      `Gradient(solver=..., n_starts=..., seed=...)` (None: its defaults,
+      ``"levenberg-marquardt"``, 8, 0).
 
     **Returns:** a `Primitives` result; every field has the batch shape of `mean`
     in front.
@@ -146,14 +160,14 @@ def find_primitives(
     Calling this for every K up to 10 compiles once per method and boundary
     (then once per doubling of K: see `_select.capacity`).
     """
+    method, options = method_options(method, solver, n_starts, seed)
     mean, beta, w, k = validate_inputs(mean, beta, n_primitives, method, boundary, weights,
-                                       threshold, solver, n_starts)
+                                       threshold)
     n, d = mean.shape[-2:]
     batch = mean.shape[:-2]
     flat_mean = jnp.asarray(mean).reshape((-1, n, d))
     flat_wbeta = (jnp.asarray(beta, mean.dtype) * jnp.asarray(w, mean.dtype)).reshape((-1, n, d))
-    flat = solve_flat(flat_mean, flat_wbeta, k, method, boundary, threshold, solver,
-                      int(n_starts), seed)
+    flat = solve_flat(flat_mean, flat_wbeta, k, method, boundary, threshold, options)
     return unflatten(flat, batch)
 
 
@@ -169,9 +183,7 @@ def solve_flat(
     method: Method,
     boundary: Boundary,
     threshold: float | None,
-    solver: Solver,
-    n_starts: int,
-    seed: int,
+    options: Gradient = Gradient(),
     select=select_primitives,
     refine=refine_times,
 ) -> Primitives:
@@ -198,10 +210,10 @@ def solve_flat(
         per_k_times = _index_times(per_k, n, dtype)
     if method == "gradient":
         per_k_times, curve_k, solver_result, kept_start = _refine(
-            flat_mean, flat_wbeta, per_k, n, boundary, solver, n_starts, seed, refine
+            flat_mean, flat_wbeta, per_k, n, boundary, options, refine
         )
         curve = curve.at[:, 1:].set(curve_k)
-        per_k = jnp.where(per_k >= 0, jnp.rint(per_k_times * (n - 1)).astype(jnp.int32), -1)
+        per_k = nearest_samples(per_k_times, n)
         order = per_k[:, -1]
 
     if threshold is None:
@@ -236,7 +248,7 @@ def solve_flat(
     )
 
 
-def _refine(mean, wbeta, per_k, n, boundary, solver, n_starts, seed, refine=refine_times):
+def _refine(mean, wbeta, per_k, n, boundary, options: Gradient, refine=refine_times):
     """Refine from `n_starts` starts at every k, keep the best end; times back in
     selection order. Start 0 is the local solution, which a failed or no-better
     best end leaves in place (flagged)."""
@@ -247,22 +259,18 @@ def _refine(mean, wbeta, per_k, n, boundary, solver, n_starts, seed, refine=refi
     rank = jnp.argsort(jnp.argsort(local, axis=-1), axis=-1)  # sorted position of each slot
     local = jnp.sort(local, axis=-1)
     local = np.asarray(jnp.where(jnp.isinf(local), jnp.nan, local))
-    starts = start_times(mean, wbeta, local, n_starts, boundary, seed)  # (B, S, K, K)
+    n_starts = options.n_starts
+    starts = start_times(mean, wbeta, local, n_starts, boundary, options.seed)  # (B, S, K, K)
     starts = np.pad(starts, ((0, 0), (0, 0), (0, 0), (0, cap - k)), constant_values=np.nan)
-    rep = lambda a: jnp.repeat(a, n_starts, axis=0)  # noqa: E731
-    times, e, code, kept, _ = refine(
-        rep(mean), rep(wbeta), starts.reshape(b * n_starts, k, cap), boundary, solver
-    )
-    times = times.reshape(b, n_starts, k, cap)[..., :k]
-    e = e.reshape(b, n_starts, k)
-    code = code.reshape(b, n_starts, k)
+    times, e, code, kept, _ = refine(mean, wbeta, starts, boundary, options)
+    times = times[..., :k]
     e_local = e[:, 0]  # start 0 never ends worse than the local solution
     best = jnp.argmin(e, axis=1)  # (B, K), first (the local start) on ties
     pick = lambda a: jnp.take_along_axis(a, best[:, None], axis=1)[:, 0]  # noqa: E731
     e_best = pick(e)
     improved = e_best < e_local
     best = jnp.where(improved, best, 0)
-    kept = jnp.where(improved, False, kept.reshape(b, n_starts, k)[:, 0])
+    kept = jnp.where(improved, False, kept[:, 0])
     times = jnp.take_along_axis(times, best[:, None, :, None], axis=1)[:, 0]
     times = jnp.take_along_axis(times, rank, axis=-1)
     times = jnp.where(valid, times, jnp.nan)

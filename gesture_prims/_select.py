@@ -8,7 +8,9 @@ of primitives `k` is a traced value and the knot arrays have a fixed capacity
   index on ties, never an endpoint or a taken sample), recompute, repeat.
 - local (paper section 6.1): after each new primitive, evaluate every move of
   one primitive by one sample to either side (into a free sample) and take the
-  move that lowers E most; repeat until no single move lowers E. Candidate
+  move that lowers E most; repeat until no single move lowers E by more than
+  rounding (`local_tolerance`: 1e-10 of E, and 256 ulps of the sum E is a
+  difference of). Candidate
   moves are ordered by primitive time, the earlier-in-time move first and `-1`
   before `+1`; ties go to the first. A move never passes a neighbouring knot,
   so the sorted knot list stays sorted and is updated in place.
@@ -60,6 +62,8 @@ from ._spline import (
 # The local search stops after this many accepted moves even if E still falls
 # (it never does in practice: E strictly decreases over a finite set of states).
 MAX_LOCAL_MOVES = 100_000
+# A move must lower E by this fraction of E (and more than rounding: `local_tolerance`).
+LOCAL_RTOL = 1e-10
 # Slots of the local search's work queue: about one per 8 gestures, at least 16 and at
 # most 256 (measured on 2 CPU cores at B = 64, 256, 4096: fewer slots leave less
 # idle at the end, more amortise each step's fixed cost).
@@ -85,6 +89,22 @@ def _compiler_options() -> dict[str, str]:
 
 
 JIT_OPTIONS = _compiler_options()
+
+
+def local_tolerance(e: Float[Array, "..."], scale: Float[Array, "..."]) -> Float[Array, "..."]:
+    """How much a move of the local search must lower E to be taken (DESIGN.md: "by more
+    than rounding"): `LOCAL_RTOL * E + SCALE_RTOL * S`, `S = sum_ij w_i beta_ij m_ij^2`
+    (E of a reconstruction that is zero everywhere: the size of the numbers E is the
+    difference of).
+
+    The candidates' E is estimated from sums of that size (accurate to a few 1e-14 of
+    it), so below `SCALE_RTOL * S` a difference is rounding, whatever E is: a mean that
+    the spline through few knots reproduces exactly (a straight line) has E at
+    rounding level, where a test relative to E alone takes moves on noise. Above it a
+    move must gain `LOCAL_RTOL` of E, far below any difference the error curve shows.
+    Both are 256 ulps of the dtype, and at least 1e-10 relative to E."""
+    eps = float(jnp.finfo(e.dtype).eps)
+    return max(LOCAL_RTOL, 256 * eps) * e + 256 * eps * scale
 
 
 def capacity(k: int) -> int:
@@ -488,7 +508,8 @@ def _queue(
         knots, n, order = lane["knots"], lane["n"], lane["order"]
         best = jnp.argmin(errs, axis=1)  # first on ties
         e_best = jnp.take_along_axis(errs, best[:, None], axis=1)[:, 0]
-        better = (active & ~lane["resume"] & (e_best < e)
+        scale = jnp.sum(lane["wbeta"] * lane["mean"] ** 2, axis=(1, 2))
+        better = (active & ~lane["resume"] & (e_best < e - local_tolerance(e, scale))
                   & (lane["moves"] < MAX_LOCAL_MOVES))
         # a move: the knot of rank best // 2 + 1 to its new sample
         rank = (best // 2 + 1).astype(jnp.int32)

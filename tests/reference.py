@@ -44,8 +44,8 @@ def error(mean, beta, w, knots, bc):
 
 def local_search(mean, beta, w, knots, order, e, bc):
     """Best single one-sample move (time order, -1 before +1, first on ties) until none
-    lowers E. `knots` sorted including both endpoints; `order` the primitives in
-    selection order. Returns the new knots, order and E."""
+    lowers E by more than rounding. `knots` sorted including both endpoints; `order`
+    the primitives in selection order. Returns the new knots, order and E."""
     knots, order = list(knots), list(order)
     while True:
         best_e, best = np.inf, None
@@ -59,7 +59,11 @@ def local_search(mean, beta, w, knots, order, e, bc):
                 e_trial = error(mean, beta, w, trial, bc)
                 if e_trial < best_e:
                     best_e, best = e_trial, (r, new)
-        if best is None or not best_e < e:
+        # the package's documented tolerance: a move must gain more than rounding,
+        # 1e-10 of E plus 256 ulps of sum w beta m^2 (gesture_prims._select.local_tolerance)
+        scale = float(np.sum(w * beta * mean**2))
+        tol = 1e-10 * e + 256 * np.finfo(float).eps * scale
+        if best is None or not best_e < e - tol:
             return knots, order, e
         r, new = best
         order[order.index(knots[r])] = new

@@ -92,7 +92,7 @@ def sp_error(mean, beta, knots, bc):
 
 def sp_local_search(mean, beta, knots, order, e, bc):
     """Best single one-sample move (time order, -1 before +1, first on ties) until none
-    lowers E."""
+    lowers E by more than rounding."""
     knots, order = list(knots), list(order)
     while True:
         best_e, best = np.inf, None
@@ -106,7 +106,10 @@ def sp_local_search(mean, beta, knots, order, e, bc):
                 e_trial = sp_error(mean, beta, trial, bc)
                 if e_trial < best_e:
                     best_e, best = e_trial, (r, new)
-        if best is None or not best_e < e:
+        # the package's tolerance: a move must gain 1e-10 of E plus 256 ulps of the sum
+        # w beta m^2 that E is a difference of (gesture_prims._select.local_tolerance)
+        tol = 1e-10 * e + 256 * np.finfo(float).eps * float(np.sum(WEIGHTS * beta * mean**2))
+        if best is None or not best_e < e - tol:
             return knots, order, e
         r, new = best
         order[order.index(knots[r])] = new

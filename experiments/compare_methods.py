@@ -4,8 +4,18 @@ exhaustive optimum, with and without the density, for every gesture and k.
 Prints and saves (JSON and Markdown) for k = 1..K: E of each method, the gap of
 each to the optimum where the exhaustive search is feasible (k <= 3 at N = 100),
 how often the gradient method reaches or beats the optimum, its improvement
-over local at k = 10, the two optimistix solvers side by side, and the wall time
-of the vmapped solve against a Python loop of single-gesture solves.
+over local at k = 10, the two optimistix solvers side by side on the same starts,
+and the wall time of the vmapped solve against a Python loop of single-gesture solves.
+
+The gradient method runs as `GRADIENT` (every option given: the defaults may change).
+The solver comparison calls `start_times` and `refine_times` directly: the package's
+starts for the batch (from the local solution, `N_STARTS` per k), then
+Levenberg-Marquardt and BFGS with race_steps = 0 (every start to its end) and
+Levenberg-Marquardt with race_steps = 15, survivors = 4, all on those same starts;
+per solver the steps (median, mean, 95th percentile, fraction at max_steps), the wall
+time of a second call (after compilation), E of the best start over E of the local
+solution (median and worst over gesture and k) and how often the best start reaches
+the exhaustive optimum (k <= --exhaustive-k).
 
     python experiments/compare_methods.py [--data X.npz] [--out runs/compare-methods]
 
@@ -18,12 +28,35 @@ import argparse
 import time
 from pathlib import Path
 
+import jax
 import numpy as np
+import optimistix as optx
 
 import gesture_prims as gp
 from gesture_prims._files import write_bytes_atomic, write_json_atomic
+from gesture_prims._gradient import refine_times, start_times
+from gesture_prims._select import capacity
 
 METHODS = ("greedy", "local", "gradient")
+N_STARTS = 8
+MAX_STEPS = 128
+
+
+def gradient_options(solver="levenberg-marquardt", race_steps=0, survivors=3,
+                     n_starts=N_STARTS) -> gp.Gradient:
+    """A `gp.Gradient` with every option of this script given explicitly."""
+    return gp.Gradient(solver=solver, n_starts=n_starts, seed=0, rtol=1e-6, atol=0.0,
+                       max_steps=MAX_STEPS, race_steps=race_steps, survivors=survivors)
+
+
+GRADIENT = gradient_options()  # the "gradient" method of the comparison: every start to its end
+SOLVERS = (("levenberg-marquardt", gradient_options()),
+           ("bfgs", gradient_options("bfgs")),
+           ("levenberg-marquardt, race 15/4", gradient_options(race_steps=15, survivors=4)))
+
+
+def method_arg(method: str):
+    return GRADIENT if method == "gradient" else method
 
 
 def load_dataset(path: str | None) -> tuple[np.ndarray, list[str]]:
@@ -58,19 +91,23 @@ def main() -> None:
     stats = gp.trajectory_stats(x)
     g, _, n, _ = x.shape
     report: dict = {"gestures": names, "N": n, "K": args.k, "density": {}}
-    lines = [f"# Placement methods on {g} gestures, N = {n}", ""]
+    lines = [f"# Placement methods on {g} gestures, N = {n}", "",
+             f"Gradient: `{GRADIENT!r}`.", ""]
+    report["gradient_options"] = repr(GRADIENT)
+    optimum = {}
     for kind in ("none", "det"):
         beta = gp.density_weights(stats.cov, kind)
         curves, seconds = {}, {}
         for method in METHODS:
-            gp.find_primitives(stats.mean, beta, args.k, method=method)  # compile
+            gp.find_primitives(stats.mean, beta, args.k, method=method_arg(method))  # compile
             res, seconds[method] = timed(gp.find_primitives, stats.mean, beta, args.k,
-                                         method=method)
+                                         method=method_arg(method))
             curves[method] = np.asarray(res.error_curve)
         ex, seconds["exhaustive"] = timed(gp.find_primitives, stats.mean, beta,
                                           args.exhaustive_k, method="exhaustive")
         curves["exhaustive"] = np.asarray(ex.error_curve)
         opt = curves["exhaustive"]
+        optimum[kind] = opt
         kx = args.exhaustive_k
         entry: dict = {"error_curve": {m: c.tolist() for m, c in curves.items()},
                        "seconds_after_compile": seconds}
@@ -107,41 +144,90 @@ def main() -> None:
                   "Seconds after compilation: " + ", ".join(
                       f"{m} {s:.2f}" for m, s in seconds.items()), ""]
 
-    # the two optimistix solvers on the same problems (density "det")
+    # the optimistix solvers on the same starts (density "det")
     beta = gp.density_weights(stats.cov, "det")
-    local = np.asarray(gp.find_primitives(stats.mean, beta, args.k, method="local").error_curve)
-    lines += ["## Solvers (density det, one start: the local solution)", "",
-              "| solver | starts | seconds | median E / local E at k = K | worst k, gesture |",
-              "|---|---|---|---|---|"]
+    wbeta = np.asarray(beta) / stats.mean.shape[-1]  # w = 1/D per angle, as find_primitives
+    local = gp.find_primitives(stats.mean, beta, args.k, method="local")
+    e_local = np.asarray(local.error_curve)[:, 1:]
+    local_sorted = np.sort(np.asarray(local.times_per_k, np.float64), axis=-1)  # NaN last
+    starts = start_times(stats.mean, wbeta, local_sorted, N_STARTS, "natural", seed=0)
+    cap = capacity(args.k)
+    starts = np.pad(starts, ((0, 0), (0, 0), (0, 0), (0, cap - args.k)),
+                    constant_values=np.nan)
+    kx = min(args.exhaustive_k, args.k)
+    opt = optimum["det"][:, 1 : kx + 1]
+    capped = optx.RESULTS.nonlinear_max_steps_reached._value
+    lines += [f"## Solvers on the same starts (density det, {N_STARTS} starts per k)", "",
+              f"`start_times` from the local solution, then `refine_times` per solver; steps "
+              f"over all {starts.shape[0] * N_STARTS * args.k} (gesture, start, k); E of the "
+              "best start over E of the local solution over (gesture, k); seconds of a "
+              "second call (after compilation). Race r/s: after r steps only s starts per "
+              "k go on.", "",
+              "| solver | race | seconds | steps median | mean | p95 | at max_steps | "
+              "cut by race | median E / E local | worst | reaches optimum (k <= "
+              f"{kx}) |",
+              "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
     report["solvers"] = {}
-    for solver in ("bfgs", "levenberg-marquardt"):
-        for starts in (1,):
-            def run(solver=solver, starts=starts):
-                return gp.find_primitives(stats.mean, beta, args.k, method="gradient",
-                                          solver=solver, n_starts=starts)
-            run()
-            res, sec = timed(run)
-            ratio = np.asarray(res.error_curve)[:, 1:] / local[:, 1:]
-            report["solvers"][f"{solver}/{starts}"] = {
-                "seconds": sec, "median_ratio_at_K": float(np.median(ratio[:, -1])),
-                "max_ratio": float(ratio.max()),
-                "kept_start": int(np.asarray(res.kept_start).sum()),
-                "failed": int(np.sum(np.asarray(res.solver_result) != 0))}
-            lines.append(f"| {solver} | {starts} | {sec:.2f} | {np.median(ratio[:, -1]):.3f} | "
-                         f"{ratio.max():.3f} |")
+    for label, options in SOLVERS:
+        def run(options=options):
+            out = refine_times(stats.mean, wbeta, starts, "natural", options)
+            return jax.block_until_ready(out)
+        run()  # compile
+        t0 = time.perf_counter()
+        _, e, code, kept, steps = run()
+        sec = time.perf_counter() - t0
+        e, code, kept, steps = (np.asarray(a) for a in (e, code, kept, steps))
+        best = e.min(axis=1)  # (G, K): the best start
+        ratio = best / e_local
+        reach = best[:, :kx] <= opt * (1 + 1e-9)
+        race = f"{options.race_steps}/{options.survivors}" if options.race_steps else "0"
+        entry = {
+            "options": repr(options), "seconds": sec,
+            "steps_median": float(np.median(steps)), "steps_mean": float(np.mean(steps)),
+            "steps_p95": float(np.percentile(steps, 95)),
+            "frac_max_steps": float(np.mean(steps >= options.max_steps)),
+            "frac_cut_by_race": float(np.mean((code == capped)
+                                              & (steps < options.max_steps))),
+            "median_ratio_to_local": float(np.median(ratio)),
+            "max_ratio_to_local": float(ratio.max()),
+            "min_ratio_to_local": float(ratio.min()),
+            "reaches_optimum": {"count": int(reach.sum()), "of": int(reach.size)},
+            "failed": int(np.sum((code != 0) & (code != capped))),
+            "kept_start": int(kept.sum()), "problems": int(steps.size)}
+        report["solvers"][label] = entry
+        lines.append(
+            f"| {options.solver} | {race} | {sec:.2f} | {entry['steps_median']:.0f} | "
+            f"{entry['steps_mean']:.1f} | {entry['steps_p95']:.0f} | "
+            f"{entry['frac_max_steps']:.1%} | {entry['frac_cut_by_race']:.1%} | "
+            f"{entry['median_ratio_to_local']:.4f} | {entry['max_ratio_to_local']:.4f} | "
+            f"{reach.sum()} / {reach.size} |")
+    lines += ["", f"max_steps {MAX_STEPS}; a start cut by the race keeps its end after the "
+              "race steps."]
 
     # the vmapped solve against a Python loop of single-gesture solves
+    loop_curves = []
+
     def loop():
-        out = [gp.find_primitives(stats.mean[i], beta[i], args.k, method="gradient")
+        out = [gp.find_primitives(stats.mean[i], beta[i], args.k, method=GRADIENT)
                for i in range(g)]
+        loop_curves[:] = [np.asarray(r.error_curve) for r in out]
         return out[-1]
     loop()
     _, sec_loop = timed(loop)
-    _, sec_batch = timed(gp.find_primitives, stats.mean, beta, args.k, method="gradient")
-    report["vmap_vs_loop"] = {"batch_seconds": sec_batch, "loop_seconds": sec_loop}
+    gp.find_primitives(stats.mean, beta, args.k, method=GRADIENT)  # compile
+    batch, sec_batch = timed(gp.find_primitives, stats.mean, beta, args.k, method=GRADIENT)
+    # a gesture's random starts (k above the seeded ones) depend on the batch they are
+    # drawn for, so the loop's E need not be the batch's
+    diff = np.abs(np.stack(loop_curves) / np.asarray(batch.error_curve) - 1)[:, 1:]
+    same = int(np.sum(diff <= 1e-9))
+    report["vmap_vs_loop"] = {"batch_seconds": sec_batch, "loop_seconds": sec_loop,
+                              "same_e": {"count": same, "of": int(diff.size)},
+                              "max_rel_e_diff": float(diff.max())}
     lines += ["", f"Gradient, {g} gestures x k = 1..{args.k}: one vmapped call {sec_batch:.2f} s, "
               f"a Python loop of single-gesture calls {sec_loop:.2f} s "
-              f"({sec_loop / sec_batch:.1f}x), both after compilation.", ""]
+              f"({sec_loop / sec_batch:.1f}x), both after compilation. The loop's E equal "
+              f"the batch's (to 1e-9) in {same} of {diff.size} (gesture, k); largest relative "
+              f"difference {diff.max():.1e}.", ""]
 
     out = Path(args.out)
     write_json_atomic(out / "compare_methods.json", report)

@@ -86,7 +86,7 @@ class PrimitivesConfig:
     threshold: float = math.nan
     exhaustive_k: int = 3
     n_starts: int = 8
-    solver: str = "bfgs"
+    solver: str = "levenberg-marquardt"
 
 
 @dataclass(frozen=True)
@@ -126,7 +126,7 @@ CHOICES = {
     ("primitives", "densities"): ("none", "det", "diag"),
     ("primitives", "methods"): ("greedy", "local", "gradient"),
     ("primitives", "boundary"): ("natural", "not-a-knot"),
-    ("primitives", "solver"): ("bfgs", "levenberg-marquardt"),
+    ("primitives", "solver"): ("levenberg-marquardt", "bfgs"),
 }
 TABLES = {"dataset": DatasetConfig, "resampling": ResamplingConfig,
           "primitives": PrimitivesConfig, "output": OutputConfig}

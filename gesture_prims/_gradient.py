@@ -52,13 +52,13 @@ such a k is flagged in `Primitives.kept_start` with the solver's code in
 `Primitives.solver_result`.
 """
 
-import dataclasses
 import functools
 import itertools
 from collections.abc import Callable
 from math import comb
 from typing import Literal
 
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -81,12 +81,10 @@ SEED_SUBSETS = 512  # most subsets evaluated per k for seeding (a grid of every 
 JITTER_SAMPLES = 2.0  # standard deviation of the jittered starts, in samples
 MAX_SLOTS = 256  # slots of the work queue: one per 8 problems, at least 16, at most this
 MIN_SLOTS = 16
-BUCKET_K = 5  # k up to this in a queue of its own, of capacity BUCKET_K
 PROBLEMS_PER_SLOT = 8
 
 
-@dataclasses.dataclass(frozen=True)
-class Gradient:
+class Gradient(eqx.Module):
     """The gradient method and its options: pass it as `find_primitives(...,
     method=gp.Gradient(...))`; ``method="gradient"`` is `Gradient()`.
 
@@ -99,21 +97,25 @@ class Gradient:
       test with these tolerances (BFGS).
     - `max_steps`: the most solver steps per start (default 128); a start that
       reaches it keeps its end when that is better (its code says so).
-    - `race_steps`, `survivors`: after `race_steps` steps of every start (default 10),
-      only the local start and the `survivors - 1` lowest-E others of each k go on
-      (default 3 in all); `race_steps = 0` runs every start to its end.
+    - `race_steps`, `survivors`: with `race_steps > 0`, after that many steps of every
+      start only the local start and the `survivors - 1` lowest-E others of each k go
+      on (successive halving: about a fifth less time, E a little higher; see
+      `experiments/compare_methods.py`); the default 0 runs every start to its end.
+
+    An equinox module: `rtol`, `atol` and `max_steps` are traced (one compilation serves
+    any values), the others are static.
     """
 
-    solver: Solver = "levenberg-marquardt"
-    n_starts: int = 8
-    seed: int = 0
+    solver: Solver = eqx.field(default="levenberg-marquardt", static=True)
+    n_starts: int = eqx.field(default=8, static=True)
+    seed: int = eqx.field(default=0, static=True)
     rtol: float = 1e-6
     atol: float = 0.0
     max_steps: int = MAX_STEPS
-    race_steps: int = 10
-    survivors: int = 3
+    race_steps: int = eqx.field(default=0, static=True)
+    survivors: int = eqx.field(default=3, static=True)
 
-    def __post_init__(self):
+    def __check_init__(self):
         if self.solver not in SOLVERS:
             raise InputError(f"solver: expected one of {SOLVERS}, got {self.solver!r}")
         for name in ("n_starts", "max_steps", "survivors"):
@@ -126,6 +128,9 @@ class Gradient:
                     name == "race_steps" and value < 0):
                 raise InputError(f"{name}: expected an integer{' >= 0' * (name != 'seed')}, "
                                  f"got {value!r}")
+        if self.race_steps >= self.max_steps:
+            raise InputError(f"race_steps: expected fewer than max_steps = {self.max_steps}, "
+                             f"got {self.race_steps}")
         for name in ("rtol", "atol"):
             value = getattr(self, name)
             if (isinstance(value, bool) or not isinstance(value, int | float | np.floating)
@@ -330,7 +335,7 @@ def refine_batch(
     wbeta: Float[Array, "B N D"],
     start: Float[Array, "B S K C"],
     boundary: Boundary,
-    options: Gradient = Gradient(),
+    options: Gradient,
 ) -> tuple[
     Float[Array, "B S K C"], Float[Array, "B S K"], Int[Array, "B S K"], Bool[Array, "B S K"],
     Int[Array, "B S K"],
@@ -343,7 +348,7 @@ def refine_batch(
     - `wbeta`: weighted density `w_i beta_i(t_j)`, `(B, N, D)`.
     - `start`: `start[b, s, k - 1]` holds the k sorted start times of start s, NaN
       padded to capacity `C >= K`; shape `(B, S, K, C)`.
-    - `boundary`, `options` (a `Gradient`): static.
+    - `boundary`: static; `options`: a `Gradient` (its tolerances and step cap traced).
 
     **Returns:** sorted refined times `(B, S, K, C)` (NaN padded; exactly the start where
     the solve did not lower E below E at the start), E `(B, S, K)`, the optimistix
@@ -357,62 +362,46 @@ def refine_batch(
     mean_moments = jax.vmap(lambda m: spline_moments(grid, m, n, "natural"))(mean)
     sqrt_wbeta = jnp.sqrt(wbeta)
     solver = options.optimistix_solver()
-    parts = []
-    for lo, hi in _k_buckets(k_max):
-        # the problems with lo <= k <= hi, in a queue of capacity hi (a step's cost grows
-        # with the capacity: parameters, knots, Jacobian columns)
-        n_k = hi - lo + 1
-        n_problems = b * n_starts * n_k
-        gesture = jnp.arange(n_problems, dtype=jnp.int32) // (n_starts * n_k)
-        ks = jnp.arange(n_problems, dtype=jnp.int32) % n_k + lo
-        flat_start = start[:, :, lo - 1:hi, :hi].reshape(n_problems, hi)
-        z0 = jax.vmap(lambda t, k: times_to_params(t, k, gap, START_FLOOR * gap))(
-            flat_start, ks)
+    n_problems = b * n_starts * k_max
+    gesture = jnp.arange(n_problems, dtype=jnp.int32) // (n_starts * k_max)
+    ks = jnp.arange(n_problems, dtype=jnp.int32) % k_max + 1
+    flat_start = start.reshape(n_problems, cap)
+    z0 = jax.vmap(lambda t, k: times_to_params(t, k, gap, START_FLOOR * gap))(flat_start, ks)
 
-        def load(index, gesture=gesture, ks=ks):
-            g = gesture[index]
-            return (mean[g], sqrt_wbeta[g], mean_moments[g], ks[index])
+    def load(index):
+        g = gesture[index]
+        return (mean[g], sqrt_wbeta[g], mean_moments[g], ks[index])
 
-        if options.solver == "bfgs":
-            def fn(z, args):
-                return jnp.sum(_residuals(z, args, gap, boundary) ** 2), None
-        else:
-            def fn(z, args):
-                return _residuals(z, args, gap, boundary), None
-        race = options.race_steps
-        if n_starts <= options.survivors or not 0 < race < options.max_steps:
-            z, code, steps = solve_queue(solver, fn, z0, load, options.max_steps,
-                                         queue_slots(n_problems))
-        else:
-            z, code, steps = _race(
-                solver, fn, z0, load, options, (b, n_starts, n_k),
-                lambda z, p, load=load: jnp.sum(_residuals(z, load(p), gap, boundary) ** 2))
+    if options.solver == "bfgs":
+        def fn(z, args):
+            return jnp.sum(_residuals(z, args, gap, boundary) ** 2), None
+    else:
+        def fn(z, args):
+            return _residuals(z, args, gap, boundary), None
+    if n_starts <= options.survivors or options.race_steps == 0:
+        z, code, steps = solve_queue(solver, fn, z0, load, options.max_steps,
+                                     queue_slots(n_problems))
+    else:
+        z, code, steps = _race(
+            solver, fn, z0, load, options, (b, n_starts, k_max),
+            lambda z, p: jnp.sum(_residuals(z, load(p), gap, boundary) ** 2))
 
-        def finish(z, t0, k, code, g):
-            args = (mean[g], sqrt_wbeta[g], mean_moments[g], k)
-            e0 = _times_energy(t0, k, mean[g], sqrt_wbeta[g], mean_moments[g], boundary)
-            e1 = jnp.sum(_residuals(z, args, gap, boundary) ** 2)
-            # a solve that ran out of steps still moved downhill: keep its end if better
-            usable = (code == optx.RESULTS.successful._value) | (
-                code == optx.RESULTS.nonlinear_max_steps_reached._value)
-            ok = usable & jnp.isfinite(e1) & (e1 < e0)
-            times = jnp.where(ok, params_to_knots(z, k, gap)[1:-1], t0)
-            times = jnp.where(jnp.arange(times.shape[0]) < k, times, jnp.nan)
-            return jnp.pad(times, (0, cap - times.shape[0]), constant_values=jnp.nan), \
-                jnp.where(ok, e1, e0), ~ok
+    def finish(z, t0, k, code, g):
+        args = (mean[g], sqrt_wbeta[g], mean_moments[g], k)
+        e0 = _times_energy(t0, k, mean[g], sqrt_wbeta[g], mean_moments[g], boundary)
+        e1 = jnp.sum(_residuals(z, args, gap, boundary) ** 2)
+        # a solve that ran out of steps still moved downhill: keep its end if it is better
+        usable = (code == optx.RESULTS.successful._value) | (
+            code == optx.RESULTS.nonlinear_max_steps_reached._value)
+        ok = usable & jnp.isfinite(e1) & (e1 < e0)
+        times = jnp.where(ok, params_to_knots(z, k, gap)[1:-1], t0)
+        times = jnp.where(jnp.arange(cap) < k, times, jnp.nan)
+        return times, jnp.where(ok, e1, e0), ~ok
 
-        times, e, kept = jax.vmap(finish)(z, flat_start, ks, code, gesture)
-        shape = (b, n_starts, n_k)
-        parts.append((times.reshape(shape + (cap,)), e.reshape(shape), code.reshape(shape),
-                      kept.reshape(shape), steps.reshape(shape)))
-    return tuple(jnp.concatenate(arrays, axis=2) for arrays in zip(*parts, strict=True))
-
-
-def _k_buckets(k_max: int) -> list[tuple[int, int]]:
-    """The ranges `(lo, hi)` of k solved together: k <= 5 in one queue, the rest in
-    another, when there are more than 5."""
-    split = BUCKET_K
-    return [(1, k_max)] if k_max <= split else [(1, split), (split + 1, k_max)]
+    times, e, kept = jax.vmap(finish)(z, flat_start, ks, code, gesture)
+    shape = (b, n_starts, k_max)
+    return (times.reshape(shape + (cap,)), e.reshape(shape), code.reshape(shape),
+            kept.reshape(shape), steps.reshape(shape))
 
 
 def _race(solver, fn, z0, load, options: Gradient, shape, energy):
@@ -440,7 +429,7 @@ def _race(solver, fn, z0, load, options: Gradient, shape, energy):
             steps1.at[problem].add(steps2))
 
 
-refine_times = jax.jit(refine_batch, static_argnames=("boundary", "options"))
+refine_times = jax.jit(refine_batch, static_argnames="boundary")
 """`refine_batch` compiled; inside another jit (the per-device blocks of
 `gesture_prims._parallel`) call `refine_batch`. (The selection's `JIT_OPTIONS` make
 this loop slower: its Jacobian products want the fusions they turn off.)"""
@@ -460,13 +449,12 @@ def _coarse_subsets(n: int, k: int) -> np.ndarray:
 
 @functools.partial(jax.jit, static_argnames="boundary")
 def _subset_energies(
-    mean: Float[Array, "B N D"], wbeta: Float[Array, "B N D"], times: Float[Array, "C k"],
-    boundary: Boundary,
+    mean: Float[Array, "B N D"], wbeta: Float[Array, "B N D"], times: Float[Array, "C M"],
+    k: Int[Array, ""], boundary: Boundary,
 ) -> Float[Array, "B C"]:
-    """E of every gesture for every set of `k` sorted primitive times `times` (rows)."""
+    """E of every gesture for every set of `k` sorted primitive times `times[:, :k]`."""
     n = mean.shape[1]
     grid = sample_grid(n, mean.dtype)
-    k = times.shape[1]
 
     def one(mean, wbeta):
         moments = spline_moments(grid, mean, n, "natural")
@@ -514,8 +502,11 @@ def start_times(
     for k in range(1, k_max + 1):
         if k <= SEED_MAX_K:
             subsets, stride = _coarse_subsets(n, k)
-            errors = np.asarray(_subset_energies(mean, wbeta, jnp.asarray(subsets / (n - 1)),
-                                                 boundary))
+            times = np.full((SEED_SUBSETS, SEED_MAX_K), np.nan)  # one shape for every k
+            times[: len(subsets), :k] = subsets / (n - 1)
+            times[len(subsets):, :k] = subsets[0] / (n - 1)
+            errors = np.asarray(_subset_energies(mean, wbeta, jnp.asarray(times), k,
+                                                 boundary))[:, : len(subsets)]
             for g in range(b):
                 best = _distinct_best(errors[g], subsets, n_starts - 1, 2 * stride)
                 starts[g, 1:, k - 1, :k] = best / (n - 1)

@@ -33,8 +33,15 @@ from jaxtyping import Array, Float
 
 from . import _jax  # noqa: F401  (float64)
 from ._criterion import DEFAULT_WEIGHTS
-from ._gradient import Solver, refine_times
-from ._primitives import Method, Primitives, solve_flat, unflatten, validate_inputs
+from ._gradient import Gradient, Solver, refine_batch, refine_times
+from ._primitives import (
+    Method,
+    Primitives,
+    method_options,
+    solve_flat,
+    unflatten,
+    validate_inputs,
+)
 from ._select import JIT_OPTIONS, select_batch
 from ._spline import Boundary
 
@@ -150,6 +157,17 @@ def _shard_map(f, **kw):
 
 
 @functools.cache
+def _sharded_refine(mesh: Mesh, boundary: Boundary, options: Gradient):
+    spec = P(AXIS)
+
+    def block(mean, wbeta, start):
+        return refine_batch(mean, wbeta, start, boundary, options)
+
+    run = _shard_map(block, mesh=mesh, in_specs=(spec, spec, spec), out_specs=(spec,) * 5)
+    return jax.jit(run)
+
+
+@functools.cache
 def _sharded_select(mesh: Mesh, cap: int, boundary: Boundary, local: bool):
     spec = P(AXIS)
 
@@ -166,30 +184,32 @@ def find_primitives_sharded(
     n_primitives: int = 10,
     mesh: Mesh | None = None,
     *,
-    method: Method = "greedy",
+    method: Method | Gradient = "greedy",
     boundary: Boundary = "natural",
     weights: Sequence[float] | None = DEFAULT_WEIGHTS,
     threshold: float | None = None,
-    solver: Solver = "bfgs",
-    n_starts: int = 8,
-    seed: int = 0,
+    solver: Solver | None = None,
+    n_starts: int | None = None,
+    seed: int | None = None,
 ) -> Primitives:
     """`find_primitives` with the gestures sharded over the devices of `mesh`.
 
     **Arguments:** those of `gesture_prims.find_primitives` (the same meaning, shapes
     and checks), and `mesh`: default `gesture_mesh()` (all local devices).
 
-    Each device runs the selection on its own block of gestures (`jax.shard_map`, a
-    work queue per device); the gradient refinement is one jit partitioned over the
-    sharded gesture axis. The blocks are padded to equal size with copies of the
+    Each device runs the selection and the gradient refinement on its own block of
+    gestures (`jax.shard_map`, a work queue per device; BFGS, whose optimistix linear
+    operators do not run inside shard_map, as one jit partitioned over the sharded
+    gesture axis). The blocks are padded to equal size with copies of the
     last gesture, which are removed from the result.
 
     **Returns:** the same `Primitives`, with the same numbers as the one-device call;
     its arrays are sharded over the mesh along the (flattened) gesture axis.
     """
     mesh = gesture_mesh() if mesh is None else mesh
+    method, options = method_options(method, solver, n_starts, seed)
     mean, beta, w, k = validate_inputs(mean, beta, n_primitives, method, boundary, weights,
-                                       threshold, solver, n_starts)
+                                       threshold)
     batch = mean.shape[:-2]
     n, d = mean.shape[-2:]
     dtype = mean.dtype
@@ -199,17 +219,18 @@ def find_primitives_sharded(
     def select(mean, wbeta, k, cap, boundary, local):
         return _sharded_select(mesh, cap, boundary, local)(mean, wbeta, k)
 
-    def refine(mean, wbeta, start, boundary, solver):
-        # optimistix does not run inside shard_map (its linear operators compare
-        # shapes with shardings); jit partitions the vmapped solve over the sharded
-        # gesture axis instead
+    def refine(mean, wbeta, start, boundary, options):
         start = jax.device_put(start, NamedSharding(mesh, P(AXIS)))
-        return refine_times(mean, wbeta, start, boundary, solver)
+        if options.solver == "bfgs":
+            # optimistix's BFGS does not run inside shard_map (its linear operators
+            # compare shapes with shardings); jit partitions the solve instead
+            return refine_times(mean, wbeta, start, boundary, options)
+        return _sharded_refine(mesh, boundary, options)(mean, wbeta, start)
 
     placed_mean, n_flat = shard_gestures(flat_mean, mesh)
     placed_wbeta, _ = shard_gestures(flat_wbeta, mesh)
-    flat = solve_flat(placed_mean, placed_wbeta, k, method, boundary, threshold, solver,
-                      int(n_starts), seed, select=select, refine=refine)
+    flat = solve_flat(placed_mean, placed_wbeta, k, method, boundary, threshold, options,
+                      select=select, refine=refine)
     flat = jax.tree.map(lambda a: a[:n_flat], flat)
     return unflatten(flat, batch)
 

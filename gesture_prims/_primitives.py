@@ -183,7 +183,7 @@ def solve_flat(
     method: Method,
     boundary: Boundary,
     threshold: float | None,
-    options: Gradient = Gradient(),
+    options: Gradient,
     select=select_primitives,
     refine=refine_times,
 ) -> Primitives:

@@ -79,7 +79,7 @@ class CholeskyLevenbergMarquardt(optx.AbstractLeastSquaresSolver):
             gram=jnp.zeros((n, n), y.dtype), mu=zero, mu_start=zero,
             nu=jnp.asarray(2.0, y.dtype), gain=zero, first=jnp.array(True),
             terminate=jnp.array(False), result=optx.RESULTS.successful,
-            num_accepted=jnp.array(0),
+            num_accepted=jnp.zeros((), jnp.int32),
         )
 
     def step(self, fn, y, args, options, state: _State, tags):

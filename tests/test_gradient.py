@@ -1,16 +1,24 @@
 """Gradient-refined continuous placement and the exhaustive optimum."""
 
 import itertools
+from pathlib import Path
 
 import jax
 import jax.numpy as jnp
 import numpy as np
+import optimistix as optx
 import pytest
 import reference as ref
-from conftest import random_gestures
+from conftest import MSRC12, random_gestures
 
 import gesture_prims as gp
-from gesture_prims._gradient import logits_to_knots, min_gap, refine_times, times_to_logits
+from gesture_prims._gradient import (
+    min_gap,
+    nearest_samples,
+    params_to_knots,
+    refine_times,
+    times_to_params,
+)
 
 
 def _problem(rng, kind="det", g=4, n=40):
@@ -42,30 +50,62 @@ def test_gradient_never_worse_than_local(kind, boundary, rng):
     kept = np.asarray(grad.kept_start)
     np.testing.assert_array_equal(np.asarray(grad.times_per_k)[kept],
                                   np.asarray(loc.times_per_k)[kept])
-    assert np.array_equal(np.asarray(grad.indices), np.rint(t * 39).astype(int))
+    assert np.array_equal(np.asarray(grad.indices), np.floor(t * 39 + 0.5).astype(int))
 
 
 def test_gradient_reaches_the_discrete_optimum_for_small_k(rng):
-    mean, beta = _problem(rng, "det", g=6, n=40)
+    mean, beta = _problem(rng, "det")
     ex = gp.find_primitives(mean, beta, 3, method="exhaustive")
-    grad = gp.find_primitives(mean, beta, 3, method="gradient")
-    reach = np.asarray(grad.error_curve[:, 1:]) <= np.asarray(ex.error_curve[:, 1:]) * (1 + 1e-9)
+    grad = gp.find_primitives(mean, beta, 6, method="gradient")
+    reach = (np.asarray(grad.error_curve[:, 1:4])
+             <= np.asarray(ex.error_curve[:, 1:]) * (1 + 1e-9))
     assert reach.mean() >= 0.75, reach
 
 
-def test_logit_parametrisation_round_trip(rng):
+def test_parametrisation_round_trip(rng):
     gap = min_gap(50)
     for k in (1, 3, 7):
         times = np.full(16, np.nan)
         times[:k] = np.sort(rng.choice(np.arange(1, 49), k, replace=False)) / 49
-        z = times_to_logits(jnp.asarray(times), k, gap)
-        knots = np.asarray(logits_to_knots(z, k, gap))
+        q = times_to_params(jnp.asarray(times), k, gap)
+        knots = np.asarray(params_to_knots(q, k, gap))
         np.testing.assert_allclose(knots[1 : k + 1], times[:k], atol=1e-12)
         assert knots[0] == 0 and np.all(knots[k + 1 :] == 1)
-        # any logits give ordered knots at least `gap` apart
-        z = jnp.asarray(rng.normal(scale=5, size=17))
-        kn = np.asarray(logits_to_knots(z, k, gap))[: k + 2]
+        # any parameters give ordered knots at least one sample apart, and from the ends
+        q = jnp.asarray(rng.normal(scale=5, size=17))
+        kn = np.asarray(params_to_knots(q, k, gap))[: k + 2]
         assert np.all(np.diff(kn) >= gap * (1 - 1e-9))
+    # a start at adjacent samples is widened by the floor, not sent to infinity
+    times = np.full(4, np.nan)
+    times[:2] = np.array([10, 11]) / 49
+    q = np.asarray(times_to_params(jnp.asarray(times), 2, gap, 0.01 * gap))
+    assert np.all(np.isfinite(q)) and q[1] > 0
+    np.testing.assert_allclose(np.asarray(params_to_knots(q, 2, gap))[1:3], times[:2],
+                               atol=0.03 * gap)
+
+
+def test_nearest_samples_are_distinct_interior_samples(rng):
+    n = 30
+    h = 1.0 / (n - 1)
+    # half-sample ties and times an ulp under a whole sample apart
+    times = np.array([[1.5 * h, 2.5 * h * (1 - 1e-15), 3.5 * h, np.nan],
+                      [h, 2 * h, (n - 2) * h, np.nan],
+                      [0.5, 0.5 + h * (1 - 1e-14), np.nan, np.nan]])
+    idx = np.asarray(nearest_samples(times, n))
+    assert np.all(idx[:, -1] == -1) and idx[2, 2] == -1
+    for row, t in zip(idx, times, strict=True):
+        got = row[~np.isnan(t)]
+        assert len(set(got)) == got.size and np.all((got >= 1) & (got <= n - 2))
+        assert np.all(np.abs(got - t[~np.isnan(t)] * (n - 1)) <= 1.0)
+    # random sets of times a sample apart: distinct, nearest up to ties, order kept
+    for _ in range(40):
+        k = int(rng.integers(1, 10))
+        q = rng.normal(size=k + 1)
+        t = np.asarray(params_to_knots(jnp.asarray(q), k, h))[1 : k + 1]
+        perm = rng.permutation(k)
+        got = np.asarray(nearest_samples(t[perm], n))
+        assert len(set(got)) == k and np.all((got >= 1) & (got <= n - 2))
+        assert np.all(np.abs(got - t[perm] * (n - 1)) <= 0.5 + 1e-9)
 
 
 def test_error_gradient_with_respect_to_times_matches_finite_differences(rng):
@@ -147,28 +187,159 @@ def test_exhaustive_refuses_large_problems(rng):
         gp.find_primitives(mean, beta, 6, method="exhaustive")
 
 
-def test_vmapped_solve_compiles_once(rng):
-    """Eight gestures x every k in one solve: one compilation, reused for new data."""
-    mean, beta = _problem(rng, "det", g=8, n=37)
-    k, cap = 4, 16
+def _one_start(mean, beta, k=6):
+    """The local solution of `mean` as the only start, `(B, 1, k, 10)`, and `w beta`."""
     loc = gp.find_primitives(mean, beta, k, method="local")
     start = np.sort(np.asarray(loc.times_per_k), axis=-1)
-    start = np.pad(start, ((0, 0), (0, 0), (0, cap - k)), constant_values=np.nan)
-    wbeta = np.asarray(beta) * 0.25
+    start = np.pad(start, ((0, 0), (0, 0), (0, 10 - k)), constant_values=np.nan)[:, None]
+    return start, np.asarray(beta) * 0.25, loc
+
+
+def test_vmapped_solve_compiles_once(rng):
+    """Four gestures x every k in one solve: one compilation, reused for new data and for
+    other tolerances and step caps (traced, not static)."""
+    mean, beta = _problem(rng, "det")
+    start, wbeta, _ = _one_start(mean, beta)
+    refine_times(mean, wbeta, start, "natural", gp.Gradient(n_starts=1))
     before = refine_times._cache_size()
-    refine_times(mean, wbeta, start, "natural", "bfgs")
-    refine_times(mean * 1.1, wbeta, start, "natural", "bfgs")
-    assert refine_times._cache_size() - before == 1
+    refine_times(mean * 1.1, wbeta, start, "natural", gp.Gradient(n_starts=1, rtol=1e-3,
+                                                                     max_steps=50))
+    assert refine_times._cache_size() == before
 
 
 def test_both_solvers_and_bad_options(rng):
-    mean, beta = _problem(rng, "none", g=2, n=30)
-    loc = gp.find_primitives(mean, beta, 3, method="local")
-    lm = gp.find_primitives(mean, beta, 3, method="gradient", solver="levenberg-marquardt",
-                            n_starts=1)
-    assert np.all(np.asarray(lm.error_curve) <= np.asarray(loc.error_curve) * (1 + 1e-12))
-    with pytest.raises(ValueError, match="solver"):
-        gp.find_primitives(mean, beta, 3, method="gradient", solver="adam")
-    with pytest.raises(ValueError, match="n_starts"):
-        gp.find_primitives(mean, beta, 3, method="gradient", n_starts=0)
+    mean, beta = _problem(rng, "none")
+    loc = gp.find_primitives(mean, beta, 6, method="local")
+    for solver in ("levenberg-marquardt", "bfgs"):
+        res = gp.find_primitives(mean, beta, 6, method="gradient", solver=solver)
+        assert np.all(np.asarray(res.error_curve) <= np.asarray(loc.error_curve) * (1 + 1e-12))
+    with pytest.raises(gp.InputError, match="solver"):
+        gp.find_primitives(mean, beta, 6, method="gradient", solver="adam")
+    with pytest.raises(gp.InputError, match="n_starts"):
+        gp.find_primitives(mean, beta, 6, method="gradient", n_starts=0)
+    with pytest.raises(gp.InputError, match="inside method=Gradient"):
+        gp.find_primitives(mean, beta, 6, method=gp.Gradient(), n_starts=2)
+    with pytest.raises(gp.InputError, match="options of method 'gradient'"):
+        gp.find_primitives(mean, beta, 6, method="local", solver="bfgs")
+    for bad in (dict(rtol=-1.0), dict(atol=float("nan")), dict(max_steps=0),
+                dict(max_steps=2.5), dict(seed=True), dict(race_steps=-1),
+                dict(survivors=0), dict(rtol=0.0, atol=0.0), dict(race_steps=128)):
+        with pytest.raises(gp.InputError, match=next(iter(bad))):
+            gp.Gradient(**bad)
     assert gp.solver_message(0) == ""
+
+
+def test_options_reach_the_solver(rng):
+    """The step cap and the tolerances are the solver's: a cap of 2 steps stops every
+    start there (its code says so) and a loose tolerance takes fewer steps."""
+    mean, beta = _problem(rng, "det")
+    start, wbeta, loc = _one_start(mean, beta)
+    capped = optx.RESULTS.nonlinear_max_steps_reached._value
+    steps = {}
+    for name, options in (("cap", gp.Gradient(n_starts=1, max_steps=2)),
+                          ("tight", gp.Gradient(n_starts=1, rtol=1e-10)),
+                          ("loose", gp.Gradient(n_starts=1, rtol=1e-2))):
+        _, e, code, _, st = (np.asarray(a) for a in refine_times(mean, wbeta, start,
+                                                                  "natural", options))
+        steps[name] = st
+        assert np.all(e <= np.asarray(loc.error_curve)[:, None, 1:] * (1 + 1e-12))
+        if name == "cap":
+            assert np.all(st == 2) and np.all(code == capped)
+    assert steps["loose"].sum() < steps["tight"].sum()
+    assert np.all(steps["tight"] < 128)
+
+
+def test_work_queue_gives_each_problem_its_own_solve(rng):
+    """The queue (slots taking new problems as others end) ends every problem where a
+    solve of that problem alone ends (`optx.least_squares` with the same solver)."""
+    from gesture_prims import _gradient as G
+
+    mean, beta = _problem(rng, "diag", g=3, n=30)
+    wbeta = np.asarray(beta) * 0.25
+    n, k_max = 30, 4
+    gap = min_gap(n)
+    starts = np.sort(rng.uniform(0.1, 0.9, size=(3, 2, k_max, k_max)), axis=-1)
+    starts[..., np.arange(k_max)[None, :] > np.arange(k_max)[:, None]] = np.nan
+    options = gp.Gradient(n_starts=2, race_steps=0)
+    times, e, code, _, steps = (np.asarray(a) for a in refine_times(
+        mean, wbeta, starts, "natural", options))
+    solver = options.optimistix_solver()
+
+    @jax.jit
+    def alone(t0, mean, wbeta, k):  # one problem, by optimistix's own loop
+        grid = jnp.arange(n) / (n - 1)
+        moments = G.spline_moments(grid, mean, n, "natural")
+        q0 = G.times_to_params(t0, k, gap, G.START_FLOOR * gap)
+        sol = optx.least_squares(lambda q, a: G._residuals(q, a, gap, "natural"), solver, q0,
+                                 (mean, jnp.sqrt(wbeta), moments, k), max_steps=128,
+                                 throw=False)
+        return G.params_to_knots(sol.value, k, gap)[1:-1], sol.stats["num_steps"]
+
+    for g in range(3):
+        for s in range(2):
+            for k in range(1, k_max + 1):
+                t, st = alone(jnp.asarray(starts[g, s, k - 1]), jnp.asarray(mean[g]),
+                              jnp.asarray(wbeta[g]), k)
+                np.testing.assert_allclose(times[g, s, k - 1, :k], np.asarray(t)[:k],
+                                           atol=1e-9)
+                assert steps[g, s, k - 1] == int(st)
+
+
+def test_local_search_does_not_move_on_rounding():
+    """A straight-line mean is reproduced exactly by any knots: E is rounding, and no move
+    may be taken on it (without the tolerance: 300,007 moves, 9.6 s)."""
+    from gesture_prims._select import _local_queue
+
+    n = 40
+    t = np.linspace(0.0, 1.0, n)
+    mean = np.stack([10 + 30 * t, -20 + 5 * t, 40 - 60 * t, 3 + t], -1)[None]
+    wbeta = np.full_like(mean, 0.25)
+    _, _, curve, steps = _local_queue(jnp.asarray(mean), jnp.asarray(wbeta), jnp.asarray(5),
+                                      10, "natural", 1)
+    assert int(steps) <= 2 * 5 + 2  # a pick and a finished search per k, no move
+    assert np.all(np.asarray(curve)[0, :6] < 1e-20)
+
+
+def _shared_and_simulated_gestures():
+    """Every gesture of the simulated set and of the shared MSRC-12 files, N = 40."""
+    import tempfile
+
+    from gesture_prims._config import Config, DatasetConfig, ResamplingConfig
+    from gesture_prims._pipeline import load_repetitions
+
+    cfg = Config(dataset=DatasetConfig(subjects=2, reps=3, seed=4),
+                 resampling=ResamplingConfig(n=40))
+    with tempfile.TemporaryDirectory() as work:
+        sets = list(load_repetitions(cfg, Path(work)).x)
+    if MSRC12.is_dir():
+        ds = gp.io.msrc12_dataset(MSRC12, n=40)
+        sets += [ds.repetitions(g) for g in range(len(ds.names))]
+    return sets
+
+
+@pytest.mark.parametrize("boundary", ["natural", "not-a-knot"])
+def test_gradient_primitives_are_distinct_samples(boundary):
+    """On every gesture of the simulated and the shared MSRC-12 data, every density and
+    every k: times a sample apart (and from the ends), distinct nearest samples."""
+    sets = _shared_and_simulated_gestures()
+    k = 10
+    n = 40
+    means, betas = [], []  # every gesture with every density, in one batch
+    for kind in ("none", "det", "diag"):
+        for x in sets:
+            st = gp.trajectory_stats(x)
+            means.append(np.asarray(st.mean))
+            betas.append(np.asarray(gp.density_weights(st.cov, kind)))
+    res = gp.find_primitives(np.stack(means), np.stack(betas), k, boundary=boundary,
+                             method=gp.Gradient(n_starts=2))
+    tk = np.asarray(res.times_per_k)
+    ik = np.asarray(res.indices_per_k)
+    for row in range(k):
+        t = np.sort(tk[:, row, : row + 1], axis=1)
+        gaps = np.diff(np.concatenate([np.zeros((len(t), 1)), t, np.ones((len(t), 1))],
+                                      axis=1), axis=1)
+        assert np.all(gaps >= (1 - 1e-9) / (n - 1)), row
+        idx = ik[:, row, : row + 1]
+        assert all(len(set(r)) == row + 1 for r in idx), row
+        assert np.all((idx >= 1) & (idx <= n - 2))
+        gp.reconstruct(np.stack(means), tk[:, row], boundary)  # accepts every result

@@ -6,18 +6,35 @@ in one run.
 What is measured (README.md next to this file says how long it takes):
 
 - Throughput (gestures per second, after compilation) of the package for greedy and
-  local placement at B = 8, 64, 256, 512, 4096 gestures and for gradient placement at
-  B = 8, 64 (N = 100 samples, K = 10 primitives, D = 4 angles, density "det",
-  float64), against the straightforward SciPy version below: a Python loop over
-  gestures calling `scipy.interpolate.CubicSpline`, timed on a subset of gestures
-  (its throughput does not depend on B). Before any timing the two must agree:
-  the same primitive indices for greedy and local on the subset.
+  local placement at B = 8, 64, 256, 512, 4096 gestures (N = 100 samples, K = 10
+  primitives, D = 4 angles, density "det", float64), against the straightforward SciPy
+  version below: a Python loop over gestures calling `scipy.interpolate.CubicSpline`,
+  timed on a subset of gestures (its throughput does not depend on B). Before any
+  timing the two must agree: the same primitive indices for greedy and local on the
+  subset.
+- Gradient placement at B = 8, 64 against SciPy from the SAME starts: the package's
+  8 starts (`gesture_prims._gradient.start_times` from its local solution; drawn per
+  B, not timed), `scipy.optimize.minimize(method="SLSQP")` from each start for each k
+  under the constraints t_1 >= h, t_{i+1} - t_i >= h, 1 - t_k >= h (h = 1/(N - 1),
+  the package's floor), the lowest E over the starts per (gesture, k) and never worse
+  than the local start. Configurations (`gp.Gradient`, every option explicit):
+  Levenberg-Marquardt and BFGS with race_steps = 0 (every start to its end), LM with
+  race_steps = 15, survivors = 4, and LM with 1 start against SciPy from the local
+  solution only. Per row: throughput ratio, E package / E SciPy over the (gesture, k)
+  of the subset (median, min, max; both the best over the starts), the fraction with
+  E package <= E SciPy (1 + 1e-9) (and (1 + 1e-4), past the solvers' tolerances), and
+  the solver steps of a `refine_times` call on the same starts (median, mean, 95th
+  percentile, fraction at max_steps, fraction cut by the race).
 - float32 against float64 (throughput; agreement of the indices).
 - The gesture axis sharded over 2 host devices (`find_primitives_sharded`, both cores).
 - Time to the first result in a fresh process: cold (empty compilation cache) and
   warm (the cache filled by the cold run), and the same for
   `gesture-prims run configs/paper.toml`.
 - Peak memory (VmHWM) of a fresh process per configuration.
+
+`--quick`: greedy and local at B = 8, 64, the gradient at B = 8, smaller SciPy subsets
+(8, 4, 2 gestures instead of 64, 16, 8), smaller sharded and memory runs, no
+`paper.toml` run.
 
 Outputs `benchmarks.json` and `benchmarks.md` in `--out` and prints the ratios. No
 assertion on timings: this reports. The script exits with status 1 if the package and
@@ -137,19 +154,14 @@ def sp_select(mean, beta, k, bc="natural", local=False):
     return np.array(order), np.array(curve), per_k
 
 
-def sp_gradient(mean, beta, per_k, bc="natural"):
-    """Continuous times from the local solution at every k: `scipy.optimize.minimize` with
-    SLSQP (finite-difference gradient) under the ordering constraints t_{i+1} - t_i >=
-    gap, knot values from the natural spline through the mean; never worse than the
-    start. Returns E at k = 1..K. (L-BFGS-B with only bounds stops after one step here:
-    its line search runs into knots that cross.)"""
+def sp_energy(mean, beta, bc="natural"):
+    """E at continuous primitive times `(k,)`: knot values from `m~`, the natural spline
+    through the mean samples (as the package), 1e30 where knots coincide or cross."""
     from scipy.interpolate import CubicSpline
-    from scipy.optimize import LinearConstraint, minimize
 
     n = mean.shape[0]
     t = np.arange(n) / (n - 1)
     m_tilde = CubicSpline(t, mean, bc_type="natural")
-    gap = 0.25 / (n - 1)
 
     def energy(times):
         knots = np.concatenate([[0.0], times, [1.0]])
@@ -158,20 +170,132 @@ def sp_gradient(mean, beta, per_k, bc="natural"):
         recon = CubicSpline(knots, m_tilde(knots), bc_type=bc)(t)
         return float(np.sum(WEIGHTS * beta * (mean - recon) ** 2))
 
-    out = []
-    for idx in per_k:
-        k = len(idx)
-        x0 = np.sort(np.asarray(idx, float) / (n - 1))
+    return energy
+
+
+def sp_gradient(mean, beta, starts, bc="natural"):
+    """Continuous times at every k from each start: `scipy.optimize.minimize` with SLSQP
+    (finite-difference gradient) under the ordering constraints t_1 >= gap,
+    t_{i+1} - t_i >= gap, 1 - t_k >= gap with gap one sample spacing 1/(N - 1) (the
+    package's floor), knot values from the natural spline through the mean.
+
+    `starts` `(S, K, K)`: row `[s, k - 1]` the k sorted start times of start s (NaN
+    padded), start 0 the local solution (the package's `start_times`). Per k the lowest
+    E over the starts' ends that meet the constraints (to 1e-9 of a gap), never worse
+    than E at the local start. Returns E at k = 1..K `(K,)` and `{"nit": SLSQP
+    iterations per (k, start), "infeasible": ends left out}`. (L-BFGS-B with only
+    bounds stops after one step here: its line search runs into knots that cross.)"""
+    from scipy.optimize import LinearConstraint, minimize
+
+    n = mean.shape[0]
+    energy = sp_energy(mean, beta, bc)
+    gap = 1.0 / (n - 1)
+    out, nit, infeasible = [], [], 0
+    for k in range(1, starts.shape[1] + 1):
         a = np.zeros((k + 1, k))  # rows: t_1 - 0, t_2 - t_1, ..., 1 - t_k (>= gap)
         a[np.arange(k), np.arange(k)] = 1.0
         a[np.arange(1, k), np.arange(k - 1)] = -1.0
         a[k, k - 1] = -1.0
         lower = np.full(k + 1, gap)
         lower[k] = gap - 1.0
-        res = minimize(energy, x0, method="SLSQP", constraints=[LinearConstraint(a, lower)],
-                       options={"maxiter": 128, "ftol": 1e-12})
-        out.append(min(energy(x0), float(res.fun)))
-    return np.array(out)
+        best = energy(starts[0, k - 1, :k])
+        for s in range(starts.shape[0]):
+            x0 = np.asarray(starts[s, k - 1, :k], float)
+            res = minimize(energy, x0, method="SLSQP", constraints=[LinearConstraint(a, lower)],
+                           options={"maxiter": 128, "ftol": 1e-12})
+            nit.append(int(res.nit))
+            if np.all(a @ res.x >= lower - 1e-9 * gap):
+                best = min(best, float(res.fun))
+            else:
+                infeasible += 1
+        out.append(best)
+    return np.array(out), {"nit": nit, "infeasible": infeasible}
+
+
+# --- the package's gradient configurations -----------------------------------------------------
+
+N_STARTS = 8
+
+
+def gradient_configs() -> list[tuple[str, object]]:
+    """(label, `gp.Gradient`) of each timed gradient configuration, every option that
+    matters here given explicitly (the defaults may change)."""
+    import gesture_prims as gp
+
+    def opts(solver, n_starts=N_STARTS, race_steps=0, survivors=3):
+        return gp.Gradient(solver=solver, n_starts=n_starts, seed=0, rtol=1e-6, atol=0.0,
+                           max_steps=128, race_steps=race_steps, survivors=survivors)
+
+    return [("LM, race 0", opts("levenberg-marquardt")),
+            ("BFGS, race 0", opts("bfgs")),
+            ("LM, race 15/4", opts("levenberg-marquardt", race_steps=15, survivors=4)),
+            ("LM, 1 start", opts("levenberg-marquardt", n_starts=1))]
+
+
+def package_starts(mean, beta, n_starts: int, seed: int = 0) -> np.ndarray:
+    """The starts `(B, S, K, K)` the package's gradient method draws for this batch:
+    `start_times` from its local solution (sorted, NaN padded). The random starts (k
+    above the seeded ones) depend on B, so they are drawn for each B."""
+    import gesture_prims as gp
+    from gesture_prims._gradient import start_times
+
+    res = gp.find_primitives(mean, beta, K, method="local")
+    local = np.sort(np.asarray(res.times_per_k, np.float64), axis=-1)  # NaN last
+    return start_times(mean, beta * WEIGHTS, local, n_starts, "natural", seed)
+
+
+def refine_stats(mean, beta, starts, options) -> dict:
+    """`refine_times` on `starts` `(B, S, K, K)` (padded to the package's capacity):
+    solver steps over every (gesture, start, k) and the best E over the starts `(B, K)`."""
+    import optimistix as optx
+
+    from gesture_prims._gradient import refine_times
+    from gesture_prims._select import capacity
+
+    cap = capacity(K)
+    padded = np.pad(starts, ((0, 0), (0, 0), (0, 0), (0, cap - K)), constant_values=np.nan)
+    _, e, code, _, steps = refine_times(mean, beta * WEIGHTS, padded, "natural", options)
+    steps, code = np.asarray(steps), np.asarray(code)
+    capped = optx.RESULTS.nonlinear_max_steps_reached._value
+    return {"steps_median": float(np.median(steps)), "steps_mean": float(np.mean(steps)),
+            "steps_p95": float(np.percentile(steps, 95)),
+            "frac_max_steps": float(np.mean(steps >= options.max_steps)),
+            "frac_cut_by_race": float(np.mean((code == capped) & (steps < options.max_steps))),
+            "problems": int(steps.size), "_best_e": np.asarray(e).min(axis=1)}
+
+
+def gradient_row(label, options, mean, beta, starts, sp, n_sub) -> dict:
+    """A timed gradient configuration at B = `len(mean)` against the SciPy loop from the
+    same starts `(B, S, K, K)`: throughput, E package / E SciPy on the first `n_sub`
+    gestures (both the best over the starts) and the solver steps of `refine_times`."""
+    res, first, med, mn = time_package(mean, beta, options, 3)
+    b = mean.shape[0]
+    multi = options.n_starts > 1
+    ref = sp["gradient" if multi else "gradient (1 start)"]
+    e_sp = np.asarray(ref["energies"][str(b)] if multi else ref["energies"])
+    curve = np.asarray(res.error_curve)[:, 1:]
+    e_pkg = curve[:n_sub]
+    ratio = e_pkg / e_sp
+    # the same E on both sides: SciPy's E at the package's times
+    times = np.sort(np.asarray(res.times_per_k), axis=-1)
+    check = 0.0
+    for g in range(n_sub):
+        energy = sp_energy(mean[g], beta[g])
+        for k in range(1, K + 1):
+            check = max(check, abs(energy(times[g, k - 1, :k]) / e_pkg[g, k - 1] - 1))
+    stats = refine_stats(mean, beta, starts, options)
+    best = stats.pop("_best_e")
+    return {"method": "gradient", "config": label, "solver": options.solver,
+            "n_starts": options.n_starts, "race_steps": options.race_steps,
+            "survivors": options.survivors, "max_steps": options.max_steps, "b": b,
+            "dtype": "float64", "first_call_s": first, "median_s": med, "min_s": mn,
+            "per_second": b / med, "ratio_vs_scipy": (b / med) / ref["per_second"],
+            "e_cases": int(ratio.size), "e_ratio_median": float(np.median(ratio)),
+            "e_ratio_min": float(ratio.min()), "e_ratio_max": float(ratio.max()),
+            "frac_e_le_scipy": float(np.mean(e_pkg <= e_sp * (1 + 1e-9))),
+            "frac_e_le_scipy_1e4": float(np.mean(e_pkg <= e_sp * (1 + 1e-4))),
+            "e_check_max_rel": check,
+            "refine_vs_find_max_rel": float(np.max(np.abs(best / curve - 1))), **stats}
 
 
 # --- timing helpers ----------------------------------------------------------------------------
@@ -260,6 +384,8 @@ def child_main(args) -> None:
     out["peak_rss_bytes"] = _vm("VmHWM")
     out["curve_sum"] = float(np.nansum(np.asarray(res.error_curve, np.float64)))
     out["indices"] = np.asarray(res.indices).tolist() if args.b <= 64 else None
+    if args.method == "gradient":
+        out["options"] = repr(gp.Gradient())  # method="gradient": the defaults
     print("RESULT " + json.dumps(out))
 
 
@@ -325,7 +451,11 @@ def check_agreement(mean, beta, n_check: int) -> dict:
     return out
 
 
-def scipy_throughput(mean, beta, subset: dict) -> dict:
+def scipy_throughput(mean, beta, subset: dict, grad_starts: dict) -> dict:
+    """The SciPy loop timed on the subsets. The gradient runs from the package's starts:
+    `grad_starts[B]` `(subset, S, K, K)`, those the package draws at batch size B for
+    the first gestures (once per B: the random starts depend on it), and with one start
+    (the local solution, the same at every B)."""
     out = {}
     for method in ("greedy", "local"):
         b = subset[method]
@@ -335,13 +465,33 @@ def scipy_throughput(mean, beta, subset: dict) -> dict:
         dt = time.perf_counter() - t0
         out[method] = {"gestures": b, "seconds": dt, "per_second": b / dt}
     b = subset["gradient"]
-    per_k_all = [sp_select(mean[g], beta[g], K, local=True)[2] for g in range(b)]
+    energies, seconds, nit, infeasible = {}, {}, [], 0
+    for size, starts in grad_starts.items():
+        t0 = time.perf_counter()
+        runs = [sp_gradient(mean[g], beta[g], starts[g]) for g in range(b)]
+        seconds[str(size)] = time.perf_counter() - t0
+        energies[str(size)] = np.stack([e for e, _ in runs]).tolist()
+        nit += [n for _, info in runs for n in info["nit"]]
+        infeasible += sum(info["infeasible"] for _, info in runs)
+    n_starts = next(iter(grad_starts.values())).shape[1]
+    total = sum(seconds.values())
+    out["gradient"] = {
+        "gestures": b * len(grad_starts), "seconds": total,
+        "per_second": b * len(grad_starts) / total, "starts": n_starts,
+        "note": f"the package's {n_starts} starts (from its local solution, not timed) for "
+                f"the first {b} gestures of each B in {list(grad_starts)}, SLSQP per start "
+                "and k, the best end per k",
+        "seconds_by_b": seconds, "energies": energies, "nit_median": float(np.median(nit)),
+        "nit_max": int(np.max(nit)), "infeasible_ends": infeasible}
+    local = next(iter(grad_starts.values()))[:, :1]
     t0 = time.perf_counter()
-    energies = [sp_gradient(mean[g], beta[g], per_k_all[g]) for g in range(b)]
+    runs = [sp_gradient(mean[g], beta[g], local[g]) for g in range(b)]
     dt = time.perf_counter() - t0
-    out["gradient"] = {"gestures": b, "seconds": dt, "per_second": b / dt,
-                       "note": "local solution from SciPy (not timed), then SLSQP per k",
-                       "energies": np.asarray(energies).tolist()}
+    out["gradient (1 start)"] = {
+        "gestures": b, "seconds": dt, "per_second": b / dt, "starts": 1,
+        "note": "from the local solution only, SLSQP per k",
+        "energies": np.stack([e for e, _ in runs]).tolist(),
+        "nit_median": float(np.median([n for _, info in runs for n in info["nit"]]))}
     return out
 
 
@@ -409,25 +559,32 @@ def main() -> None:
         (out_dir / "benchmarks.json").write_text(json.dumps(report, indent=1))
         sys.exit("package and SciPy disagree: no timings")
 
-    # 2. the SciPy loop
+    # 2. the SciPy loop; its gradient from the package's starts (drawn here, not timed)
+    n_sub = subset["gradient"]
+    grad_starts = {b: package_starts(mean_all[:b], beta_all[:b], N_STARTS) for b in grad_sizes}
     print("timing the SciPy loop ...", flush=True)
-    sp = scipy_throughput(mean_all, beta_all, subset)
+    sp = scipy_throughput(mean_all, beta_all, subset,
+                          {b: starts[:n_sub] for b, starts in grad_starts.items()})
     report["scipy"] = sp
     for m, v in sp.items():
-        print(f"  SciPy {m:8s}: {v['gestures']} gestures in {v['seconds']:.2f} s = "
-              f"{fmt_rate(v['per_second'])} gestures/s")
+        print(f"  SciPy {m:18s}: {v['gestures']} gestures in {v['seconds']:.2f} s = "
+              f"{fmt_rate(v['per_second'])} gestures/s"
+              + (f" ({v['starts']} start{'s' * (v['starts'] > 1)}, SLSQP iterations median "
+                 f"{v['nit_median']:.0f})"
+                 if "starts" in v else ""))
+    if sp["gradient"]["infeasible_ends"]:
+        print(f"  ({sp['gradient']['infeasible_ends']} SLSQP ends outside the constraints "
+              "left out)")
 
     # 3. the package, in this process, after compilation
     rows = []
-    for method, bs in (("greedy", sizes), ("local", sizes), ("gradient", grad_sizes)):
+    for method, bs in (("greedy", sizes), ("local", sizes)):
         for b in bs:
-            for dtype in ((np.float64, np.float32) if method != "gradient" else (np.float64,)):
+            for dtype in (np.float64, np.float32):
                 mean, beta = mean_all[:b].astype(dtype), beta_all[:b].astype(dtype)
                 if b > mean_all.shape[0]:
                     mean, beta = problem(b, dtype)
                 repeats = 5 if b <= 512 else 3
-                if method == "gradient":
-                    repeats = 3
                 res, first, med, mn = time_package(mean, beta, method, repeats)
                 row = {"method": method, "b": b, "dtype": np.dtype(dtype).name,
                        "first_call_s": first, "median_s": med, "min_s": mn,
@@ -439,37 +596,39 @@ def main() -> None:
                     row["indices_equal_float64"] = float(np.mean(np.all(
                         np.asarray(res.indices) == np.asarray(ref.pop("_indices")), axis=1)))
                     row["ratio_vs_float64"] = row["per_second"] / ref["per_second"]
-                elif method != "gradient":
+                else:
                     row["_indices"] = np.asarray(res.indices)
-                if method == "gradient" and b >= subset["gradient"]:
-                    e_pkg = np.asarray(res.error_curve)[: subset["gradient"], 1:]
-                    e_sp = np.asarray(sp["gradient"]["energies"])
-                    row["e_package_over_scipy_mean"] = float(np.mean(e_pkg / e_sp))
                 rows.append(row)
                 print(f"  {method:8s} B={b:5d} {row['dtype']}: median {med:.4f} s = "
                       f"{fmt_rate(row['per_second'])} gestures/s = "
                       f"{row['ratio_vs_scipy']:.1f}x SciPy"
-                      + (f", E package / E SciPy {row['e_package_over_scipy_mean']:.3f}"
-                         if "e_package_over_scipy_mean" in row else "")
                       + (f", {row['ratio_vs_float64']:.2f}x float64, indices as float64 in "
                          f"{100 * row['indices_equal_float64']:.1f}% of gestures"
                          if dtype == np.float32 else ""), flush=True)
     for r in rows:
         r.pop("_indices", None)
-    # the gradient with a single start (like the SciPy baseline)
-    for b in grad_sizes:
-        res, first, med, mn = time_package(mean_all[:b], beta_all[:b], "gradient", 3,
-                                           n_starts=1)
-        e_pkg = np.asarray(res.error_curve)[: subset["gradient"], 1:]
-        rows.append({"method": "gradient (1 start)", "b": b, "dtype": "float64",
-                     "first_call_s": first, "median_s": med, "min_s": mn,
-                     "per_second": b / med,
-                     "ratio_vs_scipy": (b / med) / sp["gradient"]["per_second"],
-                     "e_package_over_scipy_mean": float(np.mean(
-                         e_pkg / np.asarray(sp["gradient"]["energies"])))})
-        print(f"  gradient, 1 start, B={b}: {fmt_rate(b / med)} gestures/s = "
-              f"{rows[-1]['ratio_vs_scipy']:.1f}x SciPy, E package / E SciPy "
-              f"{rows[-1]['e_package_over_scipy_mean']:.3f}")
+    # the gradient: each configuration from the starts SciPy ran from
+    for label, options in gradient_configs():
+        for b in grad_sizes:
+            rows.append(gradient_row(label, options, mean_all[:b], beta_all[:b],
+                                     grad_starts[b][:, : options.n_starts], sp, n_sub))
+            r = rows[-1]
+            print(f"  gradient {label:14s} B={b:3d}: median {r['median_s']:.3f} s = "
+                  f"{fmt_rate(r['per_second'])} gestures/s = {r['ratio_vs_scipy']:.2f}x SciPy "
+                  f"({options.n_starts} start{'s' * (options.n_starts > 1)})\n"
+                  f"      E package / E SciPy over {r['e_cases']} (gesture, k): median "
+                  f"{r['e_ratio_median']:.4f}, min {r['e_ratio_min']:.4f}, max "
+                  f"{r['e_ratio_max']:.4f}; package <= SciPy in "
+                  f"{100 * r['frac_e_le_scipy']:.1f}% (to 1e-4: "
+                  f"{100 * r['frac_e_le_scipy_1e4']:.1f}%)\n"
+                  f"      steps over {r['problems']} (gesture, start, k): median "
+                  f"{r['steps_median']:.0f}, mean {r['steps_mean']:.1f}, p95 "
+                  f"{r['steps_p95']:.0f}, at max_steps {100 * r['frac_max_steps']:.1f}%, cut by "
+                  f"the race {100 * r['frac_cut_by_race']:.1f}%", flush=True)
+    worst_check = max(r["e_check_max_rel"] for r in rows if r["method"] == "gradient")
+    worst_refine = max(r["refine_vs_find_max_rel"] for r in rows if r["method"] == "gradient")
+    print(f"  (SciPy's E at the package's times within {worst_check:.1e} of the package's E; "
+          f"refine_times' best E within {worst_refine:.1e} of find_primitives')")
     report["package"] = rows
 
     # 4. both cores: the gesture axis over 2 host devices
@@ -504,7 +663,8 @@ def main() -> None:
                 first.append({"method": method, "b": 8, "cache": label,
                               "import_s": r["import_s"], "first_call_s": r["first_s"],
                               "run_s": r["median_s"],
-                              "first_result_since_start_s": r["first_since_start_s"]})
+                              "first_result_since_start_s": r["first_since_start_s"],
+                              **({"options": r["options"]} if "options" in r else {})})
             print(f"  {method:8s} B=8: first call {cold['first_s']:.2f} s cold, "
                   f"{warm['first_s']:.2f} s warm (run alone {warm['median_s']:.3f} s)")
         report["first_result"] = first
@@ -527,7 +687,8 @@ def main() -> None:
                       (("greedy", 4096), ("local", 4096), ("gradient", 64))):
         r = run_child("memory", b, method)
         memory.append({"method": method, "b": b, "peak_rss_bytes": r["peak_rss_bytes"],
-                       "rss_after_setup_bytes": r["rss_setup_bytes"]})
+                       "rss_after_setup_bytes": r["rss_setup_bytes"],
+                       **({"options": r["options"]} if "options" in r else {})})
         print(f"  {method} B={b}: peak {r['peak_rss_bytes'] / 2**20:.0f} MiB (after imports "
               f"and data {r['rss_setup_bytes'] / 2**20:.0f} MiB)")
     report["memory"] = memory
@@ -555,11 +716,18 @@ def markdown(rep: dict) -> str:
         f"{rep['problem']['D']}, density det, natural boundary.",
         "",
         "SciPy: a Python loop over gestures with `scipy.interpolate.CubicSpline` "
-        "(greedy and local as in the paper, gradient by SLSQP from the local solution), "
-        "timed on a subset: "
+        "(greedy and local as in the paper, gradient by SLSQP from each of the package's "
+        "starts, the best end per k), timed on a subset: "
         + ", ".join(f"{k} {v['gestures']} gestures, {fmt_rate(v['per_second'])} gestures/s"
                     for k, v in sp.items()) + ". Its throughput does not depend on B; the "
         "ratios below are package throughput over SciPy throughput.",
+        "",
+    ]
+    g = sp["gradient"]
+    lines += [
+        f"SciPy gradient: {g['note']}; SLSQP iterations median {g['nit_median']:.0f}, "
+        f"most {g['nit_max']}; {g['infeasible_ends']} ends outside the constraints left out. "
+        "One start: the local solution only.",
         "",
         "Agreement before timing: " + ", ".join(
             f"{k}: {v['identical_indices']}/{v['gestures']} gestures with identical indices, "
@@ -572,14 +740,42 @@ def markdown(rep: dict) -> str:
         "|---|---:|---|---:|---:|---:|---|",
     ]
     for r in rep["package"]:
+        if r["method"] == "gradient":
+            continue
         note = ""
         if "ratio_vs_float64" in r:
             note = (f"{r['ratio_vs_float64']:.2f}x float64; indices as float64 in "
                     f"{100 * r['indices_equal_float64']:.1f}% of gestures")
-        if "e_package_over_scipy_mean" in r:
-            note = f"E package / E SciPy = {r['e_package_over_scipy_mean']:.3f} (mean)"
         lines.append(f"| {r['method']} | {r['b']} | {r['dtype']} | {r['median_s']:.4f} | "
                      f"{fmt_rate(r['per_second'])} | {r['ratio_vs_scipy']:.1f} | {note} |")
+    grad = [r for r in rep["package"] if r["method"] == "gradient"]
+    lines += ["", "## Gradient placement (float64, the same starts as SciPy)", "",
+              "Both from the same starts (8, or 1: the local solution), the best end per "
+              "(gesture, k). E ratios over the (gesture, k) of the SciPy subset (E pkg <= E "
+              "SciPy: to 1e-9, and to 1e-4 relative, past the solvers' tolerances); solver steps "
+              "from `refine_times` on those starts, over every (gesture, start, k) of the "
+              "batch; race r/s: after r steps only s starts per k go on (0: every start to "
+              "its end).", "",
+              "| solver | starts | race | B | median s | gestures/s | x SciPy | "
+              "E pkg / E SciPy median | min | max | E pkg <= E SciPy | to 1e-4 | steps median | "
+              "mean | p95 | at max_steps | cut by race |",
+              "|---|---:|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
+    for r in grad:
+        race = f"{r['race_steps']}/{r['survivors']}" if r["race_steps"] else "0"
+        lines.append(
+            f"| {r['solver']} | {r['n_starts']} | {race} | {r['b']} | {r['median_s']:.3f} | "
+            f"{fmt_rate(r['per_second'])} | {r['ratio_vs_scipy']:.2f} | "
+            f"{r['e_ratio_median']:.4f} | {r['e_ratio_min']:.4f} | {r['e_ratio_max']:.4f} | "
+            f"{100 * r['frac_e_le_scipy']:.1f}% | {100 * r['frac_e_le_scipy_1e4']:.1f}% | "
+            f"{r['steps_median']:.0f} | "
+            f"{r['steps_mean']:.1f} | {r['steps_p95']:.0f} | {100 * r['frac_max_steps']:.1f}% | "
+            f"{100 * r['frac_cut_by_race']:.1f}% |")
+    if grad:
+        lines += ["", f"max_steps {grad[0]['max_steps']}. SciPy's E at the package's times is "
+                  f"within {max(r['e_check_max_rel'] for r in grad):.1e} of the package's E "
+                  "(the two compute the same E); `refine_times`' best E within "
+                  f"{max(r['refine_vs_find_max_rel'] for r in grad):.1e} of "
+                  "`find_primitives`'."]
     lines += ["", "## Both cores: gestures sharded over 2 host devices", "",
               "| method | B | gestures/s | x one device | x SciPy |", "|---|---:|---:|---:|---:|"]
     for r in rep["sharded"]:
@@ -592,6 +788,9 @@ def markdown(rep: dict) -> str:
         lines.append(f"| {r['method']} | {r['cache']} | {r['import_s']:.2f} | "
                      f"{r['first_call_s']:.2f} | {r['run_s']:.3f} | "
                      f"{r['first_result_since_start_s']:.2f} |")
+    opts = next((r["options"] for r in rep["first_result"] if "options" in r), None)
+    if opts:
+        lines += ["", f"Here and under peak memory `method=\"gradient\"`: `{opts}`."]
     if "paper_run" in rep:
         lines += ["", "`gesture-prims run configs/paper.toml`, fresh process:", ""]
         for label, r in rep["paper_run"].items():

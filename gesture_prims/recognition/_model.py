@@ -492,7 +492,7 @@ def fit(
     boundary: str = "natural",
     weights: Sequence[float] | None = DEFAULT_WEIGHTS,
     n_starts: int = 8,
-    solver: str = "bfgs",
+    solver: str = "levenberg-marquardt",
 ) -> PrimitiveModel:
     """Fit one primitive model per gesture class from resampled training repetitions.
 

@@ -267,6 +267,7 @@ def analyse(reps: Repetitions, cfg: Config, allow_singular: bool = True,
     ("greedy/none", ...) and its seconds."""
     import jax
 
+    from ._gradient import Gradient
     from ._parallel import find_primitives_sharded
     from ._primitives import find_primitives
     from ._stats import density_weights
@@ -290,9 +291,9 @@ def analyse(reps: Repetitions, cfg: Config, allow_singular: bool = True,
         # exhaustive search runs its subset loop on the host and stays on one device
         solve = find_primitives_sharded if jax.local_device_count() > 1 and \
             method != "exhaustive" else find_primitives
-        res = solve(mean, beta[kind], k, method=method, boundary=p.boundary,
-                    weights=p.weights or None, threshold=threshold, solver=p.solver,
-                    n_starts=p.n_starts)
+        how = Gradient(solver=p.solver, n_starts=p.n_starts) if method == "gradient" else method
+        res = solve(mean, beta[kind], k, method=how, boundary=p.boundary,
+                    weights=p.weights or None, threshold=threshold)
         curve = np.asarray(res.error_curve)
         elapsed = time.perf_counter() - start
         times_per_k = np.asarray(res.times_per_k)

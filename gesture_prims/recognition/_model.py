@@ -64,6 +64,7 @@ from jaxtyping import Array, Bool, Float, Int
 from .. import _jax  # noqa: F401  (float64)
 from .._criterion import DEFAULT_WEIGHTS, sample_grid
 from .._errors import InputError
+from .._gradient import Gradient
 from .._primitives import find_primitives
 from .._spline import cubic_spline
 from .._stats import density_weights
@@ -541,8 +542,8 @@ def fit(
         times_per_k, curve = _uniform_times(len(classes), k), None
     else:
         beta = density_weights(cov, density)
-        res = find_primitives(mean, beta, k, method=method, boundary=boundary,
-                              weights=weights, n_starts=n_starts, solver=solver)
+        how = Gradient(solver=solver, n_starts=n_starts) if method == "gradient" else method
+        res = find_primitives(mean, beta, k, method=how, boundary=boundary, weights=weights)
         times_per_k, curve = np.asarray(res.times_per_k), res.error_curve
     base = _skeleton(classes, train, weight, fold, period, jnp.asarray(times_per_k), curve, k,
                      method, density, float(tolerance), float(shrinkage), float(min_std),

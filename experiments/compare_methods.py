@@ -25,6 +25,7 @@ from FASTRAK bytes) are used.
 """
 
 import argparse
+import dataclasses
 import time
 from pathlib import Path
 
@@ -53,6 +54,12 @@ GRADIENT = gradient_options()  # the "gradient" method of the comparison: every 
 SOLVERS = (("levenberg-marquardt", gradient_options()),
            ("bfgs", gradient_options("bfgs")),
            ("levenberg-marquardt, race 15/4", gradient_options(race_steps=15, survivors=4)))
+
+
+def describe(options: gp.Gradient) -> str:
+    """Every field of a `gp.Gradient` (its repr leaves out the static ones)."""
+    return "Gradient(" + ", ".join(f"{f.name}={getattr(options, f.name)!r}"
+                                   for f in dataclasses.fields(options)) + ")"
 
 
 def method_arg(method: str):
@@ -92,8 +99,8 @@ def main() -> None:
     g, _, n, _ = x.shape
     report: dict = {"gestures": names, "N": n, "K": args.k, "density": {}}
     lines = [f"# Placement methods on {g} gestures, N = {n}", "",
-             f"Gradient: `{GRADIENT!r}`.", ""]
-    report["gradient_options"] = repr(GRADIENT)
+             f"Gradient: `{describe(GRADIENT)}`.", ""]
+    report["gradient_options"] = describe(GRADIENT)
     optimum = {}
     for kind in ("none", "det"):
         beta = gp.density_weights(stats.cov, kind)
@@ -182,7 +189,7 @@ def main() -> None:
         reach = best[:, :kx] <= opt * (1 + 1e-9)
         race = f"{options.race_steps}/{options.survivors}" if options.race_steps else "0"
         entry = {
-            "options": repr(options), "seconds": sec,
+            "options": describe(options), "seconds": sec,
             "steps_median": float(np.median(steps)), "steps_mean": float(np.mean(steps)),
             "steps_p95": float(np.percentile(steps, 95)),
             "frac_max_steps": float(np.mean(steps >= options.max_steps)),

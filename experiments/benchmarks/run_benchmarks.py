@@ -38,10 +38,12 @@ What is measured (README.md next to this file says how long it takes):
 
 Outputs `benchmarks.json` and `benchmarks.md` in `--out` and prints the ratios. No
 assertion on timings: this reports. The script exits with status 1 if the package and
-SciPy disagree.
+SciPy disagree (before any timing), or, after writing its outputs, if the
+`paper.toml` run failed.
 """
 
 import argparse
+import dataclasses
 import json
 import os
 import platform
@@ -385,7 +387,9 @@ def child_main(args) -> None:
     out["curve_sum"] = float(np.nansum(np.asarray(res.error_curve, np.float64)))
     out["indices"] = np.asarray(res.indices).tolist() if args.b <= 64 else None
     if args.method == "gradient":
-        out["options"] = repr(gp.Gradient())  # method="gradient": the defaults
+        opts = gp.Gradient()  # method="gradient": the defaults (its repr omits static fields)
+        out["options"] = "Gradient(" + ", ".join(f"{f.name}={getattr(opts, f.name)!r}"
+                                                 for f in dataclasses.fields(opts)) + ")"
     print("RESULT " + json.dumps(out))
 
 
@@ -672,7 +676,14 @@ def main() -> None:
             cache = cache_root / "paper"
             runs = {}
             for label in ("cold", "warm"):
-                runs[label] = paper_run(cache, cache_root / "paper-out")
+                try:
+                    runs[label] = paper_run(cache, cache_root / "paper-out")
+                except (RuntimeError, subprocess.TimeoutExpired) as err:
+                    # recorded (and the exit status 1) instead of losing the other figures
+                    runs[label] = {"error": str(err)}
+                    print(f"  gesture-prims run configs/paper.toml ({label} cache) FAILED: "
+                          f"{str(err).strip().splitlines()[-1]}")
+                    break
                 print(f"  gesture-prims run configs/paper.toml ({label} cache): first result "
                       f"after {runs[label]['first_result_s']:.1f} s, whole run "
                       f"{runs[label]['process_wall_s']:.1f} s")
@@ -699,6 +710,8 @@ def main() -> None:
     (out_dir / "benchmarks.md").write_text(markdown(report))
     print(f"wrote {out_dir / 'benchmarks.json'} and {out_dir / 'benchmarks.md'} "
           f"({report['total_s'] / 60:.1f} min)")
+    if any("error" in r for r in report.get("paper_run", {}).values()):
+        sys.exit("gesture-prims run configs/paper.toml failed (see benchmarks.json)")
     del gp
 
 
@@ -794,6 +807,10 @@ def markdown(rep: dict) -> str:
     if "paper_run" in rep:
         lines += ["", "`gesture-prims run configs/paper.toml`, fresh process:", ""]
         for label, r in rep["paper_run"].items():
+            if "error" in r:
+                lines.append(f"- {label} cache: FAILED: "
+                             f"`{r['error'].strip().splitlines()[-1]}`")
+                continue
             lines.append(f"- {label} cache: first result ({r['first_variant']}) after "
                          f"{r['first_result_s']:.1f} s, whole run {r['process_wall_s']:.1f} s; "
                          "steps: " + ", ".join(f"{k} {v['seconds']:.2f} s"

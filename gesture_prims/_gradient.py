@@ -76,6 +76,7 @@ SOLVERS = ("levenberg-marquardt", "bfgs")
 GAP_FRACTION = 1.0  # minimum gap between knots (and to the endpoints), in sample spacings
 START_FLOOR = 0.01  # a start's gaps are widened to at least (1 + this) sample spacings
 MAX_STEPS = 128
+BFGS_MIN_ATOL = 1e-12  # the least atol BFGS's Cauchy test gets (see Gradient.optimistix_solver)
 SEED_MAX_K = 3  # seed starts from a coarse exhaustive search up to this k
 SEED_SUBSETS = 512  # most subsets evaluated per k for seeding (a grid of every few samples)
 JITTER_SAMPLES = 2.0  # standard deviation of the jittered starts, in samples
@@ -143,7 +144,9 @@ class Gradient(eqx.Module):
     def optimistix_solver(self):
         """The optimistix solver object this configures."""
         if self.solver == "bfgs":
-            return optx.BFGS(rtol=self.rtol, atol=self.atol)
+            # optimistix's Cauchy test compares |y_diff| with atol + rtol |y| entry by entry:
+            # with atol = 0 the padding entries past k (0 against 0) never pass it
+            return optx.BFGS(rtol=self.rtol, atol=jnp.maximum(self.atol, BFGS_MIN_ATOL))
         return CholeskyLevenbergMarquardt(rtol=self.rtol, atol=self.atol)
 
 
@@ -494,7 +497,6 @@ def start_times(
     """
     b, k_max, _ = local_sorted.shape
     n = mean.shape[1]
-    rng = np.random.default_rng(seed)
     starts = np.repeat(local_sorted[:, None], n_starts, axis=1)
     if n_starts == 1:
         return starts
@@ -511,9 +513,13 @@ def start_times(
                 best = _distinct_best(errors[g], subsets, n_starts - 1, 2 * stride)
                 starts[g, 1:, k - 1, :k] = best / (n - 1)
             continue
+        # the same random draws for every gesture (per seed and k): a gesture's starts,
+        # and so its result, do not depend on the batch it is in
+        rng = np.random.default_rng([seed, k])
         base = local_sorted[:, None, k - 1, :k]
-        jitter = base + rng.normal(scale=JITTER_SAMPLES * spacing, size=(b, n_starts - 1, k))
-        uniform = rng.uniform(0.0, 1.0, size=(b, n_starts - 1, k))
+        jitter = base + rng.normal(scale=JITTER_SAMPLES * spacing, size=(1, n_starts - 1, k))
+        uniform = np.broadcast_to(rng.uniform(0.0, 1.0, size=(1, n_starts - 1, k)),
+                                  (b, n_starts - 1, k))
         trial = np.where((np.arange(n_starts - 1) % 2 == 0)[None, :, None], jitter, uniform)
         # sorted in [0, 1], then squeezed so every gap (and the distance to each end) is
         # at least one sample spacing, the floor of the parametrisation

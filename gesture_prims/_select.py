@@ -9,8 +9,8 @@ of primitives `k` is a traced value and the knot arrays have a fixed capacity
 - local (paper section 6.1): after each new primitive, evaluate every move of
   one primitive by one sample to either side (into a free sample) and take the
   move that lowers E most; repeat until no single move lowers E by more than
-  rounding (`local_tolerance`: 1e-10 of E, and 256 ulps of the sum E is a
-  difference of). Candidate
+  rounding (`local_tolerance`: 1e-10 of E, and the size of E of a residual of
+  a few ulps of the mean). Candidate
   moves are ordered by primitive time, the earlier-in-time move first and `-1`
   before `+1`; ties go to the first. A move never passes a neighbouring knot,
   so the sorted knot list stays sorted and is updated in place.
@@ -93,18 +93,18 @@ JIT_OPTIONS = _compiler_options()
 
 def local_tolerance(e: Float[Array, "..."], scale: Float[Array, "..."]) -> Float[Array, "..."]:
     """How much a move of the local search must lower E to be taken (DESIGN.md: "by more
-    than rounding"): `LOCAL_RTOL * E + SCALE_RTOL * S`, `S = sum_ij w_i beta_ij m_ij^2`
-    (E of a reconstruction that is zero everywhere: the size of the numbers E is the
-    difference of).
+    than rounding"): `rtol * E + 256 eps^2 * S`, with `S = sum_ij w_i beta_ij m_ij^2`
+    (the E of a zero reconstruction: the size of the numbers whose differences E sums
+    the squares of) and `rtol = LOCAL_RTOL` (1e-10) in float64, `4 eps` in float32.
 
-    The candidates' E is estimated from sums of that size (accurate to a few 1e-14 of
-    it), so below `SCALE_RTOL * S` a difference is rounding, whatever E is: a mean that
-    the spline through few knots reproduces exactly (a straight line) has E at
-    rounding level, where a test relative to E alone takes moves on noise. Above it a
-    move must gain `LOCAL_RTOL` of E, far below any difference the error curve shows.
-    Both are 256 ulps of the dtype, and at least 1e-10 relative to E."""
+    A residual is rounding when it is a few ulps of the mean, so E is rounding below
+    about `eps^2 S`: a mean that the spline through few knots reproduces exactly (a
+    straight line) has E of that size, where a test relative to E alone takes moves on
+    noise. Above it a move must gain `rtol` of E, far below any difference the error
+    curve shows (and, in float32, about the precision of the candidates' E)."""
     eps = float(jnp.finfo(e.dtype).eps)
-    return max(LOCAL_RTOL, 256 * eps) * e + 256 * eps * scale
+    rtol = LOCAL_RTOL if e.dtype == jnp.float64 else 4 * eps
+    return rtol * e + 256 * eps * eps * scale
 
 
 def capacity(k: int) -> int:

@@ -60,9 +60,9 @@ def local_search(mean, beta, w, knots, order, e, bc):
                 if e_trial < best_e:
                     best_e, best = e_trial, (r, new)
         # the package's documented tolerance: a move must gain more than rounding,
-        # 1e-10 of E plus 256 ulps of sum w beta m^2 (gesture_prims._select.local_tolerance)
+        # 1e-10 of E plus 256 eps^2 sum w beta m^2 (gesture_prims._select.local_tolerance)
         scale = float(np.sum(w * beta * mean**2))
-        tol = 1e-10 * e + 256 * np.finfo(float).eps * scale
+        tol = 1e-10 * e + 256 * np.finfo(float).eps ** 2 * scale
         if best is None or not best_e < e - tol:
             return knots, order, e
         r, new = best

@@ -343,3 +343,15 @@ def test_gradient_primitives_are_distinct_samples(boundary):
         assert all(len(set(r)) == row + 1 for r in idx), row
         assert np.all((idx >= 1) & (idx <= n - 2))
         gp.reconstruct(np.stack(means), tk[:, row], boundary)  # accepts every result
+
+
+def test_a_gesture_alone_gets_its_result_in_the_batch(rng):
+    """DESIGN.md: a single gesture gives the numbers of its row of a batch; the random
+    starts are drawn per seed and k, not per batch."""
+    mean, beta = _problem(rng, "det")
+    batch = gp.find_primitives(mean, beta, 6, method="gradient")
+    one = gp.find_primitives(mean[2], beta[2], 6, method="gradient")
+    np.testing.assert_allclose(np.asarray(one.error_curve), np.asarray(batch.error_curve[2]),
+                               rtol=1e-9)
+    np.testing.assert_allclose(np.asarray(one.times_per_k), np.asarray(batch.times_per_k[2]),
+                               atol=1e-9)

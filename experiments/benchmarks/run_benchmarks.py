@@ -125,9 +125,9 @@ def sp_local_search(mean, beta, knots, order, e, bc):
                 e_trial = sp_error(mean, beta, trial, bc)
                 if e_trial < best_e:
                     best_e, best = e_trial, (r, new)
-        # the package's tolerance: a move must gain 1e-10 of E plus 256 ulps of the sum
-        # w beta m^2 that E is a difference of (gesture_prims._select.local_tolerance)
-        tol = 1e-10 * e + 256 * np.finfo(float).eps * float(np.sum(WEIGHTS * beta * mean**2))
+        # the package's tolerance: a move must gain 1e-10 of E plus 256 eps^2 times the
+        # sum w beta m^2 (gesture_prims._select.local_tolerance)
+        tol = 1e-10 * e + 256 * np.finfo(float).eps ** 2 * float(np.sum(WEIGHTS * beta * mean**2))
         if best is None or not best_e < e - tol:
             return knots, order, e
         r, new = best

@@ -24,7 +24,6 @@ E at the start ends with `RESULTS.nonlinear_divergence`.
 """
 
 from collections.abc import Callable
-from typing import Any
 
 import equinox as eqx
 import jax
@@ -162,8 +161,3 @@ def cholesky_solve(a: Float[Array, "n n"], b: Float[Array, " n"]) -> Float[Array
         x[i] = (z[i] - sum((low[m][i] * x[m] for m in range(i + 1, n)),
                            jnp.zeros((), a.dtype))) / low[i][i]
     return jnp.stack(x)
-
-
-def least_squares_fn(residuals: Callable[[Any, Any], Array]):
-    """`residuals(y, args)` in the form optimistix's solvers call: `(out, aux)`."""
-    return lambda y, args: (residuals(y, args), None)

@@ -300,12 +300,16 @@ def test_local_search_does_not_move_on_rounding():
 
 
 def test_a_gesture_alone_gets_its_result_in_the_batch(rng):
-    """DESIGN.md: a single gesture gives the numbers of its row of a batch; the random
-    starts are drawn per seed and k, not per batch."""
+    """DESIGN.md: a gesture gets the numbers of its row whatever batch it is in (the random
+    starts are drawn per seed and k, not per batch): the same four gestures in reverse
+    order, and one gesture repeated in place of the others (same shapes: one compile)."""
     mean, beta = _problem(rng, "det")
     batch = gp.find_primitives(mean, beta, 6, method="gradient")
-    one = gp.find_primitives(mean[2], beta[2], 6, method="gradient")
-    np.testing.assert_allclose(np.asarray(one.error_curve), np.asarray(batch.error_curve[2]),
-                               rtol=1e-9)
-    np.testing.assert_allclose(np.asarray(one.times_per_k), np.asarray(batch.times_per_k[2]),
-                               atol=1e-9)
+    for order in ([3, 2, 1, 0], [2, 2, 2, 2]):
+        other = gp.find_primitives(np.asarray(mean)[order], np.asarray(beta)[order], 6,
+                                   method="gradient")
+        row = order.index(2)
+        np.testing.assert_allclose(np.asarray(other.error_curve[row]),
+                                   np.asarray(batch.error_curve[2]), rtol=1e-9)
+        np.testing.assert_allclose(np.asarray(other.times_per_k[row]),
+                                   np.asarray(batch.times_per_k[2]), atol=1e-9)

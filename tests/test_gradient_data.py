@@ -2,6 +2,7 @@
 (DESIGN.md: times a sample spacing apart and from the endpoints, distinct nearest
 samples). Its own file so that the two pytest workers share the gradient tests."""
 
+import functools
 from pathlib import Path
 
 import numpy as np
@@ -11,6 +12,7 @@ from conftest import MSRC12
 import gesture_prims as gp
 
 
+@functools.cache
 def _shared_and_simulated_gestures():
     """Every gesture of the simulated set and of the shared MSRC-12 files, N = 40."""
     import tempfile

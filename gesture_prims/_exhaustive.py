@@ -101,16 +101,6 @@ piece_sums = jax.jit(jax.vmap(_piece_sums_one))
 """`_piece_sums_one` over a batch of gestures: `(B, N, D)` twice -> `(B, N, 6, N, D)`."""
 
 
-def errors_of_subsets(mean, wbeta, knots, n_knots: int, boundary: Boundary) -> np.ndarray:
-    """`subset_errors` from `mean` and `wbeta` `(B, N, D)` (the piece tables built here), in
-    blocks of `GESTURE_BLOCK` gestures: `(B, C)`."""
-    return np.concatenate([
-        np.asarray(subset_errors(piece_sums(mean[i : i + GESTURE_BLOCK],
-                                            wbeta[i : i + GESTURE_BLOCK]),
-                                 mean[i : i + GESTURE_BLOCK], knots, n_knots, boundary))
-        for i in range(0, mean.shape[0], GESTURE_BLOCK)])
-
-
 @functools.partial(jax.jit, static_argnames="boundary")
 def subset_errors(
     sums: Float[Array, "B N 6 N D"],

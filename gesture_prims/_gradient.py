@@ -6,20 +6,22 @@ refined by a second-order least-squares solve, for every k, every start and ever
 gesture of a batch in one compiled work queue.
 
 Parametrisation. The k interior times split [0, 1] into k + 1 gaps. With
-logits `z_0..z_k` (`z_k` pinned to 0, which removes the softmax's shift
-invariance) the gaps are
+parameters `q_0..q_k` the gaps are
 
-    g_i = h + (1 - (k + 1) h) softmax(z)_i,      t_r = g_0 + ... + g_{r-1},
+    g_i = h + (1 - (k + 1) h) q_i^2 / sum_j q_j^2,      t_r = g_0 + ... + g_{r-1},
 
-so for any z the times are ordered, at least one sample spacing `h = 1/(N - 1)`
+so for any q the times are ordered, at least one sample spacing `h = 1/(N - 1)`
 apart and at least `h` from the endpoints (DESIGN.md). Nearest samples of such
 times, rounded half up, are distinct interior samples (`nearest_samples`). Two
 knots closer than a sample would act as a derivative constraint, which the
-discrete methods cannot express; with `h` as the floor the result is a set. Knot
-values come from `m~(t)` (the natural spline through the N mean samples), so E is
-smooth in z. A start at adjacent samples (a gap of exactly `h`, an infinite logit)
-is moved apart by `START_FLOOR` of a sample first; the never-worse test below
-compares with E at the exact start.
+discrete methods cannot express; with `h` as the floor the result is a set. A gap
+that wants to close reaches the floor at a finite point, `q_i = 0`, where E is
+quadratic in `q_i` (a logit parametrisation sends it to minus infinity, and the
+solver crawls there until its step cap). Knot values come from `m~(t)` (the natural
+spline through the N mean samples), so E is smooth in q. A start at adjacent
+samples (a gap of exactly `h`, `q_i = 0`, where E's gradient in `q_i` vanishes) is
+widened by `START_FLOOR` of a sample first; the never-worse test below compares
+with E at the exact start.
 
 Solvers (`Gradient.solver`). The residuals `r_ij = sqrt(w_i beta_i(t_j)) (m_i(t_j) -
 c_i(t_j))`, `E = sum r^2`:
@@ -232,8 +234,8 @@ def _knot_residuals(x, mean, sqrt_wbeta, mean_moments, k, boundary):
 
 
 def _residuals(z, args, gap, boundary):
-    """The residuals `(N, D)` at logits `z`; `args = (mean, sqrt_wbeta, mean_moments, k)`
-    of one problem, `gap` and `boundary` static."""
+    """The residuals `(N, D)` at parameters `z` (`params_to_knots`); `args = (mean,
+    sqrt_wbeta, mean_moments, k)` of one problem, `gap` and `boundary` static."""
     mean, sqrt_wbeta, mean_moments, k = args
     return _knot_residuals(params_to_knots(z, k, gap), mean, sqrt_wbeta, mean_moments, k,
                            boundary)

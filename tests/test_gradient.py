@@ -164,15 +164,16 @@ def test_piece_tables_give_the_error_of_every_subset(boundary, rng, monkeypatch)
         knots = np.zeros((40, 5), np.int32)
         knots[:, 1 : k + 1] = subsets
         knots[:, k + 1] = n - 1  # slots past k + 2 hold garbage (zeros)
-        monkeypatch.setattr(_exhaustive, "GESTURE_BLOCK", 2)  # three blocks of gestures
-        got = _exhaustive.errors_of_subsets(jnp.asarray(mean), jnp.asarray(wbeta), knots,
-                                             k + 2, boundary)
+        got = np.asarray(_exhaustive.subset_errors(
+            _exhaustive.piece_sums(jnp.asarray(mean), jnp.asarray(wbeta)), jnp.asarray(mean),
+            knots, k + 2, boundary))
         assert got.shape == (g, 40)
         for j in range(g):
             want = [ref.error(np.asarray(mean[j]), np.asarray(beta[j]), w,
                               [0, *s, n - 1], boundary) for s in subsets]
             np.testing.assert_allclose(got[j], want, rtol=1e-11)
     # blocks of gestures give the result of one block
+    monkeypatch.setattr(_exhaustive, "GESTURE_BLOCK", 2)  # three blocks of gestures
     full = _exhaustive.exhaustive_primitives(jnp.asarray(mean), jnp.asarray(wbeta), 2, boundary)
     monkeypatch.setattr(_exhaustive, "GESTURE_BLOCK", 100)
     one = _exhaustive.exhaustive_primitives(jnp.asarray(mean), jnp.asarray(wbeta), 2, boundary)

@@ -78,11 +78,15 @@ SOLVERS = ("levenberg-marquardt", "bfgs")
 GAP_FRACTION = 1.0  # minimum gap between knots (and to the endpoints), in sample spacings
 START_FLOOR = 0.01  # a start's gaps are widened to at least (1 + this) sample spacings
 MAX_STEPS = 128
+POLISH_RTOL = 1e-12  # the best start's solve goes on to this tolerance (Gradient.polish_rtol)
 BFGS_MIN_ATOL = 1e-12  # the least atol BFGS's Cauchy test gets (see Gradient.optimistix_solver)
-SEED_MAX_K = 3  # seed starts from a coarse exhaustive search up to this k
-SEED_SUBSETS = 512  # most subsets evaluated per k for seeding (a grid of every few samples)
+SEED_MAX_K = 3  # seed starts from a grid search over sample subsets up to this k
+SEED_FULL_K = 2  # up to this k the grid search is over every subset (the discrete optimum)
+SEED_SUBSETS = 2400  # most subsets per k above SEED_FULL_K (every stride-th sample)
+SEED_SPACING = 4  # seeds differ by more than this many samples (and 2 strides) somewhere
+SEED_CHUNK = 64  # subsets per step of the grid search
 JITTER_SAMPLES = 2.0  # standard deviation of the jittered starts, in samples
-MAX_SLOTS = 256  # slots of the work queue: one per 8 problems, at least 16, at most this
+MAX_SLOTS = 32  # slots of the work queue: one per 8 problems, at least 16, at most this
 MIN_SLOTS = 16
 PROBLEMS_PER_SLOT = 8
 
@@ -100,13 +104,16 @@ class Gradient(eqx.Module):
       test with these tolerances (BFGS).
     - `max_steps`: the most solver steps per start (default 128); a start that
       reaches it keeps its end when that is better (its code says so).
+    - `polish_rtol`: Levenberg-Marquardt only: the best start of each (gesture, k) is
+      solved on until a step lowers E by at most `polish_rtol * E + atol` (default
+      1e-12: the result to rounding; the other starts only as far as ranking needs).
     - `race_steps`, `survivors`: with `race_steps > 0`, after that many steps of every
       start only the local start and the `survivors - 1` lowest-E others of each k go
       on (successive halving: about a fifth less time, E a little higher; see
       `experiments/compare_methods.py`); the default 0 runs every start to its end.
 
-    An equinox module: `rtol`, `atol` and `max_steps` are traced (one compilation serves
-    any values), the others are static.
+    An equinox module: `rtol`, `atol`, `polish_rtol` and `max_steps` are traced (one
+    compilation serves any values), the others are static.
     """
 
     solver: Solver = eqx.field(default="levenberg-marquardt", static=True)
@@ -115,6 +122,7 @@ class Gradient(eqx.Module):
     rtol: float = 1e-6
     atol: float = 0.0
     max_steps: int = MAX_STEPS
+    polish_rtol: float = POLISH_RTOL
     race_steps: int = eqx.field(default=0, static=True)
     survivors: int = eqx.field(default=3, static=True)
 
@@ -134,7 +142,7 @@ class Gradient(eqx.Module):
         if self.race_steps >= self.max_steps:
             raise InputError(f"race_steps: expected fewer than max_steps = {self.max_steps}, "
                              f"got {self.race_steps}")
-        for name in ("rtol", "atol"):
+        for name in ("rtol", "atol", "polish_rtol"):
             value = getattr(self, name)
             if (isinstance(value, bool) or not isinstance(value, int | float | np.floating)
                     or not np.isfinite(value) or value < 0):
@@ -391,6 +399,10 @@ def refine_batch(
             solver, fn, z0, load, options, (b, n_starts, k_max),
             lambda z, p: jnp.sum(_residuals(z, load(p), gap, boundary) ** 2))
 
+    if options.solver == "levenberg-marquardt":
+        z, steps = _polish(fn, z, code, steps, load, options, (b, n_starts, k_max),
+                           lambda z, p: jnp.sum(_residuals(z, load(p), gap, boundary) ** 2))
+
     def finish(z, t0, k, code, g):
         args = (mean[g], sqrt_wbeta[g], mean_moments[g], k)
         e0 = _times_energy(t0, k, mean[g], sqrt_wbeta[g], mean_moments[g], boundary)
@@ -434,54 +446,101 @@ def _race(solver, fn, z0, load, options: Gradient, shape, energy):
             steps1.at[problem].add(steps2))
 
 
+def _polish(fn, z, code, steps, load, options: Gradient, shape, energy):
+    """Solve the lowest-E usable end of every (gesture, k) on to `options.polish_rtol`
+    (Levenberg-Marquardt): `(z, steps)` with those ends and their steps added."""
+    b, n_starts, k_max = shape
+    e = jax.vmap(energy)(z, jnp.arange(z.shape[0], dtype=jnp.int32))
+    usable = (code == optx.RESULTS.successful._value) | (
+        code == optx.RESULTS.nonlinear_max_steps_reached._value)
+    key = jnp.where(usable & jnp.isfinite(e), e, jnp.inf).reshape(shape)
+    best = jnp.argmin(key, axis=1)  # (B, K)
+    problem = ((jnp.arange(b)[:, None] * n_starts + best) * k_max
+               + jnp.arange(k_max)[None, :]).reshape(-1).astype(jnp.int32)
+    solver = CholeskyLevenbergMarquardt(rtol=options.polish_rtol, atol=options.atol)
+    z2, _, steps2 = solve_queue(solver, fn, z[problem], lambda i: load(problem[i]),
+                                options.max_steps, queue_slots(problem.shape[0]))
+    return z.at[problem].set(z2), steps.at[problem].add(steps2)
+
+
 refine_times = jax.jit(refine_batch, static_argnames="boundary")
 """`refine_batch` compiled; inside another jit (the per-device blocks of
 `gesture_prims._parallel`) call `refine_batch`. (The selection's `JIT_OPTIONS` make
 this loop slower: its Jacobian products want the fusions they turn off.)"""
 
 
-def _coarse_subsets(n: int, k: int) -> np.ndarray:
-    """All k-subsets of the finest grid (every `stride`-th interior sample) with at
-    most `SEED_SUBSETS` of them, lexicographic, shape `(count, k)`, and the stride."""
+@functools.lru_cache(maxsize=32)
+def _seed_subsets(n: int, k: int, boundary: Boundary) -> tuple[np.ndarray, np.ndarray, int]:
+    """The candidate seeds with k primitives: every k-subset of the interior samples for
+    k <= `SEED_FULL_K` (so the discrete optimum is among them), else of every `stride`-th
+    interior sample with at most `SEED_SUBSETS` subsets. Returns the knot indices
+    `(C, k + 2)` (0 and N - 1 included), the cardinal basis of each knot set on the grid
+    `(C, N, k + 2)` (the reconstruction is `basis @ m[knots]`: it does not depend on the
+    gesture) and the stride. Cached per process."""
     stride = 1
-    while comb(len(range(1, n - 1, stride)), k) > SEED_SUBSETS:
+    while k > SEED_FULL_K and comb(len(range(1, n - 1, stride)), k) > SEED_SUBSETS:
         stride += 1
     points = range(1, n - 1, stride)
     subsets = np.fromiter(itertools.chain.from_iterable(itertools.combinations(points, k)),
                           np.int32).reshape(-1, k)
-    return subsets, stride
+    knots = np.concatenate([np.zeros((len(subsets), 1), np.int32), subsets,
+                            np.full((len(subsets), 1), n - 1, np.int32)], axis=1)
+    return knots, np.asarray(_cardinal_basis(jnp.asarray(knots), n, boundary)), stride
 
 
-@functools.partial(jax.jit, static_argnames="boundary")
-def _subset_energies(
-    mean: Float[Array, "B N D"], wbeta: Float[Array, "B N D"], times: Float[Array, "C M"],
-    k: Int[Array, ""], boundary: Boundary,
+@functools.partial(jax.jit, static_argnames=("n", "boundary"))
+def _cardinal_basis(knots: Int[Array, "C M"], n: int, boundary: Boundary
+                    ) -> Float[Array, "C N M"]:
+    """The interpolating spline of each unit vector of values at the grid samples
+    `knots` (all active), on the grid: `(C, N, M)`."""
+    grid = sample_grid(n, jnp.float64)
+
+    def one(kn):
+        x, eye = grid[kn], jnp.eye(kn.shape[0], dtype=grid.dtype)
+        return spline_evaluate(x, eye, spline_moments(x, eye, kn.shape[0], boundary),
+                               kn.shape[0], grid)
+
+    return jax.vmap(one)(knots)
+
+
+@jax.jit
+def _grid_subset_energies(
+    mean: Float[Array, "B N D"], wbeta: Float[Array, "B N D"], knots: Int[Array, "C M"],
+    basis: Float[Array, "C N M"],
 ) -> Float[Array, "B C"]:
-    """E of every gesture for every set of `k` sorted primitive times `times[:, :k]`."""
-    n = mean.shape[1]
-    grid = sample_grid(n, mean.dtype)
+    """E of every gesture for every knot set of grid samples `knots` with its cardinal
+    `basis` (`_seed_subsets`), `SEED_CHUNK` sets at a time (C a multiple of it)."""
+    b, n, d = mean.shape
+    c, m = knots.shape
 
-    def one(mean, wbeta):
-        moments = spline_moments(grid, mean, n, "natural")
-        sqrt_wbeta = jnp.sqrt(wbeta)
-        return jax.vmap(lambda t: _times_energy(t, k, mean, sqrt_wbeta, moments, boundary))(
-            times)
+    def chunk(args):
+        kn, bs = args  # (SEED_CHUNK, M), (SEED_CHUNK, N, M)
+        recon = jnp.einsum("cnm,bcmd->bcnd", bs, mean[:, kn])
+        return jnp.sum(wbeta[:, None] * (mean[:, None] - recon) ** 2, axis=(2, 3))
 
-    return jax.vmap(one)(mean, wbeta)
+    out = jax.lax.map(chunk, (knots.reshape(-1, SEED_CHUNK, m),
+                              basis.reshape(-1, SEED_CHUNK, n, m)))
+    return jnp.moveaxis(out, 0, 1).reshape(b, c)
 
 
-def _distinct_best(errors: np.ndarray, subsets: np.ndarray, count: int, spacing: int):
-    """The `count` lowest-error subsets, each differing from every one taken before by
-    more than `spacing` samples in some primitive (one seed per basin)."""
-    taken: list[np.ndarray] = []
-    for i in np.argsort(errors, kind="stable"):
-        if all(np.max(np.abs(subsets[i] - t)) > spacing for t in taken):
-            taken.append(subsets[i])
-            if len(taken) == count:
-                break
-    while len(taken) < count:
-        taken.append(taken[-1])
-    return np.stack(taken)
+def _distinct_best(errors: np.ndarray, subsets: np.ndarray, count: int, spacing: int
+                   ) -> np.ndarray:
+    """For each gesture the `count` lowest-error subsets, each differing from every one
+    taken before by more than `spacing` samples in some primitive (one seed per basin;
+    the last repeated where fewer are that distinct). `errors` `(B, C)`, `subsets`
+    `(C, k)`; returns `(B, count, k)`."""
+    errors = np.array(errors, float)
+    taken = []
+    for _ in range(count):
+        best = np.argmin(errors, axis=1)
+        exhausted = ~np.isfinite(errors[np.arange(len(best)), best])
+        chosen = subsets[best]
+        if taken:
+            chosen = np.where(exhausted[:, None], taken[-1], chosen)
+        taken.append(chosen)
+        near = np.max(np.abs(subsets[None] - chosen[:, None]), axis=-1) <= spacing
+        errors[near] = np.inf
+    return np.stack(taken, axis=1)
 
 
 def start_times(
@@ -505,15 +564,16 @@ def start_times(
     spacing = 1.0 / (n - 1)
     for k in range(1, k_max + 1):
         if k <= SEED_MAX_K:
-            subsets, stride = _coarse_subsets(n, k)
-            times = np.full((SEED_SUBSETS, SEED_MAX_K), np.nan)  # one shape for every k
-            times[: len(subsets), :k] = subsets / (n - 1)
-            times[len(subsets):, :k] = subsets[0] / (n - 1)
-            errors = np.asarray(_subset_energies(mean, wbeta, jnp.asarray(times), k,
-                                                 boundary))[:, : len(subsets)]
-            for g in range(b):
-                best = _distinct_best(errors[g], subsets, n_starts - 1, 2 * stride)
-                starts[g, 1:, k - 1, :k] = best / (n - 1)
+            knots, basis, stride = _seed_subsets(n, k, boundary)
+            pad = -len(knots) % SEED_CHUNK  # padded with the first set, dropped after
+            errors = np.asarray(_grid_subset_energies(
+                jnp.asarray(mean), jnp.asarray(wbeta),
+                jnp.asarray(np.concatenate([knots, knots[:1].repeat(pad, 0)])),
+                jnp.asarray(np.concatenate([basis, basis[:1].repeat(pad, 0)]))))
+            errors = errors[:, : len(knots)]
+            best = _distinct_best(errors, knots[:, 1:-1], n_starts - 1,
+                                  max(2 * stride, SEED_SPACING))
+            starts[:, 1:, k - 1, :k] = best / (n - 1)
             continue
         # the same random draws for every gesture (per seed and k): a gesture's starts,
         # and so its result, do not depend on the batch it is in

@@ -52,13 +52,92 @@ def test_gradient_never_worse_than_local(kind, boundary, rng):
     assert np.array_equal(np.asarray(grad.indices), np.floor(t * 39 + 0.5).astype(int))
 
 
-def test_gradient_reaches_the_discrete_optimum_for_small_k(rng):
-    mean, beta = _problem(rng, "det")
-    ex = gp.find_primitives(mean, beta, 3, method="exhaustive")
-    grad = gp.find_primitives(mean, beta, 6, method="gradient")
-    reach = (np.asarray(grad.error_curve[:, 1:4])
-             <= np.asarray(ex.error_curve[:, 1:]) * (1 + 1e-9))
-    assert reach.mean() >= 0.75, reach
+@pytest.mark.parametrize("boundary", ["natural", "not-a-knot"])
+def test_gradient_reaches_the_discrete_optimum_for_small_k(boundary, rng):
+    """For k <= 2 every sample subset is a seed, so the discrete optimum is a start and the
+    result is at most its E (by construction); for k = 3 the seeds come from a grid of
+    every few samples and reach it on most gestures."""
+    mean, beta = _problem(rng, "det", g=6)
+    ex = gp.find_primitives(mean, beta, 3, method="exhaustive", boundary=boundary)
+    grad = gp.find_primitives(mean, beta, 6, method="gradient", boundary=boundary)
+    e_grad, e_ex = np.asarray(grad.error_curve[:, 1:4]), np.asarray(ex.error_curve[:, 1:])
+    assert np.all(e_grad[:, :2] <= e_ex[:, :2] * (1 + 1e-12))
+    assert np.mean(e_grad[:, 2] <= e_ex[:, 2] * (1 + 1e-9)) >= 0.75
+
+
+def test_seed_grid_search_matches_a_plain_loop(rng):
+    """The seeds' E of every sample subset (one cardinal basis per knot set, shared by
+    the gestures) is E of the reconstruction through those samples, and the distinct
+    best are those a plain loop picks."""
+    from gesture_prims import _gradient as G
+
+    mean, beta = (np.asarray(a) for a in _problem(rng, "det", g=3, n=30))
+    wbeta = beta * 0.25
+    for k, boundary in ((2, "natural"), (3, "not-a-knot")):
+        knots, basis, stride = G._seed_subsets(30, k, boundary)
+        pad = -len(knots) % G.SEED_CHUNK
+        e = np.asarray(G._grid_subset_energies(
+            jnp.asarray(mean), jnp.asarray(wbeta),
+            jnp.asarray(np.concatenate([knots, knots[:1].repeat(pad, 0)])),
+            jnp.asarray(np.concatenate([basis, basis[:1].repeat(pad, 0)]))))[:, : len(knots)]
+        for i in rng.choice(len(knots), 20, replace=False):
+            for g in range(3):
+                want = ref.error(mean[g], beta[g], 0.25, list(knots[i]),
+                                 boundary)
+                np.testing.assert_allclose(e[g, i], want, rtol=1e-9)
+        subsets = knots[:, 1:-1]
+        got = G._distinct_best(e, subsets, 7, 3)
+        for g in range(3):
+            taken = []
+            for i in np.argsort(e[g], kind="stable"):
+                if all(np.max(np.abs(subsets[i] - t)) > 3 for t in taken):
+                    taken.append(subsets[i])
+                if len(taken) == 7:
+                    break
+            np.testing.assert_array_equal(got[g], np.stack(taken))
+
+
+def test_solver_second_order_term_saves_steps(rng):
+    """Levenberg-Marquardt with the secant estimate of the second-order term reaches the
+    same minima as without it (from the local solutions: one basin) in fewer steps in
+    all, and each solve of either ends at a point where the gradient vanishes."""
+    from gesture_prims import _gradient as G
+    from gesture_prims._solver import CholeskyLevenbergMarquardt
+
+    mean, beta = _problem(rng, "det", g=4, n=40)
+    wbeta = np.asarray(beta) * 0.25
+    loc = gp.find_primitives(mean, beta, 5, method="local")
+    times = np.sort(np.asarray(loc.times_per_k), axis=-1)
+    gap = min_gap(40)
+    grid = jnp.arange(40) / 39
+
+    def fn(q, args):
+        return G._residuals(q, args, gap, "natural"), None
+
+    @jax.jit
+    def solve(t0, mean, wbeta, k, secant):
+        args = (mean, jnp.sqrt(wbeta), G.spline_moments(grid, mean, 40, "natural"), k)
+        q0 = G.times_to_params(t0, k, gap, G.START_FLOOR * gap)
+        out = {}
+        for name, sec in (("plain", False), ("secant", True)):
+            sol = optx.least_squares(fn, CholeskyLevenbergMarquardt(1e-12, 0.0, secant=sec),
+                                     q0, args, max_steps=256, throw=False, has_aux=True)
+            e = lambda q: jnp.sum(fn(q, args)[0] ** 2)  # noqa: E731
+            out[name] = (e(sol.value), sol.stats["num_steps"],
+                         jnp.max(jnp.abs(jax.grad(e)(sol.value))) / e(sol.value))
+        return out
+
+    total = {"plain": 0, "secant": 0}
+    for g in range(4):
+        for k in range(2, 6):
+            t0 = np.full(10, np.nan)
+            t0[:k] = times[g, k - 1, :k]
+            out = solve(jnp.asarray(t0), jnp.asarray(mean[g]), jnp.asarray(wbeta[g]), k, 0)
+            np.testing.assert_allclose(out["secant"][0], out["plain"][0], rtol=1e-6)
+            for name, (_, steps, grad) in out.items():
+                total[name] += int(steps)
+                assert int(steps) < 256 and float(grad) < 1e-4, (name, g, k)
+    assert total["secant"] < total["plain"], total
 
 
 def test_parametrisation_round_trip(rng):
@@ -243,15 +322,16 @@ def test_options_reach_the_solver(rng):
                                                                   "natural", options))
         steps[name] = st
         assert np.all(e <= np.asarray(loc.error_curve)[:, None, 1:] * (1 + 1e-12))
-        if name == "cap":
-            assert np.all(st == 2) and np.all(code == capped)
+        if name == "cap":  # the start's solve and the polish of the best, 2 steps each
+            assert np.all(st == 4) and np.all(code == capped)
     assert steps["loose"].sum() < steps["tight"].sum()
     assert np.all(steps["tight"] < 128)
 
 
 def test_work_queue_gives_each_problem_its_own_solve(rng):
     """The queue (slots taking new problems as others end) ends every problem where a
-    solve of that problem alone ends (`optx.least_squares` with the same solver)."""
+    solve of that problem alone ends (`optx.least_squares` with the same solver), with
+    the same steps; fewer slots than problems, so slots are reused."""
     from gesture_prims import _gradient as G
 
     mean, beta = _problem(rng, "diag", g=3, n=30)
@@ -260,29 +340,42 @@ def test_work_queue_gives_each_problem_its_own_solve(rng):
     gap = min_gap(n)
     starts = np.sort(rng.uniform(0.1, 0.9, size=(3, 2, k_max, k_max)), axis=-1)
     starts[..., np.arange(k_max)[None, :] > np.arange(k_max)[:, None]] = np.nan
-    options = gp.Gradient(n_starts=2, race_steps=0)
-    times, e, code, _, steps = (np.asarray(a) for a in refine_times(
-        mean, wbeta, starts, "natural", options))
-    solver = options.optimistix_solver()
+    solver = gp.Gradient().optimistix_solver()
+    grid = jnp.arange(n) / (n - 1)
+    moments = jax.vmap(lambda m: G.spline_moments(grid, m, n, "natural"))(jnp.asarray(mean))
+    sqrt_wbeta = jnp.sqrt(jnp.asarray(wbeta))
+    flat = jnp.asarray(starts.reshape(-1, k_max))
+    gesture = jnp.arange(flat.shape[0]) // (2 * k_max)
+    ks = jnp.arange(flat.shape[0]) % k_max + 1
+    q0 = jax.vmap(lambda t, k: G.times_to_params(t, k, gap, G.START_FLOOR * gap))(flat, ks)
+
+    def fn(q, args):
+        return G._residuals(q, args, gap, "natural"), None
+
+    def load(i):
+        return (jnp.asarray(mean)[gesture[i]], sqrt_wbeta[gesture[i]], moments[gesture[i]],
+                ks[i])
+
+    # a cap of 10 steps: some problems end before it, the others there (over more steps
+    # the batched and the single arithmetic round differently, and in a flat valley the
+    # paths part at the solver's tolerance)
+    q, code, steps = jax.jit(lambda q0: G.solve_queue(solver, fn, q0, load, 10, 5))(q0)
+    steps = np.asarray(steps)
+    assert 0 < np.sum(steps < 10) < len(steps)
 
     @jax.jit
-    def alone(t0, mean, wbeta, k):  # one problem, by optimistix's own loop
-        grid = jnp.arange(n) / (n - 1)
-        moments = G.spline_moments(grid, mean, n, "natural")
-        q0 = G.times_to_params(t0, k, gap, G.START_FLOOR * gap)
-        sol = optx.least_squares(lambda q, a: G._residuals(q, a, gap, "natural"), solver, q0,
-                                 (mean, jnp.sqrt(wbeta), moments, k), max_steps=128,
-                                 throw=False)
-        return G.params_to_knots(sol.value, k, gap)[1:-1], sol.stats["num_steps"]
+    def alone(q0, args):  # one problem, by optimistix's own loop
+        sol = optx.least_squares(fn, solver, q0, args, max_steps=10, throw=False,
+                                 has_aux=True)
+        return sol.value, sol.stats["num_steps"]
 
-    for g in range(3):
-        for s in range(2):
-            for k in range(1, k_max + 1):
-                t, st = alone(jnp.asarray(starts[g, s, k - 1]), jnp.asarray(mean[g]),
-                              jnp.asarray(wbeta[g]), k)
-                np.testing.assert_allclose(times[g, s, k - 1, :k], np.asarray(t)[:k],
-                                           atol=1e-9)
-                assert steps[g, s, k - 1] == int(st)
+    for p in range(flat.shape[0]):
+        want, st = alone(q0[p], load(jnp.asarray(p)))
+        k = int(ks[p])
+        np.testing.assert_allclose(np.asarray(G.params_to_knots(q[p], k, gap))[1 : k + 1],
+                                   np.asarray(G.params_to_knots(want, k, gap))[1 : k + 1],
+                                   atol=1e-9)
+        assert int(steps[p]) == int(st)
 
 
 def test_local_search_does_not_move_on_rounding():

@@ -47,7 +47,8 @@ def gradient_options(solver="levenberg-marquardt", race_steps=0, survivors=3,
                      n_starts=N_STARTS) -> gp.Gradient:
     """A `gp.Gradient` with every option of this script given explicitly."""
     return gp.Gradient(solver=solver, n_starts=n_starts, seed=0, rtol=1e-6, atol=0.0,
-                       max_steps=MAX_STEPS, race_steps=race_steps, survivors=survivors)
+                       polish_rtol=1e-12, max_steps=MAX_STEPS, race_steps=race_steps,
+                       survivors=survivors)
 
 
 GRADIENT = gradient_options()  # the "gradient" method of the comparison: every start to its end

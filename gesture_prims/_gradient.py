@@ -39,14 +39,21 @@ vmapped `while_loop` would run every problem as long as the slowest; here a fixe
 number of slots runs one loop (`solve_queue`): each iteration is one solver step
 of every slot, and a slot whose problem has ended writes its result and takes the
 next problem (the solver's `init` only builds the state, so a restart costs
-nothing). The slowest problem then holds up one slot, not the batch.
+nothing). The slowest problem then holds up one slot, not the batch. On a CPU 32
+slots are fastest (their Jacobians stay in the core's cache: 256 slots took 1.4x
+the time); an accelerator gets `MAX_SLOTS_ACCELERATOR`.
 
 Starts. E has several basins, and the local solution is not always in the
 deepest. Every k is solved from `n_starts` starts and the best end kept: start 0
 is the local solution; for k <= `SEED_MAX_K` the others are the best distinct
-subsets of a coarse-grid exhaustive search (at most `SEED_SUBSETS` subsets per k),
-which finds the global basin; for larger k they are the local solution jittered by
-a few samples and random ordered times (`seed`).
+sample subsets of a grid search (`_seed_subsets`): every subset for k <=
+`SEED_FULL_K`, so the discrete optimum (the exhaustive method's) is a start and
+the result is at most its E; every few samples above. The reconstruction through a
+set of samples is a fixed linear map of the mean's values there (its cardinal
+basis), so one basis per set serves every gesture. For larger k the starts are the
+local solution jittered by a few samples and random ordered times (`seed`). The
+best end of each (gesture, k) is then solved on to `polish_rtol` (the others only
+had to be ranked).
 
 A solve that fails, or whose best end is no better than the local start,
 keeps the local start: the result is never worse than the local solution, and
@@ -86,7 +93,8 @@ SEED_SUBSETS = 2400  # most subsets per k above SEED_FULL_K (every stride-th sam
 SEED_SPACING = 4  # seeds differ by more than this many samples (and 2 strides) somewhere
 SEED_CHUNK = 64  # subsets per step of the grid search
 JITTER_SAMPLES = 2.0  # standard deviation of the jittered starts, in samples
-MAX_SLOTS = 32  # slots of the work queue: one per 8 problems, at least 16, at most this
+MAX_SLOTS = 32  # slots of the work queue on a CPU: one per 8 problems, at least 16, at most this
+MAX_SLOTS_ACCELERATOR = 1024  # the same on a GPU or TPU (wide vector units, no cache to fit)
 MIN_SLOTS = 16
 PROBLEMS_PER_SLOT = 8
 
@@ -259,8 +267,9 @@ def _times_energy(times, k, mean, sqrt_wbeta, mean_moments, boundary):
 
 
 def queue_slots(n_problems: int) -> int:
-    """Slots of the work queue for `n_problems` (static)."""
-    return max(1, min(n_problems, MAX_SLOTS, max(MIN_SLOTS, n_problems // PROBLEMS_PER_SLOT)))
+    """Slots of the work queue for `n_problems` (static) on the default backend."""
+    most = MAX_SLOTS if jax.default_backend() == "cpu" else MAX_SLOTS_ACCELERATOR
+    return max(1, min(n_problems, most, max(MIN_SLOTS, n_problems // PROBLEMS_PER_SLOT)))
 
 
 def solve_queue(

@@ -148,11 +148,13 @@ class CholeskyLevenbergMarquardt(optx.AbstractLeastSquaresSolver):
         diag = jnp.diag(gram)
         scale = jnp.diag(jnp.maximum(diag, SCALE_FLOOR * jnp.max(diag)
                                      + jnp.finfo(y.dtype).tiny))
-        p, gain = _model_step(gram, mu * scale, grad)
-        if self.secant:
-            p_sec, gain_sec = _model_step(gram + second, mu * scale, grad)
-            use = jnp.all(jnp.isfinite(p_sec)) & (gain_sec > 0)
-            p, gain = jnp.where(use, p_sec, p), jnp.where(use, gain_sec, gain)
+        if self.secant:  # both models in one (batched) factorisation: half the code
+            ps, gains = jax.vmap(_model_step, in_axes=(0, None, None))(
+                jnp.stack([gram + second, gram]), mu * scale, grad)
+            use = jnp.all(jnp.isfinite(ps[0])) & (gains[0] > 0)
+            p, gain = jnp.where(use, ps[0], ps[1]), jnp.where(use, gains[0], gains[1])
+        else:
+            p, gain = _model_step(gram, mu * scale, grad)
         p = jnp.where(jnp.all(jnp.isfinite(p)), p, 0.0)
         # a rejected step: the same direction, shortened to the minimum of the quadratic
         # through E(0), its slope 2 g.p and the rejected E (a non-finite one: the least)

@@ -226,7 +226,8 @@ def gradient_configs() -> list[tuple[str, object]]:
 
     def opts(solver, n_starts=N_STARTS, race_steps=0, survivors=3):
         return gp.Gradient(solver=solver, n_starts=n_starts, seed=0, rtol=1e-6, atol=0.0,
-                           max_steps=128, race_steps=race_steps, survivors=survivors)
+                           polish_rtol=1e-12, max_steps=128, race_steps=race_steps,
+                           survivors=survivors)
 
     return [("LM, race 0", opts("levenberg-marquardt")),
             ("BFGS, race 0", opts("bfgs")),

@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: venv test lint demo bench bench-quick clean
+.PHONY: venv test test-slow lint demo bench bench-quick clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -21,8 +21,13 @@ lint: $(STAMP)
 # fixtures run once): about 8 min here instead of 11; PYTEST_WORKERS=0 runs in-process
 PYTEST_WORKERS ?= 2
 
+# tests marked `slow` (minutes of compilation each; the suite must stay under 10 min
+# on 2 cores) run with `make test-slow`
 test: lint
-	$(BIN)/python -m pytest -q -n $(PYTEST_WORKERS) --dist loadfile
+	$(BIN)/python -m pytest -q -n $(PYTEST_WORKERS) --dist loadfile -m "not slow"
+
+test-slow: $(STAMP)
+	$(BIN)/python -m pytest -q -n $(PYTEST_WORKERS) --dist loadfile -m slow
 
 demo: $(STAMP)
 	$(BIN)/gesture-prims run configs/paper.toml --out runs/paper

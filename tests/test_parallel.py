@@ -10,6 +10,8 @@ import subprocess
 import sys
 import textwrap
 
+import pytest
+
 SCRIPT = textwrap.dedent("""
     import json, sys
     import numpy as np
@@ -69,6 +71,7 @@ def _close(a, b, rtol=1e-10):
             assert abs(u - v) <= rtol * max(1.0, abs(v)), (u, v)
 
 
+@pytest.mark.slow  # 3 min: every method compiled for four devices (`make test-slow`)
 def test_four_devices_give_the_numbers_of_one():
     runs = _start(4), _start(1)  # side by side
     four, one = (_result(p) for p in runs)

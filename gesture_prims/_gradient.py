@@ -47,8 +47,8 @@ Starts. E has several basins, and the local solution is not always in the
 deepest. Every k is solved from `n_starts` starts and the best end kept: start 0
 is the local solution; for k <= `SEED_MAX_K` the others are the best distinct
 sample subsets of a grid search (`_seed_subsets`): every subset for k <=
-`SEED_FULL_K`, so the discrete optimum (the exhaustive method's) is a start and
-the result is at most its E; every few samples above. The reconstruction through a
+`SEED_FULL_K` (at N <= 101), so the discrete optimum (the exhaustive method's) is
+a start and the result is at most its E; every few samples above. The reconstruction through a
 set of samples is a fixed linear map of the mean's values there (its cardinal
 basis), so one basis per set serves every gesture. For larger k the starts are the
 local solution jittered by a few samples and random ordered times (`seed`). The
@@ -89,6 +89,7 @@ POLISH_RTOL = 1e-12  # the best start's solve goes on to this tolerance (Gradien
 BFGS_MIN_ATOL = 1e-12  # the least atol BFGS's Cauchy test gets (see Gradient.optimistix_solver)
 SEED_MAX_K = 3  # seed starts from a grid search over sample subsets up to this k
 SEED_FULL_K = 2  # up to this k the grid search is over every subset (the discrete optimum)
+SEED_FULL_SUBSETS = 5000  # ... when there are at most this many (N <= 101 at k = 2)
 SEED_SUBSETS = 2400  # most subsets per k above SEED_FULL_K (every stride-th sample)
 SEED_SPACING = 4  # seeds differ by more than this many samples (and 2 strides) somewhere
 SEED_CHUNK = 64  # subsets per step of the grid search
@@ -110,7 +111,8 @@ class Gradient(eqx.Module):
       `rtol * E + atol` (Levenberg-Marquardt; defaults 1e-6 and 0: E to about six
       digits, far below the differences between basins), or by optimistix's Cauchy
       test with these tolerances (BFGS).
-    - `max_steps`: the most solver steps per start (default 128); a start that
+    - `max_steps`: the most solver steps per start (default 128; the polish of the
+      best start may take as many again); a start that
       reaches it keeps its end when that is better (its code says so).
     - `polish_rtol`: Levenberg-Marquardt only: the best start of each (gesture, k) is
       solved on until a step lowers E by at most `polish_rtol * E + atol` (default
@@ -375,7 +377,7 @@ def refine_batch(
     **Returns:** sorted refined times `(B, S, K, C)` (NaN padded; exactly the start where
     the solve did not lower E below E at the start), E `(B, S, K)`, the optimistix
     result code `(B, S, K)`, whether the start was kept `(B, S, K)`, and the solver
-    steps taken `(B, S, K)`.
+    steps taken `(B, S, K)` (with the polish, for the best start of each k).
     """
     b, n_starts, k_max, cap = start.shape
     n = mean.shape[1]
@@ -481,13 +483,15 @@ this loop slower: its Jacobian products want the fusions they turn off.)"""
 @functools.lru_cache(maxsize=32)
 def _seed_subsets(n: int, k: int, boundary: Boundary) -> tuple[np.ndarray, np.ndarray, int]:
     """The candidate seeds with k primitives: every k-subset of the interior samples for
-    k <= `SEED_FULL_K` (so the discrete optimum is among them), else of every `stride`-th
-    interior sample with at most `SEED_SUBSETS` subsets. Returns the knot indices
+    k <= `SEED_FULL_K` where there are at most `SEED_FULL_SUBSETS` (so the discrete
+    optimum is among them), else of every `stride`-th interior sample with at most
+    `SEED_SUBSETS` (`SEED_FULL_SUBSETS` for k <= `SEED_FULL_K`) subsets. Returns the knot indices
     `(C, k + 2)` (0 and N - 1 included), the cardinal basis of each knot set on the grid
     `(C, N, k + 2)` (the reconstruction is `basis @ m[knots]`: it does not depend on the
     gesture) and the stride. Cached per process."""
     stride = 1
-    while k > SEED_FULL_K and comb(len(range(1, n - 1, stride)), k) > SEED_SUBSETS:
+    most = SEED_FULL_SUBSETS if k <= SEED_FULL_K else SEED_SUBSETS
+    while comb(len(range(1, n - 1, stride)), k) > most:
         stride += 1
     points = range(1, n - 1, stride)
     subsets = np.fromiter(itertools.chain.from_iterable(itertools.combinations(points, k)),

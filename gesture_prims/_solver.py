@@ -17,7 +17,7 @@ residuals stay large at the minimum (a few primitives cannot rebuild the mean):
   not small here: Gauss-Newton steps overshoot, and LM converges only linearly with a
   large damping. With `secant=True` (default) `S` is estimated from the gradients of
   the accepted steps by the structured secant update of Dennis, Gay & Welsch (NL2SOL,
-  ACM TOMS 7, 1981: the sized symmetric rank-two update of their eq. 3.3 with
+  ACM TOMS 7, 1981: their sized symmetric rank-two update, with
   `y# = (g_+ - g) - J^T J s`, which approximates their `(J_+ - J)^T r_+` without
   keeping `J`), and the model is `H = J^T J + S` where it is
   positive definite and predicts a decrease, `J^T J` otherwise.

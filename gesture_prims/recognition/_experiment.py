@@ -766,16 +766,18 @@ def _evaluate_fold(data: LabelledData, rcfg: RecognitionConfig, name: str, test:
         t0 = time.perf_counter()
         if (method, dens) not in placed:
             model = fit(xtr, ytr, n_primitives=kmax, method=_method(rcfg, method),
-                        density=dens, groups=gtr, n_starts=rcfg.n_starts, **kw)
-            placed[method, dens] = (time.perf_counter() - t0,
-                                    {k: model.at_k(k) for k in range(1, kmax + 1)})
+                        density=dens, groups=gtr, n_starts=rcfg.n_starts, calibrate=False,
+                        **kw)
+            # the reject thresholds (most of the cost) only where the report shows them
+            placed[method, dens] = (time.perf_counter() - t0, {
+                k: model.at_k(k, calibrate=k == rcfg.table_k) for k in range(1, kmax + 1)})
             t0 = time.perf_counter()
         fit_seconds, at_k = placed[method, dens]
         pred, acc, near, scores = [], [], np.zeros(kmax), []
         for k in range(1, kmax + 1):
             mk = at_k[k]
             if neighbours:
-                mk = mk.with_neighbours(neighbours)
+                mk = mk.with_neighbours(neighbours, calibrate=k == rcfg.table_k)
             t_k = np.asarray(mk.times)[np.asarray(mk.mask)]
             near[k - 1] += np.mean((t_k < 0.1) | (t_k > 0.9)) / n_folds
             rec = mk.classify(xte)
@@ -1045,8 +1047,11 @@ def evaluate(data: LabelledData, rcfg: RecognitionConfig, spacing: str = "time",
             **({"start": rcfg.learn_start} if method == "learned" else {}),
             "accuracy": [float(np.mean(p[k] == y)) for k in range(kmax)],
             "accuracy_per_fold": [per_fold(p[k]) for k in range(kmax)],
-            "rejected": [float(np.mean(~accepted[vname][k])) for k in range(kmax)],
+            # calibrated at table_k only (None elsewhere: no thresholds were fitted)
+            "rejected": [float(np.mean(~accepted[vname][k])) if k == rcfg.table_k - 1
+                         else None for k in range(kmax)],
             "accuracy_with_reject": [float(np.mean((p[k] == y) & accepted[vname][k]))
+                                     if k == rcfg.table_k - 1 else None
                                      for k in range(kmax)],
             "confusion_table_k": _confusion(y, p[rcfg.table_k - 1], classes),
             "sequence_accuracy": [q["accuracy"] for q in per_seq],

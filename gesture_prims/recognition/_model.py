@@ -80,6 +80,15 @@ ROWS_STEP = 32
 """The training repetitions of a class are padded to a multiple of this."""
 
 
+def _bucket_rows(x: np.ndarray) -> np.ndarray:
+    """`x` `(M, ...)` padded with copies of its last row to the next power of two rows (at
+    least `BATCH`): the test sets of an experiment's folds, a few repetitions apart,
+    share one compiled scoring program (a compile costs seconds, a padded row
+    microseconds)."""
+    m = max(BATCH, 1 << max(int(x.shape[0]) - 1, 0).bit_length())
+    return np.concatenate([x, np.repeat(x[-1:], m - x.shape[0], axis=0)]) if m > len(x) else x
+
+
 @dataclass(frozen=True)
 class Recognition:
     """What `PrimitiveModel.classify` says about `M` repetitions.
@@ -103,10 +112,19 @@ class Recognition:
 # --- numerical core (jit) ----------------------------------------------------------------
 
 
+def spline_basis(n: int, t: Float[Array, " P"], dtype=jnp.float64) -> Float[Array, "P N"]:
+    """`(P, N)`: the natural cubic spline on `t_j = j / (N - 1)` is linear in its N sample
+    values, so its values at `t` are this matrix times them (column j: the spline of
+    the j-th unit vector)."""
+    return cubic_spline(sample_grid(n, dtype), jnp.eye(n, dtype=dtype), t, boundary="natural")
+
+
 def _spline_at(x: Float[Array, "N D"], t: Float[Array, " P"]) -> Float[Array, "P D"]:
     """One resampled repetition at continuous times `t` in [0, 1]: the natural cubic spline
-    through its N samples on `t_j = j / (N - 1)` (`mean_curve`'s interpolation)."""
-    return cubic_spline(sample_grid(x.shape[0], x.dtype), x, t, boundary="natural")
+    through its N samples on `t_j = j / (N - 1)` (`mean_curve`'s interpolation). As a
+    product with `spline_basis`, which vmapped over repetitions at shared times is
+    computed once: one small matrix product per repetition, not a spline solve."""
+    return spline_basis(x.shape[0], t, x.dtype) @ x
 
 
 def _filled(times: Float[Array, "C K"], mask: Bool[Array, "C K"]) -> Float[Array, "C K"]:
@@ -293,6 +311,7 @@ class PrimitiveModel(eqx.Module):
         primitive, dimensionless; columns in `classes` order.
         """
         x, single = self._check(x)
+        m, x = len(x), _bucket_rows(x)
         if self.neighbours:
             out = np.asarray(neighbour_scores(
                 jnp.asarray(x), self.times, self.mask, self.mean,
@@ -301,6 +320,7 @@ class PrimitiveModel(eqx.Module):
         else:
             out = np.asarray(_scores(jnp.asarray(x), self.times, self.mask, self.mean,
                                      self.prec, self.offsets, self.period))
+        out = out[:m]
         return out[0] if single else out
 
     def classify(self, x: Float[Array, "M N D"]) -> Recognition:
@@ -315,24 +335,28 @@ class PrimitiveModel(eqx.Module):
         rec = self.classify(x)
         return rec.labels if reject else rec.best
 
-    def at_k(self, k: int) -> "PrimitiveModel":
+    def at_k(self, k: int, calibrate: bool = True) -> "PrimitiveModel":
         """The same model using every class's k-primitive set (`times_per_k` row k - 1),
-        with statistics and thresholds recomputed; `1 <= k <= n_primitives`."""
+        with statistics and thresholds recomputed; `1 <= k <= n_primitives`.
+        `calibrate=False` skips the reject thresholds (inf: never reject), the costly part
+        where only the nearest class is asked for."""
         if self.times_per_k is None:
             raise InputError("at_k: the full-trajectory model has no primitive sets")
         kmax = self.times_per_k.shape[-1]
         if int(k) != k or not 1 <= k <= kmax:
             raise InputError(f"k: expected an integer from 1 to {kmax}, got {k!r}")
         times = np.asarray(self.times_per_k)[:, int(k) - 1]
-        return _build(self, times, self.offsets, n_primitives=int(k))
+        return _build(self, times, self.offsets, calibrate, n_primitives=int(k))
 
-    def with_neighbours(self, neighbours: int) -> "PrimitiveModel":
+    def with_neighbours(self, neighbours: int, calibrate: bool = True) -> "PrimitiveModel":
         """The same primitives and statistics scored by the `neighbours` nearest training
-        repetitions of each class (0: the Gaussian model); thresholds recalibrated."""
+        repetitions of each class (0: the Gaussian model); thresholds recalibrated
+        (`calibrate=False`: none, as for `at_k`)."""
         if self.times_per_k is None:
             raise InputError("with_neighbours: the full-trajectory model has no primitives")
         n = _check_neighbours(neighbours, self.train_weight)
-        return _build(self, np.asarray(self.times), np.asarray(self.offsets), neighbours=n)
+        return _build(self, np.asarray(self.times), np.asarray(self.offsets), calibrate,
+                      neighbours=n)
 
     def with_tolerance(self, tolerance: float, n_offsets: int = 11) -> "PrimitiveModel":
         """The same model with another time tolerance (thresholds recalibrated)."""
@@ -432,8 +456,10 @@ def _group_classes(x: np.ndarray, labels, groups):
     return classes, train, weight, fold
 
 
-def _build(base: PrimitiveModel, times: np.ndarray, offsets: np.ndarray, **changes):
-    """`base` with new primitive times / offsets: statistics and thresholds recomputed."""
+def _build(base: PrimitiveModel, times: np.ndarray, offsets: np.ndarray,
+           calibrate: bool = True, **changes):
+    """`base` with new primitive times / offsets: statistics and thresholds recomputed
+    (thresholds inf, never rejecting, without `calibrate` or with `reject_scale` inf)."""
     settings = {f: getattr(base, f) for f in ("n_primitives", "tolerance", "shrinkage",
                                               "min_std", "reject_quantile", "reject_scale",
                                               "neighbours")}
@@ -442,7 +468,9 @@ def _build(base: PrimitiveModel, times: np.ndarray, offsets: np.ndarray, **chang
     var_floor = settings["min_std"] ** 2
     mean, prec = _class_stats(base.train, base.train_weight, jnp.asarray(times),
                               jnp.asarray(mask), settings["shrinkage"], var_floor, base.period)
-    if settings["neighbours"]:
+    if not calibrate or not np.isfinite(settings["reject_scale"]):
+        threshold = np.full(base.train.shape[0], np.inf)
+    elif settings["neighbours"]:
         threshold = _quantile_thresholds(np.asarray(held_out_neighbour_scores(
             jnp.asarray(times), jnp.asarray(mask), mean, jnp.linalg.cholesky(prec),
             base.train, base.train_weight, base.train_fold, base.period,
@@ -460,8 +488,6 @@ def _build(base: PrimitiveModel, times: np.ndarray, offsets: np.ndarray, **chang
 
 
 def _thresholds(train, weight, fold, times, mask, offsets, period, settings) -> np.ndarray:
-    if not np.isfinite(settings["reject_scale"]):
-        return np.full(train.shape[0], np.inf)
     held = np.asarray(_held_out_scores(
         jnp.asarray(train), jnp.asarray(weight), jnp.asarray(fold), jnp.asarray(times),
         jnp.asarray(mask), jnp.asarray(offsets), settings["shrinkage"],
@@ -577,6 +603,7 @@ def fit(
     n_starts: int = 8,
     solver: str = "levenberg-marquardt",
     neighbours: int = 0,
+    calibrate: bool = True,
 ) -> PrimitiveModel:
     """Fit one primitive model per gesture class from resampled training repetitions.
 
@@ -609,6 +636,9 @@ def fit(
       repetition's distance to a class is the mean over its n nearest training
       repetitions of the class of their squared Mahalanobis distance at the primitives
       (`_neighbours.py`; no time tolerance).
+    - `calibrate`: False: no reject thresholds (inf, never rejecting); they cost a
+      held-out model per subject and class, more than the fit where only the nearest
+      class is wanted (`at_k(k, calibrate=True)` calibrates one k later).
 
     **Returns:** a `PrimitiveModel` with `n_primitives` primitives per class.
     """
@@ -645,7 +675,7 @@ def fit(
     base = _skeleton(classes, train, weight, fold, period, jnp.asarray(times_per_k), curve, k,
                      method, density, float(tolerance), float(shrinkage), float(min_std),
                      float(reject_quantile), float(reject_scale), none_label)
-    return _build(base, times_per_k[:, k - 1], offsets, neighbours=neighbours)
+    return _build(base, times_per_k[:, k - 1], offsets, calibrate, neighbours=neighbours)
 
 
 def fit_trajectory(

@@ -26,19 +26,15 @@ import jax
 import jax.numpy as jnp
 from jaxtyping import Array, Bool, Float, Int
 
-from .._criterion import sample_grid
-from .._spline import cubic_spline
-
 
 def _whitened(z: Float[Array, "M N D"], times: Float[Array, " K"], mask: Bool[Array, " K"],
               mean: Float[Array, "K D"], chol: Float[Array, "K D D"],
               period: Float[Array, " D"]) -> Float[Array, "M K D"]:
     """`w_k(z)` of every repetition at one class's primitive times; 0 in unused slots."""
-    from ._model import _wrap
+    from ._model import _wrap, spline_basis
 
     t = jnp.where(mask, times, 0.5)
-    grid = sample_grid(z.shape[1], z.dtype)
-    at = jax.vmap(lambda r: cubic_spline(grid, r, t, boundary="natural"))(z)  # (M, K, D)
+    at = jnp.einsum("kn,mnd->mkd", spline_basis(z.shape[1], t, z.dtype), z)  # (M, K, D)
     dev = _wrap(at - mean[None], period)
     w = jnp.einsum("mkd,kde->mke", dev, chol)
     return jnp.where(mask[None, :, None], w, 0.0)
@@ -46,7 +42,14 @@ def _whitened(z: Float[Array, "M N D"], times: Float[Array, " K"], mask: Bool[Ar
 
 def _mean_smallest(d2: Float[Array, "M R"], n: int) -> Float[Array, " M"]:
     """The mean of each row's `n` smallest entries (inf where a row has fewer finite)."""
-    return -jnp.mean(jax.lax.top_k(-d2, n)[0], axis=-1)
+    # n passes of a row minimum, each masking the entry it took: for the few neighbours
+    # asked for, ten times faster on the CPU than `lax.top_k` or a sort
+    total = jnp.zeros(d2.shape[:-1], d2.dtype)
+    for _ in range(n):
+        i = jnp.argmin(d2, axis=-1)
+        total = total + jnp.take_along_axis(d2, i[..., None], axis=-1)[..., 0]
+        d2 = jnp.where(jnp.arange(d2.shape[-1]) == i[..., None], jnp.inf, d2)
+    return total / n
 
 
 def _pairwise(a: Float[Array, "M K D"], b: Float[Array, "R K D"]) -> Float[Array, "M R"]:

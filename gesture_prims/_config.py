@@ -54,6 +54,11 @@ class DatasetConfig:
       ``"G3 Push right/p05"``, instead of one over all subjects.
     - `gestures`: MSRC-12 only, the gesture ids (1..12) to read, e.g. ``[2, 4, 6, 8,
       10, 12]`` for the six iconic gestures; empty (the default) for every gesture.
+    - `segmentation`: how recordings are cut into repetitions: ``"motion"`` (the
+      default, `segment_gestures` on every limb's motion) or, MSRC-12 only,
+      ``"tags"`` (the dataset's annotation: one repetition per action point, from the
+      midpoint with the previous one to the midpoint with the next;
+      `io.tag_segments`).
     - `subjects`, `reps`, `seed`, `rate`: the simulator's.
     """
 
@@ -62,6 +67,7 @@ class DatasetConfig:
     limbs: tuple[str, ...] = ("right_arm",)
     per_subject: bool = False
     gestures: tuple[int, ...] = ()
+    segmentation: str = "motion"
     subjects: int = 3
     reps: int = 10
     seed: int = 0
@@ -133,6 +139,7 @@ class Config:
 CHOICES = {
     ("dataset", "source"): ("simulated", "recordings", "msrc12", "bvh", "dataset"),
     ("dataset", "limbs"): ("right_arm", "left_arm", "right_leg", "left_leg"),
+    ("dataset", "segmentation"): ("motion", "tags"),
     ("resampling", "spacing"): ("time", "arclength"),
     ("resampling", "boundary"): ("natural", "not-a-knot"),
     ("primitives", "densities"): ("none", "det", "diag"),
@@ -243,6 +250,10 @@ def _check_values(cfg: Config, origin: str) -> Config:
         raise ConfigError(f"{origin}: [dataset] gestures: expected distinct MSRC-12 gesture "
                           f"ids in 1..12 with source \"msrc12\" (empty for every gesture), "
                           f"got {list(d.gestures)} with source {d.source!r}")
+    if d.segmentation == "tags" and d.source != "msrc12":
+        raise ConfigError(f"{origin}: [dataset] segmentation: \"tags\" needs source "
+                          f"\"msrc12\" (its action points), got source {d.source!r}; "
+                          "expected \"motion\"")
     return cfg
 
 

@@ -263,7 +263,7 @@ def reps_from_msrc12(folder: Path, cfg: Config) -> Repetitions:
     r, d = cfg.resampling, cfg.dataset
     return reps_from_dataset_object(msrc12_dataset(
         folder, n=r.n, limbs=d.limbs, spacing=r.spacing, per_subject=d.per_subject,
-        gesture=list(d.gestures) or None, **cfg.segmentation))
+        gesture=list(d.gestures) or None, segmentation=d.segmentation, **cfg.segmentation))
 
 
 def reps_from_bvh(path: Path, cfg: Config) -> Repetitions:

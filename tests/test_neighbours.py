@@ -39,30 +39,70 @@ def _at(rep, times):
     return CubicSpline(np.linspace(0, 1, N), rep, bc_type="natural")(times)
 
 
-def _pair(model, c, a, b):
+def _circular_mean(v):
+    """Mean over axis 0 of `(n, D)` angles, circular for the periodic ones."""
+    rad = np.radians(v)
+    circ = np.degrees(np.arctan2(np.sin(rad).mean(0), np.cos(rad).mean(0)))
+    return np.where(PERIODS > 0, circ, v.mean(0))
+
+
+def _pooled_prec(x, y, t, shrinkage=0.1, min_std=1.0):
+    """The regularised inverse of the within-class covariance at time `t`, pooled over
+    the classes: each class's configurations about its own (circular) mean."""
+    scatter, n = np.zeros((D, D)), 0
+    for name in dict.fromkeys(y):
+        at = np.array([_at(r, t) for r in x[y == name]])
+        dev = _wrap(at - _circular_mean(at))
+        scatter += dev.T @ dev
+        n += len(at) - 1
+    cov = scatter / n
+    reg = (1 - shrinkage) * cov + shrinkage * np.diag(np.diag(cov)) + min_std**2 * np.eye(D)
+    return np.linalg.inv(reg)
+
+
+def _pair(model, c, a, b, train=None):
     """The module doc's d_c(a, b): mean over the primitives of the squared Mahalanobis
-    distance of the two repetitions' configurations (wrapped about the class mean)."""
+    distance of the two repetitions' configurations (wrapped about the class mean), in
+    the class's metric, or with `train` `(x, y)` the pooled within-class one."""
     times = np.asarray(model.times)[c][np.asarray(model.mask)[c]]
     mean, prec = np.asarray(model.mean)[c], np.asarray(model.prec)[c]
     total = 0.0
     for k, t in enumerate(times):
         da = _wrap(_at(a, t) - mean[k])
         db = _wrap(_at(b, t) - mean[k])
-        total += (da - db) @ prec[k] @ (da - db)
+        metric = prec[k] if train is None else _pooled_prec(*train, t)
+        total += (da - db) @ metric @ (da - db)
     return total / len(times)
 
 
+@pytest.mark.parametrize("metric", ["pooled", "class"])
 @pytest.mark.parametrize("n", [1, 3])
-def test_scores_are_the_mean_of_the_nearest_training_distances(n):
+def test_scores_are_the_mean_of_the_nearest_training_distances(n, metric):
     x, y, g = _data()
-    model = fit(x[:-4], y[:-4], n_primitives=3, method="uniform", groups=g[:-4], neighbours=n)
+    model = fit(x[:-4], y[:-4], n_primitives=3, method="uniform", groups=g[:-4], neighbours=n,
+                metric=metric)
+    assert model.metric == metric
     test = x[-4:]
     got = model.scores(test)
+    pooled = (x[:-4], y[:-4]) if metric == "pooled" else None
     for c, name in enumerate(model.classes):
         train = x[:-4][y[:-4] == name]
         for m, rep in enumerate(test):
-            d = sorted(_pair(model, c, rep, r) for r in train)
+            d = sorted(_pair(model, c, rep, r, pooled) for r in train)
             assert got[m, c] == pytest.approx(np.mean(d[:n]), rel=1e-9, abs=1e-9)
+
+
+def test_the_pooled_metric_is_one_for_all_classes_at_shared_times():
+    """Uniform times are the same for every class, so is the pooled metric; the class
+    metrics differ (the second class varies more)."""
+    x, y, g = _data(3)
+    x = x.copy()
+    x[y == "b"] += np.random.default_rng(4).normal(scale=9.0, size=x[y == "b"].shape)
+    pooled = fit(x, y, n_primitives=3, method="uniform", groups=g, neighbours=1)
+    own = pooled.with_neighbours(1, metric="class")
+    np.testing.assert_allclose(pooled.chol[0], pooled.chol[1], rtol=1e-12)
+    assert not np.allclose(own.chol[0], own.chol[1], rtol=0.1)
+    assert own.metric == "class" and own.at_k(2).metric == "class"
 
 
 def test_thresholds_from_the_held_out_nearest_distances():
@@ -73,7 +113,7 @@ def test_thresholds_from_the_held_out_nearest_distances():
         own = np.flatnonzero(y == name)
         held = []
         for i in own:
-            d = sorted(_pair(model, c, x[i], x[j]) for j in own if g[j] != g[i])
+            d = sorted(_pair(model, c, x[i], x[j], (x, y)) for j in own if g[j] != g[i])
             held.append(np.mean(d[:2]))
         assert float(model.threshold[c]) == pytest.approx(1.5 * np.quantile(held, 0.9),
                                                           rel=1e-9)
@@ -95,3 +135,13 @@ def test_neighbours_are_checked(bad):
         fit(x, y, n_primitives=2, method="uniform", groups=g, neighbours=bad)
     with pytest.raises(InputError, match="full-trajectory"):
         fit_trajectory(x, y).with_neighbours(1)
+
+
+@pytest.mark.parametrize("bad", ["own", None, 1])
+def test_metric_is_checked(bad):
+    x, y, g = _data()
+    with pytest.raises(InputError, match=r"^metric: expected one of \['pooled', 'class'\]"):
+        fit(x, y, n_primitives=2, method="uniform", groups=g, neighbours=1, metric=bad)
+    model = fit(x, y, n_primitives=2, method="uniform", groups=g)
+    with pytest.raises(InputError, match=r"^metric: expected one of"):
+        model.with_neighbours(1, metric=bad if bad is not None else "x")

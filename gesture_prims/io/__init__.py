@@ -41,6 +41,7 @@ from ._msrc12 import (
     load_msrc12_folder,
     read_msrc12_csv,
     read_msrc12_tags,
+    tag_segments,
 )
 
 __all__ = [
@@ -69,6 +70,7 @@ __all__ = [
     "load_msrc12",
     "load_msrc12_folder",
     "msrc12_dataset",
+    "tag_segments",
     "read_msrc12_csv",
     "read_msrc12_tags",
     "save_dataset",

@@ -513,6 +513,8 @@ class Recording:
     - `motion`: optional `(T, 4 x L')` degrees, the angles `segment_gestures` cuts the
       recording by (e.g. every limb, so that a bow or a kick is found while the
       dataset keeps one arm); None segments by `angles`.
+    - `segments`: optional `(M, 2)` `[start, stop)` indices into `times`, the
+      repetitions as given (e.g. `tag_segments`); None finds them by `motion`.
     """
 
     gesture: str
@@ -522,6 +524,7 @@ class Recording:
     angles: np.ndarray
     frames: np.ndarray | None = None
     motion: np.ndarray | None = None
+    segments: np.ndarray | None = None
 
 
 def build_dataset(
@@ -574,7 +577,8 @@ def build_dataset(
                 raise InputError(f"angles: expected shape (T, {4 * len(limbs)}), the limbs "
                                  f"{list(limbs)}, got {angles.shape}")
             motion = angles if rec.motion is None else np.asarray(rec.motion)
-            segs = segment_gestures(rec.times, motion, p)
+            segs = segment_gestures(rec.times, motion, p) if rec.segments is None \
+                else np.asarray(rec.segments)
             if segs.shape[0] == 0:
                 raise InputError("no gesture found in the recording")
             x, segs = split_repetitions(rec.times, angles, segs, n=n, spacing=spacing)
@@ -614,10 +618,11 @@ def msrc12_dataset(
     per_subject: bool = False,
     gesture: int | Sequence[int] | None = None,
     subjects: Sequence[str] | None = None,
+    segmentation: str = "motion",
     **overrides,
 ) -> Dataset:
     """A dataset from a folder of MSRC-12 recordings: one gesture per MSRC gesture id,
-    every subject's repetitions as found by `segment_gestures`.
+    every subject's repetitions as found by `segment_gestures` (or by the tags).
 
     **Arguments:**
 
@@ -629,6 +634,10 @@ def msrc12_dataset(
     - `per_subject`: one gesture per gesture id and subject, named
       ``"G3 Push right/p05"``, instead of one per gesture id over all subjects.
     - `gesture`, `subjects`: only this gesture id (or these ids), only these subjects.
+    - `segmentation`: ``"motion"`` (`segment_gestures` on every limb's motion) or
+      ``"tags"``: one repetition per action point of the tagstream, between the
+      midpoints with its neighbours (`tag_segments`); a file with no tag in its
+      frames is skipped.
 
     Gesture names are ``"G<id> <name>"``, e.g. ``"G3 Push right"``; the manifest's
     `source` is the csv file name and `start`/`stop` its 0-based lines. Files that
@@ -636,10 +645,12 @@ def msrc12_dataset(
     `skipped`; tags dropped from a file are in ``meta["extra"]["notes"]``.
     """
     from ..kinematics import LIMBS
-    from ._msrc12 import load_msrc12_folder
+    from ._msrc12 import load_msrc12_folder, tag_segments
 
     limbs = check_limbs(limbs)
     check_int("n", n, lo=2)
+    if segmentation not in ("motion", "tags"):
+        raise InputError(f"segmentation: expected 'motion' or 'tags', got {segmentation!r}")
     found = load_msrc12_folder(folder, limbs=LIMBS, gesture=gesture, subjects=subjects)
     cols = limb_columns(limbs)
     recs = sorted(found.recordings, key=lambda r: (r.gesture, r.subject, r.name))
@@ -648,12 +659,20 @@ def msrc12_dataset(
         base = f"G{r.gesture} {r.gesture_name}"
         return f"{base}/{r.subject}" if per_subject else base
 
+    segments, no_tags = {}, []
+    for r in recs:
+        if segmentation == "tags":
+            try:
+                segments[r.path] = tag_segments(r.tag_frames, len(r.times))
+            except InputError as err:
+                no_tags.append(Skipped(r.path, str(err)))
+    recs = [r for r in recs if segmentation == "motion" or r.path in segments]
     ds = build_dataset(
         (Recording(name(r), r.subject, r.path.name, r.times, r.angles[:, cols], r.frames,
-                   motion=r.angles) for r in recs),
+                   motion=r.angles, segments=segments.get(r.path)) for r in recs),
         n=n, spacing=spacing, params=params, limbs=limbs, skip_bad=True,
         extra={"source": "MSRC-12", "folder": str(Path(folder)),
                "notes": [f"{x.path.name}: {x.reason}" for x in found.notes]},
         **overrides,
     )
-    return dataclasses.replace(ds, skipped=found.skipped + ds.skipped)
+    return dataclasses.replace(ds, skipped=found.skipped + tuple(no_tags) + ds.skipped)

@@ -394,6 +394,35 @@ def _nearest(stamps: np.ndarray, t: np.ndarray) -> np.ndarray:
     return np.where(t - left <= right - t, i - 1, i).astype(np.int64)
 
 
+def tag_segments(tag_frames, n_frames: int) -> np.ndarray:
+    """The repetitions the action points mark: `(K', 2)` `[start, stop)` frame indices.
+
+    A recording of one gesture repeated has one tag per repetition, at its action point
+    (`Msrc12Recording.tag_frames`). Repetition i runs from the midpoint between tags
+    i - 1 and i to the midpoint between tags i and i + 1 (the first frame at or past the
+    midpoint starts the next); the first and the last extend as far before and after
+    their tag as they do on their inner side, within the recording. One tag: the whole
+    recording. Repetitions of fewer than 2 frames (tags on one frame) are dropped.
+
+    **Arguments:** `tag_frames`: `(K,)` int indices into the recording's frames;
+    `n_frames`: T, its frame count.
+    """
+    t = int(n_frames)
+    f = np.sort(np.asarray(tag_frames).reshape(-1))
+    if f.dtype.kind not in "iu" or (f.size and (f[0] < 0 or f[-1] >= t)):
+        raise InputError(f"tag_frames: expected frame indices in [0, {t}), got {f.tolist()}")
+    if f.size == 0:
+        raise InputError("tag_frames: no tag in the recording's frames; expected at least "
+                         "one action point")
+    if f.size == 1:
+        return np.array([[0, t]], np.int64)
+    b = (f[:-1] + f[1:] + 1) // 2  # the first frame of repetition i + 1
+    starts = np.concatenate([[max(0, f[0] - (b[0] - f[0]))], b])
+    stops = np.concatenate([b, [min(t, f[-1] + (f[-1] - b[-1]) + 1)]])
+    out = np.stack([starts, stops], axis=1).astype(np.int64)
+    return out[out[:, 1] - out[:, 0] >= 2]
+
+
 def list_msrc12(folder: str | os.PathLike) -> list[Path]:
     """The MSRC-12 ``.csv`` files in `folder` (named ``P<A>_<B>_<C>[A]_p<D>.csv``), sorted
     by name. Raises `InputError` if the folder does not exist or holds none."""

@@ -95,7 +95,7 @@ from .._files import (
 from .._validate import check_int, check_path
 from ._dtw import dtw_distances, nearest_neighbour_scores
 from ._learn import STARTS, Learned
-from ._model import METHODS, fit, fit_trajectory, limb_periods, recognition_from_scores
+from ._model import METHODS, METRICS, fit, fit_trajectory, limb_periods, recognition_from_scores
 from ._stream import StreamRecogniser, _recording_stream, recognise_stream
 
 SCHEMA = "gesture-prims recognition v1"
@@ -119,6 +119,8 @@ class RecognitionConfig:
     - `neighbours`: how each placement's models score (`fit`'s `neighbours`): 0 the
       Gaussian class model, n >= 1 the n nearest training repetitions; every entry is a
       variant (``uniform 1-NN``).
+    - `metric`: the metric of the nearest-repetition distance (`fit`'s `metric`):
+      ``"pooled"`` (the within-class covariance pooled over the classes) or ``"class"``.
     - `table_k`: the k of the confusion matrices, open-set and streaming checks.
     - `open_set`: leave each class out of training in turn and count its rejections.
     - `stream`, `stream_method`, `stream_density`, `stream_hop_s`: run the held-out
@@ -143,6 +145,7 @@ class RecognitionConfig:
     n_starts: int = 8
     learn_start: str = "local"
     neighbours: tuple[int, ...] = (0,)
+    metric: str = "pooled"
     trajectory: bool = True
     dtw: bool = True
     dtw_band: float = math.nan
@@ -168,7 +171,7 @@ class RecognitionConfig:
 _CHOICES = {"methods": tuple(m for m in METHODS if m != "uniform"),
             "densities": ("none", "det", "diag"),
             "stream_method": METHODS, "stream_density": ("none", "det", "diag"),
-            "protocol": ("loso", "person_folds"), "learn_start": STARTS}
+            "protocol": ("loso", "person_folds"), "learn_start": STARTS, "metric": METRICS}
 
 
 def merge_recognition(raw: dict, origin: str, base: RecognitionConfig | None = None
@@ -648,7 +651,7 @@ def _method(rcfg: RecognitionConfig, method: str):
 
 
 _TRAJECTORIES = ("trajectory", "trajectory+tolerance")
-_FOLD_FORMAT = "fold outputs v2: scores per class"
+_FOLD_FORMAT = "fold outputs v3: scores per class, thresholds at table_k only"
 
 
 def _dtw_band(rcfg: RecognitionConfig) -> float | None:
@@ -777,7 +780,8 @@ def _evaluate_fold(data: LabelledData, rcfg: RecognitionConfig, name: str, test:
         for k in range(1, kmax + 1):
             mk = at_k[k]
             if neighbours:
-                mk = mk.with_neighbours(neighbours, calibrate=k == rcfg.table_k)
+                mk = mk.with_neighbours(neighbours, calibrate=k == rcfg.table_k,
+                                        metric=rcfg.metric)
             t_k = np.asarray(mk.times)[np.asarray(mk.mask)]
             near[k - 1] += np.mean((t_k < 0.1) | (t_k > 0.9)) / n_folds
             rec = mk.classify(xte)

@@ -207,6 +207,25 @@ def _class_stats(train, weight, times, mask, shrinkage, var_floor, period):
     return mean[:, 0], _precision(cov[:, 0], shrinkage, var_floor)
 
 
+@jax.jit
+def _pooled_precision(train, weight, times, mask, shrinkage, var_floor, period):
+    """`(C, K, D, D)`: at each class's primitive times, the regularised inverse of the
+    within-class covariance pooled over every class (each class's repetitions about
+    their own mean, sum of scatters / (sum n_c - C)): one metric in which the classes
+    are compared, rather than each class's own (under which a broad class is near
+    everything)."""
+    t = _filled(times, mask)
+    at = jax.vmap(lambda reps, tc: jax.vmap(lambda x: _spline_at(x, tc))(reps),
+                  in_axes=(0, None))
+
+    def at_times(tc):  # every class at one class's times: (C, R, K, D) -> (K, D, D)
+        _, cov, n = _moments(at(train, tc), weight[:, None, :], period)
+        scatter = jnp.einsum("c,ckij->kij", jnp.maximum(n[:, 0] - 1.0, 0.0), cov[:, 0])
+        return scatter / jnp.maximum(jnp.sum(n[:, 0]) - train.shape[0], 1.0)
+
+    return _precision(jax.lax.map(at_times, t), shrinkage, var_floor)
+
+
 def _held_out_scores(train, weight, fold, times, mask, offsets, shrinkage, var_floor, period):
     """`(C, R)`: each training repetition's distance to its own class's model fitted
     without its fold (NaN for padding, or where fewer than 2 repetitions remain)."""
@@ -269,7 +288,9 @@ class PrimitiveModel(eqx.Module):
       `reject_quantile`, `reject_scale`, `none_label`: the settings it was built with.
     - `neighbours`: 0 for the Gaussian class model; n >= 1: `d_c` is the mean distance
       to the n nearest training repetitions of the class at its primitives
-      (`_neighbours.py`).
+      (`_neighbours.py`), in the metric `metric` (``"pooled"``: the within-class
+      covariance pooled over the classes; ``"class"``: each class's own, `prec`),
+      whose Cholesky factor is `chol` `(C, K, D, D)` (None for the Gaussian model).
     """
 
     classes: tuple[str, ...] = eqx.field(static=True)
@@ -295,6 +316,8 @@ class PrimitiveModel(eqx.Module):
     reject_scale: float = eqx.field(static=True)
     none_label: str = eqx.field(static=True)
     neighbours: int = eqx.field(static=True, default=0)
+    metric: str = eqx.field(static=True, default="pooled")
+    chol: Float[Array, "C K D D"] | None = None
 
     @property
     def n_samples(self) -> int:
@@ -314,9 +337,8 @@ class PrimitiveModel(eqx.Module):
         m, x = len(x), _bucket_rows(x)
         if self.neighbours:
             out = np.asarray(neighbour_scores(
-                jnp.asarray(x), self.times, self.mask, self.mean,
-                jnp.linalg.cholesky(self.prec), self.train, self.train_weight, self.period,
-                n=self.neighbours))
+                jnp.asarray(x), self.times, self.mask, self.mean, self.chol, self.train,
+                self.train_weight, self.period, n=self.neighbours))
         else:
             out = np.asarray(_scores(jnp.asarray(x), self.times, self.mask, self.mean,
                                      self.prec, self.offsets, self.period))
@@ -348,15 +370,18 @@ class PrimitiveModel(eqx.Module):
         times = np.asarray(self.times_per_k)[:, int(k) - 1]
         return _build(self, times, self.offsets, calibrate, n_primitives=int(k))
 
-    def with_neighbours(self, neighbours: int, calibrate: bool = True) -> "PrimitiveModel":
+    def with_neighbours(self, neighbours: int, calibrate: bool = True,
+                        metric: str | None = None) -> "PrimitiveModel":
         """The same primitives and statistics scored by the `neighbours` nearest training
-        repetitions of each class (0: the Gaussian model); thresholds recalibrated
-        (`calibrate=False`: none, as for `at_k`)."""
+        repetitions of each class (0: the Gaussian model) in `metric` (None: this
+        model's; see `fit`); thresholds recalibrated (`calibrate=False`: none, as for
+        `at_k`)."""
         if self.times_per_k is None:
             raise InputError("with_neighbours: the full-trajectory model has no primitives")
         n = _check_neighbours(neighbours, self.train_weight)
+        metric = self.metric if metric is None else _check_metric(metric)
         return _build(self, np.asarray(self.times), np.asarray(self.offsets), calibrate,
-                      neighbours=n)
+                      neighbours=n, metric=metric)
 
     def with_tolerance(self, tolerance: float, n_offsets: int = 11) -> "PrimitiveModel":
         """The same model with another time tolerance (thresholds recalibrated)."""
@@ -462,19 +487,24 @@ def _build(base: PrimitiveModel, times: np.ndarray, offsets: np.ndarray,
     (thresholds inf, never rejecting, without `calibrate` or with `reject_scale` inf)."""
     settings = {f: getattr(base, f) for f in ("n_primitives", "tolerance", "shrinkage",
                                               "min_std", "reject_quantile", "reject_scale",
-                                              "neighbours")}
+                                              "neighbours", "metric")}
     settings.update(changes)
     mask = ~np.isnan(times)
     var_floor = settings["min_std"] ** 2
     mean, prec = _class_stats(base.train, base.train_weight, jnp.asarray(times),
                               jnp.asarray(mask), settings["shrinkage"], var_floor, base.period)
+    chol = None
+    if settings["neighbours"]:
+        metric = prec if settings["metric"] == "class" else _pooled_precision(
+            base.train, base.train_weight, jnp.asarray(times), jnp.asarray(mask),
+            settings["shrinkage"], var_floor, base.period)
+        chol = jnp.linalg.cholesky(metric)
     if not calibrate or not np.isfinite(settings["reject_scale"]):
         threshold = np.full(base.train.shape[0], np.inf)
     elif settings["neighbours"]:
         threshold = _quantile_thresholds(np.asarray(held_out_neighbour_scores(
-            jnp.asarray(times), jnp.asarray(mask), mean, jnp.linalg.cholesky(prec),
-            base.train, base.train_weight, base.train_fold, base.period,
-            n=settings["neighbours"])), settings)
+            jnp.asarray(times), jnp.asarray(mask), mean, chol, base.train, base.train_weight,
+            base.train_fold, base.period, n=settings["neighbours"])), settings)
     else:
         threshold = _thresholds(base.train, base.train_weight, base.train_fold, times, mask,
                                 offsets, base.period, settings)
@@ -484,7 +514,7 @@ def _build(base: PrimitiveModel, times: np.ndarray, offsets: np.ndarray,
         period=base.period, train=base.train, train_weight=base.train_weight,
         train_fold=base.train_fold,
         times_per_k=base.times_per_k, error_curve=base.error_curve, method=base.method,
-        density=base.density, none_label=base.none_label, **settings)
+        density=base.density, none_label=base.none_label, chol=chol, **settings)
 
 
 def _thresholds(train, weight, fold, times, mask, offsets, period, settings) -> np.ndarray:
@@ -507,6 +537,16 @@ def _quantile_thresholds(held: np.ndarray, settings) -> np.ndarray:
         if ok.size:
             out[c] = scale * float(np.quantile(ok, q))
     return out
+
+
+METRICS = ("pooled", "class")
+"""The metrics of the nearest-repetition distance (`fit`'s `metric`)."""
+
+
+def _check_metric(metric) -> str:
+    if metric not in METRICS:
+        raise InputError(f"metric: expected one of {list(METRICS)}, got {metric!r}")
+    return metric
 
 
 def _check_neighbours(neighbours, weight) -> int:
@@ -603,6 +643,7 @@ def fit(
     n_starts: int = 8,
     solver: str = "levenberg-marquardt",
     neighbours: int = 0,
+    metric: str = "pooled",
     calibrate: bool = True,
 ) -> PrimitiveModel:
     """Fit one primitive model per gesture class from resampled training repetitions.
@@ -636,6 +677,12 @@ def fit(
       repetition's distance to a class is the mean over its n nearest training
       repetitions of the class of their squared Mahalanobis distance at the primitives
       (`_neighbours.py`; no time tolerance).
+    - `metric`: the Mahalanobis metric of that distance (with `neighbours` >= 1):
+      ``"pooled"`` (default), at each class's primitive times the within-class
+      covariance pooled over every class (all classes measured alike); ``"class"``,
+      the class's own covariance (a broad class, such as a continuous circling, is
+      then near every repetition: 12 MSRC-12 gestures, 5 folds of people, k = 6,
+      70.7 % against 81.5 % pooled).
     - `calibrate`: False: no reject thresholds (inf, never rejecting); they cost a
       held-out model per subject and class, more than the fit where only the nearest
       class is wanted (`at_k(k, calibrate=True)` calibrates one k later).
@@ -647,6 +694,7 @@ def fit(
     x = _check_x(x)
     classes, train, weight, fold = _group_classes(x, labels, groups)
     neighbours = _check_neighbours(neighbours, weight)
+    metric = _check_metric(metric)
     learn = check_learned(method)
     method = "learned" if learn is not None else method
     _check_settings(method, density, shrinkage, min_std, reject_quantile, reject_scale,
@@ -675,7 +723,8 @@ def fit(
     base = _skeleton(classes, train, weight, fold, period, jnp.asarray(times_per_k), curve, k,
                      method, density, float(tolerance), float(shrinkage), float(min_std),
                      float(reject_quantile), float(reject_scale), none_label)
-    return _build(base, times_per_k[:, k - 1], offsets, calibrate, neighbours=neighbours)
+    return _build(base, times_per_k[:, k - 1], offsets, calibrate, neighbours=neighbours,
+                  metric=metric)
 
 
 def fit_trajectory(

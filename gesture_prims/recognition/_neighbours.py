@@ -9,10 +9,13 @@ instead the mean over the `n` nearest training repetitions `x_r` of class `c` of
     d_c(x, x_r) = (1/k) sum_k w_ck(x)^T w_ck(x_r),    w_ck(z) = L_ck^T wrap(z(t_ck) - mu_ck)
 
 i.e. the squared Mahalanobis distance between the two repetitions' configurations at
-the class's k primitive times, in the class's metric (`L_ck L_ck^T = S_reg^-1`, the
-regularised precision of the Gaussian model; periodic angles wrapped about the class
-mean). It is still recognition from the primitives only: `k x D` numbers per
-repetition and class, against 1-NN DTW's every frame. No time tolerance is searched
+the class's k primitive times, in a metric `L_ck L_ck^T = S_reg^-1` (periodic angles
+wrapped about the class mean). `fit`'s `metric` picks `S`: ``"pooled"`` (the default),
+the within-class covariance at those times pooled over every class, so that all
+classes are measured alike; ``"class"``, the class's own covariance (the Gaussian
+model's), under which a broad class (a continuous circling) is near every repetition.
+It is still recognition from the primitives only: `k x D` numbers per repetition and
+class, against 1-NN DTW's every frame. No time tolerance is searched
 (the configurations are compared at the primitive times).
 
 The reject threshold of class `c` is, as for the Gaussian model, `reject_scale` times

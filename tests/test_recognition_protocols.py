@@ -188,11 +188,13 @@ def test_dataset_gestures_are_checked(tmp_path, overrides, words):
 
 
 def test_the_configs_read():
-    for name, protocol, gestures in (("msrc12_iconic", "person_folds", (2, 4, 6, 8, 10, 12)),
-                                     ("msrc12_all", "loso", ())):
+    for name, protocol, gestures, cut in (
+            ("msrc12_iconic", "person_folds", (2, 4, 6, 8, 10, 12), "motion"),
+            ("msrc12_all", "loso", (), "tags")):
         cfg, rc = load_recognition_config(f"configs/{name}.toml")
         assert cfg.dataset.source == "msrc12" and cfg.dataset.gestures == gestures
-        assert rc.protocol == protocol and rc.n_person_folds == 5
+        assert cfg.dataset.segmentation == cut
+        assert rc.protocol == protocol and rc.n_person_folds == 5 and rc.metric == "pooled"
 
 
 def test_iconic_gesture_ids_are_the_names():

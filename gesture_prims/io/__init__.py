@@ -1,6 +1,7 @@
 """Real motion-capture files and the dataset format.
 
-- MSRC-12 Kinect recordings (`load_msrc12`, `load_msrc12_folder`), see `_msrc12.py`.
+- MSRC-12 Kinect recordings (`load_msrc12`, `load_msrc12_folder`; `tag_segments`, the
+  repetitions its action points mark), see `_msrc12.py`.
 - BVH skeletons (`load_bvh`, `bvh_arm_angles`), see `_bvh.py`.
 - Datasets of resampled repetitions on disk (`save_dataset`, `load_dataset`,
   `build_dataset`, `msrc12_dataset`), see `_dataset.py`.

@@ -11,6 +11,8 @@ One recording is a pair of files with the same stem:
   ``<tick>;<gesture name>``, marking the repetition's *action point*. A tick
   converts to the csv time base by ``t_us = (tick * 1000 + 49875 // 2) // 49875``
   (integer arithmetic); the tag's frame is the kept frame nearest in time.
+  `tag_segments` cuts a recording into the repetitions its tags mark (between the
+  midpoints of consecutive tags).
 
 The file name ``P<A>_<B>_<C>_p<D>`` or ``P<A>_<B>_<C>A_p<D>`` gives the
 instruction modality (A_B; the ``A`` after the gesture id marks the sequences

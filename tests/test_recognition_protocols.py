@@ -165,6 +165,17 @@ def test_new_recognition_keys_from_a_file(tmp_path):
     path.write_text('[recognition]\nprotocol = "folds"\n')
     with pytest.raises(ConfigError, match=r"c\.toml: \[recognition\] protocol"):
         load_recognition_config(path)
+    path.write_text('[recognition]\nlearn_max_steps = 0\nmetric = "class"\n')
+    _, rc = load_recognition_config(path)
+    assert (rc.learn_max_steps, rc.metric) == (0, "class")
+    from gesture_prims.recognition._experiment import _method
+
+    assert _method(rc, "learned").max_steps == 0 and _method(rc, "greedy") == "greedy"
+    for bad, words in (("learn_max_steps = -1", r"learn_max_steps: expected 0\.\.10000"),
+                       ('metric = "own"', r"metric: expected one of")):
+        path.write_text(f"[recognition]\n{bad}\n")
+        with pytest.raises(ConfigError, match=words):
+            load_recognition_config(path)
 
 
 @pytest.mark.parametrize(("overrides", "words"), [
@@ -195,6 +206,7 @@ def test_the_configs_read():
         assert cfg.dataset.source == "msrc12" and cfg.dataset.gestures == gestures
         assert cfg.dataset.segmentation == cut
         assert rc.protocol == protocol and rc.n_person_folds == 5 and rc.metric == "pooled"
+        assert rc.learn_start == "uniform" and rc.learn_max_steps == 0
 
 
 def test_iconic_gesture_ids_are_the_names():

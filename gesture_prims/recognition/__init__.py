@@ -2,7 +2,9 @@
 
 - `fit`: one Gaussian model per gesture at its primitive times; `model.predict(X)`,
   `model.scores(X)`, `model.classify(X)` (labels, confidence, "none of these");
-  `model.at_k(k)` for fewer primitives from the same placement.
+  `model.at_k(k)` for fewer primitives from the same placement;
+  ``fit(..., neighbours=1)`` / `model.with_neighbours(1)` scores by the nearest training
+  repetition at the primitives (in the pooled within-class metric, `_neighbours.py`).
 - `Learned`: the options of ``fit(..., method="learned")``, primitive times learnt for
   recognition (a classification loss, held out by subject) from a reconstruction start.
 - Baselines: `fit_trajectory` (Mahalanobis over the whole resampled trajectory) and

@@ -116,6 +116,9 @@ class RecognitionConfig:
     - `dtw_step`: DTW on every `dtw_step`-th frame of the raw segments (1: every frame;
       2 halves Kinect's 30 Hz and costs a quarter).
     - `learn_start`: the placement ``"learned"`` starts from (`Learned.start`).
+    - `learn_max_steps`: its BFGS iterations per k after the coordinate search
+      (`Learned.max_steps`; 0: the coordinate search only, which on 16 angles avoids a
+      BFGS compile of many minutes).
     - `neighbours`: how each placement's models score (`fit`'s `neighbours`): 0 the
       Gaussian class model, n >= 1 the n nearest training repetitions; every entry is a
       variant (``uniform 1-NN``).
@@ -144,6 +147,7 @@ class RecognitionConfig:
     reject_scale: float = 1.5
     n_starts: int = 8
     learn_start: str = "local"
+    learn_max_steps: int = 16
     neighbours: tuple[int, ...] = (0,)
     metric: str = "pooled"
     trajectory: bool = True
@@ -219,6 +223,9 @@ def check_recognition(rc: RecognitionConfig, origin: str) -> RecognitionConfig:
             isinstance(n, bool) or not 0 <= n <= 1000 for n in rc.neighbours):
         raise ConfigError(f"{origin}: [recognition] neighbours: expected distinct integers "
                           f"0..1000 (0: the Gaussian model), got {list(rc.neighbours)}")
+    if isinstance(rc.learn_max_steps, bool) or not 0 <= rc.learn_max_steps <= 10000:
+        raise ConfigError(f"{origin}: [recognition] learn_max_steps: expected 0..10000 BFGS "
+                          f"iterations, got {rc.learn_max_steps}")
     if not 2 <= rc.n_person_folds <= 1000:
         raise ConfigError(f"{origin}: [recognition] n_person_folds: expected 2..1000 folds "
                           f"of people, got {rc.n_person_folds}")
@@ -647,7 +654,8 @@ def _variants(rcfg: RecognitionConfig) -> tuple[list[tuple[str, str, int]], list
 
 def _method(rcfg: RecognitionConfig, method: str):
     """What `fit` is given for a variant's method: `Learned` from `learn_start`."""
-    return Learned(start=rcfg.learn_start) if method == "learned" else method
+    return (Learned(start=rcfg.learn_start, max_steps=rcfg.learn_max_steps)
+            if method == "learned" else method)
 
 
 _TRAJECTORIES = ("trajectory", "trajectory+tolerance")
@@ -1048,7 +1056,8 @@ def evaluate(data: LabelledData, rcfg: RecognitionConfig, spacing: str = "time",
         out_variants[vname] = {
             "kind": "primitives", "method": method, "density": dens,
             "neighbours": neighbours,
-            **({"start": rcfg.learn_start} if method == "learned" else {}),
+            **({"start": rcfg.learn_start, "max_steps": rcfg.learn_max_steps}
+               if method == "learned" else {}),
             "accuracy": [float(np.mean(p[k] == y)) for k in range(kmax)],
             "accuracy_per_fold": [per_fold(p[k]) for k in range(kmax)],
             # calibrated at table_k only (None elsewhere: no thresholds were fitted)

@@ -86,7 +86,9 @@ def _bucket_rows(x: np.ndarray) -> np.ndarray:
     share one compiled scoring program (a compile costs seconds, a padded row
     microseconds)."""
     m = max(BATCH, 1 << max(int(x.shape[0]) - 1, 0).bit_length())
-    return np.concatenate([x, np.repeat(x[-1:], m - x.shape[0], axis=0)]) if m > len(x) else x
+    if not 0 < len(x) < m:
+        return x
+    return np.concatenate([x, np.repeat(x[-1:], m - len(x), axis=0)])
 
 
 @dataclass(frozen=True)

@@ -659,14 +659,14 @@ def msrc12_dataset(
         base = f"G{r.gesture} {r.gesture_name}"
         return f"{base}/{r.subject}" if per_subject else base
 
-    segments, no_tags = {}, []
-    for r in recs:
-        if segmentation == "tags":
+    segments, no_tags = {}, []  # by tags: each file's segments, or why it has none
+    if segmentation == "tags":
+        for r in recs:
             try:
                 segments[r.path] = tag_segments(r.tag_frames, len(r.times))
             except InputError as err:
                 no_tags.append(Skipped(r.path, str(err)))
-    recs = [r for r in recs if segmentation == "motion" or r.path in segments]
+        recs = [r for r in recs if r.path in segments]
     ds = build_dataset(
         (Recording(name(r), r.subject, r.path.name, r.times, r.angles[:, cols], r.frames,
                    motion=r.angles, segments=segments.get(r.path)) for r in recs),

@@ -49,8 +49,8 @@ def case():
 
 
 def _problem(x, y, g, periods=(0.0, 0.0), max_reps=64, tolerance=0.05):
-    classes, train, weight, _ = M._group_classes(x, y, g)
-    codes = L._group_codes(y, g, classes, train.shape[1])
+    classes, train, weight, _, subject = M._group_classes(x, y, g)
+    codes = L._group_codes(subject, weight)
     offsets = M._offsets(tolerance, 11)
     p = L._problem(train, weight, codes, offsets, np.asarray(periods), 0.1, 1.0, 1.0, max_reps)
     return p, train, weight, offsets
@@ -91,7 +91,7 @@ def test_held_out_distances_match_the_model(case):
     scores (`_held_out_scores`, used for the thresholds)."""
     x, y, g = _two_classes(np.random.default_rng(4))
     p, train, weight, offsets = _problem(x, y, g)
-    _, _, _, fold = M._group_classes(x, y, g)
+    _, _, _, fold, _ = M._group_classes(x, y, g)
     times = np.array([[0.3, 0.6], [0.4, 0.7]])
     mask = np.ones_like(times, bool)
     ref = np.asarray(M._held_out_scores(train, weight, fold, times, mask, offsets, 0.1, 1.0,
@@ -107,8 +107,8 @@ _distances = jax.jit(lambda p, t, kmask: L._distances(p, t, kmask, hard=True))
 
 def test_loss_goes_down_and_times_move_into_the_window(case):
     x, y, g = case["x"], case["y"], case["g"]
-    classes, train, weight, _ = M._group_classes(x, y, g)
-    codes = L._group_codes(y, g, classes, train.shape[1])
+    classes, train, weight, _, subject = M._group_classes(x, y, g)
+    codes = L._group_codes(subject, weight)
     start = np.asarray(case["local"].times_per_k)
     learnt, info = L.learn_times(train, weight, codes, start, M._offsets(0.05, 11),
                                  np.zeros(2), 0.1, 1.0, Learned())

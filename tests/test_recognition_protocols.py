@@ -151,6 +151,14 @@ def test_sequences_are_files_and_labels():
     ("recognition.n_person_folds=true", r"\[recognition\] n_person_folds: expected an integer"),
     ("recognition.dtw_step=0", r"\[recognition\] dtw_step: expected 1\.\.100"),
     ("recognition.dtw_step=1.5", r"\[recognition\] dtw_step: expected an integer"),
+    ("recognition.select_neighbours=[0, 3]",
+     r"\[recognition\] select_neighbours: expected distinct integers 1\.\.1000"),
+    ("recognition.select_neighbours=[3, 3]", r"\[recognition\] select_neighbours: expected"),
+    ("recognition.select_neighbours=3", r"\[recognition\] select_neighbours: expected a list"),
+    ("recognition.select_shrinkage=[0.5, 2]",
+     r"\[recognition\] select_shrinkage: expected values in \[0, 1\]"),
+    ("recognition.select_shrinkage=[]", r"\[recognition\] select_shrinkage: expected values"),
+    ("recognition.select_folds=1", r"\[recognition\] select_folds: expected 2\.\.1000"),
 ])
 def test_recognition_keys_are_checked(override, words):
     with pytest.raises(ConfigError, match=words):
@@ -207,6 +215,7 @@ def test_the_configs_read():
         assert cfg.dataset.segmentation == cut
         assert rc.protocol == protocol and rc.n_person_folds == 5 and rc.metric == "pooled"
         assert rc.learn_start == "uniform" and rc.learn_max_steps == 0
+        assert rc.select_neighbours == (1, 3, 5) and rc.select_folds == 5
 
 
 def test_iconic_gesture_ids_are_the_names():
@@ -266,9 +275,15 @@ def test_small_real_run_person_folds(tmp_path, capsys):
     reps = res["repetitions"]
     n = len(reps["label"])
     assert res["sequences"]["count"] == 6 == len(set(reps["sequence"]))
-    assert set(res["variants"]) == {"greedy/det", "greedy/det 1-NN", "uniform", "uniform 1-NN",
-                                    "dtw"}  # the config scores each placement both ways
+    assert set(res["variants"]) == {
+        "greedy/det", "greedy/det 1-NN", "greedy/det selected-NN", "uniform", "uniform 1-NN",
+        "uniform selected-NN", "dtw"}  # the config scores each placement three ways
     assert res["variants"]["uniform 1-NN"]["neighbours"] == 1
+    sel = res["variants"]["uniform selected-NN"]
+    assert sel["neighbours"] == "selected" and [c["test"] for c in sel["selected"]] == [
+        "f1", "f2", "f3"]
+    for c in sel["selected"]:  # chosen from the config's grid, on the training people
+        assert c["neighbours"] in (1, 3, 5) and c["shrinkage"] in (0.1, 0.5, 0.9, 1.0)
     for name, v in res["variants"].items():
         rep_conf = v["confusion_table_k"] if v["kind"] == "primitives" else v["confusion"]
         seq_conf = (v["sequence_confusion_table_k"] if v["kind"] == "primitives"
@@ -293,6 +308,7 @@ def test_small_real_run_person_folds(tmp_path, capsys):
                                                 == res["sequences"]["label"]))
     text = (out / "recognition.md").read_text()
     assert "per sequence" in text and "f1: p05" in text
+    assert "uniform selected-NN: in each fold the count" in text
     assert "per sequence" in capsys.readouterr().out
 
 

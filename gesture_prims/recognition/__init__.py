@@ -4,7 +4,9 @@
   `model.scores(X)`, `model.classify(X)` (labels, confidence, "none of these");
   `model.at_k(k)` for fewer primitives from the same placement;
   ``fit(..., neighbours=1)`` / `model.with_neighbours(1)` scores by the nearest training
-  repetition at the primitives (in the pooled within-class metric, `_neighbours.py`).
+  repetition at the primitives (in the pooled within-class metric, `_neighbours.py`);
+  `select_neighbours(model)` chooses how many and the metric's shrinkage by
+  cross-validation over the training subjects (`_selection.py`).
 - `Learned`: the options of ``fit(..., method="learned")``, primitive times learnt for
   recognition (a classification loss, held out by subject) from a reconstruction start.
 - Baselines: `fit_trajectory` (Mahalanobis over the whole resampled trajectory) and
@@ -38,6 +40,7 @@ from ._model import (
     fit_trajectory,
     recognition_from_scores,
 )
+from ._selection import Selection, select_neighbours
 from ._stream import Event, StreamRecogniser, recognise_recording, recognise_stream
 
 __all__ = [
@@ -49,6 +52,7 @@ __all__ = [
     "PrimitiveModel",
     "Recognition",
     "RecognitionConfig",
+    "Selection",
     "Stream",
     "StreamRecogniser",
     "dtw_distances",
@@ -63,4 +67,5 @@ __all__ = [
     "recognise_stream",
     "recognition_from_scores",
     "run_recognition",
+    "select_neighbours",
 ]

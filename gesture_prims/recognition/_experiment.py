@@ -96,6 +96,7 @@ from .._validate import check_int, check_path
 from ._dtw import dtw_distances, nearest_neighbour_scores
 from ._learn import STARTS, Learned
 from ._model import METHODS, METRICS, fit, fit_trajectory, limb_periods, recognition_from_scores
+from ._selection import select_neighbours
 from ._stream import StreamRecogniser, _recording_stream, recognise_stream
 
 SCHEMA = "gesture-prims recognition v1"
@@ -124,6 +125,12 @@ class RecognitionConfig:
       variant (``uniform 1-NN``).
     - `metric`: the metric of the nearest-repetition distance (`fit`'s `metric`):
       ``"pooled"`` (the within-class covariance pooled over the classes) or ``"class"``.
+    - `select_neighbours`, `select_shrinkage`, `select_folds`: where `select_neighbours`
+      is not empty, each placement is also scored by the nearest repetitions with the
+      count (one of `select_neighbours`) and the metric's shrinkage (one of
+      `select_shrinkage`) chosen in each fold by `select_neighbours` over
+      `select_folds` groups of its training subjects, at `table_k`, and used at every k
+      (``... selected-NN``; the test people never take part in the choice).
     - `table_k`: the k of the confusion matrices, open-set and streaming checks.
     - `open_set`: leave each class out of training in turn and count its rejections.
     - `stream`, `stream_method`, `stream_density`, `stream_hop_s`: run the held-out
@@ -150,6 +157,9 @@ class RecognitionConfig:
     learn_max_steps: int = 16
     neighbours: tuple[int, ...] = (0,)
     metric: str = "pooled"
+    select_neighbours: tuple[int, ...] = ()
+    select_shrinkage: tuple[float, ...] = (0.1, 0.5, 0.9, 1.0)
+    select_folds: int = 5
     trajectory: bool = True
     dtw: bool = True
     dtw_band: float = math.nan
@@ -223,6 +233,16 @@ def check_recognition(rc: RecognitionConfig, origin: str) -> RecognitionConfig:
             isinstance(n, bool) or not 0 <= n <= 1000 for n in rc.neighbours):
         raise ConfigError(f"{origin}: [recognition] neighbours: expected distinct integers "
                           f"0..1000 (0: the Gaussian model), got {list(rc.neighbours)}")
+    if len(set(rc.select_neighbours)) != len(rc.select_neighbours) or any(
+            isinstance(n, bool) or not 1 <= n <= 1000 for n in rc.select_neighbours):
+        raise ConfigError(f"{origin}: [recognition] select_neighbours: expected distinct "
+                          f"integers 1..1000 to choose from, got {list(rc.select_neighbours)}")
+    if not rc.select_shrinkage or any(not 0 <= s <= 1 for s in rc.select_shrinkage):
+        raise ConfigError(f"{origin}: [recognition] select_shrinkage: expected values in "
+                          f"[0, 1] to choose from, got {list(rc.select_shrinkage)}")
+    if isinstance(rc.select_folds, bool) or not 2 <= rc.select_folds <= 1000:
+        raise ConfigError(f"{origin}: [recognition] select_folds: expected 2..1000 groups "
+                          f"of training subjects, got {rc.select_folds}")
     if isinstance(rc.learn_max_steps, bool) or not 0 <= rc.learn_max_steps <= 10000:
         raise ConfigError(f"{origin}: [recognition] learn_max_steps: expected 0..10000 BFGS "
                           f"iterations, got {rc.learn_max_steps}")
@@ -631,7 +651,9 @@ def _match_events(events, stream: Stream) -> dict:
 def _variants(rcfg: RecognitionConfig) -> tuple[list[tuple[str, str, int]], list[str]]:
     """The variants `(method, density, neighbours)` and their names: every placement
     scored by every entry of `neighbours` (0: the Gaussian model; n: the n nearest
-    training repetitions, named ``... n-NN``). ``"learned"`` starts from `learn_start`
+    training repetitions, named ``... n-NN``) and, with `select_neighbours`, by the
+    nearest repetitions as the training subjects choose (neighbours -1, ``...
+    selected-NN``). ``"learned"`` starts from `learn_start`
     placed with each density (``learned/det``: learnt from local/det), or, from uniform
     times, which no density changes, is one placement (``learned:uniform``) after
     ``uniform``."""
@@ -649,7 +671,14 @@ def _variants(rcfg: RecognitionConfig) -> tuple[list[tuple[str, str, int]], list
         for n in rcfg.neighbours:
             variants.append((m, dens, n))
             names.append(base if n == 0 else f"{base} {n}-NN")
+        if rcfg.select_neighbours:
+            variants.append((m, dens, SELECTED))
+            names.append(f"{base} selected-NN")
     return variants, names
+
+
+SELECTED = -1
+"""The `neighbours` of a variant whose count and shrinkage `select_neighbours` chooses."""
 
 
 def _method(rcfg: RecognitionConfig, method: str):
@@ -659,7 +688,7 @@ def _method(rcfg: RecognitionConfig, method: str):
 
 
 _TRAJECTORIES = ("trajectory", "trajectory+tolerance")
-_FOLD_FORMAT = "fold outputs v3: scores per class, thresholds at table_k only"
+_FOLD_FORMAT = "fold outputs v4: scores per class, thresholds at table_k only, selections"
 
 
 def _dtw_band(rcfg: RecognitionConfig) -> float | None:
@@ -756,7 +785,8 @@ def _evaluate_fold(data: LabelledData, rcfg: RecognitionConfig, name: str, test:
     order): ``pred_i``, ``accepted_i`` `(k_max, n_test)`, ``scores_i`` `(k_max, n_test, C)`
     (the distance to each of `data.classes`, inf for a class not in training),
     ``near_ends_i`` `(k_max,)` this fold's share, ``times_i`` `(C, K)` and
-    ``times_classes_i`` `(C,)` at `table_k`, ``seconds_i``; per trajectory baseline `j`:
+    ``times_classes_i`` `(C,)` at `table_k`, ``seconds_i``, ``selected_i`` `(2,)` the chosen
+    count and shrinkage of a ``selected-NN`` variant; per trajectory baseline `j`:
     ``traj_pred_j``, ``traj_acc_j``, ``traj_scores_j``, ``traj_seconds_j``; ``dtw_pred``
     and ``dtw_scores`` where `dist` is given; the open set's ``open_*`` and ``ratios_*``
     where it ran; ``stream_counts`` (JSON) and ``stream_seconds`` where the held-out
@@ -785,11 +815,18 @@ def _evaluate_fold(data: LabelledData, rcfg: RecognitionConfig, name: str, test:
             t0 = time.perf_counter()
         fit_seconds, at_k = placed[method, dens]
         pred, acc, near, scores = [], [], np.zeros(kmax), []
+        count, shrink = neighbours, None
+        if neighbours == SELECTED:  # chosen on this fold's training subjects, at table_k
+            _, sel = select_neighbours(at_k[rcfg.table_k], rcfg.select_neighbours,
+                                       rcfg.select_shrinkage, rcfg.select_folds,
+                                       metric=rcfg.metric, calibrate=False)
+            count, shrink = sel.neighbours, sel.shrinkage
+            out[f"selected_{i}"] = np.asarray([count, shrink], float)
         for k in range(1, kmax + 1):
             mk = at_k[k]
-            if neighbours:
-                mk = mk.with_neighbours(neighbours, calibrate=k == rcfg.table_k,
-                                        metric=rcfg.metric)
+            if count:
+                mk = mk.with_neighbours(count, calibrate=k == rcfg.table_k,
+                                        metric=rcfg.metric, shrinkage=shrink)
             t_k = np.asarray(mk.times)[np.asarray(mk.mask)]
             near[k - 1] += np.mean((t_k < 0.1) | (t_k > 0.9)) / n_folds
             rec = mk.classify(xte)
@@ -929,6 +966,7 @@ def evaluate(data: LabelledData, rcfg: RecognitionConfig, spacing: str = "time",
     scores = {n: np.full((kmax, len(y), len(classes)), np.inf) for n in names}
     base_scores: dict[str, np.ndarray] = {}
     times_at = {n: [] for n in names}
+    chosen: dict[str, list] = {n: [] for n in names}  # selected-NN: per fold
     near_ends = {n: np.zeros(kmax) for n in names}  # primitives with t < 0.1 or t > 0.9
     base_pred: dict[str, np.ndarray] = {}
     base_acc: dict[str, np.ndarray] = {}
@@ -1000,6 +1038,10 @@ def evaluate(data: LabelledData, rcfg: RecognitionConfig, spacing: str = "time",
             times_at[vname].append({str(c): row.tolist() for c, row in
                                     zip(r[f"times_classes_{i}"], r[f"times_{i}"], strict=True)})
             seconds[vname] += float(r[f"seconds_{i}"])
+            if f"selected_{i}" in r:
+                n_sel, s_sel = (float(v) for v in r[f"selected_{i}"])
+                chosen[vname].append({"test": name, "neighbours": int(n_sel),
+                                      "shrinkage": s_sel})
         for j, b in enumerate(_TRAJECTORIES):
             if b in base_pred:
                 base_pred[b][test], base_acc[b][test] = r[f"traj_pred_{j}"], r[f"traj_acc_{j}"]
@@ -1055,7 +1097,10 @@ def evaluate(data: LabelledData, rcfg: RecognitionConfig, spacing: str = "time",
         per_seq = [by_sequence(p[k], scores[vname][k]) for k in range(kmax)]
         out_variants[vname] = {
             "kind": "primitives", "method": method, "density": dens,
-            "neighbours": neighbours,
+            "neighbours": "selected" if neighbours == SELECTED else neighbours,
+            **({"selected": chosen[vname], "select_neighbours": list(rcfg.select_neighbours),
+                "select_shrinkage": list(rcfg.select_shrinkage)}
+               if neighbours == SELECTED else {}),
             **({"start": rcfg.learn_start, "max_steps": rcfg.learn_max_steps}
                if method == "learned" else {}),
             "accuracy": [float(np.mean(p[k] == y)) for k in range(kmax)],
@@ -1170,6 +1215,15 @@ def report_markdown(res: dict, title: str, commands: str = "") -> str:
                   "|---" * (len(ks) + 1) + "|"]
         lines += [f"| {name} | " + " | ".join(_pct(a) for a in v["sequence_accuracy"]) + " |"
                   for name, v in res["variants"].items() if v["kind"] == "primitives"]
+    for name, v in res["variants"].items():
+        if v.get("neighbours") == "selected" and v.get("selected"):
+            picks = [(c["neighbours"], c["shrinkage"]) for c in v["selected"]]
+            counts = ", ".join(f"{n} nearest and shrinkage {s:g} in {picks.count((n, s))}"
+                               for n, s in sorted(set(picks)))
+            lines += ["", f"{name}: in each fold the count (of {v['select_neighbours']}) "
+                      f"and the metric's shrinkage (of {v['select_shrinkage']}) chosen by "
+                      f"cross-validation over its training subjects at k = {tk}: {counts} "
+                      f"of {len(picks)} folds."]
     seq_head = " per sequence (%) | per fold, per sequence (%) |" if has_seq else ""
     lines += ["", f"| baseline | per repetition (%) | per fold (%) |{seq_head} seconds |",
               "|---|---|---|" + ("---|---|" if has_seq else "") + "---|"]

@@ -217,26 +217,15 @@ def _basis(p: "_Problem", t: Float[Array, "..."]) -> Float[Array, "... N"]:
     return _eval(p.basis, p.grid, t.reshape(-1)).reshape(t.shape + (-1,))
 
 
-def _group_codes(labels, groups, classes, r: int) -> np.ndarray:
-    """`(C, R)` group code of every training repetition, in `_group_classes`'s order:
-    the subject (one code across classes) or, without two subjects, a round-robin fold
+def _group_codes(subject: np.ndarray, weight: np.ndarray) -> np.ndarray:
+    """`(C, R)` group code of every training repetition: its subject (`_group_classes`'s
+    `subject`, one code across classes) or, without two subjects, a round-robin fold
     within the class; -1 for padding."""
-    labels = [str(v) for v in np.asarray(labels).reshape(-1).tolist()]
-    members = [[i for i, v in enumerate(labels) if v == c] for c in classes]
-    codes = np.full((len(classes), r), -1, np.int64)
-    subjects = None
-    if groups is not None:
-        subjects = [str(g) for g in np.asarray(groups).reshape(-1).tolist()]
-        if len(set(subjects)) < 2:
-            subjects = None
-    if subjects is not None:
-        table = {g: j for j, g in enumerate(dict.fromkeys(subjects))}
-        for ci, idx in enumerate(members):
-            codes[ci, : len(idx)] = [table[subjects[i]] for i in idx]
-    else:
-        for ci, idx in enumerate(members):
-            codes[ci, : len(idx)] = np.arange(len(idx)) % LEARN_FOLDS
-    return codes
+    subject, have = np.asarray(subject), np.asarray(weight) > 0
+    if len(np.unique(subject[have])) >= 2 and np.all(subject[have] >= 0):
+        return np.where(have, subject, -1)
+    # the real repetitions of a class are a prefix of its row
+    return np.where(have, (np.cumsum(have, axis=1) - 1) % LEARN_FOLDS, -1)
 
 
 def _problem(train, weight, codes, offsets, period, shrinkage, var_floor, softmin,

@@ -210,12 +210,11 @@ def _class_stats(train, weight, times, mask, shrinkage, var_floor, period):
 
 
 @jax.jit
-def _pooled_precision(train, weight, times, mask, shrinkage, var_floor, period):
-    """`(C, K, D, D)`: at each class's primitive times, the regularised inverse of the
-    within-class covariance pooled over every class (each class's repetitions about
-    their own mean, sum of scatters / (sum n_c - C)): one metric in which the classes
-    are compared, rather than each class's own (under which a broad class is near
-    everything)."""
+def _pooled_covariance(train, weight, times, mask, period):
+    """`(C, K, D, D)`: at each class's primitive times, the within-class covariance pooled
+    over every class (each class's repetitions about their own mean, sum of scatters /
+    (sum n_c - C)): one metric in which the classes are compared, rather than each
+    class's own (under which a broad class is near everything)."""
     t = _filled(times, mask)
     at = jax.vmap(lambda reps, tc: jax.vmap(lambda x: _spline_at(x, tc))(reps),
                   in_axes=(0, None))
@@ -225,7 +224,26 @@ def _pooled_precision(train, weight, times, mask, shrinkage, var_floor, period):
         scatter = jnp.einsum("c,ckij->kij", jnp.maximum(n[:, 0] - 1.0, 0.0), cov[:, 0])
         return scatter / jnp.maximum(jnp.sum(n[:, 0]) - train.shape[0], 1.0)
 
-    return _precision(jax.lax.map(at_times, t), shrinkage, var_floor)
+    return jax.lax.map(at_times, t)
+
+
+def _pooled_precision(train, weight, times, mask, shrinkage, var_floor, period):
+    """`(C, K, D, D)` the regularised inverse of `_pooled_covariance`."""
+    return _precision(_pooled_covariance(train, weight, times, mask, period), shrinkage,
+                      var_floor)
+
+
+def _neighbour_chol(train, weight, times, mask, shrinkage, var_floor, period, metric, prec,
+                    pooled=None):
+    """`(C, K, D, D)` the Cholesky factor of the nearest-repetition metric `metric`: the
+    class's own precision `prec` (``"class"``) or the regularised inverse of the pooled
+    covariance (``"pooled"``; `pooled`, or `_pooled_covariance` of the repetitions with
+    `weight` > 0)."""
+    if metric == "pooled":
+        if pooled is None:
+            pooled = _pooled_covariance(train, weight, times, mask, period)
+        prec = _precision(pooled, shrinkage, var_floor)
+    return jnp.linalg.cholesky(prec)
 
 
 def _held_out_scores(train, weight, fold, times, mask, offsets, shrinkage, var_floor, period):
@@ -282,7 +300,10 @@ class PrimitiveModel(eqx.Module):
     - `period`: `(D,)` degrees, the period of each angle (0: not periodic).
     - `train`: `(C, R, N, D)` degrees, the training repetitions per class (padded),
       `train_weight` `(C, R)` 1 for real repetitions, `train_fold` `(C, R)` their
-      calibration fold; kept so that `at_k` and `with_tolerance` can rebuild.
+      calibration fold; kept so that `at_k` and `with_tolerance` can rebuild;
+      `train_subject` `(C, R)` the index of each one's subject among the sorted `groups`
+      of `fit` (-1: padding, or fitted without groups), which `select_neighbours` deals
+      into folds.
     - `times_per_k`: `(C, K_max, K_max)` row k - 1 the k-primitive set of every class
       (`Primitives.times_per_k`); None for the full-trajectory model.
     - `error_curve`: `(C, K_max + 1)` the placement's total error E, or None.
@@ -320,6 +341,7 @@ class PrimitiveModel(eqx.Module):
     neighbours: int = eqx.field(static=True, default=0)
     metric: str = eqx.field(static=True, default="pooled")
     chol: Float[Array, "C K D D"] | None = None
+    train_subject: Int[Array, "C R"] | None = None
 
     @property
     def n_samples(self) -> int:
@@ -373,17 +395,25 @@ class PrimitiveModel(eqx.Module):
         return _build(self, times, self.offsets, calibrate, n_primitives=int(k))
 
     def with_neighbours(self, neighbours: int, calibrate: bool = True,
-                        metric: str | None = None) -> "PrimitiveModel":
-        """The same primitives and statistics scored by the `neighbours` nearest training
-        repetitions of each class (0: the Gaussian model) in `metric` (None: this
-        model's; see `fit`); thresholds recalibrated (`calibrate=False`: none, as for
-        `at_k`)."""
+                        metric: str | None = None, shrinkage: float | None = None
+                        ) -> "PrimitiveModel":
+        """The same primitives scored by the `neighbours` nearest training repetitions
+        of each class (0: the Gaussian model) in `metric` (None: this model's; see
+        `fit`), its covariances shrunk by `shrinkage` (None: this model's; it changes
+        `prec` too); thresholds recalibrated (`calibrate=False`: none, as for `at_k`).
+        `select_neighbours` chooses `neighbours` and `shrinkage` on the training
+        subjects."""
         if self.times_per_k is None:
             raise InputError("with_neighbours: the full-trajectory model has no primitives")
         n = _check_neighbours(neighbours, self.train_weight)
         metric = self.metric if metric is None else _check_metric(metric)
+        changes = {"neighbours": n, "metric": metric}
+        if shrinkage is not None:
+            if not 0.0 <= float(shrinkage) <= 1.0:
+                raise InputError(f"shrinkage: expected a value in [0, 1], got {shrinkage!r}")
+            changes["shrinkage"] = float(shrinkage)
         return _build(self, np.asarray(self.times), np.asarray(self.offsets), calibrate,
-                      neighbours=n, metric=metric)
+                      **changes)
 
     def with_tolerance(self, tolerance: float, n_offsets: int = 11) -> "PrimitiveModel":
         """The same model with another time tolerance (thresholds recalibrated)."""
@@ -448,7 +478,9 @@ def _offsets(tolerance: float, n_offsets: int) -> np.ndarray:
 
 
 def _group_classes(x: np.ndarray, labels, groups):
-    """Pad the repetitions of each class to one array: `(C, R, N, D)`, weights, folds."""
+    """Pad the repetitions of each class to one array: `(C, R, N, D)`, weights, folds
+    (per class), subjects (the index of each repetition's group among the sorted
+    groups, the same in every class; -1 for padding or without `groups`)."""
     labels = [str(v) for v in np.asarray(labels).reshape(-1).tolist()]
     if len(labels) != x.shape[0]:
         raise InputError(f"labels: expected one label per repetition ({x.shape[0]}), got "
@@ -470,17 +502,20 @@ def _group_classes(x: np.ndarray, labels, groups):
     train = np.empty((len(classes), r) + x.shape[1:])
     weight = np.zeros((len(classes), r))
     fold = np.full((len(classes), r), -1, np.int64)
+    subject = np.full((len(classes), r), -1, np.int64)
+    index = {g: j for j, g in enumerate(sorted(set(groups or [])))}
     for ci, idx in enumerate(members):
         train[ci] = x[idx[0]]
         train[ci, : len(idx)] = x[idx]
         weight[ci, : len(idx)] = 1.0
         own = [groups[i] for i in idx] if groups is not None else []
+        subject[ci, : len(own)] = [index[g] for g in own]
         if len(set(own)) >= 2:  # leave one subject out
             codes = {g: j for j, g in enumerate(dict.fromkeys(own))}
             fold[ci, : len(idx)] = [codes[g] for g in own]
         else:  # leave one repetition out
             fold[ci, : len(idx)] = np.arange(len(idx))
-    return classes, train, weight, fold
+    return classes, train, weight, fold, subject
 
 
 def _build(base: PrimitiveModel, times: np.ndarray, offsets: np.ndarray,
@@ -497,10 +532,9 @@ def _build(base: PrimitiveModel, times: np.ndarray, offsets: np.ndarray,
                               jnp.asarray(mask), settings["shrinkage"], var_floor, base.period)
     chol = None
     if settings["neighbours"]:
-        metric = prec if settings["metric"] == "class" else _pooled_precision(
-            base.train, base.train_weight, jnp.asarray(times), jnp.asarray(mask),
-            settings["shrinkage"], var_floor, base.period)
-        chol = jnp.linalg.cholesky(metric)
+        chol = _neighbour_chol(base.train, base.train_weight, jnp.asarray(times),
+                               jnp.asarray(mask), settings["shrinkage"], var_floor,
+                               base.period, settings["metric"], prec)
     if not calibrate or not np.isfinite(settings["reject_scale"]):
         threshold = np.full(base.train.shape[0], np.inf)
     elif settings["neighbours"]:
@@ -514,7 +548,7 @@ def _build(base: PrimitiveModel, times: np.ndarray, offsets: np.ndarray,
         classes=base.classes, times=jnp.asarray(times), mask=jnp.asarray(mask), mean=mean,
         prec=prec, threshold=jnp.asarray(threshold), offsets=jnp.asarray(offsets),
         period=base.period, train=base.train, train_weight=base.train_weight,
-        train_fold=base.train_fold,
+        train_fold=base.train_fold, train_subject=base.train_subject,
         times_per_k=base.times_per_k, error_curve=base.error_curve, method=base.method,
         density=base.density, none_label=base.none_label, chol=chol, **settings)
 
@@ -694,7 +728,7 @@ def fit(
     from ._learn import _group_codes, check_learned, learn_times
 
     x = _check_x(x)
-    classes, train, weight, fold = _group_classes(x, labels, groups)
+    classes, train, weight, fold, subject = _group_classes(x, labels, groups)
     neighbours = _check_neighbours(neighbours, weight)
     metric = _check_metric(metric)
     learn = check_learned(method)
@@ -718,11 +752,12 @@ def fit(
         res = find_primitives(mean, beta, k, method=how, boundary=boundary, weights=weights)
         times_per_k, curve = np.asarray(res.times_per_k), res.error_curve
     if learn is not None:
-        codes = _group_codes(labels, groups, classes, train.shape[1])
+        codes = _group_codes(subject, weight)
         times_per_k, _ = learn_times(train, weight, codes, times_per_k, offsets, period,
                                      shrinkage, min_std ** 2, learn)
         curve = None  # the start's E is not the learnt times'
-    base = _skeleton(classes, train, weight, fold, period, jnp.asarray(times_per_k), curve, k,
+    base = _skeleton(classes, train, weight, fold, subject, period, jnp.asarray(times_per_k),
+                     curve, k,
                      method, density, float(tolerance), float(shrinkage), float(min_std),
                      float(reject_quantile), float(reject_scale), none_label)
     return _build(base, times_per_k[:, k - 1], offsets, calibrate, neighbours=neighbours,
@@ -749,20 +784,22 @@ def fit_trajectory(
     averaged over the N samples).
     """
     x = _check_x(x)
-    classes, train, weight, fold = _group_classes(x, labels, groups)
+    classes, train, weight, fold, subject = _group_classes(x, labels, groups)
     _check_settings("local", "none", shrinkage, min_std, reject_quantile, reject_scale,
                     none_label, classes)
     n = x.shape[1]
     offsets = _offsets(tolerance, n_offsets)
     times = np.broadcast_to(np.arange(n) / (n - 1), (len(classes), n)).copy()
     period = _periods(periods, x.shape[2])
-    base = _skeleton(classes, train, weight, fold, period, None, None, n, "trajectory", "none",
+    base = _skeleton(classes, train, weight, fold, subject, period, None, None, n, "trajectory",
+                     "none",
                      float(tolerance), float(shrinkage), float(min_std), float(reject_quantile),
                      float(reject_scale), none_label)
     return _build(base, times, offsets)
 
 
-def _skeleton(classes, train, weight, fold, period, times_per_k, curve, k, method, density,
+def _skeleton(classes, train, weight, fold, subject, period, times_per_k, curve, k, method,
+              density,
               tolerance, shrinkage, min_std, reject_quantile, reject_scale, none_label):
     c, _, _, d = train.shape
     nan = jnp.full((c, 1), jnp.nan)
@@ -771,7 +808,8 @@ def _skeleton(classes, train, weight, fold, period, times_per_k, curve, k, metho
         prec=jnp.zeros((c, 1, d, d)), threshold=jnp.full((c,), jnp.inf),
         offsets=jnp.zeros(1), period=jnp.asarray(period), train=jnp.asarray(train),
         train_weight=jnp.asarray(weight),
-        train_fold=jnp.asarray(fold), times_per_k=times_per_k, error_curve=curve,
+        train_fold=jnp.asarray(fold), train_subject=jnp.asarray(subject),
+        times_per_k=times_per_k, error_curve=curve,
         n_primitives=k, method=method, density=density, tolerance=tolerance,
         shrinkage=shrinkage, min_std=min_std, reject_quantile=reject_quantile,
         reject_scale=reject_scale, none_label=none_label)

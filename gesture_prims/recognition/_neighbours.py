@@ -43,16 +43,21 @@ def _whitened(z: Float[Array, "M N D"], times: Float[Array, " K"], mask: Bool[Ar
     return jnp.where(mask[None, :, None], w, 0.0)
 
 
-def _mean_smallest(d2: Float[Array, "M R"], n: int) -> Float[Array, " M"]:
-    """The mean of each row's `n` smallest entries (inf where a row has fewer finite)."""
+def _smallest(d2: Float[Array, "M R"], n: int) -> Float[Array, "M n"]:
+    """Each row's `n` smallest entries, ascending (inf where a row has fewer finite)."""
     # n passes of a row minimum, each masking the entry it took: for the few neighbours
     # asked for, ten times faster on the CPU than `lax.top_k` or a sort
-    total = jnp.zeros(d2.shape[:-1], d2.dtype)
+    out = []
     for _ in range(n):
         i = jnp.argmin(d2, axis=-1)
-        total = total + jnp.take_along_axis(d2, i[..., None], axis=-1)[..., 0]
+        out.append(jnp.take_along_axis(d2, i[..., None], axis=-1)[..., 0])
         d2 = jnp.where(jnp.arange(d2.shape[-1]) == i[..., None], jnp.inf, d2)
-    return total / n
+    return jnp.stack(out, axis=-1)
+
+
+def _mean_smallest(d2: Float[Array, "M R"], n: int) -> Float[Array, " M"]:
+    """The mean of each row's `n` smallest entries (inf where a row has fewer finite)."""
+    return jnp.mean(_smallest(d2, n), axis=-1)
 
 
 def _pairwise(a: Float[Array, "M K D"], b: Float[Array, "R K D"]) -> Float[Array, "M R"]:
@@ -62,7 +67,6 @@ def _pairwise(a: Float[Array, "M K D"], b: Float[Array, "R K D"]) -> Float[Array
     return jnp.maximum(d2, 0.0)  # rounding: never below 0
 
 
-@partial(jax.jit, static_argnames="n")
 def neighbour_scores(x: Float[Array, "M N D"], times: Float[Array, "C K"],
                      mask: Bool[Array, "C K"], mean: Float[Array, "C K D"],
                      chol: Float[Array, "C K D D"], train: Float[Array, "C R N D"],
@@ -70,12 +74,24 @@ def neighbour_scores(x: Float[Array, "M N D"], times: Float[Array, "C K"],
                      ) -> Float[Array, "M C"]:
     """`(M, C)`: each repetition's mean distance to its `n` nearest training repetitions
     of every class (the module doc's `d_c`)."""
+    return jnp.mean(nearest_distances(x, times, mask, mean, chol, train, weight, period, n),
+                    axis=-1)
+
+
+@partial(jax.jit, static_argnames="n")
+def nearest_distances(x: Float[Array, "M N D"], times: Float[Array, "C K"],
+                      mask: Bool[Array, "C K"], mean: Float[Array, "C K D"],
+                      chol: Float[Array, "C K D D"], train: Float[Array, "C R N D"],
+                      weight: Float[Array, "C R"], period: Float[Array, " D"], n: int
+                      ) -> Float[Array, "M C n"]:
+    """`(M, C, n)`: each repetition's distances `d_c(x, x_r)` to its `n` nearest training
+    repetitions of every class, ascending (inf where a class has fewer)."""
     k = jnp.maximum(jnp.sum(mask, axis=1), 1)
 
     def per_class(tc, mc, mu, ch, tr, wt, kc):
         d2 = _pairwise(_whitened(x, tc, mc, mu, ch, period),
                        _whitened(tr, tc, mc, mu, ch, period)) / kc
-        return _mean_smallest(jnp.where(wt[None] > 0, d2, jnp.inf), n)
+        return _smallest(jnp.where(wt[None] > 0, d2, jnp.inf), n)
 
     return jax.vmap(per_class, out_axes=1)(times, mask, mean, chol, train, weight, k)
 

@@ -663,6 +663,13 @@ RECOGNITION_CASES = [
          lambda d: recognition.fit(d.x, ["a"] * R, method="learnt"), r"method: expected"),
     case("fit", "neighbours-negative",
          lambda d: recognition.fit(d.x, ["a"] * R, neighbours=-1), r"^neighbours: expected"),
+    case("select_neighbours", "model-trajectory",
+         lambda d: recognition.select_neighbours(recognition.fit_trajectory(
+             d.x, ["a"] * (R // 2) + ["b"] * (R - R // 2))), r"^select_neighbours: the full"),
+    case("select_neighbours", "neighbours-0",
+         lambda d: recognition.select_neighbours(recognition.fit(
+             d.x, ["a"] * (R // 2) + ["b"] * (R - R // 2), n_primitives=2, method="uniform",
+             calibrate=False), neighbours=(0,)), r"^neighbours: expected counts >= 1"),
     case("Learned", "start", lambda d: recognition.Learned(start="x"), r"^start: expected"),
     case("Learned", "max_steps", lambda d: recognition.Learned(max_steps=-1),
          r"^max_steps: expected an integer >= 0, got -1"),
@@ -749,7 +756,7 @@ NOT_DRIVEN = {
     "ingest.Progress", "ingest.Record", "ingest.RecordArrays", "ingest.Recording",
     "ingest.RecordingSummary", "ingest.SentRecord", "recognition.DTWClassifier",
     "recognition.Event", "recognition.LabelledData", "recognition.PrimitiveModel",
-    "recognition.Recognition", "recognition.Stream",
+    "recognition.Recognition", "recognition.Selection", "recognition.Stream",
 }
 
 

@@ -728,10 +728,12 @@ class FastrakEmulator:
             while not self._stop.is_set():
                 if self.vanish_at is not None and self._stream0 is not None \
                         and self.stream_time() >= self.vanish_at:
-                    if self.vanish_mode == "close" and not self.vanished:
+                    if not self.vanished:
                         # every frame due before the vanishing goes out, however late
                         # this loop got here (a loaded machine): the count is the rate's
                         self._make_frames()
+                        if self.vanish_mode == "mute":
+                            self._write_all()
                     self.vanished = True
                     if self.vanish_mode == "close":
                         self._drain_then_close()
@@ -758,6 +760,17 @@ class FastrakEmulator:
                     self._write()
         except BaseException as err:  # surfaced through .error; the thread must not hang
             self.error = err
+
+    def _write_all(self, stall: float = 5.0) -> None:
+        """Write everything queued, waiting while the host reads (up to `stall` wall
+        seconds without progress)."""
+        last = time.monotonic()
+        while self._out and time.monotonic() - last < stall:
+            before = (len(self._out), len(self._out[0][0]))
+            select.select([], [self._master], [], 0.01)
+            self._write()
+            if not self._out or (len(self._out), len(self._out[0][0])) != before:
+                last = time.monotonic()
 
     def _drain_then_close(self, stall: float = 5.0, limit: float = 60.0,
                           settle: float = 0.5) -> None:

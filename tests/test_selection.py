@@ -139,7 +139,7 @@ def test_bad_grids_are_refused(kwargs, match):
 def test_shrinkage_of_with_neighbours_is_checked():
     x, y, g = _data()
     model = fit(x, y, n_primitives=2, method="uniform", groups=g, calibrate=False)
-    with pytest.raises(InputError, match=r"^shrinkage: expected a value in \[0, 1\]"):
+    with pytest.raises(InputError, match=r"^shrinkage: expected a number in \[0, 1\]"):
         model.with_neighbours(1, shrinkage=-0.1)
 
 

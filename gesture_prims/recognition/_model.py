@@ -227,12 +227,6 @@ def _pooled_covariance(train, weight, times, mask, period):
     return jax.lax.map(at_times, t)
 
 
-def _pooled_precision(train, weight, times, mask, shrinkage, var_floor, period):
-    """`(C, K, D, D)` the regularised inverse of `_pooled_covariance`."""
-    return _precision(_pooled_covariance(train, weight, times, mask, period), shrinkage,
-                      var_floor)
-
-
 def _neighbour_chol(train, weight, times, mask, shrinkage, var_floor, period, metric, prec,
                     pooled=None):
     """`(C, K, D, D)` the Cholesky factor of the nearest-repetition metric `metric`: the
@@ -409,9 +403,7 @@ class PrimitiveModel(eqx.Module):
         metric = self.metric if metric is None else _check_metric(metric)
         changes = {"neighbours": n, "metric": metric}
         if shrinkage is not None:
-            if not 0.0 <= float(shrinkage) <= 1.0:
-                raise InputError(f"shrinkage: expected a value in [0, 1], got {shrinkage!r}")
-            changes["shrinkage"] = float(shrinkage)
+            changes["shrinkage"] = float(_check_shrinkage(shrinkage))
         return _build(self, np.asarray(self.times), np.asarray(self.offsets), calibrate,
                       **changes)
 
@@ -592,14 +584,19 @@ def _check_neighbours(neighbours, weight) -> int:
     return check_int("neighbours", neighbours, 0, most)
 
 
+def _check_shrinkage(shrinkage):
+    if not 0 <= shrinkage <= 1:
+        raise InputError(f"shrinkage: expected a number in [0, 1], got {shrinkage!r}")
+    return shrinkage
+
+
 def _check_settings(method, density, shrinkage, min_std, reject_quantile, reject_scale,
                     none_label, classes):
     if method not in METHODS:
         raise InputError(f"method: expected one of {METHODS}, got {method!r}")
     if density not in DENSITIES:
         raise InputError(f"density: expected one of {DENSITIES}, got {density!r}")
-    if not 0 <= shrinkage <= 1:
-        raise InputError(f"shrinkage: expected a number in [0, 1], got {shrinkage!r}")
+    _check_shrinkage(shrinkage)
     if not (np.isfinite(min_std) and min_std >= 0):
         raise InputError(f"min_std: expected a standard deviation >= 0 degrees, got {min_std!r}")
     if not 0 < reject_quantile <= 1:
@@ -757,9 +754,8 @@ def fit(
                                      shrinkage, min_std ** 2, learn)
         curve = None  # the start's E is not the learnt times'
     base = _skeleton(classes, train, weight, fold, subject, period, jnp.asarray(times_per_k),
-                     curve, k,
-                     method, density, float(tolerance), float(shrinkage), float(min_std),
-                     float(reject_quantile), float(reject_scale), none_label)
+                     curve, k, method, density, float(tolerance), float(shrinkage),
+                     float(min_std), float(reject_quantile), float(reject_scale), none_label)
     return _build(base, times_per_k[:, k - 1], offsets, calibrate, neighbours=neighbours,
                   metric=metric)
 
@@ -792,15 +788,14 @@ def fit_trajectory(
     times = np.broadcast_to(np.arange(n) / (n - 1), (len(classes), n)).copy()
     period = _periods(periods, x.shape[2])
     base = _skeleton(classes, train, weight, fold, subject, period, None, None, n, "trajectory",
-                     "none",
-                     float(tolerance), float(shrinkage), float(min_std), float(reject_quantile),
-                     float(reject_scale), none_label)
+                     "none", float(tolerance), float(shrinkage), float(min_std),
+                     float(reject_quantile), float(reject_scale), none_label)
     return _build(base, times, offsets)
 
 
 def _skeleton(classes, train, weight, fold, subject, period, times_per_k, curve, k, method,
-              density,
-              tolerance, shrinkage, min_std, reject_quantile, reject_scale, none_label):
+              density, tolerance, shrinkage, min_std, reject_quantile, reject_scale,
+              none_label):
     c, _, _, d = train.shape
     nan = jnp.full((c, 1), jnp.nan)
     return PrimitiveModel(

@@ -265,7 +265,7 @@ def test_small_real_run_person_folds(tmp_path, capsys):
                "recognition.n_person_folds=3", "recognition.k_max=3", "recognition.table_k=2",
                'recognition.methods=["greedy"]', 'recognition.densities=["det"]',
                "recognition.n_starts=1", "recognition.trajectory=false", "resampling.n=40",
-               "--no-figure", "--out", str(out)])
+               "recognition.neighbours=[0,1]", "--no-figure", "--out", str(out)])
     assert rc == 0
     res = json.loads((out / "recognition.json").read_text())
     assert [c.split()[0] for c in res["classes"]] == ["G8", "G10"]
@@ -277,7 +277,7 @@ def test_small_real_run_person_folds(tmp_path, capsys):
     assert res["sequences"]["count"] == 6 == len(set(reps["sequence"]))
     assert set(res["variants"]) == {
         "greedy/det", "greedy/det 1-NN", "greedy/det selected-NN", "uniform", "uniform 1-NN",
-        "uniform selected-NN", "dtw"}  # the config scores each placement three ways
+        "uniform selected-NN", "dtw"}  # each placement scored three ways
     assert res["variants"]["uniform 1-NN"]["neighbours"] == 1
     sel = res["variants"]["uniform selected-NN"]
     assert sel["neighbours"] == "selected" and [c["test"] for c in sel["selected"]] == [

@@ -4,15 +4,21 @@
   against the number of primitives, log scale, mean over gestures (Fig. 7);
 - `fig5_6_reconstruction.png`: the figure gesture's D = 4 x L angles (one row each) with
   2, 4 and 8 primitives, without (greedy) and with the optimisation (local): mean, spline,
-  one-standard-deviation band, primitives and endpoints (Figs. 5 and 6);
+  one-standard-deviation band, the k primitives (circles) and the two endpoints t = 0 and
+  t = 1 (grey squares: knots of every spline, not primitives) (Figs. 5 and 6); a
+  `figure_gesture` not in the data draws the first gesture, with a warning
+  (`figure_gesture_choice`);
 - `fig2_density.png`: the density `|C|^(-1/2)` along each gesture's mean trajectory,
-  log scale, with the primitives of the local method at k = 4 (Fig. 2);
+  one log scale (the same limits) in every panel, with the primitives of the local method
+  at k = 4 (Fig. 2);
 - `poses_<gesture>.png`: per gesture its own Fig. 7 curve and stick figures of the whole
   body at each primitive time (see `_poses_figure`).
 
-Panels that draw the same quantity side by side share its axis scale.
+Panels that draw the same quantity side by side share its axis scale; lines that share
+a legend differ in colour and marker as well as dash (dashes long enough to show).
 """
 
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -25,9 +31,13 @@ CAPTIONS = {
                   "mean over gestures, every variant (paper Fig. 7).",
     "fig5_6_reconstruction": "the figure gesture's angles (one row per angle) with the "
                              "spline through k primitives for each k of output.figure_k, "
-                             "greedy and optimised (paper Figs. 5 and 6).",
-    "fig2_density": "the density |C|^(-1/2) along each gesture's mean trajectory, log "
-                    "scale, with the local primitives at k = 4 (paper Fig. 2).",
+                             "greedy and optimised (paper Figs. 5 and 6); each panel "
+                             "titled by its k shows k primitives (circles) and, in "
+                             "addition, the two endpoints t = 0 and t = 1 (grey squares), "
+                             "knots of every spline but not primitives.",
+    "fig2_density": "the density |C|^(-1/2) along each gesture's mean trajectory, one log "
+                    "scale (the same limits) in every panel, with the local primitives at "
+                    "k = 4 (paper Fig. 2).",
     "poses": "primitives as poses, one file per gesture: the gesture's own Fig. 7 curve "
              "and a stick figure of the whole body (front view from behind and side view "
              "from the right, one scale for all) at each primitive time (local/det, or the "
@@ -85,7 +95,7 @@ def _save(fig, path: Path) -> Path:
 def error_figure(analysis, path: Path) -> Path:
     """Fig. 7: every variant's RMS error (degrees, `rms` `(G, K+1)`) against k, mean over
     gestures, log scale."""
-    from ._poses_figure import _variant_style, plain_log_labels
+    from ._poses_figure import LEGEND_HANDLE, _variant_style, plain_log_labels
 
     plt = _plt()
     fig, ax = plt.subplots(figsize=(7, 4.5))
@@ -103,24 +113,57 @@ def error_figure(analysis, path: Path) -> Path:
     ax.set_ylabel("RMS reconstruction error (degrees, mean over gestures)")
     ax.set_title("Error vs number of primitives (paper Fig. 7)")
     ax.grid(True, which="both", alpha=0.3)
-    ax.legend(fontsize=8)
+    ax.legend(fontsize=8, handlelength=LEGEND_HANDLE)
     return _save(fig, path)
 
 
-def _draw_angle(ax, t, mean, sd, recon, knots, idx) -> None:
-    """One angle's panel: `t` `(N,)`, `mean`, `sd`, `recon` `(N,)` degrees; `knots` the
-    endpoints and primitive times, `idx` their nearest samples."""
+ENDPOINT_STYLE = {"marker": "s", "ls": "none", "color": "0.45", "ms": 5}
+PRIMITIVE_STYLE = {"marker": "o", "ls": "none", "mfc": "none", "color": "C0", "ms": 6,
+                   "mew": 1.3}
+
+
+def _nearest(times, n: int):
+    """The nearest samples `(k,)` of `times` `(k,)` in [0, 1] on the grid of `n`."""
+    return np.clip(np.rint(np.asarray(times) * (n - 1)).astype(int), 0, n - 1)
+
+
+def _draw_angle(ax, t, mean, sd, recon, times) -> None:
+    """One angle's panel: `t` `(N,)`, `mean`, `sd`, `recon` `(N,)` degrees; `times` the
+    `k` primitive times `(k,)`. The endpoints t = 0 and t = 1 (knots of every spline,
+    not primitives) are drawn apart from the primitives, as grey squares."""
+    n = t.shape[0]
     ax.fill_between(t, mean - sd, mean + sd, color="0.85", label="mean +- 1 sd")
     ax.plot(t, mean, "k-", lw=1.2, label="mean")
-    ax.plot(t, recon, "C3--", lw=1.2, label="spline")
-    ax.plot(knots, recon[idx], "o", mfc="none", color="C0", label="primitives")
+    ax.plot(t, recon, "C3", ls=(0, (5, 2)), lw=1.3, label="spline")
+    ax.plot([0.0, 1.0], recon[[0, n - 1]], label="endpoints t = 0, 1 (not primitives)",
+            **ENDPOINT_STYLE)
+    ax.plot(times, recon[_nearest(times, n)], label="primitives", **PRIMITIVE_STYLE)
+
+
+def figure_gesture_choice(analysis, wanted: str) -> tuple[str | None, str]:
+    """The gesture of the reconstruction figure and a warning (one line, "" if none):
+    `wanted` (``output.figure_gesture``) if the data has it, else the first gesture,
+    the warning naming the gestures one can choose. `(None, "")` without gestures."""
+    names = list(analysis.names)
+    if not names:
+        return None, ""
+    if wanted in names:
+        return wanted, ""
+    shown = ", ".join(repr(n) for n in names[:12]) + (", ..." if len(names) > 12 else "")
+    return names[0], (f"output.figure_gesture = {wanted!r} is not in the data; the "
+                      f"reconstruction figure shows the first gesture, {names[0]!r} "
+                      f"(the data has {shown})")
 
 
 def reconstruction_figure(analysis, gesture: str, ks, boundary: str, density: str,
                           path: Path, limbs: tuple[str, ...] = ("right_arm",)) -> Path | None:
     """Figs. 5 and 6: gesture `gesture`'s D angles (rows; `analysis.mean` `(G, N, D)`
     degrees) reconstructed with each k of `ks` (columns), greedy and local; the rows share
-    their y scale across the columns. None if the gesture or both methods are missing."""
+    their y scale across the columns. Each column is titled by its number of primitives
+    k and draws those k as circles; the endpoints t = 0 and t = 1 (always knots of the
+    spline) as grey squares, named in the legend as not primitives. None if the gesture
+    or both methods are missing (`draw_figures` picks a gesture that exists,
+    `figure_gesture_choice`)."""
     from ._criterion import reconstruct
 
     if gesture not in analysis.names:
@@ -149,18 +192,18 @@ def reconstruction_figure(analysis, gesture: str, ks, boundary: str, density: st
             times = v["times_per_k"][g, k - 1, :k]
             times = times[np.isfinite(times)]
             recon = np.asarray(reconstruct(mean, times, boundary))
-            knots = np.concatenate([[0.0], np.sort(times), [1.0]])
-            idx = np.clip(np.rint(knots * (n - 1)).astype(int), 0, n - 1)
             for i in range(d):
-                _draw_angle(axes[i, col], t, mean[:, i], sd[:, i], recon[:, i], knots, idx)
+                _draw_angle(axes[i, col], t, mean[:, i], sd[:, i], recon[:, i], np.sort(times))
             label = "optimised (local)" if method == "local" else "greedy"
-            axes[0, col].set_title(f"{label}, k = {k}", fontsize=9)
+            axes[0, col].set_title(f"{label}, k = {len(times)} primitive"
+                                   f"{'s' if len(times) != 1 else ''}", fontsize=9)
             axes[-1, col].set_xlabel("t")
             col += 1
     for i in range(d):
         axes[i, 0].set_ylabel(f"{labels[i]} (deg)", fontsize=9 if d <= 4 else 8)
-    axes[0, 0].legend(fontsize=7, loc="best")
-    fig.suptitle(f"{gesture}: reconstruction from primitives, density {density} "
+    axes[0, 0].legend(fontsize=7, loc="best", handlelength=3.0)
+    fig.suptitle(f"{gesture}: reconstruction from k primitives (circles; the endpoints "
+                 f"t = 0, 1, grey squares, are extra knots), density {density} "
                  "(paper Figs. 5 and 6)")
     fig.tight_layout(rect=(0, 0, 1, 1 - 0.4 / height))
     return _save(fig, path)
@@ -168,8 +211,10 @@ def reconstruction_figure(analysis, gesture: str, ks, boundary: str, density: st
 
 def density_figure(analysis, path: Path, k: int = 4) -> Path | None:
     """Fig. 2: the det density (`analysis.beta["det"]` `(G, N, D)`, equal for every angle)
-    along each gesture's mean, log scale, one panel per gesture sharing both axes; the
-    local/det primitives at `k` dashed. None without the det density."""
+    along each gesture's mean, log scale, one panel per gesture; every panel has the same
+    axis limits (those of all gestures together, `density_limits`), the scale labelled
+    once; the local/det primitives at `k` dashed. None without the det
+    density."""
     if "det" not in analysis.beta:
         return None
     plt = _plt()
@@ -185,23 +230,38 @@ def density_figure(analysis, path: Path, k: int = 4) -> Path | None:
     for g, name in enumerate(analysis.names):
         ax = axes[g // cols, g % cols]
         beta = analysis.beta["det"][g, :, 0]
-        ax.semilogy(t, beta, "C1-")
+        ax.plot(t, beta, "C1-")
         if local is not None and local["times_per_k"].shape[1] >= k:
             for tk in local["times_per_k"][g, k - 1, :k]:
                 ax.axvline(tk, color="C0", lw=0.8, ls="--")
         ax.set_title(name, fontsize=9)
+    lo, hi = density_limits(analysis.beta["det"][..., 0])
+    for ax in axes.flat:  # one scale: set explicitly, not left to autoscaling
+        ax.set_yscale("log")
+        ax.set_ylim(lo, hi)
     for j in range(g_count, rows * cols):
         axes[j // cols, j % cols].axis("off")
     for c in range(cols):  # the x axis labelled under the lowest panel of each column
         last = max(r for r in range(rows) if r * cols + c < g_count)
         axes[last, c].set_xlabel("t")
         axes[last, c].xaxis.set_tick_params(labelbottom=True)
-    for r in range(rows):
-        axes[r, 0].set_ylabel("density |C|^(-1/2)")
+    fig.supylabel("density |C|^(-1/2), log scale (the same in every panel)", fontsize=10)
     fig.suptitle(f"Density along each mean trajectory; dashed: local primitives at k = {k} "
                  "(paper Fig. 2)")
     fig.tight_layout(rect=(0, 0, 1, 1 - 0.35 / height))
     return _save(fig, path)
+
+
+def density_limits(beta) -> tuple[float, float]:
+    """The shared y limits of the density panels: the smallest and largest positive finite
+    value of `beta` `(G, N)` over all gestures, widened by 10 % on the log scale."""
+    b = np.asarray(beta, dtype=float)
+    b = b[np.isfinite(b) & (b > 0)]
+    if b.size == 0:
+        return 0.1, 10.0
+    lo, hi = np.log10(b.min()), np.log10(b.max())
+    pad = 0.1 * max(hi - lo, 0.1)
+    return float(10 ** (lo - pad)), float(10 ** (hi + pad))
 
 
 def draw_figures(analysis, cfg, folder: Path, limbs: tuple[str, ...] | None = None) -> list[Path]:
@@ -210,14 +270,21 @@ def draw_figures(analysis, cfg, folder: Path, limbs: tuple[str, ...] | None = No
     - `analysis`: a `_pipeline.Analysis`, angles `(G, N, D)` with D = 4 x len(limbs).
     - `cfg`: the run's `Config` (primitives, output, dataset.limbs).
     - `limbs`: the limb set of the angles; default `cfg.dataset.limbs` (or one right arm).
+
+    An `output.figure_gesture` not in the data: one line on stderr (``warning: ...``,
+    naming the gestures one can choose) and the reconstruction figure of the first
+    gesture, so a figure is drawn and the report says which (`figure_gesture_choice`).
     """
     if limbs is None:
         limbs = tuple(getattr(cfg.dataset, "limbs", ("right_arm",)))
     out = [error_figure(analysis, folder / "fig7_error.png")]
     density = "det" if "det" in cfg.primitives.densities else cfg.primitives.densities[0]
-    rec = reconstruction_figure(analysis, cfg.output.figure_gesture, cfg.output.figure_k,
-                                cfg.primitives.boundary, density,
-                                folder / "fig5_6_reconstruction.png", limbs=limbs)
+    gesture, warning = figure_gesture_choice(analysis, cfg.output.figure_gesture)
+    if warning:
+        print(f"warning: {warning}", file=sys.stderr, flush=True)
+    rec = None if gesture is None else reconstruction_figure(
+        analysis, gesture, cfg.output.figure_k, cfg.primitives.boundary, density,
+        folder / "fig5_6_reconstruction.png", limbs=limbs)
     dens = density_figure(analysis, folder / "fig2_density.png")
     out += [p for p in (rec, dens) if p is not None]
     return out + poses_figures(analysis, folder, limbs, _save)

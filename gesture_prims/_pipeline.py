@@ -366,6 +366,66 @@ def rms_curve(mean: np.ndarray, times_per_k: np.ndarray, boundary: str) -> np.nd
     return np.sqrt(np.mean(err**2, axis=-1))
 
 
+COMPILE_EVENTS = ("/jax/core/compile/jaxpr_trace_duration",
+                  "/jax/core/compile/jaxpr_to_mlir_module_duration",
+                  "/jax/core/compile/backend_compile_duration")
+
+
+class CompileClock:
+    """Seconds spent compiling inside a `with` block: tracing, lowering to MLIR and XLA
+    compilation (or loading from the persistent cache), as JAX reports them
+    (`jax.monitoring` time spans of `COMPILE_EVENTS`). Nested spans (a jit traced inside
+    another's trace) count once: `seconds` is the length of the union of the spans.
+    `count` is the number of XLA compilations (backend compile events). Measures what
+    the work did anyway: nothing is run twice."""
+
+    def __init__(self):
+        self.spans: list[tuple[float, float]] = []
+        self.count = 0
+
+    def _listen(self, event: str, start: float, end: float, **_) -> None:
+        if event in COMPILE_EVENTS:
+            self.spans.append((start, end))
+            self.count += event == COMPILE_EVENTS[-1]
+
+    def __enter__(self):
+        import jax.monitoring
+
+        jax.monitoring.register_event_time_span_listener(self._listen)
+        return self
+
+    def __exit__(self, *exc):
+        import jax.monitoring
+
+        jax.monitoring.unregister_event_time_span_listener(self._listen)
+        return False
+
+    @property
+    def seconds(self) -> float:
+        total, reach = 0.0, -math.inf
+        for start, end in sorted(self.spans):
+            if end > reach:
+                total += end - max(start, reach)
+                reach = end
+        return total
+
+
+def running_best(curve) -> tuple[np.ndarray, np.ndarray]:
+    """The best set with at most k primitives: for an error curve `curve` `(..., K+1)`
+    (k = 0..K; NaN where not computed) the running minimum over k' <= k and the k' it
+    comes from (the smallest such k'; -1 where every value so far is NaN). The
+    greedy/local sets for k and k+1 are not nested optima, so the curve itself may rise.
+
+    **Returns:** `(best (..., K+1), k_from (..., K+1) int)`."""
+    c = np.asarray(curve, dtype=float)
+    best = np.fmin.accumulate(c, axis=-1)
+    ks = np.arange(c.shape[-1])
+    # hit[..., k, k']: k' <= k holds the running minimum at k; the first one is taken
+    hit = (c[..., None, :] == best[..., :, None]) & (ks[None, :] <= ks[:, None])
+    k_from = np.where(np.isnan(best), -1, np.argmax(hit, axis=-1))
+    return best, k_from.astype(int)
+
+
 PLACEMENT_FIELDS = ("error_curve", "times_per_k", "n_used", "kept_start")
 
 
@@ -396,7 +456,9 @@ def analyse(reps: Repetitions, cfg: Config, allow_singular: bool | None = None,
     placement reads (`placement_key`); a gesture found there is not placed again. A
     resumed run (killed, or with an input fixed) so places only what it lacks: the
     variants not reached and the gestures whose data changed. A variant's seconds are
-    those of the gestures it placed (0 when none)."""
+    those of the gestures it placed (0 when none), split into `compile_seconds` (tracing
+    and XLA compilation met on the way, `CompileClock`: the first call of a shape) and
+    `run_seconds` (the rest); the two sum to `seconds`."""
     import jax
 
     from ._gradient import Gradient
@@ -440,19 +502,24 @@ def analyse(reps: Repetitions, cfg: Config, allow_singular: bool | None = None,
                 method != "exhaustive" else find_primitives
             how = Gradient(solver=p.solver, n_starts=p.n_starts) if method == "gradient" \
                 else method
-            res = solve(mean[todo], beta[kind][todo], k, method=how, boundary=p.boundary,
-                        weights=p.weights or None, threshold=threshold)
+            with CompileClock() as clock:
+                res = solve(mean[todo], beta[kind][todo], k, method=how, boundary=p.boundary,
+                            weights=p.weights or None, threshold=threshold)
+                jax.block_until_ready(res)
             for i, g in enumerate(todo):
                 found[g] = {f: np.asarray(getattr(res, f))[i] for f in PLACEMENT_FIELDS}
                 if checkpoints is not None:
                     checkpoints.save(units[g], keys[g], found[g])
         placed = {f: np.stack([u[f] for u in found]) for f in PLACEMENT_FIELDS}
         elapsed = time.perf_counter() - start if todo else 0.0
+        compiled = min(clock.seconds, elapsed) if todo else 0.0
         variants[name] = {
             "method": method, "density": kind, "error_curve": placed["error_curve"],
             "rms": rms_curve(mean, placed["times_per_k"], p.boundary),
             "times_per_k": placed["times_per_k"], "n_used": placed["n_used"],
             "kept_start": placed["kept_start"], "seconds": elapsed,
+            "compile_seconds": compiled, "run_seconds": elapsed - compiled,
+            "compilations": clock.count if todo else 0,
         }
         if progress is not None:
             kept = len(mean) - len(todo)
@@ -495,9 +562,16 @@ def results_dict(analysis: Analysis, reps: Repetitions, cfg: Config, wall: dict)
                  "subjects": sorted(set(reps.subjects[g])), "variants": {}}
         for vname, v in analysis.variants.items():
             k = v["times_per_k"].shape[1]
+            best_e, from_e = running_best(v["error_curve"][g])
+            best_r, from_r = running_best(v["rms"][g])
             entry["variants"][vname] = {
                 "error_curve": _list(v["error_curve"][g]),
                 "rms_degrees": _list(v["rms"][g]),
+                # the best set with at most k primitives (the curve may rise with k)
+                "error_curve_best_at_most_k": _list(best_e),
+                "error_curve_best_from_k": from_e.tolist(),
+                "rms_degrees_best_at_most_k": _list(best_r),
+                "rms_degrees_best_from_k": from_r.tolist(),
                 "primitive_times": [_list(v["times_per_k"][g, i, : i + 1]) for i in range(k)],
                 "n_used": int(v["n_used"][g]),
             }
@@ -507,6 +581,10 @@ def results_dict(analysis: Analysis, reps: Repetitions, cfg: Config, wall: dict)
         "config": cfg.source_file,
         "measure": {"error_curve": "E, the density-weighted criterion summed over samples "
                     "(its units depend on the density kind)",
+                    "*_best_at_most_k": "the running minimum over k' <= k of the curve: the "
+                    "best set with at most k primitives; *_best_from_k: that k'",
+                    "compile_seconds": "tracing and XLA compilation met while placing "
+                    "(first call of each shape); run_seconds the rest; they sum to seconds",
                     "rms_degrees": "RMS over samples and angles of mean minus reconstruction, "
                     "degrees: one measure for every variant"},
         "N": int(analysis.mean.shape[1]),
@@ -516,7 +594,9 @@ def results_dict(analysis: Analysis, reps: Repetitions, cfg: Config, wall: dict)
             ("used", "total", "what"), reps.members, strict=True))),
         "notes": [{"input": path, "note": note} for path, note in reps.notes],
         "variants": {k: {"method": v["method"], "density": v["density"],
-                         "seconds": v["seconds"]} for k, v in analysis.variants.items()},
+                         "seconds": v["seconds"],
+                         **{f: v[f] for f in ("compile_seconds", "run_seconds", "compilations")
+                            if f in v}} for k, v in analysis.variants.items()},
         "gestures": gestures,
         "provenance": {**provenance(), "wall_seconds": wall},
         "primitives_config": dataclasses.asdict(cfg.primitives),

@@ -206,12 +206,24 @@ def pose_times(analysis, g: int, variant: str, k_max: int = POSE_K) -> np.ndarra
 
 # --- drawing (matplotlib) -------------------------------------------------------------
 
+METHOD_COLOURS = {"greedy": "C0", "local": "C1", "gradient": "C2", "exhaustive": "C3",
+                  "uniform": "C7", "learned": "C5"}
+METHOD_MARKERS = {"greedy": "o", "local": "s", "gradient": "^", "exhaustive": "D",
+                  "uniform": "v", "learned": "P"}
+# dash patterns (offset, (on, off, ...)) in points, long enough to show in a legend
+DENSITY_DASHES = {"none": "-", "det": (0, (6, 2.5)), "diag": (0, (1.5, 2.0)),
+                  "var": (0, (6, 2, 1.5, 2))}
+LEGEND_HANDLE = 4.0  # legend line length, font sizes: room for two dash periods
+
+
 def _variant_style(v: dict) -> dict:
-    """Line style of a variant, as in Fig. 7: colour by density, dash by method."""
-    dashes = {"greedy": "-", "local": "-.", "gradient": ":", "exhaustive": "--"}
-    colour = {"none": "C0", "det": "C1"}.get(v["density"], "C2")
-    return {"ls": dashes.get(v["method"], "-"), "color": colour,
-            "marker": "o" if v["method"] == "exhaustive" else None, "ms": 3}
+    """Line style of a variant `v` (its ``method`` and ``density``), the same in every
+    figure: colour and marker shape by method, dash and marker fill by density (filled
+    for ``"none"``, open otherwise), so two variants differ in two of them at least."""
+    method, density = v.get("method", ""), v.get("density", "")
+    return {"color": METHOD_COLOURS.get(method, "k"), "marker": METHOD_MARKERS.get(method, "x"),
+            "ls": DENSITY_DASHES.get(density, (0, (3, 1.5))), "ms": 4, "lw": 1.4,
+            "mfc": None if density == "none" else "white"}
 
 
 def plain_log_labels(ax) -> None:
@@ -249,7 +261,7 @@ def draw_curve(ax, analysis, g: int, chosen: str, k: int) -> None:
     ax.set_ylabel("RMS reconstruction error (deg)")
     ax.set_title("this gesture's Fig. 7", fontsize=9)
     ax.grid(True, which="both", alpha=0.3)
-    ax.legend(fontsize=7, loc="upper right")
+    ax.legend(fontsize=7, loc="upper right", handlelength=LEGEND_HANDLE)
 
 
 def draw_stick(ax, joints: dict, limbs: tuple[str, ...], view: str, paths: dict | None = None,

@@ -25,7 +25,7 @@ from ._files import (
     write_bytes_atomic,
     write_json_atomic,
 )
-from ._pipeline import Analysis, analyse, load_repetitions, results_dict
+from ._pipeline import Analysis, analyse, load_repetitions, results_dict, running_best
 
 
 def _comparison_table(analysis: Analysis, density: str) -> list[str]:
@@ -54,12 +54,52 @@ def _comparison_table(analysis: Analysis, density: str) -> list[str]:
     return lines
 
 
+RISING_WHY = ("Why an error curve can rise with k: the greedy and local sets for k and "
+              "k + 1 are not nested optima (each adds to or moves the previous set), and a "
+              "spline through more knots is not always closer; the curve is kept as "
+              "computed (E, or RMS error, with exactly k primitives) and the row or value "
+              "'best with at most k' is its running minimum over k' <= k, with the k' it "
+              "comes from.")
+
+
+def mean_rms(v: dict) -> np.ndarray:
+    """A variant's RMS error (degrees) for k = 0..K, mean over gestures: `(K+1,)`."""
+    return np.nanmean(v["rms"], axis=0)
+
+
+def timing(v: dict) -> tuple[float, float]:
+    """A variant's compile and run seconds (`analyse`); all run when not split."""
+    compile_s = float(v.get("compile_seconds", 0.0))
+    return compile_s, float(v.get("run_seconds", v["seconds"] - compile_s))
+
+
+def rises_with_k(curve, rtol: float = 1e-9) -> list[int]:
+    """The k >= 1 of `curve` `(K+1,)` (k = 0..K) where the error at k + 1 exceeds the
+    error at k by more than `rtol` (relative): where the curve rises."""
+    c = np.asarray(curve, dtype=float)
+    return [k for k in range(1, c.shape[0] - 1)
+            if np.isfinite(c[k]) and np.isfinite(c[k + 1]) and c[k + 1] > c[k] * (1 + rtol)]
+
+
+def rising_sentence(name: str, measure: str, curve, rises: list[int]) -> str:
+    """One sentence naming where `name`'s `measure` `curve` `(K+1,)` rises (`rises`, the
+    k of `rises_with_k`), with the values and the best with at most k + 1 primitives."""
+    best, k_from = running_best(curve)
+    parts = [f"from k = {k} to {k + 1} ({curve[k]:.3g} -> {curve[k + 1]:.3g}; the best with "
+             f"at most {k + 1} is {best[k + 1]:.3g}, from k' = {k_from[k + 1]})"
+             for k in rises]
+    return f"- {name}: the {measure} rises with k " + ", ".join(parts) + "."
+
+
 def report_text(analysis: Analysis, cfg: Config, figures: list[Path], wall: dict,
                 note: str = "", skipped=(), usage: str = "", notes=()) -> str:
     """report.md: the tables, the figures and what they show, the inputs skipped
     (`skipped`: `(path, reason)` pairs; `usage`: how many of an input's recordings or
     files were used, e.g. "2 of 3 recordings used"), the `notes` (`(path, note)`: used
-    with something missing) and the wall times."""
+    with something missing) and the wall times. Each variant's seconds are split into
+    compile and run (`analyse`); an error curve that rises with k gets a sentence naming
+    the variant and the ks and a row 'best with at most k' (its running minimum over
+    k' <= k, `running_best`)."""
     n = analysis.mean.shape[1]
     lines = [
         "# gesture-prims run", "",
@@ -73,23 +113,52 @@ def report_text(analysis: Analysis, cfg: Config, figures: list[Path], wall: dict
         "## RMS reconstruction error (degrees), mean over gestures", "",
     ]
     ks = [k for k in (1, 2, 4, 6, 8, 10) if k <= cfg.primitives.k_max]
-    lines += ["| variant | " + " | ".join(f"k={k}" for k in ks) + " | seconds |",
-              "|---" * (len(ks) + 2) + "|"]
+    lines += ["| variant | " + " | ".join(f"k={k}" for k in ks)
+              + " | compile s | run s | seconds |", "|---" * (len(ks) + 4) + "|"]
+    rising = []
     for name, v in analysis.variants.items():
-        rms = np.nanmean(v["rms"], axis=0)
+        rms = mean_rms(v)
         cells = [f"{rms[k]:.3g}" if k < rms.shape[0] else "-" for k in ks]
-        lines.append(f"| {name} | " + " | ".join(cells) + f" | {v['seconds']:.2f} |")
+        compile_s, run_s = timing(v)
+        lines.append(f"| {name} | " + " | ".join(cells)
+                     + f" | {compile_s:.2f} | {run_s:.2f} | {v['seconds']:.2f} |")
+        rises = rises_with_k(rms)
+        if rises:
+            best, k_from = running_best(rms)
+            cells = [f"{best[k]:.3g} (k'={k_from[k]})" if k < rms.shape[0] else "-"
+                     for k in ks]
+            lines.append(f"| {name}, best with at most k | " + " | ".join(cells)
+                         + " | | | |")
+            rising.append(rising_sentence(name, "mean RMS error", rms, rises))
+    lines += ["", "Seconds per variant: compile is the tracing and XLA compilation met while "
+              "placing (the first call of each shape in this process, or a load from the "
+              "compilation cache), run the rest; they sum to seconds. Gestures kept from "
+              "checkpoints cost nothing."]
+    if rising:
+        lines += [""] + rising + ["", RISING_WHY]
     for density in cfg.primitives.densities:
         table = _comparison_table(analysis, density)
         if table:
             lines += ["", f"## Placement methods compared (E, density {density})", "",
                       "Median over gestures; in brackets the median gap to the exhaustive "
                       "optimum.", ""] + table
+            rising = []
+            for m in ("greedy", "local", "gradient", "exhaustive"):
+                v = analysis.variants.get(f"{m}/{density}")
+                if v is not None:
+                    median = np.nanmedian(v["error_curve"], axis=0)
+                    if rises := rises_with_k(median):
+                        rising.append(rising_sentence(m, "median E", median, rises))
+            if rising:
+                lines += [""] + rising + ["", RISING_WHY]
     lines += ["", "## Figures", ""]
     if figures:
-        from ._figures import figure_lines
+        from ._figures import figure_gesture_choice, figure_lines
 
         lines += figure_lines(figures)
+        if any(p.stem == "fig5_6_reconstruction" for p in figures):
+            _, warning = figure_gesture_choice(analysis, cfg.output.figure_gesture)
+            lines += [f"- Warning: {warning}."] if warning else []
     else:
         lines += ["- none drawn (" + (note or "output.figures = false") + ")"]
     if skipped:

@@ -87,29 +87,16 @@ def cmd_recognise(args: argparse.Namespace) -> int:
     command = _command_line(args)
     if args.stream:
         return _stream(args, cfg, rcfg, out, write_json_atomic)
-    from ._experiment import run_recognition
+    from ._experiment import run_recognition, summary_lines
 
     start = time.perf_counter()
     # progress lines flushed as they come: a fold's line says it is kept for a resume
     res = run_recognition(cfg, rcfg, out, command=command,
                           log=(lambda *a: None) if args.quiet
                           else (lambda *a: print(*a, flush=True)))
-    tk = rcfg.table_k
-    best = max((n for n, v in res["variants"].items() if v["kind"] == "primitives"),
-               key=lambda n: res["variants"][n]["accuracy"][tk - 1], default=None)
+    # the summary as recognition.md states it (same variant, k, measure, rounding)
     summary = [f"{len(res['classes'])} classes, {sum(res['counts'].values())} repetitions, "
-               f"{res['protocol']}"]
-    if best:
-        v = res["variants"][best]
-        seq = (f" ({100 * v['sequence_accuracy'][tk - 1]:.1f} % per sequence)"
-               if "sequence_accuracy" in v else "")
-        summary.append(f"best at k = {tk}: {best} {100 * v['accuracy'][tk - 1]:.1f} %{seq}")
-    for b in ("trajectory", "dtw"):
-        if b in res["variants"]:
-            v = res["variants"][b]
-            seq = (f" ({100 * v['sequence_accuracy']:.1f} % per sequence)"
-                   if "sequence_accuracy" in v else "")
-            summary.append(f"{b} {100 * v['accuracy']:.1f} %{seq}")
+               f"{res['protocol']}"] + summary_lines(res)
     for item in res.get("skipped", []):
         print(f"skipped {item['input']}: {item['reason']}", file=sys.stderr, flush=True)
     for item in res.get("notes", []):

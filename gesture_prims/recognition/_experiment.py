@@ -1173,6 +1173,63 @@ def _pct(v: float) -> str:
     return f"{100 * v:.1f}"
 
 
+def best_variant(res: dict, k: int, measure: str = "accuracy",
+                 controls: bool = True) -> str | None:
+    """The primitives variant of `res` with the highest `measure` (``"accuracy"``, per
+    repetition, or ``"sequence_accuracy"``) at `k` (the first of a tie, in the table's
+    order); without `controls`, not the uniform-times control. None without one (or
+    without the measure)."""
+    names = [n for n, v in res["variants"].items()
+             if v["kind"] == "primitives" and measure in v
+             and np.isfinite(v[measure][k - 1])
+             and (controls or v.get("method") != "uniform")]
+    return max(names, key=lambda n: res["variants"][n][measure][k - 1], default=None)
+
+
+def summary_lines(res: dict) -> list[str]:
+    """The run's summary, each phrase exactly as in recognition.md's tables (the same
+    variant, k, measure and rounding): the most accurate primitives variant at
+    ``table_k`` per repetition (and its per-sequence accuracy), the most accurate per
+    sequence if another, the best (variant, k) over every k per repetition, and each
+    baseline. `recognise` prints them joined by "; ", recognition.md lists them."""
+    tk = res["settings"]["table_k"]
+    out = []
+    best = best_variant(res, tk)
+    if best is not None:
+        v = res["variants"][best]
+        seq = (f" ({_pct(v['sequence_accuracy'][tk - 1])} % per sequence)"
+               if "sequence_accuracy" in v else "")
+        out.append(f"most accurate at k = {tk} (table_k), per repetition: {best} "
+                   f"{_pct(v['accuracy'][tk - 1])} %{seq}")
+        placed = best_variant(res, tk, controls=False)
+        if placed is not None and placed != best:
+            w = res["variants"][placed]
+            seq = (f" ({_pct(w['sequence_accuracy'][tk - 1])} % per sequence)"
+                   if "sequence_accuracy" in w else "")
+            out.append(f"most accurate placement (not the uniform control) at k = {tk}, "
+                       f"per repetition: {placed} {_pct(w['accuracy'][tk - 1])} %{seq}")
+        seq_best = best_variant(res, tk, "sequence_accuracy")
+        if seq_best is not None and seq_best != best:
+            s = res["variants"][seq_best]["sequence_accuracy"][tk - 1]
+            if s > v["sequence_accuracy"][tk - 1]:
+                out.append(f"most accurate at k = {tk}, per sequence: {seq_best} "
+                           f"{_pct(s)} %")
+        top = max(((n, k) for n, w in res["variants"].items() if w["kind"] == "primitives"
+                   for k in res["k"] if np.isfinite(w["accuracy"][k - 1])),
+                  key=lambda nk: res["variants"][nk[0]]["accuracy"][nk[1] - 1])
+        if top != (best, tk):
+            a = res["variants"][top[0]]["accuracy"][top[1] - 1]
+            out.append(f"most accurate over every k, per repetition: {top[0]} at k = "
+                       f"{top[1]} {_pct(a)} %")
+    for b in ("trajectory", "trajectory+tolerance", "dtw"):
+        if b in res["variants"]:
+            v = res["variants"][b]
+            seq = (f" ({_pct(v['sequence_accuracy'])} % per sequence)"
+                   if "sequence_accuracy" in v else "")
+            out.append(f"{b} baseline, per repetition: {_pct(v['accuracy'])} %{seq}")
+    return out
+
+
 def report_markdown(res: dict, title: str, commands: str = "") -> str:
     """recognition.md: the accuracy table and what the run measured."""
     ks = res["k"]
@@ -1200,6 +1257,10 @@ def report_markdown(res: dict, title: str, commands: str = "") -> str:
     if res.get("notes"):
         lines += [f"## Notes ({len(res['notes'])})", ""]
         lines += [f"- `{n['input']}`: {n['note']}" for n in res["notes"]] + [""]
+    summary = summary_lines(res)
+    if summary:
+        lines += ["## Summary", "", "Accuracy pooled over the folds (the tables below):", ""]
+        lines += [f"- {line}." for line in summary] + [""]
     lines += ["## Accuracy (%) against the number of primitives k", "",
               "Pooled over the folds, nearest class (no rejection).", "",
               "| variant | " + " | ".join(f"k={k}" for k in ks) + " | seconds |",
@@ -1275,12 +1336,12 @@ def report_markdown(res: dict, title: str, commands: str = "") -> str:
                   f"{s['duplicates']} duplicates, {s['spurious']} spurious "
                   f"({s['spurious_none']} of them answered none)."]
     lines += ["", "## Confusion", ""]
-    name = max((n for n, v in res["variants"].items() if v["kind"] == "primitives"),
-               key=lambda n: res["variants"][n]["accuracy"][tk - 1], default=None)
+    name = best_variant(res, tk)
     shown = []
     if name is not None:
         best = res["variants"][name]
-        shown.append((f"{name} at k = {tk} (the best at k = {tk}), per repetition",
+        shown.append((f"{name} at k = {tk} (the most accurate at k = {tk}, per "
+                      "repetition), per repetition",
                       best["confusion_table_k"]))
         if "sequence_confusion_table_k" in best:
             shown.append((f"{name} at k = {tk}, per sequence",
@@ -1304,6 +1365,24 @@ def report_markdown(res: dict, title: str, commands: str = "") -> str:
     return "\n".join(lines)
 
 
+def _accuracy_style(v: dict, colours: dict) -> dict:
+    """A primitives variant's line in recognition.png: colour by method (darker for a
+    density other than none), dash and marker shape by the classifier (nearest class:
+    long dashes, circles; 1-NN: dots, triangles; other counts: dash-dot, diamonds;
+    selected-NN: solid, squares), marker filled for density none, open otherwise. Two
+    variants differ in two of these at least."""
+    from matplotlib.colors import to_rgb
+
+    nb = v.get("neighbours", 0)
+    dash, marker = {0: ((0, (6, 2.5)), "o"), 1: ((0, (1.2, 1.8)), "^"),
+                    "selected": ("-", "s")}.get(nb, ((0, (6, 2, 1.5, 2)), "D"))
+    colour = np.asarray(to_rgb(colours.get(v["method"], "k")))
+    if v.get("density", "none") != "none":
+        colour = 0.6 * colour
+    return {"color": tuple(colour), "ls": dash, "marker": marker, "ms": 5, "lw": 1.5,
+            "mfc": None if v.get("density", "none") == "none" else "white"}
+
+
 def accuracy_figure(res: dict, path: Path, title: str) -> Path:
     """recognition.png: accuracy against k, a line per variant, baselines horizontal."""
     import io
@@ -1313,25 +1392,22 @@ def accuracy_figure(res: dict, path: Path, title: str) -> Path:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    from .._poses_figure import LEGEND_HANDLE, METHOD_COLOURS
+
     fig, ax = plt.subplots(figsize=(7.5, 4.8))
-    colours = {"greedy": "C0", "local": "C1", "gradient": "C2", "exhaustive": "C4",
-               "uniform": "C7", "learned": "C5"}
-    styles = {"none": "--", "det": "-", "diag": ":"}
     ks = res["k"]
     for name, v in res["variants"].items():
         if v["kind"] != "primitives":
             continue
-        nearest = bool(v.get("neighbours", 0))  # nearest repetition: solid, squares
-        ax.plot(ks, 100 * np.asarray(v["accuracy"]),
-                "-" if nearest else styles.get(v["density"], "-"),
-                color=colours.get(v["method"], "k"), marker="s" if nearest else "o",
-                ms=3, label=name if v["method"] != "uniform"
+        ax.plot(ks, 100 * np.asarray(v["accuracy"]), **_accuracy_style(v, METHOD_COLOURS),
+                label=name if v["method"] != "uniform"
                 else name.replace("uniform", "uniform times (control)"))
-    base_style = {"trajectory": ("k", "-."), "trajectory+tolerance": ("0.45", ":"),
-                  "dtw": ("C3", "-.")}
+    base_style = {"trajectory": ("k", (0, (8, 3, 2, 3))),
+                  "trajectory+tolerance": ("0.45", (0, (2, 2))),
+                  "dtw": ("C3", (0, (8, 3, 2, 3)))}
     for name, v in res["variants"].items():
         if v["kind"] == "baseline":
-            colour, style = base_style.get(name, ("k", ":"))
+            colour, style = base_style.get(name, ("k", (0, (2, 2))))
             ax.axhline(100 * v["accuracy"], color=colour, ls=style, lw=1.4,
                        label=f"{name} ({_pct(v['accuracy'])} %)")
     ax.axhline(100 / len(res["classes"]), color="0.7", lw=0.8, label="chance")
@@ -1339,7 +1415,7 @@ def accuracy_figure(res: dict, path: Path, title: str) -> Path:
     ax.set_ylabel("accuracy, %")
     ax.set_xticks(ks)
     ax.set_title(f"{title}: {res['protocol']}")
-    ax.legend(fontsize=7, ncol=2, loc="lower right")
+    ax.legend(fontsize=7, ncol=2, loc="lower right", handlelength=LEGEND_HANDLE)
     ax.grid(alpha=0.3)
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=110, bbox_inches="tight")

@@ -28,7 +28,9 @@ from .kinematics import ANGLE_NAMES
 
 CAPTIONS = {
     "fig7_error": "RMS reconstruction error (degrees) against the number of primitives, "
-                  "mean over gestures, every variant (paper Fig. 7).",
+                  "mean over gestures, every variant (paper Fig. 7); each point is the set "
+                  "with exactly k primitives, so a curve may rise with k (the tables name "
+                  "where, with the best set with at most k).",
     "fig5_6_reconstruction": "the figure gesture's angles (one row per angle) with the "
                              "spline through k primitives for each k of output.figure_k, "
                              "greedy and optimised (paper Figs. 5 and 6); each panel "
@@ -135,9 +137,10 @@ def _draw_angle(ax, t, mean, sd, recon, times) -> None:
     ax.fill_between(t, mean - sd, mean + sd, color="0.85", label="mean +- 1 sd")
     ax.plot(t, mean, "k-", lw=1.2, label="mean")
     ax.plot(t, recon, "C3", ls=(0, (5, 2)), lw=1.3, label="spline")
-    ax.plot([0.0, 1.0], recon[[0, n - 1]], label="endpoints t = 0, 1 (not primitives)",
-            **ENDPOINT_STYLE)
-    ax.plot(times, recon[_nearest(times, n)], label="primitives", **PRIMITIVE_STYLE)
+    ax.plot([0.0, 1.0], recon[[0, n - 1]], label="endpoints t = 0, 1 (knots, not primitives)",
+            clip_on=False, zorder=4, **ENDPOINT_STYLE)
+    ax.plot(times, recon[_nearest(times, n)], label="the k primitives", zorder=5,
+            **PRIMITIVE_STYLE)
 
 
 def figure_gesture_choice(analysis, wanted: str) -> tuple[str | None, str]:
@@ -201,11 +204,13 @@ def reconstruction_figure(analysis, gesture: str, ks, boundary: str, density: st
             col += 1
     for i in range(d):
         axes[i, 0].set_ylabel(f"{labels[i]} (deg)", fontsize=9 if d <= 4 else 8)
-    axes[0, 0].legend(fontsize=7, loc="best", handlelength=3.0)
+    handles, labels = axes[0, 0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="lower center", ncol=len(labels), fontsize=8,
+               handlelength=3.0, frameon=False)
     fig.suptitle(f"{gesture}: reconstruction from k primitives (circles; the endpoints "
                  f"t = 0, 1, grey squares, are extra knots), density {density} "
                  "(paper Figs. 5 and 6)")
-    fig.tight_layout(rect=(0, 0, 1, 1 - 0.4 / height))
+    fig.tight_layout(rect=(0, 0.35 / height, 1, 1 - 0.4 / height))
     return _save(fig, path)
 
 

@@ -81,12 +81,13 @@ def rises_with_k(curve, rtol: float = 1e-9) -> list[int]:
             if np.isfinite(c[k]) and np.isfinite(c[k + 1]) and c[k + 1] > c[k] * (1 + rtol)]
 
 
-def rising_sentence(name: str, measure: str, curve, rises: list[int]) -> str:
+def rising_sentence(name: str, measure: str, curve, rises: list[int], fmt: str) -> str:
     """One sentence naming where `name`'s `measure` `curve` `(K+1,)` rises (`rises`, the
-    k of `rises_with_k`), with the values and the best with at most k + 1 primitives."""
+    k of `rises_with_k`), with the values (formatted with `fmt`, as in the table) and the
+    best with at most k + 1 primitives."""
     best, k_from = running_best(curve)
-    parts = [f"from k = {k} to {k + 1} ({curve[k]:.3g} -> {curve[k + 1]:.3g}; the best with "
-             f"at most {k + 1} is {best[k + 1]:.3g}, from k' = {k_from[k + 1]})"
+    parts = [f"from k = {k} to {k + 1} ({curve[k]:{fmt}} -> {curve[k + 1]:{fmt}}; the best "
+             f"with at most {k + 1} is {best[k + 1]:{fmt}}, from k' = {k_from[k + 1]})"
              for k in rises]
     return f"- {name}: the {measure} rises with k " + ", ".join(parts) + "."
 
@@ -113,6 +114,9 @@ def report_text(analysis: Analysis, cfg: Config, figures: list[Path], wall: dict
         "## RMS reconstruction error (degrees), mean over gestures", "",
     ]
     ks = [k for k in (1, 2, 4, 6, 8, 10) if k <= cfg.primitives.k_max]
+    # the k at which a curve rises are shown too
+    ks = sorted(set(ks) | {k + 1 for v in analysis.variants.values()
+                           for k in rises_with_k(mean_rms(v))})
     lines += ["| variant | " + " | ".join(f"k={k}" for k in ks)
               + " | compile s | run s | seconds |", "|---" * (len(ks) + 4) + "|"]
     rising = []
@@ -129,13 +133,14 @@ def report_text(analysis: Analysis, cfg: Config, figures: list[Path], wall: dict
                      for k in ks]
             lines.append(f"| {name}, best with at most k | " + " | ".join(cells)
                          + " | | | |")
-            rising.append(rising_sentence(name, "mean RMS error", rms, rises))
+            rising.append(rising_sentence(name, "mean RMS error", rms, rises, ".3g"))
     lines += ["", "Seconds per variant: compile is the tracing and XLA compilation met while "
               "placing (the first call of each shape in this process, or a load from the "
               "compilation cache), run the rest; they sum to seconds. Gestures kept from "
               "checkpoints cost nothing."]
     if rising:
         lines += [""] + rising + ["", RISING_WHY]
+    why_said = bool(rising)
     for density in cfg.primitives.densities:
         table = _comparison_table(analysis, density)
         if table:
@@ -148,9 +153,10 @@ def report_text(analysis: Analysis, cfg: Config, figures: list[Path], wall: dict
                 if v is not None:
                     median = np.nanmedian(v["error_curve"], axis=0)
                     if rises := rises_with_k(median):
-                        rising.append(rising_sentence(m, "median E", median, rises))
+                        rising.append(rising_sentence(m, "median E", median, rises, ".4g"))
             if rising:
-                lines += [""] + rising + ["", RISING_WHY]
+                lines += [""] + rising + ([] if why_said else ["", RISING_WHY])
+                why_said = True
     lines += ["", "## Figures", ""]
     if figures:
         from ._figures import figure_gesture_choice, figure_lines

@@ -94,9 +94,10 @@ def _save(fig, path: Path) -> Path:
     return write_bytes_atomic(path, buf.getvalue())
 
 
-def error_figure(analysis, path: Path) -> Path:
+def error_figure(analysis, path: Path | None):
     """Fig. 7: every variant's RMS error (degrees, `rms` `(G, K+1)`) against k, mean over
-    gestures, log scale."""
+    gestures, log scale. Written to `path` (returned); `path` None: the matplotlib Figure,
+    not saved (as for every figure here)."""
     from ._poses_figure import LEGEND_HANDLE, _variant_style, plain_log_labels
 
     plt = _plt()
@@ -116,7 +117,7 @@ def error_figure(analysis, path: Path) -> Path:
     ax.set_title("Error vs number of primitives (paper Fig. 7)")
     ax.grid(True, which="both", alpha=0.3)
     ax.legend(fontsize=8, handlelength=LEGEND_HANDLE)
-    return _save(fig, path)
+    return fig if path is None else _save(fig, path)
 
 
 ENDPOINT_STYLE = {"marker": "s", "ls": "none", "color": "0.45", "ms": 5}
@@ -159,7 +160,7 @@ def figure_gesture_choice(analysis, wanted: str) -> tuple[str | None, str]:
 
 
 def reconstruction_figure(analysis, gesture: str, ks, boundary: str, density: str,
-                          path: Path, limbs: tuple[str, ...] = ("right_arm",)) -> Path | None:
+                          path: Path | None, limbs: tuple[str, ...] = ("right_arm",)):
     """Figs. 5 and 6: gesture `gesture`'s D angles (rows; `analysis.mean` `(G, N, D)`
     degrees) reconstructed with each k of `ks` (columns), greedy and local; the rows share
     their y scale across the columns. Each column is titled by its number of primitives
@@ -211,10 +212,10 @@ def reconstruction_figure(analysis, gesture: str, ks, boundary: str, density: st
                  f"t = 0, 1, grey squares, are extra knots), density {density} "
                  "(paper Figs. 5 and 6)")
     fig.tight_layout(rect=(0, 0.35 / height, 1, 1 - 0.4 / height))
-    return _save(fig, path)
+    return fig if path is None else _save(fig, path)
 
 
-def density_figure(analysis, path: Path, k: int = 4) -> Path | None:
+def density_figure(analysis, path: Path | None, k: int = 4):
     """Fig. 2: the det density (`analysis.beta["det"]` `(G, N, D)`, equal for every angle)
     along each gesture's mean, log scale, one panel per gesture; every panel has the same
     axis limits (those of all gestures together, `density_limits`), the scale labelled
@@ -254,7 +255,7 @@ def density_figure(analysis, path: Path, k: int = 4) -> Path | None:
     fig.suptitle(f"Density along each mean trajectory; dashed: local primitives at k = {k} "
                  "(paper Fig. 2)")
     fig.tight_layout(rect=(0, 0, 1, 1 - 0.35 / height))
-    return _save(fig, path)
+    return fig if path is None else _save(fig, path)
 
 
 def density_limits(beta) -> tuple[float, float]:

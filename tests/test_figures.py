@@ -255,3 +255,127 @@ def test_report_lists_the_poses_figures(mpl, tmp_path):
     assert "`figures/poses_kick.png`" in text and "primitives as poses" in text
     assert "`figures/fig7_error.png`: RMS reconstruction error" in text
     assert "none drawn (output.figures = false)" in report_text(a, cfg, [], {"total": 1.0})
+
+
+# --- what the figures say (issue 17) --------------------------------------------------
+
+def _close(fig):
+    import matplotlib.pyplot as plt
+
+    plt.close(fig)
+
+
+def test_reconstruction_panels_title_k_and_draw_the_endpoints_apart(mpl):
+    from gesture_prims._figures import reconstruction_figure
+
+    a = _analysis(4)
+    ks = (2, 4)  # the shapes of the other figure tests: nothing new to compile
+    fig = reconstruction_figure(a, "kick", ks, "natural", "det", None)
+    try:
+        top = [ax for ax in fig.axes if ax.get_title()]
+        assert [ax.get_title() for ax in top] == [
+            f"{m}, k = {k} primitive{'s' if k > 1 else ''}"
+            for m in ("greedy", "optimised (local)") for k in ks]
+        order = np.array([0.5, 0.2, 0.8, 0.35])  # _analysis's primitive times
+        cols = len(top)
+        for i, ax in enumerate(fig.axes):  # every panel (rows: angles), its column's k
+            k = ks[(i % cols) % len(ks)]
+            lines = {ln.get_label(): ln for ln in ax.get_lines()}
+            prims = lines["the k primitives"]
+            ends = lines["endpoints t = 0, 1 (knots, not primitives)"]
+            spline = lines["spline"]
+            np.testing.assert_allclose(prims.get_xdata(), np.sort(order[:k]))
+            assert len(prims.get_xdata()) == k  # k circles in the panel titled k
+            np.testing.assert_allclose(ends.get_xdata(), [0.0, 1.0])
+            y = np.asarray(spline.get_ydata())
+            np.testing.assert_allclose(ends.get_ydata(), [y[0], y[-1]])
+            assert prims.get_marker() == "o" and ends.get_marker() == "s"
+            assert prims.get_color() != ends.get_color()
+        labels = [t.get_text() for t in fig.legends[0].get_texts()]
+        assert "the k primitives" in labels
+        assert "endpoints t = 0, 1 (knots, not primitives)" in labels
+        assert "endpoints" in fig.get_suptitle() and "extra knots" in fig.get_suptitle()
+    finally:
+        _close(fig)
+    from gesture_prims._figures import CAPTIONS
+
+    assert "not primitives" in CAPTIONS["fig5_6_reconstruction"]
+
+
+def test_a_figure_gesture_not_in_the_data_warns_and_draws_the_first(mpl, tmp_path, capsys):
+    import dataclasses
+
+    from gesture_prims._figures import draw_figures, figure_gesture_choice
+    from gesture_prims._run import report_text
+
+    a = _analysis(4)
+    assert figure_gesture_choice(a, "kick") == ("kick", "")
+    cfg = Config()
+    cfg = dataclasses.replace(cfg, output=dataclasses.replace(cfg.output,
+                                                              figure_gesture="wave"))
+    gesture, warning = figure_gesture_choice(a, "wave")
+    assert gesture == "move_left"
+    for name in NAMES:
+        assert repr(name) in warning
+    paths = draw_figures(a, cfg, tmp_path)
+    err = capsys.readouterr().err.splitlines()
+    assert err == [f"warning: {warning}"]
+    assert "'wave' is not in the data" in err[0] and "'move_left'" in err[0]
+    assert (tmp_path / "fig5_6_reconstruction.png") in paths
+    text = report_text(a, cfg, paths, {"total": 1.0})
+    assert f"- Warning: {warning}." in text
+    # a gesture that is there: no warning, none in the report
+    ok = dataclasses.replace(cfg, output=dataclasses.replace(cfg.output, figure_gesture="kick"))
+    assert "Warning" not in report_text(a, ok, paths, {"total": 1.0})
+
+
+def test_density_panels_share_one_log_scale(mpl):
+    from gesture_prims._figures import density_figure, density_limits
+
+    a = _analysis(4)
+    a.beta["det"][1] *= 100.0  # gestures far apart: autoscaling would differ
+    a.beta["det"][2] *= 0.01
+    fig = density_figure(a, None)
+    try:
+        panels = [ax for ax in fig.axes if ax.get_visible() and ax.axison]
+        assert len(panels) == len(NAMES)
+        lo, hi = density_limits(a.beta["det"][..., 0])
+        b = a.beta["det"][..., 0]
+        assert lo < b.min() and hi > b.max()
+        for ax in panels:
+            assert ax.get_yscale() == "log"
+            np.testing.assert_allclose(ax.get_ylim(), (lo, hi))
+            assert ax.get_ylabel() == ""  # the scale is labelled once, for the figure
+        assert "same in every panel" in fig.get_supylabel()
+    finally:
+        _close(fig)
+
+
+def _styles_differ_twice(styles: list[dict]) -> None:
+    keys = ("color", "marker", "ls", "mfc")
+    for i in range(len(styles)):
+        for j in range(i + 1, len(styles)):
+            diff = sum(str(styles[i].get(k)) != str(styles[j].get(k)) for k in keys)
+            assert diff >= 2, (styles[i], styles[j])
+
+
+def test_every_variant_line_differs_in_two_of_colour_marker_dash(mpl):
+    from gesture_prims._figures import error_figure
+
+    variants = [{"method": m, "density": d} for m in ("greedy", "local", "gradient",
+                                                       "exhaustive")
+                for d in ("none", "det")]
+    _styles_differ_twice([pf._variant_style(v) for v in variants])
+    for v in variants:  # a dash period fits twice into the legend's line
+        ls = pf._variant_style(v)["ls"]
+        if ls != "-":
+            assert 2 * sum(ls[1]) <= pf.LEGEND_HANDLE * 7 and min(ls[1]) >= 1.5
+    a = _analysis(4)
+    fig = error_figure(a, None)
+    try:
+        leg = fig.axes[0].get_legend()
+        assert leg.handlelength == pf.LEGEND_HANDLE
+        handles = leg.legend_handles
+        assert {h.get_marker() for h in handles} == {"o", "s"}  # greedy, local
+    finally:
+        _close(fig)

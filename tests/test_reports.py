@@ -330,6 +330,9 @@ def test_recognise_prints_the_summary_of_recognition_md(tmp_path, capsys):
 
     from gesture_prims._cli import main
 
+    if not MSRC12.is_dir():
+        pytest.skip(f"the shared MSRC-12 subset is not at {MSRC12}")
+
     out = tmp_path / "out"
     rc = main(["recognise", "configs/msrc12_iconic.toml", "--data", str(MSRC12),
                "recognition.n_person_folds=3", "recognition.k_max=3", "recognition.table_k=2",
@@ -343,3 +346,32 @@ def test_recognise_prints_the_summary_of_recognition_md(tmp_path, capsys):
     _check_summary_against_tables(res, text, lines)
     printed = capsys.readouterr().out.strip().splitlines()[-1]
     assert "; ".join(lines) in printed
+
+
+def test_accuracy_figure_lines_can_be_told_apart():
+    pytest.importorskip("matplotlib")
+    import matplotlib.pyplot as plt
+
+    from gesture_prims.recognition._experiment import accuracy_figure
+
+    res = _recognition_result()
+    res["variants"]["greedy/none 1-NN"] = _variant([0.7, 0.8, 0.9], [1.0] * 3, neighbours=1)
+    res["variants"]["greedy/det 1-NN"] = _variant([0.7, 0.8, 0.9], [1.0] * 3, density="det",
+                                                  neighbours=1)
+    fig = accuracy_figure(res, None, "test")
+    try:
+        ax = fig.axes[0]
+        curves = [ln for ln in ax.get_lines() if len(ln.get_xdata()) == len(res["k"])
+                  and ln.get_label() != "chance" and "%" not in ln.get_label()]
+        assert len(curves) == 6
+        keys = [(ln.get_color(), ln.get_marker(), str(ln._unscaled_dash_pattern),
+                 str(ln.get_markerfacecolor())) for ln in curves]
+        for i in range(len(keys)):
+            for j in range(i + 1, len(keys)):
+                assert sum(a != b for a, b in zip(keys[i], keys[j], strict=True)) >= 2, (
+                    curves[i].get_label(), curves[j].get_label())
+        labels = [ln.get_label() for ln in curves]
+        assert "greedy/det 1-NN (the same as greedy/none 1-NN)" in labels
+        assert ax.get_legend().handlelength >= 4
+    finally:
+        plt.close(fig)

@@ -1340,8 +1340,8 @@ def report_markdown(res: dict, title: str, commands: str = "") -> str:
     shown = []
     if name is not None:
         best = res["variants"][name]
-        shown.append((f"{name} at k = {tk} (the most accurate at k = {tk}, per "
-                      "repetition), per repetition",
+        shown.append((f"{name} at k = {tk} (the most accurate there per repetition), "
+                      "per repetition",
                       best["confusion_table_k"]))
         if "sequence_confusion_table_k" in best:
             shown.append((f"{name} at k = {tk}, per sequence",
@@ -1383,8 +1383,10 @@ def _accuracy_style(v: dict, colours: dict) -> dict:
             "mfc": None if v.get("density", "none") == "none" else "white"}
 
 
-def accuracy_figure(res: dict, path: Path, title: str) -> Path:
-    """recognition.png: accuracy against k, a line per variant, baselines horizontal."""
+def accuracy_figure(res: dict, path: Path | None, title: str):
+    """recognition.png: accuracy against k, a line per variant (`_accuracy_style`; a curve
+    equal to one drawn before says so in its label), baselines horizontal, the legend
+    under the axes. Written to `path` (returned); `path` None: the Figure, not saved."""
     import io
 
     import matplotlib
@@ -1396,12 +1398,18 @@ def accuracy_figure(res: dict, path: Path, title: str) -> Path:
 
     fig, ax = plt.subplots(figsize=(7.5, 4.8))
     ks = res["k"]
+    drawn: dict[str, list] = {}
     for name, v in res["variants"].items():
         if v["kind"] != "primitives":
             continue
+        label = name if v["method"] != "uniform" else name.replace(
+            "uniform", "uniform times (control)")
+        same = [n for n, acc in drawn.items() if acc == list(v["accuracy"])]
+        if same:  # drawn over an equal curve: said, not hidden
+            label += f" (the same as {same[0]})"
+        drawn[name] = list(v["accuracy"])
         ax.plot(ks, 100 * np.asarray(v["accuracy"]), **_accuracy_style(v, METHOD_COLOURS),
-                label=name if v["method"] != "uniform"
-                else name.replace("uniform", "uniform times (control)"))
+                label=label)
     base_style = {"trajectory": ("k", (0, (8, 3, 2, 3))),
                   "trajectory+tolerance": ("0.45", (0, (2, 2))),
                   "dtw": ("C3", (0, (8, 3, 2, 3)))}
@@ -1415,8 +1423,12 @@ def accuracy_figure(res: dict, path: Path, title: str) -> Path:
     ax.set_ylabel("accuracy, %")
     ax.set_xticks(ks)
     ax.set_title(f"{title}: {res['protocol']}")
-    ax.legend(fontsize=7, ncol=2, loc="lower right", handlelength=LEGEND_HANDLE)
+    # under the axes: a legend inside would hide the low curves
+    ax.legend(fontsize=7, ncol=2, loc="upper center", bbox_to_anchor=(0.5, -0.13),
+              handlelength=LEGEND_HANDLE, frameon=False)
     ax.grid(alpha=0.3)
+    if path is None:
+        return fig
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=110, bbox_inches="tight")
     plt.close(fig)

@@ -317,7 +317,9 @@ def test_a_figure_gesture_not_in_the_data_warns_and_draws_the_first(mpl, tmp_pat
     assert gesture == "move_left"
     for name in NAMES:
         assert repr(name) in warning
-    paths = draw_figures(a, cfg, tmp_path)
+    # limbs that do not match the angles: the paper's three figures only (no poses, fast)
+    paths = draw_figures(a, cfg, tmp_path, limbs=("right_arm", "left_arm"))
+    assert len(paths) == 3
     err = capsys.readouterr().err.splitlines()
     assert err == [f"warning: {warning}"]
     assert "'wave' is not in the data" in err[0] and "'move_left'" in err[0]

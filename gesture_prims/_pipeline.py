@@ -377,27 +377,48 @@ class CompileClock:
     (`jax.monitoring` time spans of `COMPILE_EVENTS`). Nested spans (a jit traced inside
     another's trace) count once: `seconds` is the length of the union of the spans.
     `count` is the number of XLA compilations (backend compile events). Measures what
-    the work did anyway: nothing is run twice."""
+    the work did anyway: nothing is run twice. A JAX without time spans gives durations
+    only: then lowering and XLA compilation are summed (tracing, which can nest, left
+    out)."""
 
     def __init__(self):
         self.spans: list[tuple[float, float]] = []
         self.count = 0
+        self._spans_api = False
+        self._open = False
 
     def _listen(self, event: str, start: float, end: float, **_) -> None:
-        if event in COMPILE_EVENTS:
+        if self._open and event in COMPILE_EVENTS:
             self.spans.append((start, end))
             self.count += event == COMPILE_EVENTS[-1]
 
-    def __enter__(self):
-        import jax.monitoring
+    def _listen_duration(self, event: str, seconds: float, **_) -> None:
+        # a JAX without time spans: durations only; the trace event is left out there,
+        # as it can nest (a jit traced inside another's trace)
+        if self._open and event in COMPILE_EVENTS[1:]:
+            end = (self.spans[-1][1] if self.spans else 0.0) + seconds
+            self.spans.append((end - seconds, end))
+            self.count += event == COMPILE_EVENTS[-1]
 
-        jax.monitoring.register_event_time_span_listener(self._listen)
+    def __enter__(self):
+        import jax.monitoring as mon
+
+        self._spans_api = hasattr(mon, "register_event_time_span_listener")
+        self._open = True
+        if self._spans_api:
+            mon.register_event_time_span_listener(self._listen)
+        else:
+            mon.register_event_duration_secs_listener(self._listen_duration)
         return self
 
     def __exit__(self, *exc):
-        import jax.monitoring
+        import jax.monitoring as mon
 
-        jax.monitoring.unregister_event_time_span_listener(self._listen)
+        self._open = False  # records nothing more, even where it cannot be unregistered
+        if self._spans_api:
+            mon.unregister_event_time_span_listener(self._listen)
+        elif hasattr(mon, "unregister_event_duration_listener"):
+            mon.unregister_event_duration_listener(self._listen_duration)
         return False
 
     @property

@@ -174,6 +174,14 @@ def test_compile_clock_counts_overlapping_spans_once():
     clock.spans = [(0.0, 2.0), (1.0, 3.0), (1.5, 1.7), (5.0, 6.0)]
     assert clock.seconds == pytest.approx(4.0)
     assert CompileClock().seconds == 0.0
+    # a JAX without time spans: the durations of lowering and compilation add up
+    from gesture_prims._pipeline import COMPILE_EVENTS
+
+    clock = CompileClock()
+    clock._open = True
+    for event, seconds in zip(COMPILE_EVENTS, (9.0, 0.25, 0.5), strict=True):
+        clock._listen_duration(event, seconds)
+    assert clock.seconds == pytest.approx(0.75) and clock.count == 1
 
 
 def test_compile_clock_sees_a_new_compilation_and_nothing_after_it():

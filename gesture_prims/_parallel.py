@@ -1,8 +1,8 @@
 """Scale-out over devices and compile-time control, with JAX's own machinery.
 
-- `enable_compilation_cache`: JAX's persistent compilation cache in a folder of ours,
-  so that a second process (a second ``gesture-prims run``) loads the compiled
-  selection loops instead of compiling them again.
+- `enable_compilation_cache` (from `._jax`, which calls it on import): JAX's
+  persistent compilation cache in a folder of ours, so that a second process loads
+  the compiled selection loops instead of compiling them again.
 - `use_host_devices`: split the CPU into several XLA host devices (before JAX starts
   its backend), so that the sharded path below runs one device per core.
 - `gesture_mesh`, `shard_gestures`, `find_primitives_sharded`: the gesture axis
@@ -23,7 +23,6 @@ process's own blocks (`jax.make_array_from_callback`), and ``"greedy"`` and
 import functools
 import os
 from collections.abc import Sequence
-from pathlib import Path
 
 import jax
 import numpy as np
@@ -31,9 +30,10 @@ from jax.sharding import Mesh, NamedSharding
 from jax.sharding import PartitionSpec as P
 from jaxtyping import Array, Float
 
-from . import _jax  # noqa: F401  (float64)
+from . import _jax  # noqa: F401  (float64, the compilation cache)
 from ._criterion import DEFAULT_WEIGHTS
 from ._gradient import Gradient, Solver, refine_batch, refine_times
+from ._jax import default_cache_dir, enable_compilation_cache  # re-exported
 from ._primitives import (
     Method,
     Primitives,
@@ -46,45 +46,6 @@ from ._select import JIT_OPTIONS, select_batch
 from ._spline import Boundary
 
 AXIS = "gestures"
-CACHE_ENV = "GESTURE_PRIMS_CACHE"
-
-
-# --- persistent compilation cache ------------------------------------------------------------
-
-
-def default_cache_dir() -> Path:
-    """`$GESTURE_PRIMS_CACHE` if set, else `~/.cache/gesture-prims/jax`."""
-    env = os.environ.get(CACHE_ENV)
-    return Path(env).expanduser() if env else Path.home() / ".cache" / "gesture-prims" / "jax"
-
-
-def enable_compilation_cache(path: str | os.PathLike | None = None) -> Path:
-    """Turn on JAX's persistent compilation cache in `path` (created if missing).
-
-    **Arguments:**
-
-    - `path`: the cache folder; default `default_cache_dir()`.
-
-    Every compilation is cached, however short or small (the thresholds
-    `jax_persistent_cache_min_compile_time_secs` and
-    `jax_persistent_cache_min_entry_size_bytes` are lowered to 0), since the point
-    is a fast second start. Calling it again with the same folder does nothing;
-    with another folder it switches to that one.
-
-    **Returns:** the cache folder, absolute.
-    """
-    from jax.experimental.compilation_cache import compilation_cache as cc
-
-    folder = (Path(path).expanduser() if path is not None else default_cache_dir()).resolve()
-    folder.mkdir(parents=True, exist_ok=True)
-    if jax.config.jax_compilation_cache_dir != str(folder):
-        if jax.config.jax_compilation_cache_dir is not None:
-            cc.reset_cache()  # the cache object keeps its folder once it is first used
-        jax.config.update("jax_compilation_cache_dir", str(folder))
-    jax.config.update("jax_enable_compilation_cache", True)
-    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
-    jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
-    return folder
 
 
 # --- devices and sharding --------------------------------------------------------------------

@@ -1,0 +1,117 @@
+"""The persistent compilation cache is on from ``import gesture_prims`` (gesture_prims._jax):
+where it goes, how it is turned off, that a cache the user configured is left alone, and
+that an unusable folder does not break the import. Each case is a fresh process (the
+cache is set up at import); its HOME is a temporary folder, so nothing here can reach
+the user's real cache."""
+
+import json
+import os
+import subprocess
+import sys
+import textwrap
+
+import pytest
+from conftest import ROOT
+
+# Imports the package (optionally after configuring JAX itself), runs one small jitted
+# call and prints what JAX was left with, the warnings, and the cache hits.
+SCRIPT = textwrap.dedent("""
+    import json, sys, warnings
+    warnings.simplefilter("always")
+    with warnings.catch_warnings(record=True) as caught:
+        import jax
+        if len(sys.argv) > 1:
+            jax.config.update("jax_compilation_cache_dir", sys.argv[1])
+        from jax._src import monitoring
+        hits = []
+        monitoring.register_event_listener(
+            lambda name, **kw: hits.append(name) if "cache_hits" in name else None)
+        import gesture_prims  # noqa: F401
+        float(jax.jit(lambda x: (x * x).sum())(jax.numpy.arange(3.0)))
+    print(json.dumps({
+        "dir": jax.config.jax_compilation_cache_dir,
+        "min_compile_s": jax.config.jax_persistent_cache_min_compile_time_secs,
+        "warnings": [str(w.message) for w in caught if "gesture-prims" in str(w.message)],
+        "hits": len(hits)}))
+""")
+
+
+def run(tmp_path, env: dict, *args: str) -> dict:
+    """`SCRIPT` in a fresh process with `env` added to a clean environment (no cache
+    settings inherited from the test session, HOME under `tmp_path`)."""
+    base = {k: v for k, v in os.environ.items()
+            if k not in ("GESTURE_PRIMS_CACHE", "GESTURE_PRIMS_TEST_CACHE",
+                         "JAX_COMPILATION_CACHE_DIR", "JAX_ENABLE_COMPILATION_CACHE")}
+    base.update(JAX_PLATFORMS="cpu", HOME=str(tmp_path / "home"),
+                PYTHONPATH=os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")]))
+    base.update(env)
+    proc = subprocess.run([sys.executable, "-c", SCRIPT, *args], capture_output=True,
+                          text=True, env=base, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    return json.loads(proc.stdout.strip().splitlines()[-1])
+
+
+def entries(folder) -> list[str]:
+    return sorted(p.name for p in folder.iterdir() if p.name.endswith("-cache"))
+
+
+def test_import_turns_the_cache_on_in_the_named_folder(tmp_path):
+    cache = tmp_path / "cache"
+    first = run(tmp_path, {"GESTURE_PRIMS_CACHE": str(cache)})
+    assert first["dir"] == str(cache.resolve())
+    assert first["min_compile_s"] == 0.0  # every program is kept, however quick
+    assert first["warnings"] == []
+    written = entries(cache)
+    assert written  # the small jitted call was written
+    second = run(tmp_path, {"GESTURE_PRIMS_CACHE": str(cache)})
+    assert second["hits"] > first["hits"]  # and read back by the next process
+    assert entries(cache) == written
+    assert not (tmp_path / "home" / ".cache").exists()
+
+
+def test_default_folder_is_under_home(tmp_path):
+    out = run(tmp_path, {})
+    folder = tmp_path / "home" / ".cache" / "gesture-prims" / "jax"
+    assert out["dir"] == str(folder.resolve())
+    assert entries(folder)
+
+
+@pytest.mark.parametrize("value", ["off", "NONE"])
+def test_disable_value_leaves_the_cache_off(tmp_path, value):
+    out = run(tmp_path, {"GESTURE_PRIMS_CACHE": value})
+    assert out["dir"] is None
+    assert out["warnings"] == []
+    assert not (tmp_path / "home" / ".cache").exists()
+    assert not (tmp_path / value).exists()
+
+
+def test_users_jax_cache_from_the_environment_is_left_alone(tmp_path):
+    mine = tmp_path / "mine"
+    out = run(tmp_path, {"JAX_COMPILATION_CACHE_DIR": str(mine),
+                         "GESTURE_PRIMS_CACHE": str(tmp_path / "ours")})
+    assert out["dir"] == str(mine)
+    assert out["min_compile_s"] == 1.0  # JAX's default threshold, not ours
+    assert not (tmp_path / "ours").exists()
+
+
+def test_users_jax_cache_set_in_python_is_left_alone(tmp_path):
+    mine = tmp_path / "mine"
+    out = run(tmp_path, {"GESTURE_PRIMS_CACHE": str(tmp_path / "ours")}, str(mine))
+    assert out["dir"] == str(mine)
+    assert out["min_compile_s"] == 1.0
+    assert not (tmp_path / "ours").exists()
+
+
+@pytest.mark.parametrize("where", ["env", "home"])
+def test_unusable_folder_warns_once_and_runs_without_cache(tmp_path, where):
+    blocker = tmp_path / "a-file"
+    blocker.write_text("not a folder")
+    # a folder under a regular file cannot be created (even by root, unlike a
+    # read-only permission): the cache named by the variable, or a home that is a file
+    env = ({"GESTURE_PRIMS_CACHE": str(blocker / "cache")} if where == "env"
+           else {"HOME": str(blocker)})
+    out = run(tmp_path, env)
+    assert out["dir"] is None
+    assert len(out["warnings"]) == 1
+    assert "compilation cache off" in out["warnings"][0]
+    assert blocker.read_text() == "not a folder"

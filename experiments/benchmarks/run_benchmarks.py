@@ -27,13 +27,15 @@ What is measured (README.md next to this file says how long it takes):
   percentile, fraction at max_steps, fraction cut by the race).
 - float32 against float64 (throughput; agreement of the indices).
 - The gesture axis sharded over 2 host devices (`find_primitives_sharded`, both cores).
-- Time to the first result in a fresh process: cold (empty compilation cache) and
-  warm (the cache filled by the cold run), and the same for
-  `gesture-prims run configs/paper.toml`.
+- Time to the first result in a fresh process, cold (empty compilation cache) and
+  warm (the cache filled by the cold run): `warm_start.py` next to this file (the
+  README's Python example and each method, with where the time goes), and the same
+  for `gesture-prims run configs/paper.toml`.
 - Peak memory (VmHWM) of a fresh process per configuration.
 
 `--quick`: greedy and local at B = 8, 64, the gradient at B = 8, smaller SciPy subsets
-(8, 4, 2 gestures instead of 64, 16, 8), smaller sharded and memory runs, no
+(8, 4, 2 gestures instead of 64, 16, 8), smaller sharded and memory runs, the first
+result of the README example, greedy and local only, no
 `paper.toml` run.
 
 Outputs `benchmarks.json` and `benchmarks.md` in `--out` and prints the ratios. No
@@ -326,6 +328,17 @@ def time_package(mean, beta, method, repeats, **kw):
     return res, first, float(np.median(times)), float(np.min(times))
 
 
+def _warm_start_module():
+    """warm_start.py next to this file, imported as a module."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("warm_start", Path(__file__).with_name(
+        "warm_start.py"))
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
 def load() -> list[float]:
     return [round(x, 2) for x in os.getloadavg()]
 
@@ -347,10 +360,6 @@ def _vm(field: str) -> int:
 def child_main(args) -> None:
     """One configuration in a fresh process; prints one JSON line."""
     t_start = time.perf_counter()
-    if args.cache:
-        from gesture_prims._parallel import enable_compilation_cache
-
-        enable_compilation_cache(args.cache)
     import jax
 
     import gesture_prims as gp
@@ -394,13 +403,13 @@ def child_main(args) -> None:
     print("RESULT " + json.dumps(out))
 
 
-def run_child(kind: str, b: int, method: str, dtype="float64", repeats=0, cache=None,
-              env_extra=None, timeout=1800) -> dict:
+def run_child(kind: str, b: int, method: str, dtype="float64", repeats=0, env_extra=None,
+              timeout=1800) -> dict:
     cmd = [sys.executable, __file__, "--child", kind, "--b", str(b), "--method", method,
            "--dtype", dtype, "--repeats", str(repeats)]
-    if cache:
-        cmd += ["--cache", str(cache)]
-    env = dict(os.environ, JAX_PLATFORMS="cpu", **(env_extra or {}))
+    # no compilation cache (importing the package would turn on the user's)
+    env = dict(os.environ, JAX_PLATFORMS="cpu", GESTURE_PRIMS_CACHE="off", **(env_extra or {}))
+    env.pop("JAX_COMPILATION_CACHE_DIR", None)
     proc = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=timeout,
                           cwd=ROOT)
     if proc.returncode != 0:
@@ -513,7 +522,6 @@ def main() -> None:
     ap.add_argument("--method", default="greedy", help=argparse.SUPPRESS)
     ap.add_argument("--dtype", default="float64", help=argparse.SUPPRESS)
     ap.add_argument("--repeats", type=int, default=0, help=argparse.SUPPRESS)
-    ap.add_argument("--cache", default=None, help=argparse.SUPPRESS)
     args = ap.parse_args()
     if args.child:
         child_main(args)
@@ -655,24 +663,13 @@ def main() -> None:
     report["sharded"] = sharded
 
     # 5. time to first result: cold and warm compilation cache, fresh processes
+    # (warm_start.py next to this file: the README example and each method)
     print("time to first result, cold and warm cache (fresh processes) ...", flush=True)
-    first = []
+    warm_start = _warm_start_module()
+    report["first_result"] = warm_start.measure(
+        ("readme", "greedy", "local") if quick else warm_start.RUNS)
     cache_root = Path(tempfile.mkdtemp(prefix="gp-bench-cache-"))
     try:
-        for method in ("greedy", "local", "gradient"):
-            cache = cache_root / method
-            cold = run_child("first", 8, method, repeats=1, cache=cache)
-            warm = run_child("first", 8, method, repeats=1, cache=cache)
-            nocache = run_child("first", 8, method, repeats=1)
-            for label, r in (("cold", cold), ("warm", warm), ("no cache", nocache)):
-                first.append({"method": method, "b": 8, "cache": label,
-                              "import_s": r["import_s"], "first_call_s": r["first_s"],
-                              "run_s": r["median_s"],
-                              "first_result_since_start_s": r["first_since_start_s"],
-                              **({"options": r["options"]} if "options" in r else {})})
-            print(f"  {method:8s} B=8: first call {cold['first_s']:.2f} s cold, "
-                  f"{warm['first_s']:.2f} s warm (run alone {warm['median_s']:.3f} s)")
-        report["first_result"] = first
         if not quick:
             cache = cache_root / "paper"
             runs = {}
@@ -795,16 +792,11 @@ def markdown(rep: dict) -> str:
     for r in rep["sharded"]:
         lines.append(f"| {r['method']} | {r['b']} | {fmt_rate(r['per_second'])} | "
                      f"{r['speedup_vs_one_device']:.2f} | {r['ratio_vs_scipy']:.0f} |")
-    lines += ["", "## Time to first result (fresh process, B = 8)", "",
-              "| method | cache | import s | first call s | run alone s | since start s |",
-              "|---|---|---:|---:|---:|---:|"]
-    for r in rep["first_result"]:
-        lines.append(f"| {r['method']} | {r['cache']} | {r['import_s']:.2f} | "
-                     f"{r['first_call_s']:.2f} | {r['run_s']:.3f} | "
-                     f"{r['first_result_since_start_s']:.2f} |")
-    opts = next((r["options"] for r in rep["first_result"] if "options" in r), None)
+    lines += ["", "## Time to first result (fresh process, warm_start.py)", "",
+              _warm_start_module().table(rep["first_result"])]
+    opts = next((r["options"] for r in rep["memory"] if "options" in r), None)
     if opts:
-        lines += ["", f"Here and under peak memory `method=\"gradient\"`: `{opts}`."]
+        lines += ["", f"Under peak memory `method=\"gradient\"`: `{opts}`."]
     if "paper_run" in rep:
         lines += ["", "`gesture-prims run configs/paper.toml`, fresh process:", ""]
         for label, r in rep["paper_run"].items():

@@ -86,13 +86,14 @@ def enable_compilation_cache(path: str | os.PathLike | None = None) -> Path | No
             return None  # turned off by the user
         if current is not None and current != _ours:
             return Path(current)  # the user's own cache
-        folder = default_cache_dir()
+    try:
+        folder = default_cache_dir() if path is None else Path(path).expanduser()
         if folder is None:
             return None
-    else:
-        folder = Path(path).expanduser()
-    folder = folder.resolve()
-    why = _writable(folder)
+        folder = folder.resolve()
+        why = _writable(folder)
+    except (OSError, RuntimeError) as err:  # RuntimeError: no home folder to be found
+        folder, why = path or "~/.cache/gesture-prims/jax", f"{type(err).__name__}: {err}"
     if why is not None:
         if not _warned:
             _warned = True

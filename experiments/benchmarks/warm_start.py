@@ -23,7 +23,9 @@ compiling or reading the compiled programs from the cache (``compile/read``; ``r
 the part spent reading cache entries, hits only), the call's other time (``run+``:
 dispatch and the computation; ``alone`` is the median of two further calls, the
 computation by itself), and ``first`` (the first result, seconds since the process
-started, interpreter start-up included). ``hits``/``misses``: cache lookups. The
+started, interpreter start-up included; ``CPU``: the CPU seconds the process had used by
+then, all threads, which other work on a shared machine inflates less than ``first``).
+``hits``/``misses``: cache lookups. The
 figures come from JAX's own monitoring events (``/jax/core/compile/...``,
 ``/jax/compilation_cache/...``).
 
@@ -72,6 +74,14 @@ def _process_age() -> float:
         return 0.0
 
 
+def _cpu_seconds() -> float:
+    """CPU seconds (user + system) this process has used, all its threads."""
+    import resource
+
+    use = resource.getrusage(resource.RUSAGE_SELF)
+    return use.ru_utime + use.ru_stime
+
+
 # --- the child: one run in a fresh process ---------------------------------------------------
 
 
@@ -113,6 +123,7 @@ def child_main(run: str) -> None:
         def timed_print(*a, **kw):
             if not first:
                 first["t"] = time.perf_counter()
+                first["cpu"] = _cpu_seconds()
                 first["events"] = dict(sums)
             real_print(*a, **kw)
 
@@ -123,7 +134,7 @@ def child_main(run: str) -> None:
             builtins.print = real_print
         out.update(first["events"], data_s=None, first_call_s=first["t"] - t_pkg,
                    whole_s=time.perf_counter() - t0 + age0, alone_s=None)
-        t_first = first["t"]
+        t_first, first_cpu = first["t"], first["cpu"]
     else:
         # the README example's data
         rng = np.random.default_rng(0)
@@ -141,7 +152,7 @@ def child_main(run: str) -> None:
             return np.asarray(res.error_curve)
 
         call()
-        t_first = time.perf_counter()
+        t_first, first_cpu = time.perf_counter(), _cpu_seconds()
         out.update({k: sums[k] - before[k] for k in sums}, data_s=t_data - t_pkg,
                    first_call_s=t_first - t_data)
         alone = []
@@ -151,6 +162,7 @@ def child_main(run: str) -> None:
             alone.append(time.perf_counter() - a)
         out["alone_s"] = float(np.median(alone))
     out["first_s"] = t_first - t0 + age0
+    out["cpu_s"] = first_cpu
     out["run_s"] = out["first_call_s"] - out["trace"] - out["lower"] - out["compile"]
     print("RESULT " + json.dumps(out), flush=True)
 
@@ -205,14 +217,15 @@ def table(rows: list[dict]) -> str:
         return "" if x is None else f"{x:.{digits}f}"
 
     lines = ["| run | cache | jax | package | data | trace | lower | compile/read | read "
-             "| run+ | alone | first | hits | misses |",
-             "|---|---|" + "---:|" * 12]
+             "| run+ | alone | first | CPU | hits | misses |",
+             "|---|---|" + "---:|" * 13]
     for r in rows:
         lines.append(
             f"| {r['run']} | {r['cache']} | {f(r['jax_s'])} | {f(r['package_s'])} | "
             f"{f(r['data_s'])} | {f(r['trace'])} | {f(r['lower'])} | {f(r['compile'])} | "
             f"{f(r['read'])} | {f(r['run_s'])} | {f(r['alone_s'], 3)} | "
-            f"**{f(r['first_s'])}** | {r['hits']:.0f} | {r['misses']:.0f} |")
+            f"**{f(r['first_s'])}** | {f(r['cpu_s'])} | {r['hits']:.0f} | "
+            f"{r['misses']:.0f} |")
     return "\n".join(lines)
 
 

@@ -25,7 +25,6 @@ jax.config.update("jax_enable_x64", True)
 CACHE_ENV = "GESTURE_PRIMS_CACHE"
 CACHE_OFF = ("off", "0", "none", "false", "no")  # values of $GESTURE_PRIMS_CACHE, any case
 
-_ours: str | None = None  # the folder this module gave JAX, if any
 _warned = False
 
 
@@ -60,11 +59,12 @@ def enable_compilation_cache(path: str | os.PathLike | None = None) -> Path | No
 
     **Arguments:**
 
-    - `path`: the cache folder. None: `default_cache_dir()`, unless the user
-      configured JAX's cache themselves (``jax_compilation_cache_dir`` set other than
-      by this function, e.g. from ``JAX_COMPILATION_CACHE_DIR``, or
-      ``jax_enable_compilation_cache`` off), which is then left as it is. A `path`
-      given is used whatever was configured before.
+    - `path`: the cache folder. None: the cache already in use if there is one (the
+      user's own, ``jax_compilation_cache_dir`` set before, e.g. from
+      ``JAX_COMPILATION_CACHE_DIR``, or the one this function turned on), else
+      `default_cache_dir()`; nothing where the user turned
+      ``jax_enable_compilation_cache`` off. A `path` given is used whatever was
+      configured before.
 
     Every compilation is cached in a folder of ours, however short or small
     (`jax_persistent_cache_min_compile_time_secs` 0 and
@@ -77,15 +77,15 @@ def enable_compilation_cache(path: str | os.PathLike | None = None) -> Path | No
     **Returns:** the cache folder in use, absolute; None where no cache is on
     (disabled, or the folder is unusable).
     """
-    global _ours, _warned
+    global _warned
     from jax.experimental.compilation_cache import compilation_cache as cc
 
     current = jax.config.jax_compilation_cache_dir
     if path is None:
         if not jax.config.jax_enable_compilation_cache:
             return None  # turned off by the user
-        if current is not None and current != _ours:
-            return Path(current)  # the user's own cache
+        if current is not None:
+            return Path(current)  # the user's own cache, or ours already on
     try:
         folder = default_cache_dir() if path is None else Path(path).expanduser()
         if folder is None:
@@ -105,7 +105,6 @@ def enable_compilation_cache(path: str | os.PathLike | None = None) -> Path | No
         if current is not None:
             cc.reset_cache()  # the cache object keeps its folder once it is first used
         jax.config.update("jax_compilation_cache_dir", str(folder))
-    _ours = str(folder)
     jax.config.update("jax_enable_compilation_cache", True)
     jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
     jax.config.update("jax_persistent_cache_min_entry_size_bytes", -1)

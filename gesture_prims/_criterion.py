@@ -193,7 +193,7 @@ def criterion(
     - `mean`: mean trajectory `m`, shape `(..., N, D)`, degrees.
     - `recon`: reconstruction `c`, shape `(..., N, D)`, degrees.
     - `beta`: density, shape `(..., N, D)` (see `density_weights`).
-    - `weights`: `w`, D non-negative numbers summing to 1; default 0.25 each.
+    - `weights`: `w`, D non-negative numbers summing to 1; default (None) `1/D` each.
 
     **Returns:** `lambda`, shape `(..., N)`.
     """

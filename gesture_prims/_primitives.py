@@ -152,7 +152,8 @@ def find_primitives(
       its options, see `Gradient`); ``"exhaustive"`` (the optimum over all sample
       subsets at every k; small problems only).
     - `boundary`: reconstruction spline boundary, ``"natural"`` or ``"not-a-knot"``.
-    - `weights`: the criterion's per-angle weights `w`, summing to 1 (eq. 11).
+    - `weights`: the criterion's per-angle weights `w`, `D` numbers summing to 1
+      (eq. 11); None (default): `1/D` each, D taken from `mean` (0.25 for one limb).
     - `threshold`: stop as soon as E falls below this (E with 0 primitives
       included); `n_used` then says how many primitives were used.
     - `solver`, `n_starts`, `seed`: for ``"gradient"``, shorthands for

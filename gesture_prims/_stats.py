@@ -7,11 +7,11 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
-from jaxtyping import Array, Float
+from jaxtyping import Array, Bool, Float
 
 from . import _jax  # noqa: F401  (float64)
 from ._errors import InputError
-from ._validate import check_bool, check_number, float_array, is_traced
+from ._validate import as_array, check_bool, check_number, float_array, is_traced
 
 DensityKind = Literal["det", "diag", "none"]
 EPS = 1e-9
@@ -29,8 +29,8 @@ class TrajectoryStats(eqx.Module):
 
 
 @jax.jit
-def align_periods(x: Float[Array, "... R N D"], period: Float[Array, " D"]
-                  ) -> Float[Array, "... R N D"]:
+def align_periods(x: Float[Array, "... R N D"], period: Float[Array, " D"],
+                  valid: Bool[Array, "... R"] | None = None) -> Float[Array, "... R N D"]:
     """Shift each repetition of each periodic angle by whole periods toward the others.
 
     Repetition r of angle i (period `P_i > 0`) moves by `n_ri * P_i`, the whole number
@@ -40,24 +40,66 @@ def align_periods(x: Float[Array, "... R N D"], period: Float[Array, " D"]
     whole periods beforehand comes out the same.
 
     - `x`: `(..., R, N, D)` degrees; `period`: `(D,)` degrees, 0 for "not periodic".
+    - `valid`: `(..., R)` the repetitions present (None: all); the circular mean is over
+      those alone, and the others (padding) come back as they are.
     """
     periodic = period > 0
     p = jnp.where(periodic, period, 1.0)
-    mu = jnp.mean(x, axis=-2, keepdims=True)  # (..., R, 1, D)
+    w = (jnp.ones(x.shape[:-2], x.dtype) if valid is None else valid.astype(x.dtype)
+         )[..., None, None]  # (..., R, 1, 1)
+    mu = jnp.mean(jnp.where(w > 0, x, 0.0), axis=-2, keepdims=True)  # (..., R, 1, D)
     phase = 2 * jnp.pi * mu / p
-    centre = jnp.arctan2(jnp.mean(jnp.sin(phase), axis=-3, keepdims=True),
-                         jnp.mean(jnp.cos(phase), axis=-3, keepdims=True)) * p / (2 * jnp.pi)
+    count = jnp.sum(w, axis=-3, keepdims=True)
+    centre = jnp.arctan2(jnp.sum(w * jnp.sin(phase), axis=-3, keepdims=True) / count,
+                         jnp.sum(w * jnp.cos(phase), axis=-3, keepdims=True) / count
+                         ) * p / (2 * jnp.pi)
     turns = jnp.round((centre - mu) / p)
-    return x + jnp.where(periodic, turns * p, 0.0)
+    return x + jnp.where(periodic & (w > 0), turns * p, 0.0)
 
 
 @jax.jit
 def _stats(x: Float[Array, "... R N D"], period: Float[Array, " D"]) -> TrajectoryStats:
-    x = align_periods(x, period)
-    mean = jnp.mean(x, axis=-3)
-    dev = x - mean[..., None, :, :]
-    cov = jnp.einsum("...rni,...rnj->...nij", dev, dev) / (x.shape[-3] - 1)
+    """Mean and covariance over the repetitions present: a repetition entirely NaN is
+    padding (a gesture with fewer repetitions than the batch's `R`) and counts for
+    nothing; each gesture's divisors are its own count `R_g` and `R_g - 1`."""
+    valid = ~jnp.all(jnp.isnan(x), axis=(-2, -1))  # (..., R)
+    x = align_periods(x, period, valid)
+    w = valid.astype(x.dtype)[..., None, None]
+    x = jnp.where(w > 0, x, 0.0)
+    count = jnp.sum(w, axis=-3)  # (..., 1, 1)
+    mean = jnp.sum(x, axis=-3) / count
+    dev = (x - mean[..., None, :, :]) * w
+    cov = jnp.einsum("...rni,...rnj->...nij", dev, dev) / (count - 1)[..., None]
     return TrajectoryStats(mean=mean, cov=cov)
+
+
+def repetition_counts(x: np.ndarray, name: str = "X") -> np.ndarray:
+    """The repetitions present per gesture of NaN-padded repetitions `x` `(..., R, N, D)`:
+    `(...)` int, the repetitions that hold numbers. A repetition entirely NaN is padding
+    (a dataset's gestures with fewer than `R` repetitions, `gesture_prims.io`); one that
+    is NaN (or infinite) in some values only is an `InputError` naming it: missing
+    samples are not padding (drop the repetition or interpolate them)."""
+    x = np.asarray(x)
+    if x.ndim < 3 or x.dtype.kind not in "fc":
+        return np.full(x.shape[:-3], x.shape[-3] if x.ndim >= 3 else 0)
+    flat = x.reshape(x.shape[:-2] + (-1,))
+    padding = np.isnan(flat).all(axis=-1)
+    bad = ~np.isfinite(flat) & ~padding[..., None]
+    if np.any(bad):
+        first = tuple(int(i) for i in np.argwhere(bad)[0])
+        rep = first[:-1]
+        n_bad = int(bad[rep].sum())
+        j = first[-1]
+        where = f"repetition {rep[-1]}" + (
+            f" of gesture {rep[0] if len(rep) == 2 else rep[:-1]}" if len(rep) > 1 else "")
+        raise InputError(
+            f"{name}: {n_bad} value(s) are NaN or infinite in {where} (first at sample "
+            f"{j // x.shape[-1]}, angle {j % x.shape[-1]}), not all of its {flat.shape[-1]}: "
+            "expected finite numbers, or a repetition entirely NaN (the padding of a "
+            "gesture with fewer repetitions); drop the repetition or interpolate the "
+            "missing samples"
+        )
+    return np.sum(~padding, axis=-1)
 
 
 def check_period(period, d: int) -> np.ndarray:
@@ -109,7 +151,9 @@ def trajectory_stats(
     **Returns:** a `TrajectoryStats` with `.mean` `(..., N, D)` and `.cov`
     `(..., N, D, D)` (ddof = 1).
     """
-    x = float_array("X", x, 3, "(..., R, N, D)")
+    if not is_traced(x):  # NaN padding allowed; NaN or inf inside a repetition is not
+        repetition_counts(as_array("X", x, "(..., R, N, D)"))
+    x = float_array("X", x, 3, "(..., R, N, D)", allow_nan=True)
     allow_singular = check_bool("allow_singular", allow_singular)
     if not is_traced(x):
         r, n, d = x.shape[-3:]
@@ -118,20 +162,36 @@ def trajectory_stats(
                              f"D >= 1 angles, got shape {x.shape}")
     per = check_period(period, x.shape[-1])
     if not is_traced(x):
-        if r < 2:
-            raise InputError(
-                f"X: {r} repetition(s) along axis -3 of shape {x.shape}; the covariance "
-                "(ddof = 1) needs at least 2, and a full-rank one D + 1"
-            )
-        if r < d + 1 and not allow_singular:
-            raise InputError(
-                f"X: {r} repetitions of {d} angles (shape {x.shape}) give a singular "
-                f"covariance (rank at most {r - 1} < {d}): its determinant is 0 and the "
-                f"density is then set by the regularisation eps = {EPS:g} alone. Record at "
-                f"least {d + 1} repetitions, or pass allow_singular=True if eps is meant to "
-                "make it usable"
-            )
+        counts = repetition_counts(np.asarray(x))
+        _check_counts(counts, x.shape, allow_singular)
     return _stats(jnp.asarray(x), jnp.asarray(per, dtype=x.dtype))
+
+
+def _check_counts(counts: np.ndarray, shape: tuple[int, ...], allow_singular: bool) -> None:
+    """Raise `InputError` unless every gesture has at least 2 repetitions present (`D + 1`
+    unless `allow_singular`); `counts` `(...)` from `repetition_counts`, `shape` X's."""
+    r, d = shape[-3], shape[-1]
+    counts = np.asarray(counts).reshape(-1)
+    batch = shape[:-3]
+    g = int(np.argmin(counts)) if counts.size else 0
+    fewest = int(counts[g]) if counts.size else r
+    where = ""
+    if fewest < r:  # a gesture of the batch with NaN padding
+        at = tuple(int(i) for i in np.unravel_index(g, batch))
+        where = f" (gesture {at[0] if len(at) == 1 else at}, the rest NaN padding)"
+    if fewest < 2:
+        raise InputError(
+            f"X: {fewest} repetition(s){where} along axis -3 of shape {shape}; the "
+            "covariance (ddof = 1) needs at least 2, and a full-rank one D + 1"
+        )
+    if fewest < d + 1 and not allow_singular:
+        raise InputError(
+            f"X: {fewest} repetitions{where} of {d} angles (shape {shape}) give a singular "
+            f"covariance (rank at most {fewest - 1} < {d}): its determinant is 0 and the "
+            f"density is then set by the regularisation eps = {EPS:g} alone. Record at "
+            f"least {d + 1} repetitions, or pass allow_singular=True if eps is meant to "
+            "make it usable"
+        )
 
 
 @functools.partial(jax.jit, static_argnames="kind")

@@ -608,6 +608,35 @@ def _check_settings(method, density, shrinkage, min_std, reject_quantile, reject
         raise InputError(f"none_label: {none_label!r} is also a class name; choose another")
 
 
+def _unpad(x, labels, groups):
+    """`fit`'s input as repetitions `(M, N, D)`: `x` as it is, or a dataset's NaN-padded
+    `X` `(G, R, N, D)` (`gesture_prims.io`) with `labels` one per gesture, unpadded to the
+    repetitions present (gesture by gesture, in row order) with each one's label; `groups`
+    then per row of `X` `(G, R)` (padding entries ignored) or per repetition present."""
+    from .._stats import repetition_counts
+
+    arr = as_array("X", x, "(M, N, D) or (G, R, N, D)")
+    if arr.ndim != 4:
+        return x, labels, groups
+    repetition_counts(arr)  # NaN inside a repetition is an error; all NaN is padding
+    g, r = arr.shape[:2]
+    present = ~np.all(np.isnan(arr), axis=(2, 3)) if arr.dtype.kind == "f" else \
+        np.ones((g, r), bool)
+    names = [str(v) for v in np.asarray(labels).reshape(-1).tolist()]
+    if len(names) != g:
+        raise InputError(f"labels: X of shape {arr.shape} is G = {g} padded gestures; "
+                         f"expected one label per gesture, got {len(names)}")
+    flat_labels = [names[gi] for gi in range(g) for _ in range(int(present[gi].sum()))]
+    if groups is not None:
+        ga = np.asarray(groups)
+        if ga.shape == (g, r):
+            groups = ga[present]
+        elif ga.ndim != 1 or len(ga) != len(flat_labels):
+            raise InputError(f"groups: expected one group per row of X {(g, r)} or per "
+                             f"repetition present ({len(flat_labels)}), got shape {ga.shape}")
+    return arr[present], flat_labels, groups
+
+
 def _check_x(x) -> np.ndarray:
     x = float_array("X", x, 3, "(M, N, D)")
     if x.ndim != 3:
@@ -684,8 +713,11 @@ def fit(
     **Arguments:**
 
     - `x`: `(M, N, D)` training repetitions resampled to N samples (`resample_many`),
-      degrees.
-    - `labels`: `(M,)` class name of each repetition (str); at least 2 per class.
+      degrees; or a dataset's `X` `(G, R, N, D)`, gestures of different repetition
+      counts padded with NaN repetitions (`gesture_prims.io.Dataset.X`), the same as its
+      repetitions present given as `(M, N, D)`.
+    - `labels`: `(M,)` class name of each repetition (str); at least 2 per class. With
+      `x` `(G, R, N, D)`: `(G,)`, one per gesture (`Dataset.names`).
     - `n_primitives`: K, primitives per class; `at_k(k)` gives any k <= K from the same
       placement (`Primitives.times_per_k`).
     - `method`: placement, ``"greedy"``, ``"local"``, ``"gradient"``, ``"exhaustive"``
@@ -699,7 +731,8 @@ def fit(
     - `shrinkage`: `s` in [0, 1], shrinkage of each covariance toward its diagonal.
     - `min_std`: degrees, a standard deviation floor added to every angle's variance.
     - `groups`: `(M,)` subject of each repetition, or None: the reject thresholds are then
-      calibrated leave-one-subject-out (else leave-one-repetition-out).
+      calibrated leave-one-subject-out (else leave-one-repetition-out). With `x`
+      `(G, R, N, D)`: `(G, R)`, or one per repetition present.
     - `reject_quantile`, `reject_scale`: the threshold of class c is `reject_scale` times
       this quantile of its held-out own-class distances; `reject_scale=inf` never rejects.
     - `none_label`: the answer for a motion unlike every class.
@@ -724,6 +757,7 @@ def fit(
     """
     from ._learn import _group_codes, check_learned, learn_times
 
+    x, labels, groups = _unpad(x, labels, groups)
     x = _check_x(x)
     classes, train, weight, fold, subject = _group_classes(x, labels, groups)
     neighbours = _check_neighbours(neighbours, weight)
@@ -779,6 +813,7 @@ def fit_trajectory(
     Arguments as for `fit`; `tolerance` defaults to 0 (the plain per-sample distance
     averaged over the N samples).
     """
+    x, labels, groups = _unpad(x, labels, groups)
     x = _check_x(x)
     classes, train, weight, fold, subject = _group_classes(x, labels, groups)
     _check_settings("local", "none", shrinkage, min_std, reject_quantile, reject_scale,

@@ -3,28 +3,116 @@ package's functions. Bad input prints one line on stderr and exits with status 2
 
 import argparse
 import os
+import re
 import sys
 import time
+import zipfile
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from ._errors import InputError
 
+EXPECTED_INPUT = ("expected a dataset folder (holding dataset.npz), its dataset.npz, or an "
+                  ".npz holding an array X (G, R, N, D) or (R, N, D), degrees")
 
-def _load_repetitions(path: Path) -> np.ndarray:
-    if not path.is_file():
-        raise InputError(f"{path}: no such file; expected an .npz with an array 'X'")
+
+@dataclass
+class _Input:
+    """What `gesture-prims primitives` read: `x` `(G, R, N, D)` degrees, NaN-padded
+    repetitions for gestures with fewer than R; `names` (G gesture names, or None); the
+    limb set (None where unknown: a plain .npz)."""
+
+    x: np.ndarray
+    names: list[str] | None
+    limbs: tuple[str, ...] | None
+
+
+def _what_file(path: Path) -> str:
+    """What a file that is not a zip archive looks like, in words, for the message."""
+    with open(path, "rb") as f:
+        head = f.read(4096)
+    text = head.lstrip(b"\xef\xbb\xbf").lstrip()
+    if text.upper().startswith(b"HIERARCHY"):
+        return "a BVH file (motion capture), not an .npz archive"
+    try:
+        first = text.decode("utf-8").splitlines()[0] if text else ""
+    except UnicodeDecodeError:
+        first = ""
+    if path.suffix.lower() in (".csv", ".tsv") or first.count(",") >= 2 or \
+            first.count(" ") >= 2 and all(c in "0123456789.-+eE \r" for c in first):
+        return "a CSV file (text), not an .npz archive"
+    if not head:
+        return "an empty file, not an .npz archive"
+    return "not an .npz archive (a zip of arrays)"
+
+
+def _read_npz(path: Path) -> dict[str, np.ndarray]:
+    """Every array of the .npz `path`, read with `allow_pickle=False`."""
+    if not zipfile.is_zipfile(path):
+        hint = " (build a dataset from it first)" if "CSV" in (w := _what_file(path)) or \
+            "BVH" in w else ""
+        raise InputError(f"{path}: {w}{hint}; {EXPECTED_INPUT}")
     try:
         with np.load(path, allow_pickle=False) as data:
-            names = list(data.keys())
-            if "X" in names:
-                return np.asarray(data["X"])
-            if len(names) == 1:
-                return np.asarray(data[names[0]])
-    except (OSError, ValueError) as err:
-        raise InputError(f"{path}: not a readable .npz file ({err})") from None
-    raise InputError(f"{path}: expected an array named 'X' of shape (G, R, N, D), found {names}")
+            return {k: np.asarray(data[k]) for k in data.files}
+    except ValueError as err:
+        if "pickle" in str(err).lower() or "object" in str(err).lower():
+            raise InputError(f"{path}: holds object arrays, which are never unpickled; "
+                             "expected plain numeric arrays (X (G, R, N, D), degrees, and "
+                             "gesture names as strings)") from None
+        raise InputError(f"{path}: not a readable .npz archive ({err}); "
+                         f"{EXPECTED_INPUT}") from None
+    except (OSError, EOFError, zipfile.BadZipFile) as err:
+        raise InputError(f"{path}: not a readable .npz archive ({err}); "
+                         f"{EXPECTED_INPUT}") from None
+
+
+def _load_repetitions(path: Path) -> _Input:
+    """The repetitions of `gesture-prims primitives`' input `path`: a dataset folder
+    (`gesture_prims.io.load_dataset`, with its checks, names and limbs), a folder holding
+    only dataset.npz, or an .npz with an array X (else its one array); names from its
+    `names` array where it has one. X `(R, N, D)` is one gesture."""
+    from .io._dataset import DATA_FILE, META_FILE, load_dataset
+
+    if path.is_dir():
+        npz = path / DATA_FILE
+        if not npz.is_file():
+            found = sorted(p.name + ("/" if p.is_dir() else "") for p in path.iterdir())
+            listing = ", ".join(found[:8]) + (f", ... ({len(found)} in all)"
+                                              if len(found) > 8 else "") or "nothing"
+            raise InputError(f"{path}: a folder without {DATA_FILE} (found: {listing}); "
+                             f"{EXPECTED_INPUT}")
+    elif path.exists():
+        npz = path
+    else:
+        raise InputError(f"{path}: no such file or folder; {EXPECTED_INPUT}")
+    arrays = _read_npz(npz)  # what the file is, before the dataset's own checks
+    if npz.name == DATA_FILE and (npz.parent / META_FILE).is_file():
+        ds = load_dataset(npz.parent)
+        return _Input(np.asarray(ds.X), list(ds.names), ds.limbs)
+    if "X" in arrays:
+        x = arrays["X"]
+    elif len(arrays) == 1:
+        x = next(iter(arrays.values()))
+    else:
+        raise InputError(f"{npz}: no array named 'X' among {sorted(arrays)}; "
+                         f"{EXPECTED_INPUT}")
+    if x.dtype.kind not in "fiu":
+        raise InputError(f"{npz}: X has dtype {x.dtype}; expected real numbers (degrees)")
+    if x.ndim == 3:
+        x = x[None]
+    if x.ndim != 4:
+        raise InputError(f"{npz}: X must have shape (G, R, N, D) or (R, N, D), got {x.shape}")
+    names = None
+    if "names" in arrays and "X" in arrays:
+        raw = arrays["names"]
+        if raw.dtype.kind not in "US" or raw.shape != (x.shape[0],):
+            raise InputError(f"{npz}: names has shape {raw.shape} and dtype {raw.dtype}; "
+                             f"expected {x.shape[0]} gesture names (strings)")
+        names = [str(v) for v in raw.tolist()]
+    return _Input(x.astype(np.float64), names, None)
 
 
 def _process_age() -> float:
@@ -54,37 +142,66 @@ def _use_devices(args: argparse.Namespace) -> None:
 def _cmd_primitives(args: argparse.Namespace) -> int:
     from . import density_weights, find_primitives, reconstruct, trajectory_stats
     from ._files import write_json_atomic
+    from ._primitives import method_options
+    from ._stats import repetition_counts
+    from .kinematics import limb_periods
 
-    x = _load_repetitions(Path(args.input))
-    if x.ndim == 3:
-        x = x[None]
-    if x.ndim != 4:
-        raise InputError(
-            f"{args.input}: X must have shape (G, R, N, D) or (R, N, D), got {x.shape}"
-        )
-    stats = trajectory_stats(x)
+    method, options = method_options(args.method, args.solver, args.n_starts, args.seed)
+    data = _load_repetitions(Path(args.input))
+    x = data.x
+    period = limb_periods(data.limbs) if data.limbs is not None else None
+    try:
+        counts = repetition_counts(x)
+        stats = trajectory_stats(x, period=period, allow_singular=args.allow_singular)
+    except InputError as err:  # name the gesture where the input has names
+        raise InputError(f"{args.input}: {_named(err, data.names)}") from None
     beta = density_weights(stats.cov, args.density)
-    res = find_primitives(stats.mean, beta, args.k, method=args.method, boundary=args.boundary)
+    res = find_primitives(stats.mean, beta, args.k, method=options if method == "gradient"
+                          else method, boundary=args.boundary, threshold=args.threshold)
     recon = reconstruct(stats.mean, res.times, boundary=args.boundary)
     rms = np.sqrt(np.mean((np.asarray(stats.mean) - np.asarray(recon)) ** 2, axis=(-2, -1)))
     out = {
         "input": str(args.input),
-        "method": args.method,
+        "method": method,
         "density": args.density,
         "boundary": args.boundary,
+        "k": args.k,
+        "threshold": args.threshold,
+        "period": [p or 0.0 for p in period] if period is not None else None,
+        "limbs": list(data.limbs) if data.limbs is not None else None,
+        "shape": list(x.shape),
         "gestures": [
             {
+                **({"name": data.names[g]} if data.names is not None else {}),
+                "repetitions": int(counts[g]),
                 "indices": np.asarray(res.indices[g]).tolist(),
-                "times": np.asarray(res.times[g]).tolist(),
-                "error_curve": np.asarray(res.error_curve[g]).tolist(),
+                "times": _json_floats(res.times[g]),
+                "error_curve": _json_floats(res.error_curve[g]),
                 "rms_degrees": float(rms[g]),
             }
             for g in range(x.shape[0])
         ],
     }
+    if method == "gradient":
+        out["gradient"] = {"solver": options.solver, "n_starts": options.n_starts,
+                           "seed": options.seed}
     path = write_json_atomic(Path(args.out) / "primitives.json", out)
     print(path)
     return 0
+
+
+def _json_floats(a) -> list:
+    """`a` as a list of floats, None for NaN (past `n_used` with a threshold)."""
+    return [None if np.isnan(v) else float(v) for v in np.asarray(a, dtype=float).tolist()]
+
+
+def _named(err: InputError, names: list[str] | None) -> str:
+    """`err`'s message with "gesture 3" followed by the gesture's name where known."""
+    text = str(err)
+    if names is None:
+        return text
+    return re.sub(r"gesture (\d+)\b", lambda m: f"gesture {m.group(1)} ({names[int(m.group(1))]!r})"
+                  if int(m.group(1)) < len(names) else m.group(0), text)
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
@@ -144,6 +261,9 @@ def _cmd_reprocess(args: argparse.Namespace) -> int:
 
 def build_parser() -> argparse.ArgumentParser:
     from . import __version__
+    from ._exhaustive import MAX_SUBSETS
+    from ._gradient import SOLVERS
+    from ._primitives import METHODS
     from .ingest._cli import add_commands as add_ingest_commands
     from .recognition._cli import add_commands as add_recognition_commands
     from .simulate._cli import add_commands as add_simulate_commands
@@ -155,14 +275,38 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True)
     p = sub.add_parser(
         "primitives",
-        help="primitives of resampled repetitions in an .npz (array X, shape (G, R, N, D))",
+        help="primitives of resampled repetitions: a dataset or an .npz (X, (G, R, N, D))",
+        description="Primitives of every gesture of a dataset (a folder holding dataset.npz, "
+                    "or the file) or of an .npz holding X (G, R, N, D) or (R, N, D), degrees. "
+                    "Gestures with fewer repetitions than R are padded with NaN repetitions "
+                    "(as datasets are); weights are 1/D per angle. Writes OUT/primitives.json.",
     )
-    p.add_argument("input", help=".npz file holding X (G, R, N, D) or (R, N, D), degrees")
+    p.add_argument("input", help="dataset folder, its dataset.npz, or an .npz holding X")
     p.add_argument("--out", required=True, help="output folder (primitives.json is written there)")
-    p.add_argument("-k", "--k", type=int, default=10, help="number of primitives (default 10)")
-    p.add_argument("--method", choices=["greedy", "local"], default="local")
-    p.add_argument("--density", choices=["det", "diag", "none"], default="det")
-    p.add_argument("--boundary", choices=["natural", "not-a-knot"], default="natural")
+    p.add_argument("-k", "--k", type=int, default=10,
+                   help="number of primitives K, default %(default)s (E is reported for 0..K); "
+                        "exhaustive: at most "
+                        f"{MAX_SUBSETS:,} subsets over k = 1..K (K <= 3 at N = 100)")
+    p.add_argument("--method", choices=list(METHODS), default="local",
+                   help="greedy (paper section 6), local (greedy + one-step local moves, "
+                        "section 6.1), gradient (local refined over continuous times), "
+                        "exhaustive (the optimum at every k, small K only); default %(default)s")
+    p.add_argument("--density", choices=["det", "diag", "none"], default="det",
+                   help="density beta: det |C + eps I|^(-1/2), diag 1/C_ii, none 1; default "
+                        "%(default)s")
+    p.add_argument("--boundary", choices=["natural", "not-a-knot"], default="natural",
+                   help="reconstruction spline boundary (default %(default)s)")
+    p.add_argument("--threshold", type=float, default=None,
+                   help="stop at the first k whose E is below this (default: all K)")
+    p.add_argument("--allow-singular", action="store_true",
+                   help="accept gestures with fewer than D + 1 repetitions (singular "
+                        "covariance; only eps makes the det density finite)")
+    g = p.add_argument_group("gradient options (--method gradient only)")
+    g.add_argument("--n-starts", type=int, default=None, metavar="S",
+                   help="starts per k, the local solution first (default 8)")
+    g.add_argument("--solver", choices=list(SOLVERS), default=None,
+                   help="optimistix solver (default levenberg-marquardt)")
+    g.add_argument("--seed", type=int, default=None, help="seed of the random starts (default 0)")
     p.set_defaults(func=_cmd_primitives)
     p = sub.add_parser("run", help="run an experiment config through the whole chain")
     p.add_argument("config", help="TOML config (see configs/)")

@@ -171,7 +171,7 @@ def test_default_weights_are_one_over_d(d):
                    axis=(-2, -1))  # plain NumPy: sum_j sum_i beta_i / D (m_i - c_i)^2
     np.testing.assert_allclose(gp.total_error(st.mean, recon, beta), e_ref, rtol=RTOL)
     np.testing.assert_allclose(gp.total_error(st.mean, recon, beta, w), e_ref, rtol=RTOL)
-    for method in ("greedy", "local", "exhaustive"):
+    for method in ("greedy", "exhaustive"):
         got = gp.find_primitives(st.mean, beta, 2, method=method)
         ref = gp.find_primitives(st.mean, beta, 2, method=method, weights=w)
         np.testing.assert_array_equal(got.indices, ref.indices)

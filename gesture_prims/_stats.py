@@ -93,8 +93,9 @@ def repetition_counts(x: np.ndarray, name: str = "X") -> np.ndarray:
         where = f"repetition {rep[-1]}" + (
             f" of gesture {rep[0] if len(rep) == 2 else rep[:-1]}" if len(rep) > 1 else "")
         raise InputError(
-            f"{name}: {n_bad} value(s) are NaN or infinite in {where} (first at sample "
-            f"{j // x.shape[-1]}, angle {j % x.shape[-1]}), not all of its {flat.shape[-1]}: "
+            f"{name}: {n_bad} value(s) are NaN or infinite in {where} (first at index "
+            f"{rep + (j // x.shape[-1], j % x.shape[-1])}: sample {j // x.shape[-1]}, angle "
+            f"{j % x.shape[-1]}), not all of its {flat.shape[-1]}: "
             "expected finite numbers, or a repetition entirely NaN (the padding of a "
             "gesture with fewer repetitions); drop the repetition or interpolate the "
             "missing samples"

@@ -103,7 +103,8 @@ def test_a_repetition_nan_in_part_is_an_error(ragged):
     bad = padded.copy()
     bad[1, 2, 3, 1] = np.nan
     with pytest.raises(gp.InputError, match=r"X: 1 value\(s\) are NaN or infinite in "
-                       r"repetition 2 of gesture 1 \(first at sample 3, angle 1\), not all"):
+                       r"repetition 2 of gesture 1 \(first at index \(1, 2, 3, 1\): sample 3, "
+                       r"angle 1\), not all"):
         gp.trajectory_stats(bad)
     bad = padded.copy()
     bad[0, 6, 3:, :] = np.nan  # the last repetition cut short: not padding either

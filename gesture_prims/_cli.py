@@ -51,9 +51,9 @@ def _what_file(path: Path) -> str:
 def _read_npz(path: Path) -> dict[str, np.ndarray]:
     """Every array of the .npz `path`, read with `allow_pickle=False`."""
     if not zipfile.is_zipfile(path):
-        hint = " (build a dataset from it first)" if "CSV" in (w := _what_file(path)) or \
-            "BVH" in w else ""
-        raise InputError(f"{path}: {w}{hint}; {EXPECTED_INPUT}")
+        what = _what_file(path)
+        hint = " (build a dataset from it first)" if "CSV" in what or "BVH" in what else ""
+        raise InputError(f"{path}: {what}{hint}; {EXPECTED_INPUT}")
     try:
         with np.load(path, allow_pickle=False) as data:
             return {k: np.asarray(data[k]) for k in data.files}

@@ -138,7 +138,13 @@ def trajectory_stats(
 
     - `x`: repetitions resampled to a common grid, shape `(..., R, N, D)`: any
       leading batch axes (gestures), `R` repetitions, `N` samples on
-      `t_j = j / (N - 1)`, `D` angles in degrees.
+      `t_j = j / (N - 1)`, `D` angles in degrees. Gestures of a batch with fewer than
+      `R` repetitions are padded with repetitions entirely NaN (as a saved dataset's
+      `X` is, `gesture_prims.io`), anywhere along the axis: each gesture's mean and
+      covariance are over its own `R_g` repetitions present (divisors `R_g` and
+      `R_g - 1`), the same as for that gesture alone. A repetition NaN in some values
+      only is an error (`repetition_counts`); each gesture needs 2 repetitions, `D + 1`
+      unless `allow_singular`.
     - `period`: None (no angle is periodic) or `D` entries, each the angle's period in
       degrees or None: `gesture_prims.kinematics.limb_periods(limbs)` gives 360 for
       every twist. Each repetition of a periodic angle is first shifted by the whole

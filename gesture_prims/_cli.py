@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 
 from ._errors import InputError
+from ._progress import Progress
 
 
 def _load_repetitions(path: Path) -> np.ndarray:
@@ -88,7 +89,7 @@ def _cmd_primitives(args: argparse.Namespace) -> int:
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
-    from ._config import load_config
+    from ._config import load_config, variant_plan
     from ._parallel import enable_compilation_cache
     from ._run import run_experiment
 
@@ -98,8 +99,12 @@ def _cmd_run(args: argparse.Namespace) -> int:
     out = Path(args.out) if args.out else Path("runs") / Path(args.config).stem
     start = time.perf_counter()
     launched = start - _process_age()
+    variants = {f"{m}/{d}" for m, d, _ in variant_plan(cfg)}
+    # what a Ctrl-C line counts: the variants placed (each kept in OUT/.checkpoints/run)
+    args.progress = Progress("variants", len(variants), kept=f"{out}/.checkpoints/run/")
 
     def progress(step: str, seconds: float) -> None:
+        args.progress.done += step.split(" ")[0] in variants
         print(f"  {step}: {seconds:.2f} s ({time.perf_counter() - launched:.1f} s after "
               "the process started)", flush=True)
 
@@ -135,7 +140,8 @@ def _cmd_reprocess(args: argparse.Namespace) -> int:
         Config(), args.overrides)
     _use_devices(args)
     enable_compilation_cache(args.cache_dir)
-    summary = reprocess(Path(args.input), Path(args.out), cfg)
+    args.progress = Progress("inputs", kept=f"{args.out}/")
+    summary = reprocess(Path(args.input), Path(args.out), cfg, progress=args.progress)
     files = f", {len(summary['bad_files'])} file(s) skipped" if summary["bad_files"] else ""
     print(f"{len(summary['done'])} processed, {len(summary['skipped'])} up to date, "
           f"{len(summary['failed'])} failed{files}; outputs in {args.out}/")
@@ -173,8 +179,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--host-devices", type=int, default=None, metavar="N",
                    help="split the CPU into N XLA devices and shard the gestures over them "
                         "(accelerators: all local devices are used anyway)")
-    p.add_argument("overrides", nargs="*", metavar="key=value",
-                   help="config overrides, e.g. primitives.k_max=6")
+    # default=[]: optional (argparse counts a "*" positional without one as required)
+    p.add_argument("overrides", nargs="*", default=[], metavar="key=value",
+                   help="config overrides, TOML values, e.g. primitives.k_max=6 "
+                        "'primitives.methods=[\"greedy\",\"local\"]'")
     p.set_defaults(func=_cmd_run)
     p = sub.add_parser("reprocess", help="every recording set or dataset under a folder")
     p.add_argument("input", help="folder searched for recordings, recording sets, datasets")
@@ -184,7 +192,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--host-devices", type=int, default=None, metavar="N",
                    help="split the CPU into N XLA devices and shard the gestures over them "
                         "(accelerators: all local devices are used anyway)")
-    p.add_argument("overrides", nargs="*", metavar="key=value", help="config overrides")
+    p.add_argument("overrides", nargs="*", default=[], metavar="key=value",
+                   help="config overrides, TOML values, as for run")
     p.set_defaults(func=_cmd_reprocess)
     add_ingest_commands(sub)
     add_simulate_commands(sub)
@@ -201,8 +210,15 @@ def main(argv: list[str] | None = None) -> int:
         args.overrides = [*args.overrides, *extra]
     elif extra:
         parser.error(f"unrecognized arguments: {' '.join(extra)}")
+    args.progress = None  # a long command's count of what it finished, for a Ctrl-C
     try:
         return args.func(args)
+    except KeyboardInterrupt:
+        # Ctrl-C: one line, no traceback; what was finished is kept (atomic writes,
+        # checkpoints), so the command rerun resumes
+        done = f"; {args.progress.summary()}, rerun to resume" if args.progress else ""
+        print(f"\rgesture-prims {args.command}: interrupted{done}", file=sys.stderr)
+        return 130
     except (InputError, OSError) as err:
         print(f"gesture-prims {args.command}: error: {err}", file=sys.stderr)
         return 2

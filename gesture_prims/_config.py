@@ -8,7 +8,9 @@ through the same checks of each key; the file and all its overrides are merged
 first and the values are then checked together, so overrides that are only valid
 together (``resampling.n=8 primitives.k_max=6``: the default k_max is 10) are
 accepted. A value is read as a TOML value, or as a string when it is not one
-(``dataset.source=msrc12``).
+(``dataset.source=msrc12``); a list is TOML's, quoted in the shell
+(``'primitives.methods=["greedy", "local"]'``), and a value of the wrong type is an
+error showing the key's type and the TOML to write.
 
     [dataset]       source, path, limbs, per_subject, gestures, subjects, reps, seed,
                     rate
@@ -87,8 +89,12 @@ class ResamplingConfig:
 @dataclass(frozen=True)
 class PrimitivesConfig:
     """What to place: up to `k_max` primitives for every density kind in `densities`
-    and every method in `methods`; `exhaustive_k` > 0 adds the exhaustive optimum for
-    k <= exhaustive_k; `threshold` (NaN: none) stops early; `n_starts`, `solver` for
+    and every method in `methods`, any of `find_primitives`': ``"greedy"``,
+    ``"local"``, ``"gradient"``, ``"exhaustive"`` (the optimum over all sample subsets:
+    refused with a `ConfigError` naming the limit when its subsets for k = 1..k_max at
+    N samples exceed `MAX_SUBSETS`, e.g. k_max > 4 at N = 100); `exhaustive_k` > 0
+    adds the exhaustive optimum for k <= exhaustive_k where `methods` has no
+    ``"exhaustive"``; `threshold` (NaN: none) stops early; `n_starts`, `solver` for
     the gradient method; `weights`: one per angle summing to 1, empty for `1/D` each.
     `allow_singular`: a gesture with fewer than `D + 1` repetitions has a singular
     covariance, so its ``"det"`` density would be set by `eps` alone; false (the
@@ -143,12 +149,16 @@ CHOICES = {
     ("resampling", "spacing"): ("time", "arclength"),
     ("resampling", "boundary"): ("natural", "not-a-knot"),
     ("primitives", "densities"): ("none", "det", "diag"),
-    ("primitives", "methods"): ("greedy", "local", "gradient"),
+    # every method of find_primitives (`gesture_prims._primitives.METHODS`)
+    ("primitives", "methods"): ("greedy", "local", "gradient", "exhaustive"),
     ("primitives", "boundary"): ("natural", "not-a-knot"),
     ("primitives", "solver"): ("levenberg-marquardt", "bfgs"),
 }
 TABLES = {"dataset": DatasetConfig, "resampling": ResamplingConfig,
           "primitives": PrimitivesConfig, "output": OutputConfig}
+
+
+_PLURAL = {str: "strings", int: "integers", float: "numbers", bool: "booleans"}
 
 
 def _coerce(value, kind, where: str):
@@ -157,7 +167,7 @@ def _coerce(value, kind, where: str):
     if origin is tuple:
         inner = typing.get_args(kind)[0]
         if not isinstance(value, list | tuple):
-            raise ConfigError(f"{where}: expected a list of {inner.__name__}, got {value!r}")
+            raise ConfigError(f"{where}: expected a list of {_PLURAL[inner]}, got {value!r}")
         return tuple(_coerce(v, inner, where) for v in value)
     if kind is bool:
         if not isinstance(value, bool):
@@ -254,7 +264,44 @@ def _check_values(cfg: Config, origin: str) -> Config:
         raise ConfigError(f"{origin}: [dataset] segmentation: \"tags\" needs source "
                           f"\"msrc12\" (its action points), got source {d.source!r}; "
                           "expected \"motion\"")
+    _check_exhaustive(cfg, origin)
     return cfg
+
+
+def variant_plan(cfg: Config) -> list[tuple[str, str, int]]:
+    """The variants a config places, in order: `(method, density, k)`, every method of
+    ``primitives.methods`` per density kind up to k_max, then, where `exhaustive_k` > 0
+    and the methods have no ``"exhaustive"``, the exhaustive optimum per density kind
+    up to min(k_max, exhaustive_k)."""
+    p = cfg.primitives
+    plan = [(m, kind, p.k_max) for kind in p.densities for m in p.methods]
+    if p.exhaustive_k > 0 and "exhaustive" not in p.methods:
+        plan += [("exhaustive", kind, min(p.k_max, p.exhaustive_k)) for kind in p.densities]
+    return plan
+
+
+def _check_exhaustive(cfg: Config, origin: str) -> None:
+    """``"exhaustive"`` in the methods: its subsets for k = 1..k_max at the config's N
+    within the search's limit (`_exhaustive.MAX_SUBSETS` per gesture), else an error
+    naming the limit and the largest k_max that fits. (The `exhaustive_k` variant is
+    checked where it is placed, as before.)"""
+    p, n = cfg.primitives, cfg.resampling.n
+    if "exhaustive" not in p.methods:
+        return
+    from ._exhaustive import MAX_SUBSETS, subset_count
+
+    count = subset_count(n, p.k_max)
+    if count <= MAX_SUBSETS:
+        return
+    fits = max((k for k in range(1, p.k_max) if subset_count(n, k) <= MAX_SUBSETS), default=0)
+    how = (f"k_max <= {fits} fits at N = {n}: lower primitives.k_max, or leave "
+           f"\"exhaustive\" out of methods and set primitives.exhaustive_k = {fits} for the "
+           f"optimum up to k = {fits} beside the other methods' k_max" if fits else
+           f"no k_max fits at N = {n}: lower resampling.n")
+    raise ConfigError(f"{origin}: [primitives] methods: \"exhaustive\" with k_max = "
+                      f"{p.k_max} at N = {n} evaluates {count:,} subsets of the N - 2 = "
+                      f"{n - 2} inner samples per gesture, over the exhaustive search's limit "
+                      f"of {MAX_SUBSETS:,}; {how}")
 
 
 def merge_config(raw: dict, origin: str = "<config>", base: Config | None = None) -> Config:
@@ -312,23 +359,120 @@ def load_config(path: str | Path, overrides: typing.Sequence[str] = ()) -> Confi
     return check_config(cfg, override_origin(overrides, str(path)))
 
 
-def parse_overrides(overrides: typing.Sequence[str]) -> dict[str, dict]:
+def parse_overrides(overrides: typing.Sequence[str], schema=None) -> dict[str, dict]:
     """``table.key=value`` strings as a mapping ``{table: {key: value}}`` (a later
     override of the same key wins); a value is read as TOML, or as a string when it is
-    not TOML (``dataset.source=msrc12``)."""
+    not TOML (``dataset.source=msrc12``).
+
+    `schema(table, key)` gives a key's `(type, default)` (None for a key it does not
+    know; default: the experiment tables', `override_schema`): a value of another type
+    is a `ConfigError` naming the type and showing the TOML to write, e.g.
+    ``primitives.methods=["greedy","local"]`` for ``primitives.methods=greedy,local``
+    (unknown keys are named where the mapping is applied)."""
+    schema = schema or override_schema
     raw: dict[str, dict] = {}
     for item in overrides:
         key, sep, text = item.partition("=")
         table, dot, name = key.strip().partition(".")
         if not sep or not dot or not name or not table:
             raise ConfigError(f"override {item!r}: expected table.key=value, "
-                              "e.g. primitives.k_max=6")
+                              f"e.g. primitives.k_max=6{_table_hint(key.strip(), text)}")
+        name = name.strip()
         try:
             value = tomllib.loads(f"v = {text.strip()}")["v"]
         except tomllib.TOMLDecodeError:
             value = text.strip()
-        raw.setdefault(table, {})[name.strip()] = value
+        known = schema(table, name)
+        if known is not None:
+            where = f"override {item!r}: [{table}] {name}"
+            try:
+                _coerce(value, known[0], where)
+            except ConfigError as err:
+                raise ConfigError(f"{err}; {_toml_hint(f'{table}.{name}', *known, text)}"
+                                  ) from None
+        raw.setdefault(table, {})[name] = value
     return raw
+
+
+def override_schema(table: str, key: str) -> tuple[type, object] | None:
+    """`(type, default)` of the experiment config's `table.key`, None if it has none."""
+    if table == "segmentation":
+        cls = _segment_params_type()
+    elif table in TABLES:
+        cls = TABLES[table]
+    else:
+        return None
+    hints = typing.get_type_hints(cls)
+    return (hints[key], getattr(cls(), key)) if key in hints else None
+
+
+def _table_hint(key: str, text: str) -> str:
+    """For an override without its table (``methods=[greedy]``): the table(s) that have
+    the key, with the override as it should read."""
+    tables = [t for t in (*TABLES, "segmentation") if override_schema(t, key) is not None]
+    if not tables:
+        return ""
+    kind, default = override_schema(tables[0], key)
+    example = f"{tables[0]}.{key}={_toml_example(kind, default, text)}"
+    also = f" (also a key of [{'], ['.join(tables[1:])}])" if tables[1:] else ""
+    return f"; {key} is a key of [{tables[0]}]{also}: {_quoted(example)}"
+
+
+def _toml_hint(key: str, kind, default, text: str) -> str:
+    """How an override of `key` (annotated type `kind`) should read: its type in words
+    and the TOML value, built from what was written where it can be."""
+    return (f"{key} is {_type_words(kind)}, written in TOML: "
+            f"{_quoted(f'{key}={_toml_example(kind, default, text)}')}")
+
+
+def _quoted(example: str) -> str:
+    if not any(c in example for c in "[]\"' (){}*?$"):
+        return example
+    return f"{example} (quote it in the shell: '{example}')"
+
+
+def _type_words(kind) -> str:
+    if typing.get_origin(kind) is tuple:
+        inner = typing.get_args(kind)[0]
+        return f"a list of {_PLURAL[inner]}"
+    return {bool: "true or false", int: "an integer", float: "a number",
+            str: "a string"}[kind]
+
+
+def _toml_example(kind, default, text: str) -> str:
+    """A TOML value of type `kind` from the override's `text` (``greedy,local`` ->
+    ``["greedy","local"]``), else from the key's `default`."""
+    if typing.get_origin(kind) is tuple:
+        inner = typing.get_args(kind)[0]
+        pieces = [p.strip().strip("'\"") for p in text.strip().strip("[]()").split(",")]
+        items = [_scalar_example(inner, p, None) for p in pieces if p]
+        if not items or None in items:
+            items = [_toml_value(v) for v in default] or [_scalar_example(inner, "", None)
+                                                         or _PLACEHOLDER[inner]]
+        return "[" + ",".join(items) + "]"
+    return _scalar_example(kind, text.strip().strip("'\""), default) or _PLACEHOLDER[kind]
+
+
+_PLACEHOLDER = {bool: "true", int: "1", float: "0.5", str: '"name"'}
+
+
+def _scalar_example(kind, text: str, default) -> str | None:
+    """`text` as a TOML value of type `kind` when it reads as one, else `default` as
+    TOML (None: no default)."""
+    if kind is str and text:
+        return _toml_value(text)
+    if kind is bool and text.lower() in ("true", "false"):
+        return text.lower()
+    if kind in (int, float):
+        try:
+            number = int(text) if kind is int else float(text)
+        except ValueError:
+            pass
+        else:
+            return _toml_value(number)
+    if default is None or (isinstance(default, float) and math.isnan(default)):
+        return None
+    return _toml_value(default)
 
 
 def override_origin(overrides: typing.Sequence[str], base: str = "") -> str:

@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ._config import Config, resolve_path
+from ._config import Config, resolve_path, variant_plan
 from ._errors import InputError
 from ._files import Checkpoints, content_key
 
@@ -385,6 +385,10 @@ def analyse(reps: Repetitions, cfg: Config, allow_singular: bool | None = None,
             checkpoints: Checkpoints | None = None) -> Analysis:
     """Statistics and every variant's primitives, all gestures batched per call.
 
+    The variants are `variant_plan(cfg)`'s: every method of ``primitives.methods``
+    (``"exhaustive"`` included, up to k_max) per density kind, then the exhaustive
+    optimum up to ``primitives.exhaustive_k`` where the methods have no exhaustive.
+
     A gesture of too few repetitions for the config's densities (`min_repetitions`) is
     an `InputError` naming it and its count; `allow_singular` (default: the config's
     ``primitives.allow_singular``) accepts 2 or more. `progress`, if given, is called
@@ -415,13 +419,9 @@ def analyse(reps: Repetitions, cfg: Config, allow_singular: bool | None = None,
     var = np.diagonal(cov, axis1=-2, axis2=-1)
     beta, variants = {}, {}
     threshold = None if math.isnan(p.threshold) else p.threshold
-    plan = [(m, kind) for kind in p.densities for m in p.methods]
-    if p.exhaustive_k > 0:
-        plan += [("exhaustive", kind) for kind in p.densities]
-    for method, kind in plan:
+    for method, kind, k in variant_plan(cfg):
         if kind not in beta:
             beta[kind] = np.asarray(density_weights(cov, kind))
-        k = min(p.k_max, p.exhaustive_k) if method == "exhaustive" else p.k_max
         start = time.perf_counter()
         name = f"{method}/{kind}"
         settings = {"method": method, "density": kind, "k": k, "boundary": p.boundary,

@@ -51,6 +51,7 @@ from ._pipeline import (
     reps_from_recordings,
     results_dict,
 )
+from ._progress import Progress
 
 
 def find_inputs(root: Path, exclude: Path | None = None) -> list[tuple[str, Path]]:
@@ -165,12 +166,14 @@ def _name_bad(name: str, skipped, members, notes=()) -> list[tuple[str, str]]:
     return list(skipped)
 
 
-def reprocess(root: Path, out: Path, cfg: Config) -> dict:
+def reprocess(root: Path, out: Path, cfg: Config, progress: Progress | None = None) -> dict:
     """Reprocess every input under `root` into `out`; returns the inputs done, skipped
     (up to date) and failed (with the messages), and the units inside inputs that could
     not be used (`bad_files`: a recording of a set, an MSRC-12 recording without a
     skeleton, a gesture of too few repetitions), with the reasons; those are named again
-    when their input is up to date. Nothing is written outside `out`."""
+    when their input is up to date. Nothing is written outside `out`. `progress`, if
+    given, counts the inputs whose outputs are finished (up to date or written) of all
+    found, as it goes (for the line of an interrupted command)."""
     root, out = Path(root), Path(out)
     if not root.is_dir():
         raise InputError(f"INPUT_DIR: {root} is not a folder")
@@ -181,6 +184,8 @@ def reprocess(root: Path, out: Path, cfg: Config) -> dict:
         raise InputError(f"INPUT_DIR: {root} holds no recordings, recording sets, datasets "
                          "or MSRC-12 files")
     todo, skipped, failed, bad_files = [], [], [], []
+    progress = progress or Progress("inputs")
+    progress.total = len(inputs)
     load_s: dict[str, float] = {}
     names: set[str] = set()
     for i, (kind, path) in enumerate(inputs):
@@ -203,6 +208,7 @@ def reprocess(root: Path, out: Path, cfg: Config) -> dict:
             done = _finished(dest, key)
             if done is not None:
                 skipped.append(name)
+                progress.done += 1
                 # a writer killed after this output was finished may have left a temporary
                 remove_stale_temporaries(dest, ("results.json", "report.md", "key.txt"))
                 # the input's own bad units, named again: the status stays 1 on a resume
@@ -241,6 +247,7 @@ def reprocess(root: Path, out: Path, cfg: Config) -> dict:
                 _say(f"failed {dest}: cannot write the outputs ({describe_error(err)})")
                 continue
             written.append(name)
+            progress.done += 1
     sys.stderr.write("\n")
     return {"done": written, "skipped": skipped, "failed": failed, "bad_files": bad_files}
 

@@ -87,13 +87,16 @@ def cmd_recognise(args: argparse.Namespace) -> int:
     command = _command_line(args)
     if args.stream:
         return _stream(args, cfg, rcfg, out, write_json_atomic)
+    from .._progress import Progress
     from ._experiment import run_recognition
 
+    # what a Ctrl-C line counts: the folds finished (each kept in OUT/.checkpoints)
+    args.progress = Progress("folds", kept=f"{out}/.checkpoints/recognition/")
     start = time.perf_counter()
     # progress lines flushed as they come: a fold's line says it is kept for a resume
     res = run_recognition(cfg, rcfg, out, command=command,
                           log=(lambda *a: None) if args.quiet
-                          else (lambda *a: print(*a, flush=True)))
+                          else (lambda *a: print(*a, flush=True)), progress=args.progress)
     tk = rcfg.table_k
     best = max((n for n, v in res["variants"].items() if v["kind"] == "primitives"),
                key=lambda n: res["variants"][n]["accuracy"][tk - 1], default=None)
@@ -196,6 +199,6 @@ def add_commands(subparsers) -> None:
     p.add_argument("--follow", action="store_true",
                    help="with --stream: keep reading while the recorder appends (live)")
     p.add_argument("--quiet", action="store_true", help="no progress lines")
-    p.add_argument("overrides", nargs="*", metavar="key=value",
+    p.add_argument("overrides", nargs="*", default=[], metavar="key=value",  # optional
                    help="config overrides, e.g. recognition.tolerance=0.1 dataset.seed=1")
     p.set_defaults(func=cmd_recognise)

@@ -92,6 +92,7 @@ from .._files import (
     write_bytes_atomic,
     write_json_atomic,
 )
+from .._progress import Progress
 from .._validate import check_int, check_path
 from ._dtw import dtw_distances, nearest_neighbour_scores
 from ._learn import STARTS, Learned
@@ -283,6 +284,15 @@ def check_recognition_configs(cfg: Config, rcfg: RecognitionConfig, origin: str
     return check_config(cfg, origin), check_recognition(rcfg, origin)
 
 
+def _recognition_schema(table: str, key: str):
+    """`(type, default)` of ``recognition.key`` for the override errors
+    (`parse_overrides`), None for a key it does not have."""
+    hints = typing.get_type_hints(RecognitionConfig)
+    if table != "recognition" or key not in hints:
+        return None
+    return hints[key], getattr(RecognitionConfig(), key)
+
+
 def apply_recognition_overrides(cfg: Config, rcfg: RecognitionConfig, overrides,
                                 check: bool = True) -> tuple[Config, RecognitionConfig]:
     """Split ``recognition.key=value`` overrides from the others and apply them all
@@ -291,7 +301,7 @@ def apply_recognition_overrides(cfg: Config, rcfg: RecognitionConfig, overrides,
     rest, mine = [], []
     for item in overrides:
         (mine if item.strip().startswith("recognition.") else rest).append(item)
-    raw = parse_overrides(mine).get("recognition", {})
+    raw = parse_overrides(mine, schema=_recognition_schema).get("recognition", {})
     if raw:
         rcfg = merge_recognition(raw, override_origin(mine), base=rcfg)
     cfg = merge_overrides(cfg, rest)
@@ -924,8 +934,8 @@ def _fold_unit(name: str) -> str:
 
 
 def evaluate(data: LabelledData, rcfg: RecognitionConfig, spacing: str = "time",
-             boundary: str = "not-a-knot", log=print, checkpoints: Checkpoints | None = None
-             ) -> dict:
+             boundary: str = "not-a-knot", log=print, checkpoints: Checkpoints | None = None,
+             progress: Progress | None = None) -> dict:
     """Every variant and baseline over every fold; returns the results dict (schema v1).
     `spacing`, `boundary`: how `data.x` was resampled (for the streaming check).
 
@@ -948,7 +958,9 @@ def evaluate(data: LabelledData, rcfg: RecognitionConfig, spacing: str = "time",
     be computed. A fold from the store brings its stored seconds (the wall times it took
     when it was computed), and so does the DTW matrix; when no fold needed the matrix,
     the DTW seconds are those the first fold stored. The results are the same as
-    without `checkpoints`."""
+    without `checkpoints`. `progress`, if given, counts the folds finished (computed or
+    from the store) of those to run, as it goes (for the line of an interrupted
+    command)."""
     if not isinstance(data, LabelledData):
         raise InputError(f"data: expected a LabelledData (from load_labelled), got "
                          f"{type(data).__name__}")
@@ -984,6 +996,8 @@ def evaluate(data: LabelledData, rcfg: RecognitionConfig, spacing: str = "time",
         base_acc["dtw"] = np.ones(len(y), bool)
         base_scores["dtw"] = np.full((len(y), len(classes)), np.inf)
     run = [(name, test) for name, test in folds if test.any() and (~test).any()]
+    progress = progress or Progress("folds")
+    progress.total = len(run)
     keys, stored = {}, {}
     if checkpoints is not None:
         for name, test in run:
@@ -1030,6 +1044,7 @@ def evaluate(data: LabelledData, rcfg: RecognitionConfig, spacing: str = "time",
             if checkpoints is not None:
                 _keep(checkpoints, _fold_unit(name), keys[name], r, log)
             log(f"  fold {name}: {r['log']}")
+        progress.done += 1
         for i, vname in enumerate(names):
             pred[vname][:, test] = r[f"pred_{i}"]
             accepted[vname][:, test] = r[f"accepted_{i}"]
@@ -1348,12 +1363,12 @@ def accuracy_figure(res: dict, path: Path, title: str) -> Path:
 
 
 def run_recognition(cfg: Config, rcfg: RecognitionConfig, out: Path, title: str | None = None,
-                    command: str = "", log=print) -> dict:
+                    command: str = "", log=print, progress: Progress | None = None) -> dict:
     """Load, evaluate, write `out/recognition.json`, `recognition.md`, `recognition.png` and
     the resolved `config.toml`; returns the results. Each fold (and the DTW matrix) is
     kept in `out/.checkpoints/recognition/` as soon as it is computed, so a run killed
     or failed midway, run again, computes only the folds it lacks or whose data or
-    settings changed (see `evaluate`)."""
+    settings changed (see `evaluate`; `progress` counts the folds finished)."""
     _check_cfg(cfg)
     _check_rcfg(rcfg)
     out = Path(check_path("out", out))
@@ -1373,7 +1388,8 @@ def run_recognition(cfg: Config, rcfg: RecognitionConfig, out: Path, title: str 
         + (f"; {data.usage}" if data.usage else ""))
     t1 = time.perf_counter()
     res = evaluate(data, rcfg, spacing=cfg.resampling.spacing,
-                   boundary=cfg.resampling.boundary, log=log, checkpoints=Checkpoints(store))
+                   boundary=cfg.resampling.boundary, log=log, checkpoints=Checkpoints(store),
+                   progress=progress)
     wall["evaluation"] = time.perf_counter() - t1
     title = title or cfg.dataset.source
     res["dataset"] = data.description

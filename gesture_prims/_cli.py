@@ -140,7 +140,7 @@ def _cmd_reprocess(args: argparse.Namespace) -> int:
         Config(), args.overrides)
     _use_devices(args)
     enable_compilation_cache(args.cache_dir)
-    args.progress = Progress("inputs", kept=f"{args.out}/")
+    args.progress = Progress("inputs", kept=f"{args.out}/", bar=True)
     summary = reprocess(Path(args.input), Path(args.out), cfg, progress=args.progress)
     files = f", {len(summary['bad_files'])} file(s) skipped" if summary["bad_files"] else ""
     print(f"{len(summary['done'])} processed, {len(summary['skipped'])} up to date, "
@@ -216,8 +216,11 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         # Ctrl-C: one line, no traceback; what was finished is kept (atomic writes,
         # checkpoints), so the command rerun resumes
-        done = f"; {args.progress.summary()}, rerun to resume" if args.progress else ""
-        print(f"\rgesture-prims {args.command}: interrupted{done}", file=sys.stderr)
+        p = args.progress
+        done = f"; {p.summary()}, rerun to resume" if p else ""
+        # on a terminal "^C" (or a status bar) is on the line: write over it
+        start = "\r" if (p and p.bar) or sys.stderr.isatty() else ""
+        print(f"{start}gesture-prims {args.command}: interrupted{done}", file=sys.stderr)
         return 130
     except (InputError, OSError) as err:
         print(f"gesture-prims {args.command}: error: {err}", file=sys.stderr)

@@ -18,12 +18,15 @@ class Progress:
       found, the folds not yet made).
     - `done`: how many are finished and kept (a rerun does not do them again).
     - `kept`: where the finished ones are kept, for the message (e.g. ``"runs/x/"``).
+    - `bar`: the command draws a status bar on stderr (``\r`` and no newline, as
+      `reprocess` does), so a message there starts with ``\r``.
     """
 
     unit: str
     total: int | None = None
     done: int = 0
     kept: str = ""
+    bar: bool = False
 
     def summary(self) -> str:
         """``"2 of 6 variants done (kept in runs/x/)"``; ``"0 variants done"`` while

@@ -1,5 +1,10 @@
 """The `gesture-prims` command line. Parsing and files only: the numerics live in the
-package's functions. Bad input prints one line on stderr and exits with status 2."""
+package's functions. Bad input prints one line on stderr and exits with status 2. Ctrl-C
+(SIGINT) prints one line, what the long commands finished ("interrupted; 2 of 4 variants
+done (kept in OUT/.checkpoints/run/), rerun to resume": variants for `run`, inputs for
+`reprocess`, folds for `recognise`, from the `Progress` they update), and exits with
+status 130; the outputs are written atomically, so nothing is left half written, and the
+command rerun resumes. (`record` and `emulate` stop cleanly on it instead, status 0.)"""
 
 import argparse
 import os

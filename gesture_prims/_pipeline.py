@@ -291,6 +291,26 @@ def load_repetitions(cfg: Config, workdir: Path, density_rule: bool = True) -> R
     return drop_unusable(_load_repetitions(cfg, workdir), cfg if density_rule else None)
 
 
+def _simulate_whole(data: Path, simulate: Callable[[Path], object]) -> None:
+    """`simulate(folder)` into a fresh ``.data.partial`` beside `data`, then renamed to
+    `data`: a run interrupted or failing while simulating leaves no half dataset that
+    the next run would refuse (the partial folder is removed; one left by a kill, or a
+    `data` left half made by an older version, holding only the simulator's recordings/
+    and truth/ and no manifest.csv, is removed first)."""
+    import shutil
+
+    partial = data.with_name(".data.partial")
+    shutil.rmtree(partial, ignore_errors=True)
+    if data.is_dir() and {p.name for p in data.iterdir()} <= {"recordings", "truth"}:
+        shutil.rmtree(data)
+    try:
+        simulate(partial)
+    except BaseException:  # Ctrl-C included: nothing half made is left
+        shutil.rmtree(partial, ignore_errors=True)
+        raise
+    partial.rename(data)
+
+
 def _load_repetitions(cfg: Config, workdir: Path) -> Repetitions:
     d = cfg.dataset
     if d.source == "simulated":
@@ -298,7 +318,8 @@ def _load_repetitions(cfg: Config, workdir: Path) -> Repetitions:
 
         data = workdir / "data"
         if not (data / "manifest.csv").exists():
-            simulate_dataset(data, subjects=d.subjects, reps=d.reps, seed=d.seed, rate=d.rate)
+            _simulate_whole(data, lambda folder: simulate_dataset(
+                folder, subjects=d.subjects, reps=d.reps, seed=d.seed, rate=d.rate))
         return reps_from_recordings(data, cfg)
     path = resolve_path(cfg, d.path)
     if d.source == "bvh" and path.is_file():

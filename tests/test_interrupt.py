@@ -112,3 +112,34 @@ def test_ctrl_c_in_reprocess_keeps_the_inputs_done_and_the_rerun_resumes(tmp_pat
     assert again.stdout.startswith("1 processed, 1 up to date, 0 failed"), again.stdout
     assert (out / "b" / "results.json").is_file() and not _no_temporaries(out)
     assert sorted(os.listdir(out)) == ["a", "b"]
+
+
+def test_a_simulation_interrupted_leaves_no_half_dataset(tmp_path):
+    """`run` on the simulated source makes OUT/data whole or not at all: a Ctrl-C while
+    simulating removes what it made, and a half dataset left by a kill (recordings/ and
+    no manifest.csv) is made again, not refused."""
+    from gesture_prims._pipeline import _simulate_whole
+
+    data = tmp_path / "out" / "data"
+    data.parent.mkdir()
+
+    def interrupted(folder: Path) -> None:
+        (folder / "recordings" / "s1").mkdir(parents=True)
+        (folder / "recordings" / "s1" / "raw.bin").write_bytes(b"12")
+        raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        _simulate_whole(data, interrupted)
+    assert list(data.parent.iterdir()) == []
+
+    (data / "recordings" / "s1").mkdir(parents=True)  # as a SIGKILL would leave it
+    (data / "recordings" / "s1" / "raw.bin").write_bytes(b"12")
+    (data.parent / ".data.partial" / "truth").mkdir(parents=True)
+
+    def whole(folder: Path) -> None:
+        folder.mkdir()
+        (folder / "manifest.csv").write_text("subject,gesture,source\n")
+
+    _simulate_whole(data, whole)
+    assert [p.name for p in data.parent.iterdir()] == ["data"]
+    assert sorted(p.name for p in data.iterdir()) == ["manifest.csv"]

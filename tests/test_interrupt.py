@@ -143,3 +143,35 @@ def test_a_simulation_interrupted_leaves_no_half_dataset(tmp_path):
     _simulate_whole(data, whole)
     assert [p.name for p in data.parent.iterdir()] == ["data"]
     assert sorted(p.name for p in data.iterdir()) == ["manifest.csv"]
+
+
+@pytest.mark.slow  # about 130 s on 2 shared cores
+def test_ctrl_c_in_recognise_keeps_the_folds_done_and_the_rerun_resumes(tmp_path):
+    data = tmp_path / "sim"
+    assert subprocess.run(_command("simulate", "--out", str(data), "--subjects", "3",
+                                   "--reps", "5"), capture_output=True,
+                          timeout=300).returncode == 0
+    out = tmp_path / "out"
+    tiny = ["recognition.k_max=2", "recognition.table_k=2", 'recognition.methods=["greedy"]',
+            'recognition.densities=["none"]', "recognition.uniform=false",
+            "recognition.trajectory=false", "recognition.n_starts=1", "--no-stream",
+            "--no-open-set", "--no-figure", "resampling.n=20"]
+    proc = subprocess.Popen(_command("recognise", str(data), "--out", str(out), *tiny),
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    seen: list[str] = []
+
+    def first_fold_done() -> bool:
+        seen.append(proc.stdout.readline().decode())
+        return any(line.strip().startswith("fold s1:") for line in seen)
+
+    _, stderr = _interrupt(proc, first_fold_done, "recognise")
+    assert proc.returncode == 130, stderr
+    assert stderr == (f"gesture-prims recognise: interrupted; 1 of 3 folds done (kept in "
+                      f"{out}/.checkpoints/recognition/), rerun to resume\n"), stderr
+    assert not (out / "recognition.json").exists() and not _no_temporaries(out)
+
+    again = subprocess.run(_command("recognise", str(data), "--out", str(out), *tiny),
+                           capture_output=True, text=True, timeout=300)
+    assert again.returncode == 0, again.stderr
+    assert "fold s1: up to date" in again.stdout and "fold s3:" in again.stdout
+    assert (out / "recognition.json").is_file() and not _no_temporaries(out)

@@ -145,7 +145,7 @@ def test_a_simulation_interrupted_leaves_no_half_dataset(tmp_path):
     assert sorted(p.name for p in data.iterdir()) == ["manifest.csv"]
 
 
-@pytest.mark.slow  # about 130 s on 2 shared cores
+@pytest.mark.slow  # about 60 s on 2 shared cores
 def test_ctrl_c_in_recognise_keeps_the_folds_done_and_the_rerun_resumes(tmp_path):
     data = tmp_path / "sim"
     assert subprocess.run(_command("simulate", "--out", str(data), "--subjects", "3",

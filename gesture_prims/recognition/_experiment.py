@@ -1035,6 +1035,7 @@ def evaluate(data: LabelledData, rcfg: RecognitionConfig, spacing: str = "time",
                                                   key=_person_order)})
         r = stored.get(name)
         if r is not None:
+            progress.done += 1  # counted before its line: a Ctrl-C after the line counts it
             log(f"  fold {name}: up to date ({r['log']})")
         else:
             r = _evaluate_fold(data, rcfg, name, test, len(folds), dist, spacing, boundary,
@@ -1043,8 +1044,8 @@ def evaluate(data: LabelledData, rcfg: RecognitionConfig, spacing: str = "time",
                 r["dtw_seconds"] = np.asarray(seconds["dtw"])
             if checkpoints is not None:
                 _keep(checkpoints, _fold_unit(name), keys[name], r, log)
+            progress.done += 1
             log(f"  fold {name}: {r['log']}")
-        progress.done += 1
         for i, vname in enumerate(names):
             pred[vname][:, test] = r[f"pred_{i}"]
             accepted[vname][:, test] = r[f"accepted_{i}"]

@@ -49,7 +49,7 @@ def _no_temporaries(out: Path) -> list[Path]:
     return [p for p in out.rglob("*") if p.name.endswith(".tmp")]
 
 
-@pytest.mark.slow  # about 100 s on 2 shared cores (two processes, compiles each)
+@pytest.mark.slow  # 45-100 s on 2 shared cores (two processes, each compiling)
 def test_ctrl_c_in_run_keeps_the_variants_done_and_the_rerun_resumes(tmp_path):
     data = _dataset(tmp_path / "data", 20, 0)
     config = tmp_path / "c.toml"
@@ -145,7 +145,7 @@ def test_a_simulation_interrupted_leaves_no_half_dataset(tmp_path):
     assert sorted(p.name for p in data.iterdir()) == ["manifest.csv"]
 
 
-@pytest.mark.slow  # about 60 s on 2 shared cores
+@pytest.mark.slow  # 50-60 s on 2 shared cores
 def test_ctrl_c_in_recognise_keeps_the_folds_done_and_the_rerun_resumes(tmp_path):
     data = tmp_path / "sim"
     assert subprocess.run(_command("simulate", "--out", str(data), "--subjects", "3",

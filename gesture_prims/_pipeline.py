@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ._config import Config, resolve_path
+from ._config import Config, resolve_path, variant_plan
 from ._errors import InputError
 from ._files import Checkpoints, content_key
 
@@ -291,6 +291,26 @@ def load_repetitions(cfg: Config, workdir: Path, density_rule: bool = True) -> R
     return drop_unusable(_load_repetitions(cfg, workdir), cfg if density_rule else None)
 
 
+def _simulate_whole(data: Path, simulate: Callable[[Path], object]) -> None:
+    """`simulate(folder)` into a fresh ``.data.partial`` beside `data`, then renamed to
+    `data`: a run interrupted or failing while simulating leaves no half dataset that
+    the next run would refuse (the partial folder is removed; one left by a kill, or a
+    `data` left half made by an older version, holding only the simulator's recordings/
+    and truth/ and no manifest.csv, is removed first)."""
+    import shutil
+
+    partial = data.with_name(".data.partial")
+    shutil.rmtree(partial, ignore_errors=True)
+    if data.is_dir() and {p.name for p in data.iterdir()} <= {"recordings", "truth"}:
+        shutil.rmtree(data)
+    try:
+        simulate(partial)
+    except BaseException:  # Ctrl-C included: nothing half made is left
+        shutil.rmtree(partial, ignore_errors=True)
+        raise
+    partial.rename(data)
+
+
 def _load_repetitions(cfg: Config, workdir: Path) -> Repetitions:
     d = cfg.dataset
     if d.source == "simulated":
@@ -298,7 +318,8 @@ def _load_repetitions(cfg: Config, workdir: Path) -> Repetitions:
 
         data = workdir / "data"
         if not (data / "manifest.csv").exists():
-            simulate_dataset(data, subjects=d.subjects, reps=d.reps, seed=d.seed, rate=d.rate)
+            _simulate_whole(data, lambda folder: simulate_dataset(
+                folder, subjects=d.subjects, reps=d.reps, seed=d.seed, rate=d.rate))
         return reps_from_recordings(data, cfg)
     path = resolve_path(cfg, d.path)
     if d.source == "bvh" and path.is_file():
@@ -466,6 +487,10 @@ def analyse(reps: Repetitions, cfg: Config, allow_singular: bool | None = None,
             checkpoints: Checkpoints | None = None) -> Analysis:
     """Statistics and every variant's primitives, all gestures batched per call.
 
+    The variants are `variant_plan(cfg)`'s: every method of ``primitives.methods``
+    (``"exhaustive"`` included, up to k_max) per density kind, then the exhaustive
+    optimum up to ``primitives.exhaustive_k`` where the methods have no exhaustive.
+
     A gesture of too few repetitions for the config's densities (`min_repetitions`) is
     an `InputError` naming it and its count; `allow_singular` (default: the config's
     ``primitives.allow_singular``) accepts 2 or more. `progress`, if given, is called
@@ -498,13 +523,9 @@ def analyse(reps: Repetitions, cfg: Config, allow_singular: bool | None = None,
     var = np.diagonal(cov, axis1=-2, axis2=-1)
     beta, variants = {}, {}
     threshold = None if math.isnan(p.threshold) else p.threshold
-    plan = [(m, kind) for kind in p.densities for m in p.methods]
-    if p.exhaustive_k > 0:
-        plan += [("exhaustive", kind) for kind in p.densities]
-    for method, kind in plan:
+    for method, kind, k in variant_plan(cfg):
         if kind not in beta:
             beta[kind] = np.asarray(density_weights(cov, kind))
-        k = min(p.k_max, p.exhaustive_k) if method == "exhaustive" else p.k_max
         start = time.perf_counter()
         name = f"{method}/{kind}"
         settings = {"method": method, "density": kind, "k": k, "boundary": p.boundary,

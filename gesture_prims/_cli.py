@@ -189,6 +189,7 @@ def build_parser() -> argparse.ArgumentParser:
     add_ingest_commands(sub)
     add_simulate_commands(sub)
     add_recognition_commands(sub)
+    __import__("gesture_prims.io._cli", fromlist=["_"]).add_commands(sub)
     return parser
 
 

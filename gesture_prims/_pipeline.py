@@ -8,6 +8,7 @@ results. I/O and orchestration only; every number comes from the package's funct
 
 import csv
 import dataclasses
+import hashlib
 import math
 import time
 from collections.abc import Callable
@@ -36,6 +37,8 @@ class Repetitions:
       files, e.g. `(2, 3, "recordings")`; None for one that is not (a saved dataset).
     - `notes`: `(path, note)` of members used with something missing, e.g. a recording
       shorter than its meta.json says (cut short: the frames it has are used).
+    - `origin`: where they were read from (`describe_input`): the data ``source``
+      actually used, the input's ``path`` and ``sha256``; None when unknown.
     """
 
     names: list[str]
@@ -46,6 +49,7 @@ class Repetitions:
     skipped: list[tuple[str, str]] = dataclasses.field(default_factory=list)
     members: tuple[int, int, str] | None = None
     notes: list[tuple[str, str]] = dataclasses.field(default_factory=list)
+    origin: dict | None = None
 
     def usage(self) -> str:
         """``"2 of 3 recordings used"``, or "" when there are no members."""
@@ -65,6 +69,55 @@ def describe_error(err: BaseException) -> str:
         return f"{where}cannot read ({err.strerror})"
     text = " ".join(str(err).split()) or "no message"
     return f"unreadable ({type(err).__name__}: {text})"
+
+
+def input_files(path: Path, top_only: bool = False,
+                exclude: Path | None = None) -> list[Path]:
+    """The files an input consists of: `path` itself if it is a file, else every file
+    under it (only those directly in it with `top_only`, as an MSRC-12 folder is read),
+    none inside `exclude`; sorted by their path relative to `path`, as bytes."""
+    if path.is_file():
+        return [path]
+    found = path.iterdir() if top_only else path.rglob("*")
+    files = [p for p in found if p.is_file()
+             and not (exclude is not None and (exclude in p.parents or exclude == p))]
+    return sorted(files, key=lambda p: p.relative_to(path).as_posix().encode())
+
+
+def input_sha256(path: Path, top_only: bool = False, exclude: Path | None = None) -> str:
+    """SHA-256 of an input: of its bytes for a file; for a folder, of the lines
+    ``<sha256 of the file>  <path relative to the folder>\n`` of its files
+    (`input_files`), which is what ``cd FOLDER && find . -type f -printf '%P\n' |
+    LC_ALL=C sort | xargs -d '\n' sha256sum | sha256sum`` prints. A file that cannot be
+    read counts by its name and the error, so fixing it changes the hash."""
+    path = Path(path)
+    if not path.exists():
+        raise InputError(f"{path}: not found")
+
+    def file_hash(f: Path) -> str:
+        h = hashlib.sha256()
+        try:
+            with open(f, "rb") as fh:
+                for block in iter(lambda fh=fh: fh.read(1 << 20), b""):
+                    h.update(block)
+        except OSError as err:
+            return f"unreadable ({err.strerror})"
+        return h.hexdigest()
+
+    if path.is_file():
+        return file_hash(path)
+    h = hashlib.sha256()
+    for f in input_files(path, top_only, exclude):
+        h.update(f"{file_hash(f)}  {f.relative_to(path).as_posix()}\n".encode())
+    return h.hexdigest()
+
+
+def describe_input(source: str, path: Path, exclude: Path | None = None) -> dict:
+    """The provenance of an input: the data `source` actually used (``"msrc12"``,
+    ``"csv"``, ``"bvh"``, ``"dataset"``, ``"recordings"``, ``"recording"``,
+    ``"simulated"``), its `path` and its `input_sha256`."""
+    return {"source": source, "path": str(Path(path).resolve()),
+            "sha256": input_sha256(path, source == "msrc12", exclude)}
 
 
 def _recording_angles(folder: Path) -> tuple[np.ndarray, np.ndarray]:
@@ -132,7 +185,7 @@ def reps_from_dataset_object(ds) -> Repetitions:
                for g, n in enumerate(names)]
     skipped = [(str(s.path), s.reason) for s in ds.skipped]
     members = None
-    if ds.meta.get("extra", {}).get("source") in ("MSRC-12", "BVH") or ds.skipped:
+    if ds.meta.get("extra", {}).get("source") in ("MSRC-12", "BVH", "CSV") or ds.skipped:
         used = len({r.source for r in ds.manifest})
         members = (used, used + len({p for p, _ in skipped}), "files")
     return Repetitions(names, x, subjects, sources, ds.limbs, skipped, members)
@@ -275,6 +328,17 @@ def reps_from_bvh(path: Path, cfg: Config) -> Repetitions:
                                                 spacing=r.spacing, **cfg.segmentation))
 
 
+def reps_from_csv(folder: Path, cfg: Config) -> Repetitions:
+    """A folder of CSV angle files with its manifest (`io.csv_dataset`), the config's
+    limbs, bad files skipped and named."""
+    from .io import csv_dataset
+
+    r = cfg.resampling
+    return reps_from_dataset_object(csv_dataset(folder, n=r.n, limbs=cfg.dataset.limbs,
+                                                spacing=r.spacing, skip_bad=True,
+                                                **cfg.segmentation))
+
+
 def reps_from_dataset(folder: Path) -> Repetitions:
     from .io import load_dataset
 
@@ -287,8 +351,13 @@ def load_repetitions(cfg: Config, workdir: Path, density_rule: bool = True) -> R
 
     Recordings and files that cannot be used, and gestures of too few repetitions (fewer
     than 2, or with `density_rule` fewer than the config's densities need,
-    `min_repetitions`), are named in `skipped` and left out."""
-    return drop_unusable(_load_repetitions(cfg, workdir), cfg if density_rule else None)
+    `min_repetitions`), are named in `skipped` and left out. Their `origin` names the
+    input (`describe_input`)."""
+    reps = _load_repetitions(cfg, workdir)
+    data = workdir / "data" if cfg.dataset.source == "simulated" else \
+        resolve_path(cfg, cfg.dataset.path)
+    reps = dataclasses.replace(reps, origin=describe_input(cfg.dataset.source, data))
+    return drop_unusable(reps, cfg if density_rule else None)
 
 
 def _load_repetitions(cfg: Config, workdir: Path) -> Repetitions:
@@ -483,12 +552,23 @@ def provenance() -> dict:
             "x64": bool(jax.config.jax_enable_x64)}
 
 
+def provenance_line(cfg: Config, origin: dict | None) -> str:
+    """The report's line naming the config file and the input (`describe_input`)."""
+    config = f"Config: `{cfg.source_file or 'defaults'}`"
+    if origin is None:
+        return f"{config}; dataset source `{cfg.dataset.source}`"
+    return (f"{config}; data source `{origin['source']}`, input `{origin['path']}` "
+            f"(SHA-256 `{origin['sha256']}`)")
+
+
 def _list(a) -> list:
     return np.asarray(a, dtype=float).tolist()
 
 
 def results_dict(analysis: Analysis, reps: Repetitions, cfg: Config, wall: dict) -> dict:
-    """The content of results.json (schema version 1)."""
+    """The content of results.json (schema version 1); ``config`` is the config file
+    (or ``"defaults"``), ``data`` the input read (`Repetitions.origin`: source, path,
+    sha256)."""
     gestures = []
     for g, name in enumerate(analysis.names):
         entry = {"name": name, "repetitions": analysis.counts[g],
@@ -504,7 +584,8 @@ def results_dict(analysis: Analysis, reps: Repetitions, cfg: Config, wall: dict)
         gestures.append(entry)
     return {
         "schema": "gesture-prims results v1",
-        "config": cfg.source_file,
+        "config": cfg.source_file or "defaults",
+        "data": reps.origin,
         "measure": {"error_curve": "E, the density-weighted criterion summed over samples "
                     "(its units depend on the density kind)",
                     "rms_degrees": "RMS over samples and angles of mean minus reconstruction, "

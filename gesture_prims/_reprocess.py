@@ -8,13 +8,20 @@ Inputs found under INPUT_DIR (searched recursively, the first match wins per fol
   them, or your own with a manifest naming each recording's gesture);
 - a folder with ``raw.bin`` and ``meta.json`` outside such a set: one recording of one
   gesture, repeated; the gesture is named after the folder;
+- a folder with a ``manifest.csv`` whose ``file`` column names CSV angle files: one's
+  own recordings or repetitions (`gesture_prims.io.csv_dataset`);
+- a folder with a ``manifest.csv`` naming ``.bvh`` files, or holding ``.bvh`` files:
+  BVH motion capture (`gesture_prims.io.bvh_dataset`);
 - a folder holding MSRC-12 ``.csv`` / ``.tagstream`` files (e.g. the published
   ``MicrosoftGestureDataset-RC/data``): one input, one gesture per MSRC-12 gesture id
-  over all subjects (or per gesture and subject with ``dataset.per_subject``); its
-  files that cannot be used are named, skipped, and make the exit status 1.
+  over all subjects (or per gesture and subject with ``dataset.per_subject``).
+
+The files of a CSV, BVH or MSRC-12 folder that cannot be used are named, skipped, and
+make the exit status 1; the others are used.
 
 Each input's output goes to ``OUT/<input path, '/' -> '__'>/`` (results.json,
-report.md). The key is a SHA-256 of the input's bytes and the resolved config, kept in
+report.md; both name the config file, the data source and the input with its SHA-256,
+`gesture_prims._pipeline.describe_input`). The key is a SHA-256 of the input's bytes and the resolved config, kept in
 results.json (``input_key``): an output whose key matches is up to date, and nothing is
 rewritten. Every input is loaded first, then all gestures of all inputs go through each
 variant in one batched call.
@@ -41,11 +48,15 @@ from pathlib import Path
 from ._config import Config, config_to_toml
 from ._errors import InputError
 from ._files import remove_stale_temporaries, write_bytes_atomic, write_json_atomic
+from .io import own_data_kind
 from ._pipeline import (
     Repetitions,
     analyse,
     describe_error,
+    describe_input,
     drop_unusable,
+    reps_from_bvh,
+    reps_from_csv,
     reps_from_dataset,
     reps_from_msrc12,
     reps_from_recordings,
@@ -62,14 +73,15 @@ def find_inputs(root: Path, exclude: Path | None = None) -> list[tuple[str, Path
         if any(c in path.parents or c == path for c in claimed):
             continue
         if path.is_dir():
+            own = own_data_kind(path)
             if (path / "dataset.npz").is_file():
                 kind = "dataset"
-            elif (path / "manifest.csv").is_file():
+            elif (path / "manifest.csv").is_file() and own is None:
                 kind = "recordings"
             elif (path / "raw.bin").is_file() and (path / "meta.json").is_file():
                 kind = "recording"
-            elif _holds_msrc12(path):
-                kind = "msrc12"
+            elif own is not None:
+                kind = own
             else:
                 continue
             found.append((kind, path))
@@ -77,29 +89,12 @@ def find_inputs(root: Path, exclude: Path | None = None) -> list[tuple[str, Path
     return found
 
 
-def _holds_msrc12(folder: Path) -> bool:
-    from .io import is_msrc12_name
-
-    return any(p.suffix.lower() in (".csv", ".tagstream") and is_msrc12_name(p)
-               for p in folder.iterdir())
-
-
-def input_key(kind: str, path: Path, cfg: Config, exclude: Path | None = None) -> str:
-    """SHA-256 of every file of the input (names and bytes) and the resolved config. A
-    file that cannot be read counts by its name and the error, so fixing it changes the
-    key. Files inside `exclude` (the output folder) do not count."""
+def input_key(origin: dict, cfg: Config) -> str:
+    """SHA-256 of the resolved config, the input's kind and name and its files' hash
+    (`origin`, from `describe_input`: every file's name and bytes; a file that cannot
+    be read counts by its name and the error, so fixing it changes the key)."""
     h = hashlib.sha256(config_to_toml(dataclasses.replace(cfg, source_file="")).encode())
-    h.update(kind.encode())
-    files = sorted(p for p in (path.iterdir() if kind == "msrc12" else path.rglob("*"))
-                   if p.is_file() and not (exclude is not None and exclude in p.parents))
-    for f in files:
-        h.update(str(f.relative_to(path.parent)).encode())
-        try:
-            with open(f, "rb") as fh:
-                for block in iter(lambda fh=fh: fh.read(1 << 20), b""):
-                    h.update(block)
-        except OSError as err:
-            h.update(f"\0unreadable: {err.strerror}\0".encode())
+    h.update(f"\0{origin['source']}\0{Path(origin['path']).name}\0{origin['sha256']}".encode())
     return h.hexdigest()
 
 
@@ -115,8 +110,9 @@ def _finished(dest: Path, key: str) -> dict | None:
     return results
 
 
-def _load(kind: str, path: Path, cfg: Config) -> Repetitions:
-    return drop_unusable(_load_kind(kind, path, cfg), cfg)
+def _load(kind: str, path: Path, cfg: Config, origin: dict | None = None) -> Repetitions:
+    reps = dataclasses.replace(_load_kind(kind, path, cfg), origin=origin)
+    return drop_unusable(reps, cfg)
 
 
 def _load_kind(kind: str, path: Path, cfg: Config) -> Repetitions:
@@ -126,6 +122,10 @@ def _load_kind(kind: str, path: Path, cfg: Config) -> Repetitions:
         return reps_from_recordings(path, cfg)
     if kind == "recording":
         return _single_recording(path, cfg)
+    if kind == "csv":
+        return reps_from_csv(path, cfg)
+    if kind == "bvh":
+        return reps_from_bvh(path, cfg)
     return reps_from_msrc12(path, cfg)
 
 
@@ -178,8 +178,10 @@ def reprocess(root: Path, out: Path, cfg: Config) -> dict:
     exclude = None if inside is None else root / inside.relative_to(root.resolve())
     inputs = find_inputs(root, exclude)
     if not inputs:
-        raise InputError(f"INPUT_DIR: {root} holds no recordings, recording sets, datasets "
-                         "or MSRC-12 files")
+        raise InputError(f"INPUT_DIR: {root} holds no recordings, recording sets, datasets, "
+                         "MSRC-12 files, BVH files, or CSV files with a manifest.csv (columns "
+                         "file, gesture, subject, repetition: see `gesture-prims dataset "
+                         "build --help`)")
     todo, skipped, failed, bad_files = [], [], [], []
     load_s: dict[str, float] = {}
     names: set[str] = set()
@@ -199,7 +201,8 @@ def reprocess(root: Path, out: Path, cfg: Config) -> dict:
                  "to write through it")
             continue
         try:
-            key = input_key(kind, path, cfg, exclude)
+            origin = describe_input(kind, path, exclude)
+            key = input_key(origin, cfg)
             done = _finished(dest, key)
             if done is not None:
                 skipped.append(name)
@@ -213,7 +216,7 @@ def reprocess(root: Path, out: Path, cfg: Config) -> dict:
                     [(n["input"], n["note"]) for n in done.get("notes", [])])
                 continue
             loading = time.perf_counter()
-            reps = _load(kind, path, cfg)
+            reps = _load(kind, path, cfg, origin)
             load_s[name] = time.perf_counter() - loading
         except Exception as err:  # noqa: BLE001 - one input never stops the others
             why = describe_error(err)
@@ -287,7 +290,8 @@ def _write_outputs(dest: Path, key: str, name: str, part, reps: Repetitions, cfg
     results["input_key"] = key
     write_bytes_atomic(dest / "report.md",
                        report_text(part, cfg, [], wall, "reprocess draws no figures",
-                                   reps.skipped, reps.usage(), reps.notes).encode())
+                                   reps.skipped, reps.usage(), reps.notes,
+                                   reps.origin).encode())
     write_json_atomic(dest / "results.json", results)
 
 

@@ -25,7 +25,7 @@ from ._files import (
     write_bytes_atomic,
     write_json_atomic,
 )
-from ._pipeline import Analysis, analyse, load_repetitions, results_dict
+from ._pipeline import Analysis, analyse, load_repetitions, provenance_line, results_dict
 
 
 def _comparison_table(analysis: Analysis, density: str) -> list[str]:
@@ -55,16 +55,18 @@ def _comparison_table(analysis: Analysis, density: str) -> list[str]:
 
 
 def report_text(analysis: Analysis, cfg: Config, figures: list[Path], wall: dict,
-                note: str = "", skipped=(), usage: str = "", notes=()) -> str:
+                note: str = "", skipped=(), usage: str = "", notes=(),
+                origin: dict | None = None) -> str:
     """report.md: the tables, the figures and what they show, the inputs skipped
     (`skipped`: `(path, reason)` pairs; `usage`: how many of an input's recordings or
     files were used, e.g. "2 of 3 recordings used"), the `notes` (`(path, note)`: used
-    with something missing) and the wall times."""
+    with something missing) and the wall times; `origin` the input read
+    (`Repetitions.origin`, named with its SHA-256 on the first line)."""
     n = analysis.mean.shape[1]
     lines = [
         "# gesture-prims run", "",
-        f"Config: `{cfg.source_file or 'defaults'}`; dataset source `{cfg.dataset.source}`; "
-        f"{len(analysis.names)} gestures, {sum(analysis.counts)} repetitions, N = {n}; "
+        f"{provenance_line(cfg, origin)}; {len(analysis.names)} gestures, "
+        f"{sum(analysis.counts)} repetitions, N = {n}; "
         f"limbs {', '.join(analysis.limbs)} (D = {analysis.mean.shape[-1]}).", "",
         "Measures: `E` is the paper's criterion summed over the samples (density-weighted, "
         "so its scale differs between density kinds); the comparable measure across all "
@@ -145,7 +147,7 @@ def run_experiment(cfg: Config, out: Path,
     results = results_dict(analysis, reps, cfg, wall)
     write_bytes_atomic(out / "report.md", report_text(analysis, cfg, figures, wall, note,
                                                       reps.skipped, reps.usage(),
-                                                      reps.notes).encode())
+                                                      reps.notes, reps.origin).encode())
     write_bytes_atomic(out / "config.toml", config_to_toml(cfg).encode())
     write_json_atomic(out / "results.json", results)
     return results

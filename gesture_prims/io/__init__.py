@@ -3,6 +3,8 @@
 - MSRC-12 Kinect recordings (`load_msrc12`, `load_msrc12_folder`; `tag_segments`, the
   repetitions its action points mark), see `_msrc12.py`.
 - BVH skeletons (`load_bvh`, `bvh_arm_angles`), see `_bvh.py`.
+- One's own angle files as CSV with a manifest (`read_angle_csv`, `csv_dataset`) and
+  which own-data folder a path is (`own_data_kind`), see `_csv.py`.
 - Datasets of resampled repetitions on disk (`save_dataset`, `load_dataset`,
   `build_dataset`, `msrc12_dataset`), see `_dataset.py`.
 
@@ -18,6 +20,7 @@ from ._bvh import (
     bvh_limb_joints,
     load_bvh,
 )
+from ._csv import AngleTable, csv_dataset, own_data_kind, own_dataset, read_angle_csv
 from ._dataset import (
     Dataset,
     ManifestRow,
@@ -46,6 +49,11 @@ from ._msrc12 import (
 )
 
 __all__ = [
+    "AngleTable",
+    "csv_dataset",
+    "own_data_kind",
+    "own_dataset",
+    "read_angle_csv",
     "GESTURE_NAMES",
     "JOINT_NAMES",
     "KINECT_MIN_FLEXION",

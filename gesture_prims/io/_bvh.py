@@ -689,8 +689,11 @@ def bvh_arm_angles(
 
 
 MANIFEST = "manifest.csv"
-MANIFEST_COLUMNS = ("file", "gesture", "subject", "start", "stop")
-"""A BVH folder's ``manifest.csv`` columns; ``file`` and ``gesture`` are required."""
+MANIFEST_COLUMNS = ("file", "gesture", "subject", "repetition", "start", "stop")
+"""The ``manifest.csv`` columns of a folder of one's own files (BVH here, CSV in
+`gesture_prims.io.csv_dataset`); ``file`` and ``gesture`` are required. A row with a
+``repetition`` number names a file (or stretch) that is one repetition; without, a
+recording that is cut into repetitions."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -704,6 +707,7 @@ class _Stretch:
     subject: str = ""
     span: tuple[int, int] | None = None
     line: int | None = None
+    repetition: int | None = None
 
 
 def _frame(value: str, what: str) -> int | None:
@@ -725,10 +729,11 @@ def _read_bvh_manifest(folder: Path) -> list[_Stretch]:
     unknown = sorted(set(header) - set(MANIFEST_COLUMNS))
     missing = [c for c in ("file", "gesture") if c not in header]
     if unknown or missing or len(set(header)) != len(header):
-        raise InputError(f"{path}: header {header}; expected the columns file, gesture and "
-                         "optionally subject, start, stop (each once)")
+        raise InputError(f"{path}: line 1: header {header}; expected the columns file, "
+                         "gesture and optionally subject, repetition, start, stop (each once)")
     if ("start" in header) != ("stop" in header):
-        raise InputError(f"{path}: header {header}; expected both start and stop, or neither")
+        raise InputError(f"{path}: line 1: header {header}; expected both start and stop, "
+                         "or neither")
     rows = []
     for line, rec in enumerate(reader, start=2):
         if None in rec or any(v is None for v in rec.values()):
@@ -748,8 +753,13 @@ def _read_bvh_manifest(folder: Path) -> list[_Stretch]:
         else:
             raise InputError(f"{where}: start {rec.get('start')!r}, stop {rec.get('stop')!r}; "
                              "expected both empty (the whole file) or start < stop")
+        number = rec.get("repetition", "")
+        if number and not re.fullmatch(r"[1-9]\d*", number):
+            raise InputError(f"{where}: repetition {number!r}; expected the repetition's "
+                             "number (an integer >= 1), or empty for a recording to cut")
+        number = int(number) if number else None
         rows.append(_Stretch(folder / rec["file"], Path(rec["file"]).as_posix(), rec["gesture"],
-                             rec.get("subject", ""), span, line))
+                             rec.get("subject", ""), span, line, number))
     if not rows:
         raise InputError(f"{path}: no rows; expected one row per labelled file or stretch")
     return rows
@@ -809,10 +819,11 @@ def bvh_dataset(
     - `path`, one of:
       - a folder with a ``manifest.csv``: one row per labelled file or stretch, columns
         ``file`` (the .bvh file, relative to the folder), ``gesture`` (its name),
-        optionally ``subject`` and ``start``, ``stop`` (`[start, stop)` frames of the
-        file, 0-based MOTION lines, both empty for the whole file). A file may have
-        several rows (several stretches, of one or several gestures); each stretch is
-        cut into repetitions on its own, so it should start and end at rest. Files in
+        optionally ``subject``, ``repetition`` and ``start``, ``stop`` (`[start, stop)`
+        frames of the file, 0-based MOTION lines, both empty for the whole file). A file
+        may have several rows (several stretches, of one or several gestures); each
+        stretch is cut into repetitions on its own, so it should start and end at rest;
+        a row with a ``repetition`` number is one repetition as it is (not cut). Files in
         the folder that the manifest does not name are left out (noted in
         ``meta["extra"]["notes"]``);
       - a single ``.bvh`` file of repetitions of one gesture, named after the file stem;
@@ -871,7 +882,7 @@ def bvh_dataset(
             times, angles, motion, frames = (x[start:stop] for x in (times, angles, motion,
                                                                      frames))
         recordings.append(Recording(s.gesture, s.subject, s.source, times, angles, frames,
-                                    motion=motion))
+                                    motion=motion, repetition=s.repetition))
     if not recordings:
         why = f" ({skipped[0].path}: {skipped[0].reason})" if skipped else ""
         raise InputError(f"{path}: no BVH recording could be used{why}")

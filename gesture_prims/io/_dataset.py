@@ -515,6 +515,10 @@ class Recording:
       dataset keeps one arm); None segments by `angles`.
     - `segments`: optional `(M, 2)` `[start, stop)` indices into `times`, the
       repetitions as given (e.g. `tag_segments`); None finds them by `motion`.
+    - `repetition`: the subject's number of a recording that is one repetition (e.g. one
+      file per repetition): its whole length is the repetition (unless `segments` says
+      otherwise) and the manifest's ``repetition`` is this number; None: a recording of
+      repetitions, numbered 1, 2, ... in order.
     """
 
     gesture: str
@@ -525,6 +529,7 @@ class Recording:
     frames: np.ndarray | None = None
     motion: np.ndarray | None = None
     segments: np.ndarray | None = None
+    repetition: int | None = None
 
 
 def build_dataset(
@@ -577,8 +582,12 @@ def build_dataset(
                 raise InputError(f"angles: expected shape (T, {4 * len(limbs)}), the limbs "
                                  f"{list(limbs)}, got {angles.shape}")
             motion = angles if rec.motion is None else np.asarray(rec.motion)
-            segs = segment_gestures(rec.times, motion, p) if rec.segments is None \
-                else np.asarray(rec.segments)
+            if rec.segments is not None:
+                segs = np.asarray(rec.segments)
+            elif rec.repetition is not None:  # the whole recording is one repetition
+                segs = np.array([[0, angles.shape[0]]])
+            else:
+                segs = segment_gestures(rec.times, motion, p)
             if segs.shape[0] == 0:
                 raise InputError("no gesture found in the recording")
             x, segs = split_repetitions(rec.times, angles, segs, n=n, spacing=spacing)
@@ -590,7 +599,8 @@ def build_dataset(
         reps = by_gesture.setdefault(rec.gesture, [])
         frames = np.arange(len(rec.times)) if rec.frames is None else np.asarray(rec.frames)
         for k, (a, b) in enumerate(segs):
-            rows.append(ManifestRow(rec.gesture, len(reps), rec.subject, k + 1, rec.source,
+            number = k + 1 if rec.repetition is None else rec.repetition
+            rows.append(ManifestRow(rec.gesture, len(reps), rec.subject, number, rec.source,
                                     int(frames[a]), int(frames[b - 1]) + 1))
             reps.append(x[k])
     if not by_gesture:

@@ -21,10 +21,10 @@ make the exit status 1; the others are used.
 
 Each input's output goes to ``OUT/<input path, '/' -> '__'>/`` (results.json,
 report.md; both name the config file, the data source and the input with its SHA-256,
-`gesture_prims._pipeline.describe_input`). The key is a SHA-256 of the input's bytes and the resolved config, kept in
-results.json (``input_key``): an output whose key matches is up to date, and nothing is
-rewritten. Every input is loaded first, then all gestures of all inputs go through each
-variant in one batched call.
+`gesture_prims._pipeline.describe_input`). The key is a SHA-256 of the input's bytes
+and the resolved config, kept in results.json (``input_key``): an output whose key
+matches is up to date, and nothing is rewritten. Every input is loaded first, then all
+gestures of all inputs go through each variant in one batched call.
 
 Failures are isolated at the smallest unit: a recording of a set, a file of an MSRC-12
 or BVH folder, a gesture with too few repetitions is named on stderr with the reason
@@ -48,7 +48,6 @@ from pathlib import Path
 from ._config import Config, config_to_toml
 from ._errors import InputError
 from ._files import remove_stale_temporaries, write_bytes_atomic, write_json_atomic
-from .io import own_data_kind
 from ._pipeline import (
     Repetitions,
     analyse,
@@ -62,6 +61,7 @@ from ._pipeline import (
     reps_from_recordings,
     results_dict,
 )
+from .io import own_data_kind
 
 
 def find_inputs(root: Path, exclude: Path | None = None) -> list[tuple[str, Path]]:

@@ -52,7 +52,7 @@ from jaxtyping import Float
 
 from .._errors import InputError
 from .._validate import check_int
-from ..kinematics import ANGLE_NAMES, LIMBS, check_limbs, limb_angle_names, limb_columns
+from ..kinematics import ANGLE_NAMES, LIMBS, check_limbs, limb_columns
 from ._bvh import MANIFEST, _read_bvh_manifest, _Stretch
 from ._dataset import Dataset, Recording, build_dataset
 from ._msrc12 import Skipped, is_msrc12_name

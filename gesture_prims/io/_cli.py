@@ -116,7 +116,7 @@ def add_commands(subparsers) -> None:
         description="Read one's own recordings, cut recordings into repetitions, resample "
         "each repetition and write the dataset folder DS (dataset.npz, manifest.csv, "
         "meta.json) that `run` (dataset.source = \"dataset\", dataset.path = DS), "
-        "`reprocess` and `primitives` read.",
+        "`reprocess` and `primitives` (DS/dataset.npz) read.",
         epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
     b.add_argument("src", metavar="SRC", help="CSV folder with manifest.csv, BVH folder or "
                    "file, or MSRC-12 folder (see below)")

@@ -69,6 +69,11 @@ def _stats(x: Float[Array, "... R N D"], period: Float[Array, " D"]) -> Trajecto
     count = jnp.sum(w, axis=-3)  # (..., 1, 1)
     mean = jnp.sum(x, axis=-3) / count
     dev = (x - mean[..., None, :, :]) * w
+    # a deviation within the rounding of the mean is no deviation: repetitions identical
+    # but for rounding (copies) then give a covariance of exact zeros, not of rounding
+    # noise that is neither symmetric nor positive semi-definite to its own scale
+    noise = 16 * jnp.finfo(x.dtype).eps * jnp.abs(mean)[..., None, :, :]
+    dev = jnp.where(jnp.abs(dev) <= noise, 0.0, dev)
     cov = jnp.einsum("...rni,...rnj->...nij", dev, dev) / (count - 1)[..., None]
     return TrajectoryStats(mean=mean, cov=cov)
 

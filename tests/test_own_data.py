@@ -2,9 +2,8 @@
 build`, `reprocess` on such folders, and the provenance every report names.
 
 The README section "Your own recordings" is run as written: its fenced blocks are read
-from /work/scratch/h/owndata_readme.md for now (the lead points `README_SECTION` at
-README.md when merging); the test writes files of the layout the section shows and runs
-its `gesture-prims` command lines.
+from README.md; the test writes files of the layout the section shows and runs its
+`gesture-prims` command lines.
 """
 
 import hashlib
@@ -24,7 +23,8 @@ from gesture_prims._errors import InputError
 from gesture_prims._reprocess import find_inputs
 from gesture_prims.io import csv_dataset, load_dataset, own_data_kind, read_angle_csv
 
-README_SECTION = Path("/work/scratch/h/owndata_readme.md")
+README = Path(__file__).resolve().parent.parent / "README.md"
+SECTION = "## Your own recordings"
 HEADER = "time,elevation,azimuth,twist,flexion"
 FAST = ["primitives.k_max=3", "primitives.methods=['greedy']", "primitives.exhaustive_k=0",
         "primitives.densities=['none']", "output.figures=false"]
@@ -301,7 +301,9 @@ def test_run_names_its_config_and_input(tmp_path):
 
 def _section():
     """`(None, language, body)` of every fenced block of the section."""
-    text = README_SECTION.read_text()
+    text = README.read_text()
+    assert SECTION in text, f"README.md has no section {SECTION!r}"
+    text = text.split(SECTION, 1)[1].split("\n## ", 1)[0]  # up to the next section
     return [(None, lang, body) for lang, body in re.findall(r"```(\w+)\n(.*?)```", text,
                                                              flags=re.S)]
 

@@ -51,7 +51,7 @@ import numpy as np
 from jaxtyping import Float
 
 from .._errors import InputError
-from .._validate import check_int
+from .._validate import check_int, check_path
 from ..kinematics import ANGLE_NAMES, LIMBS, check_limbs, limb_columns
 from ._bvh import MANIFEST, _read_bvh_manifest, _Stretch
 from ._dataset import Dataset, Recording, build_dataset
@@ -112,7 +112,7 @@ def read_angle_csv(path: str | os.PathLike) -> AngleTable:
     number of cells, a cell that is not a finite number, a time not after the one
     before, fewer than `MIN_ROWS` frames.
     """
-    path = Path(path)
+    path = Path(check_path("path", path))
     try:
         text = path.read_text(encoding="utf-8-sig")
     except FileNotFoundError:
@@ -227,7 +227,7 @@ def csv_dataset(
     Raises `InputError` for a missing folder or manifest, a malformed manifest, or
     when no file gives a repetition.
     """
-    folder = Path(folder)
+    folder = Path(check_path("folder", folder))
     check_int("n", n, lo=2)
     limbs = None if limbs is None else check_limbs(limbs)
     if not folder.is_dir():
@@ -279,7 +279,7 @@ def own_data_kind(path: str | os.PathLike) -> str | None:
     has a ``file`` column naming CSV files), ``"bvh"`` (a ``.bvh`` file, a folder whose
     manifest names BVH files, or a folder of ``.bvh`` files), ``"msrc12"`` (a folder of
     MSRC-12 ``.csv`` / ``.tagstream`` files), or None."""
-    path = Path(path)
+    path = Path(check_path("path", path))
     if path.is_file():
         return "bvh" if path.suffix.lower() == ".bvh" else None
     if not path.is_dir():
@@ -333,7 +333,7 @@ def own_dataset(
     from ._bvh import bvh_dataset
     from ._dataset import msrc12_dataset
 
-    path = Path(path)
+    path = Path(check_path("path", path))
     if not path.exists():
         raise InputError(f"{path}: not found; expected a folder of CSV files with a "
                          f"{MANIFEST}, a BVH folder or file, or an MSRC-12 folder")

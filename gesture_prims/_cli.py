@@ -160,7 +160,9 @@ def _cmd_primitives(args: argparse.Namespace) -> int:
         counts = repetition_counts(x)
         stats = trajectory_stats(x, period=period, allow_singular=args.allow_singular)
     except InputError as err:  # name the gesture where the input has names
-        raise InputError(f"{args.input}: {_named(err, data.names)}") from None
+        msg = _named(err, data.names).replace("pass allow_singular=True",
+                                              "pass --allow-singular")
+        raise InputError(f"{args.input}: {msg}") from None
     beta = density_weights(stats.cov, args.density)
     res = find_primitives(stats.mean, beta, args.k, method=options if method == "gradient"
                           else method, boundary=args.boundary, threshold=args.threshold)

@@ -1,9 +1,7 @@
 """Shared test helpers: random gesture sets and the plain NumPy/SciPy reference."""
 
 import os
-import shutil
 import sys
-import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -57,32 +55,18 @@ def rng():
     return np.random.default_rng(12345)
 
 
-TEST_CACHE_ENV = "GESTURE_PRIMS_TEST_CACHE"  # the session's folder, for the xdist workers
-
-
 def pytest_configure(config):
-    """One persistent JAX compilation cache for this test session, set before any test
-    module imports the package (which turns the cache on from `GESTURE_PRIMS_CACHE`): a
-    fresh temporary folder made by the controlling process and handed to the
-    pytest-xdist workers and to the command-line subprocesses of the tests through the
-    environment, so that they compile each program once between them and nothing is
-    written to the user's own cache (~/.cache/gesture-prims, or a cache named by
-    `JAX_COMPILATION_CACHE_DIR`, which is removed from the session's environment). It
-    starts empty every session, so every program is still compiled (and the cache read
-    back) within the session; the controlling process removes it at the end."""
-    folder = os.environ.get(TEST_CACHE_ENV)
-    if not folder:  # the controlling process (or no xdist)
-        folder = tempfile.mkdtemp(prefix="gesture-prims-test-cache-")
-        os.environ[TEST_CACHE_ENV] = folder
-        config._gesture_prims_cache = folder  # removed by this process at the end
-    os.environ["GESTURE_PRIMS_CACHE"] = folder  # before the package is first imported
+    """The persistent JAX compilation cache is off for the test session, set before any
+    test module imports the package (which turns the cache on from `GESTURE_PRIMS_CACHE`),
+    and inherited by the command-line subprocesses of the tests. Nothing is written to
+    the user's own cache (~/.cache/gesture-prims, or one named by
+    `JAX_COMPILATION_CACHE_DIR`, removed from the session's environment), and no test
+    reads back an executable another process wrote: one shared session cache once
+    crashed a pytest-xdist worker in CI (a native fault inside a jitted gradient
+    selection). The cache itself is tested by tests/test_warm_start.py and
+    tests/test_parallel.py, each case with its own folder."""
+    os.environ["GESTURE_PRIMS_CACHE"] = "off"
     os.environ.pop("JAX_COMPILATION_CACHE_DIR", None)
-    from gesture_prims._jax import enable_compilation_cache
+    import jax
 
-    enable_compilation_cache(folder)  # in case jax was configured before this hook
-
-
-def pytest_unconfigure(config):
-    folder = getattr(config, "_gesture_prims_cache", None)
-    if folder:
-        shutil.rmtree(folder, ignore_errors=True)
+    jax.config.update("jax_enable_compilation_cache", False)  # in case jax was set up before

@@ -2,6 +2,7 @@
 as the package (the full benchmark refuses to time anything otherwise)."""
 
 import numpy as np
+import pytest
 from conftest import load_script
 
 
@@ -9,6 +10,7 @@ def _benchmark_module():
     return load_script("experiments/benchmarks/run_benchmarks.py", "run_benchmarks")
 
 
+@pytest.mark.slow
 def test_scipy_loop_agrees_with_the_package():
     bench = _benchmark_module()
     mean, beta = bench.problem(3, seed=1)

@@ -700,6 +700,7 @@ def test_dataset_of_an_upper_body_skeleton(tmp_path):
     assert "upper.bvh" in str(err.value)
 
 
+@pytest.mark.slow
 def test_gesture_prims_run_on_a_bvh_folder_end_to_end(tmp_path):
     """A config with `source = "bvh"` through `gesture-prims run`: two gestures named in a
     manifest, both arms' and a leg's angles (D = 12), every placement method, the report

@@ -1,6 +1,7 @@
 """Properties of the placement methods, checked on generated gesture sets (hypothesis)."""
 
 import numpy as np
+import pytest
 from conftest import random_gestures
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
@@ -31,6 +32,7 @@ def _error(mean, beta, indices, boundary):
     return float(gp.total_error(mean, gp.reconstruct(mean, times, boundary), beta))
 
 
+@pytest.mark.slow
 @SETTINGS
 @given(gesture_sets)
 def test_local_result_is_a_one_step_local_minimum(problem):
@@ -82,6 +84,7 @@ def test_local_search_never_raises_the_error_of_its_start(problem):
         assert np.all(np.asarray(res.error_curve[:, k]) <= np.asarray(start) * (1 + 1e-12))
 
 
+@pytest.mark.slow
 @SETTINGS
 @given(gesture_sets, st.sampled_from(["greedy", "local"]))
 def test_batch_equals_one_at_a_time(problem, method):
@@ -123,6 +126,7 @@ def test_threshold_stops_as_soon_as_error_falls_below(rng):
     assert not np.all(np.asarray(res.n_used) == 10)  # the threshold did stop some
 
 
+@pytest.mark.slow
 def test_one_compilation_serves_k_1_to_10(rng):
     """k is traced; the capacity (16) is static: greedy and local compile once each."""
     x = random_gestures(rng, 3, 6, 43)  # a shape no other test uses

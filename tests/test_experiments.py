@@ -150,6 +150,7 @@ def test_run_rejects_bad_input_in_one_line(tmp_path):
     assert proc.returncode == 2 and "cannot read" in proc.stderr
 
 
+@pytest.mark.slow
 def test_reprocess_resume_and_corrupt_input(small_run, tmp_path):
     from gesture_prims.io import save_dataset
 
@@ -197,6 +198,7 @@ def test_reprocess_resume_and_corrupt_input(small_run, tmp_path):
             assert v["primitive_times"] == g1["variants"][name]["primitive_times"]
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(not MSRC12.is_dir(),
                     reason=f"MSRC-12 data not found at {MSRC12} (a clone without ../shared)")
 def test_reprocess_an_msrc12_folder_names_and_skips_its_bad_files(tmp_path):

@@ -90,6 +90,7 @@ def _faults(inputs: Path) -> None:
         (msrc / "P2_2_10_p09.csv").unlink()
 
 
+@pytest.mark.slow
 def test_reprocess_faults_mid_run_sigkill_and_resume(recording_set, tmp_path):
     from gesture_prims.io import save_dataset
 
@@ -235,6 +236,7 @@ def test_recognise_names_a_bad_recording_and_uses_the_others(recording_set, tmp_
     assert _tree(out) == written
 
 
+@pytest.mark.slow
 def test_run_over_a_folder_isolates_recordings_and_the_repetition_rule(recording_set,
                                                                        tmp_path):
     """`run` on a recording set with two bad recordings of three: one subject's 3
@@ -291,6 +293,7 @@ def test_the_repetition_rule_in_the_pipeline():
 
 
 
+@pytest.mark.slow
 def test_reprocess_killed_while_writing_and_an_output_that_cannot_be_written(tmp_path):
     """SIGKILL as soon as the first results.json lands (the write loop), with one input's
     output folder blocked by a file: every output is whole or absent, the blocked input

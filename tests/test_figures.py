@@ -180,7 +180,8 @@ def _png_size(path) -> tuple[int, int]:
     return struct.unpack(">II", data[16:24])
 
 
-@pytest.mark.parametrize("limbs", [("right_arm",), ("right_arm", "left_leg")])
+@pytest.mark.parametrize("limbs", [("right_arm",), pytest.param(("right_arm", "left_leg"),
+                                                                  marks=pytest.mark.slow)])
 def test_draw_figures_writes_every_png(mpl, tmp_path, limbs):
     from gesture_prims._figures import draw_figures
 
@@ -203,6 +204,7 @@ def test_draw_figures_writes_every_png(mpl, tmp_path, limbs):
     assert sorted(x.name for x in (tmp_path / "figures").iterdir()) == names
 
 
+@pytest.mark.slow
 def test_draw_figures_takes_the_limbs_argument_over_the_config(mpl, tmp_path):
     from gesture_prims._figures import draw_figures
 

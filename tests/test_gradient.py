@@ -26,6 +26,7 @@ def _problem(rng, kind="det", g=4, n=40):
     return st.mean, gp.density_weights(st.cov, kind)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("kind,boundary", [("det", "natural"), ("none", "not-a-knot"),
                                            ("diag", "natural")])
 def test_gradient_never_worse_than_local(kind, boundary, rng):
@@ -113,6 +114,7 @@ def test_seed_grid_search_matches_a_plain_loop(rng):
                 np.testing.assert_array_equal(got[g], np.stack(taken))
 
 
+@pytest.mark.slow
 def test_solver_second_order_term_saves_steps(rng):
     """Levenberg-Marquardt with the secant estimate of the second-order term reaches the
     same minima as without it (from the local solutions: one basin) in fewer steps in
@@ -218,7 +220,8 @@ def test_error_gradient_with_respect_to_times_matches_finite_differences(rng):
             assert abs(grad[i] - fd) <= 1e-5 * max(1.0, abs(float(fd)))
 
 
-@pytest.mark.parametrize("boundary", ["natural", "not-a-knot"])
+@pytest.mark.parametrize("boundary", [pytest.param("natural", marks=pytest.mark.slow),
+                                      "not-a-knot"])
 def test_exhaustive_matches_brute_force(boundary, rng):
     n, k_max = 14, 3
     mean, beta = _problem(rng, "det", g=3, n=n)
@@ -242,7 +245,8 @@ def test_exhaustive_matches_brute_force(boundary, rng):
     assert np.all(np.asarray(res.error_curve) <= np.asarray(loc.error_curve) * (1 + 1e-12))
 
 
-@pytest.mark.parametrize("boundary", ["natural", "not-a-knot"])
+@pytest.mark.parametrize("boundary", [pytest.param("natural", marks=pytest.mark.slow),
+                                      "not-a-knot"])
 def test_piece_tables_give_the_error_of_every_subset(boundary, rng, monkeypatch):
     """E from the per-piece sums (O(k) a subset) is E of the spline evaluated on the grid,
     for random subsets of every size the exhaustive search uses, gesture blocks too."""
@@ -289,6 +293,7 @@ def _one_start(mean, beta, k=6):
     return start, np.asarray(beta) * 0.25, loc
 
 
+@pytest.mark.slow
 def test_vmapped_solve_compiles_once(rng):
     """Four gestures x every k in one solve: one compilation, reused for new data and for
     other tolerances and step caps (traced, not static)."""
@@ -343,6 +348,7 @@ def test_options_reach_the_solver(rng):
     assert np.all(steps["tight"] < 128)
 
 
+@pytest.mark.slow
 def test_work_queue_gives_each_problem_its_own_solve(rng):
     """The queue (slots taking new problems as others end) ends every problem where a
     solve of that problem alone ends (`optx.least_squares` with the same solver), with

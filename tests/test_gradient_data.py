@@ -30,6 +30,7 @@ def _shared_and_simulated_gestures():
     return sets
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("boundary", ["natural", "not-a-knot"])
 def test_gradient_primitives_are_distinct_samples(boundary):
     """On every gesture of the simulated and the shared MSRC-12 data, every density and

@@ -124,6 +124,7 @@ def test_missing_records_are_nan_and_inches_are_converted(tmp_path):
     assert np.all(chunk.times >= rec.times) and np.all(np.diff(chunk.times) >= 0)
 
 
+@pytest.mark.slow
 def test_cut_files_still_load(tmp_path):
     emu = FastrakEmulator(rate=30, time_scale=20, duration=5.0)
     with emu:

@@ -146,6 +146,7 @@ CACHE_SCRIPT = textwrap.dedent("""
 """)
 
 
+@pytest.mark.slow
 def test_compilation_cache_is_written_then_hit(tmp_path):
     cache = tmp_path / "cache"
     run = [sys.executable, "-c", CACHE_SCRIPT, str(cache)]

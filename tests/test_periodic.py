@@ -60,6 +60,7 @@ def test_alignment_is_the_rule(d, rng):
     assert np.min(np.asarray(plain.cov)[..., 2, 2]) > np.max(np.asarray(stats.cov)[..., 2, 2])
 
 
+@pytest.mark.slow
 @settings(max_examples=8, deadline=None)
 @given(seed=st.integers(0, 2**31 - 1), d=st.sampled_from([4, 8, 16]))
 def test_whole_turns_change_nothing(seed, d):
@@ -94,7 +95,8 @@ def test_period_is_checked():
         gp.trajectory_stats(x, period=["twist", None, None, None])
 
 
-@pytest.mark.parametrize("d", [4, 8, 16])
+@pytest.mark.parametrize("d", [4, pytest.param(8, marks=pytest.mark.slow),
+                               pytest.param(16, marks=pytest.mark.slow)])
 @pytest.mark.parametrize("local", [False, True])
 def test_core_matches_the_reference_for_every_limb_set(d, local, rng):
     x = random_gestures(rng, 2, d + 3, 40, d)

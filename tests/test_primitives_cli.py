@@ -52,7 +52,8 @@ def _cli(capsys, *args) -> tuple[int, str, str]:
     return rc, cap.out, cap.err
 
 
-@pytest.mark.parametrize("method", ["greedy", "local", "gradient", "exhaustive"])
+@pytest.mark.parametrize("method", ["greedy", "local", "exhaustive",
+                                    pytest.param("gradient", marks=pytest.mark.slow)])
 def test_each_method_on_a_ragged_dataset_matches_the_api(dataset, padded, tmp_path, capsys,
                                                          method):
     extra = ["--n-starts", "2"] if method == "gradient" else []
@@ -109,8 +110,11 @@ def _bad_inputs(tmp, padded):
     np.savez(tmp / "part.npz", X=part, names=np.array(NAMES))
     np.savez(tmp / "good.npz", X=padded)
     np.savez(tmp / "long.npz", X=random_gestures(np.random.default_rng(1), 1, 6, 40, D))
+    np.savez(tmp / "few.npz", X=padded[:, :3], names=np.array(NAMES))
     return [
         ("csv", tmp / "rec.csv", [], ["rec.csv: a CSV file", "not an .npz archive"]),
+        ("singular", tmp / "few.npz", [],  # the command's flag, not the API's argument
+         ["3 repetitions", "singular covariance", "pass --allow-singular"]),
         ("bvh", tmp / "take.bvh", [], ["take.bvh: a BVH file"]),
         ("garbage", tmp / "junk.npz", [], ["junk.npz: not an .npz archive"]),
         ("folder", tmp / "recordings", [],

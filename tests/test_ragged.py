@@ -83,7 +83,8 @@ def test_density_of_padded_gestures(alone, padded_stats, kind):
     np.testing.assert_allclose(got, gp.density_weights(alone[1], kind), rtol=1e-11)
 
 
-@pytest.mark.parametrize("method", ["greedy", "local", "gradient", "exhaustive"])
+@pytest.mark.parametrize("method", ["greedy", "local", "exhaustive",
+                                    pytest.param("gradient", marks=pytest.mark.slow)])
 def test_find_primitives_of_padded_gestures(alone, padded_stats, method):
     k = 2 if method in ("gradient", "exhaustive") else 4
     kw = {"n_starts": 2} if method == "gradient" else {}
@@ -158,7 +159,8 @@ def test_fit_takes_a_padded_dataset(ragged):
         gp.recognition.fit(bad, names, **kw)
 
 
-@pytest.mark.parametrize("d", [3, 4, 8])
+@pytest.mark.parametrize("d", [pytest.param(3, marks=pytest.mark.slow), 4,
+                               pytest.param(8, marks=pytest.mark.slow)])
 def test_default_weights_are_one_over_d(d):
     """With no `weights`, every function weighs the D angles of its data 1/D: the same
     numbers as passing them, for D other than one limb's 4 too."""

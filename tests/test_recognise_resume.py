@@ -102,6 +102,7 @@ def base(tmp_path_factory):
     return {"data": data, "out": out, "res": _result(out), "stdout": stdout}
 
 
+@pytest.mark.slow
 def test_a_second_identical_run_recomputes_no_fold(base, tmp_path):
     """Every fold from the store; then one fold's unit damaged: only that one computed."""
     out = tmp_path / "out"
@@ -129,6 +130,7 @@ def test_a_second_identical_run_recomputes_no_fold(base, tmp_path):
     assert _numbers(_result(out)) == _numbers(base["res"])
 
 
+@pytest.mark.slow
 def test_sigkill_after_a_fold_then_resume(base, tmp_path):
     """A run with a changed setting (every fold's key changes) into an OUT holding a
     finished run, killed after its first fold: the old outputs are untouched; the resume

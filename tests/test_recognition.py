@@ -172,6 +172,7 @@ def test_periodic_angles_are_wrapped(sim, model):
     assert np.mean(linear.predict(xte) == sim["labels"][test]) < 0.9  # without: lost
 
 
+@pytest.mark.slow
 def test_time_tolerance_helps_on_speed_warped_repetitions(sim, model):
     """A repetition performed faster in its first half and slower in its second (or the
     reverse): without the tolerance its distance to its own class grows; the tolerance
@@ -263,6 +264,24 @@ def test_stream_recogniser_events(sim, model):
         live.push(times[:2], stream[:2])
 
 
+def test_stream_recogniser_takes_d_from_the_model(sim):
+    """A model of six angles (the four plus two more channels) streams (T, 6) frames and
+    finds the session's gestures; four-angle frames are refused, naming the six."""
+    tr = sim["train"]
+    extra = lambda a: np.concatenate([a, 0.5 * a[..., :2]], axis=-1)  # noqa: E731
+    model6 = fit(extra(sim["x"][tr]), sim["labels"][tr], n_primitives=6, method="greedy",
+                 density="det", groups=sim["groups"][tr])
+    assert model6.n_angles == 6
+    session, angles = sim["sessions"][2], sim["stream_angles"][2]
+    truth = [GESTURE_NAMES[g] for g, _, _ in session.segments]
+    events = recognise_stream(StreamRecogniser(model6), np.arange(len(angles)) / RATE,
+                              extra(angles), chunk_s=0.4)
+    assert len(events) == len(truth)
+    assert np.mean([ev.label == t for ev, t in zip(events, truth, strict=True)]) >= 0.9
+    with pytest.raises(InputError, match=r"expected shape \(3, 6\).*6 angles, got \(3, 4\)"):
+        StreamRecogniser(model6).push(np.arange(3.0), angles[:3])
+
+
 def _dtw_reference(a, b, band=None, period=None):
     la, lb = len(a), len(b)
     acc = np.full((la, lb), np.inf)
@@ -318,6 +337,7 @@ def test_dtw_baseline_on_held_out_subject(sim):
     assert np.mean(clf.predict(test) == sim["labels"][~tr]) >= 0.9  # measured 100 %
 
 
+@pytest.mark.slow
 def test_evaluate_leave_one_subject_out(sim):
     data = LabelledData("test", sim["x"], sim["labels"], sim["groups"], sim["raw"],
                         [""] * len(sim["labels"]), list(GESTURE_NAMES),

@@ -252,6 +252,7 @@ def test_folder_loader_keeps_the_selected_gestures():
         load_msrc12_folder(MSRC12, gesture=[2])  # not in the subset
 
 
+@pytest.mark.slow
 @needs_msrc12
 def test_small_real_run_person_folds(tmp_path, capsys):
     """configs/msrc12_iconic.toml on the shared subset (3 people; its iconic gestures are

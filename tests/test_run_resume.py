@@ -62,6 +62,7 @@ def _config(tmp_path: Path, data: Path) -> Path:
     return config
 
 
+@pytest.mark.slow
 def test_a_fixed_file_places_its_gesture_again_and_nothing_else(msrc12, tmp_path):
     config = _config(tmp_path, msrc12)
     bad = msrc12 / "P2_2_1_p09.csv"
@@ -116,6 +117,7 @@ def test_a_fixed_file_places_its_gesture_again_and_nothing_else(msrc12, tmp_path
     assert not [p for p in out.rglob("*.tmp")]
 
 
+@pytest.mark.slow
 def test_a_run_killed_mid_way_resumes_with_the_variants_it_lacks(msrc12, tmp_path):
     config = _config(tmp_path, msrc12)
     out = tmp_path / "out"
@@ -146,6 +148,7 @@ def test_a_run_killed_mid_way_resumes_with_the_variants_it_lacks(msrc12, tmp_pat
     assert _numbers(out) == _numbers(fresh)
 
 
+@pytest.mark.slow
 def test_a_changed_setting_is_placed_again(msrc12, tmp_path):
     """The key holds every setting the placement reads: another boundary (not-a-knot, not
     the default natural) is not served from the store."""

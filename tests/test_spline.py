@@ -45,7 +45,8 @@ def test_one_dimensional_values(rng):
                                atol=1e-12)
 
 
-@pytest.mark.parametrize("boundary", ["natural", "not-a-knot"])
+@pytest.mark.parametrize("boundary", [pytest.param("natural", marks=pytest.mark.slow),
+                                      "not-a-knot"])
 def test_gradient_with_respect_to_knot_times(boundary, rng):
     """d/dx of the spline's values matches central finite differences."""
     x = np.array([0.0, 0.21, 0.38, 0.64, 0.8, 1.0])

@@ -40,7 +40,7 @@ def run(tmp_path, env: dict, *args: str) -> dict:
     """`SCRIPT` in a fresh process with `env` added to a clean environment (no cache
     settings inherited from the test session, HOME under `tmp_path`)."""
     base = {k: v for k, v in os.environ.items()
-            if k not in ("GESTURE_PRIMS_CACHE", "GESTURE_PRIMS_TEST_CACHE",
+            if k not in ("GESTURE_PRIMS_CACHE",
                          "JAX_COMPILATION_CACHE_DIR", "JAX_ENABLE_COMPILATION_CACHE")}
     base.update(JAX_PLATFORMS="cpu", HOME=str(tmp_path / "home"),
                 PYTHONPATH=os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")]))

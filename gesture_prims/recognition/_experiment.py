@@ -345,7 +345,7 @@ def recognition_toml(cfg: Config, rcfg: RecognitionConfig) -> str:
 class Stream:
     """A whole recording of one subject, for the streaming check.
 
-    - `times` `(T,)` seconds, `angles` `(T, 4)` degrees.
+    - `times` `(T,)` seconds, `angles` `(T, D)` degrees, the angles of the limbs used.
     - `truth`: `(label, start, stop)` frames of each true repetition, where known.
     - `tags`: `(label, frame)` action points (MSRC-12), where known.
     """
@@ -362,8 +362,9 @@ class Stream:
 class LabelledData:
     """Labelled repetitions of one dataset.
 
-    - `x`: `(M, N, 4)` resampled repetitions, degrees; `labels`, `subjects`: `(M,)` str.
-    - `raw`: the `M` raw segments `(T_i, 4)` at the recording's frame rate, or None.
+    - `x`: `(M, N, D)` resampled repetitions, degrees (4 angles per limb); `labels`,
+      `subjects`: `(M,)` str.
+    - `raw`: the `M` raw segments `(T_i, D)` at the recording's frame rate, or None.
     - `sources`: where each repetition came from; `classes`: class names in order.
     - `streams`: the whole recordings (empty for a saved dataset).
     - `skipped`: `(path, reason)` of every recording, file or gesture left out.

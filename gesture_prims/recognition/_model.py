@@ -342,6 +342,11 @@ class PrimitiveModel(eqx.Module):
         """N, the samples per repetition the model expects."""
         return int(self.train.shape[2])
 
+    @property
+    def n_angles(self) -> int:
+        """D, the angles per sample the model expects."""
+        return int(self.train.shape[-1])
+
     def scores(self, x: Float[Array, "M N D"]) -> np.ndarray:
         """Distances `d_c` of repetitions to every class.
 

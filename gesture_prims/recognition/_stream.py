@@ -90,34 +90,41 @@ class StreamRecogniser:
                              f"{window_s}")
         self.window_s, self.settle_s, self.hop_s = float(window_s), float(settle_s), float(hop_s)
         self.spacing, self.boundary = spacing, boundary
+        # D from the model (a model without `n_angles`: the four arm angles)
+        self.n_angles = int(getattr(model, "n_angles", 4))
         self.reset()
 
     def reset(self) -> None:
         """Forget the buffer and the reported gestures."""
         self._times = np.zeros(0)
-        self._angles = np.zeros((0, 4))
+        self._angles = np.zeros((0, self.n_angles))
         self._offset = 0  # stream index of the buffer's first frame
         self._trimmed = False
         self._last_end = -np.inf  # stream time of the end of the last reported gesture
         self._last_scan = -np.inf
         self.events: list[Event] = []
 
-    def push(self, times: Float[np.ndarray, " T"], angles: Float[np.ndarray, "T 4"]
+    def push(self, times: Float[np.ndarray, " T"], angles: Float[np.ndarray, "T D"]
              ) -> list[Event]:
         """Append frames and return the gestures that ended.
 
         **Arguments:** `times` `(T,)` seconds, increasing and after every frame pushed
-        before; `angles` `(T, 4)` degrees (elevation, azimuth, twist, flexion). One frame
-        may be given as a scalar time and a `(4,)` row.
+        before; `angles` `(T, D)` degrees, D the model's `n_angles` (for an arm: elevation,
+        azimuth, twist, flexion). One frame may be given as a scalar time and a `(D,)` row.
 
         **Returns:** the new `Event`s, in time order (also appended to `events`).
         """
         times = np.atleast_1d(np.asarray(times, dtype=float))
-        angles = np.asarray(angles, dtype=float).reshape(-1, 4) if np.size(angles) else \
-            np.zeros((0, 4))
-        if angles.shape != (times.shape[0], 4):
-            raise InputError(f"angles: expected shape ({times.shape[0]}, 4) for {times.shape[0]}"
-                             f" frame time(s), got {np.shape(angles)}")
+        d = self.n_angles
+        angles = np.asarray(angles, dtype=float)
+        if angles.size == 0:
+            angles = np.zeros((0, d))
+        elif angles.ndim == 1:  # one frame
+            angles = angles[None]
+        if angles.shape != (times.shape[0], d):
+            raise InputError(f"angles: expected shape ({times.shape[0]}, {d}) for "
+                             f"{times.shape[0]} frame time(s) of the model's {d} angles, got "
+                             f"{np.shape(angles)}")
         if times.size == 0:
             return []
         if not np.all(np.isfinite(times)) or not np.all(np.isfinite(angles)):
@@ -179,7 +186,7 @@ class StreamRecogniser:
 
 
 def recognise_stream(recogniser: StreamRecogniser, times: Float[np.ndarray, " T"],
-                     angles: Float[np.ndarray, "T 4"], chunk_s: float = 0.5) -> list[Event]:
+                     angles: Float[np.ndarray, "T D"], chunk_s: float = 0.5) -> list[Event]:
     """Feed a whole stream in chunks of `chunk_s` seconds (as a live source would deliver
     it), flush at the end, and return every event."""
     if not isinstance(recogniser, StreamRecogniser):

@@ -63,6 +63,7 @@ def test_local_result_is_a_one_step_local_minimum(problem):
     assert np.all(np.asarray(e)[: len(best)] >= np.array(best) * (1 - 1e-10))
 
 
+@pytest.mark.slow
 @SETTINGS
 @given(gesture_sets)
 def test_local_search_never_raises_the_error_of_its_start(problem):

@@ -2,6 +2,7 @@
 angles -> segments -> resampled repetitions -> primitives."""
 
 import numpy as np
+import pytest
 
 import gesture_prims as gp
 from gesture_prims.ingest import FastrakEmulator, Recorder, attitude_angles, load_recording
@@ -12,6 +13,7 @@ RATE = 25.0
 SCALE = 20.0  # the emulator streams 20x faster than real time
 
 
+@pytest.mark.slow
 def test_emulator_bytes_to_primitives(tmp_path):
     rng = np.random.default_rng(11)
     subject = make_subjects(1, rng)[0]

@@ -102,6 +102,7 @@ def small_run(tmp_path_factory):
     return out, proc
 
 
+@pytest.mark.slow
 def test_run_writes_the_results_schema(small_run):
     out, proc = small_run
     assert str(out) in proc.stdout

@@ -198,6 +198,7 @@ def test_reprocess_faults_mid_run_sigkill_and_resume(recording_set, tmp_path):
     assert not list(out.rglob("*.tmp"))
 
 
+@pytest.mark.slow
 def test_recognise_names_a_bad_recording_and_uses_the_others(recording_set, tmp_path,
                                                              capsys):
     data = tmp_path / "set"

@@ -62,7 +62,8 @@ def test_gradient_never_worse_than_local(kind, boundary, rng):
     assert np.all(np.asarray(cut.error_curve)[:, 1:] <= e_loc[:, 1:] * (1 + 1e-12))
 
 
-@pytest.mark.parametrize("boundary", ["natural", "not-a-knot"])
+@pytest.mark.parametrize("boundary", [pytest.param("natural", marks=pytest.mark.slow),
+                                      "not-a-knot"])
 def test_gradient_reaches_the_discrete_optimum_for_small_k(boundary, rng):
     """For k <= 2 every sample subset is a seed, so the discrete optimum is a start and the
     result is at most its E (by construction); for k = 3 the seeds come from a grid of
@@ -220,8 +221,8 @@ def test_error_gradient_with_respect_to_times_matches_finite_differences(rng):
             assert abs(grad[i] - fd) <= 1e-5 * max(1.0, abs(float(fd)))
 
 
-@pytest.mark.parametrize("boundary", [pytest.param("natural", marks=pytest.mark.slow),
-                                      "not-a-knot"])
+@pytest.mark.slow
+@pytest.mark.parametrize("boundary", ["natural", "not-a-knot"])
 def test_exhaustive_matches_brute_force(boundary, rng):
     n, k_max = 14, 3
     mean, beta = _problem(rng, "det", g=3, n=n)
@@ -399,6 +400,7 @@ def test_work_queue_gives_each_problem_its_own_solve(rng):
         assert int(steps[p]) == int(st)
 
 
+@pytest.mark.slow
 def test_local_search_does_not_move_on_rounding():
     """A straight-line mean is reproduced exactly by any knots: E is rounding, and no move
     may be taken on it (without the tolerance: 300,007 moves, 9.6 s)."""

@@ -60,6 +60,7 @@ def _problem(x, y, g, periods=(0.0, 0.0), max_reps=64, tolerance=0.05):
 # primitive slots), so the functions `fit` compiled for it are reused
 
 
+@pytest.mark.slow
 def test_gradient_matches_central_differences(case):
     rng = np.random.default_rng(3)
     x, y, g = _two_classes(rng)
@@ -86,6 +87,7 @@ def test_gradient_matches_central_differences(case):
     assert np.all(fd[:, 1] == 0) and np.all(grad[:, 1] == 0)  # the unused slot (k = 1)
 
 
+@pytest.mark.slow
 def test_held_out_distances_match_the_model(case):
     """The loss's own-class distances with the hard min are the model's leave-one-subject-out
     scores (`_held_out_scores`, used for the thresholds)."""
@@ -105,6 +107,7 @@ def test_held_out_distances_match_the_model(case):
 _distances = jax.jit(lambda p, t, kmask: L._distances(p, t, kmask, hard=True))
 
 
+@pytest.mark.slow
 def test_loss_goes_down_and_times_move_into_the_window(case):
     x, y, g = case["x"], case["y"], case["g"]
     classes, train, weight, _, subject = M._group_classes(x, y, g)
@@ -128,6 +131,7 @@ def test_loss_goes_down_and_times_move_into_the_window(case):
     assert np.all((k2 > 0) & (k2 < 1))
 
 
+@pytest.mark.slow
 def test_learned_model_is_more_accurate_and_a_normal_model(case):
     x, y = case["x"], case["y"]
     local, learned = case["local"], case["learned"]
@@ -142,6 +146,7 @@ def test_learned_model_is_more_accurate_and_a_normal_model(case):
     assert np.all(np.isfinite(np.asarray(learned.threshold)))
 
 
+@pytest.mark.slow
 def test_coordinate_search_is_exact_for_the_loss(case):
     """The table's column at a grid time is the distance with one primitive there, and
     the loss recomputed from scratch at the swept times is below the start's."""

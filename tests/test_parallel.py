@@ -104,6 +104,7 @@ LARGE = textwrap.dedent("""
 """)
 
 
+@pytest.mark.slow
 def test_large_batch_on_two_devices_completes():
     """1025 gestures per device: jaxlib's CPU tridiagonal solver deadlocks here (it waits
     on XLA's intra-op pool from inside it); the package's own solver must not."""

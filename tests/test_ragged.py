@@ -159,7 +159,7 @@ def test_fit_takes_a_padded_dataset(ragged):
         gp.recognition.fit(bad, names, **kw)
 
 
-@pytest.mark.parametrize("d", [pytest.param(3, marks=pytest.mark.slow), 4,
+@pytest.mark.parametrize("d", [3, pytest.param(4, marks=pytest.mark.slow),
                                pytest.param(8, marks=pytest.mark.slow)])
 def test_default_weights_are_one_over_d(d):
     """With no `weights`, every function weighs the D angles of its data 1/D: the same

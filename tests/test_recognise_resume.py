@@ -198,6 +198,7 @@ def _break(data: Path, how: str, good: bytes) -> None:
         raise ValueError(how)
 
 
+@pytest.mark.slow
 def test_inputs_broken_and_fixed_between_runs(base, tmp_path):
     """Every fold whose data changed is computed again (every fold, when a subject is
     lost or changed: it is in the others' training sets), a fold whose data is as it

@@ -264,22 +264,31 @@ def test_stream_recogniser_events(sim, model):
         live.push(times[:2], stream[:2])
 
 
+def test_stream_recogniser_refuses_frames_of_another_d(model):
+    rec = StreamRecogniser(model)
+    assert rec.n_angles == model.n_angles == 4
+    with pytest.raises(InputError, match=r"expected shape \(3, 4\).*4 angles, got \(3, 6\)"):
+        rec.push(np.arange(3.0), np.zeros((3, 6)))
+    assert rec.push(0.0, np.zeros(4)) == []  # one frame as a (D,) row
+
+
+@pytest.mark.slow
 def test_stream_recogniser_takes_d_from_the_model(sim):
-    """A model of six angles (the four plus two more channels) streams (T, 6) frames and
-    finds the session's gestures; four-angle frames are refused, naming the six."""
+    """A model of two limbs' angles (8: the four and a scaled copy) streams (T, 8) frames
+    and finds the held-out session's gestures; four-angle frames are refused."""
     tr = sim["train"]
-    extra = lambda a: np.concatenate([a, 0.5 * a[..., :2]], axis=-1)  # noqa: E731
-    model6 = fit(extra(sim["x"][tr]), sim["labels"][tr], n_primitives=6, method="greedy",
+    extra = lambda a: np.concatenate([a, 0.5 * a], axis=-1)  # noqa: E731
+    model8 = fit(extra(sim["x"][tr]), sim["labels"][tr], n_primitives=6, method="greedy",
                  density="det", groups=sim["groups"][tr])
-    assert model6.n_angles == 6
+    assert model8.n_angles == 8
     session, angles = sim["sessions"][2], sim["stream_angles"][2]
     truth = [GESTURE_NAMES[g] for g, _, _ in session.segments]
-    events = recognise_stream(StreamRecogniser(model6), np.arange(len(angles)) / RATE,
+    events = recognise_stream(StreamRecogniser(model8), np.arange(len(angles)) / RATE,
                               extra(angles), chunk_s=0.4)
     assert len(events) == len(truth)
     assert np.mean([ev.label == t for ev, t in zip(events, truth, strict=True)]) >= 0.9
-    with pytest.raises(InputError, match=r"expected shape \(3, 6\).*6 angles, got \(3, 4\)"):
-        StreamRecogniser(model6).push(np.arange(3.0), angles[:3])
+    with pytest.raises(InputError, match=r"expected shape \(3, 8\).*8 angles, got \(3, 4\)"):
+        StreamRecogniser(model8).push(np.arange(3.0), angles[:3])
 
 
 def _dtw_reference(a, b, band=None, period=None):

@@ -78,6 +78,7 @@ def _reference(x, y, g, model, grid_n, grid_s, n_folds, min_std=1.0):
     return right / len(y)
 
 
+@pytest.mark.slow
 def test_the_inner_accuracy_and_the_choice_match_a_loop_over_the_folds():
     x, y, g = _data()
     model = fit(x, y, n_primitives=3, method="uniform", groups=g, calibrate=False)

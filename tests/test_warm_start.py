@@ -76,6 +76,7 @@ def test_default_folder_is_under_home(tmp_path):
     assert entries(folder)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("value", ["off", "NONE"])
 def test_disable_value_leaves_the_cache_off(tmp_path, value):
     out = run(tmp_path, {"GESTURE_PRIMS_CACHE": value})
@@ -102,6 +103,7 @@ def test_users_jax_cache_set_in_python_is_left_alone(tmp_path):
     assert not (tmp_path / "ours").exists()
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("where", ["env", "home"])
 def test_unusable_folder_warns_once_and_runs_without_cache(tmp_path, where):
     blocker = tmp_path / "a-file"

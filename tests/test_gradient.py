@@ -307,6 +307,7 @@ def test_vmapped_solve_compiles_once(rng):
     assert refine_times._cache_size() == before
 
 
+@pytest.mark.slow
 def test_both_solvers_and_bad_options(rng):
     mean, beta = _problem(rng, "none")
     loc = gp.find_primitives(mean, beta, 6, method="local")

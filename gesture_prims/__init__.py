@@ -6,7 +6,7 @@ mode (``jax_enable_x64``); pass float32 arrays for the accelerator mode.
 """
 
 from . import _jax  # noqa: F401, I001  (float64 before anything else)
-from . import ingest, io, kinematics, recognition
+from typing import TYPE_CHECKING
 from ._criterion import criterion, mean_curve, reconstruct, sample_grid, total_error
 from ._errors import InputError
 from ._gradient import Gradient
@@ -17,6 +17,30 @@ from ._spline import cubic_spline
 from ._stats import TrajectoryStats, density_weights, trajectory_stats
 
 __version__ = "0.1.0"
+
+# The subpackages load on first use (`gp.io`, `import gesture_prims.recognition`, ...):
+# a script that only finds primitives does not pay for the recognition models, the
+# tracker driver or the file readers (and pyserial) at import, part of a warm start
+# (README, "Compilation cache").
+_SUBPACKAGES = ("ingest", "io", "kinematics", "recognition")
+
+if TYPE_CHECKING:
+    from . import ingest, io, kinematics, recognition
+
+
+def __getattr__(name: str):
+    if name in _SUBPACKAGES:
+        import importlib
+
+        module = importlib.import_module(f".{name}", __name__)
+        globals()[name] = module
+        return module
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(_SUBPACKAGES))
+
 
 __all__ = [
     "ingest",

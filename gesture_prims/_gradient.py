@@ -65,20 +65,24 @@ import functools
 import itertools
 from collections.abc import Callable
 from math import comb
-from typing import Literal
+from typing import TYPE_CHECKING, Literal
 
 import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
-import optimistix as optx
 from jaxtyping import Array, Bool, Float, Int
 
 from . import _jax  # noqa: F401  (float64)
 from ._criterion import sample_grid
 from ._errors import InputError
-from ._solver import CholeskyLevenbergMarquardt
 from ._spline import Boundary, spline_evaluate, spline_moments
+
+if TYPE_CHECKING:
+    import optimistix as optx
+
+# optimistix (and `_solver`, built on it) is imported where a solve is set up, not at
+# import: half a second of a warm start that greedy and local selection never need.
 
 Solver = Literal["levenberg-marquardt", "bfgs"]
 SOLVERS = ("levenberg-marquardt", "bfgs")
@@ -164,6 +168,10 @@ class Gradient(eqx.Module):
     def optimistix_solver(self, rtol=None):
         """The optimistix solver object this configures (with `rtol` in place of
         `self.rtol` where given, e.g. `polish_rtol`)."""
+        import optimistix as optx
+
+        from ._solver import CholeskyLevenbergMarquardt
+
         rtol = self.rtol if rtol is None else rtol
         if self.solver == "bfgs":
             # optimistix's Cauchy test compares |y_diff| with atol + rtol |y| entry by entry:
@@ -280,6 +288,8 @@ def queue_slots(n_problems: int) -> int:
 def usable(code: Int[Array, "..."]) -> Bool[Array, "..."]:
     """Whether a solve with optimistix result `code` ended downhill of its start: it
     succeeded, or ran out of steps (still downhill; its end is kept when better)."""
+    import optimistix as optx
+
     return (code == optx.RESULTS.successful._value) | (
         code == optx.RESULTS.nonlinear_max_steps_reached._value)
 
@@ -293,7 +303,7 @@ def problem_index(pick: Int[Array, "B M K"], n_starts: int) -> Int[Array, " B*M*
 
 
 def solve_queue(
-    solver: optx.AbstractLeastSquaresSolver | optx.AbstractMinimiser,
+    solver: "optx.AbstractLeastSquaresSolver | optx.AbstractMinimiser",
     fn: Callable,
     y0: Float[Array, "P n"],
     load: Callable[[Int[Array, " S"]], object],
@@ -326,6 +336,8 @@ def _queue(solver, fn, load, max_steps, slots, out, order, count, keep_code):
     `keep_code` may be traced) of `out = (y, code, steps)` `(P, n), (P,), (P,)`: each
     starts at `y[p]`; its end replaces `y[p]`, its code `code[p]` (unless `keep_code`),
     its steps are added to `steps[p]`. The others are left as they are."""
+    import optimistix as optx
+
     n_problems = out[0].shape[0]
     tags = frozenset()
     args0 = load(jnp.zeros(1, jnp.int32))
@@ -413,6 +425,8 @@ def refine_batch(
     with a race, first every start for `race_steps` steps and then the survivors; with
     Levenberg-Marquardt, last the best end of each (gesture, k) to `polish_rtol`.
     """
+    import optimistix as optx
+
     b, n_starts, k_max, cap = start.shape
     n = mean.shape[1]
     gap = min_gap(n)

@@ -26,6 +26,7 @@ CACHE_ENV = "GESTURE_PRIMS_CACHE"
 CACHE_OFF = ("off", "0", "none", "false", "no")  # values of $GESTURE_PRIMS_CACHE, any case
 
 _warned = False
+_ours: Path | None = None  # the folder enable_compilation_cache turned on, if any
 
 
 def default_cache_dir() -> Path | None:
@@ -77,7 +78,7 @@ def enable_compilation_cache(path: str | os.PathLike | None = None) -> Path | No
     **Returns:** the cache folder in use, absolute; None where no cache is on
     (disabled, or the folder is unusable).
     """
-    global _warned
+    global _warned, _ours
     from jax.experimental.compilation_cache import compilation_cache as cc
 
     current = jax.config.jax_compilation_cache_dir
@@ -108,7 +109,17 @@ def enable_compilation_cache(path: str | os.PathLike | None = None) -> Path | No
     jax.config.update("jax_enable_compilation_cache", True)
     jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
     jax.config.update("jax_persistent_cache_min_entry_size_bytes", -1)
+    _ours = folder
     return folder
+
+
+def package_cache_dir() -> Path | None:
+    """The compilation cache folder gesture-prims turned on (`enable_compilation_cache`)
+    while it is the one in use; None where the cache is off or is the user's own (set
+    for JAX before the import), which the package adds nothing to."""
+    if _ours is None or not jax.config.jax_enable_compilation_cache:
+        return None
+    return _ours if jax.config.jax_compilation_cache_dir == str(_ours) else None
 
 
 enable_compilation_cache()

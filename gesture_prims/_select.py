@@ -48,6 +48,7 @@ from jaxtyping import Array, Float, Int
 
 from . import _jax  # noqa: F401  (float64)
 from ._criterion import criterion_values, sample_grid
+from ._export import ExportedJit
 from ._spline import (
     Boundary,
     end_moments,
@@ -647,7 +648,7 @@ def select_batch(
 
 
 
-select_primitives = jax.jit(select_batch, static_argnames=("cap", "boundary", "local"),
-                            compiler_options=JIT_OPTIONS or None)
+select_primitives = ExportedJit(select_batch, ("cap", "boundary", "local"), JIT_OPTIONS)
 """`select_batch` compiled (with `JIT_OPTIONS`; a top-level jit only: inside another
-jit, such as the per-device blocks of `gesture_prims._parallel`, call `select_batch`)."""
+jit, such as the per-device blocks of `gesture_prims._parallel`, call `select_batch`).
+Its lowered programs are kept for later processes (`gesture_prims._export`)."""

@@ -117,3 +117,63 @@ def test_unusable_folder_warns_once_and_runs_without_cache(tmp_path, where):
     assert len(out["warnings"]) == 1
     assert "compilation cache off" in out["warnings"][0]
     assert blocker.read_text() == "not a folder"
+
+
+# The selection of `find_primitives` in a fresh process: which functions JAX traced, and
+# the result, written to the .npy file named by the second argument.
+EXPORT_SCRIPT = textwrap.dedent("""
+    import json, sys
+    import numpy as np
+    from jax._src import monitoring
+    traced = []
+    monitoring.register_event_duration_secs_listener(
+        lambda name, secs, **kw: traced.append(kw.get("fun_name", ""))
+        if name == "/jax/core/compile/jaxpr_trace_duration" else None)
+    import gesture_prims as gp
+    rng = np.random.default_rng(3)
+    x = np.cumsum(rng.normal(size=(2, 6, 12, 4)), axis=2)
+    st = gp.trajectory_stats(x)
+    res = gp.find_primitives(st.mean, gp.density_weights(st.cov), 3, method=sys.argv[1])
+    np.save(sys.argv[2], np.asarray(res.times_per_k))
+    print(json.dumps({"traced": traced}))
+""")
+
+
+def _selection(tmp_path, cache, method, out, **env) -> dict:
+    base = {k: v for k, v in os.environ.items()
+            if k not in ("GESTURE_PRIMS_CACHE", "JAX_COMPILATION_CACHE_DIR")}
+    base.update(JAX_PLATFORMS="cpu", HOME=str(tmp_path / "home"), GESTURE_PRIMS_CACHE=cache,
+                PYTHONPATH=os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")]),
+                **env)
+    proc = subprocess.run([sys.executable, "-c", EXPORT_SCRIPT, method, str(out)],
+                          capture_output=True, text=True, env=base, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    return json.loads(proc.stdout.strip().splitlines()[-1])
+
+
+def test_a_second_process_loads_the_selection_instead_of_tracing_it(tmp_path):
+    """The first process keeps the selection's lowered program (gesture_prims._export);
+    the next one reads it and traces no `select_batch`, with the same numbers as a
+    process without any cache; a damaged artifact is made again."""
+    import numpy as np
+
+    cache = tmp_path / "cache"
+    plain = _selection(tmp_path, "off", "greedy", tmp_path / "plain.npy")
+    first = _selection(tmp_path, str(cache), "greedy", tmp_path / "first.npy")
+    assert "select_batch" in plain["traced"] and "select_batch" in first["traced"]
+    kept = sorted((cache / "exported").glob("*.jaxexport"))
+    assert len(kept) == 1
+    second = _selection(tmp_path, str(cache), "greedy", tmp_path / "second.npy")
+    assert "select_batch" not in second["traced"]
+    kept[0].write_bytes(kept[0].read_bytes()[:100])  # cut short
+    third = _selection(tmp_path, str(cache), "greedy", tmp_path / "third.npy")
+    assert "select_batch" in third["traced"]  # made again
+    assert kept[0].stat().st_size > 100
+    mine = tmp_path / "mine"  # a cache the user set up for JAX: nothing of ours added
+    _selection(tmp_path, str(tmp_path / "ours"), "greedy", tmp_path / "mine.npy",
+               JAX_COMPILATION_CACHE_DIR=str(mine))
+    assert mine.is_dir() and not (mine / "exported").exists()
+    assert not (tmp_path / "ours").exists()
+    ref = np.load(tmp_path / "plain.npy")
+    for name in ("first", "second", "third", "mine"):
+        np.testing.assert_array_equal(np.load(tmp_path / f"{name}.npy"), ref)

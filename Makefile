@@ -18,16 +18,17 @@ lint: $(STAMP)
 	$(BIN)/ruff check gesture_prims tests experiments
 
 # two pytest workers (one per core; each file's tests stay on one worker, so module
-# fixtures run once): 17-18 min here at present, over the 10-min budget (the selection
-# compiles in 10-15 s and the gradient queue in 10 s per shape, and the tests use many
-# shapes; issue 18), PYTEST_WORKERS=0 runs in-process
+# fixtures run once): 9.5 min here on 2 cores, under the 10-min budget because the
+# heaviest tests are marked slow (the selection compiles in 10-15 s and the gradient
+# queue in 10 s per shape, and the tests use many shapes); PYTEST_WORKERS=0 runs
+# in-process. The compilation cache is off in the tests (tests/conftest.py).
 PYTEST_WORKERS ?= 2
 
-# tests marked `slow` (minutes of compilation each; the suite must stay under 10 min
-# on 2 cores) run with `make test-slow`
 test: lint
 	$(BIN)/python -m pytest -q -n $(PYTEST_WORKERS) --dist loadfile -m "not slow"
 
+# the tests marked `slow`: the command-line kill-and-resume runs, the property tests
+# over random gesture sets, every limb set and boundary (about 30 min of worker time)
 test-slow: $(STAMP)
 	$(BIN)/python -m pytest -q -n $(PYTEST_WORKERS) --dist loadfile -m slow
 

@@ -82,24 +82,24 @@ class ExportedJit:
         bound = self._signature.bind(*args, **kwargs)
         bound.apply_defaults()
         static = {k: v for k, v in bound.arguments.items() if k in self.static_argnames}
-        dynamic = [v for k, v in bound.arguments.items() if k not in self.static_argnames]
-        leaves = jax.tree.leaves(dynamic)
+        names = [k for k in bound.arguments if k not in self.static_argnames]
+        leaves, treedef = jax.tree.flatten([bound.arguments[k] for k in names])
         if any(isinstance(x, jax.core.Tracer) for x in leaves) or not all(
                 map(_single_device, leaves)):
             return self.jitted(*args, **kwargs)
-        key = self._key(dynamic, static)
+        key = self._key(leaves, treedef, static)
         if key in self._failed:
             return self.jitted(*args, **kwargs)
         call = self._calls.get(key)
         if call is None:
-            exported = self._read(folder / f"{key}{SUFFIX}")
+            path = folder / f"{key}{SUFFIX}"
+            exported = self._read(path) or self._export(path, key, leaves, treedef, names,
+                                                        static)
             if exported is None:
-                exported = self._export(folder / f"{key}{SUFFIX}", key, dynamic, static)
-                if exported is None:
-                    return self.jitted(*args, **kwargs)
+                return self.jitted(*args, **kwargs)
             call = jax.jit(exported.call, compiler_options=self.compiler_options)
             self._calls[key] = call
-        return call(*dynamic)
+        return call(*leaves)
 
     def __getattr__(self, name: str):
         # the plain jit's own methods and attributes (`lower`, `trace`, `_cache_size`)
@@ -107,14 +107,13 @@ class ExportedJit:
             raise AttributeError(name)
         return getattr(self.jitted, name)
 
-    def _key(self, dynamic: list, static: dict) -> str:
+    def _key(self, leaves: list, treedef, static: dict) -> str:
         from ._files import content_key
 
-        treedef = jax.tree.structure(dynamic)
-        avals = [str(jax.typeof(x)) for x in jax.tree.leaves(dynamic)]
         return content_key("gesture-prims exported v1", self.name, source_digest(),
                            jax.__version__, jax.default_backend(),
-                           bool(jax.config.jax_enable_x64), str(treedef), avals,
+                           bool(jax.config.jax_enable_x64), str(treedef),
+                           [str(jax.typeof(x)) for x in leaves],
                            {k: repr(v) for k, v in static.items()},
                            dict(self.compiler_options or {}))
 
@@ -129,11 +128,19 @@ class ExportedJit:
         except Exception:  # damaged, cut short or of another format: made again
             return None
 
-    def _export(self, path: Path, key: str, dynamic: list, static: dict):
+    def _export(self, path: Path, key: str, leaves: list, treedef, names: list[str],
+                static: dict):
         from ._files import write_bytes_atomic
 
+        def flat(*flat_leaves):  # the function of the argument leaves alone: an artifact
+            # holds plain arrays in and out, not the pytree types of the arguments
+            values = jax.tree.unflatten(treedef, flat_leaves)
+            return self.fn(**dict(zip(names, values, strict=True)), **static)
+
+        flat.__name__, flat.__qualname__ = self.fn.__name__, self.fn.__qualname__
         try:
-            exported = jax.export.export(self.jitted)(*dynamic, **static)
+            exported = jax.export.export(
+                jax.jit(flat, compiler_options=self.compiler_options))(*leaves)
             data = exported.serialize()
         except Exception as err:  # a program jax.export cannot keep: the plain jit
             self._failed.add(key)

@@ -76,6 +76,7 @@ from jaxtyping import Array, Bool, Float, Int
 from . import _jax  # noqa: F401  (float64)
 from ._criterion import sample_grid
 from ._errors import InputError
+from ._export import ExportedJit
 from ._spline import Boundary, spline_evaluate, spline_moments
 
 if TYPE_CHECKING:
@@ -514,10 +515,11 @@ def refine_batch(
             kept.reshape(shape), steps.reshape(shape))
 
 
-refine_times = jax.jit(refine_batch, static_argnames="boundary")
+refine_times = ExportedJit(refine_batch, ("boundary",))
 """`refine_batch` compiled; inside another jit (the per-device blocks of
 `gesture_prims._parallel`) call `refine_batch`. (The selection's `JIT_OPTIONS` make
-this loop slower: its Jacobian products want the fusions they turn off.)"""
+this loop slower: its Jacobian products want the fusions they turn off.) Its lowered
+programs are kept for later processes (`gesture_prims._export`)."""
 
 
 @functools.lru_cache(maxsize=32)

@@ -133,7 +133,8 @@ EXPORT_SCRIPT = textwrap.dedent("""
     rng = np.random.default_rng(3)
     x = np.cumsum(rng.normal(size=(2, 6, 12, 4)), axis=2)
     st = gp.trajectory_stats(x)
-    res = gp.find_primitives(st.mean, gp.density_weights(st.cov), 3, method=sys.argv[1])
+    method = gp.Gradient(n_starts=2) if sys.argv[1] == "gradient" else sys.argv[1]
+    res = gp.find_primitives(st.mean, gp.density_weights(st.cov), 3, method=method)
     np.save(sys.argv[2], np.asarray(res.times_per_k))
     print(json.dumps({"traced": traced}))
 """)
@@ -151,26 +152,34 @@ def _selection(tmp_path, cache, method, out, **env) -> dict:
     return json.loads(proc.stdout.strip().splitlines()[-1])
 
 
-def test_a_second_process_loads_the_selection_instead_of_tracing_it(tmp_path):
-    """The first process keeps the selection's lowered program (gesture_prims._export);
-    the next one reads it and traces no `select_batch`, with the same numbers as a
-    process without any cache; a damaged artifact is made again."""
+# the kept programs of each method (in the order they run) and their artifacts' count
+KEPT = {"greedy": (["select_batch"], 1), "gradient": (["select_batch", "refine_batch"], 2)}
+
+
+@pytest.mark.parametrize("method", ["greedy", pytest.param("gradient", marks=pytest.mark.slow)])
+def test_a_second_process_loads_the_programs_instead_of_tracing_them(tmp_path, method):
+    """The first process keeps the selection's (and the gradient refinement's) lowered
+    programs (gesture_prims._export); the next one reads them and traces neither, with
+    the same numbers as a process without any cache; a damaged artifact is made
+    again."""
     import numpy as np
 
+    kept_names, count = KEPT[method]
     cache = tmp_path / "cache"
-    plain = _selection(tmp_path, "off", "greedy", tmp_path / "plain.npy")
-    first = _selection(tmp_path, str(cache), "greedy", tmp_path / "first.npy")
-    assert "select_batch" in plain["traced"] and "select_batch" in first["traced"]
-    kept = sorted((cache / "exported").glob("*.jaxexport"))
-    assert len(kept) == 1
-    second = _selection(tmp_path, str(cache), "greedy", tmp_path / "second.npy")
-    assert "select_batch" not in second["traced"]
-    kept[0].write_bytes(kept[0].read_bytes()[:100])  # cut short
-    third = _selection(tmp_path, str(cache), "greedy", tmp_path / "third.npy")
-    assert "select_batch" in third["traced"]  # made again
-    assert kept[0].stat().st_size > 100
+    plain = _selection(tmp_path, "off", method, tmp_path / "plain.npy")
+    first = _selection(tmp_path, str(cache), method, tmp_path / "first.npy")
+    for name in kept_names:
+        assert name in plain["traced"] and name in first["traced"], name
+    kept = sorted((cache / "exported").glob("*.jaxexport"), key=lambda p: p.stat().st_mtime)
+    assert len(kept) == count
+    second = _selection(tmp_path, str(cache), method, tmp_path / "second.npy")
+    assert not set(kept_names) & set(second["traced"])
+    kept[-1].write_bytes(kept[-1].read_bytes()[:100])  # cut short
+    third = _selection(tmp_path, str(cache), method, tmp_path / "third.npy")
+    assert kept_names[-1] in third["traced"]  # made again
+    assert kept[-1].stat().st_size > 100
     mine = tmp_path / "mine"  # a cache the user set up for JAX: nothing of ours added
-    _selection(tmp_path, str(tmp_path / "ours"), "greedy", tmp_path / "mine.npy",
+    _selection(tmp_path, str(tmp_path / "ours"), method, tmp_path / "mine.npy",
                JAX_COMPILATION_CACHE_DIR=str(mine))
     assert mine.is_dir() and not (mine / "exported").exists()
     assert not (tmp_path / "ours").exists()

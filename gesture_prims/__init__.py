@@ -15,8 +15,8 @@ from ._resample import resample, resample_many
 from ._segment import SegmentParams, segment_gestures, split_repetitions
 from ._spline import cubic_spline
 from ._stats import TrajectoryStats, density_weights, trajectory_stats
+from ._version import __version__ as __version__
 
-__version__ = "0.1.0"
 
 # The subpackages load on first use (`gp.io`, `import gesture_prims.recognition`, ...):
 # a script that only finds primitives does not pay for the recognition models, the

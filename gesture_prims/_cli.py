@@ -273,10 +273,10 @@ def _cmd_reprocess(args: argparse.Namespace) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from . import __version__
     from ._exhaustive import MAX_SUBSETS
     from ._gradient import SOLVERS
     from ._primitives import METHODS
+    from ._version import __version__
     from .ingest._cli import add_commands as add_ingest_commands
     from .recognition._cli import add_commands as add_recognition_commands
     from .simulate._cli import add_commands as add_simulate_commands

@@ -11,6 +11,7 @@
   ``JAX_COMPILATION_CACHE_DIR``, or ``jax_enable_compilation_cache`` turned off) is
   left as it is. A folder that cannot be created or written gives one warning and no
   cache.
+- `JIT_OPTIONS`: the XLA options of the selection loops.
 """
 
 import os
@@ -123,3 +124,20 @@ def package_cache_dir() -> Path | None:
 
 
 enable_compilation_cache()
+
+
+def _compiler_options() -> dict[str, str]:
+    """XLA options for the selection loops (`_select.select_primitives` and the per-device
+    blocks of `_parallel`): YNNPACK fusions off.
+
+    On the CPU backend XLA hands reductions and small dots to YNNPACK, which makes it
+    write their elementwise inputs to memory first; for these loops (many small
+    arrays per step) that costs 20-25 % of the local search's time. The option is a
+    field of XLA's debug options (ignored by other backends); it is set only for the
+    jax versions this was measured with, where the field is known to exist."""
+    if (0, 10) <= jax.__version_info__[:2] < (0, 11):
+        return {"xla_cpu_experimental_ynn_fusion_type": ""}
+    return {}
+
+
+JIT_OPTIONS = _compiler_options()

@@ -33,7 +33,7 @@ from jaxtyping import Array, Float
 from . import _jax  # noqa: F401  (float64, the compilation cache)
 from ._criterion import DEFAULT_WEIGHTS
 from ._gradient import Gradient, Solver, refine_batch, refine_times
-from ._jax import default_cache_dir, enable_compilation_cache  # re-exported
+from ._jax import JIT_OPTIONS, default_cache_dir, enable_compilation_cache  # re-exported
 from ._primitives import (
     Method,
     Primitives,
@@ -42,7 +42,7 @@ from ._primitives import (
     unflatten,
     validate_inputs,
 )
-from ._select import JIT_OPTIONS, select_batch
+from ._select import select_batch
 from ._spline import Boundary
 
 AXIS = "gestures"

@@ -545,7 +545,7 @@ def placement_key(settings: dict, mean: np.ndarray, beta: np.ndarray) -> str:
     mode, the placement `settings` and the gesture's mean `(N, D)` and density `(N, D)`."""
     import jax
 
-    from . import __version__
+    from ._version import __version__
 
     return content_key("placement", __version__, bool(jax.config.jax_enable_x64), settings,
                        np.asarray(mean, np.float64), np.asarray(beta, np.float64))
@@ -648,7 +648,7 @@ def provenance() -> dict:
 
     import jax
 
-    from . import __version__
+    from ._version import __version__
 
     try:
         commit = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True,

@@ -46,9 +46,9 @@ import jax
 import jax.numpy as jnp
 from jaxtyping import Array, Float, Int
 
-from . import _jax  # noqa: F401  (float64)
 from ._criterion import criterion_values, sample_grid
 from ._export import ExportedJit
+from ._jax import JIT_OPTIONS  # (and float64)
 from ._spline import (
     Boundary,
     end_moments,
@@ -78,20 +78,6 @@ GESTURES_PER_SLOT = 8
 UNROLL = 1
 
 
-def _compiler_options() -> dict[str, str]:
-    """XLA options for the selection loops: YNNPACK fusions off.
-
-    On the CPU backend XLA hands reductions and small dots to YNNPACK, which makes it
-    write their elementwise inputs to memory first; for these loops (many small
-    arrays per step) that costs 20-25 % of the local search's time. The option is a
-    field of XLA's debug options (ignored by other backends); it is set only for the
-    jax versions this was measured with, where the field is known to exist."""
-    if (0, 10) <= jax.__version_info__[:2] < (0, 11):
-        return {"xla_cpu_experimental_ynn_fusion_type": ""}
-    return {}
-
-
-JIT_OPTIONS = _compiler_options()
 
 
 def local_tolerance(e: Float[Array, "..."], scale: Float[Array, "..."]) -> Float[Array, "..."]:

@@ -12,6 +12,9 @@ sys.path.insert(0, str(Path(__file__).parent))
 ROOT = Path(__file__).resolve().parents[1]
 SHARED = ROOT.parent / "shared"
 MSRC12 = SHARED / "data" / "msrc12"
+# the one skip of every test that reads the shared MSRC-12 recordings
+needs_msrc12 = pytest.mark.skipif(
+    not MSRC12.is_dir(), reason=f"MSRC-12 data not found at {MSRC12} (a clone without ../shared)")
 
 
 def load_script(relative: str, name: str):

@@ -5,7 +5,7 @@ import json
 
 import numpy as np
 import pytest
-from conftest import MSRC12, random_gestures
+from conftest import MSRC12, needs_msrc12, random_gestures
 from test_segment import make_stream
 
 from gesture_prims._errors import InputError
@@ -215,8 +215,7 @@ def test_build_dataset_from_continuous_recordings(tmp_path):
         build_dataset([Recording("x", "a", "quiet.csv", t, np.tile([-88.0, 0, 0, 10], (100, 1)))])
 
 
-@pytest.mark.skipif(not MSRC12.is_dir(),
-                    reason=f"MSRC-12 data not found at {MSRC12} (a clone without ../shared)")
+@needs_msrc12
 def test_msrc12_dataset(tmp_path):
     from gesture_prims.io import load_msrc12_folder
 

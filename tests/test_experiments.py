@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import MSRC12
+from conftest import MSRC12, needs_msrc12
 
 from gesture_prims._config import ConfigError, apply_overrides, config_to_toml, load_config
 
@@ -200,8 +200,7 @@ def test_reprocess_resume_and_corrupt_input(small_run, tmp_path):
 
 
 @pytest.mark.slow
-@pytest.mark.skipif(not MSRC12.is_dir(),
-                    reason=f"MSRC-12 data not found at {MSRC12} (a clone without ../shared)")
+@needs_msrc12
 def test_reprocess_an_msrc12_folder_names_and_skips_its_bad_files(tmp_path):
     """The shared recordings (linked, not copied) plus the dataset's failure kinds: a csv
     without a skeleton and a tagstream without its csv. One input, every gesture of it,

@@ -3,7 +3,7 @@ files written here with known content."""
 
 import numpy as np
 import pytest
-from conftest import MSRC12
+from conftest import MSRC12, needs_msrc12
 
 from gesture_prims._errors import InputError
 from gesture_prims.io import (
@@ -17,10 +17,6 @@ from gesture_prims.io import (
     read_msrc12_tags,
 )
 from gesture_prims.kinematics import LIMBS
-
-needs_data = pytest.mark.skipif(
-    not MSRC12.is_dir(), reason=f"MSRC-12 data not found at {MSRC12} (a clone without ../shared)"
-)
 
 # --- small files with known content ---------------------------------------------------------
 
@@ -255,7 +251,7 @@ def _assert_angles(got, want):
     np.testing.assert_allclose(turn, 0.0, atol=1e-6)
 
 
-@needs_data
+@needs_msrc12
 def test_every_real_file_loads():
     recs = load_msrc12_folder(MSRC12)
     assert len(recs) == len(list(MSRC12.glob("P*.csv"))) >= 1
@@ -289,7 +285,7 @@ def test_every_real_file_loads():
         assert rec.tag_names[0].startswith(f"G{rec.gesture} ")
 
 
-@needs_data
+@needs_msrc12
 def test_real_arm_comes_back_to_hanging():
     """The README: between repetitions the arms go back to (nearly) hanging."""
     for rec in load_msrc12_folder(MSRC12):
@@ -297,7 +293,7 @@ def test_real_arm_comes_back_to_hanging():
         assert np.percentile(rec.angles[:, 0], 90) > -60, rec.name  # and it does gesture
 
 
-@needs_data
+@needs_msrc12
 def test_real_left_side_uses_the_left_joints():
     rec = load_msrc12_folder(MSRC12, gesture=1)[0]  # "lift outstretched arms": both arms
     left = load_msrc12(rec.path, limbs="left_arm")

@@ -9,7 +9,7 @@ import sys
 
 import numpy as np
 import pytest
-from conftest import MSRC12
+from conftest import MSRC12, needs_msrc12
 from scipy.interpolate import CubicSpline
 
 import gesture_prims as gp
@@ -453,7 +453,7 @@ def test_main_entry_point_has_recognise(tmp_path):
     assert proc.returncode == 2 and len(proc.stderr.strip().splitlines()) == 1
 
 
-@pytest.mark.skipif(not MSRC12.is_dir(), reason=f"MSRC-12 data not found at {MSRC12}")
+@needs_msrc12
 def test_msrc12_raw_segments_match_the_repetitions(tmp_path):
     """The experiment's loader reads the raw segments back from the recordings their
     sources name: resampled, they are the pipeline's repetitions."""

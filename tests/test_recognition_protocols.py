@@ -9,7 +9,7 @@ import json
 
 import numpy as np
 import pytest
-from conftest import MSRC12
+from conftest import MSRC12, needs_msrc12
 
 from gesture_prims import InputError
 from gesture_prims._config import Config, ConfigError, load_config
@@ -226,9 +226,6 @@ def test_iconic_gesture_ids_are_the_names():
 
 
 # -- the gesture selection on the shared MSRC-12 subset ---------------------------------------
-
-needs_msrc12 = pytest.mark.skipif(not MSRC12.is_dir(),
-                                  reason=f"MSRC-12 data not found at {MSRC12}")
 
 
 def test_folder_loader_gesture_selection_bad_values():

@@ -9,6 +9,7 @@ import re
 
 import numpy as np
 import pytest
+from conftest import MSRC12, needs_msrc12
 
 from gesture_prims._config import Config
 from gesture_prims._pipeline import (
@@ -331,15 +332,12 @@ def test_recognition_summary_lines_equal_the_table_entries():
 
 
 @pytest.mark.slow
+@needs_msrc12
 def test_recognise_prints_the_summary_of_recognition_md(tmp_path, capsys):
     """A small real `recognise` run (as tests/test_recognition_protocols.py's): its printed
     line is recognition.md's summary, every number the table's. About 1.5 minutes."""
-    from conftest import MSRC12
 
     from gesture_prims._cli import main
-
-    if not MSRC12.is_dir():
-        pytest.skip(f"the shared MSRC-12 subset is not at {MSRC12}")
 
     out = tmp_path / "out"
     rc = main(["recognise", "configs/msrc12_iconic.toml", "--data", str(MSRC12),

@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import MSRC12
+from conftest import MSRC12, needs_msrc12
 
 SMALL = ["primitives.k_max=2", 'primitives.methods=["greedy", "local"]',
          'primitives.densities=["none", "det"]', "primitives.exhaustive_k=0",
@@ -47,10 +47,11 @@ def _numbers(out: Path) -> dict:
             "members": res["members"], "N": res["N"]}
 
 
+pytestmark = needs_msrc12  # every test copies the shared recordings (`msrc12`)
+
+
 @pytest.fixture
 def msrc12(tmp_path) -> Path:
-    if not MSRC12.is_dir():
-        pytest.skip(f"the shared MSRC-12 recordings are not at {MSRC12}")
     data = tmp_path / "msrc12"
     shutil.copytree(MSRC12, data)
     return data

@@ -4,7 +4,7 @@ import dataclasses
 
 import numpy as np
 import pytest
-from conftest import MSRC12
+from conftest import MSRC12, needs_msrc12
 
 from gesture_prims._errors import InputError
 from gesture_prims._resample import resample
@@ -418,8 +418,7 @@ def _msrc_files():
     return sorted(p.stem for p in MSRC12.glob("P*.csv"))
 
 
-@pytest.mark.skipif(not MSRC12.is_dir(),
-                    reason=f"MSRC-12 data not found at {MSRC12} (a clone without ../shared)")
+@needs_msrc12
 @pytest.mark.parametrize("name", _msrc_files() or ["none"])
 def test_msrc12_tags_fall_in_their_own_segment(name):
     from gesture_prims.io import load_msrc12
@@ -443,8 +442,7 @@ LIMB_SETS = [("right_arm",), ("right_arm", "left_arm"),
              ("right_arm", "left_arm", "right_leg", "left_leg")]
 
 
-@pytest.mark.skipif(not MSRC12.is_dir(),
-                    reason=f"MSRC-12 data not found at {MSRC12} (a clone without ../shared)")
+@needs_msrc12
 @pytest.mark.parametrize("name", _msrc_files() or ["none"])
 def test_msrc12_every_limb_set_keeps_the_tags_in_their_own_segments(name):
     """The same acceptance for the right arm alone, both arms and all four limbs (what

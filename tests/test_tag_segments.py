@@ -4,15 +4,11 @@ shared MSRC-12 recordings."""
 
 import numpy as np
 import pytest
-from conftest import MSRC12
+from conftest import MSRC12, needs_msrc12
 
 from gesture_prims import InputError
 from gesture_prims._config import ConfigError, build_config
 from gesture_prims.io import load_msrc12_folder, msrc12_dataset, tag_segments
-
-needs_data = pytest.mark.skipif(
-    not MSRC12.is_dir(), reason=f"MSRC-12 data not found at {MSRC12} (a clone without ../shared)"
-)
 
 
 def _loop(tags, t):
@@ -61,7 +57,7 @@ def test_tags_need_msrc12_in_the_config():
         build_config({"dataset": {"source": "msrc12", "path": "x", "segmentation": "beats"}})
 
 
-@needs_data
+@needs_msrc12
 def test_msrc12_by_tags_gives_one_repetition_per_action_point():
     ds = msrc12_dataset(MSRC12, segmentation="tags", gesture=[1, 10])
     recs = {r.path.name: r for r in load_msrc12_folder(MSRC12, gesture=[1, 10])}

@@ -77,6 +77,7 @@ from jaxtyping import Float
 from .._errors import InputError
 from .._files import write_json_atomic
 from .._validate import check_path
+from .._version import __version__
 from ._commands import (
     ALL_STATIONS,
     CM_PER_INCH,
@@ -97,15 +98,6 @@ META_NAME = "meta.json"
 FORMAT_VERSION = 1
 SYNC_EVERY_S = 0.5
 _INDEX_HEADER = "# gesture-prims FASTRAK chunks v1: receive_time_s byte_offset length\n"
-
-
-def _package_version() -> str:
-    try:
-        from importlib.metadata import version
-
-        return version("gesture-prims")
-    except Exception:  # not installed: running from a source tree
-        return "unknown"
 
 
 def _utc(unix: float) -> str:
@@ -258,7 +250,7 @@ def recording_meta(*, port: str, baud: int, stations, items, units: str, format:
     return {
         "format_version": FORMAT_VERSION,
         "kind": "gesture-prims FASTRAK raw recording",
-        "package_version": _package_version(),
+        "package_version": __version__,
         "port": port,
         "baud": baud,
         "stations": list(stations),

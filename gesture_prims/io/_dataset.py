@@ -48,6 +48,7 @@ import numpy as np
 from .._errors import InputError
 from .._files import write_bytes_atomic, write_json_atomic
 from .._validate import check_int
+from .._version import __version__
 from ..kinematics import (
     DEFAULT_LIMBS,
     check_limbs,
@@ -120,17 +121,6 @@ class Dataset:
     def limbs(self) -> tuple[str, ...]:
         """The limb set of `X`'s `D = 4 x L` angles."""
         return tuple(self.meta.get("limbs", DEFAULT_LIMBS))
-
-
-def _package_version() -> str:
-    try:
-        from importlib.metadata import PackageNotFoundError, version
-
-        return version("gesture-prims")
-    except PackageNotFoundError:  # pragma: no cover - running from a plain checkout
-        from .. import __version__
-
-        return __version__
 
 
 def _check_x(x, where: str, limbs: tuple[str, ...]) -> np.ndarray:
@@ -497,7 +487,7 @@ def _meta(g: int, r: int, n: int, spacing: str, extra: dict | None,
         "max_repetitions": r,
         "n_samples": n,
         "spacing": spacing,
-        "package_version": _package_version(),
+        "package_version": __version__,
         "extra": dict(extra or {}),
     }
 

@@ -725,7 +725,7 @@ def _fold_key(data: LabelledData, rcfg: RecognitionConfig, name: str, test: np.n
     recordings (`people`, default ``[name]``) where the streaming check is on."""
     import jax
 
-    from .. import __version__
+    from .._version import __version__
 
     train = ~test
     people = [name] if people is None else list(people)
@@ -765,7 +765,7 @@ def _dtw_key(data: LabelledData, rcfg: RecognitionConfig, groups=None) -> str:
     angles' periods and the groups whose inner pairs are skipped."""
     import jax
 
-    from .. import __version__
+    from .._version import __version__
 
     step = () if rcfg.dtw_step == 1 else ("step", rcfg.dtw_step)  # step 1: the key as before
     return content_key("recognition dtw", __version__, bool(jax.config.jax_enable_x64),

@@ -16,6 +16,7 @@ venv: $(STAMP)
 
 lint: $(STAMP)
 	$(BIN)/ruff check gesture_prims tests experiments
+	$(BIN)/ruff format --check gesture_prims tests experiments
 
 # two pytest workers (one per core; each file's tests stay on one worker, so module
 # fixtures run once): 9.5 min here on 2 cores, under the 10-min budget because the

@@ -43,24 +43,38 @@ N_STARTS = 8
 MAX_STEPS = 128
 
 
-def gradient_options(solver="levenberg-marquardt", race_steps=0, survivors=3,
-                     n_starts=N_STARTS) -> gp.Gradient:
+def gradient_options(
+    solver="levenberg-marquardt", race_steps=0, survivors=3, n_starts=N_STARTS
+) -> gp.Gradient:
     """A `gp.Gradient` with every option of this script given explicitly."""
-    return gp.Gradient(solver=solver, n_starts=n_starts, seed=0, rtol=1e-6, atol=0.0,
-                       polish_rtol=1e-12, max_steps=MAX_STEPS, race_steps=race_steps,
-                       survivors=survivors)
+    return gp.Gradient(
+        solver=solver,
+        n_starts=n_starts,
+        seed=0,
+        rtol=1e-6,
+        atol=0.0,
+        polish_rtol=1e-12,
+        max_steps=MAX_STEPS,
+        race_steps=race_steps,
+        survivors=survivors,
+    )
 
 
 GRADIENT = gradient_options()  # the "gradient" method of the comparison: every start to its end
-SOLVERS = (("levenberg-marquardt", gradient_options()),
-           ("bfgs", gradient_options("bfgs")),
-           ("levenberg-marquardt, race 15/4", gradient_options(race_steps=15, survivors=4)))
+SOLVERS = (
+    ("levenberg-marquardt", gradient_options()),
+    ("bfgs", gradient_options("bfgs")),
+    ("levenberg-marquardt, race 15/4", gradient_options(race_steps=15, survivors=4)),
+)
 
 
 def describe(options: gp.Gradient) -> str:
     """Every field of a `gp.Gradient` (its repr leaves out the static ones)."""
-    return "Gradient(" + ", ".join(f"{f.name}={getattr(options, f.name)!r}"
-                                   for f in dataclasses.fields(options)) + ")"
+    return (
+        "Gradient("
+        + ", ".join(f"{f.name}={getattr(options, f.name)!r}" for f in dataclasses.fields(options))
+        + ")"
+    )
 
 
 def method_arg(method: str):
@@ -74,8 +88,11 @@ def load_dataset(path: str | None) -> tuple[np.ndarray, list[str]]:
         return default_gestures()
     with np.load(path, allow_pickle=False) as data:
         x = np.asarray(data["X"], float)
-        names = [str(s) for s in data["names"]] if "names" in data else [
-            f"g{i}" for i in range(x.shape[0])]
+        names = (
+            [str(s) for s in data["names"]]
+            if "names" in data
+            else [f"g{i}" for i in range(x.shape[0])]
+        )
     return x, names
 
 
@@ -99,8 +116,12 @@ def main() -> None:
     stats = gp.trajectory_stats(x)
     g, _, n, _ = x.shape
     report: dict = {"gestures": names, "N": n, "K": args.k, "density": {}}
-    lines = [f"# Placement methods on {g} gestures, N = {n}", "",
-             f"Gradient: `{describe(GRADIENT)}`.", ""]
+    lines = [
+        f"# Placement methods on {g} gestures, N = {n}",
+        "",
+        f"Gradient: `{describe(GRADIENT)}`.",
+        "",
+    ]
     report["gradient_options"] = describe(GRADIENT)
     optimum = {}
     for kind in ("none", "det"):
@@ -108,30 +129,40 @@ def main() -> None:
         curves, seconds = {}, {}
         for method in METHODS:
             gp.find_primitives(stats.mean, beta, args.k, method=method_arg(method))  # compile
-            res, seconds[method] = timed(gp.find_primitives, stats.mean, beta, args.k,
-                                         method=method_arg(method))
+            res, seconds[method] = timed(
+                gp.find_primitives, stats.mean, beta, args.k, method=method_arg(method)
+            )
             curves[method] = np.asarray(res.error_curve)
-        ex, seconds["exhaustive"] = timed(gp.find_primitives, stats.mean, beta,
-                                          args.exhaustive_k, method="exhaustive")
+        ex, seconds["exhaustive"] = timed(
+            gp.find_primitives, stats.mean, beta, args.exhaustive_k, method="exhaustive"
+        )
         curves["exhaustive"] = np.asarray(ex.error_curve)
         opt = curves["exhaustive"]
         optimum[kind] = opt
         kx = args.exhaustive_k
-        entry: dict = {"error_curve": {m: c.tolist() for m, c in curves.items()},
-                       "seconds_after_compile": seconds}
+        entry: dict = {
+            "error_curve": {m: c.tolist() for m, c in curves.items()},
+            "seconds_after_compile": seconds,
+        }
         reach = curves["gradient"][:, 1 : kx + 1] <= opt[:, 1:] * (1 + 1e-9)
         entry["gradient_reaches_optimum"] = {"count": int(reach.sum()), "of": int(reach.size)}
         gain = 1 - curves["gradient"][:, args.k] / curves["local"][:, args.k]
-        entry["gradient_vs_local_at_K"] = {"median_improvement": float(np.median(gain)),
-                                           "per_gesture": gain.tolist()}
+        entry["gradient_vs_local_at_K"] = {
+            "median_improvement": float(np.median(gain)),
+            "per_gesture": gain.tolist(),
+        }
         report["density"][kind] = entry
 
         label = "with density (det)" if kind == "det" else "without density"
-        lines += [f"## {label}", "",
-                  "Median over gestures of E; in brackets the median and largest gap to the "
-                  "exhaustive optimum (E / E_opt - 1) where it was computed.", "",
-                  "| k | " + " | ".join(list(METHODS) + ["exhaustive"]) + " |",
-                  "|---" * (len(METHODS) + 2) + "|"]
+        lines += [
+            f"## {label}",
+            "",
+            "Median over gestures of E; in brackets the median and largest gap to the "
+            "exhaustive optimum (E / E_opt - 1) where it was computed.",
+            "",
+            "| k | " + " | ".join(list(METHODS) + ["exhaustive"]) + " |",
+            "|---" * (len(METHODS) + 2) + "|",
+        ]
         for k in range(1, args.table_k + 1):
             cells = []
             for m in list(METHODS) + ["exhaustive"]:
@@ -145,12 +176,15 @@ def main() -> None:
                     cell += f" ({np.median(gap):+.1%}, {np.max(gap):+.1%})"
                 cells.append(cell)
             lines.append(f"| {k} | " + " | ".join(cells) + " |")
-        lines += ["", f"Gradient reaches or beats the optimum in {reach.sum()} of {reach.size} "
-                  f"(gesture, k <= {kx}) cases.",
-                  f"Gradient vs local at k = {args.k}: median improvement {np.median(gain):.1%} "
-                  f"(min {gain.min():.1%}, max {gain.max():.1%}).",
-                  "Seconds after compilation: " + ", ".join(
-                      f"{m} {s:.2f}" for m, s in seconds.items()), ""]
+        lines += [
+            "",
+            f"Gradient reaches or beats the optimum in {reach.sum()} of {reach.size} "
+            f"(gesture, k <= {kx}) cases.",
+            f"Gradient vs local at k = {args.k}: median improvement {np.median(gain):.1%} "
+            f"(min {gain.min():.1%}, max {gain.max():.1%}).",
+            "Seconds after compilation: " + ", ".join(f"{m} {s:.2f}" for m, s in seconds.items()),
+            "",
+        ]
 
     # the optimistix solvers on the same starts (density "det")
     beta = gp.density_weights(stats.cov, "det")
@@ -160,26 +194,31 @@ def main() -> None:
     local_sorted = np.sort(np.asarray(local.times_per_k, np.float64), axis=-1)  # NaN last
     starts = start_times(stats.mean, wbeta, local_sorted, N_STARTS, "natural", seed=0)
     cap = capacity(args.k)
-    starts = np.pad(starts, ((0, 0), (0, 0), (0, 0), (0, cap - args.k)),
-                    constant_values=np.nan)
+    starts = np.pad(starts, ((0, 0), (0, 0), (0, 0), (0, cap - args.k)), constant_values=np.nan)
     kx = min(args.exhaustive_k, args.k)
     opt = optimum["det"][:, 1 : kx + 1]
     capped = optx.RESULTS.nonlinear_max_steps_reached._value
-    lines += [f"## Solvers on the same starts (density det, {N_STARTS} starts per k)", "",
-              f"`start_times` from the local solution, then `refine_times` per solver; steps "
-              f"over all {starts.shape[0] * N_STARTS * args.k} (gesture, start, k); E of the "
-              "best start over E of the local solution over (gesture, k); seconds of a "
-              "second call (after compilation). Race r/s: after r steps only s starts per "
-              "k go on.", "",
-              "| solver | race | seconds | steps median | mean | p95 | at max_steps | "
-              "cut by race | median E / E local | worst | reaches optimum (k <= "
-              f"{kx}) |",
-              "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
+    lines += [
+        f"## Solvers on the same starts (density det, {N_STARTS} starts per k)",
+        "",
+        f"`start_times` from the local solution, then `refine_times` per solver; steps "
+        f"over all {starts.shape[0] * N_STARTS * args.k} (gesture, start, k); E of the "
+        "best start over E of the local solution over (gesture, k); seconds of a "
+        "second call (after compilation). Race r/s: after r steps only s starts per "
+        "k go on.",
+        "",
+        "| solver | race | seconds | steps median | mean | p95 | at max_steps | "
+        "cut by race | median E / E local | worst | reaches optimum (k <= "
+        f"{kx}) |",
+        "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
+    ]
     report["solvers"] = {}
     for label, options in SOLVERS:
+
         def run(options=options):
             out = refine_times(stats.mean, wbeta, starts, "natural", options)
             return jax.block_until_ready(out)
+
         run()  # compile
         t0 = time.perf_counter()
         _, e, code, kept, steps = run()
@@ -190,36 +229,44 @@ def main() -> None:
         reach = best[:, :kx] <= opt * (1 + 1e-9)
         race = f"{options.race_steps}/{options.survivors}" if options.race_steps else "0"
         entry = {
-            "options": describe(options), "seconds": sec,
-            "steps_median": float(np.median(steps)), "steps_mean": float(np.mean(steps)),
+            "options": describe(options),
+            "seconds": sec,
+            "steps_median": float(np.median(steps)),
+            "steps_mean": float(np.mean(steps)),
             "steps_p95": float(np.percentile(steps, 95)),
             "frac_max_steps": float(np.mean(steps >= options.max_steps)),
-            "frac_cut_by_race": float(np.mean((code == capped)
-                                              & (steps < options.max_steps))),
+            "frac_cut_by_race": float(np.mean((code == capped) & (steps < options.max_steps))),
             "median_ratio_to_local": float(np.median(ratio)),
             "max_ratio_to_local": float(ratio.max()),
             "min_ratio_to_local": float(ratio.min()),
             "reaches_optimum": {"count": int(reach.sum()), "of": int(reach.size)},
             "failed": int(np.sum((code != 0) & (code != capped))),
-            "kept_start": int(kept.sum()), "problems": int(steps.size)}
+            "kept_start": int(kept.sum()),
+            "problems": int(steps.size),
+        }
         report["solvers"][label] = entry
         lines.append(
             f"| {options.solver} | {race} | {sec:.2f} | {entry['steps_median']:.0f} | "
             f"{entry['steps_mean']:.1f} | {entry['steps_p95']:.0f} | "
             f"{entry['frac_max_steps']:.1%} | {entry['frac_cut_by_race']:.1%} | "
             f"{entry['median_ratio_to_local']:.4f} | {entry['max_ratio_to_local']:.4f} | "
-            f"{reach.sum()} / {reach.size} |")
-    lines += ["", f"max_steps {MAX_STEPS}; a start cut by the race keeps its end after the "
-              "race steps."]
+            f"{reach.sum()} / {reach.size} |"
+        )
+    lines += [
+        "",
+        f"max_steps {MAX_STEPS}; a start cut by the race keeps its end after the race steps.",
+    ]
 
     # the vmapped solve against a Python loop of single-gesture solves
     loop_curves = []
 
     def loop():
-        out = [gp.find_primitives(stats.mean[i], beta[i], args.k, method=GRADIENT)
-               for i in range(g)]
+        out = [
+            gp.find_primitives(stats.mean[i], beta[i], args.k, method=GRADIENT) for i in range(g)
+        ]
         loop_curves[:] = [np.asarray(r.error_curve) for r in out]
         return out[-1]
+
     loop()
     _, sec_loop = timed(loop)
     gp.find_primitives(stats.mean, beta, args.k, method=GRADIENT)  # compile
@@ -228,14 +275,21 @@ def main() -> None:
     # drawn for, so the loop's E need not be the batch's
     diff = np.abs(np.stack(loop_curves) / np.asarray(batch.error_curve) - 1)[:, 1:]
     same = int(np.sum(diff <= 1e-9))
-    report["vmap_vs_loop"] = {"batch_seconds": sec_batch, "loop_seconds": sec_loop,
-                              "same_e": {"count": same, "of": int(diff.size)},
-                              "max_rel_e_diff": float(diff.max())}
-    lines += ["", f"Gradient, {g} gestures x k = 1..{args.k}: one vmapped call {sec_batch:.2f} s, "
-              f"a Python loop of single-gesture calls {sec_loop:.2f} s "
-              f"({sec_loop / sec_batch:.1f}x), both after compilation. The loop's E equal "
-              f"the batch's (to 1e-9) in {same} of {diff.size} (gesture, k); largest relative "
-              f"difference {diff.max():.1e}.", ""]
+    report["vmap_vs_loop"] = {
+        "batch_seconds": sec_batch,
+        "loop_seconds": sec_loop,
+        "same_e": {"count": same, "of": int(diff.size)},
+        "max_rel_e_diff": float(diff.max()),
+    }
+    lines += [
+        "",
+        f"Gradient, {g} gestures x k = 1..{args.k}: one vmapped call {sec_batch:.2f} s, "
+        f"a Python loop of single-gesture calls {sec_loop:.2f} s "
+        f"({sec_loop / sec_batch:.1f}x), both after compilation. The loop's E equal "
+        f"the batch's (to 1e-9) in {same} of {diff.size} (gesture, k); largest relative "
+        f"difference {diff.max():.1e}.",
+        "",
+    ]
 
     out = Path(args.out)
     write_json_atomic(out / "compare_methods.json", report)

@@ -9,8 +9,9 @@ from gesture_prims._config import Config, DatasetConfig
 from gesture_prims._pipeline import load_repetitions
 
 
-def default_gestures(subjects: int = 3, reps: int = 10, seed: int = 0
-                     ) -> tuple[np.ndarray, list[str]]:
+def default_gestures(
+    subjects: int = 3, reps: int = 10, seed: int = 0
+) -> tuple[np.ndarray, list[str]]:
     """The simulated eight gestures through the whole chain (FASTRAK recordings ->
     angles -> segments -> repetitions resampled to N = 100): X `(8, R, 100, 4)`
     degrees (R: the fewest repetitions any gesture kept) and the gesture names."""

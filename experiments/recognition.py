@@ -44,25 +44,40 @@ def _row(name: str, v: dict, ks: list[int]) -> str:
 
 
 def summary(results: dict, wall: float) -> str:
-    lines = ["# Recognition from primitives: summary", "",
-             "Leave-one-subject-out accuracy (%), pooled over the folds; baselines repeat "
-             "their one value in every column.", ""]
+    lines = [
+        "# Recognition from primitives: summary",
+        "",
+        "Leave-one-subject-out accuracy (%), pooled over the folds; baselines repeat "
+        "their one value in every column.",
+        "",
+    ]
     for name, res in results.items():
         ks = res["k"]
-        lines += [f"## {name}: {res['dataset']}", "", f"`{res['command']}`", "",
-                  "| variant | " + " | ".join(f"k={k}" for k in ks) + " |",
-                  "|---" * (len(ks) + 1) + "|"]
+        lines += [
+            f"## {name}: {res['dataset']}",
+            "",
+            f"`{res['command']}`",
+            "",
+            "| variant | " + " | ".join(f"k={k}" for k in ks) + " |",
+            "|---" * (len(ks) + 1) + "|",
+        ]
         lines += [_row(n, v, ks) for n, v in res["variants"].items()]
         if "open_set" in res:
             o = res["open_set"]
-            lines += ["", f"Open set ({o['variant']}, k = {o['k']}): {o['rejected']} of "
-                      f"{o['of']} repetitions of a class left out of training answered none."]
+            lines += [
+                "",
+                f"Open set ({o['variant']}, k = {o['k']}): {o['rejected']} of "
+                f"{o['of']} repetitions of a class left out of training answered none.",
+            ]
         if "stream" in res:
             s = res["stream"]["total"]
-            lines += ["", f"Streaming ({res['stream']['variant']}, k = {res['stream']['k']}): "
-                      f"{s['correct']} of {s['truth']} gestures correct, {s['wrong']} wrong, "
-                      f"{s['none']} none, {s['missed']} missed, {s['duplicates']} duplicates, "
-                      f"{s['spurious']} spurious."]
+            lines += [
+                "",
+                f"Streaming ({res['stream']['variant']}, k = {res['stream']['k']}): "
+                f"{s['correct']} of {s['truth']} gestures correct, {s['wrong']} wrong, "
+                f"{s['none']} none, {s['missed']} missed, {s['duplicates']} duplicates, "
+                f"{s['spurious']} spurious.",
+            ]
         lines += ["", f"Wall time {res['wall_seconds']['total']:.1f} s.", ""]
     lines += [f"Total wall time {wall:.1f} s.", ""]
     return "\n".join(lines)
@@ -86,8 +101,15 @@ def main() -> None:
             continue
         overrides = data_overrides + (QUICK if args.quick else []) + list(args.overrides)
         cfg, rcfg = load_recognition_config(CONFIG, overrides)
-        command = " ".join(["gesture-prims recognise", str(CONFIG.relative_to(ROOT)),
-                            *overrides, "--out", str(out / name)])
+        command = " ".join(
+            [
+                "gesture-prims recognise",
+                str(CONFIG.relative_to(ROOT)),
+                *overrides,
+                "--out",
+                str(out / name),
+            ]
+        )
         print(f"== {name}")
         results[name] = run_recognition(cfg, rcfg, out / name, title=name, command=command)
     wall = time.perf_counter() - start

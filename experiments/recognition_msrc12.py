@@ -32,13 +32,23 @@ from gesture_prims._files import write_bytes_atomic
 from gesture_prims.recognition import load_recognition_config, run_recognition
 
 ROOT = Path(__file__).resolve().parents[1]
-PROTOCOLS = {"iconic": ROOT / "configs" / "msrc12_iconic.toml",
-             "all": ROOT / "configs" / "msrc12_all.toml"}
-LIMB_SETS = {"right_arm": ["right_arm"], "arms": ["right_arm", "left_arm"],
-             "body": ["right_arm", "left_arm", "right_leg", "left_leg"]}
+PROTOCOLS = {
+    "iconic": ROOT / "configs" / "msrc12_iconic.toml",
+    "all": ROOT / "configs" / "msrc12_all.toml",
+}
+LIMB_SETS = {
+    "right_arm": ["right_arm"],
+    "arms": ["right_arm", "left_arm"],
+    "body": ["right_arm", "left_arm", "right_leg", "left_leg"],
+}
 PUBLISHED = [  # Lehrmann, Gehler & Nowozin, CVPR 2014, Table 2: 6 iconic, per sequence
-    ("kNN, 4-frame windows, vote", 78.4), ("1-NN FastDTW", 81.1), ("SVM", 83.1),
-    ("HMM, raw joints", 63.6), ("HMM, PCA", 84.4), ("Dynamic Forest Model", 90.9)]
+    ("kNN, 4-frame windows, vote", 78.4),
+    ("1-NN FastDTW", 81.1),
+    ("SVM", 83.1),
+    ("HMM, raw joints", 63.6),
+    ("HMM, PCA", 84.4),
+    ("Dynamic Forest Model", 90.9),
+]
 
 
 def _cell(v: dict, tk: int, per: str) -> str:
@@ -54,39 +64,54 @@ def _cell(v: dict, tk: int, per: str) -> str:
 def comparison(results: dict, wall: dict) -> str:
     """The markdown table of every protocol: a row per variant, per limb set the accuracy
     per sequence and per repetition at table_k."""
-    lines = ["# Recognition on the whole MSRC-12: limb sets side by side", "",
-             "Accuracy (%) pooled over the folds, nearest class (no rejection); the "
-             "primitive variants at the config's `table_k` (fixed before the runs: no k "
-             "is chosen on the test people). Per sequence: an MSRC-12 file, the majority "
-             "vote of its repetitions (a tie broken by the smallest summed distance).", ""]
+    lines = [
+        "# Recognition on the whole MSRC-12: limb sets side by side",
+        "",
+        "Accuracy (%) pooled over the folds, nearest class (no rejection); the "
+        "primitive variants at the config's `table_k` (fixed before the runs: no k "
+        "is chosen on the test people). Per sequence: an MSRC-12 file, the majority "
+        "vote of its repetitions (a tie broken by the smallest summed distance).",
+        "",
+    ]
     for protocol, by_limbs in results.items():
         if not by_limbs:
             continue
         first = next(iter(by_limbs.values()))
         tk = first["settings"]["table_k"]
-        lines += [f"## {protocol}: {first['protocol']}", "",
-                  f"{len(first['classes'])} classes: {', '.join(first['classes'])}.", ""]
+        lines += [
+            f"## {protocol}: {first['protocol']}",
+            "",
+            f"{len(first['classes'])} classes: {', '.join(first['classes'])}.",
+            "",
+        ]
         for limbs, res in by_limbs.items():
             reps = sum(res["counts"].values())
             seqs = res.get("sequences", {}).get("count", "?")
-            lines.append(f"- {limbs}: {seqs} sequences, {reps} repetitions, "
-                         f"{len(res.get('skipped', []))} inputs skipped; `{res['command']}`; "
-                         f"wall {res['wall_seconds']['total']:.0f} s (this script: "
-                         f"{wall.get((protocol, limbs), float('nan')):.0f} s)")
+            lines.append(
+                f"- {limbs}: {seqs} sequences, {reps} repetitions, "
+                f"{len(res.get('skipped', []))} inputs skipped; `{res['command']}`; "
+                f"wall {res['wall_seconds']['total']:.0f} s (this script: "
+                f"{wall.get((protocol, limbs), float('nan')):.0f} s)"
+            )
         head = " | ".join(f"{limbs} seq | {limbs} rep" for limbs in by_limbs)
-        lines += ["", f"| variant (k = {tk} for primitives) | {head} |",
-                  "|---" * (1 + 2 * len(by_limbs)) + "|"]
+        lines += [
+            "",
+            f"| variant (k = {tk} for primitives) | {head} |",
+            "|---" * (1 + 2 * len(by_limbs)) + "|",
+        ]
         names = list(dict.fromkeys(n for res in by_limbs.values() for n in res["variants"]))
         for name in names:
             cells = []
             for res in by_limbs.values():
                 v = res["variants"].get(name)
-                cells += ([_cell(v, tk, "sequence"), _cell(v, tk, "repetition")] if v
-                          else ["-", "-"])
+                cells += [_cell(v, tk, "sequence"), _cell(v, tk, "repetition")] if v else ["-", "-"]
             lines.append(f"| {name} | " + " | ".join(cells) + " |")
         lines.append("")
-        lines += ["Best k per variant (seen on the test people, for information only; the "
-                  "headline is the fixed k above):", ""]
+        lines += [
+            "Best k per variant (seen on the test people, for information only; the "
+            "headline is the fixed k above):",
+            "",
+        ]
         for limbs, res in by_limbs.items():
             parts = []
             for name, v in res["variants"].items():
@@ -97,10 +122,13 @@ def comparison(results: dict, wall: dict) -> str:
             lines.append(f"- {limbs}, per sequence: " + ", ".join(parts))
         lines.append("")
         if protocol == "iconic":
-            lines += ["Published, the same protocol (6 iconic gestures, 5 folds of people, "
-                      "per sequence, 20 joints' positions): "
-                      + ", ".join(f"{n} {a}" for n, a in PUBLISHED)
-                      + " (Lehrmann, Gehler & Nowozin, CVPR 2014).", ""]
+            lines += [
+                "Published, the same protocol (6 iconic gestures, 5 folds of people, "
+                "per sequence, 20 joints' positions): "
+                + ", ".join(f"{n} {a}" for n, a in PUBLISHED)
+                + " (Lehrmann, Gehler & Nowozin, CVPR 2014).",
+                "",
+            ]
     total = sum(wall.values())
     if wall:
         lines += [f"Wall time of this script's runs: {total:.0f} s.", ""]
@@ -109,14 +137,23 @@ def comparison(results: dict, wall: dict) -> str:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--data", default=None, help="the MSRC-12 folder (default: the "
-                        "configs' ../../data/msrc12full)")
+    parser.add_argument(
+        "--data",
+        default=None,
+        help="the MSRC-12 folder (default: the configs' ../../data/msrc12full)",
+    )
     parser.add_argument("--out", default=str(ROOT / "runs" / "recognition_msrc12"))
     parser.add_argument("--only", choices=list(PROTOCOLS), default=None)
-    parser.add_argument("--limbs", default=",".join(LIMB_SETS),
-                        help=f"comma-separated limb sets of {list(LIMB_SETS)}")
-    parser.add_argument("--from-json", action="store_true",
-                        help="only rewrite comparison.md from OUT's recognition.json files")
+    parser.add_argument(
+        "--limbs",
+        default=",".join(LIMB_SETS),
+        help=f"comma-separated limb sets of {list(LIMB_SETS)}",
+    )
+    parser.add_argument(
+        "--from-json",
+        action="store_true",
+        help="only rewrite comparison.md from OUT's recognition.json files",
+    )
     parser.add_argument("overrides", nargs="*", metavar="key=value")
     args = parser.parse_args()
     out = Path(args.out)
@@ -139,14 +176,25 @@ def main() -> None:
             if args.data:
                 overrides.insert(0, f"dataset.path={Path(args.data).resolve()}")
             cfg, rcfg = load_recognition_config(PROTOCOLS[protocol], overrides)
-            command = " ".join(["gesture-prims recognise",
-                                str(PROTOCOLS[protocol].relative_to(ROOT)),
-                                *[f"'{o}'" for o in overrides], "--out", str(folder)])
+            command = " ".join(
+                [
+                    "gesture-prims recognise",
+                    str(PROTOCOLS[protocol].relative_to(ROOT)),
+                    *[f"'{o}'" for o in overrides],
+                    "--out",
+                    str(folder),
+                ]
+            )
             print(f"== {protocol}, {limbs}: {command}", flush=True)
             start = time.perf_counter()
             results[protocol][limbs] = run_recognition(
-                cfg, rcfg, folder, title=f"MSRC-12 {protocol}, {limbs}", command=command,
-                log=lambda *a: print(*a, flush=True))
+                cfg,
+                rcfg,
+                folder,
+                title=f"MSRC-12 {protocol}, {limbs}",
+                command=command,
+                log=lambda *a: print(*a, flush=True),
+            )
             wall[(protocol, limbs)] = time.perf_counter() - start
             print(f"   {wall[(protocol, limbs)]:.0f} s", flush=True)
             # the table so far, after every run (a long run stopped midway keeps it)

@@ -105,8 +105,12 @@ def at_rest(times, angles, tags, overrides) -> int:
 def _work(job):
     times, angles, tags, overrides, slack = job
     seg = segment_gestures(times, angles, **overrides)
-    return (*score(seg, tags), len(seg), *score(widen(seg, times, slack), tags),
-            at_rest(times, angles, tags, overrides))
+    return (
+        *score(seg, tags),
+        len(seg),
+        *score(widen(seg, times, slack), tags),
+        at_rest(times, angles, tags, overrides),
+    )
 
 
 def _cells(res: np.ndarray, tags: int, slack: float) -> str:
@@ -124,25 +128,41 @@ def parse_overrides(items: list[str]) -> dict:
     for item in items:
         key, sep, value = item.partition("=")
         if not sep or key not in fields:
-            raise SystemExit(f"{item!r}: expected key=value with a SegmentParams field "
-                             f"{sorted(fields)}")
-        out[key] = value.lower() in ("1", "true", "yes") if isinstance(
-            getattr(gp.SegmentParams(), key), bool) else float(value)
+            raise SystemExit(
+                f"{item!r}: expected key=value with a SegmentParams field {sorted(fields)}"
+            )
+        out[key] = (
+            value.lower() in ("1", "true", "yes")
+            if isinstance(getattr(gp.SegmentParams(), key), bool)
+            else float(value)
+        )
     return out
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("folder", type=Path)
-    ap.add_argument("--limbs", default=",".join(gp.kinematics.LIMBS),
-                    help="comma-separated limbs to segment with (default: all four)")
-    ap.add_argument("--cache", type=Path, default=None,
-                    help="an .npz to keep the loaded angles in (e.g. /tmp/msrc12_angles.npz)")
+    ap.add_argument(
+        "--limbs",
+        default=",".join(gp.kinematics.LIMBS),
+        help="comma-separated limbs to segment with (default: all four)",
+    )
+    ap.add_argument(
+        "--cache",
+        type=Path,
+        default=None,
+        help="an .npz to keep the loaded angles in (e.g. /tmp/msrc12_angles.npz)",
+    )
     ap.add_argument("--processes", type=int, default=2)
-    ap.add_argument("--worst", type=int, default=0,
-                    help="list this many recordings with the most misses")
-    ap.add_argument("--slack", type=float, default=0.0,
-                    help="also score with segment ends moved this many seconds later")
+    ap.add_argument(
+        "--worst", type=int, default=0, help="list this many recordings with the most misses"
+    )
+    ap.add_argument(
+        "--slack",
+        type=float,
+        default=0.0,
+        help="also score with segment ends moved this many seconds later",
+    )
     ap.add_argument("overrides", nargs="*", help="SegmentParams fields, key=value")
     args = ap.parse_args(argv)
     limbs = gp.kinematics.check_limbs(tuple(x.strip() for x in args.limbs.split(",")))
@@ -153,9 +173,16 @@ def main(argv=None) -> int:
     t_load = time.perf_counter() - t0
     cols = gp.kinematics.limb_columns(limbs)
     fo, to = d["frame_offsets"], d["tag_offsets"]
-    jobs = [(d["times"][fo[i]:fo[i + 1]], d["angles"][fo[i]:fo[i + 1]][:, cols],
-             d["tags"][to[i]:to[i + 1]], overrides, args.slack)
-            for i in range(len(d["names"]))]
+    jobs = [
+        (
+            d["times"][fo[i] : fo[i + 1]],
+            d["angles"][fo[i] : fo[i + 1]][:, cols],
+            d["tags"][to[i] : to[i + 1]],
+            overrides,
+            args.slack,
+        )
+        for i in range(len(d["names"]))
+    ]
     t0 = time.perf_counter()
     if args.processes > 1:
         with multiprocessing.Pool(args.processes) as pool:
@@ -167,12 +194,13 @@ def main(argv=None) -> int:
     res = np.array(results, np.int64).reshape(-1, 6)
     n_tags = np.diff(to)
 
-    print(f"MSRC-12 segmentation, limbs {','.join(limbs)}"
-          + (f", {' '.join(args.overrides)}" if args.overrides else "")
-          + f": {len(jobs)} recordings ({int(d['n_skipped'])} files skipped), "
-          f"load {t_load:.1f} s, segment {t_seg:.1f} s")
-    head = (f"{'gesture':<28} {'files':>5} {'tags':>5} {'own %':>6} {'extra %':>7} "
-            f"{'at rest %':>9}")
+    print(
+        f"MSRC-12 segmentation, limbs {','.join(limbs)}"
+        + (f", {' '.join(args.overrides)}" if args.overrides else "")
+        + f": {len(jobs)} recordings ({int(d['n_skipped'])} files skipped), "
+        f"load {t_load:.1f} s, segment {t_seg:.1f} s"
+    )
+    head = f"{'gesture':<28} {'files':>5} {'tags':>5} {'own %':>6} {'extra %':>7} {'at rest %':>9}"
     if args.slack:
         head += f"  {f'+{args.slack:g} s:':>7} {'own %':>6} {'extra %':>7}"
     print(head)
@@ -182,17 +210,20 @@ def main(argv=None) -> int:
         if not m.any():
             continue
         tags = int(n_tags[m].sum())
-        print(f"{f'G{g} ' + gp.io.GESTURE_NAMES[g]:<28} {int(m.sum()):>5} {tags:>5} "
-              + _cells(res[m], tags, args.slack))
+        print(
+            f"{f'G{g} ' + gp.io.GESTURE_NAMES[g]:<28} {int(m.sum()):>5} {tags:>5} "
+            + _cells(res[m], tags, args.slack)
+        )
     print("-" * len(head))
     tags = int(n_tags.sum())
     print(f"{'all':<28} {len(jobs):>5} {tags:>5} " + _cells(res, tags, args.slack))
     if args.worst:
         bad = (n_tags - res[:, 0]) + res[:, 1]
         print(f"\nworst {args.worst} recordings (tags, own, extra, segments):")
-        for i in np.argsort(-bad, kind="stable")[:args.worst]:
-            print(f"  {d['names'][i]:<16} {n_tags[i]:>3} {res[i, 0]:>3} {res[i, 1]:>3} "
-                  f"{res[i, 2]:>3}")
+        for i in np.argsort(-bad, kind="stable")[: args.worst]:
+            print(
+                f"  {d['names'][i]:<16} {n_tags[i]:>3} {res[i, 0]:>3} {res[i, 1]:>3} {res[i, 2]:>3}"
+            )
     return 0
 
 

@@ -20,8 +20,10 @@ import numpy as np
 from ._errors import InputError
 from ._progress import Progress
 
-EXPECTED_INPUT = ("expected a dataset folder (holding dataset.npz), its dataset.npz, or an "
-                  ".npz holding an array X (G, R, N, D) or (R, N, D), degrees")
+EXPECTED_INPUT = (
+    "expected a dataset folder (holding dataset.npz), its dataset.npz, or an "
+    ".npz holding an array X (G, R, N, D) or (R, N, D), degrees"
+)
 
 
 @dataclass
@@ -46,8 +48,12 @@ def _what_file(path: Path) -> str:
         first = text.decode("utf-8").splitlines()[0] if text else ""
     except UnicodeDecodeError:
         first = ""
-    if path.suffix.lower() in (".csv", ".tsv") or first.count(",") >= 2 or \
-            first.count(" ") >= 2 and all(c in "0123456789.-+eE \r" for c in first):
+    if (
+        path.suffix.lower() in (".csv", ".tsv")
+        or first.count(",") >= 2
+        or first.count(" ") >= 2
+        and all(c in "0123456789.-+eE \r" for c in first)
+    ):
         return "a CSV file (text), not an .npz archive"
     if not head:
         return "an empty file, not an .npz archive"
@@ -65,14 +71,14 @@ def _read_npz(path: Path) -> dict[str, np.ndarray]:
             return {k: np.asarray(data[k]) for k in data.files}
     except ValueError as err:
         if "pickle" in str(err).lower() or "object" in str(err).lower():
-            raise InputError(f"{path}: holds object arrays, which are never unpickled; "
-                             "expected plain numeric arrays (X (G, R, N, D), degrees, and "
-                             "gesture names as strings)") from None
-        raise InputError(f"{path}: not a readable .npz archive ({err}); "
-                         f"{EXPECTED_INPUT}") from None
+            raise InputError(
+                f"{path}: holds object arrays, which are never unpickled; "
+                "expected plain numeric arrays (X (G, R, N, D), degrees, and "
+                "gesture names as strings)"
+            ) from None
+        raise InputError(f"{path}: not a readable .npz archive ({err}); {EXPECTED_INPUT}") from None
     except (OSError, EOFError, zipfile.BadZipFile) as err:
-        raise InputError(f"{path}: not a readable .npz archive ({err}); "
-                         f"{EXPECTED_INPUT}") from None
+        raise InputError(f"{path}: not a readable .npz archive ({err}); {EXPECTED_INPUT}") from None
 
 
 def _load_repetitions(path: Path) -> _Input:
@@ -86,10 +92,13 @@ def _load_repetitions(path: Path) -> _Input:
         npz = path / DATA_FILE
         if not npz.is_file():
             found = sorted(p.name + ("/" if p.is_dir() else "") for p in path.iterdir())
-            listing = ", ".join(found[:8]) + (f", ... ({len(found)} in all)"
-                                              if len(found) > 8 else "") or "nothing"
-            raise InputError(f"{path}: a folder without {DATA_FILE} (found: {listing}); "
-                             f"{EXPECTED_INPUT}")
+            listing = (
+                ", ".join(found[:8]) + (f", ... ({len(found)} in all)" if len(found) > 8 else "")
+                or "nothing"
+            )
+            raise InputError(
+                f"{path}: a folder without {DATA_FILE} (found: {listing}); {EXPECTED_INPUT}"
+            )
     elif path.exists():
         npz = path
     else:
@@ -103,8 +112,7 @@ def _load_repetitions(path: Path) -> _Input:
     elif len(arrays) == 1:
         x = next(iter(arrays.values()))
     else:
-        raise InputError(f"{npz}: no array named 'X' among {sorted(arrays)}; "
-                         f"{EXPECTED_INPUT}")
+        raise InputError(f"{npz}: no array named 'X' among {sorted(arrays)}; {EXPECTED_INPUT}")
     if x.dtype.kind not in "fiu":
         raise InputError(f"{npz}: X has dtype {x.dtype}; expected real numbers (degrees)")
     if x.ndim == 3:
@@ -115,8 +123,10 @@ def _load_repetitions(path: Path) -> _Input:
     if "names" in arrays and "X" in arrays:
         raw = arrays["names"]
         if raw.dtype.kind not in "US" or raw.shape != (x.shape[0],):
-            raise InputError(f"{npz}: names has shape {raw.shape} and dtype {raw.dtype}; "
-                             f"expected {x.shape[0]} gesture names (strings)")
+            raise InputError(
+                f"{npz}: names has shape {raw.shape} and dtype {raw.dtype}; "
+                f"expected {x.shape[0]} gesture names (strings)"
+            )
         names = [str(v) for v in raw.tolist()]
     return _Input(x.astype(np.float64), names, None)
 
@@ -160,12 +170,17 @@ def _cmd_primitives(args: argparse.Namespace) -> int:
         counts = repetition_counts(x)
         stats = trajectory_stats(x, period=period, allow_singular=args.allow_singular)
     except InputError as err:  # name the gesture where the input has names
-        msg = _named(err, data.names).replace("pass allow_singular=True",
-                                              "pass --allow-singular")
+        msg = _named(err, data.names).replace("pass allow_singular=True", "pass --allow-singular")
         raise InputError(f"{args.input}: {msg}") from None
     beta = density_weights(stats.cov, args.density)
-    res = find_primitives(stats.mean, beta, args.k, method=options if method == "gradient"
-                          else method, boundary=args.boundary, threshold=args.threshold)
+    res = find_primitives(
+        stats.mean,
+        beta,
+        args.k,
+        method=options if method == "gradient" else method,
+        boundary=args.boundary,
+        threshold=args.threshold,
+    )
     recon = reconstruct(stats.mean, res.times, boundary=args.boundary)
     rms = np.sqrt(np.mean((np.asarray(stats.mean) - np.asarray(recon)) ** 2, axis=(-2, -1)))
     out = {
@@ -191,8 +206,11 @@ def _cmd_primitives(args: argparse.Namespace) -> int:
         ],
     }
     if method == "gradient":
-        out["gradient"] = {"solver": options.solver, "n_starts": options.n_starts,
-                           "seed": options.seed}
+        out["gradient"] = {
+            "solver": options.solver,
+            "n_starts": options.n_starts,
+            "seed": options.seed,
+        }
     path = write_json_atomic(Path(args.out) / "primitives.json", out)
     print(path)
     return 0
@@ -208,8 +226,15 @@ def _named(err: InputError, names: list[str] | None) -> str:
     text = str(err)
     if names is None:
         return text
-    return re.sub(r"gesture (\d+)\b", lambda m: f"gesture {m.group(1)} ({names[int(m.group(1))]!r})"
-                  if int(m.group(1)) < len(names) else m.group(0), text)
+    return re.sub(
+        r"gesture (\d+)\b",
+        lambda m: (
+            f"gesture {m.group(1)} ({names[int(m.group(1))]!r})"
+            if int(m.group(1)) < len(names)
+            else m.group(0)
+        ),
+        text,
+    )
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
@@ -229,8 +254,11 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
     def progress(step: str, seconds: float) -> None:
         args.progress.done += step.split(" ")[0] in variants
-        print(f"  {step}: {seconds:.2f} s ({time.perf_counter() - launched:.1f} s after "
-              "the process started)", flush=True)
+        print(
+            f"  {step}: {seconds:.2f} s ({time.perf_counter() - launched:.1f} s after "
+            "the process started)",
+            flush=True,
+        )
 
     results = run_experiment(cfg, out, progress=progress)
     _name_skipped([(s["input"], s["reason"]) for s in results["skipped"]])
@@ -243,9 +271,11 @@ def _cmd_run(args: argparse.Namespace) -> int:
         print(f"{cfg.dataset.path or cfg.dataset.source}: {used}", file=sys.stderr)
         used = f"; {used}"
     skipped = f", {len(results['skipped'])} skipped" if results["skipped"] else ""
-    print(f"{len(results['gestures'])} gestures{skipped}, {len(results['variants'])} variants "
-          f"in {time.perf_counter() - start:.1f} s{used}; outputs in {out}/ "
-          "(report.md, results.json, figures/)")
+    print(
+        f"{len(results['gestures'])} gestures{skipped}, {len(results['variants'])} variants "
+        f"in {time.perf_counter() - start:.1f} s{used}; outputs in {out}/ "
+        "(report.md, results.json, figures/)"
+    )
     return 1 if results["skipped"] else 0
 
 
@@ -260,15 +290,20 @@ def _cmd_reprocess(args: argparse.Namespace) -> int:
     from ._parallel import enable_compilation_cache
     from ._reprocess import reprocess
 
-    cfg = load_config(args.config, args.overrides) if args.config else apply_overrides(
-        Config(), args.overrides)
+    cfg = (
+        load_config(args.config, args.overrides)
+        if args.config
+        else apply_overrides(Config(), args.overrides)
+    )
     _use_devices(args)
     enable_compilation_cache(args.cache_dir)
     args.progress = Progress("inputs", kept=f"{args.out}/", bar=True)
     summary = reprocess(Path(args.input), Path(args.out), cfg, progress=args.progress)
     files = f", {len(summary['bad_files'])} file(s) skipped" if summary["bad_files"] else ""
-    print(f"{len(summary['done'])} processed, {len(summary['skipped'])} up to date, "
-          f"{len(summary['failed'])} failed{files}; outputs in {args.out}/")
+    print(
+        f"{len(summary['done'])} processed, {len(summary['skipped'])} up to date, "
+        f"{len(summary['failed'])} failed{files}; outputs in {args.out}/"
+    )
     return 1 if summary["failed"] or summary["bad_files"] else 0
 
 
@@ -290,61 +325,116 @@ def build_parser() -> argparse.ArgumentParser:
         "primitives",
         help="primitives of resampled repetitions: a dataset or an .npz (X, (G, R, N, D))",
         description="Primitives of every gesture of a dataset (a folder holding dataset.npz, "
-                    "or the file) or of an .npz holding X (G, R, N, D) or (R, N, D), degrees. "
-                    "Gestures with fewer repetitions than R are padded with NaN repetitions "
-                    "(as datasets are); weights are 1/D per angle. Writes OUT/primitives.json.",
+        "or the file) or of an .npz holding X (G, R, N, D) or (R, N, D), degrees. "
+        "Gestures with fewer repetitions than R are padded with NaN repetitions "
+        "(as datasets are); weights are 1/D per angle. Writes OUT/primitives.json.",
     )
     p.add_argument("input", help="dataset folder, its dataset.npz, or an .npz holding X")
     p.add_argument("--out", required=True, help="output folder (primitives.json is written there)")
-    p.add_argument("-k", "--k", type=int, default=10,
-                   help="number of primitives K, default %(default)s (E is reported for 0..K); "
-                        "exhaustive: at most "
-                        f"{MAX_SUBSETS:,} subsets over k = 1..K (K <= 3 at N = 100)")
-    p.add_argument("--method", choices=list(METHODS), default="local",
-                   help="greedy (paper section 6), local (greedy + one-step local moves, "
-                        "section 6.1), gradient (local refined over continuous times), "
-                        "exhaustive (the optimum at every k, small K only); default %(default)s")
-    p.add_argument("--density", choices=["det", "diag", "none"], default="det",
-                   help="density beta: det |C + eps I|^(-1/2), diag 1/C_ii, none 1; default "
-                        "%(default)s")
-    p.add_argument("--boundary", choices=["natural", "not-a-knot"], default="natural",
-                   help="reconstruction spline boundary (default %(default)s)")
-    p.add_argument("--threshold", type=float, default=None,
-                   help="stop at the first k whose E is below this (default: all K)")
-    p.add_argument("--allow-singular", action="store_true",
-                   help="accept gestures with fewer than D + 1 repetitions (singular "
-                        "covariance; only eps makes the det density finite)")
+    p.add_argument(
+        "-k",
+        "--k",
+        type=int,
+        default=10,
+        help="number of primitives K, default %(default)s (E is reported for 0..K); "
+        "exhaustive: at most "
+        f"{MAX_SUBSETS:,} subsets over k = 1..K (K <= 3 at N = 100)",
+    )
+    p.add_argument(
+        "--method",
+        choices=list(METHODS),
+        default="local",
+        help="greedy (paper section 6), local (greedy + one-step local moves, "
+        "section 6.1), gradient (local refined over continuous times), "
+        "exhaustive (the optimum at every k, small K only); default %(default)s",
+    )
+    p.add_argument(
+        "--density",
+        choices=["det", "diag", "none"],
+        default="det",
+        help="density beta: det |C + eps I|^(-1/2), diag 1/C_ii, none 1; default %(default)s",
+    )
+    p.add_argument(
+        "--boundary",
+        choices=["natural", "not-a-knot"],
+        default="natural",
+        help="reconstruction spline boundary (default %(default)s)",
+    )
+    p.add_argument(
+        "--threshold",
+        type=float,
+        default=None,
+        help="stop at the first k whose E is below this (default: all K)",
+    )
+    p.add_argument(
+        "--allow-singular",
+        action="store_true",
+        help="accept gestures with fewer than D + 1 repetitions (singular "
+        "covariance; only eps makes the det density finite)",
+    )
     g = p.add_argument_group("gradient options (--method gradient only)")
-    g.add_argument("--n-starts", type=int, default=None, metavar="S",
-                   help="starts per k, the local solution first (default 8)")
-    g.add_argument("--solver", choices=list(SOLVERS), default=None,
-                   help="optimistix solver (default levenberg-marquardt)")
+    g.add_argument(
+        "--n-starts",
+        type=int,
+        default=None,
+        metavar="S",
+        help="starts per k, the local solution first (default 8)",
+    )
+    g.add_argument(
+        "--solver",
+        choices=list(SOLVERS),
+        default=None,
+        help="optimistix solver (default levenberg-marquardt)",
+    )
     g.add_argument("--seed", type=int, default=None, help="seed of the random starts (default 0)")
     p.set_defaults(func=_cmd_primitives)
     p = sub.add_parser("run", help="run an experiment config through the whole chain")
     p.add_argument("config", help="TOML config (see configs/)")
     p.add_argument("--out", help="output folder (default runs/<config name>)")
-    p.add_argument("--cache-dir", default=None,
-                   help="JAX compilation cache folder (default ~/.cache/gesture-prims/jax "
-                        "or $GESTURE_PRIMS_CACHE)")
-    p.add_argument("--host-devices", type=int, default=None, metavar="N",
-                   help="split the CPU into N XLA devices and shard the gestures over them "
-                        "(accelerators: all local devices are used anyway)")
+    p.add_argument(
+        "--cache-dir",
+        default=None,
+        help="JAX compilation cache folder (default ~/.cache/gesture-prims/jax "
+        "or $GESTURE_PRIMS_CACHE)",
+    )
+    p.add_argument(
+        "--host-devices",
+        type=int,
+        default=None,
+        metavar="N",
+        help="split the CPU into N XLA devices and shard the gestures over them "
+        "(accelerators: all local devices are used anyway)",
+    )
     # default=[]: optional (argparse counts a "*" positional without one as required)
-    p.add_argument("overrides", nargs="*", default=[], metavar="key=value",
-                   help="config overrides, TOML values, e.g. primitives.k_max=6 "
-                        "'primitives.methods=[\"greedy\",\"local\"]'")
+    p.add_argument(
+        "overrides",
+        nargs="*",
+        default=[],
+        metavar="key=value",
+        help="config overrides, TOML values, e.g. primitives.k_max=6 "
+        '\'primitives.methods=["greedy","local"]\'',
+    )
     p.set_defaults(func=_cmd_run)
     p = sub.add_parser("reprocess", help="every recording set or dataset under a folder")
     p.add_argument("input", help="folder searched for recordings, recording sets, datasets")
     p.add_argument("--out", required=True, help="output folder")
     p.add_argument("--config", help="TOML config (default: the built-in defaults)")
     p.add_argument("--cache-dir", default=None, help="JAX compilation cache folder")
-    p.add_argument("--host-devices", type=int, default=None, metavar="N",
-                   help="split the CPU into N XLA devices and shard the gestures over them "
-                        "(accelerators: all local devices are used anyway)")
-    p.add_argument("overrides", nargs="*", default=[], metavar="key=value",
-                   help="config overrides, TOML values, as for run")
+    p.add_argument(
+        "--host-devices",
+        type=int,
+        default=None,
+        metavar="N",
+        help="split the CPU into N XLA devices and shard the gestures over them "
+        "(accelerators: all local devices are used anyway)",
+    )
+    p.add_argument(
+        "overrides",
+        nargs="*",
+        default=[],
+        metavar="key=value",
+        help="config overrides, TOML values, as for run",
+    )
     p.set_defaults(func=_cmd_reprocess)
     add_ingest_commands(sub)
     add_simulate_commands(sub)
@@ -357,8 +447,11 @@ def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args, extra = parser.parse_known_args(argv)
     # key=value overrides may come before or after the options
-    if extra and hasattr(args, "overrides") and all("=" in e and not e.startswith("-")
-                                                    for e in extra):
+    if (
+        extra
+        and hasattr(args, "overrides")
+        and all("=" in e and not e.startswith("-") for e in extra)
+    ):
         args.overrides = [*args.overrides, *extra]
     elif extra:
         parser.error(f"unrecognized arguments: {' '.join(extra)}")
@@ -378,15 +471,21 @@ def main(argv: list[str] | None = None) -> int:
         print(f"gesture-prims {args.command}: error: {err}", file=sys.stderr)
         return 2
     except MemoryError as err:  # also XLA's RESOURCE_EXHAUSTED, below
-        print(f"gesture-prims {args.command}: error: out of memory ({err}); what was "
-              "finished is kept in --out (runs resume)", file=sys.stderr)
+        print(
+            f"gesture-prims {args.command}: error: out of memory ({err}); what was "
+            "finished is kept in --out (runs resume)",
+            file=sys.stderr,
+        )
         return 3
     except RuntimeError as err:
         if "RESOURCE_EXHAUSTED" not in str(err):
             raise
         first = str(err).strip().splitlines()[0] if str(err).strip() else ""
-        print(f"gesture-prims {args.command}: error: out of memory ({first}); what was "
-              "finished is kept in --out (runs resume)", file=sys.stderr)
+        print(
+            f"gesture-prims {args.command}: error: out of memory ({first}); what was "
+            "finished is kept in --out (runs resume)",
+            file=sys.stderr,
+        )
         return 3
 
 

@@ -154,8 +154,12 @@ CHOICES = {
     ("primitives", "boundary"): ("natural", "not-a-knot"),
     ("primitives", "solver"): ("levenberg-marquardt", "bfgs"),
 }
-TABLES = {"dataset": DatasetConfig, "resampling": ResamplingConfig,
-          "primitives": PrimitivesConfig, "output": OutputConfig}
+TABLES = {
+    "dataset": DatasetConfig,
+    "resampling": ResamplingConfig,
+    "primitives": PrimitivesConfig,
+    "output": OutputConfig,
+}
 
 
 _PLURAL = {str: "strings", int: "integers", float: "numbers", bool: "booleans"}
@@ -205,9 +209,11 @@ def _build_table(table: str, raw: dict, base, origin: str):
     for key, value in raw.items():
         where = f"{origin}: [{table}] {key}"
         if (table, key) == ("dataset", "side"):
-            raise ConfigError(f"{where}: replaced by limbs, e.g. limbs = "
-                              f"[\"{value}_arm\"]" if value in ("left", "right") else
-                              f"{where}: replaced by limbs, e.g. limbs = [\"right_arm\"]")
+            raise ConfigError(
+                f'{where}: replaced by limbs, e.g. limbs = ["{value}_arm"]'
+                if value in ("left", "right")
+                else f'{where}: replaced by limbs, e.g. limbs = ["right_arm"]'
+            )
         if key not in known:
             raise ConfigError(f"{where}: unknown key; expected one of {sorted(known)}")
         value = _coerce(value, hints[key], where)
@@ -234,36 +240,50 @@ def _check_values(cfg: Config, origin: str) -> Config:
     if not 4 <= r.n <= 10_000:
         raise ConfigError(f"{origin}: [resampling] n: expected 4..10000 samples, got {r.n}")
     if not 1 <= p.k_max <= r.n - 2:
-        raise ConfigError(f"{origin}: [primitives] k_max: expected 1..N-2 = {r.n - 2}, "
-                          f"got {p.k_max}")
+        raise ConfigError(
+            f"{origin}: [primitives] k_max: expected 1..N-2 = {r.n - 2}, got {p.k_max}"
+        )
     if not p.densities or not p.methods:
         raise ConfigError(f"{origin}: [primitives] densities and methods must not be empty")
     d = cfg.dataset
     if not d.limbs or len(set(d.limbs)) != len(d.limbs):
-        raise ConfigError(f"{origin}: [dataset] limbs: expected distinct limbs, at least one, "
-                          f"got {list(d.limbs)}")
+        raise ConfigError(
+            f"{origin}: [dataset] limbs: expected distinct limbs, at least one, got {list(d.limbs)}"
+        )
     n_angles = 4 * len(d.limbs)
-    if p.weights and (abs(sum(p.weights) - 1.0) > 1e-9 or len(p.weights) != n_angles
-                      or min(p.weights) < 0):
-        raise ConfigError(f"{origin}: [primitives] weights: expected {n_angles} non-negative "
-                          f"weights summing to 1 (4 per limb of {list(d.limbs)}), or none for "
-                          f"1/{n_angles} each, got {list(p.weights)}")
+    if p.weights and (
+        abs(sum(p.weights) - 1.0) > 1e-9 or len(p.weights) != n_angles or min(p.weights) < 0
+    ):
+        raise ConfigError(
+            f"{origin}: [primitives] weights: expected {n_angles} non-negative "
+            f"weights summing to 1 (4 per limb of {list(d.limbs)}), or none for "
+            f"1/{n_angles} each, got {list(p.weights)}"
+        )
     if p.exhaustive_k < 0 or p.n_starts < 1:
-        raise ConfigError(f"{origin}: [primitives] exhaustive_k >= 0 and n_starts >= 1 "
-                          f"expected, got {p.exhaustive_k}, {p.n_starts}")
+        raise ConfigError(
+            f"{origin}: [primitives] exhaustive_k >= 0 and n_starts >= 1 "
+            f"expected, got {p.exhaustive_k}, {p.n_starts}"
+        )
     if d.source != "simulated" and not d.path:
         raise ConfigError(f"{origin}: [dataset] path: source {d.source!r} needs a path")
     if d.subjects < 1 or d.reps < 1:
         raise ConfigError(f"{origin}: [dataset] subjects and reps must be positive")
-    if d.gestures and (d.source != "msrc12" or len(set(d.gestures)) != len(d.gestures)
-                       or not all(1 <= g <= 12 for g in d.gestures)):
-        raise ConfigError(f"{origin}: [dataset] gestures: expected distinct MSRC-12 gesture "
-                          f"ids in 1..12 with source \"msrc12\" (empty for every gesture), "
-                          f"got {list(d.gestures)} with source {d.source!r}")
+    if d.gestures and (
+        d.source != "msrc12"
+        or len(set(d.gestures)) != len(d.gestures)
+        or not all(1 <= g <= 12 for g in d.gestures)
+    ):
+        raise ConfigError(
+            f"{origin}: [dataset] gestures: expected distinct MSRC-12 gesture "
+            f'ids in 1..12 with source "msrc12" (empty for every gesture), '
+            f"got {list(d.gestures)} with source {d.source!r}"
+        )
     if d.segmentation == "tags" and d.source != "msrc12":
-        raise ConfigError(f"{origin}: [dataset] segmentation: \"tags\" needs source "
-                          f"\"msrc12\" (its action points), got source {d.source!r}; "
-                          "expected \"motion\"")
+        raise ConfigError(
+            f'{origin}: [dataset] segmentation: "tags" needs source '
+            f'"msrc12" (its action points), got source {d.source!r}; '
+            'expected "motion"'
+        )
     _check_exhaustive(cfg, origin)
     return cfg
 
@@ -294,14 +314,19 @@ def _check_exhaustive(cfg: Config, origin: str) -> None:
     if count <= MAX_SUBSETS:
         return
     fits = max((k for k in range(1, p.k_max) if subset_count(n, k) <= MAX_SUBSETS), default=0)
-    how = (f"k_max <= {fits} fits at N = {n}: lower primitives.k_max, or leave "
-           f"\"exhaustive\" out of methods and set primitives.exhaustive_k = {fits} for the "
-           f"optimum up to k = {fits} beside the other methods' k_max" if fits else
-           f"no k_max fits at N = {n}: lower resampling.n")
-    raise ConfigError(f"{origin}: [primitives] methods: \"exhaustive\" with k_max = "
-                      f"{p.k_max} at N = {n} evaluates {count:,} subsets of the N - 2 = "
-                      f"{n - 2} inner samples per gesture, over the exhaustive search's limit "
-                      f"of {MAX_SUBSETS:,}; {how}")
+    how = (
+        f"k_max <= {fits} fits at N = {n}: lower primitives.k_max, or leave "
+        f'"exhaustive" out of methods and set primitives.exhaustive_k = {fits} for the '
+        f"optimum up to k = {fits} beside the other methods' k_max"
+        if fits
+        else f"no k_max fits at N = {n}: lower resampling.n"
+    )
+    raise ConfigError(
+        f'{origin}: [primitives] methods: "exhaustive" with k_max = '
+        f"{p.k_max} at N = {n} evaluates {count:,} subsets of the N - 2 = "
+        f"{n - 2} inner samples per gesture, over the exhaustive search's limit "
+        f"of {MAX_SUBSETS:,}; {how}"
+    )
 
 
 def merge_config(raw: dict, origin: str = "<config>", base: Config | None = None) -> Config:
@@ -312,8 +337,10 @@ def merge_config(raw: dict, origin: str = "<config>", base: Config | None = None
     fields = {}
     for table, content in raw.items():
         if table not in (*TABLES, "segmentation"):
-            raise ConfigError(f"{origin}: [{table}]: unknown table; expected one of "
-                              f"{sorted([*TABLES, 'segmentation'])}")
+            raise ConfigError(
+                f"{origin}: [{table}]: unknown table; expected one of "
+                f"{sorted([*TABLES, 'segmentation'])}"
+            )
         if not isinstance(content, dict):
             raise ConfigError(f"{origin}: {table}: expected a table [{table}]")
         if table == "segmentation":
@@ -375,8 +402,10 @@ def parse_overrides(overrides: typing.Sequence[str], schema=None) -> dict[str, d
         key, sep, text = item.partition("=")
         table, dot, name = key.strip().partition(".")
         if not sep or not dot or not name or not table:
-            raise ConfigError(f"override {item!r}: expected table.key=value, "
-                              f"e.g. primitives.k_max=6{_table_hint(key.strip(), text)}")
+            raise ConfigError(
+                f"override {item!r}: expected table.key=value, "
+                f"e.g. primitives.k_max=6{_table_hint(key.strip(), text)}"
+            )
         name = name.strip()
         try:
             value = tomllib.loads(f"v = {text.strip()}")["v"]
@@ -388,8 +417,7 @@ def parse_overrides(overrides: typing.Sequence[str], schema=None) -> dict[str, d
             try:
                 _coerce(value, known[0], where)
             except ConfigError as err:
-                raise ConfigError(f"{err}; {_toml_hint(f'{table}.{name}', *known, text)}"
-                                  ) from None
+                raise ConfigError(f"{err}; {_toml_hint(f'{table}.{name}', *known, text)}") from None
         raw.setdefault(table, {})[name] = value
     return raw
 
@@ -421,8 +449,10 @@ def _table_hint(key: str, text: str) -> str:
 def _toml_hint(key: str, kind, default, text: str) -> str:
     """How an override of `key` (annotated type `kind`) should read: its type in words
     and the TOML value, built from what was written where it can be."""
-    return (f"{key} is {_type_words(kind)}, written in TOML: "
-            f"{_quoted(f'{key}={_toml_example(kind, default, text)}')}")
+    return (
+        f"{key} is {_type_words(kind)}, written in TOML: "
+        f"{_quoted(f'{key}={_toml_example(kind, default, text)}')}"
+    )
 
 
 def _quoted(example: str) -> str:
@@ -435,8 +465,7 @@ def _type_words(kind) -> str:
     if typing.get_origin(kind) is tuple:
         inner = typing.get_args(kind)[0]
         return f"a list of {_PLURAL[inner]}"
-    return {bool: "true or false", int: "an integer", float: "a number",
-            str: "a string"}[kind]
+    return {bool: "true or false", int: "an integer", float: "a number", str: "a string"}[kind]
 
 
 def _toml_example(kind, default, text: str) -> str:
@@ -447,8 +476,9 @@ def _toml_example(kind, default, text: str) -> str:
         pieces = [p.strip().strip("'\"") for p in text.strip().strip("[]()").split(",")]
         items = [_scalar_example(inner, p, None) for p in pieces if p]
         if not items or None in items:
-            items = [_toml_value(v) for v in default] or [_scalar_example(inner, "", None)
-                                                         or _PLACEHOLDER[inner]]
+            items = [_toml_value(v) for v in default] or [
+                _scalar_example(inner, "", None) or _PLACEHOLDER[inner]
+            ]
         return "[" + ",".join(items) + "]"
     return _scalar_example(kind, text.strip().strip("'\""), default) or _PLACEHOLDER[kind]
 
@@ -514,8 +544,9 @@ def config_to_toml(cfg: Config) -> str:
     lines = [f"# resolved from {cfg.source_file or 'defaults'}"]
     for table in ("dataset", "segmentation", "resampling", "primitives", "output"):
         lines.append(f"\n[{table}]")
-        values = (cfg.segmentation if table == "segmentation"
-                  else dataclasses.asdict(getattr(cfg, table)))
+        values = (
+            cfg.segmentation if table == "segmentation" else dataclasses.asdict(getattr(cfg, table))
+        )
         for key, value in values.items():
             lines.append(f"{key} = {_toml_value(value)}")
     return "\n".join(lines) + "\n"

@@ -53,9 +53,7 @@ def _mean_curve(mean: Float[Array, "N D"], t: Float[Array, " P"]) -> Float[Array
     return cubic_spline(grid, mean, t, boundary="natural")
 
 
-def mean_curve(
-    mean: Float[Array, "... N D"], t: Float[Array, " P"]
-) -> Float[Array, "... P D"]:
+def mean_curve(mean: Float[Array, "... N D"], t: Float[Array, " P"]) -> Float[Array, "... P D"]:
     """`m~(t)`: the natural cubic spline through the N mean samples, at times `t` in [0, 1].
 
     - `mean`: shape `(N, D)` for one gesture or `(..., N, D)` for a batch, `N >= 2`.
@@ -67,8 +65,10 @@ def mean_curve(
     t = float_array("t", t, 1, "(P,)")
     if not is_traced(mean):
         if mean.shape[-2] < 2 or mean.shape[-1] < 1:
-            raise InputError(f"mean: expected shape (..., N, D) with N >= 2 samples and "
-                             f"D >= 1 angles, got shape {mean.shape}")
+            raise InputError(
+                f"mean: expected shape (..., N, D) with N >= 2 samples and "
+                f"D >= 1 angles, got shape {mean.shape}"
+            )
     if not is_traced(t) and t.ndim != 1:
         raise InputError(f"t: expected shape (P,), got shape {t.shape}")
     mean = jnp.asarray(mean)

@@ -57,8 +57,9 @@ def check_feasible(n_samples: int, k_max: int) -> None:
         )
 
 
-def _piece_sums_one(mean: Float[Array, "N D"], wbeta: Float[Array, "N D"]
-                    ) -> Float[Array, "N 6 N D"]:
+def _piece_sums_one(
+    mean: Float[Array, "N D"], wbeta: Float[Array, "N D"]
+) -> Float[Array, "N 6 N D"]:
     """The six sums of the module docstring for every piece [a, b) of one gesture:
     entry `[a, :, b]`, over the samples a <= j < b (the knot b is interpolated, its
     residual is zero); zero where b <= a."""
@@ -69,8 +70,7 @@ def _piece_sums_one(mean: Float[Array, "N D"], wbeta: Float[Array, "N D"]
     def for_start(a):
         h = grid - grid[a]  # (N_b,)
         inside = (j[None, :] >= a) & (j[None, :] < j[:, None])  # (N_b, N_j)
-        u = jnp.where(inside, (grid[None, :] - grid[a]) / jnp.where(h > 0, h, 1.0)[:, None],
-                      0.0)
+        u = jnp.where(inside, (grid[None, :] - grid[a]) / jnp.where(h > 0, h, 1.0)[:, None], 0.0)
         v = 1.0 - u
         av, au = (v * v * v - v)[..., None], (u * u * u - u)[..., None]
         r = mean[None] - (mean[a] * v[..., None] + mean[:, None, :] * u[..., None])
@@ -92,8 +92,13 @@ def _subset_error(sums, mean, knots, n_knots, boundary):
     s = sums[a, :, b]  # (M - 1, 6, D)
     h2 = ((x[1:] - x[:-1]) ** 2 / 6.0)[:, None]
     ca, cb = h2 * moments[:-1], h2 * moments[1:]
-    e = (s[:, 0] - 2.0 * (ca * s[:, 1] + cb * s[:, 2])
-         + ca * ca * s[:, 3] + 2.0 * ca * cb * s[:, 4] + cb * cb * s[:, 5])
+    e = (
+        s[:, 0]
+        - 2.0 * (ca * s[:, 1] + cb * s[:, 2])
+        + ca * ca * s[:, 3]
+        + 2.0 * ca * cb * s[:, 4]
+        + cb * cb * s[:, 5]
+    )
     active = jnp.arange(knots.shape[0] - 1) < n_knots - 1
     return jnp.sum(jnp.where(active[:, None], e, 0.0))
 
@@ -129,6 +134,7 @@ def _set_errors(
     boundary: Boundary,
 ) -> Float[Array, " B"]:
     """E on the grid of each gesture's own knot set (as the other methods evaluate it)."""
+
     def one(mean, wbeta, kn):
         recon = reconstruct_from_indices(mean, kn, n_knots, boundary)
         return criterion_values(mean, recon, wbeta).sum()
@@ -155,8 +161,12 @@ def exhaustive_primitives(
     b, n, _ = mean.shape
     check_feasible(n, k_max)
     if b > GESTURE_BLOCK:
-        parts = [exhaustive_primitives(mean[i : i + GESTURE_BLOCK], wbeta[i : i + GESTURE_BLOCK],
-                                       k_max, boundary) for i in range(0, b, GESTURE_BLOCK)]
+        parts = [
+            exhaustive_primitives(
+                mean[i : i + GESTURE_BLOCK], wbeta[i : i + GESTURE_BLOCK], k_max, boundary
+            )
+            for i in range(0, b, GESTURE_BLOCK)
+        ]
         return tuple(np.concatenate(p) for p in zip(*parts, strict=True))
     m = k_max + 2
     sums = piece_sums(mean, wbeta)

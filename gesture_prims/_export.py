@@ -62,14 +62,19 @@ class ExportedJit:
     per argument shape as a `jax.export` artifact and read back by later processes
     (module docstring). Called like `fn`; the results are those of the plain jit."""
 
-    def __init__(self, fn: Callable, static_argnames: tuple[str, ...] = (),
-                 compiler_options: dict[str, str] | None = None):
+    def __init__(
+        self,
+        fn: Callable,
+        static_argnames: tuple[str, ...] = (),
+        compiler_options: dict[str, str] | None = None,
+    ):
         self.fn = fn
         self.name = f"{fn.__module__}.{fn.__qualname__}"
         self.static_argnames = tuple(static_argnames)
         self.compiler_options = compiler_options or None
-        self.jitted = jax.jit(fn, static_argnames=self.static_argnames,
-                              compiler_options=self.compiler_options)
+        self.jitted = jax.jit(
+            fn, static_argnames=self.static_argnames, compiler_options=self.compiler_options
+        )
         self._signature = inspect.signature(fn)
         self._calls: dict[str, Callable] = {}  # artifact key -> its jitted call
         self._failed: set[str] = set()
@@ -85,7 +90,8 @@ class ExportedJit:
         names = [k for k in bound.arguments if k not in self.static_argnames]
         leaves, treedef = jax.tree.flatten([bound.arguments[k] for k in names])
         if any(isinstance(x, jax.core.Tracer) for x in leaves) or not all(
-                map(_single_device, leaves)):
+            map(_single_device, leaves)
+        ):
             return self.jitted(*args, **kwargs)
         key = self._key(leaves, treedef, static)
         if key in self._failed:
@@ -93,8 +99,7 @@ class ExportedJit:
         call = self._calls.get(key)
         if call is None:
             path = folder / f"{key}{SUFFIX}"
-            exported = self._read(path) or self._export(path, key, leaves, treedef, names,
-                                                        static)
+            exported = self._read(path) or self._export(path, key, leaves, treedef, names, static)
             if exported is None:
                 return self.jitted(*args, **kwargs)
             call = jax.jit(exported.call, compiler_options=self.compiler_options)
@@ -110,12 +115,18 @@ class ExportedJit:
     def _key(self, leaves: list, treedef, static: dict) -> str:
         from ._files import content_key
 
-        return content_key("gesture-prims exported v1", self.name, source_digest(),
-                           jax.__version__, jax.default_backend(),
-                           bool(jax.config.jax_enable_x64), str(treedef),
-                           [str(jax.typeof(x)) for x in leaves],
-                           {k: repr(v) for k, v in static.items()},
-                           dict(self.compiler_options or {}))
+        return content_key(
+            "gesture-prims exported v1",
+            self.name,
+            source_digest(),
+            jax.__version__,
+            jax.default_backend(),
+            bool(jax.config.jax_enable_x64),
+            str(treedef),
+            [str(jax.typeof(x)) for x in leaves],
+            {k: repr(v) for k, v in static.items()},
+            dict(self.compiler_options or {}),
+        )
 
     @staticmethod
     def _read(path: Path):
@@ -128,8 +139,7 @@ class ExportedJit:
         except Exception:  # damaged, cut short or of another format: made again
             return None
 
-    def _export(self, path: Path, key: str, leaves: list, treedef, names: list[str],
-                static: dict):
+    def _export(self, path: Path, key: str, leaves: list, treedef, names: list[str], static: dict):
         from ._files import write_bytes_atomic
 
         def flat(*flat_leaves):  # the function of the argument leaves alone: an artifact
@@ -139,13 +149,18 @@ class ExportedJit:
 
         flat.__name__, flat.__qualname__ = self.fn.__name__, self.fn.__qualname__
         try:
-            exported = jax.export.export(
-                jax.jit(flat, compiler_options=self.compiler_options))(*leaves)
+            exported = jax.export.export(jax.jit(flat, compiler_options=self.compiler_options))(
+                *leaves
+            )
             data = exported.serialize()
         except Exception as err:  # a program jax.export cannot keep: the plain jit
             self._failed.add(key)
-            warnings.warn(f"gesture-prims: {self.name} is not kept for a warm start "
-                          f"({type(err).__name__}: {err})", RuntimeWarning, stacklevel=3)
+            warnings.warn(
+                f"gesture-prims: {self.name} is not kept for a warm start "
+                f"({type(err).__name__}: {err})",
+                RuntimeWarning,
+                stacklevel=3,
+            )
             return None
         try:
             write_bytes_atomic(path, bytes(data))

@@ -28,23 +28,23 @@ from .kinematics import ANGLE_NAMES
 
 CAPTIONS = {
     "fig7_error": "RMS reconstruction error (degrees) against the number of primitives, "
-                  "mean over gestures, every variant (paper Fig. 7); each point is the set "
-                  "with exactly k primitives, so a curve may rise with k (the tables name "
-                  "where, with the best set with at most k).",
+    "mean over gestures, every variant (paper Fig. 7); each point is the set "
+    "with exactly k primitives, so a curve may rise with k (the tables name "
+    "where, with the best set with at most k).",
     "fig5_6_reconstruction": "the figure gesture's angles (one row per angle) with the "
-                             "spline through k primitives for each k of output.figure_k, "
-                             "greedy and optimised (paper Figs. 5 and 6); each panel "
-                             "titled by its k shows k primitives (circles) and, in "
-                             "addition, the two endpoints t = 0 and t = 1 (grey squares), "
-                             "knots of every spline but not primitives.",
+    "spline through k primitives for each k of output.figure_k, "
+    "greedy and optimised (paper Figs. 5 and 6); each panel "
+    "titled by its k shows k primitives (circles) and, in "
+    "addition, the two endpoints t = 0 and t = 1 (grey squares), "
+    "knots of every spline but not primitives.",
     "fig2_density": "the density |C|^(-1/2) along each gesture's mean trajectory, one log "
-                    "scale (the same limits) in every panel, with the local primitives at "
-                    "k = 4 (paper Fig. 2).",
+    "scale (the same limits) in every panel, with the local primitives at "
+    "k = 4 (paper Fig. 2).",
     "poses": "primitives as poses, one file per gesture: the gesture's own Fig. 7 curve "
-             "and a stick figure of the whole body (front view from behind and side view "
-             "from the right, one scale for all) at each primitive time (local/det, or the "
-             "first variant, at k = min(k_max, 6)), posed from the mean angles; the limbs "
-             "analysed in colour with their wrist / ankle path, the others hanging in grey.",
+    "and a stick figure of the whole body (front view from behind and side view "
+    "from the right, one scale for all) at each primitive time (local/det, or the "
+    "first variant, at k = min(k_max, 6)), posed from the mean angles; the limbs "
+    "analysed in colour with their wrist / ankle path, the others hanging in grey.",
 }
 
 
@@ -105,8 +105,12 @@ def error_figure(analysis, path: Path | None):
     for v in analysis.variants.values():
         rms = np.nanmean(v["rms"], axis=0)
         k = np.arange(rms.shape[0])
-        ax.plot(k[1:], rms[1:], label=f"{v['method']}, density {v['density']}",
-                **{**_variant_style(v), "ms": 6})
+        ax.plot(
+            k[1:],
+            rms[1:],
+            label=f"{v['method']}, density {v['density']}",
+            **{**_variant_style(v), "ms": 6},
+        )
     from matplotlib.ticker import MaxNLocator
 
     ax.set_yscale("log")
@@ -121,8 +125,7 @@ def error_figure(analysis, path: Path | None):
 
 
 ENDPOINT_STYLE = {"marker": "s", "ls": "none", "color": "0.45", "ms": 5}
-PRIMITIVE_STYLE = {"marker": "o", "ls": "none", "mfc": "none", "color": "C0", "ms": 6,
-                   "mew": 1.3}
+PRIMITIVE_STYLE = {"marker": "o", "ls": "none", "mfc": "none", "color": "C0", "ms": 6, "mew": 1.3}
 
 
 def _nearest(times, n: int):
@@ -138,10 +141,15 @@ def _draw_angle(ax, t, mean, sd, recon, times) -> None:
     ax.fill_between(t, mean - sd, mean + sd, color="0.85", label="mean +- 1 sd")
     ax.plot(t, mean, "k-", lw=1.2, label="mean")
     ax.plot(t, recon, "C3", ls=(0, (5, 2)), lw=1.3, label="spline")
-    ax.plot([0.0, 1.0], recon[[0, n - 1]], label="endpoints t = 0, 1 (knots, not primitives)",
-            clip_on=False, zorder=4, **ENDPOINT_STYLE)
-    ax.plot(times, recon[_nearest(times, n)], label="the k primitives", zorder=5,
-            **PRIMITIVE_STYLE)
+    ax.plot(
+        [0.0, 1.0],
+        recon[[0, n - 1]],
+        label="endpoints t = 0, 1 (knots, not primitives)",
+        clip_on=False,
+        zorder=4,
+        **ENDPOINT_STYLE,
+    )
+    ax.plot(times, recon[_nearest(times, n)], label="the k primitives", zorder=5, **PRIMITIVE_STYLE)
 
 
 def figure_gesture_choice(analysis, wanted: str) -> tuple[str | None, str]:
@@ -154,13 +162,22 @@ def figure_gesture_choice(analysis, wanted: str) -> tuple[str | None, str]:
     if wanted in names:
         return wanted, ""
     shown = ", ".join(repr(n) for n in names[:12]) + (", ..." if len(names) > 12 else "")
-    return names[0], (f"output.figure_gesture = {wanted!r} is not in the data; the "
-                      f"reconstruction figure shows the first gesture, {names[0]!r} "
-                      f"(the data has {shown})")
+    return names[0], (
+        f"output.figure_gesture = {wanted!r} is not in the data; the "
+        f"reconstruction figure shows the first gesture, {names[0]!r} "
+        f"(the data has {shown})"
+    )
 
 
-def reconstruction_figure(analysis, gesture: str, ks, boundary: str, density: str,
-                          path: Path | None, limbs: tuple[str, ...] = ("right_arm",)):
+def reconstruction_figure(
+    analysis,
+    gesture: str,
+    ks,
+    boundary: str,
+    density: str,
+    path: Path | None,
+    limbs: tuple[str, ...] = ("right_arm",),
+):
     """Figs. 5 and 6: gesture `gesture`'s D angles (rows; `analysis.mean` `(G, N, D)`
     degrees) reconstructed with each k of `ks` (columns), greedy and local; the rows share
     their y scale across the columns. Each column is titled by its number of primitives
@@ -185,8 +202,9 @@ def reconstruction_figure(analysis, gesture: str, ks, boundary: str, density: st
     cols = len(ks) * len(methods)
     plt = _plt()
     height = 2.25 * d + 0.6
-    fig, axes = plt.subplots(d, cols, figsize=(3.2 * cols, height), sharex=True,
-                             sharey="row", squeeze=False)
+    fig, axes = plt.subplots(
+        d, cols, figsize=(3.2 * cols, height), sharex=True, sharey="row", squeeze=False
+    )
     t = np.arange(n) / (n - 1)
     mean, sd = analysis.mean[g], np.sqrt(analysis.var[g])
     col = 0
@@ -199,18 +217,28 @@ def reconstruction_figure(analysis, gesture: str, ks, boundary: str, density: st
             for i in range(d):
                 _draw_angle(axes[i, col], t, mean[:, i], sd[:, i], recon[:, i], np.sort(times))
             label = "optimised (local)" if method == "local" else "greedy"
-            axes[0, col].set_title(f"{label}, k = {len(times)} primitive"
-                                   f"{'s' if len(times) != 1 else ''}", fontsize=9)
+            axes[0, col].set_title(
+                f"{label}, k = {len(times)} primitive{'s' if len(times) != 1 else ''}", fontsize=9
+            )
             axes[-1, col].set_xlabel("t")
             col += 1
     for i in range(d):
         axes[i, 0].set_ylabel(f"{labels[i]} (deg)", fontsize=9 if d <= 4 else 8)
     handles, labels = axes[0, 0].get_legend_handles_labels()
-    fig.legend(handles, labels, loc="lower center", ncol=len(labels), fontsize=8,
-               handlelength=3.0, frameon=False)
-    fig.suptitle(f"{gesture}: reconstruction from k primitives (circles; the endpoints "
-                 f"t = 0, 1, grey squares, are extra knots), density {density} "
-                 "(paper Figs. 5 and 6)")
+    fig.legend(
+        handles,
+        labels,
+        loc="lower center",
+        ncol=len(labels),
+        fontsize=8,
+        handlelength=3.0,
+        frameon=False,
+    )
+    fig.suptitle(
+        f"{gesture}: reconstruction from k primitives (circles; the endpoints "
+        f"t = 0, 1, grey squares, are extra knots), density {density} "
+        "(paper Figs. 5 and 6)"
+    )
     fig.tight_layout(rect=(0, 0.35 / height, 1, 1 - 0.4 / height))
     return fig if path is None else _save(fig, path)
 
@@ -228,8 +256,9 @@ def density_figure(analysis, path: Path | None, k: int = 4):
     cols = min(4, g_count)
     rows = int(np.ceil(g_count / cols))
     height = 2.6 * rows + 0.4
-    fig, axes = plt.subplots(rows, cols, figsize=(3.4 * cols, height),
-                             squeeze=False, sharex=True, sharey=True)
+    fig, axes = plt.subplots(
+        rows, cols, figsize=(3.4 * cols, height), squeeze=False, sharex=True, sharey=True
+    )
     n = analysis.mean.shape[1]
     t = np.arange(n) / (n - 1)
     local = analysis.variants.get("local/det")
@@ -252,8 +281,9 @@ def density_figure(analysis, path: Path | None, k: int = 4):
         axes[last, c].set_xlabel("t")
         axes[last, c].xaxis.set_tick_params(labelbottom=True)
     fig.supylabel("density |C|^(-1/2), log scale (the same in every panel)", fontsize=10)
-    fig.suptitle(f"Density along each mean trajectory; dashed: local primitives at k = {k} "
-                 "(paper Fig. 2)")
+    fig.suptitle(
+        f"Density along each mean trajectory; dashed: local primitives at k = {k} (paper Fig. 2)"
+    )
     fig.tight_layout(rect=(0, 0, 1, 1 - 0.35 / height))
     return fig if path is None else _save(fig, path)
 
@@ -288,9 +318,19 @@ def draw_figures(analysis, cfg, folder: Path, limbs: tuple[str, ...] | None = No
     gesture, warning = figure_gesture_choice(analysis, cfg.output.figure_gesture)
     if warning:
         print(f"warning: {warning}", file=sys.stderr, flush=True)
-    rec = None if gesture is None else reconstruction_figure(
-        analysis, gesture, cfg.output.figure_k, cfg.primitives.boundary, density,
-        folder / "fig5_6_reconstruction.png", limbs=limbs)
+    rec = (
+        None
+        if gesture is None
+        else reconstruction_figure(
+            analysis,
+            gesture,
+            cfg.output.figure_k,
+            cfg.primitives.boundary,
+            density,
+            folder / "fig5_6_reconstruction.png",
+            limbs=limbs,
+        )
+    )
     dens = density_figure(analysis, folder / "fig2_density.png")
     out += [p for p in (rec, dens) if p is not None]
     return out + poses_figures(analysis, folder, limbs, _save)

@@ -167,8 +167,12 @@ class Checkpoints:
         if "__key__" in arrays or "__name__" in arrays:
             raise ValueError("checkpoint arrays may not be named __key__ or __name__")
         buf = io.BytesIO()
-        np.savez(buf, __key__=np.array(key), __name__=np.array(name),
-                 **{k: np.asarray(v) for k, v in arrays.items()})
+        np.savez(
+            buf,
+            __key__=np.array(key),
+            __name__=np.array(name),
+            **{k: np.asarray(v) for k, v in arrays.items()},
+        )
         self.folder.mkdir(parents=True, exist_ok=True)
         path = self._path(name)
         remove_stale_temporaries(self.folder, (path.name,))

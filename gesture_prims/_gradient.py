@@ -150,21 +150,32 @@ class Gradient(eqx.Module):
                 raise InputError(f"{name}: expected a positive integer, got {value!r}")
         for name in ("seed", "race_steps"):
             value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int | np.integer) or (
-                    name == "race_steps" and value < 0):
-                raise InputError(f"{name}: expected an integer{' >= 0' * (name != 'seed')}, "
-                                 f"got {value!r}")
+            if (
+                isinstance(value, bool)
+                or not isinstance(value, int | np.integer)
+                or (name == "race_steps" and value < 0)
+            ):
+                raise InputError(
+                    f"{name}: expected an integer{' >= 0' * (name != 'seed')}, got {value!r}"
+                )
         if self.race_steps >= self.max_steps:
-            raise InputError(f"race_steps: expected fewer than max_steps = {self.max_steps}, "
-                             f"got {self.race_steps}")
+            raise InputError(
+                f"race_steps: expected fewer than max_steps = {self.max_steps}, "
+                f"got {self.race_steps}"
+            )
         for name in ("rtol", "atol", "polish_rtol"):
             value = getattr(self, name)
-            if (isinstance(value, bool) or not isinstance(value, int | float | np.floating)
-                    or not np.isfinite(value) or value < 0):
+            if (
+                isinstance(value, bool)
+                or not isinstance(value, int | float | np.floating)
+                or not np.isfinite(value)
+                or value < 0
+            ):
                 raise InputError(f"{name}: expected a finite number >= 0, got {value!r}")
         if self.rtol == 0 and self.atol == 0:
-            raise InputError("rtol, atol: expected at least one > 0 (else no solve ends "
-                             "before max_steps)")
+            raise InputError(
+                "rtol, atol: expected at least one > 0 (else no solve ends before max_steps)"
+            )
 
     def optimistix_solver(self, rtol=None):
         """The optimistix solver object this configures (with `rtol` in place of
@@ -202,9 +213,7 @@ def times_to_params(
     return jnp.sqrt(free / jnp.sum(free))
 
 
-def params_to_knots(
-    q: Float[Array, " C+1"], k: Int[Array, ""], gap: float
-) -> Float[Array, " C+2"]:
+def params_to_knots(q: Float[Array, " C+1"], k: Int[Array, ""], gap: float) -> Float[Array, " C+2"]:
     """Knot times `0, t_1, ..., t_k, 1` (then padding) from the parameters `q`: gap `i`
     is `h + (1 - (k + 1) h) q_i^2 / sum_j q_j^2` (j <= k)."""
     slot = jnp.arange(q.shape[0])
@@ -238,8 +247,9 @@ def nearest_samples(times: Float[Array, "... K"], n_samples: int) -> Int[Array, 
     return jnp.where(valid, out, -1)
 
 
-def _mean_at(mean: Float[Array, "N D"], moments: Float[Array, "N D"],
-             x: Float[Array, " M"]) -> Float[Array, "M D"]:
+def _mean_at(
+    mean: Float[Array, "N D"], moments: Float[Array, "N D"], x: Float[Array, " M"]
+) -> Float[Array, "M D"]:
     """`m~(x)`: the natural spline through the mean samples (moments `moments`) at times
     `x` in [0, 1]; the grid is uniform, so the piece of `x` is `floor(x (N - 1))`."""
     n = mean.shape[0]
@@ -247,9 +257,14 @@ def _mean_at(mean: Float[Array, "N D"], moments: Float[Array, "N D"],
     i = jnp.clip(jnp.floor(x * (n - 1)).astype(jnp.int32), 0, n - 2)
     u = (x - i * h) / h
     v = 1.0 - u
-    return (mean[i] * v[:, None] + mean[i + 1] * u[:, None]
-            + h * h / 6.0 * (moments[i] * (v * v * v - v)[:, None]
-                             + moments[i + 1] * (u * u * u - u)[:, None]))
+    return (
+        mean[i] * v[:, None]
+        + mean[i + 1] * u[:, None]
+        + h
+        * h
+        / 6.0
+        * (moments[i] * (v * v * v - v)[:, None] + moments[i + 1] * (u * u * u - u)[:, None])
+    )
 
 
 def _knot_residuals(x, mean, sqrt_wbeta, mean_moments, k, boundary):
@@ -267,8 +282,7 @@ def _residuals(z, args, gap, boundary):
     """The residuals `(N, D)` at parameters `z` (`params_to_knots`); `args = (mean,
     sqrt_wbeta, mean_moments, k)` of one problem, `gap` and `boundary` static."""
     mean, sqrt_wbeta, mean_moments, k = args
-    return _knot_residuals(params_to_knots(z, k, gap), mean, sqrt_wbeta, mean_moments, k,
-                           boundary)
+    return _knot_residuals(params_to_knots(z, k, gap), mean, sqrt_wbeta, mean_moments, k, boundary)
 
 
 def _times_energy(times, k, mean, sqrt_wbeta, mean_moments, boundary):
@@ -292,15 +306,22 @@ def usable(code: Int[Array, "..."]) -> Bool[Array, "..."]:
     import optimistix as optx
 
     return (code == optx.RESULTS.successful._value) | (
-        code == optx.RESULTS.nonlinear_max_steps_reached._value)
+        code == optx.RESULTS.nonlinear_max_steps_reached._value
+    )
 
 
 def problem_index(pick: Int[Array, "B M K"], n_starts: int) -> Int[Array, " B*M*K"]:
     """Flat problem indices (gesture, start, k) of `refine_batch`'s queue (row-major over
     `(B, S, K)`) of the starts `pick[b, m, k - 1]` of every gesture b and k."""
     b, _, k_max = pick.shape
-    return ((jnp.arange(b)[:, None, None] * n_starts + pick) * k_max
-            + jnp.arange(k_max)[None, None, :]).reshape(-1).astype(jnp.int32)
+    return (
+        (
+            (jnp.arange(b)[:, None, None] * n_starts + pick) * k_max
+            + jnp.arange(k_max)[None, None, :]
+        )
+        .reshape(-1)
+        .astype(jnp.int32)
+    )
 
 
 def solve_queue(
@@ -328,8 +349,17 @@ def solve_queue(
     """
     n_problems = y0.shape[0]
     zeros = jnp.zeros(n_problems, jnp.int32)
-    return _queue(solver, fn, load, max_steps, slots, (y0, zeros, zeros),
-                  jnp.arange(n_problems, dtype=jnp.int32), n_problems, False)
+    return _queue(
+        solver,
+        fn,
+        load,
+        max_steps,
+        slots,
+        (y0, zeros, zeros),
+        jnp.arange(n_problems, dtype=jnp.int32),
+        n_problems,
+        False,
+    )
 
 
 def _queue(solver, fn, load, max_steps, slots, out, order, count, keep_code):
@@ -343,7 +373,8 @@ def _queue(solver, fn, load, max_steps, slots, out, order, count, keep_code):
     tags = frozenset()
     args0 = load(jnp.zeros(1, jnp.int32))
     f_struct, aux_struct = jax.eval_shape(
-        lambda: fn(out[0][0], jax.tree.map(lambda a: a[0], args0)))
+        lambda: fn(out[0][0], jax.tree.map(lambda a: a[0], args0))
+    )
 
     def init(y, args):
         return solver.init(fn, y, args, {}, f_struct, aux_struct, tags)
@@ -356,20 +387,25 @@ def _queue(solver, fn, load, max_steps, slots, out, order, count, keep_code):
 
     def where(mask, new, old):
         return jax.tree.map(
-            lambda a, b: jnp.where(mask.reshape((-1,) + (1,) * (a.ndim - 1)), a, b), new, old)
+            lambda a, b: jnp.where(mask.reshape((-1,) + (1,) * (a.ndim - 1)), a, b), new, old
+        )
 
     entry = jnp.arange(slots, dtype=jnp.int32)
     src = order[jnp.clip(entry, 0, n_problems - 1)]
     y_start = out[0][src]
-    lane = dict(y=y_start, state=jax.vmap(init)(y_start, load(src)), problem=src,
-                steps=jnp.zeros(slots, jnp.int32), active=entry < count)
+    lane = dict(
+        y=y_start,
+        state=jax.vmap(init)(y_start, load(src)),
+        problem=src,
+        steps=jnp.zeros(slots, jnp.int32),
+        active=entry < count,
+    )
     capped = optx.RESULTS.nonlinear_max_steps_reached._value
 
     def body(carry):
         lane, (y_out, code_out, steps_out), next_entry = carry
         # the arguments are gathered again every step (cheaper than carrying them)
-        y, state, done, code, end = jax.vmap(step)(lane["y"], load(lane["problem"]),
-                                                   lane["state"])
+        y, state, done, code, end = jax.vmap(step)(lane["y"], load(lane["problem"]), lane["state"])
         steps = lane["steps"] + 1
         over = ~done & (steps >= max_steps)
         finish = lane["active"] & (done | over)
@@ -391,8 +427,9 @@ def _queue(solver, fn, load, max_steps, slots, out, order, count, keep_code):
         )
         return lane, (y_out, code_out, steps_out), next_entry + jnp.sum(finish, dtype=jnp.int32)
 
-    _, out, _ = jax.lax.while_loop(lambda c: jnp.any(c[0]["active"]), body,
-                                   (lane, out, jnp.asarray(slots, jnp.int32)))
+    _, out, _ = jax.lax.while_loop(
+        lambda c: jnp.any(c[0]["active"]), body, (lane, out, jnp.asarray(slots, jnp.int32))
+    )
     return out
 
 
@@ -403,7 +440,10 @@ def refine_batch(
     boundary: Boundary,
     options: Gradient,
 ) -> tuple[
-    Float[Array, "B S K C"], Float[Array, "B S K"], Int[Array, "B S K"], Bool[Array, "B S K"],
+    Float[Array, "B S K C"],
+    Float[Array, "B S K"],
+    Int[Array, "B S K"],
+    Bool[Array, "B S K"],
     Int[Array, "B S K"],
 ]:
     """Refine the start times of every gesture, start and k = 1..K in one work queue.
@@ -447,18 +487,23 @@ def refine_batch(
 
     def energy(z):  # E of every problem at parameters z (P, C + 1)
         return jax.vmap(lambda zp, p: jnp.sum(_residuals(zp, load(p), gap, boundary) ** 2))(
-            z, jnp.arange(n_problems, dtype=jnp.int32))
+            z, jnp.arange(n_problems, dtype=jnp.int32)
+        )
 
     if options.solver == "bfgs":
+
         def fn(z, args):
             return jnp.sum(_residuals(z, args, gap, boundary) ** 2), None
     else:
+
         def fn(z, args):
             return _residuals(z, args, gap, boundary), None
 
     def pad(problem):  # (order (P,), count) of a queue over `problem`
-        return (jnp.zeros(n_problems, jnp.int32).at[: problem.shape[0]].set(problem),
-                jnp.asarray(problem.shape[0], jnp.int32))
+        return (
+            jnp.zeros(n_problems, jnp.int32).at[: problem.shape[0]].set(problem),
+            jnp.asarray(problem.shape[0], jnp.int32),
+        )
 
     def every(z, code):
         return jnp.arange(n_problems, dtype=jnp.int32), jnp.asarray(n_problems, jnp.int32)
@@ -480,11 +525,9 @@ def refine_batch(
 
     # the phases: (which problems, rtol, step cap, whether the phase keeps the codes)
     race = options.race_steps > 0 and n_starts > options.survivors
-    phases = [(every, options.rtol, options.race_steps if race else options.max_steps,
-               False)]
+    phases = [(every, options.rtol, options.race_steps if race else options.max_steps, False)]
     if race:
-        phases.append((survivors, options.rtol, options.max_steps - options.race_steps,
-                       False))
+        phases.append((survivors, options.rtol, options.max_steps - options.race_steps, False))
     if options.solver == "levenberg-marquardt":
         phases.append((best, options.polish_rtol, options.max_steps, True))
     rtols = jnp.stack([jnp.asarray(p[1], mean.dtype) for p in phases])
@@ -511,8 +554,13 @@ def refine_batch(
         return times, jnp.where(ok, e1, e0), ~ok
 
     times, e, kept = jax.vmap(finish)(z, flat_start, ks, code, gesture)
-    return (times.reshape(shape + (cap,)), e.reshape(shape), code.reshape(shape),
-            kept.reshape(shape), steps.reshape(shape))
+    return (
+        times.reshape(shape + (cap,)),
+        e.reshape(shape),
+        code.reshape(shape),
+        kept.reshape(shape),
+        steps.reshape(shape),
+    )
 
 
 refine_times = ExportedJit(refine_batch, ("boundary",))
@@ -523,8 +571,9 @@ programs are kept for later processes (`gesture_prims._export`)."""
 
 
 @functools.lru_cache(maxsize=32)
-def _seed_table(n: int, k_top: int, boundary: Boundary
-                ) -> tuple[np.ndarray, np.ndarray, list[tuple[int, int, int]]]:
+def _seed_table(
+    n: int, k_top: int, boundary: Boundary
+) -> tuple[np.ndarray, np.ndarray, list[tuple[int, int, int]]]:
     """The candidate seeds of every k = 1..`k_top` in one table, so one compiled grid
     search serves every k. Per k: every k-subset of the interior samples for k <=
     `SEED_FULL_K` where there are at most `SEED_FULL_SUBSETS` (so the discrete optimum
@@ -545,11 +594,19 @@ def _seed_table(n: int, k_top: int, boundary: Boundary
         while comb(len(range(1, n - 1, stride)), k) > most:
             stride += 1
         points = range(1, n - 1, stride)
-        subsets = np.fromiter(itertools.chain.from_iterable(itertools.combinations(points, k)),
-                              np.int32).reshape(-1, k)
-        knots.append(np.concatenate([
-            np.zeros((len(subsets), 1), np.int32), subsets,
-            np.full((len(subsets), width - k - 1), n - 1, np.int32)], axis=1))
+        subsets = np.fromiter(
+            itertools.chain.from_iterable(itertools.combinations(points, k)), np.int32
+        ).reshape(-1, k)
+        knots.append(
+            np.concatenate(
+                [
+                    np.zeros((len(subsets), 1), np.int32),
+                    subsets,
+                    np.full((len(subsets), width - k - 1), n - 1, np.int32),
+                ],
+                axis=1,
+            )
+        )
         counts.append(np.full(len(subsets), k + 2, np.int32))
         rows.append((begin, begin + len(subsets), stride))
         begin += len(subsets)
@@ -562,8 +619,9 @@ def _seed_table(n: int, k_top: int, boundary: Boundary
 
 
 @functools.partial(jax.jit, static_argnames=("n", "boundary"))
-def _cardinal_basis(knots: Int[Array, "C M"], counts: Int[Array, " C"], n: int,
-                    boundary: Boundary) -> Float[Array, "C N M"]:
+def _cardinal_basis(
+    knots: Int[Array, "C M"], counts: Int[Array, " C"], n: int, boundary: Boundary
+) -> Float[Array, "C N M"]:
     """The interpolating spline of each unit vector of values at the grid samples
     `knots[c, :counts[c]]`, on the grid: `(C, N, M)`, zero in columns past the count."""
     grid = sample_grid(n, jnp.float64)
@@ -579,7 +637,9 @@ def _cardinal_basis(knots: Int[Array, "C M"], counts: Int[Array, " C"], n: int,
 
 @jax.jit
 def _grid_subset_energies(
-    mean: Float[Array, "B N D"], wbeta: Float[Array, "B N D"], knots: Int[Array, "C M"],
+    mean: Float[Array, "B N D"],
+    wbeta: Float[Array, "B N D"],
+    knots: Int[Array, "C M"],
     basis: Float[Array, "C N M"],
 ) -> Float[Array, "B C"]:
     """E of every gesture for every knot set of grid samples `knots` with its cardinal
@@ -592,13 +652,13 @@ def _grid_subset_energies(
         recon = jnp.einsum("cnm,bcmd->bcnd", bs, mean[:, kn])
         return jnp.sum(wbeta[:, None] * (mean[:, None] - recon) ** 2, axis=(2, 3))
 
-    out = jax.lax.map(chunk, (knots.reshape(-1, SEED_CHUNK, m),
-                              basis.reshape(-1, SEED_CHUNK, n, m)))
+    out = jax.lax.map(
+        chunk, (knots.reshape(-1, SEED_CHUNK, m), basis.reshape(-1, SEED_CHUNK, n, m))
+    )
     return jnp.moveaxis(out, 0, 1).reshape(b, c)
 
 
-def _distinct_best(errors: np.ndarray, subsets: np.ndarray, count: int, spacing: int
-                   ) -> np.ndarray:
+def _distinct_best(errors: np.ndarray, subsets: np.ndarray, count: int, spacing: int) -> np.ndarray:
     """For each gesture the `count` lowest-error subsets, each differing from every one
     taken before by more than `spacing` samples in some primitive (one seed per basin;
     the last repeated where fewer are that distinct). `errors` `(B, C)`, `subsets`
@@ -638,13 +698,20 @@ def start_times(
     spacing = 1.0 / (n - 1)
     k_top = min(k_max, SEED_MAX_K)
     knots, basis, rows = _seed_table(n, k_top, boundary)
-    errors = np.asarray(_grid_subset_energies(jnp.asarray(mean), jnp.asarray(wbeta),
-                                              jnp.asarray(knots), jnp.asarray(basis)))
+    errors = np.asarray(
+        _grid_subset_energies(
+            jnp.asarray(mean), jnp.asarray(wbeta), jnp.asarray(knots), jnp.asarray(basis)
+        )
+    )
     for k in range(1, k_max + 1):
         if k <= k_top:
             begin, end, stride = rows[k - 1]
-            best = _distinct_best(errors[:, begin:end], knots[begin:end, 1:k + 1],
-                                  n_starts - 1, max(2 * stride, SEED_SPACING))
+            best = _distinct_best(
+                errors[:, begin:end],
+                knots[begin:end, 1 : k + 1],
+                n_starts - 1,
+                max(2 * stride, SEED_SPACING),
+            )
             starts[:, 1:, k - 1, :k] = best / (n - 1)
             continue
         # the same random draws for every gesture (per seed and k): a gesture's starts,
@@ -652,8 +719,9 @@ def start_times(
         rng = np.random.default_rng([seed, k])
         base = local_sorted[:, None, k - 1, :k]
         jitter = base + rng.normal(scale=JITTER_SAMPLES * spacing, size=(1, n_starts - 1, k))
-        uniform = np.broadcast_to(rng.uniform(0.0, 1.0, size=(1, n_starts - 1, k)),
-                                  (b, n_starts - 1, k))
+        uniform = np.broadcast_to(
+            rng.uniform(0.0, 1.0, size=(1, n_starts - 1, k)), (b, n_starts - 1, k)
+        )
         trial = np.where((np.arange(n_starts - 1) % 2 == 0)[None, :, None], jitter, uniform)
         # sorted in [0, 1], then squeezed so every gap (and the distance to each end) is
         # at least one sample spacing, the floor of the parametrisation

@@ -99,9 +99,12 @@ def enable_compilation_cache(path: str | os.PathLike | None = None) -> Path | No
     if why is not None:
         if not _warned:
             _warned = True
-            warnings.warn(f"gesture-prims: compilation cache off, {folder} is not usable "
-                          f"({why}); set {CACHE_ENV} to another folder, or to 'off'",
-                          RuntimeWarning, stacklevel=2)
+            warnings.warn(
+                f"gesture-prims: compilation cache off, {folder} is not usable "
+                f"({why}); set {CACHE_ENV} to another folder, or to 'off'",
+                RuntimeWarning,
+                stacklevel=2,
+            )
         return None
     if current != str(folder):
         if current is not None:

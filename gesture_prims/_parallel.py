@@ -169,8 +169,9 @@ def find_primitives_sharded(
     """
     mesh = gesture_mesh() if mesh is None else mesh
     method, options = method_options(method, solver, n_starts, seed)
-    mean, beta, w, k = validate_inputs(mean, beta, n_primitives, method, boundary, weights,
-                                       threshold)
+    mean, beta, w, k = validate_inputs(
+        mean, beta, n_primitives, method, boundary, weights, threshold
+    )
     batch = mean.shape[:-2]
     n, d = mean.shape[-2:]
     dtype = mean.dtype
@@ -190,8 +191,17 @@ def find_primitives_sharded(
 
     placed_mean, n_flat = shard_gestures(flat_mean, mesh)
     placed_wbeta, _ = shard_gestures(flat_wbeta, mesh)
-    flat = solve_flat(placed_mean, placed_wbeta, k, method, boundary, threshold, options,
-                      select=select, refine=refine)
+    flat = solve_flat(
+        placed_mean,
+        placed_wbeta,
+        k,
+        method,
+        boundary,
+        threshold,
+        options,
+        select=select,
+        refine=refine,
+    )
     flat = jax.tree.map(lambda a: a[:n_flat], flat)
     return unflatten(flat, batch)
 
@@ -206,4 +216,3 @@ __all__ = [
     "shard_gestures",
     "use_host_devices",
 ]
-

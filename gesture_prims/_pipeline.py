@@ -71,16 +71,18 @@ def describe_error(err: BaseException) -> str:
     return f"unreadable ({type(err).__name__}: {text})"
 
 
-def input_files(path: Path, top_only: bool = False,
-                exclude: Path | None = None) -> list[Path]:
+def input_files(path: Path, top_only: bool = False, exclude: Path | None = None) -> list[Path]:
     """The files an input consists of: `path` itself if it is a file, else every file
     under it (only those directly in it with `top_only`, as an MSRC-12 folder is read),
     none inside `exclude`; sorted by their path relative to `path`, as bytes."""
     if path.is_file():
         return [path]
     found = path.iterdir() if top_only else path.rglob("*")
-    files = [p for p in found if p.is_file()
-             and not (exclude is not None and (exclude in p.parents or exclude == p))]
+    files = [
+        p
+        for p in found
+        if p.is_file() and not (exclude is not None and (exclude in p.parents or exclude == p))
+    ]
     return sorted(files, key=lambda p: p.relative_to(path).as_posix().encode())
 
 
@@ -116,8 +118,11 @@ def describe_input(source: str, path: Path, exclude: Path | None = None) -> dict
     """The provenance of an input: the data `source` actually used (``"msrc12"``,
     ``"csv"``, ``"bvh"``, ``"dataset"``, ``"recordings"``, ``"recording"``,
     ``"simulated"``), its `path` and its `input_sha256`."""
-    return {"source": source, "path": str(Path(path).resolve()),
-            "sha256": input_sha256(path, source == "msrc12", exclude)}
+    return {
+        "source": source,
+        "path": str(Path(path).resolve()),
+        "sha256": input_sha256(path, source == "msrc12", exclude),
+    }
 
 
 def _recording_angles(folder: Path) -> tuple[np.ndarray, np.ndarray]:
@@ -132,10 +137,12 @@ def _recording_angles(folder: Path) -> tuple[np.ndarray, np.ndarray]:
     if ok.sum() < 10:
         raw = folder / "raw.bin"
         size = raw.stat().st_size if raw.is_file() else 0
-        raise InputError(f"{folder}: {int(ok.sum())} complete frame(s) of stations 1-4 in "
-                         f"{size} bytes of raw.bin (of {len(ok)} frames parsed); expected "
-                         "at least 10: the recording is empty, cut short or not FASTRAK "
-                         "records of the output list in meta.json")
+        raise InputError(
+            f"{folder}: {int(ok.sum())} complete frame(s) of stations 1-4 in "
+            f"{size} bytes of raw.bin (of {len(ok)} frames parsed); expected "
+            "at least 10: the recording is empty, cut short or not FASTRAK "
+            "records of the output list in meta.json"
+        )
     pos, rot, times = pos[ok], rot[ok], rec.times[ok]
     angles = arm_angles(rot[:, 0], pos[:, 1], pos[:, 2], pos[:, 3], upper_arm_rot=rot[:, 2])
     return times, angles
@@ -144,8 +151,10 @@ def _recording_angles(folder: Path) -> tuple[np.ndarray, np.ndarray]:
 def _read_manifest(folder: Path) -> list[dict]:
     path = folder / "manifest.csv"
     if not path.is_file():
-        raise InputError(f"{folder}: no manifest.csv (columns subject, gesture, repetition, "
-                         "source[, start, stop]) naming the gesture of each recording")
+        raise InputError(
+            f"{folder}: no manifest.csv (columns subject, gesture, repetition, "
+            "source[, start, stop]) naming the gesture of each recording"
+        )
     with open(path, newline="") as f:
         rows = list(csv.DictReader(f))
     missing = {"subject", "gesture", "source"} - set(rows[0] if rows else {})
@@ -168,21 +177,28 @@ def _label_segments(found: np.ndarray, rows: list[dict]) -> list[tuple[dict, int
         return out
     gestures = {r["gesture"] for r in rows}
     if len(gestures) != 1:
-        raise InputError(f"{rows[0]['source']}: several gestures in one recording need "
-                         "start/stop frames in the manifest")
+        raise InputError(
+            f"{rows[0]['source']}: several gestures in one recording need "
+            "start/stop frames in the manifest"
+        )
     return [(rows[0], int(s), int(e)) for s, e in found]
 
 
 def reps_from_dataset_object(ds) -> Repetitions:
     """`Repetitions` from a `gesture_prims.io.Dataset` (loaded or built in memory)."""
     names = [str(n) for n in ds.names]
-    rows = {name: sorted((r for r in ds.manifest if r.gesture == name), key=lambda r: r.index)
-            for name in names}
+    rows = {
+        name: sorted((r for r in ds.manifest if r.gesture == name), key=lambda r: r.index)
+        for name in names
+    }
     x = [np.asarray(ds.repetitions(g)) for g in range(len(names))]
-    subjects = [[r.subject or "?" for r in rows[n]] or ["?"] * len(x[g])
-                for g, n in enumerate(names)]
-    sources = [[f"{r.source}[{r.start}:{r.stop}]" for r in rows[n]] or [""] * len(x[g])
-               for g, n in enumerate(names)]
+    subjects = [
+        [r.subject or "?" for r in rows[n]] or ["?"] * len(x[g]) for g, n in enumerate(names)
+    ]
+    sources = [
+        [f"{r.source}[{r.start}:{r.stop}]" for r in rows[n]] or [""] * len(x[g])
+        for g, n in enumerate(names)
+    ]
     skipped = [(str(s.path), s.reason) for s in ds.skipped]
     members = None
     if ds.meta.get("extra", {}).get("source") in ("MSRC-12", "BVH", "CSV") or ds.skipped:
@@ -203,9 +219,11 @@ def min_repetitions(cfg: Config | None, d: int) -> int:
 def _too_few(r: int, d: int, need: int) -> str:
     if need <= 2:
         return f"{r} repetition(s); at least 2 are needed for a covariance"
-    return (f"{r} repetition(s) of {d} angles; the \"det\" density needs at least {need} "
-            "(fewer give a singular covariance, whose density is set by eps alone); "
-            "primitives.allow_singular = true uses them anyway")
+    return (
+        f'{r} repetition(s) of {d} angles; the "det" density needs at least {need} '
+        "(fewer give a singular covariance, whose density is set by eps alone); "
+        "primitives.allow_singular = true uses them anyway"
+    )
 
 
 def drop_unusable(reps: Repetitions, cfg: Config | None = None) -> Repetitions:
@@ -217,15 +235,20 @@ def drop_unusable(reps: Repetitions, cfg: Config | None = None) -> Repetitions:
     keep = [g for g, x in enumerate(reps.x) if x.shape[0] >= need]
     skipped = reps.skipped + [
         (f"gesture {name!r}", _too_few(x.shape[0], d, need))
-        for name, x in zip(reps.names, reps.x, strict=True) if x.shape[0] < need]
+        for name, x in zip(reps.names, reps.x, strict=True)
+        if x.shape[0] < need
+    ]
     if not keep:
         why = f" ({skipped[-1][0]}: {skipped[-1][1]})" if skipped else ""
-        raise InputError(f"no gesture has {need} or more repetitions (of {len(reps.names)})"
-                         f"{why}")
+        raise InputError(f"no gesture has {need} or more repetitions (of {len(reps.names)}){why}")
     return dataclasses.replace(
-        reps, names=[reps.names[g] for g in keep], x=[reps.x[g] for g in keep],
-        subjects=[reps.subjects[g] for g in keep], sources=[reps.sources[g] for g in keep],
-        skipped=skipped)
+        reps,
+        names=[reps.names[g] for g in keep],
+        x=[reps.x[g] for g in keep],
+        subjects=[reps.subjects[g] for g in keep],
+        sources=[reps.sources[g] for g in keep],
+        skipped=skipped,
+    )
 
 
 def _cut_short(folder: Path) -> str:
@@ -241,8 +264,10 @@ def _cut_short(folder: Path) -> str:
         return ""
     if size >= expected:
         return ""
-    return (f"raw.bin holds {size} of the {expected} bytes meta.json records (cut short); "
-            f"the frames it holds are used")
+    return (
+        f"raw.bin holds {size} of the {expected} bytes meta.json records (cut short); "
+        f"the frames it holds are used"
+    )
 
 
 def _recording_repetitions(folder: Path, source: str, rows: list[dict], cfg: Config):
@@ -255,11 +280,12 @@ def _recording_repetitions(folder: Path, source: str, rows: list[dict], cfg: Con
     found = segment_gestures(times, angles, **cfg.segmentation)
     labelled = _label_segments(found, rows)
     if not labelled:
-        raise InputError(f"{folder / source}: no gesture segment matches the manifest's rows "
-                         f"({len(found)} segment(s) found)")
+        raise InputError(
+            f"{folder / source}: no gesture segment matches the manifest's rows "
+            f"({len(found)} segment(s) found)"
+        )
     segs = np.array([[s, e] for _, s, e in labelled])
-    x, _ = split_repetitions(times, angles, segs, n=r.n, spacing=r.spacing,
-                             boundary=r.boundary)
+    x, _ = split_repetitions(times, angles, segs, n=r.n, spacing=r.spacing, boundary=r.boundary)
     return [(row, s, e, rep) for (row, s, e), rep in zip(labelled, x, strict=True)]
 
 
@@ -271,9 +297,11 @@ def reps_from_recordings(folder: Path, cfg: Config) -> Repetitions:
     in `skipped` with the reason and the others are used (`members` says how many);
     `InputError` only when the manifest is unusable or no recording is."""
     if cfg.dataset.limbs != ("right_arm",):
-        raise InputError(f"{folder}: FASTRAK recordings hold one arm (torso, shoulder, elbow, "
-                         f"wrist); expected dataset.limbs = [\"right_arm\"], got "
-                         f"{list(cfg.dataset.limbs)}")
+        raise InputError(
+            f"{folder}: FASTRAK recordings hold one arm (torso, shoulder, elbow, "
+            f'wrist); expected dataset.limbs = ["right_arm"], got '
+            f"{list(cfg.dataset.limbs)}"
+        )
     rows = _read_manifest(folder)
     by_source: dict[str, list[dict]] = {}
     for row in rows:
@@ -297,14 +325,21 @@ def reps_from_recordings(folder: Path, cfg: Config) -> Repetitions:
             sources.append(f"{source}[{s}:{e}]")
     if not groups:
         why = f" ({skipped[0][0]}: {skipped[0][1]})" if skipped else ""
-        raise InputError(f"{folder}: none of the {len(by_source)} recording(s) in "
-                         f"manifest.csv could be used{why}")
+        raise InputError(
+            f"{folder}: none of the {len(by_source)} recording(s) in "
+            f"manifest.csv could be used{why}"
+        )
     names = list(groups)
     used = len(by_source) - len(skipped)
-    return Repetitions(names, [np.stack(groups[n][0]) for n in names],
-                       [groups[n][1] for n in names], [groups[n][2] for n in names],
-                       skipped=skipped, members=(used, len(by_source), "recordings"),
-                       notes=notes)
+    return Repetitions(
+        names,
+        [np.stack(groups[n][0]) for n in names],
+        [groups[n][1] for n in names],
+        [groups[n][2] for n in names],
+        skipped=skipped,
+        members=(used, len(by_source), "recordings"),
+        notes=notes,
+    )
 
 
 def reps_from_msrc12(folder: Path, cfg: Config) -> Repetitions:
@@ -314,9 +349,18 @@ def reps_from_msrc12(folder: Path, cfg: Config) -> Repetitions:
     from .io import msrc12_dataset
 
     r, d = cfg.resampling, cfg.dataset
-    return reps_from_dataset_object(msrc12_dataset(
-        folder, n=r.n, limbs=d.limbs, spacing=r.spacing, per_subject=d.per_subject,
-        gesture=list(d.gestures) or None, segmentation=d.segmentation, **cfg.segmentation))
+    return reps_from_dataset_object(
+        msrc12_dataset(
+            folder,
+            n=r.n,
+            limbs=d.limbs,
+            spacing=r.spacing,
+            per_subject=d.per_subject,
+            gesture=list(d.gestures) or None,
+            segmentation=d.segmentation,
+            **cfg.segmentation,
+        )
+    )
 
 
 def reps_from_bvh(path: Path, cfg: Config) -> Repetitions:
@@ -324,8 +368,9 @@ def reps_from_bvh(path: Path, cfg: Config) -> Repetitions:
     from .io import bvh_dataset
 
     r = cfg.resampling
-    return reps_from_dataset_object(bvh_dataset(path, n=r.n, limbs=cfg.dataset.limbs,
-                                                spacing=r.spacing, **cfg.segmentation))
+    return reps_from_dataset_object(
+        bvh_dataset(path, n=r.n, limbs=cfg.dataset.limbs, spacing=r.spacing, **cfg.segmentation)
+    )
 
 
 def reps_from_csv(folder: Path, cfg: Config) -> Repetitions:
@@ -334,9 +379,16 @@ def reps_from_csv(folder: Path, cfg: Config) -> Repetitions:
     from .io import csv_dataset
 
     r = cfg.resampling
-    return reps_from_dataset_object(csv_dataset(folder, n=r.n, limbs=cfg.dataset.limbs,
-                                                spacing=r.spacing, skip_bad=True,
-                                                **cfg.segmentation))
+    return reps_from_dataset_object(
+        csv_dataset(
+            folder,
+            n=r.n,
+            limbs=cfg.dataset.limbs,
+            spacing=r.spacing,
+            skip_bad=True,
+            **cfg.segmentation,
+        )
+    )
 
 
 def reps_from_dataset(folder: Path) -> Repetitions:
@@ -354,8 +406,11 @@ def load_repetitions(cfg: Config, workdir: Path, density_rule: bool = True) -> R
     `min_repetitions`), are named in `skipped` and left out. Their `origin` names the
     input (`describe_input`)."""
     reps = _load_repetitions(cfg, workdir)
-    data = workdir / "data" if cfg.dataset.source == "simulated" else \
-        resolve_path(cfg, cfg.dataset.path)
+    data = (
+        workdir / "data"
+        if cfg.dataset.source == "simulated"
+        else resolve_path(cfg, cfg.dataset.path)
+    )
     reps = dataclasses.replace(reps, origin=describe_input(cfg.dataset.source, data))
     return drop_unusable(reps, cfg if density_rule else None)
 
@@ -387,8 +442,12 @@ def _load_repetitions(cfg: Config, workdir: Path) -> Repetitions:
 
         data = workdir / "data"
         if not (data / "manifest.csv").exists():
-            _simulate_whole(data, lambda folder: simulate_dataset(
-                folder, subjects=d.subjects, reps=d.reps, seed=d.seed, rate=d.rate))
+            _simulate_whole(
+                data,
+                lambda folder: simulate_dataset(
+                    folder, subjects=d.subjects, reps=d.reps, seed=d.seed, rate=d.rate
+                ),
+            )
         return reps_from_recordings(data, cfg)
     path = resolve_path(cfg, d.path)
     if d.source == "bvh" and path.is_file():
@@ -456,9 +515,11 @@ def rms_curve(mean: np.ndarray, times_per_k: np.ndarray, boundary: str) -> np.nd
     return np.sqrt(np.mean(err**2, axis=-1))
 
 
-COMPILE_EVENTS = ("/jax/core/compile/jaxpr_trace_duration",
-                  "/jax/core/compile/jaxpr_to_mlir_module_duration",
-                  "/jax/core/compile/backend_compile_duration")
+COMPILE_EVENTS = (
+    "/jax/core/compile/jaxpr_trace_duration",
+    "/jax/core/compile/jaxpr_to_mlir_module_duration",
+    "/jax/core/compile/backend_compile_duration",
+)
 
 
 class CompileClock:
@@ -547,13 +608,23 @@ def placement_key(settings: dict, mean: np.ndarray, beta: np.ndarray) -> str:
 
     from ._version import __version__
 
-    return content_key("placement", __version__, bool(jax.config.jax_enable_x64), settings,
-                       np.asarray(mean, np.float64), np.asarray(beta, np.float64))
+    return content_key(
+        "placement",
+        __version__,
+        bool(jax.config.jax_enable_x64),
+        settings,
+        np.asarray(mean, np.float64),
+        np.asarray(beta, np.float64),
+    )
 
 
-def analyse(reps: Repetitions, cfg: Config, allow_singular: bool | None = None,
-            progress: Callable[[str, float], None] | None = None,
-            checkpoints: Checkpoints | None = None) -> Analysis:
+def analyse(
+    reps: Repetitions,
+    cfg: Config,
+    allow_singular: bool | None = None,
+    progress: Callable[[str, float], None] | None = None,
+    checkpoints: Checkpoints | None = None,
+) -> Analysis:
     """Statistics and every variant's primitives, all gestures batched per call.
 
     The variants are `variant_plan(cfg)`'s: every method of ``primitives.methods``
@@ -597,25 +668,42 @@ def analyse(reps: Repetitions, cfg: Config, allow_singular: bool | None = None,
             beta[kind] = np.asarray(density_weights(cov, kind))
         start = time.perf_counter()
         name = f"{method}/{kind}"
-        settings = {"method": method, "density": kind, "k": k, "boundary": p.boundary,
-                    "weights": list(p.weights), "threshold": threshold}
+        settings = {
+            "method": method,
+            "density": kind,
+            "k": k,
+            "boundary": p.boundary,
+            "weights": list(p.weights),
+            "threshold": threshold,
+        }
         if method == "gradient":
             settings.update(solver=p.solver, n_starts=p.n_starts)
         keys = [placement_key(settings, mean[g], beta[kind][g]) for g in range(len(mean))]
         units = [f"{name} {g}" for g in reps.names]
-        found = [checkpoints.load(u, key) if checkpoints is not None else None
-                 for u, key in zip(units, keys, strict=True)]
+        found = [
+            checkpoints.load(u, key) if checkpoints is not None else None
+            for u, key in zip(units, keys, strict=True)
+        ]
         todo = [g for g, f in enumerate(found) if f is None]
         if todo:
             # with several local devices the gestures are split over them (same numbers);
             # the exhaustive search runs its subset loop on the host and stays on one device
-            solve = find_primitives_sharded if jax.local_device_count() > 1 and \
-                method != "exhaustive" else find_primitives
-            how = Gradient(solver=p.solver, n_starts=p.n_starts) if method == "gradient" \
-                else method
+            solve = (
+                find_primitives_sharded
+                if jax.local_device_count() > 1 and method != "exhaustive"
+                else find_primitives
+            )
+            how = Gradient(solver=p.solver, n_starts=p.n_starts) if method == "gradient" else method
             with CompileClock() as clock:
-                res = solve(mean[todo], beta[kind][todo], k, method=how, boundary=p.boundary,
-                            weights=p.weights or None, threshold=threshold)
+                res = solve(
+                    mean[todo],
+                    beta[kind][todo],
+                    k,
+                    method=how,
+                    boundary=p.boundary,
+                    weights=p.weights or None,
+                    threshold=threshold,
+                )
                 jax.block_until_ready(res)
             for i, g in enumerate(todo):
                 found[g] = {f: np.asarray(getattr(res, f))[i] for f in PLACEMENT_FIELDS}
@@ -625,21 +713,39 @@ def analyse(reps: Repetitions, cfg: Config, allow_singular: bool | None = None,
         elapsed = time.perf_counter() - start if todo else 0.0
         compiled = min(clock.seconds, elapsed) if todo else 0.0
         variants[name] = {
-            "method": method, "density": kind, "error_curve": placed["error_curve"],
+            "method": method,
+            "density": kind,
+            "error_curve": placed["error_curve"],
             "rms": rms_curve(mean, placed["times_per_k"], p.boundary),
-            "times_per_k": placed["times_per_k"], "n_used": placed["n_used"],
-            "kept_start": placed["kept_start"], "seconds": elapsed,
-            "compile_seconds": compiled, "run_seconds": elapsed - compiled,
+            "times_per_k": placed["times_per_k"],
+            "n_used": placed["n_used"],
+            "kept_start": placed["kept_start"],
+            "seconds": elapsed,
+            "compile_seconds": compiled,
+            "run_seconds": elapsed - compiled,
             "compilations": clock.count if todo else 0,
         }
         if progress is not None:
             kept = len(mean) - len(todo)
-            progress(name if not kept else f"{name} (up to date)" if not todo else
-                     f"{name} ({len(todo)} of {len(mean)} gestures placed, the others kept)",
-                     elapsed)
+            progress(
+                name
+                if not kept
+                else f"{name} (up to date)"
+                if not todo
+                else f"{name} ({len(todo)} of {len(mean)} gestures placed, the others kept)",
+                elapsed,
+            )
     seconds["primitives"] = time.perf_counter() - t0 - seconds["statistics"]
-    return Analysis(reps.names, [x.shape[0] for x in reps.x], mean, var, beta, variants,
-                    seconds, tuple(reps.limbs))
+    return Analysis(
+        reps.names,
+        [x.shape[0] for x in reps.x],
+        mean,
+        var,
+        beta,
+        variants,
+        seconds,
+        tuple(reps.limbs),
+    )
 
 
 def provenance() -> dict:
@@ -651,14 +757,26 @@ def provenance() -> dict:
     from ._version import __version__
 
     try:
-        commit = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True,
-                                timeout=5, cwd=Path(__file__).parent).stdout.strip() or None
+        commit = (
+            subprocess.run(
+                ["git", "rev-parse", "HEAD"],
+                capture_output=True,
+                text=True,
+                timeout=5,
+                cwd=Path(__file__).parent,
+            ).stdout.strip()
+            or None
+        )
     except (OSError, subprocess.SubprocessError):
         commit = None
-    return {"package_version": __version__, "git_commit": commit, "jax_version": jax.__version__,
-            "jax_backend": jax.default_backend(),
-            "devices": [str(d) for d in jax.devices()],
-            "x64": bool(jax.config.jax_enable_x64)}
+    return {
+        "package_version": __version__,
+        "git_commit": commit,
+        "jax_version": jax.__version__,
+        "jax_backend": jax.default_backend(),
+        "devices": [str(d) for d in jax.devices()],
+        "x64": bool(jax.config.jax_enable_x64),
+    }
 
 
 def provenance_line(cfg: Config, origin: dict | None) -> str:
@@ -666,8 +784,10 @@ def provenance_line(cfg: Config, origin: dict | None) -> str:
     config = f"Config: `{cfg.source_file or 'defaults'}`"
     if origin is None:
         return f"{config}; dataset source `{cfg.dataset.source}`"
-    return (f"{config}; data source `{origin['source']}`, input `{origin['path']}` "
-            f"(SHA-256 `{origin['sha256']}`)")
+    return (
+        f"{config}; data source `{origin['source']}`, input `{origin['path']}` "
+        f"(SHA-256 `{origin['sha256']}`)"
+    )
 
 
 def _list(a) -> list:
@@ -680,8 +800,12 @@ def results_dict(analysis: Analysis, reps: Repetitions, cfg: Config, wall: dict)
     sha256)."""
     gestures = []
     for g, name in enumerate(analysis.names):
-        entry = {"name": name, "repetitions": analysis.counts[g],
-                 "subjects": sorted(set(reps.subjects[g])), "variants": {}}
+        entry = {
+            "name": name,
+            "repetitions": analysis.counts[g],
+            "subjects": sorted(set(reps.subjects[g])),
+            "variants": {},
+        }
         for vname, v in analysis.variants.items():
             k = v["times_per_k"].shape[1]
             best_e, from_e = running_best(v["error_curve"][g])
@@ -702,24 +826,34 @@ def results_dict(analysis: Analysis, reps: Repetitions, cfg: Config, wall: dict)
         "schema": "gesture-prims results v1",
         "config": cfg.source_file or "defaults",
         "data": reps.origin,
-        "measure": {"error_curve": "E, the density-weighted criterion summed over samples "
-                    "(its units depend on the density kind)",
-                    "*_best_at_most_k": "the running minimum over k' <= k of the curve: the "
-                    "best set with at most k primitives; *_best_from_k: that k'",
-                    "compile_seconds": "tracing and XLA compilation met while placing "
-                    "(first call of each shape); run_seconds the rest; they sum to seconds",
-                    "rms_degrees": "RMS over samples and angles of mean minus reconstruction, "
-                    "degrees: one measure for every variant"},
+        "measure": {
+            "error_curve": "E, the density-weighted criterion summed over samples "
+            "(its units depend on the density kind)",
+            "*_best_at_most_k": "the running minimum over k' <= k of the curve: the "
+            "best set with at most k primitives; *_best_from_k: that k'",
+            "compile_seconds": "tracing and XLA compilation met while placing "
+            "(first call of each shape); run_seconds the rest; they sum to seconds",
+            "rms_degrees": "RMS over samples and angles of mean minus reconstruction, "
+            "degrees: one measure for every variant",
+        },
         "N": int(analysis.mean.shape[1]),
         "limbs": list(analysis.limbs),
         "skipped": [{"input": path, "reason": why} for path, why in reps.skipped],
-        "members": (None if reps.members is None else dict(zip(
-            ("used", "total", "what"), reps.members, strict=True))),
+        "members": (
+            None
+            if reps.members is None
+            else dict(zip(("used", "total", "what"), reps.members, strict=True))
+        ),
         "notes": [{"input": path, "note": note} for path, note in reps.notes],
-        "variants": {k: {"method": v["method"], "density": v["density"],
-                         "seconds": v["seconds"],
-                         **{f: v[f] for f in ("compile_seconds", "run_seconds", "compilations")
-                            if f in v}} for k, v in analysis.variants.items()},
+        "variants": {
+            k: {
+                "method": v["method"],
+                "density": v["density"],
+                "seconds": v["seconds"],
+                **{f: v[f] for f in ("compile_seconds", "run_seconds", "compilations") if f in v},
+            }
+            for k, v in analysis.variants.items()
+        },
         "gestures": gestures,
         "provenance": {**provenance(), "wall_seconds": wall},
         "primitives_config": dataclasses.asdict(cfg.primitives),

@@ -90,8 +90,7 @@ def limb_joints(angles, limb: str, body: Body = Body()) -> np.ndarray:
     flat = a.reshape(-1, 4)
     root = np.broadcast_to(limb_root(limb, body), (flat.shape[0], 3))
     upper, lower = limb_lengths(limb, body)
-    mid, end = arm_positions(flat, np.eye(3), root, upper, lower,
-                             mirror=limb.startswith("left"))
+    mid, end = arm_positions(flat, np.eye(3), root, upper, lower, mirror=limb.startswith("left"))
     out = np.stack([root, mid, end], axis=-2)
     return out.reshape(a.shape[:-1] + (3, 3))
 
@@ -109,13 +108,14 @@ def body_points(angles, limbs: tuple[str, ...], body: Body = Body()) -> dict:
     if a.ndim != 2 or a.shape[1] != 4 * len(limbs):
         from ._errors import InputError
 
-        raise InputError(f"angles: expected shape (T, {4 * len(limbs)}) for limbs {limbs}, "
-                         f"got {a.shape}")
+        raise InputError(
+            f"angles: expected shape (T, {4 * len(limbs)}) for limbs {limbs}, got {a.shape}"
+        )
     out = {}
     for limb in LIMBS:
         if limb in limbs:
             i = limbs.index(limb)
-            out[limb] = limb_joints(a[:, 4 * i: 4 * i + 4], limb, body)
+            out[limb] = limb_joints(a[:, 4 * i : 4 * i + 4], limb, body)
         else:
             out[limb] = limb_joints(np.broadcast_to(NEUTRAL, (a.shape[0], 4)), limb, body)
     return out
@@ -159,8 +159,9 @@ def pose_at(mean, times) -> np.ndarray:
     return np.stack([np.interp(t, grid, mean[:, i]) for i in range(mean.shape[1])], -1)
 
 
-def pose_limits(means, limbs: tuple[str, ...], body: Body = Body(),
-                margin: float = 0.1) -> tuple[tuple[float, float], tuple[float, float]]:
+def pose_limits(
+    means, limbs: tuple[str, ...], body: Body = Body(), margin: float = 0.1
+) -> tuple[tuple[float, float], tuple[float, float]]:
     """Axis limits, metres, that hold every pose of every mean trajectory in both views.
 
     - `means`: `(G, N, 4 L)` degrees, every sample of every gesture.
@@ -170,8 +171,9 @@ def pose_limits(means, limbs: tuple[str, ...], body: Body = Body(),
     means = np.asarray(means, dtype=float)
     pts = [np.concatenate(trunk_lines(body))]
     hc = head_centre(body)
-    pts.append(hc + body.head_radius * np.array([[0, 1, 0], [0, -1, 0], [1, 0, 0],
-                                                   [-1, 0, 0], [0, 0, -1]]))
+    pts.append(
+        hc + body.head_radius * np.array([[0, 1, 0], [0, -1, 0], [1, 0, 0], [-1, 0, 0], [0, 0, -1]])
+    )
     joints = body_points(means.reshape(-1, means.shape[-1]), limbs, body)
     pts += [j.reshape(-1, 3) for j in joints.values()]
     pts = np.concatenate(pts)
@@ -206,13 +208,29 @@ def pose_times(analysis, g: int, variant: str, k_max: int = POSE_K) -> np.ndarra
 
 # --- drawing (matplotlib) -------------------------------------------------------------
 
-METHOD_COLOURS = {"greedy": "C0", "local": "C1", "gradient": "C2", "exhaustive": "C3",
-                  "uniform": "C7", "learned": "C5"}
-METHOD_MARKERS = {"greedy": "o", "local": "s", "gradient": "^", "exhaustive": "D",
-                  "uniform": "v", "learned": "P"}
+METHOD_COLOURS = {
+    "greedy": "C0",
+    "local": "C1",
+    "gradient": "C2",
+    "exhaustive": "C3",
+    "uniform": "C7",
+    "learned": "C5",
+}
+METHOD_MARKERS = {
+    "greedy": "o",
+    "local": "s",
+    "gradient": "^",
+    "exhaustive": "D",
+    "uniform": "v",
+    "learned": "P",
+}
 # dash patterns (offset, (on, off, ...)) in points, long enough to show in a legend
-DENSITY_DASHES = {"none": "-", "det": (0, (6, 2.5)), "diag": (0, (1.5, 2.0)),
-                  "var": (0, (6, 2, 1.5, 2))}
+DENSITY_DASHES = {
+    "none": "-",
+    "det": (0, (6, 2.5)),
+    "diag": (0, (1.5, 2.0)),
+    "var": (0, (6, 2, 1.5, 2)),
+}
 LEGEND_HANDLE = 4.0  # legend line length, font sizes: room for two dash periods
 
 
@@ -221,9 +239,14 @@ def _variant_style(v: dict) -> dict:
     figure: colour and marker shape by method, dash and marker fill by density (filled
     for ``"none"``, open otherwise), so two variants differ in two of them at least."""
     method, density = v.get("method", ""), v.get("density", "")
-    return {"color": METHOD_COLOURS.get(method, "k"), "marker": METHOD_MARKERS.get(method, "x"),
-            "ls": DENSITY_DASHES.get(density, (0, (3, 1.5))), "ms": 4, "lw": 1.4,
-            "mfc": None if density == "none" else "white"}
+    return {
+        "color": METHOD_COLOURS.get(method, "k"),
+        "marker": METHOD_MARKERS.get(method, "x"),
+        "ls": DENSITY_DASHES.get(density, (0, (3, 1.5))),
+        "ms": 4,
+        "lw": 1.4,
+        "mfc": None if density == "none" else "white",
+    }
 
 
 def plain_log_labels(ax) -> None:
@@ -250,8 +273,16 @@ def draw_curve(ax, analysis, g: int, chosen: str, k: int) -> None:
         ax.plot(ks[1:], y[1:], label=name, **_variant_style(v))
     rms = np.asarray(analysis.variants[chosen]["rms"][g], dtype=float)
     if 0 < k < rms.shape[0] and rms[k] > 0:
-        ax.plot([k], [rms[k]], "o", ms=10, mfc="none", mec="k", mew=1.2,
-                label=f"drawn: {chosen}, k = {k}")
+        ax.plot(
+            [k],
+            [rms[k]],
+            "o",
+            ms=10,
+            mfc="none",
+            mec="k",
+            mew=1.2,
+            label=f"drawn: {chosen}, k = {k}",
+        )
     from matplotlib.ticker import MaxNLocator
 
     ax.set_yscale("log")
@@ -264,8 +295,14 @@ def draw_curve(ax, analysis, g: int, chosen: str, k: int) -> None:
     ax.legend(fontsize=7, loc="upper right", handlelength=LEGEND_HANDLE)
 
 
-def draw_stick(ax, joints: dict, limbs: tuple[str, ...], view: str, paths: dict | None = None,
-               body: Body = Body()) -> None:
+def draw_stick(
+    ax,
+    joints: dict,
+    limbs: tuple[str, ...],
+    view: str,
+    paths: dict | None = None,
+    body: Body = Body(),
+) -> None:
     """One stick figure: `joints` limb -> `(3, 3)` metres (one pose of `body_points`);
     `paths` limb -> `(N, 3)` end positions over the gesture, drawn faint."""
     from matplotlib.patches import Circle
@@ -286,8 +323,16 @@ def draw_stick(ax, joints: dict, limbs: tuple[str, ...], view: str, paths: dict 
         if used and paths is not None:
             p = project(paths[limb], view)
             ax.plot(p[:, 0], p[:, 1], "-", color=colour, lw=0.8, alpha=0.35)
-        ax.plot(xy[:, 0], xy[:, 1], "-", color=colour, lw=2.6 if used else 1.8, alpha=alpha,
-                solid_capstyle="round", zorder=3 if used else 2)
+        ax.plot(
+            xy[:, 0],
+            xy[:, 1],
+            "-",
+            color=colour,
+            lw=2.6 if used else 1.8,
+            alpha=alpha,
+            solid_capstyle="round",
+            zorder=3 if used else 2,
+        )
         if used:
             ax.plot(xy[1:, 0], xy[1:, 1], "o", color=colour, ms=3.5, alpha=alpha, zorder=4)
 
@@ -304,8 +349,15 @@ def _style_stick_axes(ax, limits, body: Body) -> None:
         spine.set_color("0.8")
 
 
-def pose_figure(analysis, g: int, limbs: tuple[str, ...], limits, variant: str | None = None,
-                k_max: int = POSE_K, body: Body = Body()):
+def pose_figure(
+    analysis,
+    g: int,
+    limbs: tuple[str, ...],
+    limits,
+    variant: str | None = None,
+    k_max: int = POSE_K,
+    body: Body = Body(),
+):
     """The poses figure of gesture `g` (a matplotlib Figure, not saved).
 
     - `analysis`: a `_pipeline.Analysis` whose `mean` is `(G, N, 4 L)` degrees.
@@ -343,15 +395,22 @@ def pose_figure(analysis, g: int, limbs: tuple[str, ...], limits, variant: str |
                 ax.set_ylabel("front view" if view == "front" else "side view", fontsize=9)
     handles = [Line2D([], [], color=LIMB_COLOURS[limb], lw=2.6, label=limb) for limb in limbs]
     if len(set(limbs)) < len(LIMBS):
-        handles.append(Line2D([], [], color="0.78", lw=1.8,
-                              label="not in the limb set (neutral)"))
-    fig.legend(handles=handles, loc="upper left", ncol=len(handles), fontsize=8,
-               frameon=False, bbox_to_anchor=lay["legend"])
-    fig.text(*lay["caption"], pose_caption(lay["width"]), fontsize=7.5, ha="left", va="top",
-             color="0.25")
-    what = {0: f"{variant} placed no primitives; the mean pose at t = 0",
-            1: f"the primitive of {variant} as a pose of the mean trajectory"}.get(
-        k, f"the {k} primitives of {variant} as poses of the mean trajectory, sorted in time")
+        handles.append(Line2D([], [], color="0.78", lw=1.8, label="not in the limb set (neutral)"))
+    fig.legend(
+        handles=handles,
+        loc="upper left",
+        ncol=len(handles),
+        fontsize=8,
+        frameon=False,
+        bbox_to_anchor=lay["legend"],
+    )
+    fig.text(
+        *lay["caption"], pose_caption(lay["width"]), fontsize=7.5, ha="left", va="top", color="0.25"
+    )
+    what = {
+        0: f"{variant} placed no primitives; the mean pose at t = 0",
+        1: f"the primitive of {variant} as a pose of the mean trajectory",
+    }.get(k, f"the {k} primitives of {variant} as poses of the mean trajectory, sorted in time")
     fig.suptitle(f"{analysis.names[g]}: {what}", fontsize=11, y=lay["title"])
     return fig
 
@@ -375,11 +434,15 @@ def _layout(cols: int, limits, panel_h: float = 2.5) -> dict:
         y = bottom + (1 - row) * (panel_h + gap)
         return rect(x_sticks + c * (panel_w + gap), y, panel_w, panel_h)
 
-    return {"width": width, "height": height, "panel": panel,
-            "curve": rect(left, bottom, curve_w, 2 * panel_h + gap),
-            "legend": (x_sticks / width, (bottom - 0.12) / height),
-            "caption": (left / width, (bottom - 0.62) / height),
-            "title": 1 - 0.2 / height}
+    return {
+        "width": width,
+        "height": height,
+        "panel": panel,
+        "curve": rect(left, bottom, curve_w, 2 * panel_h + gap),
+        "legend": (x_sticks / width, (bottom - 0.12) / height),
+        "caption": (left / width, (bottom - 0.62) / height),
+        "title": 1 - 0.2 / height,
+    }
 
 
 def pose_caption(width: float = 0.0) -> str:
@@ -387,12 +450,14 @@ def pose_caption(width: float = 0.0) -> str:
     inches of 7.5 pt text (0: one line)."""
     import textwrap
 
-    text = ("Top: front view (the body's right to the right, as seen from behind); bottom: "
-            "side view from the body's right (forward to the right; the left limbs, behind, "
-            "lighter). Same scale in every panel. Coloured: the limbs analysed, posed from "
-            "the mean angles at each primitive time; faint line: the path of their wrist / "
-            "ankle over the whole gesture; grey horizontal line: the floor under the standing "
-            "body.")
+    text = (
+        "Top: front view (the body's right to the right, as seen from behind); bottom: "
+        "side view from the body's right (forward to the right; the left limbs, behind, "
+        "lighter). Same scale in every panel. Coloured: the limbs analysed, posed from "
+        "the mean angles at each primitive time; faint line: the path of their wrist / "
+        "ankle over the whole gesture; grey horizontal line: the floor under the standing "
+        "body."
+    )
     return textwrap.fill(text, int(width * 16)) if width else text
 
 

@@ -82,20 +82,24 @@ def _index_times(indices, n_samples, dtype):
 def method_options(method, solver=None, n_starts=None, seed=None) -> tuple[str, Gradient]:
     """`(method name, Gradient options)` from `find_primitives`' `method` (a name or a
     `Gradient`) and its `solver`, `n_starts`, `seed` (None: the default)."""
-    given = {k: v for k, v in (("solver", solver), ("n_starts", n_starts), ("seed", seed))
-             if v is not None}
+    given = {
+        k: v
+        for k, v in (("solver", solver), ("n_starts", n_starts), ("seed", seed))
+        if v is not None
+    }
     if isinstance(method, Gradient):
         if given:
-            raise InputError(f"{', '.join(given)}: expected inside method=Gradient(...), "
-                             "not beside it")
+            raise InputError(
+                f"{', '.join(given)}: expected inside method=Gradient(...), not beside it"
+            )
         return "gradient", method
     if isinstance(method, str) and method in METHODS:
         if given and method != "gradient":
-            raise InputError(f"{', '.join(given)}: options of method 'gradient', got "
-                             f"method={method!r}")
+            raise InputError(
+                f"{', '.join(given)}: options of method 'gradient', got method={method!r}"
+            )
         return method, Gradient(**given)
-    raise InputError(f"method: expected one of {METHODS} or a gp.Gradient(...), got "
-                     f"{method!r}")
+    raise InputError(f"method: expected one of {METHODS} or a gp.Gradient(...), got {method!r}")
 
 
 def validate_inputs(mean, beta, n_primitives, method, boundary, weights, threshold):
@@ -108,9 +112,7 @@ def validate_inputs(mean, beta, n_primitives, method, boundary, weights, thresho
     mean = float_array("mean", mean, 2, "(..., N, D)")
     beta = float_array("beta", beta, 2, "(..., N, D)", what="density", nonnegative=True)
     if mean.shape != beta.shape:
-        raise InputError(
-            f"beta: expected the shape of mean {mean.shape}, got {beta.shape}"
-        )
+        raise InputError(f"beta: expected the shape of mean {mean.shape}, got {beta.shape}")
     n, d = mean.shape[-2:]
     check_samples("mean", n)
     if d < 1:
@@ -167,8 +169,9 @@ def find_primitives(
     (then once per doubling of K: see `_select.capacity`).
     """
     method, options = method_options(method, solver, n_starts, seed)
-    mean, beta, w, k = validate_inputs(mean, beta, n_primitives, method, boundary, weights,
-                                       threshold)
+    mean, beta, w, k = validate_inputs(
+        mean, beta, n_primitives, method, boundary, weights, threshold
+    )
     n, d = mean.shape[-2:]
     batch = mean.shape[:-2]
     if 0 in batch:  # no gestures: the greedy search gives every method's empty result
@@ -223,13 +226,22 @@ def solve_flat(
         curve = curve.at[:, 1:].set(curve_k)
         per_k = nearest_samples(per_k_times, n)
         order = per_k[:, -1]
-    return _assemble(order, per_k, per_k_times, curve, solver_result, kept_start,
-                     0.0 if threshold is None else threshold, threshold is not None)
+    return _assemble(
+        order,
+        per_k,
+        per_k_times,
+        curve,
+        solver_result,
+        kept_start,
+        0.0 if threshold is None else threshold,
+        threshold is not None,
+    )
 
 
 @functools.partial(jax.jit, static_argnames="use_threshold")
-def _assemble(order, per_k, per_k_times, curve, solver_result, kept_start, threshold,
-              use_threshold) -> Primitives:
+def _assemble(
+    order, per_k, per_k_times, curve, solver_result, kept_start, threshold, use_threshold
+) -> Primitives:
     """The `Primitives` of a flat batch from every k's sets: those with `n_used`
     primitives, the first k whose E is below `threshold` (with `use_threshold`, static;
     else all K). One compiled function, not a few dozen small ones run one by one."""
@@ -250,8 +262,9 @@ def _assemble(order, per_k, per_k_times, curve, solver_result, kept_start, thres
         kept_start = jnp.where(slot[None] < n_used[:, None], kept_start, False)
         order = jnp.take_along_axis(per_k, at_n, axis=1)[:, 0]
         curve = jnp.where(jnp.arange(k + 1)[None, :] <= n_used[:, None], curve, jnp.nan)
-    times = jnp.take_along_axis(per_k_times, jnp.maximum(n_used - 1, 0)[:, None, None],
-                                axis=1)[:, 0]
+    times = jnp.take_along_axis(per_k_times, jnp.maximum(n_used - 1, 0)[:, None, None], axis=1)[
+        :, 0
+    ]
     times = jnp.where(jnp.arange(k)[None] < n_used[:, None], times, jnp.nan)
 
     return Primitives(
@@ -273,8 +286,9 @@ def _refine(mean, wbeta, per_k, n, boundary, options: Gradient, refine=refine_ti
     k = per_k.shape[1]
     cap = capacity(k)
     local, rank = _sorted_local(per_k, n, mean.dtype)
-    starts = start_times(mean, wbeta, np.asarray(local), options.n_starts, boundary,
-                         options.seed)  # (B, S, K, K)
+    starts = start_times(
+        mean, wbeta, np.asarray(local), options.n_starts, boundary, options.seed
+    )  # (B, S, K, K)
     starts = np.pad(starts, ((0, 0), (0, 0), (0, 0), (0, cap - k)), constant_values=np.nan)
     times, e, code, kept, _ = refine(mean, wbeta, starts, boundary, options)
     return _best_start(per_k, rank, times, e, code, kept)

@@ -31,7 +31,10 @@ class Progress:
     def summary(self) -> str:
         """``"2 of 6 variants done (kept in runs/x/)"``; ``"0 variants done"`` while
         `total` is unknown."""
-        count = f"{self.done} {self.unit}" if self.total is None else \
-            f"{self.done} of {self.total} {self.unit}"
+        count = (
+            f"{self.done} {self.unit}"
+            if self.total is None
+            else f"{self.done} of {self.total} {self.unit}"
+        )
         where = f" (kept in {self.kept})" if self.kept and self.done else ""
         return f"{count} done{where}"

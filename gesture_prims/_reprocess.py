@@ -137,8 +137,12 @@ def _single_recording(path: Path, cfg: Config) -> Repetitions:
 
     times, angles = _recording_angles(path)
     r = cfg.resampling
-    ds = build_dataset([Recording(path.name, "", path.name, times, angles)], n=r.n,
-                       spacing=r.spacing, **cfg.segmentation)
+    ds = build_dataset(
+        [Recording(path.name, "", path.name, times, angles)],
+        n=r.n,
+        spacing=r.spacing,
+        **cfg.segmentation,
+    )
     return reps_from_dataset_object(ds)
 
 
@@ -181,10 +185,12 @@ def reprocess(root: Path, out: Path, cfg: Config, progress: Progress | None = No
     exclude = None if inside is None else root / inside.relative_to(root.resolve())
     inputs = find_inputs(root, exclude)
     if not inputs:
-        raise InputError(f"INPUT_DIR: {root} holds no recordings, recording sets, datasets, "
-                         "MSRC-12 files, BVH files, or CSV files with a manifest.csv (columns "
-                         "file, gesture, subject, repetition: see `gesture-prims dataset "
-                         "build --help`)")
+        raise InputError(
+            f"INPUT_DIR: {root} holds no recordings, recording sets, datasets, "
+            "MSRC-12 files, BVH files, or CSV files with a manifest.csv (columns "
+            "file, gesture, subject, repetition: see `gesture-prims dataset "
+            "build --help`)"
+        )
     todo, skipped, failed, bad_files = [], [], [], []
     progress = progress or Progress("inputs")
     progress.total = len(inputs)
@@ -202,8 +208,10 @@ def reprocess(root: Path, out: Path, cfg: Config, progress: Progress | None = No
         names.add(name)
         if dest.is_symlink():  # written through, it would put outputs outside --out
             failed.append((str(path), f"its output folder {dest} is a symbolic link"))
-            _say(f"skipped {path}: its output folder {dest} is a symbolic link; refusing "
-                 "to write through it")
+            _say(
+                f"skipped {path}: its output folder {dest} is a symbolic link; refusing "
+                "to write through it"
+            )
             continue
         try:
             origin = describe_input(kind, path, exclude)
@@ -217,9 +225,11 @@ def reprocess(root: Path, out: Path, cfg: Config, progress: Progress | None = No
                 # the input's own bad units, named again: the status stays 1 on a resume
                 members = done.get("members")
                 bad_files += _name_bad(
-                    name, [(s["input"], s["reason"]) for s in done.get("skipped", [])],
+                    name,
+                    [(s["input"], s["reason"]) for s in done.get("skipped", [])],
                     members and (members["used"], members["total"], members["what"]),
-                    [(n["input"], n["note"]) for n in done.get("notes", [])])
+                    [(n["input"], n["note"]) for n in done.get("notes", [])],
+                )
                 continue
             loading = time.perf_counter()
             reps = _load(kind, path, cfg, origin)
@@ -263,7 +273,9 @@ def _analyse_group(limbs, group, cfg, failed):
         [f"{n}::{g}" for n, _, _, r in group for g in r.names],
         [x for *_, r in group for x in r.x],
         [s for *_, r in group for s in r.subjects],
-        [s for *_, r in group for s in r.sources], limbs)
+        [s for *_, r in group for s in r.sources],
+        limbs,
+    )
     start = time.perf_counter()
     try:
         analysis = analyse(merged, cfg)
@@ -277,14 +289,14 @@ def _analyse_group(limbs, group, cfg, failed):
     out, offset = [], 0
     for item in group:
         g = len(item[3].names)
-        out.append((item, _slice_analysis(analysis, offset, offset + g, item[3].names),
-                    seconds))
+        out.append((item, _slice_analysis(analysis, offset, offset + g, item[3].names), seconds))
         offset += g
     return out
 
 
-def _write_outputs(dest: Path, key: str, name: str, part, reps: Repetitions, cfg: Config,
-                   wall: dict) -> None:
+def _write_outputs(
+    dest: Path, key: str, name: str, part, reps: Repetitions, cfg: Config, wall: dict
+) -> None:
     """report.md, then results.json (with the key): results.json is the commit point, so
     a kill between the two leaves an output that the next run redoes."""
     from ._run import report_text
@@ -295,18 +307,44 @@ def _write_outputs(dest: Path, key: str, name: str, part, reps: Repetitions, cfg
     results = results_dict(part, reps, cfg, wall)
     results["input"] = name
     results["input_key"] = key
-    write_bytes_atomic(dest / "report.md",
-                       report_text(part, cfg, [], wall, "reprocess draws no figures",
-                                   reps.skipped, reps.usage(), reps.notes,
-                                   reps.origin).encode())
+    write_bytes_atomic(
+        dest / "report.md",
+        report_text(
+            part,
+            cfg,
+            [],
+            wall,
+            "reprocess draws no figures",
+            reps.skipped,
+            reps.usage(),
+            reps.notes,
+            reps.origin,
+        ).encode(),
+    )
     write_json_atomic(dest / "results.json", results)
 
 
 def _slice_analysis(a, lo: int, hi: int, names: list[str]):
     from ._pipeline import Analysis
 
-    variants = {k: {f: (v[f][lo:hi] if f in ("error_curve", "rms", "times_per_k", "n_used",
-                                             "kept_start") else v[f]) for f in v}
-                for k, v in a.variants.items()}
-    return Analysis(names, a.counts[lo:hi], a.mean[lo:hi], a.var[lo:hi],
-                    {k: b[lo:hi] for k, b in a.beta.items()}, variants, a.seconds, a.limbs)
+    variants = {
+        k: {
+            f: (
+                v[f][lo:hi]
+                if f in ("error_curve", "rms", "times_per_k", "n_used", "kept_start")
+                else v[f]
+            )
+            for f in v
+        }
+        for k, v in a.variants.items()
+    }
+    return Analysis(
+        names,
+        a.counts[lo:hi],
+        a.mean[lo:hi],
+        a.var[lo:hi],
+        {k: b[lo:hi] for k, b in a.beta.items()},
+        variants,
+        a.seconds,
+        a.limbs,
+    )

@@ -365,8 +365,10 @@ def resample_many(
     _check_options(n, spacing, boundary)
     for name, value in (("times_list", times_list), ("angles_list", angles_list)):
         if isinstance(value, str | bytes) or not hasattr(value, "__iter__"):
-            raise InputError(f"{name}: expected a sequence of arrays, one per repetition, got "
-                             f"{type(value).__name__}")
+            raise InputError(
+                f"{name}: expected a sequence of arrays, one per repetition, got "
+                f"{type(value).__name__}"
+            )
     times_list, angles_list = list(times_list), list(angles_list)
     if len(times_list) != len(angles_list):
         raise InputError(
@@ -403,8 +405,9 @@ def resample_many(
     )
     r = len(counts)
     if xp is np:  # sliced on the host: an eager slice would compile once per count
-        samples, sample_times, length = (jnp.asarray(np.asarray(a)[:r])
-                                         for a in (samples, sample_times, length))
+        samples, sample_times, length = (
+            jnp.asarray(np.asarray(a)[:r]) for a in (samples, sample_times, length)
+        )
     else:
         samples, sample_times, length = samples[:r], sample_times[:r], length[:r]
     if spacing == "arclength" and not is_traced(length):

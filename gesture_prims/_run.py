@@ -1,15 +1,15 @@
 """`gesture-prims run`: one config through the whole chain into an output folder.
 
-    OUT/config.toml    the resolved config (every key)
-    OUT/results.json   per gesture and variant: error curve, RMS error, primitive times;
-                       provenance and wall times
-    OUT/figures/       the paper's Figs. 7, 5-6 and 2, and per gesture its primitives
-                       as poses (poses_<gesture>.png), with matplotlib
-    OUT/report.md      tables and what the figures show
-    OUT/data/          the simulated dataset's recordings (simulated source only)
-    OUT/.checkpoints/run/  each (variant, gesture)'s primitives as soon as placed, keyed
-                       by what they were made from: a run killed, or rerun after an
-                       input was fixed, places only what it lacks
+OUT/config.toml    the resolved config (every key)
+OUT/results.json   per gesture and variant: error curve, RMS error, primitive times;
+                   provenance and wall times
+OUT/figures/       the paper's Figs. 7, 5-6 and 2, and per gesture its primitives
+                   as poses (poses_<gesture>.png), with matplotlib
+OUT/report.md      tables and what the figures show
+OUT/data/          the simulated dataset's recordings (simulated source only)
+OUT/.checkpoints/run/  each (variant, gesture)'s primitives as soon as placed, keyed
+                   by what they were made from: a run killed, or rerun after an
+                   input was fixed, places only what it lacks
 """
 
 import time
@@ -38,8 +38,11 @@ from ._pipeline import (
 def _comparison_table(analysis: Analysis, density: str) -> list[str]:
     """Greedy, local, gradient and exhaustive E, median over gestures, with the median
     gap to the exhaustive optimum where it exists."""
-    methods = [m for m in ("greedy", "local", "gradient", "exhaustive")
-               if f"{m}/{density}" in analysis.variants]
+    methods = [
+        m
+        for m in ("greedy", "local", "gradient", "exhaustive")
+        if f"{m}/{density}" in analysis.variants
+    ]
     if not methods:
         return []
     opt = analysis.variants.get(f"exhaustive/{density}")
@@ -61,12 +64,14 @@ def _comparison_table(analysis: Analysis, density: str) -> list[str]:
     return lines
 
 
-RISING_WHY = ("Why an error curve can rise with k: the greedy and local sets for k and "
-              "k + 1 are not nested optima (each adds to or moves the previous set), and a "
-              "spline through more knots is not always closer; the curve is kept as "
-              "computed (E, or RMS error, with exactly k primitives) and the row or value "
-              "'best with at most k' is its running minimum over k' <= k, with the k' it "
-              "comes from.")
+RISING_WHY = (
+    "Why an error curve can rise with k: the greedy and local sets for k and "
+    "k + 1 are not nested optima (each adds to or moves the previous set), and a "
+    "spline through more knots is not always closer; the curve is kept as "
+    "computed (E, or RMS error, with exactly k primitives) and the row or value "
+    "'best with at most k' is its running minimum over k' <= k, with the k' it "
+    "comes from."
+)
 
 
 def mean_rms(v: dict) -> np.ndarray:
@@ -84,8 +89,11 @@ def rises_with_k(curve, rtol: float = 1e-9) -> list[int]:
     """The k >= 1 of `curve` `(K+1,)` (k = 0..K) where the error at k + 1 exceeds the
     error at k by more than `rtol` (relative): where the curve rises."""
     c = np.asarray(curve, dtype=float)
-    return [k for k in range(1, c.shape[0] - 1)
-            if np.isfinite(c[k]) and np.isfinite(c[k + 1]) and c[k + 1] > c[k] * (1 + rtol)]
+    return [
+        k
+        for k in range(1, c.shape[0] - 1)
+        if np.isfinite(c[k]) and np.isfinite(c[k + 1]) and c[k + 1] > c[k] * (1 + rtol)
+    ]
 
 
 def rising_sentence(name: str, measure: str, curve, rises: list[int], fmt: str) -> str:
@@ -93,15 +101,25 @@ def rising_sentence(name: str, measure: str, curve, rises: list[int], fmt: str) 
     k of `rises_with_k`), with the values (formatted with `fmt`, as in the table) and the
     best with at most k + 1 primitives."""
     best, k_from = running_best(curve)
-    parts = [f"from k = {k} to {k + 1} ({curve[k]:{fmt}} -> {curve[k + 1]:{fmt}}; the best "
-             f"with at most {k + 1} is {best[k + 1]:{fmt}}, from k' = {k_from[k + 1]})"
-             for k in rises]
+    parts = [
+        f"from k = {k} to {k + 1} ({curve[k]:{fmt}} -> {curve[k + 1]:{fmt}}; the best "
+        f"with at most {k + 1} is {best[k + 1]:{fmt}}, from k' = {k_from[k + 1]})"
+        for k in rises
+    ]
     return f"- {name}: the {measure} rises with k " + ", ".join(parts) + "."
 
 
-def report_text(analysis: Analysis, cfg: Config, figures: list[Path], wall: dict,
-                note: str = "", skipped=(), usage: str = "", notes=(),
-                origin: dict | None = None) -> str:
+def report_text(
+    analysis: Analysis,
+    cfg: Config,
+    figures: list[Path],
+    wall: dict,
+    note: str = "",
+    skipped=(),
+    usage: str = "",
+    notes=(),
+    origin: dict | None = None,
+) -> str:
     """report.md: the tables, the figures and what they show, the inputs skipped
     (`skipped`: `(path, reason)` pairs; `usage`: how many of an input's recordings or
     files were used, e.g. "2 of 3 recordings used"), the `notes` (`(path, note)`: used
@@ -112,50 +130,65 @@ def report_text(analysis: Analysis, cfg: Config, figures: list[Path], wall: dict
     running minimum over k' <= k, `running_best`)."""
     n = analysis.mean.shape[1]
     lines = [
-        "# gesture-prims run", "",
+        "# gesture-prims run",
+        "",
         f"{provenance_line(cfg, origin)}; {len(analysis.names)} gestures, "
         f"{sum(analysis.counts)} repetitions, N = {n}; "
-        f"limbs {', '.join(analysis.limbs)} (D = {analysis.mean.shape[-1]}).", "",
+        f"limbs {', '.join(analysis.limbs)} (D = {analysis.mean.shape[-1]}).",
+        "",
         "Measures: `E` is the paper's criterion summed over the samples (density-weighted, "
         "so its scale differs between density kinds); the comparable measure across all "
         "variants, used in Fig. 7, is the RMS reconstruction error in degrees "
-        "(mean minus spline over samples and angles).", "",
-        "## RMS reconstruction error (degrees), mean over gestures", "",
+        "(mean minus spline over samples and angles).",
+        "",
+        "## RMS reconstruction error (degrees), mean over gestures",
+        "",
     ]
     ks = [k for k in (1, 2, 4, 6, 8, 10) if k <= cfg.primitives.k_max]
     # the k at which a curve rises are shown too
-    ks = sorted(set(ks) | {k + 1 for v in analysis.variants.values()
-                           for k in rises_with_k(mean_rms(v))})
-    lines += ["| variant | " + " | ".join(f"k={k}" for k in ks)
-              + " | compile s | run s | seconds |", "|---" * (len(ks) + 4) + "|"]
+    ks = sorted(
+        set(ks) | {k + 1 for v in analysis.variants.values() for k in rises_with_k(mean_rms(v))}
+    )
+    lines += [
+        "| variant | " + " | ".join(f"k={k}" for k in ks) + " | compile s | run s | seconds |",
+        "|---" * (len(ks) + 4) + "|",
+    ]
     rising = []
     for name, v in analysis.variants.items():
         rms = mean_rms(v)
         cells = [f"{rms[k]:.3g}" if k < rms.shape[0] else "-" for k in ks]
         compile_s, run_s = timing(v)
-        lines.append(f"| {name} | " + " | ".join(cells)
-                     + f" | {compile_s:.2f} | {run_s:.2f} | {v['seconds']:.2f} |")
+        lines.append(
+            f"| {name} | "
+            + " | ".join(cells)
+            + f" | {compile_s:.2f} | {run_s:.2f} | {v['seconds']:.2f} |"
+        )
         rises = rises_with_k(rms)
         if rises:
             best, k_from = running_best(rms)
-            cells = [f"{best[k]:.3g} (k'={k_from[k]})" if k < rms.shape[0] else "-"
-                     for k in ks]
-            lines.append(f"| {name}, best with at most k | " + " | ".join(cells)
-                         + " | | | |")
+            cells = [f"{best[k]:.3g} (k'={k_from[k]})" if k < rms.shape[0] else "-" for k in ks]
+            lines.append(f"| {name}, best with at most k | " + " | ".join(cells) + " | | | |")
             rising.append(rising_sentence(name, "mean RMS error", rms, rises, ".3g"))
-    lines += ["", "Seconds per variant: compile is the tracing and XLA compilation met while "
-              "placing (the first call of each shape in this process, or a load from the "
-              "compilation cache), run the rest; they sum to seconds. Gestures kept from "
-              "checkpoints cost nothing."]
+    lines += [
+        "",
+        "Seconds per variant: compile is the tracing and XLA compilation met while "
+        "placing (the first call of each shape in this process, or a load from the "
+        "compilation cache), run the rest; they sum to seconds. Gestures kept from "
+        "checkpoints cost nothing.",
+    ]
     if rising:
         lines += [""] + rising + ["", RISING_WHY]
     why_said = bool(rising)
     for density in cfg.primitives.densities:
         table = _comparison_table(analysis, density)
         if table:
-            lines += ["", f"## Placement methods compared (E, density {density})", "",
-                      "Median over gestures; in brackets the median gap to the exhaustive "
-                      "optimum.", ""] + table
+            lines += [
+                "",
+                f"## Placement methods compared (E, density {density})",
+                "",
+                "Median over gestures; in brackets the median gap to the exhaustive optimum.",
+                "",
+            ] + table
             rising = []
             for m in ("greedy", "local", "gradient", "exhaustive"):
                 v = analysis.variants.get(f"{m}/{density}")
@@ -187,8 +220,9 @@ def report_text(analysis: Analysis, cfg: Config, figures: list[Path], wall: dict
     return "\n".join(lines)
 
 
-def run_experiment(cfg: Config, out: Path,
-                   progress: Callable[[str, float], None] | None = None) -> dict:
+def run_experiment(
+    cfg: Config, out: Path, progress: Callable[[str, float], None] | None = None
+) -> dict:
     """Run `cfg` into `out` (created); returns the results.json content.
 
     Recordings, files and gestures that could not be used are in its ``skipped`` (and
@@ -210,8 +244,9 @@ def run_experiment(cfg: Config, out: Path,
     if progress is not None:
         progress("data", wall["data"])
     t1 = time.perf_counter()
-    analysis = analyse(reps, cfg, progress=progress,
-                       checkpoints=Checkpoints(out / ".checkpoints" / "run"))
+    analysis = analyse(
+        reps, cfg, progress=progress, checkpoints=Checkpoints(out / ".checkpoints" / "run")
+    )
     wall["analysis"] = time.perf_counter() - t1
     figures, note = [], ""
     if cfg.output.figures:
@@ -227,9 +262,12 @@ def run_experiment(cfg: Config, out: Path,
             progress("figures", wall["figures"])
     wall["total"] = time.perf_counter() - t0
     results = results_dict(analysis, reps, cfg, wall)
-    write_bytes_atomic(out / "report.md", report_text(analysis, cfg, figures, wall, note,
-                                                      reps.skipped, reps.usage(),
-                                                      reps.notes, reps.origin).encode())
+    write_bytes_atomic(
+        out / "report.md",
+        report_text(
+            analysis, cfg, figures, wall, note, reps.skipped, reps.usage(), reps.notes, reps.origin
+        ).encode(),
+    )
     write_bytes_atomic(out / "config.toml", config_to_toml(cfg).encode())
     write_json_atomic(out / "results.json", results)
     return results

@@ -252,8 +252,9 @@ class SegmentParams:
             raise InputError(f"smooth_s: expected a width > 0 seconds, got {self.smooth_s}")
         for name in ("noise_quantile", "activity_quantile"):
             if getattr(self, name) > 1:
-                raise InputError(f"{name}: expected a quantile in [0, 1], got "
-                                 f"{getattr(self, name)}")
+                raise InputError(
+                    f"{name}: expected a quantile in [0, 1], got {getattr(self, name)}"
+                )
 
 
 @dataclasses.dataclass(frozen=True)
@@ -406,18 +407,19 @@ def _signals(times: np.ndarray, angles: np.ndarray, p: SegmentParams) -> Segment
     n_limbs = angles.shape[1] // 4
     dt = float(np.median(np.diff(times)))
     smoothed, velocity = smooth_derivative(
-        times, _running_median(angles, _odd_frames(p.despike_s, dt)), p.smooth_s)
+        times, _running_median(angles, _odd_frames(p.despike_s, dt)), p.smooth_s
+    )
     limb_speed = _limb_speed(smoothed, velocity, p)
     sm = smoothed.reshape(t, n_limbs, 4)
     upper = swing_matrix(sm[:, :, 0], sm[:, :, 1])[..., 0]  # (T, L, 3) unit, torso frame
     rest = np.stack([_rest_frames(sm[:, k], limb_speed[:, k], p) for k in range(n_limbs)], -1)
     # step 5 looks at the sustained motion: angles and speed median-filtered over sustain_s
     sustain = _odd_frames(p.sustain_s, dt)
-    steady, steady_velocity = smooth_derivative(
-        times, _running_median(angles, sustain), p.smooth_s)
+    steady, steady_velocity = smooth_derivative(times, _running_median(angles, sustain), p.smooth_s)
     sustained = _running_median(_limb_speed(steady, steady_velocity, p), sustain)
-    return _rest_signals(smoothed, velocity, limb_speed, upper, rest, p,
-                         sustained=sustained, sustain=sustain)
+    return _rest_signals(
+        smoothed, velocity, limb_speed, upper, rest, p, sustained=sustained, sustain=sustain
+    )
 
 
 def _odd_frames(seconds: float, dt: float) -> int:
@@ -448,8 +450,17 @@ def _rest_frames(sm: np.ndarray, speed: np.ndarray, p: SegmentParams) -> np.ndar
     return still & (sm[:, 0] <= lowest + p.rest_band)
 
 
-def _rest_signals(smoothed, velocity, limb_speed, upper, rest, p: SegmentParams,
-                  moving=None, sustained=None, sustain: int = 1) -> SegmentSignals:
+def _rest_signals(
+    smoothed,
+    velocity,
+    limb_speed,
+    upper,
+    rest,
+    p: SegmentParams,
+    moving=None,
+    sustained=None,
+    sustain: int = 1,
+) -> SegmentSignals:
     """Steps 3-6 from the limbs' rest frames `rest` `(T, L)`: each limb's rest pose and
     rest distance, the limbs that move (unless `moving` gives them), the combination.
     `sustained`: `(T, L)` the limbs' sustained speeds for the activity (None: their
@@ -468,18 +479,32 @@ def _rest_signals(smoothed, velocity, limb_speed, upper, rest, p: SegmentParams,
         dist[:, k] = np.hypot(d_u[:, k], p.flexion_weight * (sm[:, k, 3] - rest_flex))
         rest_pose[k] = (np.median(sm[r, k, 0]), np.median(sm[r, k, 1]), rest_flex)
     noise = np.quantile(limb_speed, p.noise_quantile, axis=0)
-    activity = np.quantile(limb_speed if sustained is None else sustained,
-                           p.activity_quantile, axis=0)
+    activity = np.quantile(
+        limb_speed if sustained is None else sustained, p.activity_quantile, axis=0
+    )
     reach = np.quantile(_running_median(dist, sustain), p.activity_quantile, axis=0)
     if moving is None:
-        moving = ((activity >= p.start_speed) & (activity >= p.min_activity_ratio * noise)
-                  & (reach >= p.limb_excursion)) | (n_limbs == 1)
+        moving = (
+            (activity >= p.start_speed)
+            & (activity >= p.min_activity_ratio * noise)
+            & (reach >= p.limb_excursion)
+        ) | (n_limbs == 1)
     return SegmentSignals(
-        smoothed=smoothed, velocity=velocity, limb_speed=limb_speed, upper=upper,
-        rest_frames=rest, rest_pose=rest_pose, upper_distance=d_u, limb_distance=dist,
-        noise=noise, activity=activity, reach=reach, moving=moving,
+        smoothed=smoothed,
+        velocity=velocity,
+        limb_speed=limb_speed,
+        upper=upper,
+        rest_frames=rest,
+        rest_pose=rest_pose,
+        upper_distance=d_u,
+        limb_distance=dist,
+        noise=noise,
+        activity=activity,
+        reach=reach,
+        moving=moving,
         speed=limb_speed[:, moving].max(axis=1, initial=0.0),
-        rest_distance=dist[:, moving].max(axis=1, initial=0.0))
+        rest_distance=dist[:, moving].max(axis=1, initial=0.0),
+    )
 
 
 def _local_signals(sig: SegmentSignals, s: int, e: int, p: SegmentParams):
@@ -492,9 +517,15 @@ def _local_signals(sig: SegmentSignals, s: int, e: int, p: SegmentParams):
     rest = away & (speed <= np.quantile(speed[away], 0.2))
     if np.median(speed[rest]) > p.local_rest_speed:
         return None
-    return _rest_signals(sig.smoothed[s:e], sig.velocity[s:e], sig.limb_speed[s:e],
-                         sig.upper[s:e], np.repeat(rest[:, None], sig.moving.size, 1), p,
-                         moving=sig.moving)
+    return _rest_signals(
+        sig.smoothed[s:e],
+        sig.velocity[s:e],
+        sig.limb_speed[s:e],
+        sig.upper[s:e],
+        np.repeat(rest[:, None], sig.moving.size, 1),
+        p,
+        moving=sig.moving,
+    )
 
 
 def _motion_runs(times, speed, dist, p: SegmentParams) -> list[tuple[int, int]]:
@@ -504,8 +535,11 @@ def _motion_runs(times, speed, dist, p: SegmentParams) -> list[tuple[int, int]]:
     for a, b in _runs(~fast):  # dips shorter than min_rest_s do not stop a run
         if 0 < a and b < t and times[b] - times[a - 1] < p.min_rest_s:
             fast[a:b] = True
-    return [(int(a), int(b)) for a, b in _runs(fast)
-            if np.any(speed[a:b] > p.start_speed) and dist[a:b].max() >= p.min_excursion]
+    return [
+        (int(a), int(b))
+        for a, b in _runs(fast)
+        if np.any(speed[a:b] > p.start_speed) and dist[a:b].max() >= p.min_excursion
+    ]
 
 
 def _near_rest(runs, dist, p: SegmentParams) -> float:
@@ -530,8 +564,12 @@ def _merge(runs, times, dist, p: SegmentParams, near: float) -> list[tuple[int, 
 
 
 def _split_valleys(
-    seg: tuple[int, int], dist: np.ndarray, speed: np.ndarray, times: np.ndarray,
-    p: SegmentParams, near: float,
+    seg: tuple[int, int],
+    dist: np.ndarray,
+    speed: np.ndarray,
+    times: np.ndarray,
+    p: SegmentParams,
+    near: float,
 ) -> list[tuple[int, int]]:
     """Step 10: split `[s, e)` at the deepest clear valley of `dist`, recursively.
 
@@ -567,15 +605,16 @@ def _split_valleys(
         lo -= 1
     while hi < d.size and d[hi] <= level:
         hi += 1
-    slowest = s + lo + int(np.argmin(speed[s + lo:s + hi]))
+    slowest = s + lo + int(np.argmin(speed[s + lo : s + hi]))
     a, b = slowest, slowest + 1  # the slow part of the valley around its slowest frame
     while a > s + lo and speed[a - 1] < p.start_speed:
         a -= 1
     while b < s + hi and speed[b] < p.start_speed:
         b += 1
     k = min(max((a + b) // 2, s + 2), e - 2)
-    return (_split_valleys((s, k), dist, speed, times, p, near)
-            + _split_valleys((k, e), dist, speed, times, p, near))
+    return _split_valleys((s, k), dist, speed, times, p, near) + _split_valleys(
+        (k, e), dist, speed, times, p, near
+    )
 
 
 def _find(times: np.ndarray, sig: SegmentSignals, p: SegmentParams, top: bool):
@@ -588,16 +627,29 @@ def _find(times: np.ndarray, sig: SegmentSignals, p: SegmentParams, top: bool):
     t = times.shape[0]
     runs = _motion_runs(times, speed, dist, p)
     near = _near_rest(runs, dist, p)
-    pieces = [piece for seg in _merge(runs, times, dist, p, near)
-              for piece in _split_valleys(seg, dist, speed, times, p, near)]
+    pieces = [
+        piece
+        for seg in _merge(runs, times, dist, p, near)
+        for piece in _split_valleys(seg, dist, speed, times, p, near)
+    ]
     out: list[tuple[int, int]] = []
     for s, e in pieces:
         if top and times[e - 1] - times[s] > p.max_gesture_s:
             local = _local_signals(sig, s, e, p)
-            inner = [] if local is None else _find(
-                times[s:e], local, dataclasses.replace(
-                    p, min_excursion=p.local_scale * p.min_excursion,
-                    rest_distance=p.local_scale * p.rest_distance), top=False)
+            inner = (
+                []
+                if local is None
+                else _find(
+                    times[s:e],
+                    local,
+                    dataclasses.replace(
+                        p,
+                        min_excursion=p.local_scale * p.min_excursion,
+                        rest_distance=p.local_scale * p.rest_distance,
+                    ),
+                    top=False,
+                )
+            )
             if len(inner) > 1:
                 out.extend((a + s, b + s) for a, b in inner)
                 continue
@@ -611,8 +663,7 @@ def _find(times: np.ndarray, sig: SegmentSignals, p: SegmentParams, top: bool):
         out.append((s, e))
     if top and len(out) >= 3 and p.min_relative_excursion > 0:
         peaks = np.array([dist[s:e].max() for s, e in out])
-        keep = (peaks >= p.clear_excursion) | (
-            peaks >= p.min_relative_excursion * np.median(peaks))
+        keep = (peaks >= p.clear_excursion) | (peaks >= p.min_relative_excursion * np.median(peaks))
         out = [seg for seg, k in zip(out, keep, strict=True) if k]
     return out
 
@@ -630,9 +681,7 @@ def _pad(segs: list[tuple[int, int]], times: np.ndarray, pad_s: float):
     return out
 
 
-def segment_gestures(
-    times, angles, params: SegmentParams | None = None, **overrides
-) -> np.ndarray:
+def segment_gestures(times, angles, params: SegmentParams | None = None, **overrides) -> np.ndarray:
     """Find the gestures in a continuous recording of one limb or several.
 
     **Arguments:**
@@ -705,7 +754,9 @@ def split_repetitions(
     x = resample_many(
         [times[a:b] for a, b in segments],
         [angles[a:b] for a, b in segments],
-        n=n, spacing=spacing, boundary=boundary,
+        n=n,
+        spacing=spacing,
+        boundary=boundary,
     )
     return np.asarray(x), segments
 
@@ -750,5 +801,3 @@ def segment_overlap(found, truth) -> np.ndarray:
     union = size_t[:, None] + size_f[None, :] - inter
     iou = np.where(union > 0, inter / np.where(union > 0, union, 1), 0.0)
     return iou.max(axis=1)
-
-

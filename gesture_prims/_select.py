@@ -78,8 +78,6 @@ GESTURES_PER_SLOT = 8
 UNROLL = 1
 
 
-
-
 def local_tolerance(e: Float[Array, "..."], scale: Float[Array, "..."]) -> Float[Array, "..."]:
     """How much a move of the local search must lower E to be taken (DESIGN.md: "by more
     than rounding"): `rtol * E + 256 eps^2 * S`, with `S = sum_ij w_i beta_ij m_ij^2`
@@ -142,25 +140,47 @@ def _spline_on_grid(mean, wbeta, knots, n_knots, boundary):
     grid = sample_grid(n_samples, mean.dtype)
     x, y = pad_knots(grid[knots], mean[knots], n)
     inp = system_inputs(x, y, n)
-    lower, diag, upper, rhs = system_rows(jnp.arange(m), inp["h_prev"], inp["h_next"],
-                                          inp["s_prev"], inp["s_next"], n, inp["ends"],
-                                          boundary)
+    lower, diag, upper, rhs = system_rows(
+        jnp.arange(m),
+        inp["h_prev"],
+        inp["h_next"],
+        inp["s_prev"],
+        inp["s_next"],
+        n,
+        inp["ends"],
+        boundary,
+    )
     z = tridiagonal_solve(lower, diag, upper, rhs, unroll=UNROLL)
     mom = moments_from_solution(z, x, n, boundary)
     slot = jnp.arange(m)
     inner = (slot >= 1) & (slot <= n - 2)
     sample = jnp.arange(n_samples)
     # knots major, samples minor: the count over knots vectorises over samples
-    piece = jnp.sum((knots[:, None] <= sample[None, :]) & inner[:, None], axis=0,
-                    dtype=jnp.int32)  # (N,)
+    piece = jnp.sum(
+        (knots[:, None] <= sample[None, :]) & inner[:, None], axis=0, dtype=jnp.int32
+    )  # (N,)
     dx = grid - x[piece]
     dxc = dx[:, None]
     coef = jnp.stack(piece_polynomials(x, y, mom), axis=1)[piece]  # (N, 4, D): one gather
     recon = coef[:, 0] + dxc * (coef[:, 1] + dxc * (coef[:, 2] + dxc * coef[:, 3]))
     lam = criterion_values(mean, recon, wbeta)
-    return dict(x=x, y=y, h=inp["h"], h_prev=inp["h_prev"], h_next=inp["h_next"],
-                s_prev=inp["s_prev"], s_next=inp["s_next"], lower=lower, diag=diag,
-                upper=upper, z=z, mom=mom, piece=piece, dx=dx, lam=lam)
+    return dict(
+        x=x,
+        y=y,
+        h=inp["h"],
+        h_prev=inp["h_prev"],
+        h_next=inp["h_next"],
+        s_prev=inp["s_prev"],
+        s_next=inp["s_next"],
+        lower=lower,
+        diag=diag,
+        upper=upper,
+        z=z,
+        mom=mom,
+        piece=piece,
+        dx=dx,
+        lam=lam,
+    )
 
 
 def _select_one(
@@ -195,9 +215,7 @@ def _select_one(
         curve = curve.at[i + 1].set(lam.sum())
         return knots, order, per_k, curve, lam
 
-    _, order, per_k, curve, _ = jax.lax.fori_loop(
-        0, k, body, (knots, order, per_k, curve, lam)
-    )
+    _, order, per_k, curve, _ = jax.lax.fori_loop(0, k, body, (knots, order, per_k, curve, lam))
     return order, per_k, curve
 
 
@@ -226,8 +244,9 @@ def _inv3(a: Float[Array, "3 3"]) -> Float[Array, "3 3"]:
     c21 = a[0, 2] * a[1, 0] - a[0, 0] * a[1, 2]
     c22 = a[0, 0] * a[1, 1] - a[0, 1] * a[1, 0]
     det = a[0, 0] * c00 + a[0, 1] * c01 + a[0, 2] * c02
-    adj = jnp.stack([jnp.stack([c00, c10, c20]), jnp.stack([c01, c11, c21]),
-                     jnp.stack([c02, c12, c22])])
+    adj = jnp.stack(
+        [jnp.stack([c00, c10, c20]), jnp.stack([c01, c11, c21]), jnp.stack([c02, c12, c22])]
+    )
     return adj / det
 
 
@@ -273,8 +292,9 @@ def _step_one(
 
     slot = jnp.arange(m)
     sp = _spline_on_grid(mean, wbeta, knots, n, boundary)
-    x, y, h, mom, z, piece, dx, lam = (sp[key] for key in (
-        "x", "y", "h", "mom", "z", "piece", "dx", "lam"))
+    x, y, h, mom, z, piece, dx, lam = (
+        sp[key] for key in ("x", "y", "h", "mom", "z", "piece", "dx", "lam")
+    )
     lower, diag, upper = sp["lower"], sp["diag"], sp["upper"]
     h_prev, h_next, s_prev, s_next = sp["h_prev"], sp["h_next"], sp["s_prev"], sp["s_next"]
     e = lam.sum()
@@ -289,8 +309,12 @@ def _step_one(
     sel = (piece[None, :] == dirty[:, None]).astype(dtype)  # (2, N)
     wm = wbeta * mean
     fresh = jnp.concatenate(
-        [jnp.einsum("fn,in,nd->fid", prods, sel, wbeta),
-         jnp.einsum("fn,in,nd->fid", funcs, sel, wm)], axis=0)  # (14, 2, D)
+        [
+            jnp.einsum("fn,in,nd->fid", prods, sel, wbeta),
+            jnp.einsum("fn,in,nd->fid", funcs, sel, wm),
+        ],
+        axis=0,
+    )  # (14, 2, D)
     pid = jnp.arange(m - 1)[None, :, None]
     sums = jnp.where(pid == dirty[0], fresh[:, :1], jnp.where(pid == dirty[1], fresh[:, 1:], sums))
     # weighted residual times each basis function: sum w beta (m - c) phi, with c in moment
@@ -303,9 +327,15 @@ def _step_one(
         "a": (sums[_VA], sums[_UA], sums[_AA], sums[_AB]),
         "b": (sums[_VB], sums[_UB], sums[_AB], sums[_BB]),
     }
-    res = {f: sums[i] - (yl * g[0] + yr * g[1] + ml * g[2] + mr * g[3])
-           for f, i, g in (("v", _MV, gram["v"]), ("u", _MU, gram["u"]),
-                           ("a", _MA, gram["a"]), ("b", _MB, gram["b"]))}
+    res = {
+        f: sums[i] - (yl * g[0] + yr * g[1] + ml * g[2] + mr * g[3])
+        for f, i, g in (
+            ("v", _MV, gram["v"]),
+            ("u", _MU, gram["u"]),
+            ("a", _MA, gram["a"]),
+            ("b", _MB, gram["b"]),
+        )
+    }
 
     # candidates: rank r = 1..cap, step -1, +1; the move changes the spacings h_{r-1},
     # h_r and rows r-1..r+1 of the moment system
@@ -335,8 +365,9 @@ def _step_one(
         return jnp.where(i <= m - 2, spacing(i), 1.0)
 
     i_end = jnp.maximum(n - 2, 0)
-    ends = tuple(e[:, None] for e in (spacing(0), spacing(1), spacing_prev(i_end),
-                                       spacing_next(i_end)))
+    ends = tuple(
+        e[:, None] for e in (spacing(0), spacing(1), spacing_prev(i_end), spacing_next(i_end))
+    )
     lc, dc, uc, rc = system_rows(rows, hp3, hn3, sp3, sn3, n, ends, boundary)  # (C, 3)
 
     # moments of every candidate: T' = T + U W with W the changed rows r-1..r+1 (Woodbury)
@@ -344,14 +375,21 @@ def _step_one(
     near = jnp.clip(rank[:, None] - 2 + jnp.arange(5)[None, :], 0, m - 1)  # rows r-2..r+2
     tblock = tinv[near[:, :, None], rows[:, None, :]]  # (C, 5, 3)
     dl, dd, du = lc - lower[rows], dc - diag[rows], uc - upper[rows]  # (C, 3)
-    wy = (dl[:, :, None] * tblock[:, 0:3] + dd[:, :, None] * tblock[:, 1:4]
-          + du[:, :, None] * tblock[:, 2:5])
+    wy = (
+        dl[:, :, None] * tblock[:, 0:3]
+        + dd[:, :, None] * tblock[:, 1:4]
+        + du[:, :, None] * tblock[:, 2:5]
+    )
     zn = z[near]  # (C, 5, D)
-    z3 = rc - (lc[:, :, None] * zn[:, 0:3] + dc[:, :, None] * zn[:, 1:4]
-               + uc[:, :, None] * zn[:, 2:5])
+    z3 = rc - (
+        lc[:, :, None] * zn[:, 0:3] + dc[:, :, None] * zn[:, 1:4] + uc[:, :, None] * zn[:, 2:5]
+    )
     inv = jax.vmap(_inv3)(jnp.eye(3, dtype=dtype) + wy)  # (C, 3, 3)
-    w3 = (inv[:, :, 0, None] * z3[:, None, 0] + inv[:, :, 1, None] * z3[:, None, 1]
-          + inv[:, :, 2, None] * z3[:, None, 2])  # (C, 3, D)
+    w3 = (
+        inv[:, :, 0, None] * z3[:, None, 0]
+        + inv[:, :, 1, None] * z3[:, None, 1]
+        + inv[:, :, 2, None] * z3[:, None, 2]
+    )  # (C, 3, D)
     # the change of the solution, knots x angles x candidates (candidates minor: the sums
     # over pieces and angles below then vectorise over candidates)
     dm = sum(tinv[:, rows[:, j]][:, None, :] * w3[:, j].T[None] for j in range(3))  # (M, D, C)
@@ -359,8 +397,14 @@ def _step_one(
     if boundary == "not-a-knot":
         i = jnp.maximum(n - 2, 1)
         zr = lambda r: z[r] + dm[r].T  # noqa: E731
-        m0, m_last = end_moments(zr(1), zr(2), zr(i), zr(i - 1), *(
-            e[:, None] for e in (spacing(0), spacing(1), spacing_prev(i), spacing_next(i))), n)
+        m0, m_last = end_moments(
+            zr(1),
+            zr(2),
+            zr(i),
+            zr(i - 1),
+            *(e[:, None] for e in (spacing(0), spacing(1), spacing_prev(i), spacing_next(i))),
+            n,
+        )
         dm = dm.at[0].set((m0 - mom[0]).T)
         dm = jnp.where((slot == n - 1)[:, None, None], (m_last - mom[n - 1]).T[None], dm)
 
@@ -383,7 +427,8 @@ def _step_one(
     i1, i2 = rank - 1, rank
     d_far = d_far - _unrolled_sum(
         far(fa[i1], fab[i1], fb[i1], ra[i1], rb[i1], da, dp)
-        + far(fa[i2], fab[i2], fb[i2], ra[i2], rb[i2], dp, db))
+        + far(fa[i2], fab[i2], fb[i2], ra[i2], rb[i2], dp, db)
+    )
 
     # the two pieces next to the moved knot p -> q: old pieces [a, p] and [p, b]
     oa, op, ob = mom[rank - 1], mom[rank], mom[rank + 1]
@@ -393,14 +438,16 @@ def _step_one(
     # new left piece [a, q] and its second derivative, at t_p
     s1 = h1 / k1
     o1 = 1.0 - s1
-    c_left = ma * o1 + mq * s1 + k1 * k1 / 6.0 * (na * (o1 * o1 * o1 - o1)
-                                                  + np_ * (s1 * s1 * s1 - s1))
+    c_left = (
+        ma * o1 + mq * s1 + k1 * k1 / 6.0 * (na * (o1 * o1 * o1 - o1) + np_ * (s1 * s1 * s1 - s1))
+    )
     cpp_left = na * o1 + np_ * s1
     # new right piece [q, b] at t_p
     s2 = (tp - tq)[:, None] / k2
     o2 = 1.0 - s2
-    c_right = mq * o2 + mb * s2 + k2 * k2 / 6.0 * (np_ * (o2 * o2 * o2 - o2)
-                                                   + nb * (s2 * s2 * s2 - s2))
+    c_right = (
+        mq * o2 + mb * s2 + k2 * k2 / 6.0 * (np_ * (o2 * o2 * o2 - o2) + nb * (s2 * s2 * s2 - s2))
+    )
     cpp_right = np_ * o2 + nb * s2
     # change on old piece [a, p] in the basis (u, a, b), on [p, b] in (1 - u, a, b)
     be1 = c_left - mp
@@ -413,12 +460,20 @@ def _step_one(
     f2 = sums[:, rank]
     r1 = {f: arr[rank - 1] for f, arr in res.items()}
     r2 = {f: arr[rank] for f, arr in res.items()}
-    q1 = (f1[_UU] * be1 * be1 + f1[_AA] * ga1 * ga1 + f1[_BB] * et1 * et1
-          + 2.0 * (f1[_UA] * be1 * ga1 + f1[_UB] * be1 * et1 + f1[_AB] * ga1 * et1)
-          - 2.0 * (r1["u"] * be1 + r1["a"] * ga1 + r1["b"] * et1))
-    q2 = (f2[_VV] * al2 * al2 + f2[_AA] * ga2 * ga2 + f2[_BB] * et2 * et2
-          + 2.0 * (f2[_VA] * al2 * ga2 + f2[_VB] * al2 * et2 + f2[_AB] * ga2 * et2)
-          - 2.0 * (r2["v"] * al2 + r2["a"] * ga2 + r2["b"] * et2))
+    q1 = (
+        f1[_UU] * be1 * be1
+        + f1[_AA] * ga1 * ga1
+        + f1[_BB] * et1 * et1
+        + 2.0 * (f1[_UA] * be1 * ga1 + f1[_UB] * be1 * et1 + f1[_AB] * ga1 * et1)
+        - 2.0 * (r1["u"] * be1 + r1["a"] * ga1 + r1["b"] * et1)
+    )
+    q2 = (
+        f2[_VV] * al2 * al2
+        + f2[_AA] * ga2 * ga2
+        + f2[_BB] * et2 * et2
+        + 2.0 * (f2[_VA] * al2 * ga2 + f2[_VB] * al2 * et2 + f2[_AB] * ga2 * et2)
+        - 2.0 * (r2["v"] * al2 + r2["a"] * ga2 + r2["b"] * et2)
+    )
     # a +1 move leaves sample p on the new left piece, not on [q, b]
     fix = jnp.where((step == 1)[:, None], wbeta[p] * (be1 * be1 - al2 * al2), 0.0)
     errs = e + d_far + _unrolled_sum(q1 + q2 + fix)
@@ -468,8 +523,10 @@ def _queue(
             )
         else:
             lane = {key: start[key][index] for key in _STATE}
-            lane.update(dirty=jnp.full((count, 2), -1, jnp.int32),  # the sums are current
-                        resume=jnp.ones(count, bool))
+            lane.update(
+                dirty=jnp.full((count, 2), -1, jnp.int32),  # the sums are current
+                resume=jnp.ones(count, bool),
+            )
         lane["moves"] = jnp.zeros(count, jnp.int32)
         return lane
 
@@ -480,8 +537,7 @@ def _queue(
         mean=mean[:slots],
         wbeta=wbeta[:slots],
     )
-    out = {key: jnp.zeros((n_gestures,) + lane[key].shape[1:], lane[key].dtype)
-           for key in _STATE}
+    out = {key: jnp.zeros((n_gestures,) + lane[key].shape[1:], lane[key].dtype) for key in _STATE}
     state = (lane, out, jnp.asarray(slots, jnp.int32), jnp.asarray(0, jnp.int32))
 
     def cond(state):
@@ -490,7 +546,12 @@ def _queue(
     def body(state):
         lane, out, next_gesture, steps = state
         lam, e, errs, new, sums = jax.vmap(_step_one, in_axes=(0, 0, 0, 0, 0, 0, None))(
-            lane["mean"], lane["wbeta"], lane["knots"], lane["n"], lane["sums"], lane["dirty"],
+            lane["mean"],
+            lane["wbeta"],
+            lane["knots"],
+            lane["n"],
+            lane["sums"],
+            lane["dirty"],
             boundary,
         )
         active = lane["active"]
@@ -498,8 +559,12 @@ def _queue(
         best = jnp.argmin(errs, axis=1)  # first on ties
         e_best = jnp.take_along_axis(errs, best[:, None], axis=1)[:, 0]
         scale = jnp.sum(lane["wbeta"] * lane["mean"] ** 2, axis=(1, 2))
-        better = (active & ~lane["resume"] & (e_best < e - local_tolerance(e, scale))
-                  & (lane["moves"] < MAX_LOCAL_MOVES))
+        better = (
+            active
+            & ~lane["resume"]
+            & (e_best < e - local_tolerance(e, scale))
+            & (lane["moves"] < MAX_LOCAL_MOVES)
+        )
         # a move: the knot of rank best // 2 + 1 to its new sample
         rank = (best // 2 + 1).astype(jnp.int32)
         new_j = jnp.take_along_axis(new, best[:, None], axis=1)[:, 0]
@@ -510,11 +575,15 @@ def _queue(
         # no move lowers E: k = n - 2 is done; record it, then pick the next primitive
         finish = active & ~better
         n_prim = n - 2
-        curve = jnp.where(finish[:, None] & (ks[None, :] == n_prim[:, None]), e[:, None],
-                          lane["curve"])
+        curve = jnp.where(
+            finish[:, None] & (ks[None, :] == n_prim[:, None]), e[:, None], lane["curve"]
+        )
         row = jnp.where(jnp.arange(cap)[None, :] < n_prim[:, None], order, -1)
-        per_k = jnp.where((finish[:, None] & (jnp.arange(cap)[None, :] == n_prim[:, None] - 1))
-                          [:, :, None], row[:, None, :], lane["per_k"])
+        per_k = jnp.where(
+            (finish[:, None] & (jnp.arange(cap)[None, :] == n_prim[:, None] - 1))[:, :, None],
+            row[:, None, :],
+            lane["per_k"],
+        )
         done = finish & (n_prim >= k_stop)
         grow = finish & ~done
         j = jax.vmap(_greedy_pick)(lam, knots, n)
@@ -528,17 +597,22 @@ def _queue(
         grown_order = jnp.where(jnp.arange(cap)[None, :] == n_prim[:, None], j[:, None], order)
         lane = dict(
             lane,
-            knots=jnp.where(better[:, None], moved_knots,
-                            jnp.where(grow[:, None], grown_knots, knots)),
-            order=jnp.where(better[:, None], moved_order,
-                            jnp.where(grow[:, None], grown_order, order)),
+            knots=jnp.where(
+                better[:, None], moved_knots, jnp.where(grow[:, None], grown_knots, knots)
+            ),
+            order=jnp.where(
+                better[:, None], moved_order, jnp.where(grow[:, None], grown_order, order)
+            ),
             n=n + grow.astype(jnp.int32),
             moves=jnp.where(better, lane["moves"] + 1, jnp.where(grow, 0, lane["moves"])),
             curve=curve,
             per_k=per_k,
             sums=jnp.where(grow[:, None, None, None], grown_sums, sums),
-            dirty=jnp.where(better[:, None], rank[:, None] - 1 + pair,
-                            jnp.where(grow[:, None], pos[:, None] - 1 + pair, lane["dirty"])),
+            dirty=jnp.where(
+                better[:, None],
+                rank[:, None] - 1 + pair,
+                jnp.where(grow[:, None], pos[:, None] - 1 + pair, lane["dirty"]),
+            ),
             resume=jnp.zeros_like(lane["resume"]),
         )
         # a finished gesture: write its state, take the next one
@@ -548,8 +622,12 @@ def _queue(
         load = done & (nxt < n_gestures)
         src = jnp.clip(nxt, 0, n_gestures - 1)
         reset = initial(src)
-        lane = {key: jnp.where(done.reshape((-1,) + (1,) * (val.ndim - 1)), reset[key], val)
-                if key in reset else val for key, val in lane.items()}
+        lane = {
+            key: jnp.where(done.reshape((-1,) + (1,) * (val.ndim - 1)), reset[key], val)
+            if key in reset
+            else val
+            for key, val in lane.items()
+        }
         lane["gesture"] = jnp.where(done, nxt, lane["gesture"])
         lane["active"] = jnp.where(done, load, active)
         lane["mean"] = jnp.where(load[:, None, None], mean[src], lane["mean"])
@@ -565,7 +643,8 @@ def _widen(state: dict, cap: int) -> dict:
     small = state["order"].shape[1]
     extra = cap - small
     pad = lambda a, axes, value: jnp.pad(  # noqa: E731
-        a, [(0, extra if i in axes else 0) for i in range(a.ndim)], constant_values=value)
+        a, [(0, extra if i in axes else 0) for i in range(a.ndim)], constant_values=value
+    )
     return dict(
         knots=pad(state["knots"], (1,), 0),
         n=state["n"],
@@ -599,8 +678,9 @@ def _local_queue(
     def rest(first):
         return _queue(mean, wbeta, k, cap, boundary, slots, first)
 
-    last, more = jax.lax.cond(k > half, rest, lambda first: (first, jnp.asarray(0, jnp.int32)),
-                              first)
+    last, more = jax.lax.cond(
+        k > half, rest, lambda first: (first, jnp.asarray(0, jnp.int32)), first
+    )
     return last["order"], last["per_k"], last["curve"], steps + more
 
 
@@ -631,7 +711,6 @@ def select_batch(
     if local:
         return _local_queue(mean, wbeta, k, cap, boundary, queue_slots(mean.shape[0]))[:3]
     return jax.vmap(_select_one, in_axes=(0, 0, None, None, None))(mean, wbeta, k, cap, boundary)
-
 
 
 select_primitives = ExportedJit(select_batch, ("cap", "boundary", "local"), JIT_OPTIONS)

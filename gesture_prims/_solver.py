@@ -100,11 +100,19 @@ class CholeskyLevenbergMarquardt(optx.AbstractLeastSquaresSolver):
         n = y.shape[0]
         zero = jnp.zeros((), y.dtype)
         return _State(
-            y=y, y_eval=y, f=jnp.asarray(jnp.inf, y.dtype), grad=jnp.zeros_like(y),
-            gram=jnp.zeros((n, n), y.dtype), second=jnp.zeros((n, n), y.dtype), mu=zero,
+            y=y,
+            y_eval=y,
+            f=jnp.asarray(jnp.inf, y.dtype),
+            grad=jnp.zeros_like(y),
+            gram=jnp.zeros((n, n), y.dtype),
+            second=jnp.zeros((n, n), y.dtype),
+            mu=zero,
             mu_start=zero,
-            nu=jnp.asarray(2.0, y.dtype), gain=zero, first=jnp.array(True),
-            terminate=jnp.array(False), result=optx.RESULTS.successful,
+            nu=jnp.asarray(2.0, y.dtype),
+            gain=zero,
+            first=jnp.array(True),
+            terminate=jnp.array(False),
+            result=optx.RESULTS.successful,
             num_accepted=jnp.zeros((), jnp.int32),
         )
 
@@ -127,9 +135,15 @@ class CholeskyLevenbergMarquardt(optx.AbstractLeastSquaresSolver):
         # Nielsen's update (Madsen et al. eq. 3.16): shrink mu by up to 3 on a good step,
         # grow it by nu (doubling on every further rejection) on a bad one
         mu_first = jnp.asarray(INITIAL_DAMPING, y.dtype)
-        mu = jnp.where(state.first, mu_first, jnp.where(
-            accept, state.mu * jnp.maximum(1.0 / 3.0, 1.0 - (2.0 * rho - 1.0) ** 3),
-            state.mu * state.nu))
+        mu = jnp.where(
+            state.first,
+            mu_first,
+            jnp.where(
+                accept,
+                state.mu * jnp.maximum(1.0 / 3.0, 1.0 - (2.0 * rho - 1.0) ** 3),
+                state.mu * state.nu,
+            ),
+        )
         nu = jnp.where(accept, 2.0, 2.0 * state.nu)
         mu_start = jnp.where(state.first, mu_first, state.mu_start)
         stuck = mu > MAX_DAMPING * mu_start
@@ -139,18 +153,22 @@ class CholeskyLevenbergMarquardt(optx.AbstractLeastSquaresSolver):
         gram = jnp.where(accept, gram_new, state.gram)
         second = state.second
         if self.secant:
-            second = jnp.where(accept & ~state.first, _secant_update(
-                state.second, state.y_eval - state.y, grad_new - state.grad, state.gram),
-                second)
+            second = jnp.where(
+                accept & ~state.first,
+                _secant_update(
+                    state.second, state.y_eval - state.y, grad_new - state.grad, state.gram
+                ),
+                second,
+            )
         # the next step from the accepted point: (H + mu D) p = -J^T r, with Marquardt's
         # scaling D = diag(J^T J) (invariant to the scale of each parameter), floored so a
         # parameter the residuals do not depend on keeps its value
         diag = jnp.diag(gram)
-        scale = jnp.diag(jnp.maximum(diag, SCALE_FLOOR * jnp.max(diag)
-                                     + jnp.finfo(y.dtype).tiny))
+        scale = jnp.diag(jnp.maximum(diag, SCALE_FLOOR * jnp.max(diag) + jnp.finfo(y.dtype).tiny))
         if self.secant:  # both models in one (batched) factorisation: half the code
             ps, gains = jax.vmap(_model_step, in_axes=(0, None, None))(
-                jnp.stack([gram + second, gram]), mu * scale, grad)
+                jnp.stack([gram + second, gram]), mu * scale, grad
+            )
             use = jnp.all(jnp.isfinite(ps[0])) & (gains[0] > 0)
             p, gain = jnp.where(use, ps[0], ps[1]), jnp.where(use, gains[0], gains[1])
         else:
@@ -161,22 +179,38 @@ class CholeskyLevenbergMarquardt(optx.AbstractLeastSquaresSolver):
         back = state.y_eval - state.y
         slope = 2.0 * grad @ back
         curve = f_new - state.f - slope
-        alpha = jnp.where(finite & (curve > 0),
-                          -slope / (2.0 * jnp.where(curve > 0, curve, 1.0)), BACKTRACK[0])
+        alpha = jnp.where(
+            finite & (curve > 0), -slope / (2.0 * jnp.where(curve > 0, curve, 1.0)), BACKTRACK[0]
+        )
         alpha = jnp.clip(alpha, *BACKTRACK)
         p = jnp.where(accept, p, alpha * back)
-        gain = jnp.where(accept, gain,
-                         -(slope * alpha + jnp.where(finite, curve, 0.0) * alpha * alpha))
-        converged = accept & ~state.first & (
-            (drop <= self.rtol * state.f + self.atol) | (gain <= self.rtol * f + self.atol))
+        gain = jnp.where(
+            accept, gain, -(slope * alpha + jnp.where(finite, curve, 0.0) * alpha * alpha)
+        )
+        converged = (
+            accept
+            & ~state.first
+            & ((drop <= self.rtol * state.f + self.atol) | (gain <= self.rtol * f + self.atol))
+        )
         diverged = state.first & ~finite
-        result = optx.RESULTS.where(diverged, optx.RESULTS.nonlinear_divergence,
-                                    optx.RESULTS.successful)
+        result = optx.RESULTS.where(
+            diverged, optx.RESULTS.nonlinear_divergence, optx.RESULTS.successful
+        )
         new = _State(
-            y=y_acc, y_eval=y_acc + p, f=f, grad=grad, gram=gram, second=second, mu=mu,
-            mu_start=mu_start, nu=nu, gain=gain, first=jnp.array(False),
+            y=y_acc,
+            y_eval=y_acc + p,
+            f=f,
+            grad=grad,
+            gram=gram,
+            second=second,
+            mu=mu,
+            mu_start=mu_start,
+            nu=nu,
+            gain=gain,
+            first=jnp.array(False),
             terminate=converged | stuck | diverged,
-            result=result, num_accepted=state.num_accepted + accept.astype(jnp.int32),
+            result=result,
+            num_accepted=state.num_accepted + accept.astype(jnp.int32),
         )
         return y_acc, new, None
 
@@ -203,14 +237,14 @@ def _secant_update(second, s, yv, gram):
     `yv.s <= 0`."""
     ysharp = yv - gram @ s
     ss = s @ second @ s
-    size = jnp.where(ss != 0, jnp.minimum(1.0, jnp.abs(s @ ysharp)
-                                         / jnp.where(ss != 0, jnp.abs(ss), 1.0)), 1.0)
+    size = jnp.where(
+        ss != 0, jnp.minimum(1.0, jnp.abs(s @ ysharp) / jnp.where(ss != 0, jnp.abs(ss), 1.0)), 1.0
+    )
     sized = size * second
     v = ysharp - sized @ s
     ys = yv @ s
     d = jnp.where(ys > 0, ys, 1.0)
-    new = (sized + (jnp.outer(v, yv) + jnp.outer(yv, v)) / d
-           - (v @ s) * jnp.outer(yv, yv) / (d * d))
+    new = sized + (jnp.outer(v, yv) + jnp.outer(yv, v)) / d - (v @ s) * jnp.outer(yv, yv) / (d * d)
     return jnp.where(ys > 0, new, second)
 
 
@@ -226,15 +260,16 @@ def cholesky_solve(a: Float[Array, "n n"], b: Float[Array, " n"]) -> Float[Array
         d = a[j, j] - sum((low[j][m] * low[j][m] for m in range(j)), jnp.zeros((), a.dtype))
         low[j][j] = jnp.sqrt(d)
         for i in range(j + 1, n):
-            off = a[i, j] - sum((low[i][m] * low[j][m] for m in range(j)),
-                                jnp.zeros((), a.dtype))
+            off = a[i, j] - sum((low[i][m] * low[j][m] for m in range(j)), jnp.zeros((), a.dtype))
             low[i][j] = off / low[j][j]
     z = [None] * n  # L z = b
     for i in range(n):
-        z[i] = (b[i] - sum((low[i][m] * z[m] for m in range(i)), jnp.zeros((), a.dtype))
-                ) / low[i][i]
+        z[i] = (b[i] - sum((low[i][m] * z[m] for m in range(i)), jnp.zeros((), a.dtype))) / low[i][
+            i
+        ]
     x = [None] * n  # L^T x = z
     for i in reversed(range(n)):
-        x[i] = (z[i] - sum((low[m][i] * x[m] for m in range(i + 1, n)),
-                           jnp.zeros((), a.dtype))) / low[i][i]
+        x[i] = (
+            z[i] - sum((low[m][i] * x[m] for m in range(i + 1, n)), jnp.zeros((), a.dtype))
+        ) / low[i][i]
     return jnp.stack(x)

@@ -73,6 +73,7 @@ def tridiagonal_solve(
     also compile faster than unrolled elimination; `unroll` (`lax.scan`'s) trades
     compile time for run time in hot loops. Differentiable by JAX's rules.
     """
+
     def forward(carry, row):
         d_prev, b_prev, u_prev = carry
         low, dia, up, r = row
@@ -82,8 +83,9 @@ def tridiagonal_solve(
         return (d_i, b_i, up), (d_i, b_i)
 
     first = (diag[0], rhs[0], upper[0])
-    _, (d, b) = jax.lax.scan(forward, first, (lower[1:], diag[1:], upper[1:], rhs[1:]),
-                             unroll=unroll)
+    _, (d, b) = jax.lax.scan(
+        forward, first, (lower[1:], diag[1:], upper[1:], rhs[1:]), unroll=unroll
+    )
     d = jnp.concatenate([diag[:1], d])
     b = jnp.concatenate([rhs[:1], b])
 
@@ -93,8 +95,7 @@ def tridiagonal_solve(
         return x_i, x_i
 
     last = b[-1] / d[-1][..., None]
-    _, xs = jax.lax.scan(backward, last, (d[:-1], b[:-1], upper[:-1]), reverse=True,
-                         unroll=unroll)
+    _, xs = jax.lax.scan(backward, last, (d[:-1], b[:-1], upper[:-1]), reverse=True, unroll=unroll)
     return jnp.concatenate([xs, last[None]])
 
 
@@ -117,9 +118,14 @@ def system_inputs(
     s = jnp.diff(y, axis=0) / h[:, None]  # (M-1, D)
     zero_d = jnp.zeros((1, y.shape[1]), y.dtype)
     i = jnp.maximum(n - 2, 0)
-    return dict(h=h, h_prev=h_prev, h_next=h_next, s_prev=jnp.concatenate([zero_d, s]),
-                s_next=jnp.concatenate([s, zero_d]),
-                ends=(h_next[0], h_next[1], h_prev[i], h_next[i]))
+    return dict(
+        h=h,
+        h_prev=h_prev,
+        h_next=h_next,
+        s_prev=jnp.concatenate([zero_d, s]),
+        s_next=jnp.concatenate([s, zero_d]),
+        ends=(h_next[0], h_next[1], h_prev[i], h_next[i]),
+    )
 
 
 def spline_system(
@@ -139,8 +145,16 @@ def spline_system(
     `z` gives the moments through `moments_from_solution`.
     """
     inp = system_inputs(x, y, n_knots)
-    return system_rows(jnp.arange(x.shape[0]), inp["h_prev"], inp["h_next"], inp["s_prev"],
-                       inp["s_next"], n_knots, inp["ends"], boundary)
+    return system_rows(
+        jnp.arange(x.shape[0]),
+        inp["h_prev"],
+        inp["h_next"],
+        inp["s_prev"],
+        inp["s_next"],
+        n_knots,
+        inp["ends"],
+        boundary,
+    )
 
 
 def system_rows(
@@ -351,8 +365,9 @@ def _check_spline_inputs(x, y, t, n_knots, boundary):
         if y.ndim > 2:
             raise InputError(f"y: expected knot values of shape (M, D) or (M,), got {y.shape}")
         if not is_traced(x) and y.shape[0] != x.shape[0]:
-            raise InputError(f"y: expected one row per knot, {x.shape[0]} rows like x, got "
-                             f"shape {y.shape}")
+            raise InputError(
+                f"y: expected one row per knot, {x.shape[0]} rows like x, got shape {y.shape}"
+            )
         if y.ndim == 2 and y.shape[1] < 1:
             raise InputError(f"y: expected at least one curve (D >= 1), got shape {y.shape}")
     if is_traced(x):

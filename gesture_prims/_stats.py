@@ -29,8 +29,11 @@ class TrajectoryStats(eqx.Module):
 
 
 @jax.jit
-def align_periods(x: Float[Array, "... R N D"], period: Float[Array, " D"],
-                  valid: Bool[Array, "... R"] | None = None) -> Float[Array, "... R N D"]:
+def align_periods(
+    x: Float[Array, "... R N D"],
+    period: Float[Array, " D"],
+    valid: Bool[Array, "... R"] | None = None,
+) -> Float[Array, "... R N D"]:
     """Shift each repetition of each periodic angle by whole periods toward the others.
 
     Repetition r of angle i (period `P_i > 0`) moves by `n_ri * P_i`, the whole number
@@ -45,14 +48,20 @@ def align_periods(x: Float[Array, "... R N D"], period: Float[Array, " D"],
     """
     periodic = period > 0
     p = jnp.where(periodic, period, 1.0)
-    w = (jnp.ones(x.shape[:-2], x.dtype) if valid is None else valid.astype(x.dtype)
-         )[..., None, None]  # (..., R, 1, 1)
+    w = (jnp.ones(x.shape[:-2], x.dtype) if valid is None else valid.astype(x.dtype))[
+        ..., None, None
+    ]  # (..., R, 1, 1)
     mu = jnp.mean(jnp.where(w > 0, x, 0.0), axis=-2, keepdims=True)  # (..., R, 1, D)
     phase = 2 * jnp.pi * mu / p
     count = jnp.sum(w, axis=-3, keepdims=True)
-    centre = jnp.arctan2(jnp.sum(w * jnp.sin(phase), axis=-3, keepdims=True) / count,
-                         jnp.sum(w * jnp.cos(phase), axis=-3, keepdims=True) / count
-                         ) * p / (2 * jnp.pi)
+    centre = (
+        jnp.arctan2(
+            jnp.sum(w * jnp.sin(phase), axis=-3, keepdims=True) / count,
+            jnp.sum(w * jnp.cos(phase), axis=-3, keepdims=True) / count,
+        )
+        * p
+        / (2 * jnp.pi)
+    )
     turns = jnp.round((centre - mu) / p)
     return x + jnp.where(periodic & (w > 0), turns * p, 0.0)
 
@@ -96,7 +105,8 @@ def repetition_counts(x: np.ndarray, name: str = "X") -> np.ndarray:
         n_bad = int(bad[rep].sum())
         j = first[-1]
         where = f"repetition {rep[-1]}" + (
-            f" of gesture {rep[0] if len(rep) == 2 else rep[:-1]}" if len(rep) > 1 else "")
+            f" of gesture {rep[0] if len(rep) == 2 else rep[:-1]}" if len(rep) > 1 else ""
+        )
         raise InputError(
             f"{name}: {n_bad} value(s) are NaN or infinite in {where} (first at index "
             f"{rep + (j // x.shape[-1], j % x.shape[-1])}: sample {j // x.shape[-1]}, angle "
@@ -117,8 +127,9 @@ def check_period(period, d: int) -> np.ndarray:
     if items is None:
         arr = np.asarray(period)
         if arr.ndim != 1 or arr.dtype == object:
-            raise InputError(f"period: expected None or {d} periods (degrees, or None per "
-                             f"angle), got {period!r}")
+            raise InputError(
+                f"period: expected None or {d} periods (degrees, or None per angle), got {period!r}"
+            )
         items = arr.tolist()
     if len(items) != d:
         raise InputError(f"period: expected {d} entries, one per angle, got {len(items)}")
@@ -126,10 +137,16 @@ def check_period(period, d: int) -> np.ndarray:
     for i, v in enumerate(items):
         if v is None or (isinstance(v, float) and np.isnan(v)):
             continue
-        if isinstance(v, bool) or not isinstance(v, int | float | np.integer | np.floating) \
-                or not np.isfinite(v) or v < 0:
-            raise InputError(f"period[{i}]: expected None or a positive number of degrees "
-                             f"(360 for an angle that wraps), got {v!r}")
+        if (
+            isinstance(v, bool)
+            or not isinstance(v, int | float | np.integer | np.floating)
+            or not np.isfinite(v)
+            or v < 0
+        ):
+            raise InputError(
+                f"period[{i}]: expected None or a positive number of degrees "
+                f"(360 for an angle that wraps), got {v!r}"
+            )
         out[i] = float(v)
     return out
 
@@ -170,8 +187,10 @@ def trajectory_stats(
     if not is_traced(x):
         r, n, d = x.shape[-3:]
         if n < 1 or d < 1:
-            raise InputError(f"X: expected shape (..., R, N, D) with N >= 1 samples and "
-                             f"D >= 1 angles, got shape {x.shape}")
+            raise InputError(
+                f"X: expected shape (..., R, N, D) with N >= 1 samples and "
+                f"D >= 1 angles, got shape {x.shape}"
+            )
     per = check_period(period, x.shape[-1])
     if not is_traced(x):
         counts = repetition_counts(np.asarray(x))
@@ -275,11 +294,16 @@ def check_covariance(name: str, cov: np.ndarray) -> None:
             asym |= np.abs(flat[:, i, j] - flat[:, j, i]) > tol
     if np.any(asym):
         first = tuple(int(i) for i in np.unravel_index(np.argmax(asym), batch))
-        raise InputError(f"{name}: expected symmetric covariance matrices, got the matrix at "
-                         f"index {first} != its transpose")
+        raise InputError(
+            f"{name}: expected symmetric covariance matrices, got the matrix at "
+            f"index {first} != its transpose"
+        )
     # the lower triangle as contiguous vectors over the batch, C + tol I
-    low = {(i, j): flat[:, i, j].astype(np.float64) + (tol if i == j else 0.0)
-           for i in range(d) for j in range(i + 1)}
+    low = {
+        (i, j): flat[:, i, j].astype(np.float64) + (tol if i == j else 0.0)
+        for i in range(d)
+        for j in range(i + 1)
+    }
     ok = np.ones(flat.shape[0], bool)
     with np.errstate(all="ignore"):
         for k in range(d):  # low[i, j] -= low[i, k] low[j, k] / low[k, k], k < j <= i
@@ -292,5 +316,7 @@ def check_covariance(name: str, cov: np.ndarray) -> None:
                     low[i, j] -= f * low[j, k]
     if not np.all(ok):
         first = tuple(int(i) for i in np.unravel_index(np.argmin(ok), batch))
-        raise InputError(f"{name}: expected positive semi-definite covariance matrices; the "
-                         f"matrix at index {first} has a negative eigenvalue")
+        raise InputError(
+            f"{name}: expected positive semi-definite covariance matrices; the "
+            f"matrix at index {first} has a negative eigenvalue"
+        )

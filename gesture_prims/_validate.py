@@ -20,7 +20,12 @@ def is_traced(x) -> bool:
 
 
 def float_array(
-    name: str, x, min_ndim: int, dims: str, allow_nan: bool = False, what: str | None = None,
+    name: str,
+    x,
+    min_ndim: int,
+    dims: str,
+    allow_nan: bool = False,
+    what: str | None = None,
     nonnegative: bool = False,
 ) -> np.ndarray | jax.Array:
     """Return `x` as a floating array of at least `min_ndim` dimensions, without NaN or inf
@@ -41,8 +46,9 @@ def float_array(
         raise InputError(f"{name}: expected shape {dims}, got shape {arr.shape}")
     (_check_inf if allow_nan else _check_finite)(name, arr)
     if nonnegative and np.any(arr < 0):
-        raise InputError(f"{name}: expected a non-negative {what or 'array'}, found negative "
-                         "values")
+        raise InputError(
+            f"{name}: expected a non-negative {what or 'array'}, found negative values"
+        )
     if not np.issubdtype(arr.dtype, np.floating):
         return arr.astype(np.float64)
     if isinstance(x, jax.Array):
@@ -55,15 +61,19 @@ def as_array(name: str, x, dims: str) -> np.ndarray:
     try:
         return np.asarray(x)
     except (ValueError, TypeError) as err:
-        raise InputError(f"{name}: expected an array of shape {dims}, got {type(x).__name__} "
-                         f"that is not one ({err})") from None
+        raise InputError(
+            f"{name}: expected an array of shape {dims}, got {type(x).__name__} "
+            f"that is not one ({err})"
+        ) from None
 
 
 def _check_inf(name: str, arr: np.ndarray) -> None:
     if np.issubdtype(arr.dtype, np.floating) and np.any(np.isinf(arr)):
         first = tuple(int(i) for i in np.argwhere(np.isinf(arr))[0])
-        raise InputError(f"{name}: infinite value at index {first}; expected finite numbers "
-                         "(NaN only for unused entries)")
+        raise InputError(
+            f"{name}: infinite value at index {first}; expected finite numbers "
+            "(NaN only for unused entries)"
+        )
 
 
 def _check_finite(name: str, arr: np.ndarray) -> None:
@@ -88,8 +98,9 @@ def check_weights(weights: Sequence[float] | None, n_angles: int) -> np.ndarray:
     try:
         w = np.asarray(weights, dtype=np.float64)
     except (ValueError, TypeError):
-        raise InputError(f"weights: expected {n_angles} numbers summing to 1, got "
-                         f"{weights!r}") from None
+        raise InputError(
+            f"weights: expected {n_angles} numbers summing to 1, got {weights!r}"
+        ) from None
     if w.shape != (n_angles,):
         raise InputError(
             f"weights: expected {n_angles} weights, one per angle, got shape {w.shape}"
@@ -148,8 +159,10 @@ def check_number(
     ):
         raise InputError(f"{name}: expected {what}, got {value!r}")
     value = float(value)
-    if (finite and not np.isfinite(value)) or np.isnan(value) or (
-        lo is not None and (value <= lo if lo_open else value < lo)
+    if (
+        (finite and not np.isfinite(value))
+        or np.isnan(value)
+        or (lo is not None and (value <= lo if lo_open else value < lo))
     ):
         raise InputError(f"{name}: expected {what}, got {value!r}")
     return value
@@ -183,8 +196,15 @@ def check_increasing(name: str, x: np.ndarray, what: str = "times") -> None:
         )
 
 
-def real_array(name: str, x, dims: str, ndim: int | None = None, min_ndim: int = 0,
-               allow_nan: bool = False, min_len: int | None = None) -> np.ndarray:
+def real_array(
+    name: str,
+    x,
+    dims: str,
+    ndim: int | None = None,
+    min_ndim: int = 0,
+    allow_nan: bool = False,
+    min_len: int | None = None,
+) -> np.ndarray:
     """`x` as a float64 NumPy array (host code: kinematics, file readers): real (no bool,
     string, object or complex), of exactly `ndim` (or at least `min_ndim`) dimensions,
     finite (NaN allowed with `allow_nan`, inf never), with at least `min_len` entries
@@ -199,21 +219,26 @@ def real_array(name: str, x, dims: str, ndim: int | None = None, min_ndim: int =
     arr = arr.astype(np.float64, copy=False)
     (_check_inf if allow_nan else _check_finite)(name, arr)
     if min_len is not None and (arr.ndim == 0 or arr.shape[0] < min_len):
-        raise InputError(f"{name}: expected at least {min_len} entries along axis 0 "
-                         f"(shape {dims}), got shape {arr.shape}")
+        raise InputError(
+            f"{name}: expected at least {min_len} entries along axis 0 "
+            f"(shape {dims}), got shape {arr.shape}"
+        )
     return arr
 
 
 def check_path(name: str, path) -> os.PathLike | str:
     """`path`: a `str` or an `os.PathLike` (a `pathlib.Path`), not empty."""
     if not isinstance(path, str | os.PathLike) or os.fspath(path) in ("", b""):
-        raise InputError(f"{name}: expected a file or folder path (str or pathlib.Path), got "
-                         f"{path!r}")
+        raise InputError(
+            f"{name}: expected a file or folder path (str or pathlib.Path), got {path!r}"
+        )
     return path
 
 
 def check_bytes(name: str, data) -> None:
     """`data`: bytes, a bytearray or a memoryview (raw bytes, not text)."""
     if not isinstance(data, bytes | bytearray | memoryview):
-        raise InputError(f"{name}: expected bytes (the raw stream), got {type(data).__name__}"
-                         + (" (encode text first)" if isinstance(data, str) else ""))
+        raise InputError(
+            f"{name}: expected bytes (the raw stream), got {type(data).__name__}"
+            + (" (encode text first)" if isinstance(data, str) else "")
+        )

@@ -14,7 +14,8 @@ SHARED = ROOT.parent / "shared"
 MSRC12 = SHARED / "data" / "msrc12"
 # the one skip of every test that reads the shared MSRC-12 recordings
 needs_msrc12 = pytest.mark.skipif(
-    not MSRC12.is_dir(), reason=f"MSRC-12 data not found at {MSRC12} (a clone without ../shared)")
+    not MSRC12.is_dir(), reason=f"MSRC-12 data not found at {MSRC12} (a clone without ../shared)"
+)
 
 
 def load_script(relative: str, name: str):
@@ -46,8 +47,9 @@ def random_gestures(rng: np.random.Generator, g: int, r: int, n: int, d: int = 4
         swell = 1 + np.sin(2 * np.pi * rng.uniform(0.5, 2) * t)
         spread = 0.5 + 4.0 * rng.uniform(size=d) * swell[:, None]
         for ri in range(r):
-            wobble = np.sin(2 * np.pi * rng.uniform(0.5, 3, size=d) * t[:, None]
-                            + rng.uniform(0, 6, size=d))
+            wobble = np.sin(
+                2 * np.pi * rng.uniform(0.5, 3, size=d) * t[:, None] + rng.uniform(0, 6, size=d)
+            )
             noise = wobble * rng.normal(size=d) + 0.3 * rng.normal(size=(n, d))
             out[gi, ri] = mean + spread * noise
     return out

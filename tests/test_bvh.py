@@ -40,9 +40,13 @@ SKELETON = [
     ("LeftLeg", "LeftUpLeg", (0.0, -8.0, 0.0), "Zrotation Yrotation Xrotation"),
     ("LeftFoot", "LeftLeg", (0.0, -8.0, 0.0), "Zrotation Yrotation Xrotation"),
 ]
-END_SITES = {"Head": (0.0, 1.0, 0.0), "LeftHand": (1.5, 0.0, 0.0),
-             "RightHand": (-1.5, 0.0, 0.0), "RightFoot": (0.0, -1.0, 2.0),
-             "LeftFoot": (0.0, -1.0, 2.0)}
+END_SITES = {
+    "Head": (0.0, 1.0, 0.0),
+    "LeftHand": (1.5, 0.0, 0.0),
+    "RightHand": (-1.5, 0.0, 0.0),
+    "RightFoot": (0.0, -1.0, 2.0),
+    "LeftFoot": (0.0, -1.0, 2.0),
+}
 
 
 def _hierarchy(skeleton=SKELETON, rename=lambda n: n, end_sites=END_SITES):
@@ -66,16 +70,23 @@ def _hierarchy(skeleton=SKELETON, rename=lambda n: n, end_sites=END_SITES):
             joint(child, depth + 1)
         if name in end_sites:
             e = end_sites[name]
-            lines.extend([f"{pad}  End Site", f"{pad}  {{",
-                          f"{pad}    OFFSET {e[0]:.6f} {e[1]:.6f} {e[2]:.6f}", f"{pad}  }}"])
+            lines.extend(
+                [
+                    f"{pad}  End Site",
+                    f"{pad}  {{",
+                    f"{pad}    OFFSET {e[0]:.6f} {e[1]:.6f} {e[2]:.6f}",
+                    f"{pad}  }}",
+                ]
+            )
         lines.append(f"{pad}}}")
 
     joint(skeleton[0][0], 0, root=True)
     return lines
 
 
-def write_bvh(path, frames, frame_time=1 / 120, rename=lambda n: n, skeleton=SKELETON,
-              end_sites=END_SITES):
+def write_bvh(
+    path, frames, frame_time=1 / 120, rename=lambda n: n, skeleton=SKELETON, end_sites=END_SITES
+):
     """`frames`: a list of dicts joint -> {"Xrotation": deg, ...} (and "pos" for the root)."""
     lines = _hierarchy(skeleton, rename, end_sites)
     lines += ["MOTION", f"Frames: {len(frames)}", f"Frame Time: {frame_time:.6f}"]
@@ -91,9 +102,11 @@ def write_bvh(path, frames, frame_time=1 / 120, rename=lambda n: n, skeleton=SKE
 def _axis_matrix(axis, deg):
     a = np.deg2rad(deg)
     c, s = np.cos(a), np.sin(a)
-    return {"X": np.array([[1, 0, 0], [0, c, -s], [0, s, c]]),
-            "Y": np.array([[c, 0, s], [0, 1, 0], [-s, 0, c]]),
-            "Z": np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]])}[axis]
+    return {
+        "X": np.array([[1, 0, 0], [0, c, -s], [0, s, c]]),
+        "Y": np.array([[c, 0, s], [0, 1, 0], [-s, 0, c]]),
+        "Z": np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]]),
+    }[axis]
 
 
 def reference_positions(frame):
@@ -103,8 +116,9 @@ def reference_positions(frame):
     out = {}
     for name, parent, offset, ch in SKELETON:
         m = np.eye(4)
-        m[:3, 3] = np.asarray(offset) + (np.asarray(frame.get("pos", (0, 0, 0)))
-                                         if parent is None else 0.0)
+        m[:3, 3] = np.asarray(offset) + (
+            np.asarray(frame.get("pos", (0, 0, 0))) if parent is None else 0.0
+        )
         r = np.eye(4)
         for c in ch.split():
             r[:3, :3] = r[:3, :3] @ _axis_matrix(c[0], frame.get(name, {}).get(c, 0.0))
@@ -128,7 +142,8 @@ def test_forward_kinematics_matches_a_hand_written_one(tmp_path):
     bvh = load_bvh(write_bvh(tmp_path / "walk.bvh", frames, frame_time=0.01))
     names = [n for n, *_ in SKELETON]
     assert list(bvh.names) == sorted(
-        names + [f"{n}_End" for n in END_SITES], key=lambda n: _order(n, names))
+        names + [f"{n}_End" for n in END_SITES], key=lambda n: _order(n, names)
+    )
     assert bvh.positions.shape == (6, len(names) + len(END_SITES), 3)
     assert bvh.frame_time == pytest.approx(0.01)
     np.testing.assert_allclose(bvh.times, 0.01 * np.arange(6))
@@ -138,8 +153,9 @@ def test_forward_kinematics_matches_a_hand_written_one(tmp_path):
         for name, p in ref.items():
             np.testing.assert_allclose(bvh.positions[t, bvh.index(name)], p, atol=1e-4)
     rot = bvh.rotations
-    np.testing.assert_allclose(np.swapaxes(rot, -1, -2) @ rot, np.broadcast_to(np.eye(3),
-                               rot.shape), atol=1e-12)
+    np.testing.assert_allclose(
+        np.swapaxes(rot, -1, -2) @ rot, np.broadcast_to(np.eye(3), rot.shape), atol=1e-12
+    )
 
 
 def _order(name, names):
@@ -171,10 +187,14 @@ POSES = [
     ({"RightArm": {"Yrotation": 90.0}}, {"elevation": 0.0, "azimuth": 0.0, "flexion": 0.0}),
     ({}, {"elevation": 0.0, "azimuth": 90.0, "flexion": 0.0}),
     ({"RightArm": {"Zrotation": -90.0}}, {"elevation": 90.0, "azimuth": 0.0}),
-    ({"RightArm": {"Yrotation": 90.0}, "RightForeArm": {"Zrotation": -90.0}},
-     {"elevation": 0.0, "azimuth": 0.0, "flexion": 90.0, "twist": 0.0}),
-    ({"RightArm": {"Zrotation": 90.0}, "RightForeArm": {"Yrotation": -45.0}},
-     {"elevation": -90.0, "flexion": 45.0}),
+    (
+        {"RightArm": {"Yrotation": 90.0}, "RightForeArm": {"Zrotation": -90.0}},
+        {"elevation": 0.0, "azimuth": 0.0, "flexion": 90.0, "twist": 0.0},
+    ),
+    (
+        {"RightArm": {"Zrotation": 90.0}, "RightForeArm": {"Yrotation": -45.0}},
+        {"elevation": -90.0, "flexion": 45.0},
+    ),
 ]
 INDEX = {"elevation": 0, "azimuth": 1, "twist": 2, "flexion": 3}
 
@@ -227,8 +247,11 @@ def test_name_variants_and_explicit_joints(tmp_path):
 
 def test_missing_arm_joint_is_named(tmp_path):
     frames = [{}]
-    bvh = load_bvh(write_bvh(tmp_path / "odd.bvh", frames,
-                             rename=lambda n: n.replace("RightForeArm", "R_Bone7")))
+    bvh = load_bvh(
+        write_bvh(
+            tmp_path / "odd.bvh", frames, rename=lambda n: n.replace("RightForeArm", "R_Bone7")
+        )
+    )
     with pytest.raises(InputError, match="right elbow"):
         bvh_arm_angles(bvh)
     with pytest.raises(InputError, match="side"):
@@ -239,20 +262,37 @@ def _bvh_text(tmp_path):
     return (write_bvh(tmp_path / "ok.bvh", [{}, {}])).read_text()
 
 
-@pytest.mark.parametrize("edit, match", [
-    (lambda s: s.replace("MOTION", "MOTIONS"), "no MOTION"),
-    (lambda s: s.replace("Frames: 2", "Frames: 3"), "Frames: 3 but 2"),
-    (lambda s: s.replace("Frame Time", "FrameTime"), "Frame Time"),
-    (lambda s: s.replace("Xrotation", "Wrotation", 1), "unknown channel 'Wrotation'"),
-    (lambda s: s.replace("OFFSET 0.000000 2.000000", "OFFSET zero 2.000000", 1), "'zero'"),
-    (lambda s: s.replace("HIERARCHY", "HIERARCH"), "HIERARCHY"),
-    (lambda s: s.rsplit("\n", 2)[0] + "\n" + s.rsplit("\n", 2)[1][:-9] + "\n", "values"),
-    (lambda s: s.rsplit("\n", 2)[0] + "\n" + s.rsplit("\n", 2)[1].replace("0.000000", "x", 1)
-     + "\n", "'x' is not a number"),
-    (lambda s: s.rsplit("\n", 2)[0] + "\n" + s.rsplit("\n", 2)[1].replace("0.000000", "nan", 1)
-     + "\n", "NaN"),
-    (lambda s: s.replace("}\nMOTION", "\nMOTION", 1), "ends early"),
-])
+@pytest.mark.parametrize(
+    "edit, match",
+    [
+        (lambda s: s.replace("MOTION", "MOTIONS"), "no MOTION"),
+        (lambda s: s.replace("Frames: 2", "Frames: 3"), "Frames: 3 but 2"),
+        (lambda s: s.replace("Frame Time", "FrameTime"), "Frame Time"),
+        (lambda s: s.replace("Xrotation", "Wrotation", 1), "unknown channel 'Wrotation'"),
+        (lambda s: s.replace("OFFSET 0.000000 2.000000", "OFFSET zero 2.000000", 1), "'zero'"),
+        (lambda s: s.replace("HIERARCHY", "HIERARCH"), "HIERARCHY"),
+        (lambda s: s.rsplit("\n", 2)[0] + "\n" + s.rsplit("\n", 2)[1][:-9] + "\n", "values"),
+        (
+            lambda s: (
+                s.rsplit("\n", 2)[0]
+                + "\n"
+                + s.rsplit("\n", 2)[1].replace("0.000000", "x", 1)
+                + "\n"
+            ),
+            "'x' is not a number",
+        ),
+        (
+            lambda s: (
+                s.rsplit("\n", 2)[0]
+                + "\n"
+                + s.rsplit("\n", 2)[1].replace("0.000000", "nan", 1)
+                + "\n"
+            ),
+            "NaN",
+        ),
+        (lambda s: s.replace("}\nMOTION", "\nMOTION", 1), "ends early"),
+    ],
+)
 def test_bad_files_name_the_file(tmp_path, edit, match):
     path = tmp_path / "bad.bvh"
     path.write_text(edit(_bvh_text(tmp_path)))
@@ -279,10 +319,14 @@ LEG_POSES = [
     ({}, {"elevation": -90.0, "flexion": 0.0}),
     ({"RightLeg": {"Xrotation": 90.0}}, {"elevation": -90.0, "flexion": 90.0, "twist": 180.0}),
     ({"RightUpLeg": {"Xrotation": -90.0}}, {"elevation": 0.0, "azimuth": 0.0, "flexion": 0.0}),
-    ({"RightUpLeg": {"Xrotation": -90.0}, "RightLeg": {"Xrotation": 90.0}},
-     {"elevation": 0.0, "azimuth": 0.0, "flexion": 90.0, "twist": 180.0}),
-    ({"RightUpLeg": {"Zrotation": -45.0}},
-     {"elevation": -90 * np.cos(np.pi / 4), "azimuth": 90 * np.sin(np.pi / 4), "flexion": 0.0}),
+    (
+        {"RightUpLeg": {"Xrotation": -90.0}, "RightLeg": {"Xrotation": 90.0}},
+        {"elevation": 0.0, "azimuth": 0.0, "flexion": 90.0, "twist": 180.0},
+    ),
+    (
+        {"RightUpLeg": {"Zrotation": -45.0}},
+        {"elevation": -90 * np.cos(np.pi / 4), "azimuth": 90 * np.sin(np.pi / 4), "flexion": 0.0},
+    ),
     ({"RightLeg": {"Xrotation": 45.0}}, {"elevation": -90.0, "flexion": 45.0}),
 ]
 
@@ -304,22 +348,30 @@ def test_leg_angles_of_known_poses(tmp_path, turn, twist):
                 got = _wrap(got, value)
             assert got == pytest.approx(value, abs=1e-6), (t, key)
     idx = bvh_limb_joints(bvh, ("right_leg",))
-    assert [bvh.names[idx[f"right_leg.{r}"]] for r in ("hip", "knee", "ankle")] == \
-        ["RightUpLeg", "RightLeg", "RightFoot"]
+    assert [bvh.names[idx[f"right_leg.{r}"]] for r in ("hip", "knee", "ankle")] == [
+        "RightUpLeg",
+        "RightLeg",
+        "RightFoot",
+    ]
 
 
 def _mirror(pose):
     """The mirror image (through the body's sagittal plane, X = 0) of a right-limb pose, on
     the left limb: Z and Y rotations change sign, X rotations stay."""
     sign = {"Xrotation": 1.0, "Yrotation": -1.0, "Zrotation": -1.0}
-    return {name.replace("Right", "Left"): {c: sign[c] * v for c, v in ch.items()}
-            for name, ch in pose.items()}
+    return {
+        name.replace("Right", "Left"): {c: sign[c] * v for c, v in ch.items()}
+        for name, ch in pose.items()
+    }
 
 
-MIXED_LEG = [{"RightUpLeg": {"Zrotation": -30.0, "Xrotation": -50.0, "Yrotation": 25.0},
-              "RightLeg": {"Xrotation": 70.0}},
-             {"RightUpLeg": {"Yrotation": -40.0, "Xrotation": 20.0},
-              "RightLeg": {"Xrotation": 30.0}}]
+MIXED_LEG = [
+    {
+        "RightUpLeg": {"Zrotation": -30.0, "Xrotation": -50.0, "Yrotation": 25.0},
+        "RightLeg": {"Xrotation": 70.0},
+    },
+    {"RightUpLeg": {"Yrotation": -40.0, "Xrotation": 20.0}, "RightLeg": {"Xrotation": 30.0}},
+]
 
 
 @pytest.mark.parametrize("twist", ["positions", "rotations"])
@@ -327,14 +379,17 @@ def test_left_leg_is_mirrored(tmp_path, twist):
     """The mirror image of a right-leg motion on the left leg gives the same four angles,
     the twist included; the same motion on the left leg does not."""
     right = [pose for pose, _ in LEG_POSES] + MIXED_LEG
-    r = bvh_limb_angles(load_bvh(write_bvh(tmp_path / "r.bvh", right)), "right_leg",
-                        twist=twist)
+    r = bvh_limb_angles(load_bvh(write_bvh(tmp_path / "r.bvh", right)), "right_leg", twist=twist)
     mirrored = load_bvh(write_bvh(tmp_path / "l.bvh", [_mirror(p) for p in right]))
     left = bvh_limb_angles(mirrored, "left_leg", twist=twist)
     left[:, 2] = _wrap(left[:, 2], r[:, 2])
     np.testing.assert_allclose(left, r, atol=1e-6)
-    same = load_bvh(write_bvh(tmp_path / "s.bvh", [
-        {k.replace("Right", "Left"): v for k, v in p.items()} for p in right]))
+    same = load_bvh(
+        write_bvh(
+            tmp_path / "s.bvh",
+            [{k.replace("Right", "Left"): v for k, v in p.items()} for p in right],
+        )
+    )
     assert np.abs(bvh_limb_angles(same, "left_leg")[:, 1] - r[:, 1]).max() > 20
 
 
@@ -355,19 +410,21 @@ def _random_limb_frames(rng, n):
 
 @pytest.mark.parametrize("twist", ["positions", "rotations"])
 def test_every_limb_is_sixteen_angles_in_the_order_given(tmp_path, twist):
-    bvh = load_bvh(write_bvh(tmp_path / "all.bvh", _random_limb_frames(
-        np.random.default_rng(1), 12)))
+    bvh = load_bvh(
+        write_bvh(tmp_path / "all.bvh", _random_limb_frames(np.random.default_rng(1), 12))
+    )
     every = bvh_limb_angles(bvh, LIMBS, twist=twist)
     assert every.shape == (12, 16)
     for i, limb in enumerate(LIMBS):
-        np.testing.assert_allclose(every[:, 4 * i:4 * i + 4],
-                                   bvh_limb_angles(bvh, limb, twist=twist), atol=1e-9)
+        np.testing.assert_allclose(
+            every[:, 4 * i : 4 * i + 4], bvh_limb_angles(bvh, limb, twist=twist), atol=1e-9
+        )
     backwards = bvh_limb_angles(bvh, LIMBS[::-1], twist=twist)
-    np.testing.assert_allclose(backwards, every.reshape(12, 4, 4)[:, ::-1].reshape(12, 16),
-                               atol=1e-9)
+    np.testing.assert_allclose(
+        backwards, every.reshape(12, 4, 4)[:, ::-1].reshape(12, 16), atol=1e-9
+    )
     np.testing.assert_allclose(every[:, :4], bvh_arm_angles(bvh, twist=twist), atol=1e-9)
-    np.testing.assert_allclose(every[:, 4:8], bvh_arm_angles(bvh, "left", twist=twist),
-                               atol=1e-9)
+    np.testing.assert_allclose(every[:, 4:8], bvh_arm_angles(bvh, "left", twist=twist), atol=1e-9)
     # the legs are bent 10 to 100 degrees at the knee and swing about the hip
     assert 10 - 1e-6 <= every[:, 11].min() and every[:, 11].max() <= 100 + 1e-6
     with pytest.raises(InputError, match="unknown limb"):
@@ -380,29 +437,69 @@ def test_every_limb_is_sixteen_angles_in_the_order_given(tmp_path, twist):
 # "RightShoulder" is the upper arm, not the clavicle), the ASF names of direct AMC
 # conversions, Reallusion Character Creator, and Mixamo's namespace.
 SCHEMES = {
-    "cmu-3dsmax": {"LowerBack": "lowerback", "Spine": "Chest", "Spine1": "Chest2",
-                   "RightShoulder": "RightCollar", "RightArm": "RightShoulder",
-                   "RightForeArm": "RightElbow", "RightHand": "RightWrist",
-                   "LeftShoulder": "LeftCollar", "LeftArm": "LeftShoulder",
-                   "LeftForeArm": "LeftElbow", "LeftHand": "LeftWrist",
-                   "RightUpLeg": "RightHip", "RightLeg": "RightKnee", "RightFoot": "RightAnkle",
-                   "LeftUpLeg": "LeftHip", "LeftLeg": "LeftKnee", "LeftFoot": "LeftAnkle"},
-    "asf": {"Hips": "root", "LowerBack": "lowerback", "Spine": "upperback", "Spine1": "thorax",
-            "Neck": "lowerneck", "Head": "head", "RightShoulder": "rclavicle",
-            "RightArm": "rhumerus", "RightForeArm": "rradius", "RightHand": "rwrist",
-            "LeftShoulder": "lclavicle", "LeftArm": "lhumerus", "LeftForeArm": "lradius",
-            "LeftHand": "lwrist", "RightUpLeg": "rfemur", "RightLeg": "rtibia",
-            "RightFoot": "rfoot", "LeftUpLeg": "lfemur", "LeftLeg": "ltibia", "LeftFoot": "lfoot"},
+    "cmu-3dsmax": {
+        "LowerBack": "lowerback",
+        "Spine": "Chest",
+        "Spine1": "Chest2",
+        "RightShoulder": "RightCollar",
+        "RightArm": "RightShoulder",
+        "RightForeArm": "RightElbow",
+        "RightHand": "RightWrist",
+        "LeftShoulder": "LeftCollar",
+        "LeftArm": "LeftShoulder",
+        "LeftForeArm": "LeftElbow",
+        "LeftHand": "LeftWrist",
+        "RightUpLeg": "RightHip",
+        "RightLeg": "RightKnee",
+        "RightFoot": "RightAnkle",
+        "LeftUpLeg": "LeftHip",
+        "LeftLeg": "LeftKnee",
+        "LeftFoot": "LeftAnkle",
+    },
+    "asf": {
+        "Hips": "root",
+        "LowerBack": "lowerback",
+        "Spine": "upperback",
+        "Spine1": "thorax",
+        "Neck": "lowerneck",
+        "Head": "head",
+        "RightShoulder": "rclavicle",
+        "RightArm": "rhumerus",
+        "RightForeArm": "rradius",
+        "RightHand": "rwrist",
+        "LeftShoulder": "lclavicle",
+        "LeftArm": "lhumerus",
+        "LeftForeArm": "lradius",
+        "LeftHand": "lwrist",
+        "RightUpLeg": "rfemur",
+        "RightLeg": "rtibia",
+        "RightFoot": "rfoot",
+        "LeftUpLeg": "lfemur",
+        "LeftLeg": "ltibia",
+        "LeftFoot": "lfoot",
+    },
     "character-creator": {
-        "Hips": "CC_Base_Hip", "LowerBack": "CC_Base_Waist", "Spine": "CC_Base_Spine01",
-        "Spine1": "CC_Base_Spine02", "Neck": "CC_Base_NeckTwist01", "Head": "CC_Base_Head",
-        "RightShoulder": "CC_Base_R_Clavicle", "RightArm": "CC_Base_R_Upperarm",
-        "RightForeArm": "CC_Base_R_Forearm", "RightHand": "CC_Base_R_Hand",
-        "LeftShoulder": "CC_Base_L_Clavicle", "LeftArm": "CC_Base_L_Upperarm",
-        "LeftForeArm": "CC_Base_L_Forearm", "LeftHand": "CC_Base_L_Hand",
-        "RightUpLeg": "CC_Base_R_Thigh", "RightLeg": "CC_Base_R_Calf",
-        "RightFoot": "CC_Base_R_Foot", "LeftUpLeg": "CC_Base_L_Thigh",
-        "LeftLeg": "CC_Base_L_Calf", "LeftFoot": "CC_Base_L_Foot"},
+        "Hips": "CC_Base_Hip",
+        "LowerBack": "CC_Base_Waist",
+        "Spine": "CC_Base_Spine01",
+        "Spine1": "CC_Base_Spine02",
+        "Neck": "CC_Base_NeckTwist01",
+        "Head": "CC_Base_Head",
+        "RightShoulder": "CC_Base_R_Clavicle",
+        "RightArm": "CC_Base_R_Upperarm",
+        "RightForeArm": "CC_Base_R_Forearm",
+        "RightHand": "CC_Base_R_Hand",
+        "LeftShoulder": "CC_Base_L_Clavicle",
+        "LeftArm": "CC_Base_L_Upperarm",
+        "LeftForeArm": "CC_Base_L_Forearm",
+        "LeftHand": "CC_Base_L_Hand",
+        "RightUpLeg": "CC_Base_R_Thigh",
+        "RightLeg": "CC_Base_R_Calf",
+        "RightFoot": "CC_Base_R_Foot",
+        "LeftUpLeg": "CC_Base_L_Thigh",
+        "LeftLeg": "CC_Base_L_Calf",
+        "LeftFoot": "CC_Base_L_Foot",
+    },
     "mixamo": None,
 }
 
@@ -416,18 +513,26 @@ def test_naming_schemes_give_the_same_angles(tmp_path, scheme):
     names = SCHEMES[scheme]
     rename = (lambda n: f"mixamorig:{n}") if names is None else (lambda n: names.get(n, n))
     other = load_bvh(write_bvh(tmp_path / f"{scheme}.bvh", frames, rename=rename))
-    np.testing.assert_allclose(bvh_limb_angles(other, LIMBS), bvh_limb_angles(plain, LIMBS),
-                               atol=1e-9)
+    np.testing.assert_allclose(
+        bvh_limb_angles(other, LIMBS), bvh_limb_angles(plain, LIMBS), atol=1e-9
+    )
     idx = bvh_limb_joints(other, LIMBS)
-    for role, joint in [("right_arm.shoulder", "RightArm"), ("left_leg.hip", "LeftUpLeg"),
-                        ("left_leg.ankle", "LeftFoot"), ("right_arm.wrist", "RightHand")]:
+    for role, joint in [
+        ("right_arm.shoulder", "RightArm"),
+        ("left_leg.hip", "LeftUpLeg"),
+        ("left_leg.ankle", "LeftFoot"),
+        ("right_arm.wrist", "RightHand"),
+    ]:
         assert other.names[idx[role]] == rename(joint), role
 
 
 def test_explicit_limb_joints(tmp_path):
     frames = _random_limb_frames(np.random.default_rng(3), 5)
-    path = write_bvh(tmp_path / "odd.bvh", frames,
-                     rename=lambda n: {"LeftLeg": "Bone_17", "LeftFoot": "Bone_18"}.get(n, n))
+    path = write_bvh(
+        tmp_path / "odd.bvh",
+        frames,
+        rename=lambda n: {"LeftLeg": "Bone_17", "LeftFoot": "Bone_18"}.get(n, n),
+    )
     bvh = load_bvh(path)
     with pytest.raises(InputError, match=r"left knee \(left_leg.knee\)"):
         bvh_limb_angles(bvh, ("left_leg",))
@@ -451,8 +556,10 @@ def test_a_helper_joint_at_the_elbow_is_skipped(tmp_path):
     helper = []
     for name, parent, offset, ch in SKELETON:
         if name == "RightForeArm":
-            helper += [("RightElbowHelper", "RightArm", offset, ch),
-                       ("RightForeArm", "RightElbowHelper", (0.0, 0.0, 0.0), ch)]
+            helper += [
+                ("RightElbowHelper", "RightArm", offset, ch),
+                ("RightForeArm", "RightElbowHelper", (0.0, 0.0, 0.0), ch),
+            ]
         else:
             helper.append((name, parent, offset, ch))
     frames = _random_limb_frames(np.random.default_rng(4), 6)
@@ -466,9 +573,13 @@ def _roll_frames(roll, bend, side="Right"):
     """The arm hanging, the upper arm rolled about its own axis by `roll` (its joint's X
     axis, along the bone) and the elbow bent forward by `bend` (a hinge), degrees."""
     sign = 1.0 if side == "Right" else -1.0
-    return [{f"{side}Arm": {"Zrotation": 90.0 * sign, "Xrotation": float(r)},
-             f"{side}ForeArm": {"Yrotation": float(b) * sign}}
-            for r, b in zip(roll, bend, strict=True)]
+    return [
+        {
+            f"{side}Arm": {"Zrotation": 90.0 * sign, "Xrotation": float(r)},
+            f"{side}ForeArm": {"Yrotation": float(b) * sign},
+        }
+        for r, b in zip(roll, bend, strict=True)
+    ]
 
 
 def test_rotation_twist_is_the_upper_arm_roll_and_the_forearm_convention(tmp_path):
@@ -488,8 +599,9 @@ def test_rotation_twist_is_the_upper_arm_roll_and_the_forearm_convention(tmp_pat
     # the hanging arm's forearm bent forward: twist 0 before the roll
     assert _wrap(rot[0, 2]) == pytest.approx(0.0, abs=1e-6)
     # mirrored on the left arm: the same angles
-    left = bvh_arm_angles(load_bvh(write_bvh(tmp_path / "left.bvh",
-                                             _roll_frames(roll, bend, "Left"))), "left")
+    left = bvh_arm_angles(
+        load_bvh(write_bvh(tmp_path / "left.bvh", _roll_frames(roll, bend, "Left"))), "left"
+    )
     np.testing.assert_allclose(left, rot, atol=1e-6)
 
 
@@ -535,8 +647,12 @@ def _gesture_frames(kind, reps, rest_s=1.0, dur_s=1.2, lead_s=1.0):
         for t in np.arange(int(dur_s * RATE)) / RATE:
             b = 0.5 * (1.0 - np.cos(2 * np.pi * t / dur_s))
             if kind == "front":
-                frames.append({"RightArm": {"Zrotation": 90.0, "Yrotation": 80.0 * b},
-                               "RightForeArm": {"Yrotation": 40.0 * b}})
+                frames.append(
+                    {
+                        "RightArm": {"Zrotation": 90.0, "Yrotation": 80.0 * b},
+                        "RightForeArm": {"Yrotation": 40.0 * b},
+                    }
+                )
             else:
                 frames.append({"RightArm": {"Zrotation": 90.0 - 75.0 * b}})
         spans.append((start, len(frames)))
@@ -587,7 +703,8 @@ def test_dataset_from_a_manifest_folder_with_a_bad_file(tmp_path):
         f"takes/b.bvh,side,s2,{k},{k + len(side)}\n"
         "broken.bvh,side,s3,,\n"
         "missing.bvh,side,s3,,\n"
-        f"a.bvh,side,s1,0,{len(a) + 5}\n")
+        f"a.bvh,side,s1,0,{len(a) + 5}\n"
+    )
     ds = bvh_dataset(tmp_path, n=30, limbs=("right_arm",))
     assert ds.names == ("front", "side")
     assert ds.counts.tolist() == [5, 2]
@@ -624,15 +741,18 @@ def test_dataset_from_a_folder_without_manifest(tmp_path):
     assert ds.meta["extra"]["layout"] == "folders"
 
 
-@pytest.mark.parametrize("manifest, match", [
-    ("file,gesture,take\na.bvh,x,1\n", "header"),
-    ("file,subject\na.bvh,s\n", "header"),
-    ("file,gesture,start\na.bvh,x,3\n", "both start and stop"),
-    ("file,gesture,start,stop\na.bvh,x,5,5\n", "line 2: start '5', stop '5'"),
-    ("file,gesture,start,stop\na.bvh,x,1.5,9\n", "line 2: start"),
-    ("file,gesture\n,x\n", "line 2"),
-    ("file,gesture\n", "no rows"),
-])
+@pytest.mark.parametrize(
+    "manifest, match",
+    [
+        ("file,gesture,take\na.bvh,x,1\n", "header"),
+        ("file,subject\na.bvh,s\n", "header"),
+        ("file,gesture,start\na.bvh,x,3\n", "both start and stop"),
+        ("file,gesture,start,stop\na.bvh,x,5,5\n", "line 2: start '5', stop '5'"),
+        ("file,gesture,start,stop\na.bvh,x,1.5,9\n", "line 2: start"),
+        ("file,gesture\n,x\n", "line 2"),
+        ("file,gesture\n", "no rows"),
+    ],
+)
 def test_bad_manifest_is_an_error(tmp_path, manifest, match):
     frames, _ = _gesture_frames("front", 1)
     write_bvh(tmp_path / "a.bvh", frames, frame_time=1 / RATE)
@@ -670,19 +790,30 @@ def test_the_end_joint_is_the_nearest_one_named_like_it(tmp_path):
     """CMU's 3dsMax-friendly skeleton has RightWrist and below it rhand: the wrist is the
     nearer one, though "rHand" comes first among the names."""
     names = SCHEMES["cmu-3dsmax"]
-    skeleton = [*SKELETON, ("rhand", "RightHand", (-1.5, 0.0, 0.0),
-                            "Zrotation Yrotation Xrotation")]
+    skeleton = [
+        *SKELETON,
+        ("rhand", "RightHand", (-1.5, 0.0, 0.0), "Zrotation Yrotation Xrotation"),
+    ]
     end_sites = {**END_SITES, "rhand": END_SITES["RightHand"]}
     del end_sites["RightHand"]
-    frames = [dict(f, rhand={"Yrotation": 70.0}) for f in _random_limb_frames(
-        np.random.default_rng(6), 4)]
-    bvh = load_bvh(write_bvh(tmp_path / "max.bvh", frames, rename=lambda n: names.get(n, n),
-                             skeleton=skeleton, end_sites=end_sites))
+    frames = [
+        dict(f, rhand={"Yrotation": 70.0}) for f in _random_limb_frames(np.random.default_rng(6), 4)
+    ]
+    bvh = load_bvh(
+        write_bvh(
+            tmp_path / "max.bvh",
+            frames,
+            rename=lambda n: names.get(n, n),
+            skeleton=skeleton,
+            end_sites=end_sites,
+        )
+    )
     idx = bvh_limb_joints(bvh)
     assert bvh.names[idx["right_arm.wrist"]] == "RightWrist"
     assert bvh.names[idx["right_arm.shoulder"]] == "RightShoulder"
-    plain = load_bvh(write_bvh(tmp_path / "plain.bvh", frames, skeleton=skeleton,
-                               end_sites=end_sites))
+    plain = load_bvh(
+        write_bvh(tmp_path / "plain.bvh", frames, skeleton=skeleton, end_sites=end_sites)
+    )
     np.testing.assert_allclose(bvh_limb_angles(bvh), bvh_limb_angles(plain), atol=1e-9)
 
 
@@ -691,8 +822,9 @@ def test_dataset_of_an_upper_body_skeleton(tmp_path):
     upper = [j for j in SKELETON if "Leg" not in j[0] and "Foot" not in j[0]]
     ends = {k: v for k, v in END_SITES.items() if "Foot" not in k}
     frames, _ = _gesture_frames("front", 3)
-    path = write_bvh(tmp_path / "upper.bvh", frames, frame_time=1 / RATE, skeleton=upper,
-                     end_sites=ends)
+    path = write_bvh(
+        tmp_path / "upper.bvh", frames, frame_time=1 / RATE, skeleton=upper, end_sites=ends
+    )
     ds = bvh_dataset(path, n=20, limbs=("right_arm", "left_arm"))
     assert ds.counts.tolist() == [3] and ds.X.shape == (1, 3, 20, 8)
     with pytest.raises(InputError, match="right knee") as err:
@@ -714,25 +846,34 @@ def test_gesture_prims_run_on_a_bvh_folder_end_to_end(tmp_path):
     for kind in ("front", "side"):
         frames, _ = _gesture_frames(kind, 5)
         write_bvh(folder / f"s1_{kind}.bvh", frames, frame_time=1 / RATE)
-    (folder / "manifest.csv").write_text("file,gesture,subject\ns1_front.bvh,raise front,s1\n"
-                                         "s1_side.bvh,raise side,s1\n")
+    (folder / "manifest.csv").write_text(
+        "file,gesture,subject\ns1_front.bvh,raise front,s1\ns1_side.bvh,raise side,s1\n"
+    )
     config = tmp_path / "bvh.toml"
-    config.write_text('[dataset]\nsource = "bvh"\npath = "mocap"\n'
-                      'limbs = ["right_arm", "left_arm", "right_leg"]\n'
-                      "[resampling]\nn = 40\n"
-                      # 5 repetitions of 12 angles: the "det" density's covariance is
-                      # singular, which this plumbing test accepts on purpose
-                      '[primitives]\nk_max = 4\nexhaustive_k = 2\nn_starts = 2\n'
-                      'allow_singular = true\n'
-                      '[output]\nfigure_gesture = "raise front"\n')
+    config.write_text(
+        '[dataset]\nsource = "bvh"\npath = "mocap"\n'
+        'limbs = ["right_arm", "left_arm", "right_leg"]\n'
+        "[resampling]\nn = 40\n"
+        # 5 repetitions of 12 angles: the "det" density's covariance is
+        # singular, which this plumbing test accepts on purpose
+        "[primitives]\nk_max = 4\nexhaustive_k = 2\nn_starts = 2\n"
+        "allow_singular = true\n"
+        '[output]\nfigure_gesture = "raise front"\n'
+    )
     out = tmp_path / "out"
-    proc = subprocess.run([sys.executable, "-m", "gesture_prims", "run", str(config),
-                           "--out", str(out)], capture_output=True, text=True, timeout=600)
+    proc = subprocess.run(
+        [sys.executable, "-m", "gesture_prims", "run", str(config), "--out", str(out)],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
     assert proc.returncode == 0, proc.stderr
     res = json.loads((out / "results.json").read_text())
     assert res["limbs"] == ["right_arm", "left_arm", "right_leg"]
     assert [(g["name"], g["repetitions"]) for g in res["gestures"]] == [
-        ("raise front", 5), ("raise side", 5)]
+        ("raise front", 5),
+        ("raise side", 5),
+    ]
     for g in res["gestures"]:
         for name in ("greedy/det", "local/det", "gradient/det", "exhaustive/det"):
             rms = g["variants"][name]["rms_degrees"]

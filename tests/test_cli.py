@@ -11,16 +11,18 @@ import gesture_prims as gp
 
 
 def _run(*args):
-    return subprocess.run([sys.executable, "-m", "gesture_prims", *args], capture_output=True,
-                          text=True, timeout=300)
+    return subprocess.run(
+        [sys.executable, "-m", "gesture_prims", *args], capture_output=True, text=True, timeout=300
+    )
 
 
 def test_primitives_command_matches_the_api(tmp_path, rng):
     x = random_gestures(rng, 2, 6, 30)
     np.savez(tmp_path / "x.npz", X=x)
     out = tmp_path / "out"
-    proc = _run("primitives", str(tmp_path / "x.npz"), "--out", str(out), "-k", "3",
-                "--method", "greedy")
+    proc = _run(
+        "primitives", str(tmp_path / "x.npz"), "--out", str(out), "-k", "3", "--method", "greedy"
+    )
     assert proc.returncode == 0, proc.stderr
     got = json.loads((out / "primitives.json").read_text())
     st = gp.trajectory_stats(x)
@@ -36,8 +38,12 @@ def test_bad_input_is_one_line_and_status_2(tmp_path, rng):
     x = random_gestures(rng, 1, 3, 30)  # 3 repetitions: singular covariance
     np.savez(tmp_path / "few.npz", X=x)
     (tmp_path / "junk.npz").write_bytes(b"not a zip")
-    for name, words in [("flat.npz", "shape"), ("few.npz", "singular"), ("junk.npz", "npz"),
-                        ("missing.npz", "no such file")]:
+    for name, words in [
+        ("flat.npz", "shape"),
+        ("few.npz", "singular"),
+        ("junk.npz", "npz"),
+        ("missing.npz", "no such file"),
+    ]:
         proc = _run("primitives", str(tmp_path / name), "--out", str(tmp_path / "o"))
         assert proc.returncode == 2
         lines = proc.stderr.strip().splitlines()

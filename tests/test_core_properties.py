@@ -11,8 +11,7 @@ from gesture_prims._select import select_primitives
 
 N = 32  # one shape for all examples: one compilation
 K = 6
-SETTINGS = settings(max_examples=15, deadline=None,
-                    suppress_health_check=[HealthCheck.too_slow])
+SETTINGS = settings(max_examples=15, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 gesture_sets = st.builds(
     lambda seed, kind, boundary: (np.random.default_rng(seed), kind, boundary),
     st.integers(0, 2**32 - 1),
@@ -117,12 +116,12 @@ def test_threshold_stops_as_soon_as_error_falls_below(rng):
         below = np.nonzero(curve < thr)[0]
         n_used = int(below[0]) if below.size else 10
         assert int(res.n_used[g]) == n_used
-        np.testing.assert_array_equal(res.indices[g, :n_used], full.indices_per_k[g, n_used - 1,
-                                                                                   :n_used]
-                                      if n_used else [])
+        np.testing.assert_array_equal(
+            res.indices[g, :n_used], full.indices_per_k[g, n_used - 1, :n_used] if n_used else []
+        )
         assert np.all(np.asarray(res.indices[g, n_used:]) == -1)
         assert np.all(np.isnan(np.asarray(res.times[g, n_used:])))
-        assert np.all(np.isnan(np.asarray(res.error_curve[g, n_used + 1:])))
+        assert np.all(np.isnan(np.asarray(res.error_curve[g, n_used + 1 :])))
         assert float(res.error_curve[g, n_used]) < thr or n_used == 10
     assert not np.all(np.asarray(res.n_used) == 10)  # the threshold did stop some
 
@@ -135,8 +134,9 @@ def test_one_compilation_serves_k_1_to_10(rng):
     beta = gp.density_weights(stats.cov)
     for method in ("greedy", "local"):
         before = select_primitives._cache_size()
-        curves = [gp.find_primitives(stats.mean, beta, k, method=method).error_curve
-                  for k in range(1, 11)]
+        curves = [
+            gp.find_primitives(stats.mean, beta, k, method=method).error_curve for k in range(1, 11)
+        ]
         assert select_primitives._cache_size() - before == 1
         # and the k runs are consistent: run k's curve is a prefix of run 10's
         for k, c in enumerate(curves, start=1):

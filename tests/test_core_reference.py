@@ -17,8 +17,9 @@ def test_trajectory_stats_and_density(rng):
         np.testing.assert_allclose(st.mean[g], mean, rtol=1e-12, atol=1e-12)
         np.testing.assert_allclose(st.cov[g], cov, rtol=1e-10, atol=1e-10)
         for kind in ("det", "diag", "none"):
-            np.testing.assert_allclose(gp.density_weights(st.cov[g], kind), ref.density(cov, kind),
-                                       rtol=1e-9)
+            np.testing.assert_allclose(
+                gp.density_weights(st.cov[g], kind), ref.density(cov, kind), rtol=1e-9
+            )
 
 
 @pytest.mark.parametrize("boundary", ["natural", "not-a-knot"])
@@ -52,13 +53,19 @@ def test_selection_matches_reference(method, boundary, kind, rng):
     weights = (0.4, 0.3, 0.2, 0.1)
     res = gp.find_primitives(st.mean, beta, k, method=method, boundary=boundary, weights=weights)
     for g in range(4):
-        order, curve, per_k = ref.select(np.asarray(st.mean[g]), np.asarray(beta[g]), k,
-                                         weights, boundary, local=method == "local")
+        order, curve, per_k = ref.select(
+            np.asarray(st.mean[g]),
+            np.asarray(beta[g]),
+            k,
+            weights,
+            boundary,
+            local=method == "local",
+        )
         np.testing.assert_array_equal(res.indices[g], order)
         np.testing.assert_allclose(res.error_curve[g], curve, rtol=1e-8)
         for i, s in enumerate(per_k):
             np.testing.assert_array_equal(res.indices_per_k[g, i, : i + 1], s)
-            assert np.all(np.asarray(res.indices_per_k[g, i, i + 1:]) == -1)
+            assert np.all(np.asarray(res.indices_per_k[g, i, i + 1 :]) == -1)
     np.testing.assert_allclose(res.times, np.asarray(res.indices) / 39)
 
 
@@ -69,5 +76,6 @@ def test_error_curve_equals_error_of_reconstruction(rng):
     res = gp.find_primitives(st.mean, beta, 6, method="local")
     for i in range(6):
         recon = gp.reconstruct(st.mean, res.times_per_k[:, i])
-        np.testing.assert_allclose(gp.total_error(st.mean, recon, beta), res.error_curve[:, i + 1],
-                                   rtol=1e-9)
+        np.testing.assert_allclose(
+            gp.total_error(st.mean, recon, beta), res.error_curve[:, i + 1], rtol=1e-9
+        )

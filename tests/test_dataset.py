@@ -28,16 +28,27 @@ def _data(rng, g=3, r=5, n=20, counts=(5, 3, 4)):
 
 
 def _manifest(names, counts):
-    return [ManifestRow(names[g], i, subject=f"s{i % 2}", repetition=i + 1,
-                        source=f"recordings/{names[g]}.csv", start=10 * i, stop=10 * i + 7)
-            for g in range(len(names)) for i in range(counts[g])]
+    return [
+        ManifestRow(
+            names[g],
+            i,
+            subject=f"s{i % 2}",
+            repetition=i + 1,
+            source=f"recordings/{names[g]}.csv",
+            start=10 * i,
+            stop=10 * i + 7,
+        )
+        for g in range(len(names))
+        for i in range(counts[g])
+    ]
 
 
 def test_round_trip(tmp_path, rng):
     x, names, counts = _data(rng)
     rows = _manifest(names, counts)
-    folder = save_dataset(tmp_path / "ds", x, names, rows, counts, spacing="arclength",
-                          extra={"note": "test"})
+    folder = save_dataset(
+        tmp_path / "ds", x, names, rows, counts, spacing="arclength", extra={"note": "test"}
+    )
     ds = load_dataset(folder)
     assert isinstance(ds, Dataset) and ds.folder == folder
     np.testing.assert_array_equal(ds.X, x)  # NaN padding included
@@ -54,8 +65,7 @@ def test_round_trip(tmp_path, rng):
     with np.load(folder / "dataset.npz", allow_pickle=False) as npz:
         assert set(npz.files) == {"X", "names", "counts"}
         assert npz["names"].dtype.kind == "U" and npz["X"].dtype == np.float64
-    assert sorted(p.name for p in folder.iterdir()) == ["dataset.npz", "manifest.csv",
-                                                        "meta.json"]
+    assert sorted(p.name for p in folder.iterdir()) == ["dataset.npz", "manifest.csv", "meta.json"]
 
 
 def test_counts_inferred_and_default_manifest(tmp_path, rng):
@@ -63,9 +73,9 @@ def test_counts_inferred_and_default_manifest(tmp_path, rng):
     ds = load_dataset(save_dataset(tmp_path, x, names))
     np.testing.assert_array_equal(ds.counts, counts)
     assert [(m.gesture, m.index) for m in ds.manifest] == [
-        (names[g], i) for g in range(3) for i in range(counts[g])]
-    assert all(m.subject == "" and m.start is None and m.repetition is None
-               for m in ds.manifest)
+        (names[g], i) for g in range(3) for i in range(counts[g])
+    ]
+    assert all(m.subject == "" and m.start is None and m.repetition is None for m in ds.manifest)
     with open(tmp_path / "manifest.csv", newline="") as f:
         header = next(csv.reader(f))
     assert header == ["gesture", "index", "subject", "repetition", "source", "start", "stop"]
@@ -78,26 +88,33 @@ def test_manifest_as_mappings(tmp_path, rng):
     assert all(m.subject == "p1" for m in ds.manifest)
 
 
-@pytest.mark.parametrize("change, match", [
-    (lambda x, n, c, m: (x[..., :3], n, c, m), r"\(G, R, N, 4\)"),
-    (lambda x, n, c, m: (np.nan_to_num(x).astype(np.int64), n, c, m), "float"),
-    (lambda x, n, c, m: (x, n[:2], c, m), "expected 3 names"),
-    (lambda x, n, c, m: (x, [n[0], n[0], n[2]], c, m), "unique"),
-    (lambda x, n, c, m: (x, n, np.array([5, 3, 6]), m), "count 6"),
-    (lambda x, n, c, m: (x, n, np.array([5, 2, 4]), m), "padding"),
-    (lambda x, n, c, m: (x, n, np.array([5, 4, 4]), m), "NaN in gesture 'gesture 1'"),
-    (lambda x, n, c, m: (np.deg2rad(x), n, c, m), "radians"),
-    (lambda x, n, c, m: (x * 100.0, n, c, m), "3600"),
-    (lambda x, n, c, m: (x, n, c, m[:-1]), "no row for 1 repetition"),
-    (lambda x, n, c, m: (x, n, c, m + [m[0]]), "repeats"),
-    (lambda x, n, c, m: (x, n, c, [ManifestRow("other", 0)] + m[1:]), "'other'"),
-    (lambda x, n, c, m: (x, n, c, [ManifestRow(n[0], 7)] + m[1:]), "index 7"),
-    (lambda x, n, c, m: (x, n, c, [ManifestRow(n[0], 0, start=5)] + m[1:]), "start 5"),
-    (lambda x, n, c, m: (x, n, c, [ManifestRow(n[0], 0, start=5, stop=5)] + m[1:]),
-     "start < stop"),
-    (lambda x, n, c, m: (x, n, c, [{"gesture": n[0], "index": 0, "when": 1}] + m[1:]),
-     "unknown column"),
-])
+@pytest.mark.parametrize(
+    "change, match",
+    [
+        (lambda x, n, c, m: (x[..., :3], n, c, m), r"\(G, R, N, 4\)"),
+        (lambda x, n, c, m: (np.nan_to_num(x).astype(np.int64), n, c, m), "float"),
+        (lambda x, n, c, m: (x, n[:2], c, m), "expected 3 names"),
+        (lambda x, n, c, m: (x, [n[0], n[0], n[2]], c, m), "unique"),
+        (lambda x, n, c, m: (x, n, np.array([5, 3, 6]), m), "count 6"),
+        (lambda x, n, c, m: (x, n, np.array([5, 2, 4]), m), "padding"),
+        (lambda x, n, c, m: (x, n, np.array([5, 4, 4]), m), "NaN in gesture 'gesture 1'"),
+        (lambda x, n, c, m: (np.deg2rad(x), n, c, m), "radians"),
+        (lambda x, n, c, m: (x * 100.0, n, c, m), "3600"),
+        (lambda x, n, c, m: (x, n, c, m[:-1]), "no row for 1 repetition"),
+        (lambda x, n, c, m: (x, n, c, m + [m[0]]), "repeats"),
+        (lambda x, n, c, m: (x, n, c, [ManifestRow("other", 0)] + m[1:]), "'other'"),
+        (lambda x, n, c, m: (x, n, c, [ManifestRow(n[0], 7)] + m[1:]), "index 7"),
+        (lambda x, n, c, m: (x, n, c, [ManifestRow(n[0], 0, start=5)] + m[1:]), "start 5"),
+        (
+            lambda x, n, c, m: (x, n, c, [ManifestRow(n[0], 0, start=5, stop=5)] + m[1:]),
+            "start < stop",
+        ),
+        (
+            lambda x, n, c, m: (x, n, c, [{"gesture": n[0], "index": 0, "when": 1}] + m[1:]),
+            "unknown column",
+        ),
+    ],
+)
 def test_save_rejects_bad_input_and_writes_nothing(tmp_path, rng, change, match):
     x, names, counts = _data(rng)
     x, names, counts, rows = change(x, names, counts, _manifest(names, counts))
@@ -134,31 +151,45 @@ def _rewrite_npz(folder, **arrays):
     np.savez(folder / "dataset.npz", **data)
 
 
-@pytest.mark.parametrize("tamper, match", [
-    (lambda f: _edit_json(f / "meta.json", units="radians"), "units is 'radians'"),
-    (lambda f: _edit_json(f / "meta.json", format="other"), "format"),
-    (lambda f: _edit_json(f / "meta.json", format_version=9), "format_version"),
-    (lambda f: _edit_json(f / "meta.json", n_samples=50), "n_samples is 50"),
-    (lambda f: _edit_json(f / "meta.json", angle_names=["a", "b", "c", "d"]), "angle_names"),
-    (lambda f: _edit_json(f / "meta.json", spacing="space"), "spacing"),
-    (lambda f: (f / "meta.json").write_text("{not json"), "not valid JSON"),
-    (lambda f: (f / "meta.json").unlink(), "meta.json: missing"),
-    (lambda f: (f / "manifest.csv").unlink(), "manifest.csv: missing"),
-    (lambda f: (f / "dataset.npz").unlink(), "dataset.npz: missing"),
-    (lambda f: (f / "dataset.npz").write_bytes(b"not a zip"), "not an .npz"),
-    (lambda f: _rewrite_npz(f, names=np.array(["a", "b", "c"], dtype=object)), "pickled"),
-    (lambda f: _rewrite_npz(f, names=None), r"no array \['names'\]"),
-    (lambda f: _rewrite_npz(f, names=np.arange(3)), "strings"),
-    (lambda f: _rewrite_npz(f, counts=np.array([5, 3])), "counts"),
-    (lambda f: _rewrite_npz(f, X=np.full((3, 5, 20, 4), -1.5, np.float32),
-                            counts=np.array([5, 5, 5])), "radians"),
-    (lambda f: (f / "manifest.csv").write_text("gesture,index\ngesture 0,0\n"), "header"),
-    (lambda f: (f / "manifest.csv").write_text(
-        (f / "manifest.csv").read_text().replace("gesture 2,3,", "gesture 2,x,")), "index"),
-    (lambda f: (f / "manifest.csv").write_text(
-        "\n".join((f / "manifest.csv").read_text().splitlines()[:-1]) + "\n"),
-     "no row for 1 repetition"),
-])
+@pytest.mark.parametrize(
+    "tamper, match",
+    [
+        (lambda f: _edit_json(f / "meta.json", units="radians"), "units is 'radians'"),
+        (lambda f: _edit_json(f / "meta.json", format="other"), "format"),
+        (lambda f: _edit_json(f / "meta.json", format_version=9), "format_version"),
+        (lambda f: _edit_json(f / "meta.json", n_samples=50), "n_samples is 50"),
+        (lambda f: _edit_json(f / "meta.json", angle_names=["a", "b", "c", "d"]), "angle_names"),
+        (lambda f: _edit_json(f / "meta.json", spacing="space"), "spacing"),
+        (lambda f: (f / "meta.json").write_text("{not json"), "not valid JSON"),
+        (lambda f: (f / "meta.json").unlink(), "meta.json: missing"),
+        (lambda f: (f / "manifest.csv").unlink(), "manifest.csv: missing"),
+        (lambda f: (f / "dataset.npz").unlink(), "dataset.npz: missing"),
+        (lambda f: (f / "dataset.npz").write_bytes(b"not a zip"), "not an .npz"),
+        (lambda f: _rewrite_npz(f, names=np.array(["a", "b", "c"], dtype=object)), "pickled"),
+        (lambda f: _rewrite_npz(f, names=None), r"no array \['names'\]"),
+        (lambda f: _rewrite_npz(f, names=np.arange(3)), "strings"),
+        (lambda f: _rewrite_npz(f, counts=np.array([5, 3])), "counts"),
+        (
+            lambda f: _rewrite_npz(
+                f, X=np.full((3, 5, 20, 4), -1.5, np.float32), counts=np.array([5, 5, 5])
+            ),
+            "radians",
+        ),
+        (lambda f: (f / "manifest.csv").write_text("gesture,index\ngesture 0,0\n"), "header"),
+        (
+            lambda f: (f / "manifest.csv").write_text(
+                (f / "manifest.csv").read_text().replace("gesture 2,3,", "gesture 2,x,")
+            ),
+            "index",
+        ),
+        (
+            lambda f: (f / "manifest.csv").write_text(
+                "\n".join((f / "manifest.csv").read_text().splitlines()[:-1]) + "\n"
+            ),
+            "no row for 1 repetition",
+        ),
+    ],
+)
 def test_load_checks_and_says_what_is_wrong(saved, tamper, match):
     folder = saved[0]
     tamper(folder)
@@ -202,12 +233,17 @@ def test_build_dataset_from_continuous_recordings(tmp_path):
     assert ds.meta["extra"]["segment_params"]["start_speed"] > 0
     wave_b = [m for m in ds.manifest if m.source == "wave-b.csv"]
     assert [m.index for m in wave_b] == [3, 4, 5, 6] and [m.repetition for m in wave_b] == [
-        1, 2, 3, 4]
+        1,
+        2,
+        3,
+        4,
+    ]
     for m in wave_b:  # the manifest's frames are the true gestures'
         a, b = truth[("wave", "b")][m.repetition - 1]
         assert abs(m.start - a) <= 4 and abs(m.stop - b) <= 4
-    loaded = load_dataset(save_dataset(tmp_path, ds.X, ds.names, ds.manifest, ds.counts,
-                                       extra=ds.meta["extra"]))
+    loaded = load_dataset(
+        save_dataset(tmp_path, ds.X, ds.names, ds.manifest, ds.counts, extra=ds.meta["extra"])
+    )
     np.testing.assert_array_equal(loaded.X, ds.X)
     assert loaded.manifest == ds.manifest
     with pytest.raises(InputError, match="quiet.csv: no gesture"):
@@ -222,8 +258,9 @@ def test_msrc12_dataset(tmp_path):
     recs = load_msrc12_folder(MSRC12)
     ds = msrc12_dataset(MSRC12, n=40)
     ids = sorted({r.gesture for r in recs})
-    assert ds.names == tuple(f"G{g} {next(r.gesture_name for r in recs if r.gesture == g)}"
-                             for g in ids)
+    assert ds.names == tuple(
+        f"G{g} {next(r.gesture_name for r in recs if r.gesture == g)}" for g in ids
+    )
     # about one repetition per tagged action point (the segmentation acceptance: one
     # untagged lift before the first tag of P2_2_1_p05 is a repetition too)
     tags = np.array([sum(len(r.tag_frames) for r in recs if r.gesture == g) for g in ids])
@@ -231,6 +268,7 @@ def test_msrc12_dataset(tmp_path):
     assert ds.X.shape == (len(ids), ds.counts.max(), 40, 4) and ds.skipped == ()
     for m in ds.manifest:
         assert m.source.endswith(".csv") and m.subject.startswith("p") and m.stop > m.start
-    loaded = load_dataset(save_dataset(tmp_path, ds.X, ds.names, ds.manifest, ds.counts,
-                                       extra=ds.meta["extra"]))
+    loaded = load_dataset(
+        save_dataset(tmp_path, ds.X, ds.names, ds.manifest, ds.counts, extra=ds.meta["extra"])
+    )
     np.testing.assert_array_equal(loaded.X, ds.X)

@@ -24,7 +24,7 @@ def quick_run(tmp_path_factory):
     lines = printed.getvalue().splitlines()
     header = [c.strip() for c in bench.HEADER.strip("|").split("|")]
     rows = {}
-    for line in lines[lines.index(bench.HEADER) + 2:]:
+    for line in lines[lines.index(bench.HEADER) + 2 :]:
         if not line.startswith("| "):
             break
         cells = dict(zip(header, (c.strip() for c in line.strip("|").split("|")), strict=True))
@@ -58,9 +58,11 @@ def test_ours_agrees_with_dtaidistance(quick_run):
     status, rows, bench = quick_run
     for case in _cases(bench):
         pairs = rows[case, "ours"]["pairs"]
-        for impl, against in [("dtaidistance C", "NumPy loop"),
-                              ("ours / dtaidistance", "dtaidistance C"),
-                              ("dtaidistance C, sq. Euclidean", "NumPy loop (sq. Euclidean)")]:
+        for impl, against in [
+            ("dtaidistance C", "NumPy loop"),
+            ("ours / dtaidistance", "dtaidistance C"),
+            ("dtaidistance C, sq. Euclidean", "NumPy loop (sq. Euclidean)"),
+        ]:
             row = rows[case, impl]
             assert row["against"] == against and float(row["max rel. diff"]) <= 1e-9, row
         assert rows[case, "ours / dtaidistance"]["pairs"] == pairs

@@ -26,8 +26,14 @@ def test_emulator_bytes_to_primitives(tmp_path):
         return stream.positions[k], euler[k]
 
     duration = float(session.times[-1]) + 0.5 / RATE
-    with FastrakEmulator(rate=RATE, motion=motion, time_scale=SCALE, duration=duration,
-                         garbage_every=53, truncate_every=97) as emu:
+    with FastrakEmulator(
+        rate=RATE,
+        motion=motion,
+        time_scale=SCALE,
+        duration=duration,
+        garbage_every=53,
+        truncate_every=97,
+    ) as emu:
         # the default list (position, quaternion); margin for a loaded machine
         summary = Recorder(tmp_path / "rec", emu.port).run(duration=duration / SCALE + 3.0)
         sent = emu.complete_records()

@@ -13,13 +13,23 @@ from conftest import MSRC12, needs_msrc12
 
 from gesture_prims._config import ConfigError, apply_overrides, config_to_toml, load_config
 
-SMALL = ["dataset.subjects=2", "dataset.reps=3", "primitives.k_max=4",
-         "primitives.exhaustive_k=1", "primitives.n_starts=2", "resampling.n=40"]
+SMALL = [
+    "dataset.subjects=2",
+    "dataset.reps=3",
+    "primitives.k_max=4",
+    "primitives.exhaustive_k=1",
+    "primitives.n_starts=2",
+    "resampling.n=40",
+]
 
 
 def _cli(*args, timeout=600):
-    return subprocess.run([sys.executable, "-m", "gesture_prims", *args], capture_output=True,
-                          text=True, timeout=timeout)
+    return subprocess.run(
+        [sys.executable, "-m", "gesture_prims", *args],
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+    )
 
 
 def test_paper_config_mirrors_the_paper():
@@ -30,21 +40,26 @@ def test_paper_config_mirrors_the_paper():
     assert load_config("configs/msrc12.toml").dataset.source == "msrc12"
 
 
-@pytest.mark.parametrize("text,words", [
-    ("[dataset]\nsubjectz = 3\n", "[dataset] subjectz: unknown key"),
-    ("[primitives]\nk_max = 'ten'\n", "[primitives] k_max: expected an integer"),
-    ("[primitives]\nmethods = ['greedy', 'simplex']\n", "expected one of"),
-    ("[primitives]\nweights = [0.5, 0.5, 0.5, 0.5]\n", "summing to 1"),
-    ("[plots]\nx = 1\n", "[plots]: unknown table"),
-    ("[segmentation]\nstart_sped = 3.0\n", "[segmentation] start_sped: unknown key"),
-    ("[output]\nfigures = 1\n", "expected true or false"),
-    ("[dataset]\nside = 'left'\n", 'replaced by limbs, e.g. limbs = ["left_arm"]'),
-    ("[dataset]\nlimbs = ['right_arm', 'tail']\n", "expected one of"),
-    ("[dataset]\nsource = 'msrc12'\npath = 'x'\nlimbs = ['right_arm', 'left_arm']\n"
-     "[primitives]\nweights = [0.25, 0.25, 0.25, 0.25]\n", "expected 8 non-negative weights"),
-
-    ("not toml at all", "not valid TOML"),
-])
+@pytest.mark.parametrize(
+    "text,words",
+    [
+        ("[dataset]\nsubjectz = 3\n", "[dataset] subjectz: unknown key"),
+        ("[primitives]\nk_max = 'ten'\n", "[primitives] k_max: expected an integer"),
+        ("[primitives]\nmethods = ['greedy', 'simplex']\n", "expected one of"),
+        ("[primitives]\nweights = [0.5, 0.5, 0.5, 0.5]\n", "summing to 1"),
+        ("[plots]\nx = 1\n", "[plots]: unknown table"),
+        ("[segmentation]\nstart_sped = 3.0\n", "[segmentation] start_sped: unknown key"),
+        ("[output]\nfigures = 1\n", "expected true or false"),
+        ("[dataset]\nside = 'left'\n", 'replaced by limbs, e.g. limbs = ["left_arm"]'),
+        ("[dataset]\nlimbs = ['right_arm', 'tail']\n", "expected one of"),
+        (
+            "[dataset]\nsource = 'msrc12'\npath = 'x'\nlimbs = ['right_arm', 'left_arm']\n"
+            "[primitives]\nweights = [0.25, 0.25, 0.25, 0.25]\n",
+            "expected 8 non-negative weights",
+        ),
+        ("not toml at all", "not valid TOML"),
+    ],
+)
 def test_config_errors_name_the_key_and_the_file(tmp_path, text, words):
     path = tmp_path / "bad.toml"
     path.write_text(text)
@@ -54,14 +69,23 @@ def test_config_errors_name_the_key_and_the_file(tmp_path, text, words):
 
 
 def test_overrides_use_the_same_validation(tmp_path):
-    cfg = load_config("configs/paper.toml", ["primitives.k_max=6", "dataset.source=msrc12",
-                                             "dataset.path=somewhere",
-                                             "segmentation.start_speed=50"])
+    cfg = load_config(
+        "configs/paper.toml",
+        [
+            "primitives.k_max=6",
+            "dataset.source=msrc12",
+            "dataset.path=somewhere",
+            "segmentation.start_speed=50",
+        ],
+    )
     assert cfg.primitives.k_max == 6 and cfg.dataset.source == "msrc12"
     assert cfg.segmentation == {"start_speed": 50.0}
-    for bad, words in [("primitives.k_max=six", "expected an integer"),
-                       ("primitives.kmax=6", "unknown key"), ("k_max=6", "table.key=value"),
-                       ("dataset.source=nowhere", "expected one of")]:
+    for bad, words in [
+        ("primitives.k_max=six", "expected an integer"),
+        ("primitives.kmax=6", "unknown key"),
+        ("k_max=6", "table.key=value"),
+        ("dataset.source=nowhere", "expected one of"),
+    ]:
         with pytest.raises(ConfigError, match=words):
             apply_overrides(cfg, [bad])
     # the resolved TOML reads back to the same config
@@ -87,8 +111,9 @@ def test_overrides_are_applied_together_then_checked(tmp_path):
     assert load_config(path, ["dataset.path=somewhere"]).dataset.path == "somewhere"
     with pytest.raises(ConfigError, match=f"{path}: \\[dataset\\] path: source 'msrc12'"):
         load_config(path)
-    cfg = apply_overrides(load_config("configs/paper.toml"),
-                          ["resampling.n=8", "primitives.k_max=6"])
+    cfg = apply_overrides(
+        load_config("configs/paper.toml"), ["resampling.n=8", "primitives.k_max=6"]
+    )
     assert cfg.primitives.k_max == 6
     assert load_config("configs/paper.toml").primitives.allow_singular is False
 
@@ -96,8 +121,15 @@ def test_overrides_are_applied_together_then_checked(tmp_path):
 @pytest.fixture(scope="module")
 def small_run(tmp_path_factory):
     out = tmp_path_factory.mktemp("run") / "paper"
-    proc = _cli("run", "configs/paper.toml", "--out", str(out),
-                "--cache-dir", str(out.parent / "cache"), *SMALL)
+    proc = _cli(
+        "run",
+        "configs/paper.toml",
+        "--out",
+        str(out),
+        "--cache-dir",
+        str(out.parent / "cache"),
+        *SMALL,
+    )
     assert proc.returncode == 0, proc.stderr
     return out, proc
 
@@ -107,21 +139,28 @@ def test_run_writes_the_results_schema(small_run):
     out, proc = small_run
     assert str(out) in proc.stdout
     # a progress line per step as it ends, with the time since the process started
-    steps = re.findall(r"^  (\S+): [0-9.]+ s \(([0-9.]+) s after the process started\)$",
-                       proc.stdout, re.M)
-    assert [name for name, _ in steps] == ["data", *(f"{m}/{d}" for d in ("none", "det") for m in
-                                                     ("greedy", "local", "gradient")),
-                                           "exhaustive/none", "exhaustive/det", "figures"]
+    steps = re.findall(
+        r"^  (\S+): [0-9.]+ s \(([0-9.]+) s after the process started\)$", proc.stdout, re.M
+    )
+    assert [name for name, _ in steps] == [
+        "data",
+        *(f"{m}/{d}" for d in ("none", "det") for m in ("greedy", "local", "gradient")),
+        "exhaustive/none",
+        "exhaustive/det",
+        "figures",
+    ]
     since = [float(t) for _, t in steps]
     assert since == sorted(since) and since[0] > 0
     res = json.loads((out / "results.json").read_text())
     assert res["schema"] == "gesture-prims results v1"
     assert {"package_version", "git_commit", "jax_version", "devices", "wall_seconds"} <= set(
-        res["provenance"])
+        res["provenance"]
+    )
     names = [g["name"] for g in res["gestures"]]
     assert len(names) == 8 and "move_left" in names
-    expect = {f"{m}/{d}" for m in ("greedy", "local", "gradient", "exhaustive")
-              for d in ("none", "det")}
+    expect = {
+        f"{m}/{d}" for m in ("greedy", "local", "gradient", "exhaustive") for d in ("none", "det")
+    }
     assert set(res["variants"]) == expect
     for g in res["gestures"]:
         assert g["repetitions"] == 6  # 2 subjects x 3 repetitions, all segmented
@@ -133,8 +172,10 @@ def test_run_writes_the_results_schema(small_run):
             assert all(math.isfinite(e) for e in v["error_curve"])
         # optimisation never loses to greedy, gradient never to local
         local, grad = g["variants"]["local/det"], g["variants"]["gradient/det"]
-        assert all(b <= a * (1 + 1e-9) for a, b in zip(local["error_curve"],
-                                                          grad["error_curve"], strict=True))
+        assert all(
+            b <= a * (1 + 1e-9)
+            for a, b in zip(local["error_curve"], grad["error_curve"], strict=True)
+        )
     assert (out / "config.toml").read_text().startswith("# resolved from")
     assert "k_max = 4" in (out / "config.toml").read_text()
     report = (out / "report.md").read_text()
@@ -186,16 +227,26 @@ def test_reprocess_resume_and_corrupt_input(small_run, tmp_path):
     assert not list(out.rglob("*.tmp"))
     # the gestures sharded over two CPU devices: the numbers of one device
     two = tmp_path / "two"
-    fourth = _cli("reprocess", str(inputs), "--out", str(two), "--host-devices", "2", *SMALL,
-                  'primitives.methods=["greedy", "local"]', "primitives.exhaustive_k=0")
+    fourth = _cli(
+        "reprocess",
+        str(inputs),
+        "--out",
+        str(two),
+        "--host-devices",
+        "2",
+        *SMALL,
+        'primitives.methods=["greedy", "local"]',
+        "primitives.exhaustive_k=0",
+    )
     assert "2 processed" in fourth.stdout
     sharded = json.loads((two / "lab" / "results.json").read_text())
     assert len(sharded["provenance"]["devices"]) == 2
     for g1, g2 in zip(lab["gestures"], sharded["gestures"], strict=True):
         assert set(g2["variants"]) == {"greedy/none", "local/none", "greedy/det", "local/det"}
         for name, v in g2["variants"].items():
-            np.testing.assert_allclose(v["error_curve"], g1["variants"][name]["error_curve"],
-                                       rtol=1e-10)
+            np.testing.assert_allclose(
+                v["error_curve"], g1["variants"][name]["error_curve"], rtol=1e-10
+            )
             assert v["primitive_times"] == g1["variants"][name]["primitive_times"]
 
 
@@ -210,15 +261,24 @@ def test_reprocess_an_msrc12_folder_names_and_skips_its_bad_files(tmp_path):
     for f in MSRC12.iterdir():
         if f.suffix in (".csv", ".tagstream"):
             (data / f.name).symlink_to(f)
-    (data / "P1_1_12A_p19.csv").write_text(" ".join(["1000"] + ["0"] * 80) + "\n" +
-                                          " ".join(["34000"] + ["0"] * 80) + "\n")
+    (data / "P1_1_12A_p19.csv").write_text(
+        " ".join(["1000"] + ["0"] * 80) + "\n" + " ".join(["34000"] + ["0"] * 80) + "\n"
+    )
     (data / "P1_1_12A_p19.tagstream").write_text("XQPCTick;Tag\n")
     (data / "P1_2_5_p04.tagstream").write_text("XQPCTick;Tag\n99;G5 Wind it up\n")
     out = tmp_path / "out"
-    args = ["reprocess", str(tmp_path), "--out", str(out), "primitives.k_max=4",
-            'primitives.methods=["greedy", "local"]', 'primitives.densities=["det"]',
-            "primitives.exhaustive_k=0", "resampling.n=40",
-            'dataset.limbs=["right_arm", "left_arm"]']
+    args = [
+        "reprocess",
+        str(tmp_path),
+        "--out",
+        str(out),
+        "primitives.k_max=4",
+        'primitives.methods=["greedy", "local"]',
+        'primitives.densities=["det"]',
+        "primitives.exhaustive_k=0",
+        "resampling.n=40",
+        'dataset.limbs=["right_arm", "left_arm"]',
+    ]
     first = _cli(*args)
     assert first.returncode == 1, first.stderr
     assert "Traceback" not in first.stderr
@@ -227,10 +287,16 @@ def test_reprocess_an_msrc12_folder_names_and_skips_its_bad_files(tmp_path):
     assert "1 processed, 0 up to date, 0 failed, 2 file(s) skipped" in first.stdout
     res = json.loads((out / "MicrosoftGestureDataset-RC__data" / "results.json").read_text())
     assert [g["name"] for g in res["gestures"]] == [
-        "G1 lift outstretched arms", "G3 Push right", "G8 Throw", "G10 Change weapon"]
+        "G1 lift outstretched arms",
+        "G3 Push right",
+        "G8 Throw",
+        "G10 Change weapon",
+    ]
     assert res["limbs"] == ["right_arm", "left_arm"]
     assert sorted(Path(s["input"]).name for s in res["skipped"]) == [
-        "P1_1_12A_p19.csv", "P1_2_5_p04.tagstream"]
+        "P1_1_12A_p19.csv",
+        "P1_2_5_p04.tagstream",
+    ]
     for g in res["gestures"]:
         assert g["subjects"] == ["p05", "p09", "p25"] and g["repetitions"] >= 25
         assert len(g["variants"]["local/det"]["rms_degrees"]) == 5
@@ -253,14 +319,19 @@ def test_a_gesture_of_one_repetition_is_named_and_left_out():
     from gesture_prims._pipeline import Repetitions, drop_unusable
 
     rng = np.random.default_rng(0)
-    reps = Repetitions(["a", "b/p23", "c"], [rng.normal(size=(r, 20, 4)) for r in (5, 1, 3)],
-                       [["p1"] * 5, ["p23"], ["p2"] * 3], [[""] * 5, [""], [""] * 3],
-                       skipped=[("x.csv", "no skeleton")])
+    reps = Repetitions(
+        ["a", "b/p23", "c"],
+        [rng.normal(size=(r, 20, 4)) for r in (5, 1, 3)],
+        [["p1"] * 5, ["p23"], ["p2"] * 3],
+        [[""] * 5, [""], [""] * 3],
+        skipped=[("x.csv", "no skeleton")],
+    )
     kept = drop_unusable(reps)
     assert kept.names == ["a", "c"] and [x.shape[0] for x in kept.x] == [5, 3]
     assert kept.subjects == [["p1"] * 5, ["p2"] * 3]
-    assert kept.skipped == [("x.csv", "no skeleton"),
-                            ("gesture 'b/p23'", "1 repetition(s); at least 2 are needed for "
-                                                "a covariance")]
+    assert kept.skipped == [
+        ("x.csv", "no skeleton"),
+        ("gesture 'b/p23'", "1 repetition(s); at least 2 are needed for a covariance"),
+    ]
     with pytest.raises(InputError, match="no gesture has 2 or more"):
         drop_unusable(Repetitions(["b"], [rng.normal(size=(1, 20, 4))], [["p"]], [[""]]))

@@ -96,8 +96,10 @@ def _stream_like_vrpn(port: serial.Serial, binary: bool, seconds: float):
 
 @pytest.mark.parametrize("binary", [True, False], ids=["binary", "ascii"])
 def test_vrpn_style_client_streams_four_stations(binary):
-    with FastrakEmulator(rate=30, time_scale=1.0) as emu, \
-            serial.Serial(emu.port, baudrate=115200, timeout=0.02) as port:
+    with (
+        FastrakEmulator(rate=30, time_scale=1.0) as emu,
+        serial.Serial(emu.port, baudrate=115200, timeout=0.02) as port,
+    ):
         status = _configure_like_vrpn(port, binary)
         records, resyncs = _stream_like_vrpn(port, binary, STREAM_S)
         port.write(b"c")
@@ -119,9 +121,11 @@ def test_vrpn_style_client_streams_four_stations(binary):
     want_quat = np.array([s.quaternion for s in sent[:n]])
     pos_err = np.abs(got_pos - want_pos).max()
     quat_err = np.abs(got_quat - want_quat).max()
-    print(f"\n[{'binary' if binary else 'ascii'}] {n} records decoded in {STREAM_S:g} s, "
-          f"{len(sent)} sent, resyncs {resyncs}, max position error {pos_err:.3g} in, "
-          f"max quaternion error {quat_err:.3g}")
+    print(
+        f"\n[{'binary' if binary else 'ascii'}] {n} records decoded in {STREAM_S:g} s, "
+        f"{len(sent)} sent, resyncs {resyncs}, max position error {pos_err:.3g} in, "
+        f"max quaternion error {quat_err:.3g}"
+    )
     if binary:  # to the float's precision
         np.testing.assert_array_equal(got_pos, want_pos.astype(np.float32))
         assert quat_err <= 1e-6

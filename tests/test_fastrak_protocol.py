@@ -52,20 +52,22 @@ def test_quantities_encode_as_the_manual_writes_them():
     q = matrix_quaternion(rot)
     assert rec[3:10] == f"{rot[0, 0]:7.4f}".encode() and rec[-4:] == b" 0\r\n"
     assert rec[24:31] == f"{q[0]:7.4f}".encode()
-    b16 = encode_record(2, (150.0, -75.0, 0.0), (90.0, -45.0, 0.0), items=(18, 19),
-                        format="binary")
+    b16 = encode_record(2, (150.0, -75.0, 0.0), (90.0, -45.0, 0.0), items=(18, 19), format="binary")
     assert b16[3] & 0x80 and not any(b & 0x80 for b in b16[4:])  # the phase bit
     (got,) = parse_records(b16, "binary", (18, 19))
     np.testing.assert_allclose(got.position, (150.0, -75.0, 0.0), atol=300 / 8192)
     np.testing.assert_allclose(got.angles, (90.0, -45.0, 0.0), atol=180 / 8192)
-    inches = parse_records(encode_record(2, (50.0, 0, 0), items=(18,), units="inches"),
-                           items=(18,), units="inches")
+    inches = parse_records(
+        encode_record(2, (50.0, 0, 0), items=(18,), units="inches"), items=(18,), units="inches"
+    )
     np.testing.assert_allclose(inches[0].position, (50.0, 0, 0), atol=118.11 / 8192)
     ext = encode_record(3, (123.456789, -0.000123, 0.0), items=(52,))
     assert ext[3:16] == b" 1.23457E+02 " and len(ext) == 3 + 39
     # a quaternion that is not of unit length is no quaternion
-    assert parse_records(encode_record(1, quaternion=(0.5, 0.5, 0.5, 0.1), items=(11,)),
-                         items=(11,)) == []
+    assert (
+        parse_records(encode_record(1, quaternion=(0.5, 0.5, 0.5, 0.1), items=(11,)), items=(11,))
+        == []
+    )
 
 
 # -- the property: random lists per station, random poses, noise, chunking ---------------
@@ -85,10 +87,10 @@ def _tolerance(item, fmt, value) -> float:
 
 
 poses = st.tuples(
-    st.tuples(*[st.floats(-115, 115)] * 3),                        # position, inches
+    st.tuples(*[st.floats(-115, 115)] * 3),  # position, inches
     st.tuples(st.floats(-180, 180), st.floats(-89, 89), st.floats(-180, 180)),
-    st.tuples(*[st.floats(-100, 100)] * 3),                        # relative
-    st.integers(0, 1),                                             # stylus
+    st.tuples(*[st.floats(-100, 100)] * 3),  # relative
+    st.integers(0, 1),  # stylus
     st.sampled_from([chr(c) for c in STATUS_CHARS]),
 )
 
@@ -108,13 +110,23 @@ def cases(draw, fmt):
     for _ in range(draw(st.integers(1, 8))):
         s = draw(st.integers(1, 4))
         position, angles, relative, stylus, status = draw(poses)
-        rec = encode_record(s, position, angles, format=fmt, items=lists[s], status=status,
-                            units="inches", relative=relative, stylus=stylus)
+        rec = encode_record(
+            s,
+            position,
+            angles,
+            format=fmt,
+            items=lists[s],
+            status=status,
+            units="inches",
+            relative=relative,
+            stylus=stylus,
+        )
         assume(not HEADER.search(rec, 1))
         if draw(st.booleans()):  # a truncated record of another station first
             o = draw(st.integers(1, 4))
-            other = encode_record(o, position, angles, format=fmt, items=lists[o],
-                                  units="inches", relative=relative)
+            other = encode_record(
+                o, position, angles, format=fmt, items=lists[o], units="inches", relative=relative
+            )
             assume(len(other) > 4 and not HEADER.search(other, 1))
             parts.append(other[: draw(st.integers(1, len(other) - 1))])
         parts.append(rec)
@@ -125,8 +137,11 @@ def cases(draw, fmt):
 
 @pytest.mark.parametrize("fmt", ["ascii", "binary"])
 def test_property_any_lists_encode_then_parse(fmt):
-    @settings(max_examples=80, deadline=None,
-              suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much])
+    @settings(
+        max_examples=80,
+        deadline=None,
+        suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much],
+    )
     @given(data=st.data())
     def check(data):
         lists, stream, expected = data.draw(cases(fmt))
@@ -139,9 +154,15 @@ def test_property_any_lists_encode_then_parse(fmt):
         assert [r.raw for r in got] == [e[0] for e in expected]
         for r, (_, s, position, angles, relative, stylus) in zip(got, expected, strict=True):
             rot = attitude_matrix(*angles)
-            truth = {"position": position, "relative": relative, "angles": angles,
-                     "quaternion": matrix_quaternion(rot), "xdircos": rot[0],
-                     "ydircos": rot[1], "zdircos": rot[2]}
+            truth = {
+                "position": position,
+                "relative": relative,
+                "angles": angles,
+                "quaternion": matrix_quaternion(rot),
+                "xdircos": rot[0],
+                "ydircos": rot[1],
+                "zdircos": rot[2],
+            }
             assert r.station == s
             seen = set()
             for code in lists[s]:
@@ -156,8 +177,11 @@ def test_property_any_lists_encode_then_parse(fmt):
                 value = np.asarray(getattr(r, q))
                 want = np.asarray(truth[q], float)
                 if q == "angles":  # compare attitudes: +-180 azimuth and roll are one
-                    np.testing.assert_allclose(attitude_matrix(*value), rot,
-                                               atol=4 * np.deg2rad(_tolerance(item, fmt, 180)))
+                    np.testing.assert_allclose(
+                        attitude_matrix(*value),
+                        rot,
+                        atol=4 * np.deg2rad(_tolerance(item, fmt, 180)),
+                    )
                     continue
                 tol = [_tolerance(item, fmt, v) for v in want]
                 assert np.all(np.abs(value - want) <= tol), (code, value, want)
@@ -166,6 +190,7 @@ def test_property_any_lists_encode_then_parse(fmt):
 
 
 # -- the emulator's configuration commands -------------------------------------------------
+
 
 def _still(t):
     """A motion that does not move (boresight and increment tests)."""
@@ -182,8 +207,7 @@ def _ask(port, command: bytes) -> bytes:
 def _poll(port, emu, n: int):
     port.reset_input_buffer()
     port.write(b"P")
-    length = sum(record_length(emu.format, emu.items[s]) for s in (1, 2, 3, 4)
-                 if emu.active[s])
+    length = sum(record_length(emu.format, emu.items[s]) for s in (1, 2, 3, 4) if emu.active[s])
     data = port.read(length)
     return {r.station: r for r in parse_records(data, emu.format, emu.items, units=emu.units)}
 
@@ -205,29 +229,38 @@ def test_emulator_acts_on_units_hemisphere_alignment_boresight():
         np.testing.assert_allclose(recs[1].position, -pos[0] / CM_PER_INCH, atol=0.005)
         # alignment: origin at station 3, x axis along the transmitter's y, y along -x
         o = pos[2] / CM_PER_INCH
-        port.write(f"A3,{o[0]},{o[1]},{o[2]},{o[0]},{o[1] + 10},{o[2]},"
-                   f"{o[0] - 10},{o[1]},{o[2]}\r".encode())
+        port.write(
+            f"A3,{o[0]},{o[1]},{o[2]},{o[0]},{o[1] + 10},{o[2]},"
+            f"{o[0] - 10},{o[1]},{o[2]}\r".encode()
+        )
         # boresight station 4 with reference angles 10, 0, 0
         port.write(b"G4,10,0,0\rB4\r")
         time.sleep(0.1)
         recs = _poll(port, emu, 4)
         np.testing.assert_allclose(recs[3].position, 0.0, atol=0.005)
         m = np.array([[0.0, -1, 0], [1, 0, 0], [0, 0, 1]])  # the new axes as columns
-        np.testing.assert_allclose(quaternion_matrix(recs[3].quaternion),
-                                   m.T @ attitude_matrix(*ang[2]), atol=2e-4)
-        np.testing.assert_allclose(quaternion_matrix(recs[4].quaternion),
-                                   attitude_matrix(10, 0, 0), atol=2e-4)
+        np.testing.assert_allclose(
+            quaternion_matrix(recs[3].quaternion), m.T @ attitude_matrix(*ang[2]), atol=2e-4
+        )
+        np.testing.assert_allclose(
+            quaternion_matrix(recs[4].quaternion), attitude_matrix(10, 0, 0), atol=2e-4
+        )
         assert _ask(port, b"G4\r") == b"24G  10.00   0.00   0.00\r\n"
         port.write(b"R3\rb4\r")
         time.sleep(0.1)
         recs = _poll(port, emu, 4)
         np.testing.assert_allclose(recs[3].position, pos[2] / CM_PER_INCH, atol=0.005)
-        np.testing.assert_allclose(quaternion_matrix(recs[4].quaternion),
-                                   attitude_matrix(*ang[3]), atol=2e-4)
+        np.testing.assert_allclose(
+            quaternion_matrix(recs[4].quaternion), attitude_matrix(*ang[3]), atol=2e-4
+        )
         # refused: a collinear alignment, an unknown item, a list over 254 bytes, a
         # filter out of range; the settings stay
-        for bad in (b"A1,0,0,0,1,0,0,2,0,0\r", b"O1,2,9\r", b"O1," + b"61," * 4 + b"61\r",
-                    b"x2,0.2,0.8,0.8\r"):
+        for bad in (
+            b"A1,0,0,0,1,0,0,2,0,0\r",
+            b"O1,2,9\r",
+            b"O1," + b"61," * 4 + b"61\r",
+            b"x2,0.2,0.8,0.8\r",
+        ):
             assert _ask(port, bad).startswith(b"2 E*ERROR*"), bad
         assert _ask(port, b"O1\r") == b"21O 211 1\r\n"
         assert _ask(port, b"x\r") == b"2 x  0.200  0.200  0.800  0.950\r\n"
@@ -237,11 +270,14 @@ def test_emulator_acts_on_units_hemisphere_alignment_boresight():
 
 
 def test_every_item_through_the_emulator_matches_what_it_sent():
-    lists = {1: (2, 3, 4, 5, 6, 7, 11, 16, 1), 2: (18, 19, 20, 0, 1),
-             3: (52, 54, 55, 56, 57, 51), 4: (61, 53, 4, 2, 0)}
+    lists = {
+        1: (2, 3, 4, 5, 6, 7, 11, 16, 1),
+        2: (18, 19, 20, 0, 1),
+        3: (52, 54, 55, 56, 57, 51),
+        4: (61, 53, 4, 2, 0),
+    }
     with FastrakEmulator(motion=_still) as emu, serial.Serial(emu.port, timeout=0.5) as port:
-        port.write(b"".join(f"O{s},{','.join(map(str, v))}\r".encode()
-                            for s, v in lists.items()))
+        port.write(b"".join(f"O{s},{','.join(map(str, v))}\r".encode() for s, v in lists.items()))
         for fmt in (b"F", b"f"):
             port.write(fmt)
             time.sleep(0.1)
@@ -253,9 +289,13 @@ def test_every_item_through_the_emulator_matches_what_it_sent():
                 assert r.raw == sent[s].data
                 truth = sent[s]
                 np.testing.assert_allclose(r.position, truth.position, atol=0.04)
-                np.testing.assert_allclose(r.quaternion if r.quaternion is not None
-                                           else matrix_quaternion(attitude_matrix(*r.angles)),
-                                           truth.quaternion, atol=3e-4)
+                np.testing.assert_allclose(
+                    r.quaternion
+                    if r.quaternion is not None
+                    else matrix_quaternion(attitude_matrix(*r.angles)),
+                    truth.quaternion,
+                    atol=3e-4,
+                )
             assert recs[1].stylus == 0 and recs[1].relative is not None
             assert recs[1].xdircos is not None and recs[3].zdircos is not None
             assert recs[4].quaternion is not None and recs[4].relative is not None
@@ -274,6 +314,7 @@ def test_increment_skips_a_station_that_did_not_move():
 
 # -- orientation whichever item carried it -------------------------------------------------
 
+
 @pytest.mark.parametrize("fmt", ["ascii", "binary"])
 def test_load_recording_rotations_whichever_item(tmp_path, fmt):
     rng = np.random.default_rng(5)
@@ -283,11 +324,23 @@ def test_load_recording_rotations_whichever_item(tmp_path, fmt):
     rot = attitude_matrix(ang[..., 0], ang[..., 1], ang[..., 2])
     lists = {1: (2, 4, 1), 2: (2, 11, 1), 3: (2, 5, 6, 7, 1), 4: (18, 20, 1)}
     tolerance = {1: 2e-4, 2: 2e-4, 3: 2e-4, 4: 1e-3}
-    meta = recording_meta(port="hand", baud=115200, stations=(1, 2, 3, 4), items=lists,
-                          units="cm", format=fmt, status_record="", start_unix=0.0)
-    raw = b"".join(encode_record(s, pos[k, s - 1], ang[k, s - 1], format=fmt,
-                                 items=lists[s], rotation=rot[k, s - 1])
-                   for k in range(t) for s in (1, 2, 3, 4))
+    meta = recording_meta(
+        port="hand",
+        baud=115200,
+        stations=(1, 2, 3, 4),
+        items=lists,
+        units="cm",
+        format=fmt,
+        status_record="",
+        start_unix=0.0,
+    )
+    raw = b"".join(
+        encode_record(
+            s, pos[k, s - 1], ang[k, s - 1], format=fmt, items=lists[s], rotation=rot[k, s - 1]
+        )
+        for k in range(t)
+        for s in (1, 2, 3, 4)
+    )
     writer = RecordingWriter(tmp_path / "rec", meta)
     writer.append(0.5, raw)
     writer.close()
@@ -297,10 +350,12 @@ def test_load_recording_rotations_whichever_item(tmp_path, fmt):
     p_cm, r = rec.poses()
     for s in (1, 2, 3, 4):
         np.testing.assert_allclose(r[:, s - 1], rot[:, s - 1], atol=tolerance[s])
-        np.testing.assert_allclose(p_cm[:, s - 1], pos[:, s - 1],
-                                   atol=0.04 if s == 4 else 0.005 + 1e-9)
-    np.testing.assert_allclose(r @ np.swapaxes(r, -1, -2), np.broadcast_to(np.eye(3), r.shape),
-                               atol=1e-12)  # orthonormal, even from four decimals
+        np.testing.assert_allclose(
+            p_cm[:, s - 1], pos[:, s - 1], atol=0.04 if s == 4 else 0.005 + 1e-9
+        )
+    np.testing.assert_allclose(
+        r @ np.swapaxes(r, -1, -2), np.broadcast_to(np.eye(3), r.shape), atol=1e-12
+    )  # orthonormal, even from four decimals
     np.testing.assert_allclose(attitude_matrix(*np.moveaxis(rec.angles, -1, 0)), rot, atol=1e-3)
     assert rec.values["position"].shape == (t, 4, 3)
     np.testing.assert_array_equal(rec.angles[:, 0], rec.values["angles"][:, 0])

@@ -20,14 +20,23 @@ import numpy as np
 import pytest
 from conftest import MSRC12
 
-TINY = ["primitives.k_max=2", 'primitives.methods=["greedy"]',
-        'primitives.densities=["none", "det"]', "primitives.exhaustive_k=0", "resampling.n=20",
-        "output.figures=false"]
+TINY = [
+    "primitives.k_max=2",
+    'primitives.methods=["greedy"]',
+    'primitives.densities=["none", "det"]',
+    "primitives.exhaustive_k=0",
+    "resampling.n=20",
+    "output.figures=false",
+]
 
 
 def _cli(*args, timeout=300):
-    return subprocess.run([sys.executable, "-m", "gesture_prims", *args], capture_output=True,
-                          text=True, timeout=timeout)
+    return subprocess.run(
+        [sys.executable, "-m", "gesture_prims", *args],
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+    )
 
 
 def _start_until(args: list[str], marker: str, ended: str) -> tuple[subprocess.Popen, str]:
@@ -45,14 +54,21 @@ def _start_until(args: list[str], marker: str, ended: str) -> tuple[subprocess.P
 
 def _tree(folder: Path) -> dict[str, str]:
     """Every file under `folder` -> SHA-256 of its bytes."""
-    return {str(p.relative_to(folder)): hashlib.sha256(p.read_bytes()).hexdigest()
-            for p in sorted(folder.rglob("*")) if p.is_file()}
+    return {
+        str(p.relative_to(folder)): hashlib.sha256(p.read_bytes()).hexdigest()
+        for p in sorted(folder.rglob("*"))
+        if p.is_file()
+    }
 
 
 def _lines(stderr: str) -> list[str]:
     """The stderr lines, the progress bar's carriage returns taken out."""
-    return [part.strip() for line in stderr.splitlines() for part in line.split("\r")
-            if part.strip() and not part.startswith("[")]
+    return [
+        part.strip()
+        for line in stderr.splitlines()
+        for part in line.split("\r")
+        if part.strip() and not part.startswith("[")
+    ]
 
 
 @pytest.fixture(scope="module")
@@ -66,8 +82,9 @@ def recording_set(tmp_path_factory) -> Path:
 
 
 def _corrupt(path: Path, seed: int = 0) -> None:
-    path.write_bytes(np.random.default_rng(seed).integers(0, 256, path.stat().st_size,
-                                                          dtype=np.uint8).tobytes())
+    path.write_bytes(
+        np.random.default_rng(seed).integers(0, 256, path.stat().st_size, dtype=np.uint8).tobytes()
+    )
 
 
 def _truncate(path: Path) -> None:
@@ -110,8 +127,16 @@ def test_reprocess_faults_mid_run_sigkill_and_resume(recording_set, tmp_path):
                 shutil.copy(f, inputs / "h_msrc" / f.name)
     n_in, n_bad = 6 + msrc, 3 + 4 * msrc
     out = tmp_path / "out"
-    args = [sys.executable, "-m", "gesture_prims", "reprocess", str(inputs), "--out", str(out),
-            *TINY]
+    args = [
+        sys.executable,
+        "-m",
+        "gesture_prims",
+        "reprocess",
+        str(inputs),
+        "--out",
+        str(out),
+        *TINY,
+    ]
 
     # 1. the faults land while the run is loading its first input
     proc, seen = _start_until(args, "loading a_good", "reprocess ended before loading")
@@ -127,25 +152,37 @@ def test_reprocess_faults_mid_run_sigkill_and_resume(recording_set, tmp_path):
         member = str(inputs / name / "recordings" / "s2")
         assert sum(line.startswith(f"skipped {member}: ") for line in lines) == 1, lines
         assert f"{name}: 2 of 3 recordings used" in lines
-    assert any(line.startswith(f"skipped {inputs / 'g_broken'}: ") and "npz" in line
-               for line in lines)
+    assert any(
+        line.startswith(f"skipped {inputs / 'g_broken'}: ") and "npz" in line for line in lines
+    )
     # the truncated recording's frames are used, and it is noted (no failure)
     cut = inputs / "d_truncated" / "recordings" / "s2"
     assert [line for line in lines if "d_truncated" in line] == [
         f"note {cut}: raw.bin holds {(cut / 'raw.bin').stat().st_size} of the "
         f"{json.loads((cut / 'meta.json').read_text())['n_bytes']} bytes meta.json records "
-        "(cut short); the frames it holds are used"]
+        "(cut short); the frames it holds are used"
+    ]
     first = _tree(out)
     assert not [p for p in first if p.endswith(".tmp")]
     assert _tree(inputs) == before  # nothing written outside --out
     res = {p.name: json.loads((p / "results.json").read_text()) for p in out.iterdir()}
-    assert sorted(res) == ["a_good", "b_saved", "c_corrupt", "d_truncated", "e_empty",
-                           "f_deleted"] + ["h_msrc"] * msrc
+    assert (
+        sorted(res)
+        == ["a_good", "b_saved", "c_corrupt", "d_truncated", "e_empty", "f_deleted"]
+        + ["h_msrc"] * msrc
+    )
     if msrc:  # a file of a dataset is the unit
-        reasons = {Path(line.split(":")[0].removeprefix("skipped ")).name: line
-                   for line in lines if line.startswith(f"skipped {inputs / 'h_msrc'}/")}
-        assert sorted(reasons) == ["P2_2_10_p09.tagstream", "P2_2_1_p09.csv",
-                                   "P2_2_3_p05.csv", "P2_2_8_p25.csv"], lines
+        reasons = {
+            Path(line.split(":")[0].removeprefix("skipped ")).name: line
+            for line in lines
+            if line.startswith(f"skipped {inputs / 'h_msrc'}/")
+        }
+        assert sorted(reasons) == [
+            "P2_2_10_p09.tagstream",
+            "P2_2_1_p09.csv",
+            "P2_2_3_p05.csv",
+            "P2_2_8_p25.csv",
+        ], lines
         assert "ASCII" in reasons["P2_2_1_p09.csv"] and "values" in reasons["P2_2_3_p05.csv"]
         assert "no csv" in reasons["P2_2_10_p09.tagstream"]
         assert "h_msrc: 8 of 12 files used" in lines
@@ -163,17 +200,20 @@ def test_reprocess_faults_mid_run_sigkill_and_resume(recording_set, tmp_path):
         assert "2 of 3 recordings used" in (out / name / "report.md").read_text()
     assert res["d_truncated"]["members"]["used"] == 3 and 48 < reps["d_truncated"] < 72
     # however s2 was lost, the set gives the same numbers without it
-    assert res["c_corrupt"]["gestures"] == res["e_empty"]["gestures"] == \
-        res["f_deleted"]["gestures"]
-    assert all(len(g["variants"]["greedy/det"]["error_curve"]) == 3
-               for g in res["a_good"]["gestures"])
+    assert (
+        res["c_corrupt"]["gestures"] == res["e_empty"]["gestures"] == res["f_deleted"]["gestures"]
+    )
+    assert all(
+        len(g["variants"]["greedy/det"]["error_curve"]) == 3 for g in res["a_good"]["gestures"]
+    )
 
     # 2. the corrupt recording fixed, and the run that redoes its set killed (SIGKILL)
     # in the middle: after loading it, before writing anything
-    shutil.copy(recording_set / "recordings" / "s2" / "raw.bin",
-                inputs / "c_corrupt" / "recordings" / "s2" / "raw.bin")
-    proc, _ = _start_until(args, "loading d_truncated",
-                           "reprocess ended before it was killed")
+    shutil.copy(
+        recording_set / "recordings" / "s2" / "raw.bin",
+        inputs / "c_corrupt" / "recordings" / "s2" / "raw.bin",
+    )
+    proc, _ = _start_until(args, "loading d_truncated", "reprocess ended before it was killed")
     assert proc.poll() is None
     os.kill(proc.pid, signal.SIGKILL)
     proc.communicate(timeout=60)
@@ -184,8 +224,9 @@ def test_reprocess_faults_mid_run_sigkill_and_resume(recording_set, tmp_path):
     stamps = {p: p.stat().st_mtime_ns for p in out.rglob("*") if p.is_file()}
     fixed = _cli(*args[3:])
     assert fixed.returncode == 1, fixed.stderr
-    assert (f"1 processed, {n_in - 1} up to date, 1 failed, {n_bad - 1} file(s) skipped"
-            in fixed.stdout)
+    assert (
+        f"1 processed, {n_in - 1} up to date, 1 failed, {n_bad - 1} file(s) skipped" in fixed.stdout
+    )
     lines = _lines(fixed.stderr)
     assert "e_empty: 2 of 3 recordings used" in lines  # named again on the resume
     assert any(line.startswith(f"skipped {inputs / 'g_broken'}: ") for line in lines)
@@ -193,25 +234,36 @@ def test_reprocess_faults_mid_run_sigkill_and_resume(recording_set, tmp_path):
     assert changed == {"c_corrupt"}
     r = json.loads((out / "c_corrupt" / "results.json").read_text())
     assert r["members"]["used"] == 3 and not r["skipped"]
-    assert json.loads((out / "a_good" / "results.json").read_text())["gestures"] == \
-        r["gestures"]
+    assert json.loads((out / "a_good" / "results.json").read_text())["gestures"] == r["gestures"]
     assert not list(out.rglob("*.tmp"))
 
 
 @pytest.mark.slow
-def test_recognise_names_a_bad_recording_and_uses_the_others(recording_set, tmp_path,
-                                                             capsys):
+def test_recognise_names_a_bad_recording_and_uses_the_others(recording_set, tmp_path, capsys):
     data = tmp_path / "set"
     shutil.copytree(recording_set, data)
     raw = data / "recordings" / "s2" / "raw.bin"
     raw.write_bytes(b"\xff\x00garbage" * 1000)
     out = tmp_path / "out"
     # k_max and table_k are only valid together (the default table_k is 6)
-    args = ["recognise", str(data), "--out", str(out), "recognition.k_max=2",
-            "recognition.table_k=2", 'recognition.methods=["greedy"]',
-            'recognition.densities=["none"]', "recognition.uniform=false",
-            "recognition.trajectory=false", "--no-dtw", "--no-stream", "--no-open-set",
-            "--no-figure", "--quiet", "resampling.n=20"]
+    args = [
+        "recognise",
+        str(data),
+        "--out",
+        str(out),
+        "recognition.k_max=2",
+        "recognition.table_k=2",
+        'recognition.methods=["greedy"]',
+        'recognition.densities=["none"]',
+        "recognition.uniform=false",
+        "recognition.trajectory=false",
+        "--no-dtw",
+        "--no-stream",
+        "--no-open-set",
+        "--no-figure",
+        "--quiet",
+        "resampling.n=20",
+    ]
     proc = _cli(*args)
     assert proc.returncode == 1, proc.stderr
     assert "Traceback" not in proc.stderr
@@ -238,8 +290,7 @@ def test_recognise_names_a_bad_recording_and_uses_the_others(recording_set, tmp_
 
 
 @pytest.mark.slow
-def test_run_over_a_folder_isolates_recordings_and_the_repetition_rule(recording_set,
-                                                                       tmp_path):
+def test_run_over_a_folder_isolates_recordings_and_the_repetition_rule(recording_set, tmp_path):
     """`run` on a recording set with two bad recordings of three: one subject's 3
     repetitions are too few for the "det" density (D + 1 = 5): an error naming a gesture
     and its count, unless primitives.allow_singular = true."""
@@ -261,7 +312,9 @@ def test_run_over_a_folder_isolates_recordings_and_the_repetition_rule(recording
     assert "Traceback" not in proc.stderr
     lines = proc.stderr.strip().splitlines()
     assert sorted(line.split(":")[0] for line in lines[:2]) == [
-        f"skipped {data / 'recordings' / 's1'}", f"skipped {data / 'recordings' / 's3'}"]
+        f"skipped {data / 'recordings' / 's1'}",
+        f"skipped {data / 'recordings' / 's3'}",
+    ]
     assert lines[2] == f"{data}: 1 of 3 recordings used" and len(lines) == 3
     res = json.loads((out / "results.json").read_text())
     assert [g["repetitions"] for g in res["gestures"]] == [3] * 8
@@ -279,11 +332,18 @@ def test_the_repetition_rule_in_the_pipeline():
     from gesture_prims._pipeline import Repetitions, analyse, drop_unusable, min_repetitions
 
     rng = np.random.default_rng(0)
-    reps = Repetitions(["a", "b"], [rng.normal(size=(r, 20, 4)) for r in (5, 4)],
-                       [["p"] * 5, ["p"] * 4], [[""] * 5, [""] * 4])
+    reps = Repetitions(
+        ["a", "b"],
+        [rng.normal(size=(r, 20, 4)) for r in (5, 4)],
+        [["p"] * 5, ["p"] * 4],
+        [[""] * 5, [""] * 4],
+    )
     cfg = Config()
-    with pytest.raises(InputError, match=r"gesture 'b': 4 repetition\(s\) of 4 angles; the "
-                                         r"\"det\" density needs at least 5"):
+    with pytest.raises(
+        InputError,
+        match=r"gesture 'b': 4 repetition\(s\) of 4 angles; the "
+        r"\"det\" density needs at least 5",
+    ):
         analyse(reps, cfg)
     kept = drop_unusable(reps, cfg)
     assert kept.names == ["a"] and kept.skipped[0][0] == "gesture 'b'"
@@ -291,7 +351,6 @@ def test_the_repetition_rule_in_the_pipeline():
     diag = dataclasses.replace(cfg, primitives=PrimitivesConfig(densities=("none", "diag")))
     assert [min_repetitions(c, 4) for c in (cfg, singular, diag)] == [5, 2, 2]
     assert drop_unusable(reps, singular).names == ["a", "b"]
-
 
 
 @pytest.mark.slow
@@ -310,8 +369,16 @@ def test_reprocess_killed_while_writing_and_an_output_that_cannot_be_written(tmp
         save_dataset(inputs / name, rng.normal(size=(2, 6, 20, 4)).cumsum(axis=2), ["a", "b"])
     out.mkdir()
     (out / "set5").write_text("not a folder")  # the output folder's name is taken
-    args = [sys.executable, "-m", "gesture_prims", "reprocess", str(inputs), "--out", str(out),
-            *TINY]
+    args = [
+        sys.executable,
+        "-m",
+        "gesture_prims",
+        "reprocess",
+        str(inputs),
+        "--out",
+        str(out),
+        *TINY,
+    ]
     proc = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     while proc.poll() is None and not list(out.glob("*/results.json")):
         time.sleep(0.0005)
@@ -324,18 +391,23 @@ def test_reprocess_killed_while_writing_and_an_output_that_cannot_be_written(tmp
         res = json.loads((out / name / "results.json").read_text())
         assert res["input"] == name and len(res["gestures"]) == 2
         assert (out / name / "report.md").is_file()
-    assert not [p for p in out.glob("*/*") if p.name not in ("results.json", "report.md")
-                and not p.name.endswith(".tmp")]
+    assert not [
+        p
+        for p in out.glob("*/*")
+        if p.name not in ("results.json", "report.md") and not p.name.endswith(".tmp")
+    ]
 
     resumed = _cli(*args[3:])
     assert resumed.returncode == 1 and "Traceback" not in resumed.stderr, resumed.stderr
     blocked = [line for line in _lines(resumed.stderr) if line.startswith("failed ")]
     assert blocked == [f"failed {out / 'set5'}: " + blocked[0].split(": ", 1)[1]]
     assert "cannot write the outputs" in blocked[0]
-    assert (f"{7 - len(whole)} processed, {len(whole)} up to date, 1 failed"
-            in resumed.stdout), resumed.stdout
-    assert sorted(p.parent.name for p in out.glob("*/results.json")) == \
-        [n for n in names if n != "set5"]
+    assert f"{7 - len(whole)} processed, {len(whole)} up to date, 1 failed" in resumed.stdout, (
+        resumed.stdout
+    )
+    assert sorted(p.parent.name for p in out.glob("*/results.json")) == [
+        n for n in names if n != "set5"
+    ]
     assert not list(out.rglob("*.tmp"))
 
     (out / "set5").unlink()

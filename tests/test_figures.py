@@ -20,6 +20,7 @@ LEG = BODY.thigh + BODY.shank
 
 # --- geometry -------------------------------------------------------------------------
 
+
 def test_hanging_arm_wrist_below_shoulder_by_both_lengths():
     for limb in ("right_arm", "left_arm"):
         root, elbow, wrist = pf.limb_joints([-90.0, 0.0, 0.0, 0.0], limb)
@@ -59,13 +60,14 @@ def test_body_points_poses_the_set_and_leaves_the_rest_neutral():
     angles = np.array([[0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]])  # both forward
     pts = pf.body_points(angles, ("left_arm", "right_leg"))
     assert set(pts) == set(pf.LIMBS) and all(p.shape == (1, 3, 3) for p in pts.values())
-    np.testing.assert_allclose(pts["left_arm"][0, 2] - pts["left_arm"][0, 0], [ARM, 0, 0],
-                               atol=1e-12)
-    np.testing.assert_allclose(pts["right_leg"][0, 2] - pts["right_leg"][0, 0], [LEG, 0, 0],
-                               atol=1e-12)
+    np.testing.assert_allclose(
+        pts["left_arm"][0, 2] - pts["left_arm"][0, 0], [ARM, 0, 0], atol=1e-12
+    )
+    np.testing.assert_allclose(
+        pts["right_leg"][0, 2] - pts["right_leg"][0, 0], [LEG, 0, 0], atol=1e-12
+    )
     for limb, length in (("right_arm", ARM), ("left_leg", LEG)):  # not in the set: hanging
-        np.testing.assert_allclose(pts[limb][0, 2] - pts[limb][0, 0], [0, 0, length],
-                                   atol=1e-12)
+        np.testing.assert_allclose(pts[limb][0, 2] - pts[limb][0, 0], [0, 0, length], atol=1e-12)
     with pytest.raises(InputError, match="angles"):
         pf.body_points(angles, ("right_arm",))
     with pytest.raises(InputError, match="limb"):
@@ -90,8 +92,9 @@ def test_pose_at_interpolates_the_mean_on_the_grid():
 
 def test_pose_limits_hold_every_pose_in_both_views():
     t = np.linspace(0, 1, 21)
-    mean = np.stack([-90 + 180 * t, 60 * np.sin(np.pi * t), 0 * t,
-                     120 * np.sin(np.pi * t)], -1)[None]  # straight overhead at t = 1
+    mean = np.stack([-90 + 180 * t, 60 * np.sin(np.pi * t), 0 * t, 120 * np.sin(np.pi * t)], -1)[
+        None
+    ]  # straight overhead at t = 1
     (x0, x1), (y0, y1) = pf.pose_limits(mean, ("right_arm",), margin=0.0)
     pts = pf.body_points(mean[0], ("right_arm",))
     for view in pf.VIEWS:
@@ -118,8 +121,15 @@ def _analysis(d: int, n: int = 41) -> Analysis:
     """Three gestures of `d` angles, greedy and local with the det density, K = 4."""
     g = len(NAMES)
     t = np.linspace(0, 1, n)
-    base = np.stack([-90 + 100 * np.sin(np.pi * t), 60 * np.sin(2 * np.pi * t),
-                     20 * np.cos(np.pi * t), 90 * np.sin(np.pi * t) ** 2], -1)
+    base = np.stack(
+        [
+            -90 + 100 * np.sin(np.pi * t),
+            60 * np.sin(2 * np.pi * t),
+            20 * np.cos(np.pi * t),
+            90 * np.sin(np.pi * t) ** 2,
+        ],
+        -1,
+    )
     mean = np.stack([np.tile(base * (1 - 0.2 * i), (1, d // 4)) for i in range(g)])
     var = np.full((g, n, d), 4.0) + t[None, :, None]
     beta = {"det": np.broadcast_to(1 / (1 + t[None, :, None]), (g, n, d)).copy()}
@@ -131,8 +141,13 @@ def _analysis(d: int, n: int = 41) -> Analysis:
     for scale, method in ((1.0, "greedy"), (0.7, "local")):
         rms = scale * 30.0 / (1 + np.arange(K + 1))[None] * np.ones((g, 1))
         variants[f"{method}/det"] = {
-            "method": method, "density": "det", "error_curve": rms**2, "rms": rms,
-            "times_per_k": times, "n_used": np.full(g, K), "kept_start": np.ones(g, bool),
+            "method": method,
+            "density": "det",
+            "error_curve": rms**2,
+            "rms": rms,
+            "times_per_k": times,
+            "n_used": np.full(g, K),
+            "kept_start": np.ones(g, bool),
             "seconds": 0.1,
         }
     return Analysis(list(NAMES), [5] * g, mean, var, beta, variants, {"statistics": 0.0})
@@ -169,6 +184,7 @@ def test_figure_lines_describe_every_figure():
 
 # --- figures (matplotlib) -------------------------------------------------------------
 
+
 @pytest.fixture
 def mpl():
     return pytest.importorskip("matplotlib", reason="the figures need matplotlib (plots extra)")
@@ -180,19 +196,29 @@ def _png_size(path) -> tuple[int, int]:
     return struct.unpack(">II", data[16:24])
 
 
-@pytest.mark.parametrize("limbs", [("right_arm",), pytest.param(("right_arm", "left_leg"),
-                                                                  marks=pytest.mark.slow)])
+@pytest.mark.parametrize(
+    "limbs", [("right_arm",), pytest.param(("right_arm", "left_leg"), marks=pytest.mark.slow)]
+)
 def test_draw_figures_writes_every_png(mpl, tmp_path, limbs):
     from gesture_prims._figures import draw_figures
 
     a = _analysis(4 * len(limbs))
     base = Config()
-    cfg = types.SimpleNamespace(dataset=types.SimpleNamespace(limbs=limbs),
-                                primitives=base.primitives, output=base.output)
+    cfg = types.SimpleNamespace(
+        dataset=types.SimpleNamespace(limbs=limbs), primitives=base.primitives, output=base.output
+    )
     paths = draw_figures(a, cfg, tmp_path / "figures")
     names = sorted(p.name for p in paths)
-    assert names == sorted(["fig7_error.png", "fig5_6_reconstruction.png", "fig2_density.png",
-                            "poses_move_left.png", "poses_raise_hand.png", "poses_kick.png"])
+    assert names == sorted(
+        [
+            "fig7_error.png",
+            "fig5_6_reconstruction.png",
+            "fig2_density.png",
+            "poses_move_left.png",
+            "poses_raise_hand.png",
+            "poses_kick.png",
+        ]
+    )
     for p in paths:
         assert p.parent == tmp_path / "figures"
         w, h = _png_size(p)
@@ -235,8 +261,11 @@ def test_stick_panels_share_limits_and_draw_the_mean_pose(mpl):
         pose = pf.pose_at(a.mean[1], times[:1])
         want = pf.project(pf.limb_joints(pose[:, :4], "right_arm")[0], "front")
         red = to_rgba(pf.LIMB_COLOURS["right_arm"])
-        lines = [ln for ln in sticks[0].get_lines()
-                 if to_rgba(ln.get_color()) == red and ln.get_linewidth() > 2]
+        lines = [
+            ln
+            for ln in sticks[0].get_lines()
+            if to_rgba(ln.get_color()) == red and ln.get_linewidth() > 2
+        ]
         assert len(lines) == 1
         np.testing.assert_allclose(np.asarray(lines[0].get_xydata()), want, atol=1e-12)
         assert sticks[0].get_title() == f"p1: t = {times[0]:.2f}"
@@ -261,6 +290,7 @@ def test_report_lists_the_poses_figures(mpl, tmp_path):
 
 # --- what the figures say (issue 17) --------------------------------------------------
 
+
 def _close(fig):
     import matplotlib.pyplot as plt
 
@@ -277,7 +307,9 @@ def test_reconstruction_panels_title_k_and_draw_the_endpoints_apart(mpl):
         top = [ax for ax in fig.axes if ax.get_title()]
         assert [ax.get_title() for ax in top] == [
             f"{m}, k = {k} primitive{'s' if k > 1 else ''}"
-            for m in ("greedy", "optimised (local)") for k in ks]
+            for m in ("greedy", "optimised (local)")
+            for k in ks
+        ]
         order = np.array([0.5, 0.2, 0.8, 0.35])  # _analysis's primitive times
         cols = len(top)
         for i, ax in enumerate(fig.axes):  # every panel (rows: angles), its column's k
@@ -313,8 +345,7 @@ def test_a_figure_gesture_not_in_the_data_warns_and_draws_the_first(mpl, tmp_pat
     a = _analysis(4)
     assert figure_gesture_choice(a, "kick") == ("kick", "")
     cfg = Config()
-    cfg = dataclasses.replace(cfg, output=dataclasses.replace(cfg.output,
-                                                              figure_gesture="wave"))
+    cfg = dataclasses.replace(cfg, output=dataclasses.replace(cfg.output, figure_gesture="wave"))
     gesture, warning = figure_gesture_choice(a, "wave")
     assert gesture == "move_left"
     for name in NAMES:
@@ -366,9 +397,11 @@ def _styles_differ_twice(styles: list[dict]) -> None:
 def test_every_variant_line_differs_in_two_of_colour_marker_dash(mpl):
     from gesture_prims._figures import error_figure
 
-    variants = [{"method": m, "density": d} for m in ("greedy", "local", "gradient",
-                                                       "exhaustive")
-                for d in ("none", "det")]
+    variants = [
+        {"method": m, "density": d}
+        for m in ("greedy", "local", "gradient", "exhaustive")
+        for d in ("none", "det")
+    ]
     _styles_differ_twice([pf._variant_style(v) for v in variants])
     for v in variants:  # a dash period fits twice into the legend's line
         ls = pf._variant_style(v)["ls"]

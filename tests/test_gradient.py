@@ -27,8 +27,9 @@ def _problem(rng, kind="det", g=4, n=40):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("kind,boundary", [("det", "natural"), ("none", "not-a-knot"),
-                                           ("diag", "natural")])
+@pytest.mark.parametrize(
+    "kind,boundary", [("det", "natural"), ("none", "not-a-knot"), ("diag", "natural")]
+)
 def test_gradient_never_worse_than_local(kind, boundary, rng):
     mean, beta = _problem(rng, kind)
     k = 6
@@ -52,18 +53,22 @@ def test_gradient_never_worse_than_local(kind, boundary, rng):
     cut = gp.find_primitives(mean, beta, k, method=gp.Gradient(max_steps=1), boundary=boundary)
     kept = np.asarray(cut.kept_start)
     assert kept.any()
-    np.testing.assert_array_equal(np.asarray(cut.times_per_k)[kept],
-                                  np.asarray(loc.times_per_k)[kept])
-    np.testing.assert_allclose(np.asarray(cut.error_curve)[:, 1:][kept], e_loc[:, 1:][kept],
-                               rtol=1e-12)  # E of the same times, evaluated elsewhere
-    assert np.all(np.asarray(cut.solver_result)[kept]
-                  == optx.RESULTS.nonlinear_max_steps_reached._value)
+    np.testing.assert_array_equal(
+        np.asarray(cut.times_per_k)[kept], np.asarray(loc.times_per_k)[kept]
+    )
+    np.testing.assert_allclose(
+        np.asarray(cut.error_curve)[:, 1:][kept], e_loc[:, 1:][kept], rtol=1e-12
+    )  # E of the same times, evaluated elsewhere
+    assert np.all(
+        np.asarray(cut.solver_result)[kept] == optx.RESULTS.nonlinear_max_steps_reached._value
+    )
     # not kept: a seed that begins lower, or the local start a rounding lower
     assert np.all(np.asarray(cut.error_curve)[:, 1:] <= e_loc[:, 1:] * (1 + 1e-12))
 
 
-@pytest.mark.parametrize("boundary", [pytest.param("natural", marks=pytest.mark.slow),
-                                      "not-a-knot"])
+@pytest.mark.parametrize(
+    "boundary", [pytest.param("natural", marks=pytest.mark.slow), "not-a-knot"]
+)
 def test_gradient_reaches_the_discrete_optimum_for_small_k(boundary, rng):
     """For k <= 2 every sample subset is a seed, so the discrete optimum is a start and the
     result is at most its E (by construction); for k = 3 the seeds come from a grid of
@@ -87,8 +92,11 @@ def test_seed_grid_search_matches_a_plain_loop(rng):
     for boundary in ("natural", "not-a-knot"):
         # one table of every k <= 3, the smaller knot sets padded (one compilation)
         table, bases, rows = G._seed_table(30, 3, boundary)
-        e_all = np.asarray(G._grid_subset_energies(
-            jnp.asarray(mean), jnp.asarray(wbeta), jnp.asarray(table), jnp.asarray(bases)))
+        e_all = np.asarray(
+            G._grid_subset_energies(
+                jnp.asarray(mean), jnp.asarray(wbeta), jnp.asarray(table), jnp.asarray(bases)
+            )
+        )
         for k in (1, 2, 3):
             begin, end, stride = rows[k - 1]
             knots = table[begin:end, : k + 2]
@@ -96,7 +104,7 @@ def test_seed_grid_search_matches_a_plain_loop(rng):
             assert (stride == 1) == (k <= 2)
             want_sets = [[0, *c, 29] for c in itertools.combinations(points, k)]
             np.testing.assert_array_equal(knots, want_sets)
-            assert np.all(table[begin:end, k + 2:] == 29)
+            assert np.all(table[begin:end, k + 2 :] == 29)
             e = e_all[:, begin:end]
             for i in rng.choice(len(knots), min(20, len(knots)), replace=False):
                 for g in range(3):
@@ -139,8 +147,15 @@ def test_solver_second_order_term_saves_steps(rng):
         q0 = G.times_to_params(t0, k, gap, G.START_FLOOR * gap)
         out = {}
         for name, sec in (("plain", False), ("secant", True)):
-            sol = optx.least_squares(fn, CholeskyLevenbergMarquardt(1e-12, 0.0, secant=sec),
-                                     q0, args, max_steps=256, throw=False, has_aux=True)
+            sol = optx.least_squares(
+                fn,
+                CholeskyLevenbergMarquardt(1e-12, 0.0, secant=sec),
+                q0,
+                args,
+                max_steps=256,
+                throw=False,
+                has_aux=True,
+            )
             e = lambda q: jnp.sum(fn(q, args)[0] ** 2)  # noqa: E731
             out[name] = (e(sol.value), sol.stats["num_steps"])
         return out
@@ -176,17 +191,22 @@ def test_parametrisation_round_trip(rng):
     times[:2] = np.array([10, 11]) / 49
     q = np.asarray(times_to_params(jnp.asarray(times), 2, gap, 0.01 * gap))
     assert np.all(np.isfinite(q)) and q[1] > 0
-    np.testing.assert_allclose(np.asarray(params_to_knots(q, 2, gap))[1:3], times[:2],
-                               atol=0.03 * gap)
+    np.testing.assert_allclose(
+        np.asarray(params_to_knots(q, 2, gap))[1:3], times[:2], atol=0.03 * gap
+    )
 
 
 def test_nearest_samples_are_distinct_interior_samples(rng):
     n = 30
     h = 1.0 / (n - 1)
     # half-sample ties and times an ulp under a whole sample apart
-    times = np.array([[1.5 * h, 2.5 * h * (1 - 1e-15), 3.5 * h, np.nan],
-                      [h, 2 * h, (n - 2) * h, np.nan],
-                      [0.5, 0.5 + h * (1 - 1e-14), np.nan, np.nan]])
+    times = np.array(
+        [
+            [1.5 * h, 2.5 * h * (1 - 1e-15), 3.5 * h, np.nan],
+            [h, 2 * h, (n - 2) * h, np.nan],
+            [0.5, 0.5 + h * (1 - 1e-14), np.nan, np.nan],
+        ]
+    )
     idx = np.asarray(nearest_samples(times, n))
     assert np.all(idx[:, -1] == -1) and idx[2, 2] == -1
     for row, t in zip(idx, times, strict=True):
@@ -208,6 +228,7 @@ def test_error_gradient_with_respect_to_times_matches_finite_differences(rng):
     mean, beta = _problem(rng, "det", g=1, n=40)
     mean, beta = mean[0], beta[0]
     for boundary in ("natural", "not-a-knot"):
+
         def energy(t, boundary=boundary):
             return gp.total_error(mean, gp.reconstruct(mean, t, boundary), beta)
 
@@ -239,15 +260,17 @@ def test_exhaustive_matches_brute_force(boundary, rng):
             np.testing.assert_allclose(res.error_curve[g, k], best_e, rtol=1e-9)
             np.testing.assert_array_equal(res.indices_per_k[g, k - 1, :k], best)
         np.testing.assert_array_equal(res.indices[g], res.indices_per_k[g, -1])
-        np.testing.assert_allclose(res.error_curve[g, 0], ref.error(m, b, w, [0, n - 1],
-                                                                    boundary), rtol=1e-9)
+        np.testing.assert_allclose(
+            res.error_curve[g, 0], ref.error(m, b, w, [0, n - 1], boundary), rtol=1e-9
+        )
     # the optimum is never worse than local search
     loc = gp.find_primitives(mean, beta, k_max, method="local", boundary=boundary)
     assert np.all(np.asarray(res.error_curve) <= np.asarray(loc.error_curve) * (1 + 1e-12))
 
 
-@pytest.mark.parametrize("boundary", [pytest.param("natural", marks=pytest.mark.slow),
-                                      "not-a-knot"])
+@pytest.mark.parametrize(
+    "boundary", [pytest.param("natural", marks=pytest.mark.slow), "not-a-knot"]
+)
 def test_piece_tables_give_the_error_of_every_subset(boundary, rng, monkeypatch):
     """E from the per-piece sums (O(k) a subset) is E of the spline evaluated on the grid,
     for random subsets of every size the exhaustive search uses, gesture blocks too."""
@@ -258,18 +281,27 @@ def test_piece_tables_give_the_error_of_every_subset(boundary, rng, monkeypatch)
     wbeta = np.asarray(beta) * 0.25
     w = np.full(4, 0.25)
     for k in (1, 2, 3):
-        subsets = np.sort(np.stack([rng.choice(np.arange(1, n - 1), k, replace=False)
-                                    for _ in range(40)]), axis=1)
+        subsets = np.sort(
+            np.stack([rng.choice(np.arange(1, n - 1), k, replace=False) for _ in range(40)]), axis=1
+        )
         knots = np.zeros((40, 5), np.int32)
         knots[:, 1 : k + 1] = subsets
         knots[:, k + 1] = n - 1  # slots past k + 2 hold garbage (zeros)
-        got = np.asarray(_exhaustive.subset_errors(
-            _exhaustive.piece_sums(jnp.asarray(mean), jnp.asarray(wbeta)), jnp.asarray(mean),
-            knots, k + 2, boundary))
+        got = np.asarray(
+            _exhaustive.subset_errors(
+                _exhaustive.piece_sums(jnp.asarray(mean), jnp.asarray(wbeta)),
+                jnp.asarray(mean),
+                knots,
+                k + 2,
+                boundary,
+            )
+        )
         assert got.shape == (g, 40)
         for j in range(g):
-            want = [ref.error(np.asarray(mean[j]), np.asarray(beta[j]), w,
-                              [0, *s, n - 1], boundary) for s in subsets]
+            want = [
+                ref.error(np.asarray(mean[j]), np.asarray(beta[j]), w, [0, *s, n - 1], boundary)
+                for s in subsets
+            ]
             np.testing.assert_allclose(got[j], want, rtol=1e-11)
     # blocks of gestures give the result of one block
     monkeypatch.setattr(_exhaustive, "GESTURE_BLOCK", 2)  # three blocks of gestures
@@ -302,8 +334,9 @@ def test_vmapped_solve_compiles_once(rng):
     start, wbeta, _ = _one_start(mean, beta)
     refine_times(mean, wbeta, start, "natural", gp.Gradient(n_starts=1))
     before = refine_times._cache_size()
-    refine_times(mean * 1.1, wbeta, start, "natural", gp.Gradient(n_starts=1, rtol=1e-3,
-                                                                     max_steps=50))
+    refine_times(
+        mean * 1.1, wbeta, start, "natural", gp.Gradient(n_starts=1, rtol=1e-3, max_steps=50)
+    )
     assert refine_times._cache_size() == before
 
 
@@ -322,9 +355,17 @@ def test_both_solvers_and_bad_options(rng):
         gp.find_primitives(mean, beta, 6, method=gp.Gradient(), n_starts=2)
     with pytest.raises(gp.InputError, match="options of method 'gradient'"):
         gp.find_primitives(mean, beta, 6, method="local", solver="bfgs")
-    for bad in (dict(rtol=-1.0), dict(atol=float("nan")), dict(max_steps=0),
-                dict(max_steps=2.5), dict(seed=True), dict(race_steps=-1),
-                dict(survivors=0), dict(rtol=0.0, atol=0.0), dict(race_steps=128)):
+    for bad in (
+        dict(rtol=-1.0),
+        dict(atol=float("nan")),
+        dict(max_steps=0),
+        dict(max_steps=2.5),
+        dict(seed=True),
+        dict(race_steps=-1),
+        dict(survivors=0),
+        dict(rtol=0.0, atol=0.0),
+        dict(race_steps=128),
+    ):
         with pytest.raises(gp.InputError, match=next(iter(bad))):
             gp.Gradient(**bad)
     assert gp.solver_message(0) == ""
@@ -337,11 +378,14 @@ def test_options_reach_the_solver(rng):
     start, wbeta, loc = _one_start(mean, beta)
     capped = optx.RESULTS.nonlinear_max_steps_reached._value
     steps = {}
-    for name, options in (("cap", gp.Gradient(n_starts=1, max_steps=2)),
-                          ("tight", gp.Gradient(n_starts=1, rtol=1e-10)),
-                          ("loose", gp.Gradient(n_starts=1, rtol=1e-2))):
-        _, e, code, _, st = (np.asarray(a) for a in refine_times(mean, wbeta, start,
-                                                                  "natural", options))
+    for name, options in (
+        ("cap", gp.Gradient(n_starts=1, max_steps=2)),
+        ("tight", gp.Gradient(n_starts=1, rtol=1e-10)),
+        ("loose", gp.Gradient(n_starts=1, rtol=1e-2)),
+    ):
+        _, e, code, _, st = (
+            np.asarray(a) for a in refine_times(mean, wbeta, start, "natural", options)
+        )
         steps[name] = st
         assert np.all(e <= np.asarray(loc.error_curve)[:, None, 1:] * (1 + 1e-12))
         if name == "cap":  # the start's solve and the polish of the best, 2 steps each
@@ -376,8 +420,7 @@ def test_work_queue_gives_each_problem_its_own_solve(rng):
         return G._residuals(q, args, gap, "natural"), None
 
     def load(i):
-        return (jnp.asarray(mean)[gesture[i]], sqrt_wbeta[gesture[i]], moments[gesture[i]],
-                ks[i])
+        return (jnp.asarray(mean)[gesture[i]], sqrt_wbeta[gesture[i]], moments[gesture[i]], ks[i])
 
     # a cap of 10 steps: some problems end before it, the others there (over more steps
     # the batched and the single arithmetic round differently, and in a flat valley the
@@ -388,16 +431,17 @@ def test_work_queue_gives_each_problem_its_own_solve(rng):
 
     @jax.jit
     def alone(q0, args):  # one problem, by optimistix's own loop
-        sol = optx.least_squares(fn, solver, q0, args, max_steps=10, throw=False,
-                                 has_aux=True)
+        sol = optx.least_squares(fn, solver, q0, args, max_steps=10, throw=False, has_aux=True)
         return sol.value, sol.stats["num_steps"]
 
     for p in range(flat.shape[0]):
         want, st = alone(q0[p], load(jnp.asarray(p)))
         k = int(ks[p])
-        np.testing.assert_allclose(np.asarray(G.params_to_knots(q[p], k, gap))[1 : k + 1],
-                                   np.asarray(G.params_to_knots(want, k, gap))[1 : k + 1],
-                                   atol=1e-9)
+        np.testing.assert_allclose(
+            np.asarray(G.params_to_knots(q[p], k, gap))[1 : k + 1],
+            np.asarray(G.params_to_knots(want, k, gap))[1 : k + 1],
+            atol=1e-9,
+        )
         assert int(steps[p]) == int(st)
 
 
@@ -411,8 +455,9 @@ def test_local_search_does_not_move_on_rounding():
     t = np.linspace(0.0, 1.0, n)
     mean = np.stack([10 + 30 * t, -20 + 5 * t, 40 - 60 * t, 3 + t], -1)[None]
     wbeta = np.full_like(mean, 0.25)
-    _, _, curve, steps = _local_queue(jnp.asarray(mean), jnp.asarray(wbeta), jnp.asarray(5),
-                                      10, "natural", 1)
+    _, _, curve, steps = _local_queue(
+        jnp.asarray(mean), jnp.asarray(wbeta), jnp.asarray(5), 10, "natural", 1
+    )
     assert int(steps) <= 2 * 5 + 2  # a pick and a finished search per k, no move
     assert np.all(np.asarray(curve)[0, :6] < 1e-20)
 
@@ -424,10 +469,13 @@ def test_a_gesture_alone_gets_its_result_in_the_batch(rng):
     mean, beta = _problem(rng, "det")
     batch = gp.find_primitives(mean, beta, 6, method="gradient")
     for order in ([3, 2, 1, 0], [2, 2, 2, 2]):
-        other = gp.find_primitives(np.asarray(mean)[order], np.asarray(beta)[order], 6,
-                                   method="gradient")
+        other = gp.find_primitives(
+            np.asarray(mean)[order], np.asarray(beta)[order], 6, method="gradient"
+        )
         row = order.index(2)
-        np.testing.assert_allclose(np.asarray(other.error_curve[row]),
-                                   np.asarray(batch.error_curve[2]), rtol=1e-9)
-        np.testing.assert_allclose(np.asarray(other.times_per_k[row]),
-                                   np.asarray(batch.times_per_k[2]), atol=1e-9)
+        np.testing.assert_allclose(
+            np.asarray(other.error_curve[row]), np.asarray(batch.error_curve[2]), rtol=1e-9
+        )
+        np.testing.assert_allclose(
+            np.asarray(other.times_per_k[row]), np.asarray(batch.times_per_k[2]), atol=1e-9
+        )

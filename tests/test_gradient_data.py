@@ -20,8 +20,9 @@ def _shared_and_simulated_gestures():
     from gesture_prims._config import Config, DatasetConfig, ResamplingConfig
     from gesture_prims._pipeline import load_repetitions
 
-    cfg = Config(dataset=DatasetConfig(subjects=2, reps=3, seed=4),
-                 resampling=ResamplingConfig(n=40))
+    cfg = Config(
+        dataset=DatasetConfig(subjects=2, reps=3, seed=4), resampling=ResamplingConfig(n=40)
+    )
     with tempfile.TemporaryDirectory() as work:
         sets = list(load_repetitions(cfg, Path(work)).x)
     if MSRC12.is_dir():
@@ -44,14 +45,16 @@ def test_gradient_primitives_are_distinct_samples(boundary):
             st = gp.trajectory_stats(x)
             means.append(np.asarray(st.mean))
             betas.append(np.asarray(gp.density_weights(st.cov, kind)))
-    res = gp.find_primitives(np.stack(means), np.stack(betas), k, boundary=boundary,
-                             method=gp.Gradient(n_starts=2))
+    res = gp.find_primitives(
+        np.stack(means), np.stack(betas), k, boundary=boundary, method=gp.Gradient(n_starts=2)
+    )
     tk = np.asarray(res.times_per_k)
     ik = np.asarray(res.indices_per_k)
     for row in range(k):
         t = np.sort(tk[:, row, : row + 1], axis=1)
-        gaps = np.diff(np.concatenate([np.zeros((len(t), 1)), t, np.ones((len(t), 1))],
-                                      axis=1), axis=1)
+        gaps = np.diff(
+            np.concatenate([np.zeros((len(t), 1)), t, np.ones((len(t), 1))], axis=1), axis=1
+        )
         assert np.all(gaps >= (1 - 1e-9) / (n - 1)), row
         idx = ik[:, row, : row + 1]
         assert all(len(set(r)) == row + 1 for r in idx), row

@@ -18,19 +18,36 @@ CLI = "import sys; from gesture_prims._cli import main; sys.exit(main())"
 
 
 def _cli(*args, **kwargs) -> subprocess.Popen:
-    return subprocess.Popen([sys.executable, "-c", CLI, *args], stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True, **kwargs)
+    return subprocess.Popen(
+        [sys.executable, "-c", CLI, *args],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        **kwargs,
+    )
 
 
 def test_add_commands_wires_both_commands():
     parser = argparse.ArgumentParser()
     add_commands(parser.add_subparsers(dest="command", required=True))
-    args = parser.parse_args(["record", "--port", "P", "--out", "D", "--binary",
-                              "--stations", "1,2", "--duration", "3"])
+    args = parser.parse_args(
+        ["record", "--port", "P", "--out", "D", "--binary", "--stations", "1,2", "--duration", "3"]
+    )
     assert args.func is cmd_record and args.binary and args.duration == 3.0
     assert args.items == "2,11,1" and args.hemisphere is None
-    args = parser.parse_args(["emulate", "--rate", "60", "--silence-at", "1:2",
-                              "--silence-at", "5:1", "--vanish-at", "9"])
+    args = parser.parse_args(
+        [
+            "emulate",
+            "--rate",
+            "60",
+            "--silence-at",
+            "1:2",
+            "--silence-at",
+            "5:1",
+            "--vanish-at",
+            "9",
+        ]
+    )
     assert args.func is cmd_emulate and args.silence_at == ["1:2", "5:1"]
 
 
@@ -81,8 +98,19 @@ def test_record_ctrl_c_stops_cleanly(tmp_path):
 def test_record_lost_device_exit_3_keeps_data(tmp_path, capsys, mode):
     out = tmp_path / "rec"
     with FastrakEmulator(time_scale=5, vanish_at=2.0, vanish_mode=mode) as emu:
-        status = main(["record", "--port", emu.port, "--out", str(out), "--watchdog", "0.2",
-                       "--give-up", "0.8"])
+        status = main(
+            [
+                "record",
+                "--port",
+                emu.port,
+                "--out",
+                str(out),
+                "--watchdog",
+                "0.2",
+                "--give-up",
+                "0.8",
+            ]
+        )
         sent = emu.complete_records()
     err = capsys.readouterr().err
     assert status == 3
@@ -99,14 +127,15 @@ def test_record_lost_device_exit_3_keeps_data(tmp_path, capsys, mode):
         (["record", "--port", "/nonexistent/tty", "--out", "{tmp}/a"], "cannot open"),
         (["record", "--port", "P", "--stations", "1,9", "--out", "{tmp}/a"], "stations"),
         (["record", "--port", "P", "--stations", "x", "--out", "{tmp}/a"], "--stations"),
-        (["record", "--port", "P", "--stations", "1,1", "--out", "{tmp}/a"],
-         "stations: expected distinct station numbers in 1..4, got [1, 1] (station 1 more "
-         "than once)"),
+        (
+            ["record", "--port", "P", "--stations", "1,1", "--out", "{tmp}/a"],
+            "stations: expected distinct station numbers in 1..4, got [1, 1] (station 1 more "
+            "than once)",
+        ),
         (["record", "--port", "P", "--duration", "-1", "--out", "{tmp}/a"], "--duration"),
         (["record", "--port", "P", "--out", "{tmp}/a", "--watchdog", "5"], "give_up"),
         (["record", "--port", "P", "--items", "2,9", "--out", "{tmp}/a"], "items"),
-        (["record", "--port", "P", "--hemisphere", "1,0", "--out", "{tmp}/a"],
-         "--hemisphere"),
+        (["record", "--port", "P", "--hemisphere", "1,0", "--out", "{tmp}/a"], "--hemisphere"),
         (["emulate", "--silence-at", "x"], "--silence-at"),
         (["emulate", "--rate", "0"], "--rate"),
         (["emulate", "--stations", "1,2,2"], "distinct station numbers"),
@@ -124,13 +153,30 @@ def test_bad_input_is_one_line_and_exit_2(tmp_path, capsys, argv, expected):
 def test_record_items_and_hemisphere_reach_the_unit(tmp_path, capsys):
     out = tmp_path / "rec"
     with FastrakEmulator(time_scale=5) as emu:
-        assert main(["record", "--port", emu.port, "--out", str(out), "--binary",
-                     "--items", "2,4,5,6,7,1", "--hemisphere", "0,0,1",
-                     "--duration", "1"]) == 0
+        assert (
+            main(
+                [
+                    "record",
+                    "--port",
+                    emu.port,
+                    "--out",
+                    str(out),
+                    "--binary",
+                    "--items",
+                    "2,4,5,6,7,1",
+                    "--hemisphere",
+                    "0,0,1",
+                    "--duration",
+                    "1",
+                ]
+            )
+            == 0
+        )
         assert emu.items[3] == (2, 4, 5, 6, 7, 1) and list(emu.hemisphere[3]) == [0, 0, 1]
     rec = load_recording(out)
     assert rec.meta["output_items"] == [2, 4, 5, 6, 7, 1] and rec.meta["hemisphere"] == [0, 0, 1]
     assert rec.meta["record_length"] == 3 + 5 * 12 + 2 and rec.n_records > 40
     whole = ~np.isnan(rec.rotations).any(axis=(2, 3))
-    np.testing.assert_allclose(rec.rotations[whole], np.linalg.inv(
-        np.swapaxes(rec.rotations[whole], -1, -2)), atol=1e-9)
+    np.testing.assert_allclose(
+        rec.rotations[whole], np.linalg.inv(np.swapaxes(rec.rotations[whole], -1, -2)), atol=1e-9
+    )

@@ -40,8 +40,10 @@ def _read_until_idle(dev: Fastrak, emu: FastrakEmulator, limit: float = 30.0, qu
 
 
 def test_configure_sets_the_unit_and_polls():
-    with FastrakEmulator() as emu, Fastrak(emu.port, stations=(1, 3), format="binary",
-                                           units="inches") as dev:
+    with (
+        FastrakEmulator() as emu,
+        Fastrak(emu.port, stations=(1, 3), format="binary", units="inches") as dev,
+    ):
         status = dev.configure()
         flags = status_flags(status)
         assert flags["binary"] and not flags["cm"] and not flags["continuous"]
@@ -74,8 +76,15 @@ def test_faults_lose_nothing_and_invent_nothing(fmt):
     """Garbage, truncated records and a 3 s silence (real time): every complete record
     the emulator sent arrives, in order, and nothing else; the silence fires the
     watchdog and the records after it all arrive."""
-    emu = FastrakEmulator(rate=30, time_scale=1.0, garbage_every=7, truncate_every=11,
-                          silences=[(1.0, 3.0)], duration=4.6, seed=3)
+    emu = FastrakEmulator(
+        rate=30,
+        time_scale=1.0,
+        garbage_every=7,
+        truncate_every=11,
+        silences=[(1.0, 3.0)],
+        duration=4.6,
+        seed=3,
+    )
     with emu, Fastrak(emu.port, format=fmt, watchdog=1.0, give_up=5.0) as dev:
         dev.configure()
         dev.start()
@@ -87,9 +96,11 @@ def test_faults_lose_nothing_and_invent_nothing(fmt):
     lost = sum((expected - received).values())
     invented = sum((received - expected).values())
     after = sum(1 for r in sent if r.t >= 4.0)
-    print(f"\n[{fmt}] sent {len(sent)} complete (+{len(cut)} truncated), received "
-          f"{len(got)}, lost {lost}, invented {invented}, after the silence {after}, "
-          f"watchdog fires {dev.watchdog_fires}, skipped bytes {dev.parser.skipped}")
+    print(
+        f"\n[{fmt}] sent {len(sent)} complete (+{len(cut)} truncated), received "
+        f"{len(got)}, lost {lost}, invented {invented}, after the silence {after}, "
+        f"watchdog fires {dev.watchdog_fires}, skipped bytes {dev.parser.skipped}"
+    )
     assert len(cut) >= 10 and dev.parser.skipped > 0
     assert after >= 60
     assert lost == 0 and invented == 0
@@ -112,8 +123,10 @@ def test_vanishing_device_raises_device_lost():
 
 
 def test_mute_device_gives_up_after_watchdog():
-    with FastrakEmulator(time_scale=5, vanish_at=1.0, vanish_mode="mute") as emu, \
-            Fastrak(emu.port, watchdog=0.2, give_up=0.9) as dev:
+    with (
+        FastrakEmulator(time_scale=5, vanish_at=1.0, vanish_mode="mute") as emu,
+        Fastrak(emu.port, watchdog=0.2, give_up=0.9) as dev,
+    ):
         dev.configure()
         dev.start()
         start = time.monotonic()
@@ -127,8 +140,10 @@ def test_mute_device_gives_up_after_watchdog():
 
 
 def test_silence_recovery_checks_status_and_resumes():
-    with FastrakEmulator(time_scale=5, silences=[(1.0, 2.0)]) as emu, \
-            Fastrak(emu.port, watchdog=0.2, give_up=5.0) as dev:
+    with (
+        FastrakEmulator(time_scale=5, silences=[(1.0, 2.0)]) as emu,
+        Fastrak(emu.port, watchdog=0.2, give_up=5.0) as dev,
+    ):
         dev.configure()
         n_before = emu.commands.count(b"S")
         dev.start()
@@ -146,6 +161,7 @@ def test_silence_recovery_checks_status_and_resumes():
 
 def test_emulator_answers_queries_over_pyserial():
     with FastrakEmulator(stations=(1, 2, 4)) as emu, serial.Serial(emu.port, timeout=0.5) as port:
+
         def ask(command: bytes) -> bytes:
             port.write(command)
             return port.read_until(b"\r\n")
@@ -160,7 +176,11 @@ def test_emulator_answers_queries_over_pyserial():
         assert ask(b"O2\r") == b"22O 2 4 1\r\n"  # unchanged by the refused command
         status = ask(b"S")
         assert len(status) == 55 and status_flags(status.decode()) == {
-            "binary": False, "cm": False, "compensation": True, "continuous": False}
+            "binary": False,
+            "cm": False,
+            "compensation": True,
+            "continuous": False,
+        }
         port.write(b"P")
         assert [r.station for r in parse_records(port.read(2 * 47), items=(2, 4, 1))] == [1]
         assert emu.commands[:3] == [b"O1\r", b"l1\r", b"l2,0\r"]
@@ -178,8 +198,9 @@ def test_custom_motion_and_deterministic_stream():
     def motion(t):
         return np.full((4, 3), 10.0 * t) + np.arange(4)[:, None], np.full((4, 3), -t)
 
-    kwargs = dict(rate=30, time_scale=50, duration=2.0, garbage_every=3, truncate_every=4,
-                  motion=motion)
+    kwargs = dict(
+        rate=30, time_scale=50, duration=2.0, garbage_every=3, truncate_every=4, motion=motion
+    )
     first = FastrakEmulator(seed=7, **kwargs)
     got = _stream(first, "binary")
     assert len(got) == len(first.complete_records()) == 60 * 4 - 60

@@ -50,8 +50,9 @@ def test_round_trip_and_byte_by_byte(fmt):
     rng = np.random.default_rng(0)
     pos = rng.uniform(-200, 200, (20, 3))
     ang = rng.uniform([-180, -90, -180], [180, 90, 180], (20, 3))
-    stream = b"".join(encode_record(1 + i % 4, pos[i], ang[i], format=fmt, status=" DE"[i % 3])
-                      for i in range(20))
+    stream = b"".join(
+        encode_record(1 + i % 4, pos[i], ang[i], format=fmt, status=" DE"[i % 3]) for i in range(20)
+    )
     records = parse_records(stream, fmt)
     assert [r.station for r in records] == [1 + i % 4 for i in range(20)]
     assert [r.status for r in records] == [" DE"[i % 3] for i in range(20)]
@@ -81,8 +82,15 @@ def test_truncated_record_then_record(fmt):
 def test_non_data_records_and_inactive_stations_are_skipped():
     status = b"21S3F6    F3F    4.05" + b"x" * 32 + b"\r\n"
     recs = [encode_record(s, (s, s, s), (s, s, s)) for s in (1, 2, 3, 4)]
-    stream = status + recs[0] + b"21l1111\r\n" + recs[1] + b"2 E*ERROR*Q*ERROR* EC -99\r\n" \
-        + recs[2] + recs[3]
+    stream = (
+        status
+        + recs[0]
+        + b"21l1111\r\n"
+        + recs[1]
+        + b"2 E*ERROR*Q*ERROR* EC -99\r\n"
+        + recs[2]
+        + recs[3]
+    )
     got = parse_records(stream, stations=(1, 3))
     assert [r.raw for r in got] == [recs[0], recs[2]]
 
@@ -90,9 +98,9 @@ def test_non_data_records_and_inactive_stations_are_skipped():
 def test_malformed_fields_are_rejected():
     good = encode_record(1, (1, 2, 3), (4, 5, 6))
     bad = [
-        good.replace(b"1.00", b"1,00"),       # not a number
-        good[:-2] + b"\n\r",                  # no CR LF
-        good.replace(b"01 ", b"01#"),         # error code not a space or a letter
+        good.replace(b"1.00", b"1,00"),  # not a number
+        good[:-2] + b"\n\r",  # no CR LF
+        good.replace(b"01 ", b"01#"),  # error code not a space or a letter
         good.replace(b"   5.00", b" 95.00 "),  # misplaced point
         encode_record(1, (1, 2, 3), (4, 95.0, 6)),  # elevation beyond 90
     ]
@@ -109,12 +117,17 @@ def test_binary_phantom_from_truncation_is_not_emitted():
     h = 10
     length = record_length("binary")
     for _ in range(100_000):
-        cut = encode_record(1, rng.uniform(-50, 50, 3), rng.uniform(-50, 50, 3),
-                            format="binary")[:h]
+        cut = encode_record(1, rng.uniform(-50, 50, 3), rng.uniform(-50, 50, 3), format="binary")[
+            :h
+        ]
         # the next record's azimuth bytes 2, 3 are CR LF: where the phantom needs them
         az = struct.unpack("<f", bytes([*rng.integers(0, 256, 2), 0x0D, 0x0A]))[0]
-        nxt = encode_record(2, rng.uniform(-500, 500, 3),
-                            (az, *rng.uniform([-90, -180], [90, 180])), format="binary")
+        nxt = encode_record(
+            2,
+            rng.uniform(-500, 500, 3),
+            (az, *rng.uniform([-90, -180], [90, 180])),
+            format="binary",
+        )
         phantom = cut + nxt[: length - h]
         if parse_records(phantom, "binary"):
             break
@@ -131,12 +144,20 @@ def test_encode_frames_is_encode_record_per_station():
     pos = rng.uniform(-1100, 1100, (200, 3, 3))
     ang = rng.uniform(-180, 180, (200, 3, 3))
     # ties at the rounding digit, values that round to -0.00, the clipping limits
-    pos[:4] = np.array([[0.125, -0.005, 999.995], [-999.995, 1000.0, -0.001],
-                        [0.005, 2.675, -2.675], [1e-9, -1e-9, 999.99]])[:, None, :]
+    pos[:4] = np.array(
+        [
+            [0.125, -0.005, 999.995],
+            [-999.995, 1000.0, -0.001],
+            [0.005, 2.675, -2.675],
+            [1e-9, -1e-9, 999.99],
+        ]
+    )[:, None, :]
     ang[:3] = np.array([-0.004, 179.995, -89.995])
     frames = encode_frames((1, 2, 4), pos, ang)
-    expected = [b"".join(encode_record(s, pos[t, i], ang[t, i]) for i, s in enumerate((1, 2, 4)))
-                for t in range(200)]
+    expected = [
+        b"".join(encode_record(s, pos[t, i], ang[t, i]) for i, s in enumerate((1, 2, 4)))
+        for t in range(200)
+    ]
     assert frames == expected
     only_angles = encode_frames((3,), None, ang[:, :1], items=(4, 0, 1))
     assert only_angles == [encode_record(3, None, ang[t, 0], items=(4, 0, 1)) for t in range(200)]
@@ -158,8 +179,9 @@ def _assert_same_records(arrays, records):
             assert all(v is None for v in values), q
             continue
         width = got.shape[1]
-        expected = np.array([np.full(width, np.nan) if v is None else np.atleast_1d(v)
-                             for v in values], float).reshape(-1, width)
+        expected = np.array(
+            [np.full(width, np.nan) if v is None else np.atleast_1d(v) for v in values], float
+        ).reshape(-1, width)
         assert np.array_equal(got, expected, equal_nan=True), q
 
 
@@ -175,8 +197,9 @@ def test_record_arrays_on_a_long_noisy_stream():
     assert 1000 < len(records) < 2000
     _assert_same_records(record_arrays(stream), records)
     short = encode_record(1, None, (1.0, 2.0, 3.0), items=(4, 0, 1)) * 3
-    _assert_same_records(record_arrays(short, items=(4, 0, 1)),
-                         parse_records(short, items=(4, 0, 1)))
+    _assert_same_records(
+        record_arrays(short, items=(4, 0, 1)), parse_records(short, items=(4, 0, 1))
+    )
     assert record_arrays(b"").offset.shape == (0,)
 
 
@@ -267,8 +290,9 @@ def ascii_streams_any_noise(draw):
             s, p, a, status = draw(records)
             rec = encode_record(s, p, a, status=status)
             if draw(st.booleans()):
-                other = encode_record(*draw(st.tuples(st.integers(1, 4), st.just((1, 2, 3)),
-                                                       st.just((4, 5, 6)))))
+                other = encode_record(
+                    *draw(st.tuples(st.integers(1, 4), st.just((1, 2, 3)), st.just((4, 5, 6))))
+                )
                 parts.append(other[: draw(st.integers(1, len(other) - 1))])
             parts.append(rec)
             expected.append(rec)

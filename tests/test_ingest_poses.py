@@ -32,8 +32,9 @@ def _rx(d):
 def test_attitude_matrix_is_rz_ry_rx():
     rng = np.random.default_rng(0)
     for az, el, roll in rng.uniform(-180, 180, (20, 3)):
-        np.testing.assert_allclose(attitude_matrix(az, el, roll),
-                                   _rz(az) @ _ry(el) @ _rx(roll), atol=1e-12)
+        np.testing.assert_allclose(
+            attitude_matrix(az, el, roll), _rz(az) @ _ry(el) @ _rx(roll), atol=1e-12
+        )
     # azimuth 90 turns the receiver's x axis onto the transmitter's y axis
     np.testing.assert_allclose(attitude_matrix(90, 0, 0)[:, 0], [0, 1, 0], atol=1e-12)
 
@@ -44,8 +45,9 @@ def test_attitude_matrix_vectorised_orthonormal():
     el = rng.uniform(-90, 90, (4,))
     rot = attitude_matrix(az, el, 30.0)
     assert rot.shape == (5, 4, 3, 3)
-    np.testing.assert_allclose(rot @ np.swapaxes(rot, -1, -2), np.broadcast_to(np.eye(3),
-                               rot.shape), atol=1e-12)
+    np.testing.assert_allclose(
+        rot @ np.swapaxes(rot, -1, -2), np.broadcast_to(np.eye(3), rot.shape), atol=1e-12
+    )
     np.testing.assert_allclose(np.linalg.det(rot), 1.0, atol=1e-12)
     np.testing.assert_allclose(rot[2, 3], attitude_matrix(az[2, 0], el[3], 30.0), atol=1e-15)
 

@@ -62,12 +62,15 @@ def _frames_sent(emu: FastrakEmulator, stations):
     rot = np.full((len(frames), len(stations), 3, 3), np.nan)
     for r in emu.sent:
         if r.complete:
-            (rec,) = parse_records(r.data, emu.format, emu.items[r.station],
-                                   stations=stations, units=emu.units)
+            (rec,) = parse_records(
+                r.data, emu.format, emu.items[r.station], stations=stations, units=emu.units
+            )
             pos[row[r.frame], col[r.station]] = rec.position
             rot[row[r.frame], col[r.station]] = (
-                quaternion_matrix(rec.quaternion) if rec.quaternion is not None
-                else attitude_matrix(*rec.angles))
+                quaternion_matrix(rec.quaternion)
+                if rec.quaternion is not None
+                else attitude_matrix(*rec.angles)
+            )
     return np.array(frames), pos, rot
 
 
@@ -76,8 +79,10 @@ def test_sixty_seconds_four_stations_nothing_dropped(tmp_path):
     with emu:
         summary, wall = _record(emu, tmp_path / "rec")
     rec = load_recording(tmp_path / "rec")
-    print(f"\n60 s at 30 Hz x 4 stations: sent {len(emu.complete_records())} records, "
-          f"recorded {summary.n_records}, frames {len(rec.times)}, wall {wall:.2f} s")
+    print(
+        f"\n60 s at 30 Hz x 4 stations: sent {len(emu.complete_records())} records, "
+        f"recorded {summary.n_records}, frames {len(rec.times)}, wall {wall:.2f} s"
+    )
     assert summary.stop_reason == "stopped"
     assert len(emu.complete_records()) == 7200 and rec.n_records == 7200
     assert rec.positions.shape == (1800, 4, 3) and rec.angles.shape == (1800, 4, 3)
@@ -88,8 +93,7 @@ def test_sixty_seconds_four_stations_nothing_dropped(tmp_path):
     np.testing.assert_array_equal(rec.positions, pos)
     np.testing.assert_allclose(rec.rotations, rot, atol=1e-12)
     # the quaternions (four decimals) give the motion's attitude to about 1e-4
-    truth = np.array([attitude_matrix(*arm_motion(k / 30)[1].T)
-                      for k in range(0, 1800, 97)])
+    truth = np.array([attitude_matrix(*arm_motion(k / 30)[1].T) for k in range(0, 1800, 97)])
     np.testing.assert_allclose(rec.rotations[::97], truth, atol=3e-4)
     motion = np.array([arm_motion(k / 30)[0] for k in range(0, 1800, 97)])
     np.testing.assert_allclose(rec.positions[::97], motion, atol=0.005 + 1e-9)
@@ -104,8 +108,9 @@ def test_sixty_seconds_four_stations_nothing_dropped(tmp_path):
 
 
 def test_missing_records_are_nan_and_inches_are_converted(tmp_path):
-    emu = FastrakEmulator(rate=30, time_scale=20, duration=10.0, truncate_every=5,
-                          garbage_every=3, stations=(1, 2, 4))
+    emu = FastrakEmulator(
+        rate=30, time_scale=20, duration=10.0, truncate_every=5, garbage_every=3, stations=(1, 2, 4)
+    )
     with emu:
         _record(emu, tmp_path / "rec", stations=(1, 2, 4), units="inches", format="binary")
     rec = load_recording(tmp_path / "rec")
@@ -151,19 +156,26 @@ def test_cut_files_still_load(tmp_path):
 def test_frames_and_times_of_a_hand_made_recording(tmp_path):
     """Frames split where the station order restarts; missing stations are NaN; frame
     times follow the documented arrival estimate, or the completing read's time."""
+
     def r(station, v):
         return encode_record(station, (v, v, v), (v, v, v))
 
-    meta = {"format": "ascii", "output_items": [2, 4, 1], "stations": [1, 2], "units": "cm",
-            "baud": 9600}
+    meta = {
+        "format": "ascii",
+        "output_items": [2, 4, 1],
+        "stations": [1, 2],
+        "units": "cm",
+        "baud": 9600,
+    }
     (tmp_path / "meta.json").write_text(json.dumps(meta))
     raw = r(1, 1) + r(2, 2) + b"noise!" + r(2, 3) + r(1, 4)  # 194 bytes
     (tmp_path / "raw.bin").write_bytes(raw)
     (tmp_path / "chunks.txt").write_text("# header\n1.0 0 100\n1.01 100 60\n5.0 160 34\n")
     rec = load_recording(tmp_path)
     nan = [np.nan] * 3
-    np.testing.assert_array_equal(rec.positions, [[[1] * 3, [2] * 3], [nan, [3] * 3],
-                                                  [[4] * 3, nan]])
+    np.testing.assert_array_equal(
+        rec.positions, [[[1] * 3, [2] * 3], [nan, [3] * 3], [[4] * 3, nan]]
+    )
     np.testing.assert_array_equal(rec.status, [[" ", " "], ["", " "], [" ", ""]])
     byte_s = 10 / 9600
     np.testing.assert_allclose(rec.times, [1.0 - 6 * byte_s, 1.01 - 13 * 0.01 / 60, 5.0])
@@ -192,9 +204,11 @@ def test_sigkill_loses_at_most_the_last_second(tmp_path):
     everything the emulator sent up to within a second of the kill."""
     out = tmp_path / "rec"
     with FastrakEmulator(rate=30, time_scale=1.0) as emu:
-        proc = subprocess.Popen([sys.executable, "-c", CLI, "record", "--port", emu.port,
-                                 "--out", str(out)], stdout=subprocess.DEVNULL,
-                                stderr=subprocess.PIPE)
+        proc = subprocess.Popen(
+            [sys.executable, "-c", CLI, "record", "--port", emu.port, "--out", str(out)],
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.PIPE,
+        )
         deadline = time.monotonic() + 60
         raw = out / "raw.bin"
         while time.monotonic() < deadline and proc.poll() is None:
@@ -210,10 +224,12 @@ def test_sigkill_loses_at_most_the_last_second(tmp_path):
     sent = emu.complete_records()
     kept = parse_records(raw.read_bytes(), items=DEFAULT_ITEMS)
     assert [r.raw for r in kept] == [s.data for s in sent[: len(kept)]]  # a clean prefix
-    lost = [s for s in sent[len(kept):] if s.wall < t_kill]
+    lost = [s for s in sent[len(kept) :] if s.wall < t_kill]
     loss_s = t_kill - lost[0].wall if lost else 0.0
-    print(f"\nSIGKILL: kept {len(kept)} of {sum(s.wall < t_kill for s in sent)} records sent "
-          f"before the kill; lost the last {loss_s:.3f} s")
+    print(
+        f"\nSIGKILL: kept {len(kept)} of {sum(s.wall < t_kill for s in sent)} records sent "
+        f"before the kill; lost the last {loss_s:.3f} s"
+    )
     assert len(kept) >= 200
     assert loss_s <= 1.0
     assert rec.n_records == len(kept) and rec.meta["complete"] is False

@@ -17,8 +17,13 @@ from conftest import random_gestures
 
 from gesture_prims.io import save_dataset
 
-SMALL = ["primitives.k_max=2", 'primitives.methods=["greedy", "local"]',
-         'primitives.densities=["none"]', "primitives.exhaustive_k=0", "output.figures=false"]
+SMALL = [
+    "primitives.k_max=2",
+    'primitives.methods=["greedy", "local"]',
+    'primitives.densities=["none"]',
+    "primitives.exhaustive_k=0",
+    "output.figures=false",
+]
 
 
 def _dataset(folder: Path, n: int, seed: int) -> Path:
@@ -36,8 +41,9 @@ def _interrupt(proc: subprocess.Popen, ready, what: str) -> tuple[str, str]:
     newline translation: a "\\r" stays one)."""
     deadline = time.monotonic() + 240
     while not ready():
-        assert proc.poll() is None, f"{what} ended before it was interrupted: " + \
-            proc.communicate()[1].decode()
+        assert proc.poll() is None, (
+            f"{what} ended before it was interrupted: " + proc.communicate()[1].decode()
+        )
         assert time.monotonic() < deadline, f"{what}: not ready in 240 s"
         time.sleep(0.05)
     proc.send_signal(signal.SIGINT)
@@ -55,8 +61,11 @@ def test_ctrl_c_in_run_keeps_the_variants_done_and_the_rerun_resumes(tmp_path):
     config = tmp_path / "c.toml"
     config.write_text(f'[dataset]\nsource = "dataset"\npath = "{data}"\n')
     out = tmp_path / "out"
-    proc = subprocess.Popen(_command("run", str(config), "--out", str(out), *SMALL),
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    proc = subprocess.Popen(
+        _command("run", str(config), "--out", str(out), *SMALL),
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+    )
     seen: list[str] = []
 
     def first_variant_placed() -> bool:  # the progress lines, read as they come
@@ -68,8 +77,10 @@ def test_ctrl_c_in_run_keeps_the_variants_done_and_the_rerun_resumes(tmp_path):
     assert "Traceback" not in stderr
     # exactly one line; local/none (a compile and a search) is not finished in the time
     # a signal takes
-    assert stderr == (f"gesture-prims run: interrupted; 1 of 2 variants done (kept in {out}/"
-                      ".checkpoints/run/), rerun to resume\n"), stderr
+    assert stderr == (
+        f"gesture-prims run: interrupted; 1 of 2 variants done (kept in {out}/"
+        ".checkpoints/run/), rerun to resume\n"
+    ), stderr
     assert not (out / "results.json").exists() and not (out / "report.md").exists()
     assert not _no_temporaries(out)
     kept = list((out / ".checkpoints" / "run").iterdir())
@@ -78,8 +89,12 @@ def test_ctrl_c_in_run_keeps_the_variants_done_and_the_rerun_resumes(tmp_path):
         with np.load(path, allow_pickle=False) as z:
             assert z["error_curve"].shape == (3,)
 
-    again = subprocess.run(_command("run", str(config), "--out", str(out), *SMALL),
-                           capture_output=True, text=True, timeout=300)
+    again = subprocess.run(
+        _command("run", str(config), "--out", str(out), *SMALL),
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert again.returncode == 0, again.stderr
     steps = [line.strip().split(":")[0] for line in again.stdout.splitlines()]
     assert "greedy/none (up to date)" in steps and "local/none" in steps
@@ -92,8 +107,11 @@ def test_ctrl_c_in_reprocess_keeps_the_inputs_done_and_the_rerun_resumes(tmp_pat
     _dataset(root / "a", 20, 1)
     _dataset(root / "b", 24, 2)  # another N: its own batch, after a's outputs are written
     out = tmp_path / "out"
-    proc = subprocess.Popen(_command("reprocess", str(root), "--out", str(out), *SMALL),
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    proc = subprocess.Popen(
+        _command("reprocess", str(root), "--out", str(out), *SMALL),
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+    )
     stdout, stderr = _interrupt(proc, (out / "a" / "results.json").is_file, "reprocess")
     assert proc.returncode == 130, stderr
     assert "Traceback" not in stderr
@@ -101,13 +119,18 @@ def test_ctrl_c_in_reprocess_keeps_the_inputs_done_and_the_rerun_resumes(tmp_pat
     lines = [s for s in re.split(r"[\r\n]", stderr) if s.strip()]
     assert [s for s in lines if not s.startswith("[")] == [
         f"gesture-prims reprocess: interrupted; 1 of 2 inputs done (kept in {out}/), rerun "
-        "to resume"], stderr
+        "to resume"
+    ], stderr
     assert stderr.endswith("\n") and stderr.count("\n") == 1
     assert not (out / "b" / "results.json").exists()
     assert not _no_temporaries(out)
 
-    again = subprocess.run(_command("reprocess", str(root), "--out", str(out), *SMALL),
-                           capture_output=True, text=True, timeout=300)
+    again = subprocess.run(
+        _command("reprocess", str(root), "--out", str(out), *SMALL),
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert again.returncode == 0, again.stderr
     assert again.stdout.startswith("1 processed, 1 up to date, 0 failed"), again.stdout
     assert (out / "b" / "results.json").is_file() and not _no_temporaries(out)
@@ -148,16 +171,33 @@ def test_a_simulation_interrupted_leaves_no_half_dataset(tmp_path):
 @pytest.mark.slow  # 50-60 s on 2 shared cores
 def test_ctrl_c_in_recognise_keeps_the_folds_done_and_the_rerun_resumes(tmp_path):
     data = tmp_path / "sim"
-    assert subprocess.run(_command("simulate", "--out", str(data), "--subjects", "3",
-                                   "--reps", "5"), capture_output=True,
-                          timeout=300).returncode == 0
+    assert (
+        subprocess.run(
+            _command("simulate", "--out", str(data), "--subjects", "3", "--reps", "5"),
+            capture_output=True,
+            timeout=300,
+        ).returncode
+        == 0
+    )
     out = tmp_path / "out"
-    tiny = ["recognition.k_max=2", "recognition.table_k=2", 'recognition.methods=["greedy"]',
-            'recognition.densities=["none"]', "recognition.uniform=false",
-            "recognition.trajectory=false", "recognition.n_starts=1", "--no-stream",
-            "--no-open-set", "--no-figure", "resampling.n=20"]
-    proc = subprocess.Popen(_command("recognise", str(data), "--out", str(out), *tiny),
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    tiny = [
+        "recognition.k_max=2",
+        "recognition.table_k=2",
+        'recognition.methods=["greedy"]',
+        'recognition.densities=["none"]',
+        "recognition.uniform=false",
+        "recognition.trajectory=false",
+        "recognition.n_starts=1",
+        "--no-stream",
+        "--no-open-set",
+        "--no-figure",
+        "resampling.n=20",
+    ]
+    proc = subprocess.Popen(
+        _command("recognise", str(data), "--out", str(out), *tiny),
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+    )
     seen: list[str] = []
 
     def first_fold_done() -> bool:
@@ -166,12 +206,18 @@ def test_ctrl_c_in_recognise_keeps_the_folds_done_and_the_rerun_resumes(tmp_path
 
     _, stderr = _interrupt(proc, first_fold_done, "recognise")
     assert proc.returncode == 130, stderr
-    assert stderr == (f"gesture-prims recognise: interrupted; 1 of 3 folds done (kept in "
-                      f"{out}/.checkpoints/recognition/), rerun to resume\n"), stderr
+    assert stderr == (
+        f"gesture-prims recognise: interrupted; 1 of 3 folds done (kept in "
+        f"{out}/.checkpoints/recognition/), rerun to resume\n"
+    ), stderr
     assert not (out / "recognition.json").exists() and not _no_temporaries(out)
 
-    again = subprocess.run(_command("recognise", str(data), "--out", str(out), *tiny),
-                           capture_output=True, text=True, timeout=300)
+    again = subprocess.run(
+        _command("recognise", str(data), "--out", str(out), *tiny),
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert again.returncode == 0, again.stderr
     assert "fold s1: up to date" in again.stdout and "fold s3:" in again.stdout
     assert (out / "recognition.json").is_file() and not _no_temporaries(out)

@@ -30,8 +30,9 @@ def _two_classes(rng, subjects=3, reps=6):
         off = rng.normal(scale=1.0, size=2)
         for c in range(2):
             for _ in range(reps):
-                w = np.sin(2 * np.pi * rng.uniform(0.5, 2, size=2) * t[:, None]
-                           + rng.uniform(0, 6, size=2))
+                w = np.sin(
+                    2 * np.pi * rng.uniform(0.5, 2, size=2) * t[:, None] + rng.uniform(0, 6, size=2)
+                )
                 x = base + off + 1.5 * w * rng.normal(size=2) + 0.3 * rng.normal(size=(N, 2))
                 x[:, 1] += bump * (c == 1)
                 xs.append(x)
@@ -71,6 +72,7 @@ def test_gradient_matches_central_differences(case):
     value_and_grad = jax.jit(jax.value_and_grad(L._loss))
 
     for kmask in (jnp.asarray([True, True]), jnp.asarray([True, False])):
+
         def f(tt, kmask=kmask):
             return float(value_and_grad(jnp.asarray(tt), p, kmask, 2.0, t0, 0.3)[0])
 
@@ -96,8 +98,9 @@ def test_held_out_distances_match_the_model(case):
     _, _, _, fold, _ = M._group_classes(x, y, g)
     times = np.array([[0.3, 0.6], [0.4, 0.7]])
     mask = np.ones_like(times, bool)
-    ref = np.asarray(M._held_out_scores(train, weight, fold, times, mask, offsets, 0.1, 1.0,
-                                        jnp.zeros(2)))
+    ref = np.asarray(
+        M._held_out_scores(train, weight, fold, times, mask, offsets, 0.1, 1.0, jnp.zeros(2))
+    )
     own = np.asarray(L._own(_distances(p, jnp.asarray(times), jnp.asarray([True, True]))))
     valid = np.asarray(p.loss_valid)  # every repetition is a loss repetition here, in order
     assert valid.sum() == np.sum(weight) == np.isfinite(ref).sum()
@@ -113,10 +116,12 @@ def test_loss_goes_down_and_times_move_into_the_window(case):
     classes, train, weight, _, subject = M._group_classes(x, y, g)
     codes = L._group_codes(subject, weight)
     start = np.asarray(case["local"].times_per_k)
-    learnt, info = L.learn_times(train, weight, codes, start, M._offsets(0.05, 11),
-                                 np.zeros(2), 0.1, 1.0, Learned())
+    learnt, info = L.learn_times(
+        train, weight, codes, start, M._offsets(0.05, 11), np.zeros(2), 0.1, 1.0, Learned()
+    )
     assert np.all(info.loss_end < info.loss_start - 0.1)
     assert np.all(info.accuracy_end > info.accuracy_start + 0.2) and not info.kept_start.any()
+
     # the reconstruction primitives miss the window, the learnt ones sit in it
     def in_window(tt):
         return np.abs(tt - CENTRE) < 2 * WIDTH
@@ -141,8 +146,9 @@ def test_learned_model_is_more_accurate_and_a_normal_model(case):
         acc_learned = np.mean(learned.at_k(k).predict(x) == y)
         assert acc_learned >= acc_local + 0.25, (k, acc_local, acc_learned)
         # at_k(k) is the k-set learnt for k
-        np.testing.assert_allclose(np.asarray(learned.at_k(k).times)[:, :k],
-                                   np.asarray(learned.times_per_k)[:, k - 1, :k])
+        np.testing.assert_allclose(
+            np.asarray(learned.at_k(k).times)[:, :k], np.asarray(learned.times_per_k)[:, k - 1, :k]
+        )
     assert np.all(np.isfinite(np.asarray(learned.threshold)))
 
 
@@ -158,8 +164,19 @@ def test_coordinate_search_is_exact_for_the_loss(case):
     kmask = jnp.asarray([True, True])
     one = _soft(p, jnp.asarray([[grid[7], 0.5], [grid[7], 0.5]]), jnp.asarray([True, False]))
     np.testing.assert_allclose(np.asarray(table[..., 7]), np.asarray(one), rtol=1e-12)
-    swept = L._sweep(p, t0, t0, jnp.asarray(2), kmask, table, jnp.asarray(grid),
-                     jnp.asarray(2.0), jnp.asarray(0.1), 0.5 / (N - 1), 2)
+    swept = L._sweep(
+        p,
+        t0,
+        t0,
+        jnp.asarray(2),
+        kmask,
+        table,
+        jnp.asarray(grid),
+        jnp.asarray(2.0),
+        jnp.asarray(0.1),
+        0.5 / (N - 1),
+        2,
+    )
     before = float(L._report(p, t0, kmask, 2.0, t0, jnp.asarray(0.1))[0])
     after = float(L._report(p, swept, kmask, 2.0, t0, jnp.asarray(0.1))[0])
     assert after < before - 0.05
@@ -170,17 +187,20 @@ def test_coordinate_search_is_exact_for_the_loss(case):
 _soft = jax.jit(lambda p, t, kmask: L._distances(p, t, kmask))
 
 
-@pytest.mark.parametrize("kwargs, name", [
-    ({"start": "learned"}, "start"),
-    ({"max_steps": -1}, "max_steps"),
-    ({"max_reps": 0}, "max_reps"),
-    ({"sweeps": 1.5}, "sweeps"),
-    ({"penalty": -0.1}, "penalty"),
-    ({"softmin": 0.0}, "softmin"),
-    ({"rtol": float("nan")}, "rtol"),
-    ({"temperature": 0.0}, "temperature"),
-    ({"guard": "yes"}, "guard"),
-])
+@pytest.mark.parametrize(
+    "kwargs, name",
+    [
+        ({"start": "learned"}, "start"),
+        ({"max_steps": -1}, "max_steps"),
+        ({"max_reps": 0}, "max_reps"),
+        ({"sweeps": 1.5}, "sweeps"),
+        ({"penalty": -0.1}, "penalty"),
+        ({"softmin": 0.0}, "softmin"),
+        ({"rtol": float("nan")}, "rtol"),
+        ({"temperature": 0.0}, "temperature"),
+        ({"guard": "yes"}, "guard"),
+    ],
+)
 def test_learned_options_are_checked(kwargs, name):
     with pytest.raises(InputError, match=f"^{name}:"):
         Learned(**kwargs)

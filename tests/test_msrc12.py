@@ -22,15 +22,26 @@ from gesture_prims.kinematics import LIMBS
 
 # A subject 2.8 m from the sensor, facing it: camera x = the subject's right, y up.
 _STANDING = {
-    "HIP_CENTER": (0.0, 0.0, 2.8), "SPINE": (0.0, 0.1, 2.8), "SHOULDER_CENTER": (0.0, 0.5, 2.8),
-    "HEAD": (0.0, 0.7, 2.8), "SHOULDER_LEFT": (-0.2, 0.45, 2.8), "ELBOW_LEFT": (-0.2, 0.15, 2.8),
-    "WRIST_LEFT": (-0.2, -0.1, 2.8), "HAND_LEFT": (-0.2, -0.18, 2.8),
-    "SHOULDER_RIGHT": (0.2, 0.45, 2.8), "ELBOW_RIGHT": (0.2, 0.15, 2.8),
-    "WRIST_RIGHT": (0.2, -0.1, 2.8), "HAND_RIGHT": (0.2, -0.18, 2.8),
-    "HIP_LEFT": (-0.1, -0.05, 2.8), "KNEE_LEFT": (-0.1, -0.5, 2.8),
-    "ANKLE_LEFT": (-0.1, -0.9, 2.8), "FOOT_LEFT": (-0.1, -0.95, 2.7),
-    "HIP_RIGHT": (0.1, -0.05, 2.8), "KNEE_RIGHT": (0.1, -0.5, 2.8),
-    "ANKLE_RIGHT": (0.1, -0.9, 2.8), "FOOT_RIGHT": (0.1, -0.95, 2.7),
+    "HIP_CENTER": (0.0, 0.0, 2.8),
+    "SPINE": (0.0, 0.1, 2.8),
+    "SHOULDER_CENTER": (0.0, 0.5, 2.8),
+    "HEAD": (0.0, 0.7, 2.8),
+    "SHOULDER_LEFT": (-0.2, 0.45, 2.8),
+    "ELBOW_LEFT": (-0.2, 0.15, 2.8),
+    "WRIST_LEFT": (-0.2, -0.1, 2.8),
+    "HAND_LEFT": (-0.2, -0.18, 2.8),
+    "SHOULDER_RIGHT": (0.2, 0.45, 2.8),
+    "ELBOW_RIGHT": (0.2, 0.15, 2.8),
+    "WRIST_RIGHT": (0.2, -0.1, 2.8),
+    "HAND_RIGHT": (0.2, -0.18, 2.8),
+    "HIP_LEFT": (-0.1, -0.05, 2.8),
+    "KNEE_LEFT": (-0.1, -0.5, 2.8),
+    "ANKLE_LEFT": (-0.1, -0.9, 2.8),
+    "FOOT_LEFT": (-0.1, -0.95, 2.7),
+    "HIP_RIGHT": (0.1, -0.05, 2.8),
+    "KNEE_RIGHT": (0.1, -0.5, 2.8),
+    "ANKLE_RIGHT": (0.1, -0.9, 2.8),
+    "FOOT_RIGHT": (0.1, -0.95, 2.7),
 }
 
 
@@ -76,8 +87,15 @@ def small(tmp_path):
     stamps = 5_000_000 + np.cumsum(rng.integers(30000, 36000, n))
     joints, fwd, side = _skeleton(n, rng)
     tag_us = [stamps[10] + 4000, stamps[25] - 12000]
-    csv = _write(tmp_path, "P1_2_3_p07", stamps, joints, zeros_before=3, zeros_after=2,
-                 tags=[_ticks(t) for t in tag_us])
+    csv = _write(
+        tmp_path,
+        "P1_2_3_p07",
+        stamps,
+        joints,
+        zeros_before=3,
+        zeros_after=2,
+        tags=[_ticks(t) for t in tag_us],
+    )
     return csv, stamps, joints, fwd, side, tag_us
 
 
@@ -151,15 +169,18 @@ def _row(stamp, value="0.5"):
     return " ".join([str(stamp)] + [value] * 80)
 
 
-@pytest.mark.parametrize("text, match", [
-    ("", "no frames"),
-    (_row(1) + "\n" + " ".join(["2"] + ["0.5"] * 79) + "\n", "line 2 has 80 values"),
-    (_row(1) + "\n" + _row(2, "abc") + "\n", "line 2, column 2: 'abc' is not a number"),
-    (_row(1) + "\n" + _row("2.5") + "\n", "line 2: timestamp '2.5'"),
-    (_row(1) + "\n" + _row(2, "nan") + "\n", "line 2: NaN"),
-    (_row(0, "0") + "\n" + _row(1, "0") + "\n", "0 frame"),
-    (_row(5) + "\n" + _row(5) + "\n", "does not increase"),
-])
+@pytest.mark.parametrize(
+    "text, match",
+    [
+        ("", "no frames"),
+        (_row(1) + "\n" + " ".join(["2"] + ["0.5"] * 79) + "\n", "line 2 has 80 values"),
+        (_row(1) + "\n" + _row(2, "abc") + "\n", "line 2, column 2: 'abc' is not a number"),
+        (_row(1) + "\n" + _row("2.5") + "\n", "line 2: timestamp '2.5'"),
+        (_row(1) + "\n" + _row(2, "nan") + "\n", "line 2: NaN"),
+        (_row(0, "0") + "\n" + _row(1, "0") + "\n", "0 frame"),
+        (_row(5) + "\n" + _row(5) + "\n", "does not increase"),
+    ],
+)
 def test_bad_csv_names_the_file(tmp_path, text, match):
     path = _bad_csv(tmp_path, text)
     with pytest.raises(InputError, match=match) as err:
@@ -187,11 +208,14 @@ def test_coinciding_joints_name_the_file(tmp_path):
     assert "P1_1_1_p03.csv" in str(err.value)
 
 
-@pytest.mark.parametrize("text, match", [
-    ("Tick;Name\n", "header"),
-    ("XQPCTick;Tag\nabc;G1\n", "line 2"),
-    ("XQPCTick;Tag\n123\n", "line 2"),
-])
+@pytest.mark.parametrize(
+    "text, match",
+    [
+        ("Tick;Name\n", "header"),
+        ("XQPCTick;Tag\nabc;G1\n", "line 2"),
+        ("XQPCTick;Tag\n123\n", "line 2"),
+    ],
+)
 def test_bad_tagstream(tmp_path, text, match):
     path = tmp_path / "x.tagstream"
     path.write_text(text)
@@ -232,13 +256,16 @@ def _plain_limb_angles(joints, a, b, c, mirror, min_flexion):
         theta = np.arccos(np.clip(u[0], -1.0, 1.0))
         axis = np.cross([1.0, 0.0, 0.0], u)
         axis = axis / np.linalg.norm(axis)
-        cross = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]],
-                          [-axis[1], axis[0], 0]])
+        cross = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
         swing = np.eye(3) + np.sin(theta) * cross + (1 - np.cos(theta)) * cross @ cross
         flexion = np.degrees(np.arccos(np.clip(u.dot(v), -1.0, 1.0)))
         twist = np.degrees(np.arctan2(v.dot(swing[:, 1]), v.dot(-swing[:, 2])))
-        out[f] = (np.degrees(theta * axis[1]), np.degrees(theta * axis[2]),
-                  twist if flexion >= min_flexion else np.nan, flexion)
+        out[f] = (
+            np.degrees(theta * axis[1]),
+            np.degrees(theta * axis[2]),
+            twist if flexion >= min_flexion else np.nan,
+            flexion,
+        )
     return out
 
 
@@ -274,8 +301,11 @@ def test_every_real_file_loads():
         _assert_angles(rec.angles, want)
         assert np.mean(~np.isnan(want[:, 2])) > 0.5  # the twist is mostly defined
         # tags: one per tagstream line, the formula, the nearest kept frame
-        ticks = [int(line.split(";")[0]) for line in
-                 rec.path.with_suffix(".tagstream").read_text().splitlines()[1:] if line]
+        ticks = [
+            int(line.split(";")[0])
+            for line in rec.path.with_suffix(".tagstream").read_text().splitlines()[1:]
+            if line
+        ]
         t_us = np.array([(t * 1000 + 49875 // 2) // 49875 for t in ticks])
         assert len(rec.tag_frames) == len(ticks) >= 8
         nearest = np.argmin(np.abs(rec.timestamps[None, :] - t_us[:, None]), axis=1)
@@ -297,8 +327,7 @@ def test_real_arm_comes_back_to_hanging():
 def test_real_left_side_uses_the_left_joints():
     rec = load_msrc12_folder(MSRC12, gesture=1)[0]  # "lift outstretched arms": both arms
     left = load_msrc12(rec.path, limbs="left_arm")
-    _assert_angles(left.angles, _plain_limb_angles(left.joints, 4, 5, 6, True,
-                                                   KINECT_MIN_FLEXION))
+    _assert_angles(left.angles, _plain_limb_angles(left.joints, 4, 5, 6, True, KINECT_MIN_FLEXION))
     # both arms rise together: the elevations correlate
     assert np.corrcoef(rec.angles[:, 0], left.angles[:, 0])[0, 1] > 0.8
 
@@ -335,22 +364,30 @@ def test_folder_names_and_steps_over_every_failure_kind(tmp_path):
     line. The good files load; each bad one is named with its reason."""
     rng = np.random.default_rng(4)
     stamps = 1_000_000 + 33000 * np.arange(12)
-    good = _write(tmp_path, "P1_1_3_p01", stamps, _skeleton(12, rng)[0],
-                  tags=[_ticks(stamps[3])])
+    good = _write(tmp_path, "P1_1_3_p01", stamps, _skeleton(12, rng)[0], tags=[_ticks(stamps[3])])
     _write(tmp_path, "P1_1_3_p02", stamps, np.zeros((12, 20, 3)), tags=[_ticks(stamps[3])])
     _write(tmp_path, "P1_1_3_p03", stamps, _skeleton(12, rng)[0]).unlink()  # tagstream only
     _write(tmp_path, "P1_1_3_p04", stamps, _skeleton(12, rng)[0])
     (tmp_path / "P1_1_3_p04.tagstream").unlink()  # csv only
-    _write(tmp_path, "P1_1_3_p05", stamps, _skeleton(12, rng)[0],
-           tags=[_ticks(stamps[0] - 700_000), _ticks(stamps[5]), _ticks(stamps[8])])
+    _write(
+        tmp_path,
+        "P1_1_3_p05",
+        stamps,
+        _skeleton(12, rng)[0],
+        tags=[_ticks(stamps[0] - 700_000), _ticks(stamps[5]), _ticks(stamps[8])],
+    )
     bad = _write(tmp_path, "P1_1_3_p06", stamps, _skeleton(12, rng)[0])
     bad.write_text(bad.read_text().replace("\n", "\n1 2 3\n", 1))
     found = load_msrc12_folder(tmp_path, limbs=LIMBS)
     assert [r.name for r in found] == ["P1_1_3_p01", "P1_1_3_p05"]
     assert found.recordings[0].path == good and found.recordings[0].angles.shape == (12, 16)
     reasons = {s.path.name: s.reason for s in found.skipped}
-    assert set(reasons) == {"P1_1_3_p02.csv", "P1_1_3_p03.tagstream", "P1_1_3_p04.csv",
-                            "P1_1_3_p06.csv"}
+    assert set(reasons) == {
+        "P1_1_3_p02.csv",
+        "P1_1_3_p03.tagstream",
+        "P1_1_3_p04.csv",
+        "P1_1_3_p06.csv",
+    }
     assert "0 frame(s) with a skeleton" in reasons["P1_1_3_p02.csv"]
     assert "no csv" in reasons["P1_1_3_p03.tagstream"]
     assert "tagstream file not found" in reasons["P1_1_3_p04.csv"]
@@ -372,11 +409,12 @@ def test_limb_sets_concatenate_each_limbs_angles(small):
     assert every.limbs == LIMBS and every.angles.shape == (len(joints), 16)
     for i, limb in enumerate(LIMBS):
         one = load_msrc12(csv, limbs=limb)
-        np.testing.assert_allclose(every.angles[:, 4 * i: 4 * i + 4], one.angles)
+        np.testing.assert_allclose(every.angles[:, 4 * i : 4 * i + 4], one.angles)
         a, b, c = LIMB_JOINTS[limb]
-        _assert_angles(one.angles, _plain_limb_angles(one.joints, a, b, c,
-                                                      limb.startswith("left"),
-                                                      KINECT_MIN_FLEXION))
+        _assert_angles(
+            one.angles,
+            _plain_limb_angles(one.joints, a, b, c, limb.startswith("left"), KINECT_MIN_FLEXION),
+        )
     # the standing legs hang straight down, like a hanging arm
     np.testing.assert_allclose(every.angles[:, [8, 12]], -90.0, atol=2.0)
     np.testing.assert_allclose(every.angles[:, [11, 15]], 0.0, atol=2.0)

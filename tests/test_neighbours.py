@@ -22,8 +22,15 @@ def _data(seed=0, subjects=3, reps=4):
     for s in range(subjects):
         for c in range(2):
             for _ in range(reps):
-                base = np.stack([40 * np.sin(np.pi * t * (1 + c)), 175 + 20 * np.sin(3 * t + c),
-                                 30 * t, 50 + 20 * c * t], axis=1)
+                base = np.stack(
+                    [
+                        40 * np.sin(np.pi * t * (1 + c)),
+                        175 + 20 * np.sin(3 * t + c),
+                        30 * t,
+                        50 + 20 * c * t,
+                    ],
+                    axis=1,
+                )
                 xs.append(base + rng.normal(scale=3.0, size=(N, D)))
                 ys.append("ab"[c])
                 gs.append(f"s{s}")
@@ -79,8 +86,9 @@ def _pair(model, c, a, b, train=None):
 @pytest.mark.parametrize("n", [1, 3])
 def test_scores_are_the_mean_of_the_nearest_training_distances(n, metric):
     x, y, g = _data()
-    model = fit(x[:-4], y[:-4], n_primitives=3, method="uniform", groups=g[:-4], neighbours=n,
-                metric=metric)
+    model = fit(
+        x[:-4], y[:-4], n_primitives=3, method="uniform", groups=g[:-4], neighbours=n, metric=metric
+    )
     assert model.metric == metric
     test = x[-4:]
     got = model.scores(test)
@@ -107,16 +115,23 @@ def test_the_pooled_metric_is_one_for_all_classes_at_shared_times():
 
 def test_thresholds_from_the_held_out_nearest_distances():
     x, y, g = _data(1)
-    model = fit(x, y, n_primitives=2, method="uniform", groups=g, neighbours=2,
-                reject_quantile=0.9, reject_scale=1.5)
+    model = fit(
+        x,
+        y,
+        n_primitives=2,
+        method="uniform",
+        groups=g,
+        neighbours=2,
+        reject_quantile=0.9,
+        reject_scale=1.5,
+    )
     for c, name in enumerate(model.classes):
         own = np.flatnonzero(y == name)
         held = []
         for i in own:
             d = sorted(_pair(model, c, x[i], x[j], (x, y)) for j in own if g[j] != g[i])
             held.append(np.mean(d[:2]))
-        assert float(model.threshold[c]) == pytest.approx(1.5 * np.quantile(held, 0.9),
-                                                          rel=1e-9)
+        assert float(model.threshold[c]) == pytest.approx(1.5 * np.quantile(held, 0.9), rel=1e-9)
 
 
 def test_with_neighbours_is_a_refit_with_them_and_zero_is_the_gaussian_model():

@@ -26,8 +26,13 @@ from gesture_prims.io import csv_dataset, load_dataset, own_data_kind, read_angl
 README = Path(__file__).resolve().parent.parent / "README.md"
 SECTION = "## Your own recordings"
 HEADER = "time,elevation,azimuth,twist,flexion"
-FAST = ["primitives.k_max=3", "primitives.methods=['greedy']", "primitives.exhaustive_k=0",
-        "primitives.densities=['none']", "output.figures=false"]
+FAST = [
+    "primitives.k_max=3",
+    "primitives.methods=['greedy']",
+    "primitives.exhaustive_k=0",
+    "primitives.densities=['none']",
+    "output.figures=false",
+]
 
 
 def _cycle(rng, amp=70.0, dur=1.2, rate=50.0):
@@ -35,8 +40,9 @@ def _cycle(rng, amp=70.0, dur=1.2, rate=50.0):
     t = np.arange(int(dur * rate) + 1) / rate
     b = 0.5 * (1 - np.cos(2 * np.pi * t / dur))
     s = rng.uniform(0.85, 1.15, 4)
-    return t, np.stack([-90 + amp * s[0] * b, 5 + 10 * s[1] * b, 10 + 20 * s[2] * b,
-                        40 * s[3] * b], axis=1)
+    return t, np.stack(
+        [-90 + amp * s[0] * b, 5 + 10 * s[1] * b, 10 + 20 * s[2] * b, 40 * s[3] * b], axis=1
+    )
 
 
 def _recording(rng, reps, amp=70.0, rest=1.0, rate=50.0):
@@ -53,8 +59,9 @@ def _recording(rng, reps, amp=70.0, rest=1.0, rate=50.0):
 
 
 def _write_csv(path, times, angles, header=HEADER):
-    lines = [header] + [",".join(f"{v:.5f}" for v in (t, *a))
-                        for t, a in zip(times, angles, strict=True)]
+    lines = [header] + [
+        ",".join(f"{v:.5f}" for v in (t, *a)) for t, a in zip(times, angles, strict=True)
+    ]
     Path(path).write_text("\n".join(lines) + "\n")
     return path
 
@@ -80,14 +87,18 @@ def _folder(tmp_path, seed=0):
 def _sha256_folder(folder: Path) -> str:
     """The documented folder hash, with hashlib: the sha256sum lines of its files."""
     lines = []
-    for f in sorted((p for p in folder.rglob("*") if p.is_file()),
-                    key=lambda p: p.relative_to(folder).as_posix().encode()):
-        lines.append(f"{hashlib.sha256(f.read_bytes()).hexdigest()}  "
-                     f"{f.relative_to(folder).as_posix()}\n")
+    for f in sorted(
+        (p for p in folder.rglob("*") if p.is_file()),
+        key=lambda p: p.relative_to(folder).as_posix().encode(),
+    ):
+        lines.append(
+            f"{hashlib.sha256(f.read_bytes()).hexdigest()}  {f.relative_to(folder).as_posix()}\n"
+        )
     return hashlib.sha256("".join(lines).encode()).hexdigest()
 
 
 # --- the format -----------------------------------------------------------------------
+
 
 def test_csv_folder_of_repetitions_and_a_recording(tmp_path):
     d = _folder(tmp_path)
@@ -98,8 +109,13 @@ def test_csv_folder_of_repetitions_and_a_recording(tmp_path):
     assert ds.meta["extra"]["source"] == "CSV"
     rows = [r for r in ds.manifest if r.gesture == "wave"]
     assert [(r.source, r.subject, r.repetition) for r in rows] == [
-        ("a1.csv", "alice", 1), ("a2.csv", "alice", 2), ("a3.csv", "alice", 3),
-        ("bob.csv", "bob", 1), ("bob.csv", "bob", 2), ("bob.csv", "bob", 3)]
+        ("a1.csv", "alice", 1),
+        ("a2.csv", "alice", 2),
+        ("a3.csv", "alice", 3),
+        ("bob.csv", "bob", 1),
+        ("bob.csv", "bob", 2),
+        ("bob.csv", "bob", 3),
+    ]
     # a file of one repetition is taken whole: its first and last frame, and in between
     # the resampled curve follows the file (linear interpolation of 50 Hz frames)
     table = read_angle_csv(d / "a2.csv")
@@ -122,9 +138,16 @@ def test_limbs_come_from_the_header_in_any_column_order(tmp_path):
     rng = np.random.default_rng(1)
     d = tmp_path / "legs"
     d.mkdir()
-    names = ["left_leg.flexion", "left_leg.elevation", "left_leg.azimuth", "left_leg.twist",
-             "right_arm.elevation", "right_arm.azimuth", "right_arm.twist",
-             "right_arm.flexion"]
+    names = [
+        "left_leg.flexion",
+        "left_leg.elevation",
+        "left_leg.azimuth",
+        "left_leg.twist",
+        "right_arm.elevation",
+        "right_arm.azimuth",
+        "right_arm.twist",
+        "right_arm.flexion",
+    ]
     rows = ["file,gesture,subject,repetition"]
     for r in (1, 2):
         t, arm = _cycle(rng)
@@ -169,8 +192,10 @@ def _bad_case(d: Path, case: str):
         lines = (d / "a2.csv").read_text().splitlines()
         lines[3], lines[4] = lines[4], lines[3]
         (d / "a2.csv").write_text("\n".join(lines) + "\n")
-        return r"a2\.csv: line 5: time 0\.04 s is not after 0\.06 s on line 4; expected " \
-               r"strictly increasing"
+        return (
+            r"a2\.csv: line 5: time 0\.04 s is not after 0\.06 s on line 4; expected "
+            r"strictly increasing"
+        )
     if case == "rows":
         (d / "a2.csv").write_text("\n".join((d / "a2.csv").read_text().splitlines()[:4]))
         return r"a2\.csv: 3 frame line\(s\) after the header; expected at least 4"
@@ -186,8 +211,7 @@ def _bad_case(d: Path, case: str):
     raise AssertionError(case)
 
 
-BAD = ["header", "time header", "cell", "cells", "time", "rows", "missing", "unnamed",
-       "manifest"]
+BAD = ["header", "time header", "cell", "cells", "time", "rows", "missing", "unnamed", "manifest"]
 
 
 @pytest.mark.parametrize("case", BAD)
@@ -231,8 +255,11 @@ def test_dataset_build_replaces_a_dataset_but_no_other_folder(tmp_path, capsys):
     line = capsys.readouterr().out
     assert "2 gestures, 8 repetitions (wave 6, raise 2) from csv" in line
     meta = json.loads((out / "meta.json").read_text())
-    assert meta["extra"]["input"] == {"source": "csv", "path": str(d.resolve()),
-                                      "sha256": _sha256_folder(d)}
+    assert meta["extra"]["input"] == {
+        "source": "csv",
+        "path": str(d.resolve()),
+        "sha256": _sha256_folder(d),
+    }
     assert main(["dataset", "build", str(d), "--out", str(out), "--n", "25"]) == 0
     assert load_dataset(out).X.shape[2] == 25
     assert sorted(p.name for p in tmp_path.iterdir()) == ["ds", "mine"]
@@ -257,12 +284,22 @@ def test_folder_kinds(tmp_path):
     fastrak.mkdir()
     (fastrak / "manifest.csv").write_text("subject,gesture,repetition,source\n")
     assert [own_data_kind(p) for p in (d, bvh, labelled, fastrak, bvh / "take.bvh")] == [
-        "csv", "bvh", "bvh", None, "bvh"]
-    assert find_inputs(tmp_path) == [("bvh", bvh), ("bvh", labelled), ("csv", d),
-                                     ("recordings", fastrak)]
+        "csv",
+        "bvh",
+        "bvh",
+        None,
+        "bvh",
+    ]
+    assert find_inputs(tmp_path) == [
+        ("bvh", bvh),
+        ("bvh", labelled),
+        ("csv", d),
+        ("recordings", fastrak),
+    ]
 
 
 # --- reprocess and provenance -------------------------------------------------------------
+
 
 def test_reprocess_a_csv_folder_names_a_bad_file_and_the_provenance(tmp_path, capsys):
     d = _folder(tmp_path)
@@ -274,12 +311,13 @@ def test_reprocess_a_csv_folder_names_a_bad_file_and_the_provenance(tmp_path, ca
     res = json.loads((out / "mine" / "results.json").read_text())
     assert {g["name"]: g["repetitions"] for g in res["gestures"]} == {"wave": 5, "raise": 2}
     assert res["config"] == "defaults"
-    assert res["data"] == {"source": "csv", "path": str(d.resolve()),
-                           "sha256": _sha256_folder(d)}
+    assert res["data"] == {"source": "csv", "path": str(d.resolve()), "sha256": _sha256_folder(d)}
     assert res["members"] == {"used": 5, "total": 6, "what": "files"}
     report = (out / "mine" / "report.md").read_text().splitlines()
-    assert report[2].startswith(f"Config: `defaults`; data source `csv`, input `{d.resolve()}` "
-                                f"(SHA-256 `{_sha256_folder(d)}`)")
+    assert report[2].startswith(
+        f"Config: `defaults`; data source `csv`, input `{d.resolve()}` "
+        f"(SHA-256 `{_sha256_folder(d)}`)"
+    )
 
 
 def test_run_names_its_config_and_input(tmp_path):
@@ -293,19 +331,23 @@ def test_run_names_its_config_and_input(tmp_path):
     assert res["config"] == str(cfg.resolve())
     assert res["data"] == {"source": "dataset", "path": str(ds), "sha256": _sha256_folder(ds)}
     first = (tmp_path / "run" / "report.md").read_text().splitlines()[2]
-    assert first.startswith(f"Config: `{cfg.resolve()}`; data source `dataset`, input `{ds}` "
-                            f"(SHA-256 `{_sha256_folder(ds)}`);")
+    assert first.startswith(
+        f"Config: `{cfg.resolve()}`; data source `dataset`, input `{ds}` "
+        f"(SHA-256 `{_sha256_folder(ds)}`);"
+    )
 
 
 # --- the README section, as written ---------------------------------------------------------
+
 
 def _section():
     """`(None, language, body)` of every fenced block of the section."""
     text = README.read_text()
     assert SECTION in text, f"README.md has no section {SECTION!r}"
     text = text.split(SECTION, 1)[1].split("\n## ", 1)[0]  # up to the next section
-    return [(None, lang, body) for lang, body in re.findall(r"```(\w+)\n(.*?)```", text,
-                                                             flags=re.S)]
+    return [
+        (None, lang, body) for lang, body in re.findall(r"```(\w+)\n(.*?)```", text, flags=re.S)
+    ]
 
 
 def _commands(blocks, *starts):
@@ -350,31 +392,37 @@ def test_readme_section_csv_and_bvh_examples_run_as_written(tmp_path, monkeypatc
         data = _cycle(rng) if number else _recording(rng, 3)
         _write_csv(src / file, *data, header=header)
         expected[gesture] = expected.get(gesture, 0) + (1 if number else 3)
-    lines = _commands(blocks, "gesture-prims dataset build my_recordings",
-                      "gesture-prims reprocess my_recordings")
+    lines = _commands(
+        blocks, "gesture-prims dataset build my_recordings", "gesture-prims reprocess my_recordings"
+    )
     assert [x.split()[1] for x in lines] == ["dataset", "run", "reprocess"]
     for line in lines:
         assert _run_line(line) == 0, line
     ds = load_dataset("my_dataset")
     assert dict(zip(ds.names, ds.counts.tolist(), strict=True)) == expected
     cfg = str(Path("my_config.toml").resolve())
-    for out, source, data in (("my_run", "dataset", "my_dataset"),
-                              ("my_reprocessed/my_recordings", "csv", "my_recordings")):
+    for out, source, data in (
+        ("my_run", "dataset", "my_dataset"),
+        ("my_reprocessed/my_recordings", "csv", "my_recordings"),
+    ):
         res = json.loads((Path(out) / "results.json").read_text())
         sha = _sha256_folder(Path(data))
         assert res["config"] == cfg
-        assert res["data"] == {"source": source, "path": str(Path(data).resolve()),
-                               "sha256": sha}
+        assert res["data"] == {"source": source, "path": str(Path(data).resolve()), "sha256": sha}
         assert {g["name"]: g["repetitions"] for g in res["gestures"]} == expected
         first = (Path(out) / "report.md").read_text().splitlines()[2]
-        assert first.startswith(f"Config: `{cfg}`; data source `{source}`, input "
-                                f"`{Path(data).resolve()}` (SHA-256 `{sha}`)")
+        assert first.startswith(
+            f"Config: `{cfg}`; data source `{source}`, input "
+            f"`{Path(data).resolve()}` (SHA-256 `{sha}`)"
+        )
     # the shell line of the section gives the same hash
-    hash_line = next(x for _, lang, body in blocks if lang == "sh"
-                     for x in body.splitlines() if "sha256sum" in x)
+    hash_line = next(
+        x for _, lang, body in blocks if lang == "sh" for x in body.splitlines() if "sha256sum" in x
+    )
     if shutil.which("sha256sum") and shutil.which("find"):
-        printed = subprocess.run(["bash", "-c", hash_line], capture_output=True, text=True,
-                                 check=True).stdout.split()[0]
+        printed = subprocess.run(
+            ["bash", "-c", hash_line], capture_output=True, text=True, check=True
+        ).stdout.split()[0]
         assert printed == _sha256_folder(Path("my_dataset"))
 
     # the BVH example: the manifest as shown; wave files raise the arm forward, the
@@ -395,6 +443,9 @@ def test_readme_section_csv_and_bvh_examples_run_as_written(tmp_path, monkeypatc
     ds = load_dataset("my_bvh_dataset")
     assert dict(zip(ds.names, ds.counts.tolist(), strict=True)) == expected
     res = json.loads(Path("my_bvh_reprocessed/my_bvh/results.json").read_text())
-    assert res["data"] == {"source": "bvh", "path": str(bvh.resolve()),
-                           "sha256": _sha256_folder(bvh)}
+    assert res["data"] == {
+        "source": "bvh",
+        "path": str(bvh.resolve()),
+        "sha256": _sha256_folder(bvh),
+    }
     assert {g["name"]: g["repetitions"] for g in res["gestures"]} == expected

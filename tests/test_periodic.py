@@ -15,8 +15,11 @@ from hypothesis import strategies as st
 import gesture_prims as gp
 from gesture_prims.kinematics import limb_periods
 
-LIMB_SETS = {4: ("right_arm",), 8: ("right_arm", "left_arm"),
-             16: ("right_arm", "left_arm", "right_leg", "left_leg")}
+LIMB_SETS = {
+    4: ("right_arm",),
+    8: ("right_arm", "left_arm"),
+    16: ("right_arm", "left_arm", "right_leg", "left_leg"),
+}
 
 
 def _aligned_loop(x: np.ndarray, period) -> np.ndarray:
@@ -95,16 +98,16 @@ def test_period_is_checked():
         gp.trajectory_stats(x, period=["twist", None, None, None])
 
 
-@pytest.mark.parametrize("d", [4, pytest.param(8, marks=pytest.mark.slow),
-                               pytest.param(16, marks=pytest.mark.slow)])
+@pytest.mark.parametrize(
+    "d", [4, pytest.param(8, marks=pytest.mark.slow), pytest.param(16, marks=pytest.mark.slow)]
+)
 @pytest.mark.parametrize("local", [False, True])
 def test_core_matches_the_reference_for_every_limb_set(d, local, rng):
     x = random_gestures(rng, 2, d + 3, 40, d)
     stats = gp.trajectory_stats(x)
     beta = gp.density_weights(stats.cov, "diag")
     w = (1.0 / d,) * d
-    res = gp.find_primitives(stats.mean, beta, 6, method="local" if local else "greedy",
-                             weights=w)
+    res = gp.find_primitives(stats.mean, beta, 6, method="local" if local else "greedy", weights=w)
     for g in range(2):
         mean, cov = ref.stats(x[g])
         idx, curve, _ = ref.select(mean, ref.density(cov, "diag"), 6, w=w, local=local)

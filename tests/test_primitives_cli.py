@@ -42,8 +42,9 @@ def dataset(padded, tmp_path_factory):
 def _api(x, method, period=PERIOD):
     extra = {"n_starts": 2} if method == "gradient" else {}
     st = gp.trajectory_stats(x, period=period)
-    return gp.find_primitives(st.mean, gp.density_weights(st.cov), K[method], method=method,
-                              **extra)
+    return gp.find_primitives(
+        st.mean, gp.density_weights(st.cov), K[method], method=method, **extra
+    )
 
 
 def _cli(capsys, *args) -> tuple[int, str, str]:
@@ -52,13 +53,14 @@ def _cli(capsys, *args) -> tuple[int, str, str]:
     return rc, cap.out, cap.err
 
 
-@pytest.mark.parametrize("method", ["greedy", "local", "exhaustive",
-                                    pytest.param("gradient", marks=pytest.mark.slow)])
-def test_each_method_on_a_ragged_dataset_matches_the_api(dataset, padded, tmp_path, capsys,
-                                                         method):
+@pytest.mark.parametrize(
+    "method", ["greedy", "local", "exhaustive", pytest.param("gradient", marks=pytest.mark.slow)]
+)
+def test_each_method_on_a_ragged_dataset_matches_the_api(dataset, padded, tmp_path, capsys, method):
     extra = ["--n-starts", "2"] if method == "gradient" else []
-    rc, out, err = _cli(capsys, dataset, "--out", tmp_path, "--method", method, "-k",
-                        K[method], *extra)
+    rc, out, err = _cli(
+        capsys, dataset, "--out", tmp_path, "--method", method, "-k", K[method], *extra
+    )
     assert rc == 0, err
     assert out.strip() == str(tmp_path / "primitives.json")
     got = json.loads((tmp_path / "primitives.json").read_text())
@@ -81,10 +83,13 @@ def test_folder_its_npz_and_a_plain_npz(dataset, padded, tmp_path, capsys):
     runs = {}
     np.savez(tmp_path / "plain.npz", X=padded)
     np.savez(tmp_path / "named.npz", X=padded, names=np.array(NAMES))
-    for label, path in [("folder", dataset), ("file", dataset / "dataset.npz"),
-                        ("plain", tmp_path / "plain.npz"), ("named", tmp_path / "named.npz")]:
-        rc, _, err = _cli(capsys, path, "--out", tmp_path / label, "--method", "greedy",
-                          "-k", 4)
+    for label, path in [
+        ("folder", dataset),
+        ("file", dataset / "dataset.npz"),
+        ("plain", tmp_path / "plain.npz"),
+        ("named", tmp_path / "named.npz"),
+    ]:
+        rc, _, err = _cli(capsys, path, "--out", tmp_path / label, "--method", "greedy", "-k", 4)
         assert rc == 0, err
         runs[label] = json.loads((tmp_path / label / "primitives.json").read_text())
     assert runs["folder"]["gestures"] == runs["file"]["gestures"]
@@ -113,21 +118,40 @@ def _bad_inputs(tmp, padded):
     np.savez(tmp / "few.npz", X=padded[:, :3], names=np.array(NAMES))
     return [
         ("csv", tmp / "rec.csv", [], ["rec.csv: a CSV file", "not an .npz archive"]),
-        ("singular", tmp / "few.npz", [],  # the command's flag, not the API's argument
-         ["3 repetitions", "singular covariance", "pass --allow-singular"]),
+        (
+            "singular",
+            tmp / "few.npz",
+            [],  # the command's flag, not the API's argument
+            ["3 repetitions", "singular covariance", "pass --allow-singular"],
+        ),
         ("bvh", tmp / "take.bvh", [], ["take.bvh: a BVH file"]),
         ("garbage", tmp / "junk.npz", [], ["junk.npz: not an .npz archive"]),
-        ("folder", tmp / "recordings", [],
-         ["a folder without dataset.npz (found: a.csv, a.tagstream)"]),
-        ("objects", tmp / "objects.npz", [],
-         ["objects.npz: holds object arrays, which are never unpickled"]),
+        (
+            "folder",
+            tmp / "recordings",
+            [],
+            ["a folder without dataset.npz (found: a.csv, a.tagstream)"],
+        ),
+        (
+            "objects",
+            tmp / "objects.npz",
+            [],
+            ["objects.npz: holds object arrays, which are never unpickled"],
+        ),
         ("missing", tmp / "nothere.npz", [], ["nothere.npz: no such file"]),
-        ("partly-NaN", tmp / "part.npz", [],
-         ["repetition 3 of gesture 1 ('push')", "not all"]),
-        ("gradient-option", tmp / "good.npz", ["--method", "local", "--n-starts", "3"],
-         ["n_starts: options of method 'gradient'"]),
-        ("exhaustive-k", tmp / "long.npz", ["--method", "exhaustive", "-k", "10"],
-         ["exceed the limit of 5,000,000"]),
+        ("partly-NaN", tmp / "part.npz", [], ["repetition 3 of gesture 1 ('push')", "not all"]),
+        (
+            "gradient-option",
+            tmp / "good.npz",
+            ["--method", "local", "--n-starts", "3"],
+            ["n_starts: options of method 'gradient'"],
+        ),
+        (
+            "exhaustive-k",
+            tmp / "long.npz",
+            ["--method", "exhaustive", "-k", "10"],
+            ["exceed the limit of 5,000,000"],
+        ),
     ]
 
 
@@ -148,7 +172,16 @@ def test_help_names_every_method_and_the_defaults(capsys):
         main(["primitives", "--help"])
     assert stop.value.code == 0
     text = " ".join(capsys.readouterr().out.split())
-    for words in ["{greedy,local,gradient,exhaustive}", "default local", "default 10",
-                  "default det", "default natural", "starts per k", "(default 8)",
-                  "{levenberg-marquardt,bfgs}", "5,000,000 subsets", "dataset.npz"]:
+    for words in [
+        "{greedy,local,gradient,exhaustive}",
+        "default local",
+        "default 10",
+        "default det",
+        "default natural",
+        "starts per k",
+        "(default 8)",
+        "{levenberg-marquardt,bfgs}",
+        "5,000,000 subsets",
+        "dataset.npz",
+    ]:
         assert words in text, words

@@ -36,8 +36,10 @@ def alone(ragged):
     """Each gesture's statistics from its real repetitions alone, stacked `(3, N, ...)`."""
     x, _ = ragged
     stats = [gp.trajectory_stats(x[g, :c], period=PERIOD) for g, c in enumerate(COUNTS)]
-    return (np.stack([np.asarray(s.mean) for s in stats]),
-            np.stack([np.asarray(s.cov) for s in stats]))
+    return (
+        np.stack([np.asarray(s.mean) for s in stats]),
+        np.stack([np.asarray(s.cov) for s in stats]),
+    )
 
 
 @pytest.fixture(scope="module")
@@ -83,29 +85,33 @@ def test_density_of_padded_gestures(alone, padded_stats, kind):
     np.testing.assert_allclose(got, gp.density_weights(alone[1], kind), rtol=1e-11)
 
 
-@pytest.mark.parametrize("method", ["greedy", "local", "exhaustive",
-                                    pytest.param("gradient", marks=pytest.mark.slow)])
+@pytest.mark.parametrize(
+    "method", ["greedy", "local", "exhaustive", pytest.param("gradient", marks=pytest.mark.slow)]
+)
 def test_find_primitives_of_padded_gestures(alone, padded_stats, method):
     k = 2 if method in ("gradient", "exhaustive") else 4
     kw = {"n_starts": 2} if method == "gradient" else {}
-    got = gp.find_primitives(padded_stats[0], gp.density_weights(padded_stats[1]), k,
-                             method=method, **kw)
+    got = gp.find_primitives(
+        padded_stats[0], gp.density_weights(padded_stats[1]), k, method=method, **kw
+    )
     ref = gp.find_primitives(alone[0], gp.density_weights(alone[1]), k, method=method, **kw)
     np.testing.assert_array_equal(got.indices, ref.indices)
     np.testing.assert_allclose(got.error_curve, ref.error_curve, rtol=1e-10)
     np.testing.assert_allclose(got.times, ref.times, rtol=1e-8)
     recon = gp.reconstruct(padded_stats[0], got.times)
-    np.testing.assert_allclose(recon, gp.reconstruct(alone[0], ref.times), rtol=1e-8,
-                               atol=1e-8)
+    np.testing.assert_allclose(recon, gp.reconstruct(alone[0], ref.times), rtol=1e-8, atol=1e-8)
 
 
 def test_a_repetition_nan_in_part_is_an_error(ragged):
     _, padded = ragged
     bad = padded.copy()
     bad[1, 2, 3, 1] = np.nan
-    with pytest.raises(gp.InputError, match=r"X: 1 value\(s\) are NaN or infinite in "
-                       r"repetition 2 of gesture 1 \(first at index \(1, 2, 3, 1\): sample 3, "
-                       r"angle 1\), not all"):
+    with pytest.raises(
+        gp.InputError,
+        match=r"X: 1 value\(s\) are NaN or infinite in "
+        r"repetition 2 of gesture 1 \(first at index \(1, 2, 3, 1\): sample 3, "
+        r"angle 1\), not all",
+    ):
         gp.trajectory_stats(bad)
     bad = padded.copy()
     bad[0, 6, 3:, :] = np.nan  # the last repetition cut short: not padding either
@@ -121,8 +127,11 @@ def test_too_few_real_repetitions_name_the_gesture(ragged):
     _, padded = ragged
     few = padded.copy()
     few[2, 3:] = np.nan  # 3 repetitions of 4 angles: singular
-    with pytest.raises(gp.InputError, match=r"X: 3 repetitions \(gesture 2, the rest NaN "
-                       r"padding\) .*singular"):
+    with pytest.raises(
+        gp.InputError,
+        match=r"X: 3 repetitions \(gesture 2, the rest NaN "
+        r"padding\) .*singular",
+    ):
         gp.trajectory_stats(few)
     st = gp.trajectory_stats(few, allow_singular=True)  # allowed: 3 of 4 angles
     few[2, 1:] = np.nan
@@ -144,11 +153,11 @@ def test_fit_takes_a_padded_dataset(ragged):
     got = gp.recognition.fit(padded, names, groups=subjects, **kw)
     ref = gp.recognition.fit(flat, labels, groups=groups, **kw)
     for field in ("times", "mean", "prec", "threshold"):
-        np.testing.assert_allclose(getattr(got, field), getattr(ref, field), rtol=RTOL,
-                                   atol=1e-12, err_msg=field)
+        np.testing.assert_allclose(
+            getattr(got, field), getattr(ref, field), rtol=RTOL, atol=1e-12, err_msg=field
+        )
     assert got.classes == ref.classes == tuple(names)
-    np.testing.assert_allclose(got.classify(flat).scores, ref.classify(flat).scores,
-                               rtol=RTOL)
+    np.testing.assert_allclose(got.classify(flat).scores, ref.classify(flat).scores, rtol=RTOL)
     assert (got.classify(flat).best == ref.classify(flat).best).all()
     # a label per repetition is not one per gesture
     with pytest.raises(gp.InputError, match=r"labels: .*one label per gesture"):
@@ -159,8 +168,9 @@ def test_fit_takes_a_padded_dataset(ragged):
         gp.recognition.fit(bad, names, **kw)
 
 
-@pytest.mark.parametrize("d", [3, pytest.param(4, marks=pytest.mark.slow),
-                               pytest.param(8, marks=pytest.mark.slow)])
+@pytest.mark.parametrize(
+    "d", [3, pytest.param(4, marks=pytest.mark.slow), pytest.param(8, marks=pytest.mark.slow)]
+)
 def test_default_weights_are_one_over_d(d):
     """With no `weights`, every function weighs the D angles of its data 1/D: the same
     numbers as passing them, for D other than one limb's 4 too."""
@@ -170,8 +180,9 @@ def test_default_weights_are_one_over_d(d):
     w = (1.0 / d,) * d
     times = np.array([[0.3, 0.6], [0.2, 0.7]])
     recon = gp.reconstruct(st.mean, times)
-    e_ref = np.sum(np.asarray(beta) / d * (np.asarray(st.mean) - np.asarray(recon)) ** 2,
-                   axis=(-2, -1))  # plain NumPy: sum_j sum_i beta_i / D (m_i - c_i)^2
+    e_ref = np.sum(
+        np.asarray(beta) / d * (np.asarray(st.mean) - np.asarray(recon)) ** 2, axis=(-2, -1)
+    )  # plain NumPy: sum_j sum_i beta_i / D (m_i - c_i)^2
     np.testing.assert_allclose(gp.total_error(st.mean, recon, beta), e_ref, rtol=RTOL)
     np.testing.assert_allclose(gp.total_error(st.mean, recon, beta, w), e_ref, rtol=RTOL)
     for method in ("greedy", "exhaustive"):
@@ -182,7 +193,8 @@ def test_default_weights_are_one_over_d(d):
     labels = ["a"] * (d + 2) + ["b"] * (d + 2)
     flat = x.reshape(-1, N, d)
     got = gp.recognition.fit(flat, labels, n_primitives=2, method="greedy", calibrate=False)
-    ref = gp.recognition.fit(flat, labels, n_primitives=2, method="greedy", calibrate=False,
-                             weights=w)
+    ref = gp.recognition.fit(
+        flat, labels, n_primitives=2, method="greedy", calibrate=False, weights=w
+    )
     np.testing.assert_allclose(got.times, ref.times, rtol=RTOL)
     np.testing.assert_allclose(got.error_curve, ref.error_curve, rtol=RTOL)

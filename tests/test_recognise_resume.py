@@ -26,10 +26,19 @@ import pytest
 
 from gesture_prims._cli import main
 
-TINY = ["recognition.k_max=2", "recognition.table_k=2", 'recognition.methods=["greedy"]',
-        'recognition.densities=["none"]', "recognition.uniform=false",
-        "recognition.trajectory=false", "recognition.n_starts=1", "--no-stream",
-        "--no-open-set", "--no-figure", "resampling.n=20"]
+TINY = [
+    "recognition.k_max=2",
+    "recognition.table_k=2",
+    'recognition.methods=["greedy"]',
+    'recognition.densities=["none"]',
+    "recognition.uniform=false",
+    "recognition.trajectory=false",
+    "recognition.n_starts=1",
+    "--no-stream",
+    "--no-open-set",
+    "--no-figure",
+    "resampling.n=20",
+]
 FOLDS = ("s1", "s2", "s3")
 RAW = Path("recordings") / "s2" / "raw.bin"
 
@@ -48,18 +57,25 @@ def _main(args: list[str]) -> tuple[int, str, str]:
 
 def _tree(folder: Path, skip: str = "\0") -> dict[str, str]:
     """Every file under `folder` (but those under `skip`) -> SHA-256 of its bytes."""
-    return {str(p.relative_to(folder)): hashlib.sha256(p.read_bytes()).hexdigest()
-            for p in sorted(folder.rglob("*"))
-            if p.is_file() and not str(p.relative_to(folder)).startswith(skip)}
+    return {
+        str(p.relative_to(folder)): hashlib.sha256(p.read_bytes()).hexdigest()
+        for p in sorted(folder.rglob("*"))
+        if p.is_file() and not str(p.relative_to(folder)).startswith(skip)
+    }
 
 
 def _numbers(res: dict) -> dict:
     """recognition.json without what differs between equal runs: wall times, seconds,
     provenance and where the run read and wrote (the skipped inputs by name)."""
+
     def strip(o):
         if isinstance(o, dict):
-            return {k: strip(v) for k, v in o.items() if k not in (
-                "seconds", "wall_seconds", "provenance", "command", "dataset", "config")}
+            return {
+                k: strip(v)
+                for k, v in o.items()
+                if k
+                not in ("seconds", "wall_seconds", "provenance", "command", "dataset", "config")
+            }
         if isinstance(o, list):
             return [strip(v) for v in o]
         return o
@@ -73,8 +89,9 @@ def _numbers(res: dict) -> dict:
 def _fold_lines(stdout: str) -> dict[str, str]:
     """fold name -> what its progress line says after the name."""
     lines = [line.strip() for line in stdout.splitlines() if line.strip().startswith("fold ")]
-    return {line.split(":")[0].removeprefix("fold "): line.split(":", 1)[1].strip()
-            for line in lines}
+    return {
+        line.split(":")[0].removeprefix("fold "): line.split(":", 1)[1].strip() for line in lines
+    }
 
 
 def _computed(stdout: str) -> list[str]:
@@ -115,8 +132,9 @@ def test_a_second_identical_run_recomputes_no_fold(base, tmp_path):
     assert _numbers(res) == _numbers(base["res"])
     # a fold from the store brings its stored seconds, so even those are the first run's
     assert res["seconds"] == base["res"]["seconds"]
-    assert [v["seconds"] for v in res["variants"].values()] == \
-        [v["seconds"] for v in base["res"]["variants"].values()]
+    assert [v["seconds"] for v in res["variants"].values()] == [
+        v["seconds"] for v in base["res"]["variants"].values()
+    ]
 
     # a damaged unit (bytes flipped on the disk) is no unit: that fold alone is computed
     from gesture_prims._files import Checkpoints
@@ -140,9 +158,13 @@ def test_sigkill_after_a_fold_then_resume(base, tmp_path):
     outputs = _tree(out, skip=".checkpoints")
     inputs = _tree(data)
     changed = ["recognition.reject_scale=2.0"]
-    proc = subprocess.Popen([sys.executable, "-m", "gesture_prims", *_args(data, out, *changed)],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            cwd=tmp_path)
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "gesture_prims", *_args(data, out, *changed)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        cwd=tmp_path,
+    )
     seen = []
     while not any(line.strip().startswith("fold s1:") for line in seen):
         line = proc.stdout.readline()
@@ -158,9 +180,13 @@ def test_sigkill_after_a_fold_then_resume(base, tmp_path):
     assert _tree(out, skip=".checkpoints") == outputs  # nothing lost, nothing half-written
     assert not list(out.rglob("*.tmp"))
 
-    resumed = subprocess.run([sys.executable, "-m", "gesture_prims",
-                              *_args(data, out, *changed)], capture_output=True, text=True,
-                             timeout=300, cwd=tmp_path)
+    resumed = subprocess.run(
+        [sys.executable, "-m", "gesture_prims", *_args(data, out, *changed)],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        cwd=tmp_path,
+    )
     assert resumed.returncode == 0, resumed.stderr
     assert "Traceback" not in resumed.stderr
     assert sorted(_fold_lines(resumed.stdout)) == list(FOLDS)
@@ -180,14 +206,17 @@ def test_sigkill_after_a_fold_then_resume(base, tmp_path):
     assert _numbers(res) != _numbers(base["res"])  # the setting reached the folds
     assert not list(tmp_path.rglob("*.tmp"))
     assert _tree(data) == inputs and sorted(p.name for p in tmp_path.iterdir()) == [
-        "fresh", "out"]  # nothing written outside --out
+        "fresh",
+        "out",
+    ]  # nothing written outside --out
 
 
 def _break(data: Path, how: str, good: bytes) -> None:
     raw = data / RAW
     if how == "corrupt":
-        raw.write_bytes(np.random.default_rng(0).integers(0, 256, len(good),
-                                                          dtype=np.uint8).tobytes())
+        raw.write_bytes(
+            np.random.default_rng(0).integers(0, 256, len(good), dtype=np.uint8).tobytes()
+        )
     elif how == "truncate":
         raw.write_bytes(good[: len(good) * 2 // 5])
     elif how == "empty":

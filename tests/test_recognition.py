@@ -54,16 +54,29 @@ def sim():
     labels = np.concatenate([p[1] for p in parts])
     groups = np.repeat([s.name for s in subjects], 8 * REPS)
     train = groups != "s3"
-    return {"x": x, "labels": labels, "groups": groups, "train": train,
-            "raw": sum((p[2] for p in parts), []), "sessions": sessions,
-            "stream_angles": [p[3] for p in parts], "rng": rng}
+    return {
+        "x": x,
+        "labels": labels,
+        "groups": groups,
+        "train": train,
+        "raw": sum((p[2] for p in parts), []),
+        "sessions": sessions,
+        "stream_angles": [p[3] for p in parts],
+        "rng": rng,
+    }
 
 
 @pytest.fixture(scope="module")
 def model(sim):
     tr = sim["train"]
-    return fit(sim["x"][tr], sim["labels"][tr], n_primitives=6, method="local", density="det",
-               groups=sim["groups"][tr])
+    return fit(
+        sim["x"][tr],
+        sim["labels"][tr],
+        n_primitives=6,
+        method="local",
+        density="det",
+        groups=sim["groups"][tr],
+    )
 
 
 def test_fit_predict_scores_shapes_and_labels(sim, model):
@@ -79,13 +92,15 @@ def test_fit_predict_scores_shapes_and_labels(sim, model):
     assert labels.shape == (len(x),) and set(labels) <= set(GESTURE_NAMES)
     assert np.array_equal(labels, np.asarray(GESTURE_NAMES)[scores.argmin(1)])
     rec = model.classify(x)
-    assert rec.confidence.shape == (len(x),) and np.all((rec.confidence >= 0)
-                                                         & (rec.confidence <= 1))
+    assert rec.confidence.shape == (len(x),) and np.all(
+        (rec.confidence >= 0) & (rec.confidence <= 1)
+    )
     np.testing.assert_allclose(model.scores(x[0]), scores[0])  # one (N, D) repetition
     three = model.at_k(3)
     assert three.mask.sum(axis=1).tolist() == [3] * 8
-    np.testing.assert_array_equal(np.asarray(three.times)[:, :3],
-                                  np.asarray(model.times_per_k)[:, 2, :3])
+    np.testing.assert_array_equal(
+        np.asarray(three.times)[:, :3], np.asarray(model.times_per_k)[:, 2, :3]
+    )
     with pytest.raises(InputError, match="k: expected"):
         model.at_k(7)
     with pytest.raises(InputError, match=r"X: expected repetitions of shape \(M, 100, 4\)"):
@@ -107,12 +122,12 @@ def test_held_out_subject_accuracy(sim, model):
 
 
 def _wrap(d, period):
-    return np.where(period > 0, d - period * np.floor(d / np.where(period > 0, period, 1) + 0.5),
-                    d)
+    return np.where(period > 0, d - period * np.floor(d / np.where(period > 0, period, 1) + 0.5), d)
 
 
-def _reference_scores(x_train, y_train, x, classes, times, tolerance, n_offsets, shrinkage,
-                      min_std, period):
+def _reference_scores(
+    x_train, y_train, x, classes, times, tolerance, n_offsets, shrinkage, min_std, period
+):
     """The distance of the module docstring as a plain loop: SciPy natural splines,
     circular means, wrapped deviations, regularised covariances, min over the offsets."""
     n = x.shape[1]
@@ -129,8 +144,7 @@ def _reference_scores(x_train, y_train, x, classes, times, tolerance, n_offsets,
             mean = np.where(period > 0, circ / scale, vals.mean(0))
             dev = _wrap(vals - mean, period)
             cov = dev.T @ dev / (len(reps) - 1)
-            reg = (1 - shrinkage) * cov + shrinkage * np.diag(np.diag(cov)) \
-                + min_std**2 * np.eye(4)
+            reg = (1 - shrinkage) * cov + shrinkage * np.diag(np.diag(cov)) + min_std**2 * np.eye(4)
             prec = np.linalg.inv(reg)
             for m, rep in enumerate(x):
                 spline = CubicSpline(grid, rep, bc_type="natural")
@@ -148,9 +162,18 @@ def test_scores_equal_a_plain_numpy_loop(sim, model):
     x = sim["x"][test][::4]
     x = x.copy()
     x[0, :, 2] += 360.0  # a whole turn of twist: wrapped away
-    ref = _reference_scores(sim["x"][tr], sim["labels"][tr], x, model.classes,
-                            np.asarray(model.times), 0.05, 11, 0.1, 1.0,
-                            np.asarray(ARM_PERIODS))
+    ref = _reference_scores(
+        sim["x"][tr],
+        sim["labels"][tr],
+        x,
+        model.classes,
+        np.asarray(model.times),
+        0.05,
+        11,
+        0.1,
+        1.0,
+        np.asarray(ARM_PERIODS),
+    )
     np.testing.assert_allclose(model.scores(x), ref, rtol=1e-8)
 
 
@@ -161,14 +184,21 @@ def test_periodic_angles_are_wrapped(sim, model):
     xtr = sim["x"][tr].copy()
     xtr[::3, :, 2] += 360.0
     xtr[1::5, :, 1] -= 360.0
-    shifted = fit(xtr, sim["labels"][tr], n_primitives=6, method="local", density="det",
-                  groups=sim["groups"][tr])
+    shifted = fit(
+        xtr,
+        sim["labels"][tr],
+        n_primitives=6,
+        method="local",
+        density="det",
+        groups=sim["groups"][tr],
+    )
     np.testing.assert_allclose(np.asarray(shifted.times), np.asarray(model.times))
     xte = sim["x"][test].copy()
     xte[::2, :, 2] -= 720.0
     np.testing.assert_allclose(shifted.scores(xte), model.scores(sim["x"][test]), rtol=1e-7)
-    linear = fit(xtr, sim["labels"][tr], n_primitives=6, groups=sim["groups"][tr],
-                 periods=(0, 0, 0, 0))
+    linear = fit(
+        xtr, sim["labels"][tr], n_primitives=6, groups=sim["groups"][tr], periods=(0, 0, 0, 0)
+    )
     assert np.mean(linear.predict(xte) == sim["labels"][test]) < 0.9  # without: lost
 
 
@@ -181,9 +211,12 @@ def test_time_tolerance_helps_on_speed_warped_repetitions(sim, model):
     test = ~sim["train"]
     x, truth = sim["x"][test], sim["labels"][test]
     t = np.linspace(0.0, 1.0, x.shape[1])
-    warped = np.stack([np.asarray(gp.cubic_spline(t, rep, t + (0.05 if i % 2 else -0.05)
-                                                  * np.sin(np.pi * t)))
-                       for i, rep in enumerate(x)])
+    warped = np.stack(
+        [
+            np.asarray(gp.cubic_spline(t, rep, t + (0.05 if i % 2 else -0.05) * np.sin(np.pi * t)))
+            for i, rep in enumerate(x)
+        ]
+    )
     strict = model.with_tolerance(0.0)
     own = np.array([model.classes.index(c) for c in truth])
     rows = np.arange(len(truth))
@@ -219,8 +252,9 @@ def test_none_of_these_for_a_motion_unlike_every_model(sim, model):
     assert rec.labels[0] == "none" and not rec.accepted[0]
     assert rec.best[0] in GESTURE_NAMES  # the nearest class is still reported
     assert model.predict(x[None], reject=True)[0] == "none"
-    never = fit(sim["x"][sim["train"]], sim["labels"][sim["train"]], n_primitives=6,
-                reject_scale=np.inf)
+    never = fit(
+        sim["x"][sim["train"]], sim["labels"][sim["train"]], n_primitives=6, reject_scale=np.inf
+    )
     assert never.classify(x[None]).accepted[0]
 
 
@@ -250,7 +284,8 @@ def test_stream_recogniser_events(sim, model):
     assert labels[-1] == "none" and not events[-1].accepted
     starts = [ev.start for ev in events]
     assert starts == sorted(starts) and all(
-        a.end < b.start for a, b in zip(events, events[1:], strict=False))
+        a.end < b.start for a, b in zip(events, events[1:], strict=False)
+    )
     # frame by frame (a live source) gives the same gestures
     live = StreamRecogniser(model)
     cut = truth[8][1]  # the first eight gestures
@@ -278,13 +313,20 @@ def test_stream_recogniser_takes_d_from_the_model(sim):
     and finds the held-out session's gestures; four-angle frames are refused."""
     tr = sim["train"]
     extra = lambda a: np.concatenate([a, 0.5 * a], axis=-1)  # noqa: E731
-    model8 = fit(extra(sim["x"][tr]), sim["labels"][tr], n_primitives=6, method="greedy",
-                 density="det", groups=sim["groups"][tr])
+    model8 = fit(
+        extra(sim["x"][tr]),
+        sim["labels"][tr],
+        n_primitives=6,
+        method="greedy",
+        density="det",
+        groups=sim["groups"][tr],
+    )
     assert model8.n_angles == 8
     session, angles = sim["sessions"][2], sim["stream_angles"][2]
     truth = [GESTURE_NAMES[g] for g, _, _ in session.segments]
-    events = recognise_stream(StreamRecogniser(model8), np.arange(len(angles)) / RATE,
-                              extra(angles), chunk_s=0.4)
+    events = recognise_stream(
+        StreamRecogniser(model8), np.arange(len(angles)) / RATE, extra(angles), chunk_s=0.4
+    )
     assert len(events) == len(truth)
     assert np.mean([ev.label == t for ev, t in zip(events, truth, strict=True)]) >= 0.9
     with pytest.raises(InputError, match=r"expected shape \(3, 8\).*8 angles, got \(3, 4\)"):
@@ -301,9 +343,15 @@ def _dtw_reference(a, b, band=None, period=None):
             if w is not None and abs(i / (la - 1) - j / (lb - 1)) > w + 1e-9:
                 continue
             cost = np.linalg.norm(_wrap(a[i] - b[j], period))
-            prev = 0.0 if i == j == 0 else min(
-                acc[i - 1, j - 1] if i and j else np.inf, acc[i - 1, j] if i else np.inf,
-                acc[i, j - 1] if j else np.inf)
+            prev = (
+                0.0
+                if i == j == 0
+                else min(
+                    acc[i - 1, j - 1] if i and j else np.inf,
+                    acc[i - 1, j] if i else np.inf,
+                    acc[i, j - 1] if j else np.inf,
+                )
+            )
             acc[i, j] = cost + prev
     return acc[-1, -1] / (la + lb)
 
@@ -348,15 +396,29 @@ def test_dtw_baseline_on_held_out_subject(sim):
 
 @pytest.mark.slow
 def test_evaluate_leave_one_subject_out(sim):
-    data = LabelledData("test", sim["x"], sim["labels"], sim["groups"], sim["raw"],
-                        [""] * len(sim["labels"]), list(GESTURE_NAMES),
-                        [Stream("s3", "s3", np.arange(len(a)) / RATE, a,
-                                truth=[(GESTURE_NAMES[g], s, e)
-                                       for g, s, e in sim["sessions"][2].segments])
-                         for a in sim["stream_angles"][2:]])
+    data = LabelledData(
+        "test",
+        sim["x"],
+        sim["labels"],
+        sim["groups"],
+        sim["raw"],
+        [""] * len(sim["labels"]),
+        list(GESTURE_NAMES),
+        [
+            Stream(
+                "s3",
+                "s3",
+                np.arange(len(a)) / RATE,
+                a,
+                truth=[(GESTURE_NAMES[g], s, e) for g, s, e in sim["sessions"][2].segments],
+            )
+            for a in sim["stream_angles"][2:]
+        ],
+    )
     # the model fixture's shapes (8 classes, 8 repetitions each, K = 6), so little compiles
-    rcfg = RecognitionConfig(k_max=6, table_k=6, methods=("local",), densities=("det",),
-                             open_set=True)
+    rcfg = RecognitionConfig(
+        k_max=6, table_k=6, methods=("local",), densities=("det",), open_set=True
+    )
     res = evaluate(data, rcfg, log=lambda *a: None)
     assert res["protocol"] == "leave-one-subject-out" and len(res["folds"]) == 3
     v = res["variants"]
@@ -375,13 +437,29 @@ def test_recognise_command_on_a_saved_dataset(sim, tmp_path):
 
     x, labels, groups = sim["x"], sim["labels"], sim["groups"]
     stacked = np.stack([x[labels == g] for g in GESTURE_NAMES])
-    rows = [ManifestRow(g, i, str(s)) for gi, g in enumerate(GESTURE_NAMES)
-            for i, s in enumerate(groups[labels == g])]
+    rows = [
+        ManifestRow(g, i, str(s))
+        for gi, g in enumerate(GESTURE_NAMES)
+        for i, s in enumerate(groups[labels == g])
+    ]
     save_dataset(tmp_path / "data", stacked, GESTURE_NAMES, rows)
     out = tmp_path / "out"
-    rc = recognise_main(["recognise", str(tmp_path / "data"), "recognition.open_set=false",
-                         "--out", str(out), "--k-max", "2", "--methods", "greedy",
-                         "--densities", "none", "--quiet"])
+    rc = recognise_main(
+        [
+            "recognise",
+            str(tmp_path / "data"),
+            "recognition.open_set=false",
+            "--out",
+            str(out),
+            "--k-max",
+            "2",
+            "--methods",
+            "greedy",
+            "--densities",
+            "none",
+            "--quiet",
+        ]
+    )
     assert rc == 0
     res = json.loads((out / "recognition.json").read_text())
     assert res["schema"] == "gesture-prims recognition v1"
@@ -393,18 +471,25 @@ def test_recognise_command_on_a_saved_dataset(sim, tmp_path):
     assert (out / "recognition.png").stat().st_size > 1000
 
 
-@pytest.mark.parametrize("args,words", [
-    (["no/such/config.toml", "--out", "OUT"], "no such file or folder"),
-    (["configs/recognition.toml", "recognition.k_max=zero", "--out", "OUT"],
-     "[recognition] k_max: expected an integer"),
-    (["configs/recognition.toml", "recognition.methodz=[]", "--out", "OUT"], "unknown key"),
-    (["configs/recognition.toml", "--out", "OUT", "--k-max", "0"], "k_max <= 50"),
-    (["EMPTY", "--out", "OUT"], "not a data folder"),
-])
+@pytest.mark.parametrize(
+    "args,words",
+    [
+        (["no/such/config.toml", "--out", "OUT"], "no such file or folder"),
+        (
+            ["configs/recognition.toml", "recognition.k_max=zero", "--out", "OUT"],
+            "[recognition] k_max: expected an integer",
+        ),
+        (["configs/recognition.toml", "recognition.methodz=[]", "--out", "OUT"], "unknown key"),
+        (["configs/recognition.toml", "--out", "OUT", "--k-max", "0"], "k_max <= 50"),
+        (["EMPTY", "--out", "OUT"], "not a data folder"),
+    ],
+)
 def test_cli_bad_input_is_one_line_and_exit_2(tmp_path, capsys, args, words):
     (tmp_path / "empty").mkdir()
-    args = [a.replace("OUT", str(tmp_path / "out")).replace("EMPTY", str(tmp_path / "empty"))
-            for a in args]
+    args = [
+        a.replace("OUT", str(tmp_path / "out")).replace("EMPTY", str(tmp_path / "empty"))
+        for a in args
+    ]
     assert recognise_main(["recognise", *args]) == 2
     lines = capsys.readouterr().err.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("gesture-prims recognise: error:")
@@ -412,14 +497,27 @@ def test_cli_bad_input_is_one_line_and_exit_2(tmp_path, capsys, args, words):
 
 
 def test_cli_bad_input_no_traceback(tmp_path):
-    proc = subprocess.run([sys.executable, "-m", "gesture_prims", "recognise",
-                           "configs/recognition.toml", "recognition.tolerance=0.9", "--out",
-                           str(tmp_path)], capture_output=True, text=True, timeout=120)
+    proc = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "gesture_prims",
+            "recognise",
+            "configs/recognition.toml",
+            "recognition.tolerance=0.9",
+            "--out",
+            str(tmp_path),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert proc.returncode == 2 and "Traceback" not in proc.stderr
     assert proc.stderr.strip().splitlines() == [
         "gesture-prims recognise: error: configs/recognition.toml with override "
         "'recognition.tolerance=0.9': [recognition] "
-        "expected 0 <= tolerance < 0.5, n_offsets, n_starts >= 1 and folds >= 2"]
+        "expected 0 <= tolerance < 0.5, n_offsets, n_starts >= 1 and folds >= 2"
+    ]
 
 
 def test_overrides_are_applied_together_then_checked(tmp_path):
@@ -429,14 +527,19 @@ def test_overrides_are_applied_together_then_checked(tmp_path):
     from gesture_prims.recognition import load_recognition_config
     from gesture_prims.recognition._experiment import apply_recognition_overrides
 
-    _, rc = load_recognition_config("configs/recognition.toml",
-                                    ["recognition.k_max=3", "recognition.table_k=3"])
+    _, rc = load_recognition_config(
+        "configs/recognition.toml", ["recognition.k_max=3", "recognition.table_k=3"]
+    )
     assert (rc.k_max, rc.table_k) == (3, 3)
-    _, rc = apply_recognition_overrides(Config(), RecognitionConfig(),
-                                        ["recognition.table_k=12", "recognition.k_max=12"])
+    _, rc = apply_recognition_overrides(
+        Config(), RecognitionConfig(), ["recognition.table_k=12", "recognition.k_max=12"]
+    )
     assert (rc.k_max, rc.table_k) == (12, 12)
-    with pytest.raises(ConfigError, match=r"override 'recognition.k_max=3': \[recognition\] "
-                                          r"expected 1 <= table_k <= k_max"):
+    with pytest.raises(
+        ConfigError,
+        match=r"override 'recognition.k_max=3': \[recognition\] "
+        r"expected 1 <= table_k <= k_max",
+    ):
         apply_recognition_overrides(Config(), RecognitionConfig(), ["recognition.k_max=3"])
     # a file that is only consistent with its overrides
     path = tmp_path / "r.toml"
@@ -448,8 +551,20 @@ def test_overrides_are_applied_together_then_checked(tmp_path):
 
 
 def test_main_entry_point_has_recognise(tmp_path):
-    proc = subprocess.run([sys.executable, "-m", "gesture_prims", "recognise", "no/such.toml",
-                           "--out", str(tmp_path)], capture_output=True, text=True, timeout=120)
+    proc = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "gesture_prims",
+            "recognise",
+            "no/such.toml",
+            "--out",
+            str(tmp_path),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert proc.returncode == 2 and len(proc.stderr.strip().splitlines()) == 1
 
 
@@ -460,8 +575,9 @@ def test_msrc12_raw_segments_match_the_repetitions(tmp_path):
     from gesture_prims.recognition import load_recognition_config
     from gesture_prims.recognition._experiment import load_labelled
 
-    cfg, _ = load_recognition_config("configs/recognition.toml", [
-        "dataset.source=msrc12", f"dataset.path={MSRC12}"])
+    cfg, _ = load_recognition_config(
+        "configs/recognition.toml", ["dataset.source=msrc12", f"dataset.path={MSRC12}"]
+    )
     data = load_labelled(cfg, tmp_path)
     assert len(data.raw) == len(data.labels) >= 100 and len(data.streams) == 12
     assert len(set(data.subjects)) == 3 and len(data.classes) == 4
@@ -469,10 +585,12 @@ def test_msrc12_raw_segments_match_the_repetitions(tmp_path):
     for i in (0, 40, 90):
         name = data.sources[i].split("[")[0]
         s = stream[name]
-        start = next(j for j in range(len(s.angles))
-                     if np.array_equal(s.angles[j:j + len(data.raw[i])], data.raw[i]))
-        x = gp.resample(s.times[start:start + len(data.raw[i])], data.raw[i],
-                        n=data.x.shape[1])
+        start = next(
+            j
+            for j in range(len(s.angles))
+            if np.array_equal(s.angles[j : j + len(data.raw[i])], data.raw[i])
+        )
+        x = gp.resample(s.times[start : start + len(data.raw[i])], data.raw[i], n=data.x.shape[1])
         np.testing.assert_allclose(np.asarray(x), data.x[i], atol=1e-9)
 
 
@@ -519,17 +637,25 @@ def test_recognise_command_streams_a_recording(sim, recording, tmp_path, capsys)
 
     x, labels, groups = sim["x"], sim["labels"], sim["groups"]
     stacked = np.stack([x[labels == g] for g in GESTURE_NAMES])
-    rows = [ManifestRow(g, i, str(s)) for g in GESTURE_NAMES
-            for i, s in enumerate(groups[labels == g])]
+    rows = [
+        ManifestRow(g, i, str(s)) for g in GESTURE_NAMES for i, s in enumerate(groups[labels == g])
+    ]
     save_dataset(tmp_path / "data", stacked, GESTURE_NAMES, rows)
-    rc = recognise_main(["recognise", str(tmp_path / "data"), "--out", str(tmp_path / "out"),
-                         "--stream", str(recording[0])])
+    rc = recognise_main(
+        [
+            "recognise",
+            str(tmp_path / "data"),
+            "--out",
+            str(tmp_path / "out"),
+            "--stream",
+            str(recording[0]),
+        ]
+    )
     assert rc == 0
     printed = capsys.readouterr().out.strip().splitlines()
     assert len(printed) == 9 and "confidence" in printed[0]
     events = json.loads((tmp_path / "out" / "events.json").read_text())["events"]
-    assert [e["label"] for e in events] == [GESTURE_NAMES[g] for g, _, _ in
-                                            recording[1].segments]
+    assert [e["label"] for e in events] == [GESTURE_NAMES[g] for g, _, _ in recording[1].segments]
 
 
 def test_k_max_out_of_range_names_the_override_and_the_key():
@@ -538,8 +664,11 @@ def test_k_max_out_of_range_names_the_override_and_the_key():
     from gesture_prims._config import Config, ConfigError
     from gesture_prims.recognition._experiment import apply_recognition_overrides
 
-    with pytest.raises(ConfigError, match=r"^override 'recognition.k_max=0': \[recognition\] "
-                                          r"k_max: expected an integer from 1 to 50, got 0"):
+    with pytest.raises(
+        ConfigError,
+        match=r"^override 'recognition.k_max=0': \[recognition\] "
+        r"k_max: expected an integer from 1 to 50, got 0",
+    ):
         apply_recognition_overrides(Config(), RecognitionConfig(), ["recognition.k_max=0"])
     with pytest.raises(InputError, match=r"^k_max: expected an integer from 1 to 50, got 51"):
         RecognitionConfig(k_max=51)
@@ -557,8 +686,11 @@ def test_fit_refuses_a_bool_count_before_any_work(monkeypatch):
     monkeypatch.setattr(model_module, "_moments", no_work)
     x = np.cumsum(np.random.default_rng(0).normal(size=(6, 12, 4)), axis=1)
     for bad in (True, np.True_, 2.0, "2"):
-        with pytest.raises(InputError, match=r"^n_primitives: expected an integer from 1 to "
-                                             r"10, got"):
+        with pytest.raises(
+            InputError,
+            match=r"^n_primitives: expected an integer from 1 to "
+            r"10, got",
+        ):
             gp.recognition.fit(x, ["a"] * 6, n_primitives=bad)
     with pytest.raises(AssertionError, match="the fit started"):  # a valid count gets there
         gp.recognition.fit(x, ["a"] * 6, n_primitives=2)

@@ -23,12 +23,16 @@ from gesture_prims.recognition._experiment import (
 
 PEOPLE = [f"p{i:02d}" for i in range(1, 31)]
 TABLE = {  # the module docstring's table: the assignment for MSRC-12's 30 people
-    "f1": "p01 p06 p11 p16 p21 p26", "f2": "p02 p07 p12 p17 p22 p27",
-    "f3": "p03 p08 p13 p18 p23 p28", "f4": "p04 p09 p14 p19 p24 p29",
-    "f5": "p05 p10 p15 p20 p25 p30"}
+    "f1": "p01 p06 p11 p16 p21 p26",
+    "f2": "p02 p07 p12 p17 p22 p27",
+    "f3": "p03 p08 p13 p18 p23 p28",
+    "f4": "p04 p09 p14 p19 p24 p29",
+    "f5": "p05 p10 p15 p20 p25 p30",
+}
 
 
 # -- the folds of people ----------------------------------------------------------------------
+
 
 def test_person_folds_are_fixed_and_documented():
     rng = np.random.default_rng(0)
@@ -52,10 +56,16 @@ def _data(subjects: list[str], per: int = 2, classes=("a", "b")) -> LabelledData
     and class, `per` repetitions per file."""
     rows = [(s, c, r) for s in subjects for c in classes for r in range(per)]
     x = np.zeros((len(rows), 8, 4))
-    return LabelledData("t", x, np.asarray([c for _, c, _ in rows]),
-                        np.asarray([s for s, _, _ in rows]), None,
-                        [f"{s}_{c}.csv[{10 * r}:{10 * r + 9}]" for s, c, r in rows],
-                        list(classes), [])
+    return LabelledData(
+        "t",
+        x,
+        np.asarray([c for _, c, _ in rows]),
+        np.asarray([s for s, _, _ in rows]),
+        None,
+        [f"{s}_{c}.csv[{10 * r}:{10 * r + 9}]" for s, c, r in rows],
+        list(classes),
+        [],
+    )
 
 
 def test_folds_of_people_cover_every_repetition_once():
@@ -82,6 +92,7 @@ def test_person_folds_need_subjects_and_a_known_protocol():
 
 
 # -- the vote per sequence --------------------------------------------------------------------
+
 
 def _plain_vote(pred, scores, classes, seq):
     """The rule in words: most votes; a tie -> the smallest summed distance over all the
@@ -136,30 +147,39 @@ def test_sequences_are_files_and_labels():
     data = _data(["p1", "p2"], per=3)
     seq = ex._sequences(data)
     assert len(set(seq.tolist())) == 4 and seq[0] == "p1_a.csv|a"
-    no_files = LabelledData("t", data.x, data.labels, data.subjects, None,
-                            [""] * len(data.labels), data.classes, [])
+    no_files = LabelledData(
+        "t", data.x, data.labels, data.subjects, None, [""] * len(data.labels), data.classes, []
+    )
     assert len(set(ex._sequences(no_files).tolist())) == len(data.labels)
 
 
 # -- configuration ----------------------------------------------------------------------------
 
-@pytest.mark.parametrize(("override", "words"), [
-    ("recognition.protocol=lopo", r"\[recognition\] protocol: expected one of"),
-    ("recognition.protocol=3", r"\[recognition\] protocol: expected a string"),
-    ("recognition.n_person_folds=1", r"\[recognition\] n_person_folds: expected 2\.\.1000"),
-    ("recognition.n_person_folds=2.5", r"\[recognition\] n_person_folds: expected an integer"),
-    ("recognition.n_person_folds=true", r"\[recognition\] n_person_folds: expected an integer"),
-    ("recognition.dtw_step=0", r"\[recognition\] dtw_step: expected 1\.\.100"),
-    ("recognition.dtw_step=1.5", r"\[recognition\] dtw_step: expected an integer"),
-    ("recognition.select_neighbours=[0, 3]",
-     r"\[recognition\] select_neighbours: expected distinct integers 1\.\.1000"),
-    ("recognition.select_neighbours=[3, 3]", r"\[recognition\] select_neighbours: expected"),
-    ("recognition.select_neighbours=3", r"\[recognition\] select_neighbours: expected a list"),
-    ("recognition.select_shrinkage=[0.5, 2]",
-     r"\[recognition\] select_shrinkage: expected values in \[0, 1\]"),
-    ("recognition.select_shrinkage=[]", r"\[recognition\] select_shrinkage: expected values"),
-    ("recognition.select_folds=1", r"\[recognition\] select_folds: expected 2\.\.1000"),
-])
+
+@pytest.mark.parametrize(
+    ("override", "words"),
+    [
+        ("recognition.protocol=lopo", r"\[recognition\] protocol: expected one of"),
+        ("recognition.protocol=3", r"\[recognition\] protocol: expected a string"),
+        ("recognition.n_person_folds=1", r"\[recognition\] n_person_folds: expected 2\.\.1000"),
+        ("recognition.n_person_folds=2.5", r"\[recognition\] n_person_folds: expected an integer"),
+        ("recognition.n_person_folds=true", r"\[recognition\] n_person_folds: expected an integer"),
+        ("recognition.dtw_step=0", r"\[recognition\] dtw_step: expected 1\.\.100"),
+        ("recognition.dtw_step=1.5", r"\[recognition\] dtw_step: expected an integer"),
+        (
+            "recognition.select_neighbours=[0, 3]",
+            r"\[recognition\] select_neighbours: expected distinct integers 1\.\.1000",
+        ),
+        ("recognition.select_neighbours=[3, 3]", r"\[recognition\] select_neighbours: expected"),
+        ("recognition.select_neighbours=3", r"\[recognition\] select_neighbours: expected a list"),
+        (
+            "recognition.select_shrinkage=[0.5, 2]",
+            r"\[recognition\] select_shrinkage: expected values in \[0, 1\]",
+        ),
+        ("recognition.select_shrinkage=[]", r"\[recognition\] select_shrinkage: expected values"),
+        ("recognition.select_folds=1", r"\[recognition\] select_folds: expected 2\.\.1000"),
+    ],
+)
 def test_recognition_keys_are_checked(override, words):
     with pytest.raises(ConfigError, match=words):
         apply_recognition_overrides(Config(), RecognitionConfig(), [override])
@@ -179,26 +199,41 @@ def test_new_recognition_keys_from_a_file(tmp_path):
     from gesture_prims.recognition._experiment import _method
 
     assert _method(rc, "learned").max_steps == 0 and _method(rc, "greedy") == "greedy"
-    for bad, words in (("learn_max_steps = -1", r"learn_max_steps: expected 0\.\.10000"),
-                       ('metric = "own"', r"metric: expected one of")):
+    for bad, words in (
+        ("learn_max_steps = -1", r"learn_max_steps: expected 0\.\.10000"),
+        ('metric = "own"', r"metric: expected one of"),
+    ):
         path.write_text(f"[recognition]\n{bad}\n")
         with pytest.raises(ConfigError, match=words):
             load_recognition_config(path)
 
 
-@pytest.mark.parametrize(("overrides", "words"), [
-    (["dataset.gestures=[2, 4]"], r"\[dataset\] gestures: .* with source 'simulated'"),
-    (["dataset.source=msrc12", "dataset.path=x", "dataset.gestures=[0]"],
-     r"\[dataset\] gestures: expected distinct MSRC-12 gesture ids in 1\.\.12"),
-    (["dataset.source=msrc12", "dataset.path=x", "dataset.gestures=[13]"],
-     r"\[dataset\] gestures"),
-    (["dataset.source=msrc12", "dataset.path=x", "dataset.gestures=[2, 2]"],
-     r"\[dataset\] gestures"),
-    (["dataset.source=msrc12", "dataset.path=x", "dataset.gestures=[true]"],
-     r"\[dataset\] gestures: expected an integer"),
-    (["dataset.source=msrc12", "dataset.path=x", "dataset.gestures=2"],
-     r"\[dataset\] gestures: expected a list"),
-])
+@pytest.mark.parametrize(
+    ("overrides", "words"),
+    [
+        (["dataset.gestures=[2, 4]"], r"\[dataset\] gestures: .* with source 'simulated'"),
+        (
+            ["dataset.source=msrc12", "dataset.path=x", "dataset.gestures=[0]"],
+            r"\[dataset\] gestures: expected distinct MSRC-12 gesture ids in 1\.\.12",
+        ),
+        (
+            ["dataset.source=msrc12", "dataset.path=x", "dataset.gestures=[13]"],
+            r"\[dataset\] gestures",
+        ),
+        (
+            ["dataset.source=msrc12", "dataset.path=x", "dataset.gestures=[2, 2]"],
+            r"\[dataset\] gestures",
+        ),
+        (
+            ["dataset.source=msrc12", "dataset.path=x", "dataset.gestures=[true]"],
+            r"\[dataset\] gestures: expected an integer",
+        ),
+        (
+            ["dataset.source=msrc12", "dataset.path=x", "dataset.gestures=2"],
+            r"\[dataset\] gestures: expected a list",
+        ),
+    ],
+)
 def test_dataset_gestures_are_checked(tmp_path, overrides, words):
     path = tmp_path / "c.toml"
     path.write_text("")
@@ -208,8 +243,9 @@ def test_dataset_gestures_are_checked(tmp_path, overrides, words):
 
 def test_the_configs_read():
     for name, protocol, gestures, cut in (
-            ("msrc12_iconic", "person_folds", (2, 4, 6, 8, 10, 12), "motion"),
-            ("msrc12_all", "loso", (), "tags")):
+        ("msrc12_iconic", "person_folds", (2, 4, 6, 8, 10, 12), "motion"),
+        ("msrc12_all", "loso", (), "tags"),
+    ):
         cfg, rc = load_recognition_config(f"configs/{name}.toml")
         assert cfg.dataset.source == "msrc12" and cfg.dataset.gestures == gestures
         assert cfg.dataset.segmentation == cut
@@ -233,8 +269,14 @@ def test_folder_loader_gesture_selection_bad_values():
 
     assert _gesture_ids(None) is None and _gesture_ids(3) == {3}
     assert _gesture_ids([2, 4, np.int64(6)]) == {2, 4, 6}
-    for bad, words in (([], "empty"), ([0], r"gesture\[0\]"), (True, "gesture"),
-                       ([2, True], r"gesture\[1\]"), ("3", "gesture"), (13, "1 to 12")):
+    for bad, words in (
+        ([], "empty"),
+        ([0], r"gesture\[0\]"),
+        (True, "gesture"),
+        ([2, True], r"gesture\[1\]"),
+        ("3", "gesture"),
+        (13, "1 to 12"),
+    ):
         with pytest.raises(InputError, match=words):
             _gesture_ids(bad)
 
@@ -259,11 +301,26 @@ def test_small_real_run_person_folds(tmp_path, capsys):
     from gesture_prims._cli import main
 
     out = tmp_path / "out"
-    rc = main(["recognise", "configs/msrc12_iconic.toml", "--data", str(MSRC12),
-               "recognition.n_person_folds=3", "recognition.k_max=3", "recognition.table_k=2",
-               'recognition.methods=["greedy"]', 'recognition.densities=["det"]',
-               "recognition.n_starts=1", "recognition.trajectory=false", "resampling.n=40",
-               "recognition.neighbours=[0,1]", "--no-figure", "--out", str(out)])
+    rc = main(
+        [
+            "recognise",
+            "configs/msrc12_iconic.toml",
+            "--data",
+            str(MSRC12),
+            "recognition.n_person_folds=3",
+            "recognition.k_max=3",
+            "recognition.table_k=2",
+            'recognition.methods=["greedy"]',
+            'recognition.densities=["det"]',
+            "recognition.n_starts=1",
+            "recognition.trajectory=false",
+            "resampling.n=40",
+            "recognition.neighbours=[0,1]",
+            "--no-figure",
+            "--out",
+            str(out),
+        ]
+    )
     assert rc == 0
     res = json.loads((out / "recognition.json").read_text())
     assert [c.split()[0] for c in res["classes"]] == ["G8", "G10"]
@@ -274,36 +331,51 @@ def test_small_real_run_person_folds(tmp_path, capsys):
     n = len(reps["label"])
     assert res["sequences"]["count"] == 6 == len(set(reps["sequence"]))
     assert set(res["variants"]) == {
-        "greedy/det", "greedy/det 1-NN", "greedy/det selected-NN", "uniform", "uniform 1-NN",
-        "uniform selected-NN", "dtw"}  # each placement scored three ways
+        "greedy/det",
+        "greedy/det 1-NN",
+        "greedy/det selected-NN",
+        "uniform",
+        "uniform 1-NN",
+        "uniform selected-NN",
+        "dtw",
+    }  # each placement scored three ways
     assert res["variants"]["uniform 1-NN"]["neighbours"] == 1
     sel = res["variants"]["uniform selected-NN"]
     assert sel["neighbours"] == "selected" and [c["test"] for c in sel["selected"]] == [
-        "f1", "f2", "f3"]
+        "f1",
+        "f2",
+        "f3",
+    ]
     for c in sel["selected"]:  # chosen from the config's grid, on the training people
         assert c["neighbours"] in (1, 3, 5) and c["shrinkage"] in (0.1, 0.5, 0.9, 1.0)
     for name, v in res["variants"].items():
         rep_conf = v["confusion_table_k"] if v["kind"] == "primitives" else v["confusion"]
-        seq_conf = (v["sequence_confusion_table_k"] if v["kind"] == "primitives"
-                    else v["sequence_confusion"])
+        seq_conf = (
+            v["sequence_confusion_table_k"]
+            if v["kind"] == "primitives"
+            else v["sequence_confusion"]
+        )
         assert np.sum(rep_conf) == n and np.sum(seq_conf) == 6, name
         answers = v["answers_table_k"] if v["kind"] == "primitives" else v["answers"]
-        seq_answers = (v["sequence_answers_table_k"] if v["kind"] == "primitives"
-                       else v["sequence_answers"])
+        seq_answers = (
+            v["sequence_answers_table_k"] if v["kind"] == "primitives" else v["sequence_answers"]
+        )
         acc = v["accuracy"][1] if v["kind"] == "primitives" else v["accuracy"]
         assert acc == pytest.approx(np.mean(np.asarray(answers) == reps["label"]))
         # the vote over the json's own answers (a tie: the answer is one of the tied)
-        for s, label, got in zip(res["sequences"]["names"], res["sequences"]["label"],
-                                 seq_answers, strict=True):
-            votes = collections.Counter(a for a, q in zip(answers, reps["sequence"],
-                                                          strict=True) if q == s)
+        for s, label, got in zip(
+            res["sequences"]["names"], res["sequences"]["label"], seq_answers, strict=True
+        ):
+            votes = collections.Counter(
+                a for a, q in zip(answers, reps["sequence"], strict=True) if q == s
+            )
             top = max(votes.values())
             assert votes[got] == top, (name, s)
             assert label == s.split("|")[1]
-        seq_acc = (v["sequence_accuracy"][1] if v["kind"] == "primitives"
-                   else v["sequence_accuracy"])
-        assert seq_acc == pytest.approx(np.mean(np.asarray(seq_answers)
-                                                == res["sequences"]["label"]))
+        seq_acc = v["sequence_accuracy"][1] if v["kind"] == "primitives" else v["sequence_accuracy"]
+        assert seq_acc == pytest.approx(
+            np.mean(np.asarray(seq_answers) == res["sequences"]["label"])
+        )
     text = (out / "recognition.md").read_text()
     assert "per sequence" in text and "f1: p05" in text
     assert "uniform selected-NN: in each fold the count" in text
@@ -316,8 +388,16 @@ def test_data_folder_option_is_checked(tmp_path, capsys):
     from gesture_prims._cli import main
 
     out = tmp_path / "out"
-    rc = main(["recognise", "configs/msrc12_iconic.toml", "--data", str(tmp_path / "nope"),
-               "--out", str(out)])
+    rc = main(
+        [
+            "recognise",
+            "configs/msrc12_iconic.toml",
+            "--data",
+            str(tmp_path / "nope"),
+            "--out",
+            str(out),
+        ]
+    )
     err = capsys.readouterr().err.strip().splitlines()
     assert rc == 2 and len(err) == 1 and "--data" in err[0] and "nope" in err[0]
     assert not out.exists()

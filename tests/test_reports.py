@@ -62,15 +62,18 @@ def test_rises_with_k_are_the_k_where_the_next_is_larger():
 
 NAMES = ["a", "b", "c"]
 K = 4
-CURVES = {"greedy/det": [40.0, 20.0, 5.0, 9.0, 4.5],  # rises from k = 2 to 3
-          "local/det": [40.0, 18.0, 10.0, 12.0, 13.0]}  # from 2 to 3 and from 3 to 4
+CURVES = {
+    "greedy/det": [40.0, 20.0, 5.0, 9.0, 4.5],  # rises from k = 2 to 3
+    "local/det": [40.0, 18.0, 10.0, 12.0, 13.0],
+}  # from 2 to 3 and from 3 to 4
 
 
 def _analysis() -> Analysis:
     g, n = len(NAMES), 21
     t = np.linspace(0, 1, n)
-    mean = np.stack([np.stack([np.sin((i + 1) * t), t, t**2, np.cos(t)], -1) * 30
-                     for i in range(g)])
+    mean = np.stack(
+        [np.stack([np.sin((i + 1) * t), t, t**2, np.cos(t)], -1) * 30 for i in range(g)]
+    )
     times = np.full((g, K, K), np.nan)
     for k in range(1, K + 1):
         times[:, k - 1, :k] = np.linspace(0.2, 0.8, k)
@@ -78,23 +81,37 @@ def _analysis() -> Analysis:
     for name, row in CURVES.items():
         rms = np.asarray(row)[None] * np.array([[0.5], [1.0], [1.5]])  # mean = row
         variants[name] = {
-            "method": name.split("/")[0], "density": "det", "error_curve": rms**2,
-            "rms": rms, "times_per_k": times, "n_used": np.full(g, K),
-            "kept_start": np.ones((g, K), bool), "seconds": 0.75, "compile_seconds": 0.5,
-            "run_seconds": 0.25, "compilations": 2}
-    return Analysis(list(NAMES), [6] * g, mean, np.ones_like(mean), {"det": np.ones_like(mean)},
-                    variants, {"statistics": 0.0})
+            "method": name.split("/")[0],
+            "density": "det",
+            "error_curve": rms**2,
+            "rms": rms,
+            "times_per_k": times,
+            "n_used": np.full(g, K),
+            "kept_start": np.ones((g, K), bool),
+            "seconds": 0.75,
+            "compile_seconds": 0.5,
+            "run_seconds": 0.25,
+            "compilations": 2,
+        }
+    return Analysis(
+        list(NAMES),
+        [6] * g,
+        mean,
+        np.ones_like(mean),
+        {"det": np.ones_like(mean)},
+        variants,
+        {"statistics": 0.0},
+    )
 
 
 def _cfg(**primitives) -> Config:
     cfg = Config()
-    return dataclasses.replace(cfg, primitives=dataclasses.replace(cfg.primitives,
-                                                                   **primitives))
+    return dataclasses.replace(cfg, primitives=dataclasses.replace(cfg.primitives, **primitives))
 
 
 def _table(text: str, heading: str) -> tuple[list[str], dict[str, list[str]]]:
     """The header and rows (first cell -> the others) of the first table after `heading`."""
-    part = text[text.index(heading):].splitlines()
+    part = text[text.index(heading) :].splitlines()
     start = next(i for i, line in enumerate(part) if line.startswith("|"))
     rows = []
     for line in part[start:]:
@@ -112,27 +129,31 @@ def test_rising_curves_are_named_and_shown_with_their_running_minimum():
     assert ks == [1, 2, 3, 4]  # k = 3 (where the curves rise) shown with the defaults
     for name, row in CURVES.items():
         curve = np.asarray(row)
-        assert rows[name][:len(ks)] == [f"{curve[k]:.3g}" for k in ks]  # the curve as is
+        assert rows[name][: len(ks)] == [f"{curve[k]:.3g}" for k in ks]  # the curve as is
         best, k_from = _running_best_loop(curve)
-        assert rows[f"{name}, best with at most k"][:len(ks)] == [
-            f"{best[k]:.3g} (k'={k_from[k]})" for k in ks]
-    rises = {name: [k for k in range(1, K) if row[k + 1] > row[k]]
-             for name, row in CURVES.items()}
+        assert rows[f"{name}, best with at most k"][: len(ks)] == [
+            f"{best[k]:.3g} (k'={k_from[k]})" for k in ks
+        ]
+    rises = {name: [k for k in range(1, K) if row[k + 1] > row[k]] for name, row in CURVES.items()}
     assert rises == {"greedy/det": [2], "local/det": [2, 3]}
     for name, ks_up in rises.items():
         c = np.asarray(CURVES[name])
         best, k_from = _running_best_loop(c)
-        parts = [f"from k = {k} to {k + 1} ({c[k]:.3g} -> {c[k + 1]:.3g}; the best with at "
-                 f"most {k + 1} is {best[k + 1]:.3g}, from k' = {k_from[k + 1]})"
-                 for k in ks_up]
+        parts = [
+            f"from k = {k} to {k + 1} ({c[k]:.3g} -> {c[k + 1]:.3g}; the best with at "
+            f"most {k + 1} is {best[k + 1]:.3g}, from k' = {k_from[k + 1]})"
+            for k in ks_up
+        ]
         assert f"- {name}: the mean RMS error rises with k {', '.join(parts)}." in text
     assert "not nested optima" in text and text.count("not nested optima") == 1
     # the E table's medians (E = rms^2 here): the same sentence for the method
     _, e_rows = _table(text, "## Placement methods compared (E, density det)")
     e = np.median(a.variants["greedy/det"]["error_curve"], axis=0)
     assert e_rows["3"][0] == f"{e[3]:.4g}"
-    assert (f"- greedy: the median E rises with k from k = 2 to 3 ({e[2]:.4g} -> "
-            f"{e[3]:.4g}; the best with at most 3 is {e[2]:.4g}, from k' = 2).") in text
+    assert (
+        f"- greedy: the median E rises with k from k = 2 to 3 ({e[2]:.4g} -> "
+        f"{e[3]:.4g}; the best with at most 3 is {e[2]:.4g}, from k' = 2)."
+    ) in text
     # a curve that falls everywhere: no sentence, no extra row
     for v in a.variants.values():
         v["rms"] = np.sort(v["rms"], axis=1)[:, ::-1].copy()
@@ -150,14 +171,15 @@ def test_the_summary_line_of_the_run_report_matches_its_data():
 
 def test_results_json_carries_the_running_minimum_per_gesture():
     a = _analysis()
-    reps = Repetitions(list(NAMES), [np.zeros((6, 21, 4))] * 3, [["s1"] * 6] * 3,
-                       [[""] * 6] * 3)
+    reps = Repetitions(list(NAMES), [np.zeros((6, 21, 4))] * 3, [["s1"] * 6] * 3, [[""] * 6] * 3)
     res = results_dict(a, reps, _cfg(k_max=K), {"total": 1.0})
     for g, entry in enumerate(res["gestures"]):
         for name, v in a.variants.items():
             got = entry["variants"][name]
-            for field, curve in (("rms_degrees", v["rms"][g]),
-                                 ("error_curve", v["error_curve"][g])):
+            for field, curve in (
+                ("rms_degrees", v["rms"][g]),
+                ("error_curve", v["error_curve"][g]),
+            ):
                 best, k_from = _running_best_loop(curve)
                 np.testing.assert_allclose(got[f"{field}_best_at_most_k"], best)
                 assert got[f"{field}_best_from_k"] == k_from.tolist()
@@ -216,8 +238,11 @@ def test_analyse_splits_each_variant_into_compile_and_run():
     head, rows = _table(text, "## RMS reconstruction error")
     assert head[-3:] == ["compile s", "run s", "seconds"]
     for name, v in a.variants.items():
-        assert rows[name][-3:] == [f"{v['compile_seconds']:.2f}", f"{v['run_seconds']:.2f}",
-                                   f"{v['seconds']:.2f}"]
+        assert rows[name][-3:] == [
+            f"{v['compile_seconds']:.2f}",
+            f"{v['run_seconds']:.2f}",
+            f"{v['seconds']:.2f}",
+        ]
         compile_s, run_s, total = (float(c) for c in rows[name][-3:])
         assert abs(compile_s + run_s - total) <= 0.011  # sums, up to the rounding
     res = results_dict(a, reps, cfg, {"total": 1.0})
@@ -231,45 +256,73 @@ def test_analyse_splits_each_variant_into_compile_and_run():
 
 def _variant(acc, seq, method="greedy", density="none", neighbours=0):
     k = len(acc)
-    return {"kind": "primitives", "method": method, "density": density,
-            "neighbours": neighbours, "accuracy": acc,
-            "accuracy_per_fold": [[a, a] for a in acc], "rejected": [0.05] * k,
-            "accuracy_with_reject": [a - 0.01 for a in acc], "near_ends": [0.1] * k,
-            "confusion_table_k": [[5, 1], [2, 4]], "sequence_accuracy": seq,
-            "sequence_confusion_table_k": [[2, 0], [1, 1]], "seconds": 1.0}
+    return {
+        "kind": "primitives",
+        "method": method,
+        "density": density,
+        "neighbours": neighbours,
+        "accuracy": acc,
+        "accuracy_per_fold": [[a, a] for a in acc],
+        "rejected": [0.05] * k,
+        "accuracy_with_reject": [a - 0.01 for a in acc],
+        "near_ends": [0.1] * k,
+        "confusion_table_k": [[5, 1], [2, 4]],
+        "sequence_accuracy": seq,
+        "sequence_confusion_table_k": [[2, 0], [1, 1]],
+        "seconds": 1.0,
+    }
 
 
 def _baseline(acc, seq):
-    return {"kind": "baseline", "accuracy": acc, "accuracy_per_fold": [acc, acc],
-            "rejected": 0.0, "confusion": [[5, 1], [2, 4]], "sequence_accuracy": seq,
-            "sequence_accuracy_per_fold": [seq, seq], "sequence_confusion": [[2, 0], [1, 1]],
-            "seconds": 2.0}
+    return {
+        "kind": "baseline",
+        "accuracy": acc,
+        "accuracy_per_fold": [acc, acc],
+        "rejected": 0.0,
+        "confusion": [[5, 1], [2, 4]],
+        "sequence_accuracy": seq,
+        "sequence_accuracy_per_fold": [seq, seq],
+        "sequence_confusion": [[2, 0], [1, 1]],
+        "seconds": 2.0,
+    }
 
 
 def _recognition_result() -> dict:
     """The issue's case: at table_k = 2 greedy/none is best per repetition (80.2 %), another
     variant is best per sequence, and the best over every k is elsewhere (83.5 %, k = 3)."""
     return {
-        "protocol": "leave one subject out", "classes": ["A", "B"],
-        "counts": {"A": 6, "B": 6}, "subjects": ["p1", "p2"], "N": 20, "k": [1, 2, 3],
+        "protocol": "leave one subject out",
+        "classes": ["A", "B"],
+        "counts": {"A": 6, "B": 6},
+        "subjects": ["p1", "p2"],
+        "N": 20,
+        "k": [1, 2, 3],
         "settings": {"table_k": 2},
         "sequences": {"count": 4, "per_class": {"A": 2, "B": 2}, "rule": "a file's"},
         "variants": {
             "greedy/none": _variant([0.70, 0.802, 0.75], [0.75, 0.75, 1.0]),
             "greedy/det": _variant([0.65, 0.79, 0.835], [0.5, 1.0, 1.0], density="det"),
             "uniform": _variant([0.6, 0.70, 0.72], [0.5, 0.5, 0.75], method="uniform"),
-            "uniform selected-NN": _variant([0.8, 0.85, 0.80], [1.0, 1.0, 1.0],
-                                            method="uniform", neighbours="selected"),
-            "trajectory": _baseline(0.781, 0.75), "dtw": _baseline(0.812, 1.0)},
-        "wall_seconds": {"total": 3.0}}
+            "uniform selected-NN": _variant(
+                [0.8, 0.85, 0.80], [1.0, 1.0, 1.0], method="uniform", neighbours="selected"
+            ),
+            "trajectory": _baseline(0.781, 0.75),
+            "dtw": _baseline(0.812, 1.0),
+        },
+        "wall_seconds": {"total": 3.0},
+    }
 
 
-LINE = re.compile(r"most accurate (?P<what>at k = (?P<k>\d+)(?: \(table_k\))?|placement \(not "
-                  r"the uniform control\) at k = (?P<k2>\d+)|over every k), per "
-                  r"(?P<measure>repetition|sequence): (?P<name>.+?)(?: at k = (?P<k3>\d+))? "
-                  r"(?P<value>[\d.]+) %(?: \((?P<seq>[\d.]+) % per sequence\))?$")
-BASE = re.compile(r"(?P<name>\S+) baseline, per repetition: (?P<value>[\d.]+) %"
-                  r"(?: \((?P<seq>[\d.]+) % per sequence\))?$")
+LINE = re.compile(
+    r"most accurate (?P<what>at k = (?P<k>\d+)(?: \(table_k\))?|placement \(not "
+    r"the uniform control\) at k = (?P<k2>\d+)|over every k), per "
+    r"(?P<measure>repetition|sequence): (?P<name>.+?)(?: at k = (?P<k3>\d+))? "
+    r"(?P<value>[\d.]+) %(?: \((?P<seq>[\d.]+) % per sequence\))?$"
+)
+BASE = re.compile(
+    r"(?P<name>\S+) baseline, per repetition: (?P<value>[\d.]+) %"
+    r"(?: \((?P<seq>[\d.]+) % per sequence\))?$"
+)
 
 
 def _check_summary_against_tables(res: dict, text: str, lines: list[str]) -> None:
@@ -281,9 +334,10 @@ def _check_summary_against_tables(res: dict, text: str, lines: list[str]) -> Non
     ks = [int(h.removeprefix("k=")) for h in head[1:] if h.startswith("k=")]
     prim = {n: v for n, v in res["variants"].items() if v["kind"] == "primitives"}
     tk = res["settings"]["table_k"]
-    summary = text[text.index("## Summary"):text.index("## Accuracy")]
+    summary = text[text.index("## Summary") : text.index("## Accuracy")]
     assert [ln for ln in summary.splitlines() if ln.startswith("- ")] == [
-        f"- {line}." for line in lines]  # recognition.md lists exactly what recognise prints
+        f"- {line}." for line in lines
+    ]  # recognition.md lists exactly what recognise prints
     assert lines
     for line in lines:
         if m := BASE.match(line):
@@ -299,11 +353,12 @@ def _check_summary_against_tables(res: dict, text: str, lines: list[str]) -> Non
         if m["seq"]:
             assert seqs[m["name"]][ks.index(k)] == m["seq"], line
         if m["what"].startswith("over every k"):
-            candidates = [float(c) for n in prim for c in reps[n][:len(ks)]]
+            candidates = [float(c) for n in prim for c in reps[n][: len(ks)]]
         else:
             assert k == tk
-            names = [n for n in prim if "placement" not in m["what"]
-                     or prim[n]["method"] != "uniform"]
+            names = [
+                n for n in prim if "placement" not in m["what"] or prim[n]["method"] != "uniform"
+            ]
             candidates = [float(table[n][ks.index(k)]) for n in names]
         assert float(m["value"]) == max(candidates), line
 
@@ -319,7 +374,8 @@ def test_recognition_summary_lines_equal_the_table_entries():
         "most accurate placement (not the uniform control) at k = 2, per repetition: "
         "greedy/none 80.2 % (75.0 % per sequence)",
         "trajectory baseline, per repetition: 78.1 % (75.0 % per sequence)",
-        "dtw baseline, per repetition: 81.2 % (100.0 % per sequence)"]
+        "dtw baseline, per repetition: 81.2 % (100.0 % per sequence)",
+    ]
     # without the control: the placement line is the first and the k = 3 maximum is named
     del res["variants"]["uniform selected-NN"], res["variants"]["uniform"]
     lines = summary_lines(res)
@@ -328,7 +384,8 @@ def test_recognition_summary_lines_equal_the_table_entries():
         "most accurate at k = 2 (table_k), per repetition: greedy/none 80.2 % "
         "(75.0 % per sequence)",
         "most accurate at k = 2, per sequence: greedy/det 100.0 %",
-        "most accurate over every k, per repetition: greedy/det at k = 3 83.5 %"]
+        "most accurate over every k, per repetition: greedy/det at k = 3 83.5 %",
+    ]
 
 
 @pytest.mark.slow
@@ -340,11 +397,27 @@ def test_recognise_prints_the_summary_of_recognition_md(tmp_path, capsys):
     from gesture_prims._cli import main
 
     out = tmp_path / "out"
-    rc = main(["recognise", "configs/msrc12_iconic.toml", "--data", str(MSRC12),
-               "recognition.n_person_folds=3", "recognition.k_max=3", "recognition.table_k=2",
-               'recognition.methods=["greedy"]', 'recognition.densities=["det"]',
-               "recognition.n_starts=1", "recognition.trajectory=false", "resampling.n=40",
-               "recognition.neighbours=[0,1]", "--no-figure", "--quiet", "--out", str(out)])
+    rc = main(
+        [
+            "recognise",
+            "configs/msrc12_iconic.toml",
+            "--data",
+            str(MSRC12),
+            "recognition.n_person_folds=3",
+            "recognition.k_max=3",
+            "recognition.table_k=2",
+            'recognition.methods=["greedy"]',
+            'recognition.densities=["det"]',
+            "recognition.n_starts=1",
+            "recognition.trajectory=false",
+            "resampling.n=40",
+            "recognition.neighbours=[0,1]",
+            "--no-figure",
+            "--quiet",
+            "--out",
+            str(out),
+        ]
+    )
     assert rc == 0
     res = json.loads((out / "recognition.json").read_text())
     text = (out / "recognition.md").read_text()
@@ -362,20 +435,35 @@ def test_accuracy_figure_lines_can_be_told_apart():
 
     res = _recognition_result()
     res["variants"]["greedy/none 1-NN"] = _variant([0.7, 0.8, 0.9], [1.0] * 3, neighbours=1)
-    res["variants"]["greedy/det 1-NN"] = _variant([0.7, 0.8, 0.9], [1.0] * 3, density="det",
-                                                  neighbours=1)
+    res["variants"]["greedy/det 1-NN"] = _variant(
+        [0.7, 0.8, 0.9], [1.0] * 3, density="det", neighbours=1
+    )
     fig = accuracy_figure(res, None, "test")
     try:
         ax = fig.axes[0]
-        curves = [ln for ln in ax.get_lines() if len(ln.get_xdata()) == len(res["k"])
-                  and ln.get_label() != "chance" and "%" not in ln.get_label()]
+        curves = [
+            ln
+            for ln in ax.get_lines()
+            if len(ln.get_xdata()) == len(res["k"])
+            and ln.get_label() != "chance"
+            and "%" not in ln.get_label()
+        ]
         assert len(curves) == 6
-        keys = [(ln.get_color(), ln.get_marker(), str(ln._unscaled_dash_pattern),
-                 str(ln.get_markerfacecolor())) for ln in curves]
+        keys = [
+            (
+                ln.get_color(),
+                ln.get_marker(),
+                str(ln._unscaled_dash_pattern),
+                str(ln.get_markerfacecolor()),
+            )
+            for ln in curves
+        ]
         for i in range(len(keys)):
             for j in range(i + 1, len(keys)):
                 assert sum(a != b for a, b in zip(keys[i], keys[j], strict=True)) >= 2, (
-                    curves[i].get_label(), curves[j].get_label())
+                    curves[i].get_label(),
+                    curves[j].get_label(),
+                )
         labels = [ln.get_label() for ln in curves]
         assert "greedy/det 1-NN (the same as greedy/none 1-NN)" in labels
         assert ax.get_legend().handlelength >= 4

@@ -17,16 +17,34 @@ import numpy as np
 import pytest
 from conftest import MSRC12, needs_msrc12
 
-SMALL = ["primitives.k_max=2", 'primitives.methods=["greedy", "local"]',
-         'primitives.densities=["none", "det"]', "primitives.exhaustive_k=0",
-         "resampling.n=20", "output.figures=false"]
+SMALL = [
+    "primitives.k_max=2",
+    'primitives.methods=["greedy", "local"]',
+    'primitives.densities=["none", "det"]',
+    "primitives.exhaustive_k=0",
+    "resampling.n=20",
+    "output.figures=false",
+]
 VARIANTS = ["greedy/none", "local/none", "greedy/det", "local/det"]
 
 
 def _run(config: Path, out: Path, *extra):
-    return subprocess.run([sys.executable, "-m", "gesture_prims", "run", str(config), "--out",
-                           str(out), *SMALL, *extra], capture_output=True, text=True,
-                          timeout=300)
+    return subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "gesture_prims",
+            "run",
+            str(config),
+            "--out",
+            str(out),
+            *SMALL,
+            *extra,
+        ],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
 
 
 def _steps(stdout: str) -> dict[str, str]:
@@ -36,15 +54,19 @@ def _steps(stdout: str) -> dict[str, str]:
         head = line.strip().split(":")[0]
         name = head.split(" ")[0]
         if name in VARIANTS:
-            steps[name] = head[len(name):].strip()
+            steps[name] = head[len(name) :].strip()
     return steps
 
 
 def _numbers(out: Path) -> dict:
     """results.json without what depends on the clock or the run: every placed number."""
     res = json.loads((out / "results.json").read_text())
-    return {"gestures": res["gestures"], "skipped": [s["input"] for s in res["skipped"]],
-            "members": res["members"], "N": res["N"]}
+    return {
+        "gestures": res["gestures"],
+        "skipped": [s["input"] for s in res["skipped"]],
+        "members": res["members"],
+        "N": res["N"],
+    }
 
 
 pytestmark = needs_msrc12  # every test copies the shared recordings (`msrc12`)
@@ -79,11 +101,15 @@ def test_a_fixed_file_places_its_gesture_again_and_nothing_else(msrc12, tmp_path
     first = _run(config, out)
     assert first.returncode == 1, first.stderr
     assert "Traceback" not in first.stderr
-    named = {line.split(": ")[0].removeprefix("skipped ") for line in
-             first.stderr.splitlines() if line.startswith("skipped ")}
-    assert named == {str(msrc12 / f) for f in ("P2_2_1_p09.csv", "P2_2_3_p05.csv",
-                                               "P2_2_8_p25.csv",
-                                               "P2_2_10_p09.tagstream")}, first.stderr
+    named = {
+        line.split(": ")[0].removeprefix("skipped ")
+        for line in first.stderr.splitlines()
+        if line.startswith("skipped ")
+    }
+    assert named == {
+        str(msrc12 / f)
+        for f in ("P2_2_1_p09.csv", "P2_2_3_p05.csv", "P2_2_8_p25.csv", "P2_2_10_p09.tagstream")
+    }, first.stderr
     assert "P2_2_8_p25.tagstream: expected the header" in first.stderr
     assert f"{msrc12}: 8 of 12 files used" in first.stderr
     assert _steps(first.stdout) == dict.fromkeys(VARIANTS, "")  # everything placed
@@ -104,7 +130,8 @@ def test_a_fixed_file_places_its_gesture_again_and_nothing_else(msrc12, tmp_path
     fixed = _run(config, out)
     assert fixed.returncode == 1, fixed.stderr  # the other three faults stay
     assert _steps(fixed.stdout) == dict.fromkeys(
-        VARIANTS, "(1 of 4 gestures placed, the others kept)")
+        VARIANTS, "(1 of 4 gestures placed, the others kept)"
+    )
     resumed = _numbers(out)
     assert len(resumed["skipped"]) == 3 and resumed != before
     # one gesture changed (it has the fixed file's repetitions back), three are as before
@@ -122,9 +149,12 @@ def test_a_fixed_file_places_its_gesture_again_and_nothing_else(msrc12, tmp_path
 def test_a_run_killed_mid_way_resumes_with_the_variants_it_lacks(msrc12, tmp_path):
     config = _config(tmp_path, msrc12)
     out = tmp_path / "out"
-    proc = subprocess.Popen([sys.executable, "-m", "gesture_prims", "run", str(config),
-                             "--out", str(out), *SMALL], stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True)
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "gesture_prims", "run", str(config), "--out", str(out), *SMALL],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     seen = []
     while not any(line.strip().startswith("local/none:") for line in seen):
         line = proc.stdout.readline()
@@ -156,12 +186,15 @@ def test_a_changed_setting_is_placed_again(msrc12, tmp_path):
     config = _config(tmp_path, msrc12)
     out = tmp_path / "out"
     assert _run(config, out, 'primitives.methods=["greedy"]').returncode == 0
-    other = _run(config, out, 'primitives.methods=["greedy"]',
-                 'primitives.boundary="not-a-knot"')
+    other = _run(config, out, 'primitives.methods=["greedy"]', 'primitives.boundary="not-a-knot"')
     assert other.returncode == 0, other.stderr
     steps = _steps(other.stdout)
     assert steps == {"greedy/none": "", "greedy/det": ""}
     fresh = tmp_path / "fresh"
-    assert _run(config, fresh, 'primitives.methods=["greedy"]',
-                'primitives.boundary="not-a-knot"').returncode == 0
+    assert (
+        _run(
+            config, fresh, 'primitives.methods=["greedy"]', 'primitives.boundary="not-a-knot"'
+        ).returncode
+        == 0
+    )
     assert _numbers(out) == _numbers(fresh)

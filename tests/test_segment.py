@@ -24,8 +24,9 @@ def _min_jerk(tau):
     return tau**3 * (10 - 15 * tau + 6 * tau**2)
 
 
-def make_stream(rng, rate, n_gestures=6, noise=0.8, rest=None, between=None, stop=(0.2, 0.5),
-                glitches=0):
+def make_stream(
+    rng, rate, n_gestures=6, noise=0.8, rest=None, between=None, stop=(0.2, 0.5), glitches=0
+):
     """A continuous recording: rest, then gestures separated by rest.
 
     Rest: the arm hanging (elevation -85..-90, flexion 5..15) with slow drift and
@@ -38,8 +39,9 @@ def make_stream(rng, rate, n_gestures=6, noise=0.8, rest=None, between=None, sto
     Returns `times (T,)`, `angles (T, 4)`, true `[start, stop)` frames `(M, 2)`.
     """
     if rest is None:
-        rest = np.array([rng.uniform(-90, -85), rng.uniform(0, 10), rng.uniform(-20, 20),
-                         rng.uniform(5, 15)])
+        rest = np.array(
+            [rng.uniform(-90, -85), rng.uniform(0, 10), rng.uniform(-20, 20), rng.uniform(5, 15)]
+        )
     between = rest if between is None else between
     t = rng.uniform(1.0, 2.0)
     way = [(0.0, rest), (t, rest)]
@@ -48,8 +50,14 @@ def make_stream(rng, rate, n_gestures=6, noise=0.8, rest=None, between=None, sto
     for _ in range(n_gestures):
         start = t
         for k in range(rng.integers(1, 3)):
-            key = np.array([rng.uniform(-30, 70) if k == 0 else rng.uniform(-50, 70),
-                            rng.uniform(-30, 80), rng.uniform(-60, 60), rng.uniform(10, 110)])
+            key = np.array(
+                [
+                    rng.uniform(-30, 70) if k == 0 else rng.uniform(-50, 70),
+                    rng.uniform(-30, 80),
+                    rng.uniform(-60, 60),
+                    rng.uniform(10, 110),
+                ]
+            )
             t += rng.uniform(0.5, 1.0)
             way.append((t, key))
             t += rng.uniform(*stop)
@@ -75,9 +83,10 @@ def make_stream(rng, rate, n_gestures=6, noise=0.8, rest=None, between=None, sto
     angles = angles + rng.normal(0.0, noise, angles.shape)
     for _ in range(glitches):
         j = int(rng.integers(5, len(times) - 5))
-        angles[j:j + int(rng.integers(1, 3)), 3] = rng.uniform(150, 170)
-    frames = np.array([(np.searchsorted(times, a), np.searchsorted(times, b, side="right"))
-                       for a, b in truth])
+        angles[j : j + int(rng.integers(1, 3)), 3] = rng.uniform(150, 170)
+    frames = np.array(
+        [(np.searchsorted(times, a), np.searchsorted(times, b, side="right")) for a, b in truth]
+    )
     return times, angles, frames
 
 
@@ -218,7 +227,7 @@ def noisy_kinect_leg(rng, t, jitter=3.0, glitches=8):
     angles[:, 2] += rng.normal(0.0, 30.0, t)
     for _ in range(glitches):
         j, n = int(rng.integers(0, t - 10)), int(rng.integers(3, 8))
-        angles[j:j + n] += rng.uniform(20, 40) * rng.choice([-1.0, 1.0], 4)
+        angles[j : j + n] += rng.uniform(20, 40) * rng.choice([-1.0, 1.0], 4)
     return angles
 
 
@@ -231,8 +240,10 @@ def test_still_limbs_change_nothing(n_limbs):
     alone = segment_gestures(times, arm)
     assert len(alone) == len(truth)
     for k in range(n_limbs):
-        blocks = [still_limb(rng, len(times), HANGING_ARM if j % 2 else STANDING_LEG)
-                  for j in range(n_limbs - 1)]
+        blocks = [
+            still_limb(rng, len(times), HANGING_ARM if j % 2 else STANDING_LEG)
+            for j in range(n_limbs - 1)
+        ]
         blocks.insert(k, arm)
         angles = np.concatenate(blocks, axis=1)
         assert angles.shape == (len(times), 4 * n_limbs)
@@ -268,8 +279,15 @@ def test_a_leg_motion_is_found_with_all_limbs(seed):
     rng = np.random.default_rng([seed, 12])
     times, leg, truth = make_stream(rng, 30.0, rest=STANDING_LEG.copy())
     t = len(times)
-    angles = np.concatenate([still_limb(rng, t, HANGING_ARM), still_limb(rng, t, HANGING_ARM),
-                             still_limb(rng, t, STANDING_LEG), leg], axis=1)
+    angles = np.concatenate(
+        [
+            still_limb(rng, t, HANGING_ARM),
+            still_limb(rng, t, HANGING_ARM),
+            still_limb(rng, t, STANDING_LEG),
+            leg,
+        ],
+        axis=1,
+    )
     seg = segment_gestures(times, angles)
     _check_segments(seg, t)
     assert len(seg) == len(truth), (seg, truth)
@@ -285,8 +303,10 @@ def test_a_bow_moves_both_legs():
     times, right_leg, truth = make_stream(rng, 30.0, rest=STANDING_LEG.copy())
     left_leg = right_leg + rng.normal(0.0, 1.0, right_leg.shape)
     t = len(times)
-    angles = np.concatenate([still_limb(rng, t, HANGING_ARM), still_limb(rng, t, HANGING_ARM),
-                             right_leg, left_leg], axis=1)
+    angles = np.concatenate(
+        [still_limb(rng, t, HANGING_ARM), still_limb(rng, t, HANGING_ARM), right_leg, left_leg],
+        axis=1,
+    )
     assert segment_signals(times, angles).moving.tolist() == [False, False, True, True]
     seg = segment_gestures(times, angles)
     assert len(seg) == len(truth)
@@ -301,8 +321,10 @@ def test_noisy_kinect_legs_make_no_segment(seed):
     rng = np.random.default_rng([seed, 16])
     times, arm, truth = make_stream(rng, 30.0)
     t = len(times)
-    angles = np.concatenate([arm, still_limb(rng, t, HANGING_ARM), noisy_kinect_leg(rng, t),
-                             noisy_kinect_leg(rng, t)], axis=1)
+    angles = np.concatenate(
+        [arm, still_limb(rng, t, HANGING_ARM), noisy_kinect_leg(rng, t), noisy_kinect_leg(rng, t)],
+        axis=1,
+    )
     sig = segment_signals(times, angles)
     assert sig.moving.tolist() == [True, False, False, False]
     assert np.all(sig.activity[2:] < SegmentParams().start_speed)
@@ -316,8 +338,15 @@ def test_noisy_kinect_legs_make_no_segment(seed):
 def test_no_limb_moving_gives_no_segment():
     rng = np.random.default_rng(9)
     times = np.cumsum(rng.uniform(0.03, 0.04, 600))
-    angles = np.concatenate([still_limb(rng, 600, HANGING_ARM), still_limb(rng, 600, HANGING_ARM),
-                             noisy_kinect_leg(rng, 600), noisy_kinect_leg(rng, 600)], axis=1)
+    angles = np.concatenate(
+        [
+            still_limb(rng, 600, HANGING_ARM),
+            still_limb(rng, 600, HANGING_ARM),
+            noisy_kinect_leg(rng, 600),
+            noisy_kinect_leg(rng, 600),
+        ],
+        axis=1,
+    )
     sig = segment_signals(times, angles)
     assert not sig.moving.any()
     assert np.all(sig.speed == 0) and np.all(sig.rest_distance == 0)
@@ -348,16 +377,19 @@ def test_overrides_and_params_agree():
     np.testing.assert_array_equal(a, c)
 
 
-@pytest.mark.parametrize("kwargs, match", [
-    ({"no_such": 1.0}, "unknown parameter"),
-    ({"stop_speed": 50.0, "start_speed": 40.0}, "stop_speed"),
-    ({"smooth_s": 0.0}, "smooth_s"),
-    ({"pad_s": -1.0}, "pad_s"),
-    ({"rest_distance": float("nan")}, "rest_distance"),
-    ({"min_rest_s": "0.2"}, "min_rest_s"),
-    ({"drop_cut_end": 1}, "drop_cut_end"),
-    ({"activity_quantile": 1.5}, "activity_quantile"),
-])
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        ({"no_such": 1.0}, "unknown parameter"),
+        ({"stop_speed": 50.0, "start_speed": 40.0}, "stop_speed"),
+        ({"smooth_s": 0.0}, "smooth_s"),
+        ({"pad_s": -1.0}, "pad_s"),
+        ({"rest_distance": float("nan")}, "rest_distance"),
+        ({"min_rest_s": "0.2"}, "min_rest_s"),
+        ({"drop_cut_end": 1}, "drop_cut_end"),
+        ({"activity_quantile": 1.5}, "activity_quantile"),
+    ],
+)
 def test_bad_params_raise(kwargs, match):
     times = np.arange(50) / 25.0
     angles = np.zeros((50, 4))
@@ -365,14 +397,17 @@ def test_bad_params_raise(kwargs, match):
         segment_gestures(times, angles, **kwargs)
 
 
-@pytest.mark.parametrize("times, angles, match", [
-    (np.arange(10.0), np.zeros((10, 3)), "angles"),
-    (np.arange(10.0), np.zeros((10, 6)), r"4 x L"),
-    (np.arange(10.0), np.zeros((9, 4)), "angles"),
-    (np.zeros((10, 1)), np.zeros((10, 4)), "times"),
-    (np.r_[0.0, 1.0, 1.0, 2.0], np.zeros((4, 4)), "increasing"),
-    (np.arange(4.0), np.r_[np.zeros((3, 4)), [[0, np.nan, 0, 0]]], "NaN"),
-])
+@pytest.mark.parametrize(
+    "times, angles, match",
+    [
+        (np.arange(10.0), np.zeros((10, 3)), "angles"),
+        (np.arange(10.0), np.zeros((10, 6)), r"4 x L"),
+        (np.arange(10.0), np.zeros((9, 4)), "angles"),
+        (np.zeros((10, 1)), np.zeros((10, 4)), "times"),
+        (np.r_[0.0, 1.0, 1.0, 2.0], np.zeros((4, 4)), "increasing"),
+        (np.arange(4.0), np.r_[np.zeros((3, 4)), [[0, np.nan, 0, 0]]], "NaN"),
+    ],
+)
 def test_bad_input_raises(times, angles, match):
     with pytest.raises(InputError, match=match):
         segment_gestures(times, angles)
@@ -401,8 +436,9 @@ def test_split_repetitions_resamples_each_segment():
     np.testing.assert_array_equal(seg, segment_gestures(times, angles))
     assert x.shape == (len(seg), 50, 4)
     for k, (a, b) in enumerate(seg):
-        np.testing.assert_allclose(x[k], np.asarray(resample(times[a:b], angles[a:b], n=50)),
-                                   atol=1e-9)
+        np.testing.assert_allclose(
+            x[k], np.asarray(resample(times[a:b], angles[a:b], n=50)), atol=1e-9
+        )
     with pytest.raises(InputError, match="segments"):
         split_repetitions(times, angles, segments=[[5, 6]])
     with pytest.raises(InputError, match="no gesture"):
@@ -438,8 +474,11 @@ def test_msrc12_tags_fall_in_their_own_segment(name):
     assert extra / len(tags) < 0.05, f"{name}: {extra} segments without a tag"
 
 
-LIMB_SETS = [("right_arm",), ("right_arm", "left_arm"),
-             ("right_arm", "left_arm", "right_leg", "left_leg")]
+LIMB_SETS = [
+    ("right_arm",),
+    ("right_arm", "left_arm"),
+    ("right_arm", "left_arm", "right_leg", "left_leg"),
+]
 
 
 @needs_msrc12
@@ -455,14 +494,19 @@ def test_msrc12_every_limb_set_keeps_the_tags_in_their_own_segments(name):
     assert rec.angles.shape == (len(rec.times), 16)
     tags = rec.tag_frames
     for limbs in LIMB_SETS:
-        cols = np.concatenate([np.arange(4 * LIMBS.index(x), 4 * LIMBS.index(x) + 4)
-                               for x in limbs])
+        cols = np.concatenate(
+            [np.arange(4 * LIMBS.index(x), 4 * LIMBS.index(x) + 4) for x in limbs]
+        )
         seg = segment_gestures(rec.times, rec.angles[:, cols])
         _check_segments(seg, len(rec.times))
         per_segment = np.array([np.sum((tags >= a) & (tags < b)) for a, b in seg])
-        own = sum(int(np.sum((seg[:, 0] <= k) & (k < seg[:, 1])) == 1
-                      and per_segment[np.argmax((seg[:, 0] <= k) & (k < seg[:, 1]))] == 1)
-                  for k in tags)
+        own = sum(
+            int(
+                np.sum((seg[:, 0] <= k) & (k < seg[:, 1])) == 1
+                and per_segment[np.argmax((seg[:, 0] <= k) & (k < seg[:, 1]))] == 1
+            )
+            for k in tags
+        )
         extra = int(np.sum(per_segment == 0))
         assert own / len(tags) >= 0.95, f"{name} {limbs}: {own}/{len(tags)} tags own"
         assert extra / len(tags) <= 0.1, f"{name} {limbs}: {extra} segments without a tag"

@@ -25,8 +25,15 @@ def _data(seed=0, subjects=4, reps=3):
         for c in range(3):
             for _ in range(reps):
                 u = 0.5 * c
-                base = np.stack([40 * np.sin(np.pi * t * (1 + u)), 175 + 15 * np.sin(3 * t + u),
-                                 30 * t + 5 * u, 50 + 12 * u * t], axis=1)
+                base = np.stack(
+                    [
+                        40 * np.sin(np.pi * t * (1 + u)),
+                        175 + 15 * np.sin(3 * t + u),
+                        30 * t + 5 * u,
+                        50 + 12 * u * t,
+                    ],
+                    axis=1,
+                )
                 xs.append(base + shift + rng.normal(scale=20.0, size=(30, D)))
                 ys.append("abc"[c])
                 gs.append(f"s{s}")
@@ -103,12 +110,20 @@ def test_folds_are_the_subjects_not_the_calibration_codes():
     class: reordering the repetitions changes nothing."""
     x, y, g = _data(1)
     order = np.random.default_rng(2).permutation(len(y))
-    a = select_neighbours(fit(x, y, n_primitives=2, method="uniform", groups=g,
-                              calibrate=False), (1, 3), (0.1, 0.9), n_folds=4,
-                          calibrate=False)[1]
-    b = select_neighbours(fit(x[order], y[order], n_primitives=2, method="uniform",
-                              groups=g[order], calibrate=False), (1, 3), (0.1, 0.9),
-                          n_folds=4, calibrate=False)[1]
+    a = select_neighbours(
+        fit(x, y, n_primitives=2, method="uniform", groups=g, calibrate=False),
+        (1, 3),
+        (0.1, 0.9),
+        n_folds=4,
+        calibrate=False,
+    )[1]
+    b = select_neighbours(
+        fit(x[order], y[order], n_primitives=2, method="uniform", groups=g[order], calibrate=False),
+        (1, 3),
+        (0.1, 0.9),
+        n_folds=4,
+        calibrate=False,
+    )[1]
     np.testing.assert_array_equal(a.accuracy, b.accuracy)
 
 
@@ -116,20 +131,24 @@ def test_with_neighbours_shrinkage_is_a_refit_with_it():
     x, y, g = _data(3)
     refit = fit(x, y, n_primitives=3, method="uniform", groups=g, shrinkage=0.7, neighbours=2)
     model = fit(x, y, n_primitives=3, method="uniform", groups=g)
-    np.testing.assert_allclose(model.with_neighbours(2, shrinkage=0.7).scores(x),
-                               refit.scores(x), rtol=1e-12)
+    np.testing.assert_allclose(
+        model.with_neighbours(2, shrinkage=0.7).scores(x), refit.scores(x), rtol=1e-12
+    )
     assert model.with_neighbours(2, shrinkage=0.7).shrinkage == 0.7
 
 
-@pytest.mark.parametrize("kwargs, match", [
-    ({"neighbours": ()}, r"^neighbours: expected counts >= 1"),
-    ({"neighbours": (0, 1)}, r"^neighbours: expected counts >= 1"),
-    ({"neighbours": (1.5,)}, r"^neighbours: expected an integer"),
-    ({"shrinkage": (0.5, 1.2)}, r"^shrinkage: expected values in \[0, 1\]"),
-    ({"shrinkage": ()}, r"^shrinkage: expected values in \[0, 1\]"),
-    ({"n_folds": 1}, r"^n_folds: expected at least 2 groups"),
-    ({"metric": "own"}, r"^metric: expected one of"),
-])
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        ({"neighbours": ()}, r"^neighbours: expected counts >= 1"),
+        ({"neighbours": (0, 1)}, r"^neighbours: expected counts >= 1"),
+        ({"neighbours": (1.5,)}, r"^neighbours: expected an integer"),
+        ({"shrinkage": (0.5, 1.2)}, r"^shrinkage: expected values in \[0, 1\]"),
+        ({"shrinkage": ()}, r"^shrinkage: expected values in \[0, 1\]"),
+        ({"n_folds": 1}, r"^n_folds: expected at least 2 groups"),
+        ({"metric": "own"}, r"^metric: expected one of"),
+    ],
+)
 def test_bad_grids_are_refused(kwargs, match):
     x, y, g = _data()
     model = fit(x, y, n_primitives=2, method="uniform", groups=g, calibrate=False)
@@ -153,5 +172,4 @@ def test_without_groups_the_repetitions_are_dealt_in_turn():
     fake = np.empty(len(y), object)
     fake[order] = [f"r{i:04d}" for i in range(len(y))]
     _, sel = select_neighbours(model, (1, 2), (0.5,), n_folds=3, calibrate=False)
-    np.testing.assert_array_equal(sel.accuracy,
-                                  _reference(x, y, fake, model, (1, 2), (0.5,), 3))
+    np.testing.assert_array_equal(sel.accuracy, _reference(x, y, fake, model, (1, 2), (0.5,), 3))

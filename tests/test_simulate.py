@@ -93,8 +93,18 @@ def test_same_seed_same_bytes(tmp_path):
 
 
 def test_simulate_command(tmp_path):
-    run = [sys.executable, "-m", "gesture_prims", "simulate", "--out", str(tmp_path / "d"),
-           "--subjects", "1", "--reps", "1"]
+    run = [
+        sys.executable,
+        "-m",
+        "gesture_prims",
+        "simulate",
+        "--out",
+        str(tmp_path / "d"),
+        "--subjects",
+        "1",
+        "--reps",
+        "1",
+    ]
     proc = subprocess.run(run, capture_output=True, text=True, timeout=120)
     assert proc.returncode == 0 and "1 subjects" in proc.stdout
     assert (tmp_path / "d" / "recordings" / "s1" / "raw.bin").stat().st_size > 0

@@ -41,12 +41,14 @@ def test_one_dimensional_values(rng):
     x = np.array([0.0, 0.3, 0.5, 1.0])
     y = rng.normal(size=4)
     t = np.linspace(0, 1, 11)
-    np.testing.assert_allclose(gp.cubic_spline(x, y, t), CubicSpline(x, y, bc_type="natural")(t),
-                               atol=1e-12)
+    np.testing.assert_allclose(
+        gp.cubic_spline(x, y, t), CubicSpline(x, y, bc_type="natural")(t), atol=1e-12
+    )
 
 
-@pytest.mark.parametrize("boundary", [pytest.param("natural", marks=pytest.mark.slow),
-                                      "not-a-knot"])
+@pytest.mark.parametrize(
+    "boundary", [pytest.param("natural", marks=pytest.mark.slow), "not-a-knot"]
+)
 def test_gradient_with_respect_to_knot_times(boundary, rng):
     """d/dx of the spline's values matches central finite differences."""
     x = np.array([0.0, 0.21, 0.38, 0.64, 0.8, 1.0])

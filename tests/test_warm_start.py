@@ -39,14 +39,21 @@ SCRIPT = textwrap.dedent("""
 def run(tmp_path, env: dict, *args: str) -> dict:
     """`SCRIPT` in a fresh process with `env` added to a clean environment (no cache
     settings inherited from the test session, HOME under `tmp_path`)."""
-    base = {k: v for k, v in os.environ.items()
-            if k not in ("GESTURE_PRIMS_CACHE",
-                         "JAX_COMPILATION_CACHE_DIR", "JAX_ENABLE_COMPILATION_CACHE")}
-    base.update(JAX_PLATFORMS="cpu", HOME=str(tmp_path / "home"),
-                PYTHONPATH=os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")]))
+    base = {
+        k: v
+        for k, v in os.environ.items()
+        if k
+        not in ("GESTURE_PRIMS_CACHE", "JAX_COMPILATION_CACHE_DIR", "JAX_ENABLE_COMPILATION_CACHE")
+    }
+    base.update(
+        JAX_PLATFORMS="cpu",
+        HOME=str(tmp_path / "home"),
+        PYTHONPATH=os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")]),
+    )
     base.update(env)
-    proc = subprocess.run([sys.executable, "-c", SCRIPT, *args], capture_output=True,
-                          text=True, env=base, timeout=300)
+    proc = subprocess.run(
+        [sys.executable, "-c", SCRIPT, *args], capture_output=True, text=True, env=base, timeout=300
+    )
     assert proc.returncode == 0, proc.stderr
     return json.loads(proc.stdout.strip().splitlines()[-1])
 
@@ -88,8 +95,10 @@ def test_disable_value_leaves_the_cache_off(tmp_path, value):
 
 def test_users_jax_cache_from_the_environment_is_left_alone(tmp_path):
     mine = tmp_path / "mine"
-    out = run(tmp_path, {"JAX_COMPILATION_CACHE_DIR": str(mine),
-                         "GESTURE_PRIMS_CACHE": str(tmp_path / "ours")})
+    out = run(
+        tmp_path,
+        {"JAX_COMPILATION_CACHE_DIR": str(mine), "GESTURE_PRIMS_CACHE": str(tmp_path / "ours")},
+    )
     assert out["dir"] == str(mine)
     assert out["min_compile_s"] == 1.0  # JAX's default threshold, not ours
     assert not (tmp_path / "ours").exists()
@@ -110,8 +119,11 @@ def test_unusable_folder_warns_once_and_runs_without_cache(tmp_path, where):
     blocker.write_text("not a folder")
     # a folder under a regular file cannot be created (even by root, unlike a
     # read-only permission): the cache named by the variable, or a home that is a file
-    env = ({"GESTURE_PRIMS_CACHE": str(blocker / "cache")} if where == "env"
-           else {"HOME": str(blocker)})
+    env = (
+        {"GESTURE_PRIMS_CACHE": str(blocker / "cache")}
+        if where == "env"
+        else {"HOME": str(blocker)}
+    )
     out = run(tmp_path, env)
     assert out["dir"] is None
     assert len(out["warnings"]) == 1
@@ -141,13 +153,25 @@ EXPORT_SCRIPT = textwrap.dedent("""
 
 
 def _selection(tmp_path, cache, method, out, **env) -> dict:
-    base = {k: v for k, v in os.environ.items()
-            if k not in ("GESTURE_PRIMS_CACHE", "JAX_COMPILATION_CACHE_DIR")}
-    base.update(JAX_PLATFORMS="cpu", HOME=str(tmp_path / "home"), GESTURE_PRIMS_CACHE=cache,
-                PYTHONPATH=os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")]),
-                **env)
-    proc = subprocess.run([sys.executable, "-c", EXPORT_SCRIPT, method, str(out)],
-                          capture_output=True, text=True, env=base, timeout=300)
+    base = {
+        k: v
+        for k, v in os.environ.items()
+        if k not in ("GESTURE_PRIMS_CACHE", "JAX_COMPILATION_CACHE_DIR")
+    }
+    base.update(
+        JAX_PLATFORMS="cpu",
+        HOME=str(tmp_path / "home"),
+        GESTURE_PRIMS_CACHE=cache,
+        PYTHONPATH=os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")]),
+        **env,
+    )
+    proc = subprocess.run(
+        [sys.executable, "-c", EXPORT_SCRIPT, method, str(out)],
+        capture_output=True,
+        text=True,
+        env=base,
+        timeout=300,
+    )
     assert proc.returncode == 0, proc.stderr
     return json.loads(proc.stdout.strip().splitlines()[-1])
 
@@ -179,8 +203,13 @@ def test_a_second_process_loads_the_programs_instead_of_tracing_them(tmp_path, m
     assert kept_names[-1] in third["traced"]  # made again
     assert kept[-1].stat().st_size > 100
     mine = tmp_path / "mine"  # a cache the user set up for JAX: nothing of ours added
-    _selection(tmp_path, str(tmp_path / "ours"), method, tmp_path / "mine.npy",
-               JAX_COMPILATION_CACHE_DIR=str(mine))
+    _selection(
+        tmp_path,
+        str(tmp_path / "ours"),
+        method,
+        tmp_path / "mine.npy",
+        JAX_COMPILATION_CACHE_DIR=str(mine),
+    )
     assert mine.is_dir() and not (mine / "exported").exists()
     assert not (tmp_path / "ours").exists()
     ref = np.load(tmp_path / "plain.npy")

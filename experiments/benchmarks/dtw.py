@@ -88,8 +88,9 @@ def synthetic(n_seq: int, length: int, seed: int = 0) -> list[np.ndarray]:
     return out
 
 
-def msrc12_segments(folder: Path, recordings: int | None, max_segments: int | None,
-                    seed: int = 0) -> tuple[list[np.ndarray], str]:
+def msrc12_segments(
+    folder: Path, recordings: int | None, max_segments: int | None, seed: int = 0
+) -> tuple[list[np.ndarray], str]:
     """The raw right-arm segments `(T_i, 4)` of the MSRC-12 recordings in `folder` (at
     most `recordings` of them, spread over the sorted file names), as the recognition
     experiment cuts them (`load_labelled`); at most `max_segments` of them (a seeded
@@ -119,8 +120,10 @@ def msrc12_segments(folder: Path, recordings: int | None, max_segments: int | No
         keep = np.sort(np.random.default_rng(seed).choice(total, max_segments, replace=False))
         raw = [raw[k] for k in keep]
     lengths = [len(r) for r in raw]
-    what = (f"MSRC-12 {folder}: {len(files)} recordings, {len(raw)} of {total} segments, "
-            f"{min(lengths)}-{max(lengths)} frames (median {int(np.median(lengths))})")
+    what = (
+        f"MSRC-12 {folder}: {len(files)} recordings, {len(raw)} of {total} segments, "
+        f"{min(lengths)}-{max(lengths)} frames (median {int(np.median(lengths))})"
+    )
     return raw, what
 
 
@@ -169,8 +172,9 @@ def rel_diff(x, ref) -> float:
     return float(np.max(np.abs(x - ref) / np.maximum(np.abs(ref), 1e-300)))
 
 
-def run_case(name: str, seqs: list[np.ndarray], repeats: int, n_numpy: int,
-             arm_row: bool) -> list[dict]:
+def run_case(
+    name: str, seqs: list[np.ndarray], repeats: int, n_numpy: int, arm_row: bool
+) -> list[dict]:
     """The rows of one case: every implementation on all pairs of `seqs` (the NumPy
     loop on `n_numpy` of them)."""
     from gesture_prims.recognition import dtw_distances
@@ -184,10 +188,20 @@ def run_case(name: str, seqs: list[np.ndarray], repeats: int, n_numpy: int,
     rows = []
 
     def row(impl, pairs, n_cells, first, warm, agree, against, compile_s=None):
-        rows.append({"case": name, "implementation": impl, "pairs": int(pairs),
-                     "cells": int(n_cells), "first_call_s": first, "compile_s": compile_s,
-                     "warm_s": warm, "cells_per_s": n_cells / warm if warm > 0 else None,
-                     "max_rel_diff": agree, "against": against})
+        rows.append(
+            {
+                "case": name,
+                "implementation": impl,
+                "pairs": int(pairs),
+                "cells": int(n_cells),
+                "first_call_s": first,
+                "compile_s": compile_s,
+                "warm_s": warm,
+                "cells_per_s": n_cells / warm if warm > 0 else None,
+                "max_rel_diff": agree,
+                "against": against,
+            }
+        )
 
     # the NumPy loop on a few pairs spread over the list: the reference of each definition
     pick = np.unique(np.linspace(0, len(ii) - 1, min(n_numpy, len(ii))).round().astype(int))
@@ -200,42 +214,92 @@ def run_case(name: str, seqs: list[np.ndarray], repeats: int, n_numpy: int,
 
     dist, first, warm = timed(lambda: dtw_distances(seqs, periods=(0.0,) * N_ANGLES), repeats)
     ours = dist[ii, jj]
-    row("ours", len(ii), cells, first, warm, rel_diff(ours[pick] * norm[pick], ref_plain),
-        "NumPy loop", compile_s=max(first - warm, 0.0))
+    row(
+        "ours",
+        len(ii),
+        cells,
+        first,
+        warm,
+        rel_diff(ours[pick] * norm[pick], ref_plain),
+        "NumPy loop",
+        compile_s=max(first - warm, 0.0),
+    )
     if arm_row:
         dist_arm, first_a, warm_a = timed(lambda: dtw_distances(seqs), repeats)
-        row("ours, ARM periods", len(ii), cells, first_a, warm_a,
-            rel_diff(dist_arm[ii, jj][pick] * norm[pick], ref_arm), "NumPy loop (wrapped)",
-            compile_s=max(first_a - warm_a, 0.0))
+        row(
+            "ours, ARM periods",
+            len(ii),
+            cells,
+            first_a,
+            warm_a,
+            rel_diff(dist_arm[ii, jj][pick] * norm[pick], ref_arm),
+            "NumPy loop (wrapped)",
+            compile_s=max(first_a - warm_a, 0.0),
+        )
     try:
         from dtaidistance import dtw_ndim
     except ImportError:
-        print(f"  {name}: dtaidistance not installed (pip install -e '.[bench]'): its rows "
-              "skipped", flush=True)
+        print(
+            f"  {name}: dtaidistance not installed (pip install -e '.[bench]'): its rows skipped",
+            flush=True,
+        )
     else:
+
         def dtai(parallel, inner="euclidean"):
-            return np.asarray(dtw_ndim.distance_matrix_fast(
-                seqs, inner_dist=inner, parallel=parallel, compact=True))
+            return np.asarray(
+                dtw_ndim.distance_matrix_fast(
+                    seqs, inner_dist=inner, parallel=parallel, compact=True
+                )
+            )
 
         c_eu, first_c, warm_c = timed(lambda: dtai(False), repeats)
-        row("dtaidistance C", len(ii), cells, first_c, warm_c, rel_diff(c_eu[pick], ref_plain),
-            "NumPy loop")
-        rows.append(dict(rows[0], implementation="ours / dtaidistance",
-                         max_rel_diff=rel_diff(ours * norm, c_eu), against="dtaidistance C",
-                         pairs=len(ii), cells=cells, first_call_s=None, compile_s=None,
-                         warm_s=None, cells_per_s=None))
+        row(
+            "dtaidistance C",
+            len(ii),
+            cells,
+            first_c,
+            warm_c,
+            rel_diff(c_eu[pick], ref_plain),
+            "NumPy loop",
+        )
+        rows.append(
+            dict(
+                rows[0],
+                implementation="ours / dtaidistance",
+                max_rel_diff=rel_diff(ours * norm, c_eu),
+                against="dtaidistance C",
+                pairs=len(ii),
+                cells=cells,
+                first_call_s=None,
+                compile_s=None,
+                warm_s=None,
+                cells_per_s=None,
+            )
+        )
         c_par, first_p, warm_p = timed(lambda: dtai(True), repeats)
-        row(f"dtaidistance C, OpenMP ({os.cpu_count()} cores)", len(ii), cells, first_p,
-            warm_p, rel_diff(c_par, c_eu), "dtaidistance C")
+        row(
+            f"dtaidistance C, OpenMP ({os.cpu_count()} cores)",
+            len(ii),
+            cells,
+            first_p,
+            warm_p,
+            rel_diff(c_par, c_eu),
+            "dtaidistance C",
+        )
         c_sq, first_s, warm_s = timed(lambda: dtai(False, "squared euclidean"), repeats)
-        row("dtaidistance C, sq. Euclidean", len(ii), cells, first_s, warm_s,
-            rel_diff(c_sq[pick], ref_sq), "NumPy loop (sq. Euclidean)")
+        row(
+            "dtaidistance C, sq. Euclidean",
+            len(ii),
+            cells,
+            first_s,
+            warm_s,
+            rel_diff(c_sq[pick], ref_sq),
+            "NumPy loop (sq. Euclidean)",
+        )
     row("NumPy loop", len(pick), np_cells, np_s, np_s, None, None)
-    base = next((r["cells_per_s"] for r in rows if r["implementation"] == "dtaidistance C"),
-                None)
+    base = next((r["cells_per_s"] for r in rows if r["implementation"] == "dtaidistance C"), None)
     for r in rows:
-        r["ratio_vs_dtaidistance"] = (r["cells_per_s"] / base
-                                      if base and r["cells_per_s"] else None)
+        r["ratio_vs_dtaidistance"] = r["cells_per_s"] / base if base and r["cells_per_s"] else None
     return rows
 
 
@@ -246,8 +310,10 @@ def _fmt(v, spec):
     return "-" if v is None else format(v, spec)
 
 
-HEADER = ("| case | implementation | pairs | cells | first call s | compile s | warm s "
-          "| cells/s | vs dtaidistance C | max rel. diff | against |")
+HEADER = (
+    "| case | implementation | pairs | cells | first call s | compile s | warm s "
+    "| cells/s | vs dtaidistance C | max rel. diff | against |"
+)
 
 
 def table(rows: list[dict]) -> str:
@@ -258,7 +324,8 @@ def table(rows: list[dict]) -> str:
             f"| {_fmt(r['first_call_s'], '.3g')} | {_fmt(r['compile_s'], '.3g')} "
             f"| {_fmt(r['warm_s'], '.3g')} | {_fmt(r['cells_per_s'], '.3g')} "
             f"| {_fmt(r['ratio_vs_dtaidistance'], '.3g')} | {_fmt(r['max_rel_diff'], '.2g')} "
-            f"| {r['against'] or '-'} |")
+            f"| {r['against'] or '-'} |"
+        )
     return "\n".join(lines)
 
 
@@ -266,22 +333,44 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--quick", action="store_true", help="tiny inputs (the test's)")
     ap.add_argument("--out", type=Path, default=ROOT / "runs" / "benchmarks")
-    ap.add_argument("--data", type=Path, default=None,
-                    help=f"an MSRC-12 folder (default {SHARED_MSRC12}, skipped if absent)")
-    ap.add_argument("--lengths", default=None,
-                    help="synthetic lengths, e.g. 64,128,256 (an empty string: none)")
-    ap.add_argument("--n-seq", type=int, default=None,
-                    help="synthetic repetitions per length (all pairs of them)")
-    ap.add_argument("--recordings", type=int, default=None,
-                    help="read at most this many MSRC-12 recordings (default all)")
-    ap.add_argument("--max-segments", type=int, default=None,
-                    help="compare at most this many MSRC-12 segments (default 400)")
+    ap.add_argument(
+        "--data",
+        type=Path,
+        default=None,
+        help=f"an MSRC-12 folder (default {SHARED_MSRC12}, skipped if absent)",
+    )
+    ap.add_argument(
+        "--lengths", default=None, help="synthetic lengths, e.g. 64,128,256 (an empty string: none)"
+    )
+    ap.add_argument(
+        "--n-seq",
+        type=int,
+        default=None,
+        help="synthetic repetitions per length (all pairs of them)",
+    )
+    ap.add_argument(
+        "--recordings",
+        type=int,
+        default=None,
+        help="read at most this many MSRC-12 recordings (default all)",
+    )
+    ap.add_argument(
+        "--max-segments",
+        type=int,
+        default=None,
+        help="compare at most this many MSRC-12 segments (default 400)",
+    )
     ap.add_argument("--repeats", type=int, default=None)
     ap.add_argument("--numpy-pairs", type=int, default=None)
     args = ap.parse_args(argv)
     quick = args.quick
-    lengths = ([int(v) for v in args.lengths.split(",") if v.strip()]
-               if args.lengths is not None else [16, 32] if quick else [64, 128, 256])
+    lengths = (
+        [int(v) for v in args.lengths.split(",") if v.strip()]
+        if args.lengths is not None
+        else [16, 32]
+        if quick
+        else [64, 128, 256]
+    )
     n_seq = args.n_seq or (6 if quick else 64)
     repeats = args.repeats or (1 if quick else 3)
     n_numpy = args.numpy_pairs or (2 if quick else 3)
@@ -292,17 +381,26 @@ def main(argv=None) -> int:
 
     import gesture_prims  # noqa: F401  (float64)
 
-    meta = {"python": platform.python_version(), "machine": platform.machine(),
-            "cpus": os.cpu_count(), "jax": jax.__version__, "backend": jax.default_backend(),
-            "load_start": [round(x, 2) for x in os.getloadavg()], "quick": quick}
+    meta = {
+        "python": platform.python_version(),
+        "machine": platform.machine(),
+        "cpus": os.cpu_count(),
+        "jax": jax.__version__,
+        "backend": jax.default_backend(),
+        "load_start": [round(x, 2) for x in os.getloadavg()],
+        "quick": quick,
+    }
     try:
         import dtaidistance
 
         meta["dtaidistance"] = dtaidistance.__version__
     except ImportError:
         meta["dtaidistance"] = None
-    print(f"DTW benchmark: jax {meta['jax']} ({meta['backend']}), dtaidistance "
-          f"{meta['dtaidistance']}, {meta['cpus']} cpus, load {meta['load_start']}", flush=True)
+    print(
+        f"DTW benchmark: jax {meta['jax']} ({meta['backend']}), dtaidistance "
+        f"{meta['dtaidistance']}, {meta['cpus']} cpus, load {meta['load_start']}",
+        flush=True,
+    )
     rows, cases = [], []
     for length in lengths:
         name = f"synthetic T={length}"
@@ -322,21 +420,33 @@ def main(argv=None) -> int:
     text = table(rows)
     print(text, flush=True)
     args.out.mkdir(parents=True, exist_ok=True)
-    (args.out / "dtw.json").write_text(json.dumps({"meta": meta, "cases": cases, "rows": rows},
-                                                  indent=1) + "\n")
-    md = ["# DTW throughput", "",
-          f"jax {meta['jax']} ({meta['backend']}), dtaidistance {meta['dtaidistance']}, "
-          f"Python {meta['python']}, {meta['cpus']} cpus; load average {meta['load_start']} "
-          f"at the start, {meta['load_end']} at the end.", "",
-          *[f"- {c['case']}: {c['what']}" for c in cases], "",
-          "Cells: sum over the pairs of T_a * T_b (full cost matrices, no band). Ratio: "
-          "cells/s over dtaidistance C's (one thread). Max rel. diff: against the row named "
-          "(the NumPy loop on its pairs, or dtaidistance C on every pair).", "", text, ""]
+    (args.out / "dtw.json").write_text(
+        json.dumps({"meta": meta, "cases": cases, "rows": rows}, indent=1) + "\n"
+    )
+    md = [
+        "# DTW throughput",
+        "",
+        f"jax {meta['jax']} ({meta['backend']}), dtaidistance {meta['dtaidistance']}, "
+        f"Python {meta['python']}, {meta['cpus']} cpus; load average {meta['load_start']} "
+        f"at the start, {meta['load_end']} at the end.",
+        "",
+        *[f"- {c['case']}: {c['what']}" for c in cases],
+        "",
+        "Cells: sum over the pairs of T_a * T_b (full cost matrices, no band). Ratio: "
+        "cells/s over dtaidistance C's (one thread). Max rel. diff: against the row named "
+        "(the NumPy loop on its pairs, or dtaidistance C on every pair).",
+        "",
+        text,
+        "",
+    ]
     (args.out / "dtw.md").write_text("\n".join(md))
     bad = [r for r in rows if r["max_rel_diff"] is not None and not r["max_rel_diff"] <= TOLERANCE]
     for r in bad:
-        print(f"DISAGREE: {r['case']}, {r['implementation']}: max rel. diff "
-              f"{r['max_rel_diff']:.3g} against {r['against']}", file=sys.stderr)
+        print(
+            f"DISAGREE: {r['case']}, {r['implementation']}: max rel. diff "
+            f"{r['max_rel_diff']:.3g} against {r['against']}",
+            file=sys.stderr,
+        )
     return 1 if bad else 0
 
 

@@ -205,8 +205,13 @@ def sp_gradient(mean, beta, starts, bc="natural"):
         best = energy(starts[0, k - 1, :k])
         for s in range(starts.shape[0]):
             x0 = np.asarray(starts[s, k - 1, :k], float)
-            res = minimize(energy, x0, method="SLSQP", constraints=[LinearConstraint(a, lower)],
-                           options={"maxiter": 128, "ftol": 1e-12})
+            res = minimize(
+                energy,
+                x0,
+                method="SLSQP",
+                constraints=[LinearConstraint(a, lower)],
+                options={"maxiter": 128, "ftol": 1e-12},
+            )
             nit.append(int(res.nit))
             if np.all(a @ res.x >= lower - 1e-9 * gap):
                 best = min(best, float(res.fun))
@@ -227,14 +232,24 @@ def gradient_configs() -> list[tuple[str, object]]:
     import gesture_prims as gp
 
     def opts(solver, n_starts=N_STARTS, race_steps=0, survivors=3):
-        return gp.Gradient(solver=solver, n_starts=n_starts, seed=0, rtol=1e-6, atol=0.0,
-                           polish_rtol=1e-12, max_steps=128, race_steps=race_steps,
-                           survivors=survivors)
+        return gp.Gradient(
+            solver=solver,
+            n_starts=n_starts,
+            seed=0,
+            rtol=1e-6,
+            atol=0.0,
+            polish_rtol=1e-12,
+            max_steps=128,
+            race_steps=race_steps,
+            survivors=survivors,
+        )
 
-    return [("LM, race 0", opts("levenberg-marquardt")),
-            ("BFGS, race 0", opts("bfgs")),
-            ("LM, race 15/4", opts("levenberg-marquardt", race_steps=15, survivors=4)),
-            ("LM, 1 start", opts("levenberg-marquardt", n_starts=1))]
+    return [
+        ("LM, race 0", opts("levenberg-marquardt")),
+        ("BFGS, race 0", opts("bfgs")),
+        ("LM, race 15/4", opts("levenberg-marquardt", race_steps=15, survivors=4)),
+        ("LM, 1 start", opts("levenberg-marquardt", n_starts=1)),
+    ]
 
 
 def package_starts(mean, beta, n_starts: int, seed: int = 0) -> np.ndarray:
@@ -262,11 +277,15 @@ def refine_stats(mean, beta, starts, options) -> dict:
     _, e, code, _, steps = refine_times(mean, beta * WEIGHTS, padded, "natural", options)
     steps, code = np.asarray(steps), np.asarray(code)
     capped = optx.RESULTS.nonlinear_max_steps_reached._value
-    return {"steps_median": float(np.median(steps)), "steps_mean": float(np.mean(steps)),
-            "steps_p95": float(np.percentile(steps, 95)),
-            "frac_max_steps": float(np.mean(steps >= options.max_steps)),
-            "frac_cut_by_race": float(np.mean((code == capped) & (steps < options.max_steps))),
-            "problems": int(steps.size), "_best_e": np.asarray(e).min(axis=1)}
+    return {
+        "steps_median": float(np.median(steps)),
+        "steps_mean": float(np.mean(steps)),
+        "steps_p95": float(np.percentile(steps, 95)),
+        "frac_max_steps": float(np.mean(steps >= options.max_steps)),
+        "frac_cut_by_race": float(np.mean((code == capped) & (steps < options.max_steps))),
+        "problems": int(steps.size),
+        "_best_e": np.asarray(e).min(axis=1),
+    }
 
 
 def gradient_row(label, options, mean, beta, starts, sp, n_sub) -> dict:
@@ -290,17 +309,31 @@ def gradient_row(label, options, mean, beta, starts, sp, n_sub) -> dict:
             check = max(check, abs(energy(times[g, k - 1, :k]) / e_pkg[g, k - 1] - 1))
     stats = refine_stats(mean, beta, starts, options)
     best = stats.pop("_best_e")
-    return {"method": "gradient", "config": label, "solver": options.solver,
-            "n_starts": options.n_starts, "race_steps": options.race_steps,
-            "survivors": options.survivors, "max_steps": options.max_steps, "b": b,
-            "dtype": "float64", "first_call_s": first, "median_s": med, "min_s": mn,
-            "per_second": b / med, "ratio_vs_scipy": (b / med) / ref["per_second"],
-            "e_cases": int(ratio.size), "e_ratio_median": float(np.median(ratio)),
-            "e_ratio_min": float(ratio.min()), "e_ratio_max": float(ratio.max()),
-            "frac_e_le_scipy": float(np.mean(e_pkg <= e_sp * (1 + 1e-9))),
-            "frac_e_le_scipy_1e4": float(np.mean(e_pkg <= e_sp * (1 + 1e-4))),
-            "e_check_max_rel": check,
-            "refine_vs_find_max_rel": float(np.max(np.abs(best / curve - 1))), **stats}
+    return {
+        "method": "gradient",
+        "config": label,
+        "solver": options.solver,
+        "n_starts": options.n_starts,
+        "race_steps": options.race_steps,
+        "survivors": options.survivors,
+        "max_steps": options.max_steps,
+        "b": b,
+        "dtype": "float64",
+        "first_call_s": first,
+        "median_s": med,
+        "min_s": mn,
+        "per_second": b / med,
+        "ratio_vs_scipy": (b / med) / ref["per_second"],
+        "e_cases": int(ratio.size),
+        "e_ratio_median": float(np.median(ratio)),
+        "e_ratio_min": float(ratio.min()),
+        "e_ratio_max": float(ratio.max()),
+        "frac_e_le_scipy": float(np.mean(e_pkg <= e_sp * (1 + 1e-9))),
+        "frac_e_le_scipy_1e4": float(np.mean(e_pkg <= e_sp * (1 + 1e-4))),
+        "e_check_max_rel": check,
+        "refine_vs_find_max_rel": float(np.max(np.abs(best / curve - 1))),
+        **stats,
+    }
 
 
 # --- timing helpers ----------------------------------------------------------------------------
@@ -332,8 +365,9 @@ def _warm_start_module():
     """warm_start.py next to this file, imported as a module."""
     import importlib.util
 
-    spec = importlib.util.spec_from_file_location("warm_start", Path(__file__).with_name(
-        "warm_start.py"))
+    spec = importlib.util.spec_from_file_location(
+        "warm_start", Path(__file__).with_name("warm_start.py")
+    )
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
     return module
@@ -368,8 +402,13 @@ def child_main(args) -> None:
     dtype = np.float32 if args.dtype == "float32" else np.float64
     mean, beta = problem(args.b, dtype)
     rss_setup = _vm("VmRSS")
-    out = {"b": args.b, "method": args.method, "dtype": args.dtype,
-           "devices": len(jax.devices()), "import_s": t_import}
+    out = {
+        "b": args.b,
+        "method": args.method,
+        "dtype": args.dtype,
+        "devices": len(jax.devices()),
+        "import_s": t_import,
+    }
     t0 = time.perf_counter()
     if args.child == "sharded":
         from gesture_prims._parallel import find_primitives_sharded, gesture_mesh
@@ -379,8 +418,10 @@ def child_main(args) -> None:
         def run():
             return block(find_primitives_sharded(mean, beta, K, mesh=mesh, method=args.method))
     else:
+
         def run():
             return block(gp.find_primitives(mean, beta, K, method=args.method))
+
     res = run()
     out["first_s"] = time.perf_counter() - t0
     out["first_since_start_s"] = time.perf_counter() - t_start
@@ -398,24 +439,39 @@ def child_main(args) -> None:
     out["indices"] = np.asarray(res.indices).tolist() if args.b <= 64 else None
     if args.method == "gradient":
         opts = gp.Gradient()  # method="gradient": the defaults (its repr omits static fields)
-        out["options"] = "Gradient(" + ", ".join(f"{f.name}={getattr(opts, f.name)!r}"
-                                                 for f in dataclasses.fields(opts)) + ")"
+        out["options"] = (
+            "Gradient("
+            + ", ".join(f"{f.name}={getattr(opts, f.name)!r}" for f in dataclasses.fields(opts))
+            + ")"
+        )
     print("RESULT " + json.dumps(out))
 
 
-def run_child(kind: str, b: int, method: str, dtype="float64", repeats=0, env_extra=None,
-              timeout=1800) -> dict:
-    cmd = [sys.executable, __file__, "--child", kind, "--b", str(b), "--method", method,
-           "--dtype", dtype, "--repeats", str(repeats)]
+def run_child(
+    kind: str, b: int, method: str, dtype="float64", repeats=0, env_extra=None, timeout=1800
+) -> dict:
+    cmd = [
+        sys.executable,
+        __file__,
+        "--child",
+        kind,
+        "--b",
+        str(b),
+        "--method",
+        method,
+        "--dtype",
+        dtype,
+        "--repeats",
+        str(repeats),
+    ]
     # no compilation cache (importing the package would turn on the user's)
     env = dict(os.environ, JAX_PLATFORMS="cpu", GESTURE_PRIMS_CACHE="off", **(env_extra or {}))
     env.pop("JAX_COMPILATION_CACHE_DIR", None)
-    proc = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=timeout,
-                          cwd=ROOT)
+    proc = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=timeout, cwd=ROOT)
     if proc.returncode != 0:
         raise RuntimeError(f"child {kind} {method} B={b} failed:\n{proc.stderr[-3000:]}")
     line = [ln for ln in proc.stdout.splitlines() if ln.startswith("RESULT ")][-1]
-    return json.loads(line[len("RESULT "):])
+    return json.loads(line[len("RESULT ") :])
 
 
 def paper_run(cache: Path, out: Path) -> dict:
@@ -423,11 +479,26 @@ def paper_run(cache: Path, out: Path) -> dict:
     seconds after the process started at which each step ended, from the command's
     progress lines (`data`, then each variant, `figures`); the first result is the
     first variant's."""
-    cmd = [sys.executable, "-m", "gesture_prims", "run", "configs/paper.toml", "--out",
-           str(out), "--cache-dir", str(cache)]
+    cmd = [
+        sys.executable,
+        "-m",
+        "gesture_prims",
+        "run",
+        "configs/paper.toml",
+        "--out",
+        str(out),
+        "--cache-dir",
+        str(cache),
+    ]
     t0 = time.perf_counter()
-    proc = subprocess.run(cmd, capture_output=True, text=True, cwd=ROOT, timeout=1800,
-                          env=dict(os.environ, JAX_PLATFORMS="cpu"))
+    proc = subprocess.run(
+        cmd,
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+        timeout=1800,
+        env=dict(os.environ, JAX_PLATFORMS="cpu"),
+    )
     wall = time.perf_counter() - t0
     if proc.returncode != 0:
         raise RuntimeError(f"paper run failed:\n{proc.stderr[-3000:]}")
@@ -439,9 +510,12 @@ def paper_run(cache: Path, out: Path) -> dict:
     variants = [name for name in steps if "/" in name]
     if not variants:
         raise RuntimeError(f"paper run printed no progress lines:\n{proc.stdout[-2000:]}")
-    return {"process_wall_s": wall, "steps": steps,
-            "first_result_s": steps[variants[0]]["after_start_s"],
-            "first_variant": variants[0]}
+    return {
+        "process_wall_s": wall,
+        "steps": steps,
+        "first_result_s": steps[variants[0]]["after_start_s"],
+        "first_variant": variants[0],
+    }
 
 
 # --- the benchmark -----------------------------------------------------------------------------
@@ -460,8 +534,7 @@ def check_agreement(mean, beta, n_check: int) -> dict:
             same += int(np.array_equal(np.asarray(res.indices[g]), order))
             rel = np.abs(np.asarray(res.error_curve[g]) - curve) / np.abs(curve)
             worst = max(worst, float(rel.max()))
-        out[method] = {"gestures": n_check, "identical_indices": same,
-                       "max_rel_curve_diff": worst}
+        out[method] = {"gestures": n_check, "identical_indices": same, "max_rel_curve_diff": worst}
     return out
 
 
@@ -490,22 +563,32 @@ def scipy_throughput(mean, beta, subset: dict, grad_starts: dict) -> dict:
     n_starts = next(iter(grad_starts.values())).shape[1]
     total = sum(seconds.values())
     out["gradient"] = {
-        "gestures": b * len(grad_starts), "seconds": total,
-        "per_second": b * len(grad_starts) / total, "starts": n_starts,
+        "gestures": b * len(grad_starts),
+        "seconds": total,
+        "per_second": b * len(grad_starts) / total,
+        "starts": n_starts,
         "note": f"the package's {n_starts} starts (from its local solution, not timed) for "
-                f"the first {b} gestures of each B in {list(grad_starts)}, SLSQP per start "
-                "and k, the best end per k",
-        "seconds_by_b": seconds, "energies": energies, "nit_median": float(np.median(nit)),
-        "nit_max": int(np.max(nit)), "infeasible_ends": infeasible}
+        f"the first {b} gestures of each B in {list(grad_starts)}, SLSQP per start "
+        "and k, the best end per k",
+        "seconds_by_b": seconds,
+        "energies": energies,
+        "nit_median": float(np.median(nit)),
+        "nit_max": int(np.max(nit)),
+        "infeasible_ends": infeasible,
+    }
     local = next(iter(grad_starts.values()))[:, :1]
     t0 = time.perf_counter()
     runs = [sp_gradient(mean[g], beta[g], local[g]) for g in range(b)]
     dt = time.perf_counter() - t0
     out["gradient (1 start)"] = {
-        "gestures": b, "seconds": dt, "per_second": b / dt, "starts": 1,
+        "gestures": b,
+        "seconds": dt,
+        "per_second": b / dt,
+        "starts": 1,
         "note": "from the local solution only, SLSQP per k",
         "energies": np.stack([e for e, _ in runs]).tolist(),
-        "nit_median": float(np.median([n for _, info in runs for n in info["nit"]]))}
+        "nit_median": float(np.median([n for _, info in runs for n in info["nit"]])),
+    }
     return out
 
 
@@ -536,26 +619,44 @@ def main() -> None:
     quick = args.quick
     sizes = [8, 64] if quick else [8, 64, 256, 512, 4096]
     grad_sizes = [8] if quick else [8, 64]
-    subset = {"greedy": 8, "local": 4, "gradient": 2} if quick else {
-        "greedy": 64, "local": 16, "gradient": 8}
+    subset = (
+        {"greedy": 8, "local": 4, "gradient": 2}
+        if quick
+        else {"greedy": 64, "local": 16, "gradient": 8}
+    )
     out_dir = (ROOT / args.out) if not Path(args.out).is_absolute() else Path(args.out)
     out_dir.mkdir(parents=True, exist_ok=True)
     report: dict = {
-        "command": " ".join([Path(sys.executable).name, "experiments/benchmarks/run_benchmarks.py"]
-                            + sys.argv[1:]),
-        "machine": {"cpus": os.cpu_count(), "processor": platform.processor() or
-                    platform.machine(), "python": platform.python_version(),
-                    "jax": jax.__version__, "jaxlib": jaxlib.__version__,
-                    "numpy": np.__version__, "scipy": scipy.__version__,
-                    "devices": [str(d) for d in jax.devices()],
-                    "load_average_start": load()},
-        "problem": {"N": N_SAMPLES, "K": K, "D": N_ANGLES, "repetitions": N_REPS,
-                    "density": "det", "boundary": "natural", "dtype": "float64"},
+        "command": " ".join(
+            [Path(sys.executable).name, "experiments/benchmarks/run_benchmarks.py"] + sys.argv[1:]
+        ),
+        "machine": {
+            "cpus": os.cpu_count(),
+            "processor": platform.processor() or platform.machine(),
+            "python": platform.python_version(),
+            "jax": jax.__version__,
+            "jaxlib": jaxlib.__version__,
+            "numpy": np.__version__,
+            "scipy": scipy.__version__,
+            "devices": [str(d) for d in jax.devices()],
+            "load_average_start": load(),
+        },
+        "problem": {
+            "N": N_SAMPLES,
+            "K": K,
+            "D": N_ANGLES,
+            "repetitions": N_REPS,
+            "density": "det",
+            "boundary": "natural",
+            "dtype": "float64",
+        },
         "quick": quick,
     }
     t_all = time.perf_counter()
-    print(f"gesture-prims benchmarks ({'quick' if quick else 'full'}), {os.cpu_count()} CPUs, "
-          f"jax {jax.__version__}, load {load()}")
+    print(
+        f"gesture-prims benchmarks ({'quick' if quick else 'full'}), {os.cpu_count()} CPUs, "
+        f"jax {jax.__version__}, load {load()}"
+    )
 
     b_max = max(sizes + grad_sizes + list(subset.values()))
     mean_all, beta_all = problem(b_max)
@@ -565,9 +666,14 @@ def main() -> None:
     agree = check_agreement(mean_all, beta_all, n_check)
     report["agreement"] = agree
     ok = all(v["identical_indices"] == v["gestures"] for v in agree.values())
-    print(f"agreement with SciPy on {n_check} gestures: "
-          + ", ".join(f"{m} {v['identical_indices']}/{v['gestures']} identical, curves within "
-                      f"{v['max_rel_curve_diff']:.1e}" for m, v in agree.items()))
+    print(
+        f"agreement with SciPy on {n_check} gestures: "
+        + ", ".join(
+            f"{m} {v['identical_indices']}/{v['gestures']} identical, curves within "
+            f"{v['max_rel_curve_diff']:.1e}"
+            for m, v in agree.items()
+        )
+    )
     if not ok:
         (out_dir / "benchmarks.json").write_text(json.dumps(report, indent=1))
         sys.exit("package and SciPy disagree: no timings")
@@ -576,18 +682,25 @@ def main() -> None:
     n_sub = subset["gradient"]
     grad_starts = {b: package_starts(mean_all[:b], beta_all[:b], N_STARTS) for b in grad_sizes}
     print("timing the SciPy loop ...", flush=True)
-    sp = scipy_throughput(mean_all, beta_all, subset,
-                          {b: starts[:n_sub] for b, starts in grad_starts.items()})
+    sp = scipy_throughput(
+        mean_all, beta_all, subset, {b: starts[:n_sub] for b, starts in grad_starts.items()}
+    )
     report["scipy"] = sp
     for m, v in sp.items():
-        print(f"  SciPy {m:18s}: {v['gestures']} gestures in {v['seconds']:.2f} s = "
-              f"{fmt_rate(v['per_second'])} gestures/s"
-              + (f" ({v['starts']} start{'s' * (v['starts'] > 1)}, SLSQP iterations median "
-                 f"{v['nit_median']:.0f})"
-                 if "starts" in v else ""))
+        print(
+            f"  SciPy {m:18s}: {v['gestures']} gestures in {v['seconds']:.2f} s = "
+            f"{fmt_rate(v['per_second'])} gestures/s"
+            + (
+                f" ({v['starts']} start{'s' * (v['starts'] > 1)}, SLSQP iterations median "
+                f"{v['nit_median']:.0f})"
+                if "starts" in v
+                else ""
+            )
+        )
     if sp["gradient"]["infeasible_ends"]:
-        print(f"  ({sp['gradient']['infeasible_ends']} SLSQP ends outside the constraints "
-              "left out)")
+        print(
+            f"  ({sp['gradient']['infeasible_ends']} SLSQP ends outside the constraints left out)"
+        )
 
     # 3. the package, in this process, after compilation
     rows = []
@@ -599,67 +712,112 @@ def main() -> None:
                     mean, beta = problem(b, dtype)
                 repeats = 5 if b <= 512 else 3
                 res, first, med, mn = time_package(mean, beta, method, repeats)
-                row = {"method": method, "b": b, "dtype": np.dtype(dtype).name,
-                       "first_call_s": first, "median_s": med, "min_s": mn,
-                       "per_second": b / med, "ratio_vs_scipy": (b / med) / sp[method][
-                           "per_second"]}
+                row = {
+                    "method": method,
+                    "b": b,
+                    "dtype": np.dtype(dtype).name,
+                    "first_call_s": first,
+                    "median_s": med,
+                    "min_s": mn,
+                    "per_second": b / med,
+                    "ratio_vs_scipy": (b / med) / sp[method]["per_second"],
+                }
                 if dtype == np.float32:
-                    ref = next(r for r in rows if r["method"] == method and r["b"] == b
-                               and r["dtype"] == "float64")
-                    row["indices_equal_float64"] = float(np.mean(np.all(
-                        np.asarray(res.indices) == np.asarray(ref.pop("_indices")), axis=1)))
+                    ref = next(
+                        r
+                        for r in rows
+                        if r["method"] == method and r["b"] == b and r["dtype"] == "float64"
+                    )
+                    row["indices_equal_float64"] = float(
+                        np.mean(
+                            np.all(
+                                np.asarray(res.indices) == np.asarray(ref.pop("_indices")), axis=1
+                            )
+                        )
+                    )
                     row["ratio_vs_float64"] = row["per_second"] / ref["per_second"]
                 else:
                     row["_indices"] = np.asarray(res.indices)
                 rows.append(row)
-                print(f"  {method:8s} B={b:5d} {row['dtype']}: median {med:.4f} s = "
-                      f"{fmt_rate(row['per_second'])} gestures/s = "
-                      f"{row['ratio_vs_scipy']:.1f}x SciPy"
-                      + (f", {row['ratio_vs_float64']:.2f}x float64, indices as float64 in "
-                         f"{100 * row['indices_equal_float64']:.1f}% of gestures"
-                         if dtype == np.float32 else ""), flush=True)
+                print(
+                    f"  {method:8s} B={b:5d} {row['dtype']}: median {med:.4f} s = "
+                    f"{fmt_rate(row['per_second'])} gestures/s = "
+                    f"{row['ratio_vs_scipy']:.1f}x SciPy"
+                    + (
+                        f", {row['ratio_vs_float64']:.2f}x float64, indices as float64 in "
+                        f"{100 * row['indices_equal_float64']:.1f}% of gestures"
+                        if dtype == np.float32
+                        else ""
+                    ),
+                    flush=True,
+                )
     for r in rows:
         r.pop("_indices", None)
     # the gradient: each configuration from the starts SciPy ran from
     for label, options in gradient_configs():
         for b in grad_sizes:
-            rows.append(gradient_row(label, options, mean_all[:b], beta_all[:b],
-                                     grad_starts[b][:, : options.n_starts], sp, n_sub))
+            rows.append(
+                gradient_row(
+                    label,
+                    options,
+                    mean_all[:b],
+                    beta_all[:b],
+                    grad_starts[b][:, : options.n_starts],
+                    sp,
+                    n_sub,
+                )
+            )
             r = rows[-1]
-            print(f"  gradient {label:14s} B={b:3d}: median {r['median_s']:.3f} s = "
-                  f"{fmt_rate(r['per_second'])} gestures/s = {r['ratio_vs_scipy']:.2f}x SciPy "
-                  f"({options.n_starts} start{'s' * (options.n_starts > 1)})\n"
-                  f"      E package / E SciPy over {r['e_cases']} (gesture, k): median "
-                  f"{r['e_ratio_median']:.4f}, min {r['e_ratio_min']:.4f}, max "
-                  f"{r['e_ratio_max']:.4f}; package <= SciPy in "
-                  f"{100 * r['frac_e_le_scipy']:.1f}% (to 1e-4: "
-                  f"{100 * r['frac_e_le_scipy_1e4']:.1f}%)\n"
-                  f"      steps over {r['problems']} (gesture, start, k): median "
-                  f"{r['steps_median']:.0f}, mean {r['steps_mean']:.1f}, p95 "
-                  f"{r['steps_p95']:.0f}, at max_steps {100 * r['frac_max_steps']:.1f}%, cut by "
-                  f"the race {100 * r['frac_cut_by_race']:.1f}%", flush=True)
+            print(
+                f"  gradient {label:14s} B={b:3d}: median {r['median_s']:.3f} s = "
+                f"{fmt_rate(r['per_second'])} gestures/s = {r['ratio_vs_scipy']:.2f}x SciPy "
+                f"({options.n_starts} start{'s' * (options.n_starts > 1)})\n"
+                f"      E package / E SciPy over {r['e_cases']} (gesture, k): median "
+                f"{r['e_ratio_median']:.4f}, min {r['e_ratio_min']:.4f}, max "
+                f"{r['e_ratio_max']:.4f}; package <= SciPy in "
+                f"{100 * r['frac_e_le_scipy']:.1f}% (to 1e-4: "
+                f"{100 * r['frac_e_le_scipy_1e4']:.1f}%)\n"
+                f"      steps over {r['problems']} (gesture, start, k): median "
+                f"{r['steps_median']:.0f}, mean {r['steps_mean']:.1f}, p95 "
+                f"{r['steps_p95']:.0f}, at max_steps {100 * r['frac_max_steps']:.1f}%, cut by "
+                f"the race {100 * r['frac_cut_by_race']:.1f}%",
+                flush=True,
+            )
     worst_check = max(r["e_check_max_rel"] for r in rows if r["method"] == "gradient")
     worst_refine = max(r["refine_vs_find_max_rel"] for r in rows if r["method"] == "gradient")
-    print(f"  (SciPy's E at the package's times within {worst_check:.1e} of the package's E; "
-          f"refine_times' best E within {worst_refine:.1e} of find_primitives')")
+    print(
+        f"  (SciPy's E at the package's times within {worst_check:.1e} of the package's E; "
+        f"refine_times' best E within {worst_refine:.1e} of find_primitives')"
+    )
     report["package"] = rows
 
     # 4. both cores: the gesture axis over 2 host devices
     print("sharded over 2 host devices (fresh processes) ...", flush=True)
     sharded = []
-    for method, b in ((("greedy", 64), ("local", 64)) if quick else
-                      (("greedy", 4096), ("local", 256), ("local", 4096))):
-        r = run_child("sharded", b, method, repeats=3 if b <= 512 else 2, env_extra={
-            "XLA_FLAGS": "--xla_force_host_platform_device_count=2"})
-        one = next(x for x in rows if x["method"] == method and x["b"] == b
-                   and x["dtype"] == "float64")
+    for method, b in (
+        (("greedy", 64), ("local", 64))
+        if quick
+        else (("greedy", 4096), ("local", 256), ("local", 4096))
+    ):
+        r = run_child(
+            "sharded",
+            b,
+            method,
+            repeats=3 if b <= 512 else 2,
+            env_extra={"XLA_FLAGS": "--xla_force_host_platform_device_count=2"},
+        )
+        one = next(
+            x for x in rows if x["method"] == method and x["b"] == b and x["dtype"] == "float64"
+        )
         r["per_second"] = b / r["median_s"]
         r["speedup_vs_one_device"] = r["per_second"] / one["per_second"]
         r["ratio_vs_scipy"] = r["per_second"] / sp[method]["per_second"]
         sharded.append(r)
-        print(f"  {method} B={b}: {fmt_rate(r['per_second'])} gestures/s on {r['devices']} "
-              f"devices = {r['speedup_vs_one_device']:.2f}x one device = "
-              f"{r['ratio_vs_scipy']:.0f}x SciPy")
+        print(
+            f"  {method} B={b}: {fmt_rate(r['per_second'])} gestures/s on {r['devices']} "
+            f"devices = {r['speedup_vs_one_device']:.2f}x one device = "
+            f"{r['ratio_vs_scipy']:.0f}x SciPy"
+        )
     report["sharded"] = sharded
 
     # 5. time to first result: cold and warm compilation cache, fresh processes
@@ -667,7 +825,8 @@ def main() -> None:
     print("time to first result, cold and warm cache (fresh processes) ...", flush=True)
     warm_start = _warm_start_module()
     report["first_result"] = warm_start.measure(
-        ("readme", "greedy", "local") if quick else warm_start.RUNS)
+        ("readme", "greedy", "local") if quick else warm_start.RUNS
+    )
     cache_root = Path(tempfile.mkdtemp(prefix="gp-bench-cache-"))
     try:
         if not quick:
@@ -679,12 +838,16 @@ def main() -> None:
                 except (RuntimeError, subprocess.TimeoutExpired) as err:
                     # recorded (and the exit status 1) instead of losing the other figures
                     runs[label] = {"error": str(err)}
-                    print(f"  gesture-prims run configs/paper.toml ({label} cache) FAILED: "
-                          f"{str(err).strip().splitlines()[-1]}")
+                    print(
+                        f"  gesture-prims run configs/paper.toml ({label} cache) FAILED: "
+                        f"{str(err).strip().splitlines()[-1]}"
+                    )
                     break
-                print(f"  gesture-prims run configs/paper.toml ({label} cache): first result "
-                      f"after {runs[label]['first_result_s']:.1f} s, whole run "
-                      f"{runs[label]['process_wall_s']:.1f} s")
+                print(
+                    f"  gesture-prims run configs/paper.toml ({label} cache): first result "
+                    f"after {runs[label]['first_result_s']:.1f} s, whole run "
+                    f"{runs[label]['process_wall_s']:.1f} s"
+                )
             report["paper_run"] = runs
     finally:
         shutil.rmtree(cache_root, ignore_errors=True)
@@ -692,22 +855,35 @@ def main() -> None:
     # 6. peak memory, one fresh process per configuration
     print("peak memory (fresh processes) ...", flush=True)
     memory = []
-    for method, b in ((("greedy", 64), ("local", 64), ("gradient", 8)) if quick else
-                      (("greedy", 4096), ("local", 4096), ("gradient", 64))):
+    for method, b in (
+        (("greedy", 64), ("local", 64), ("gradient", 8))
+        if quick
+        else (("greedy", 4096), ("local", 4096), ("gradient", 64))
+    ):
         r = run_child("memory", b, method)
-        memory.append({"method": method, "b": b, "peak_rss_bytes": r["peak_rss_bytes"],
-                       "rss_after_setup_bytes": r["rss_setup_bytes"],
-                       **({"options": r["options"]} if "options" in r else {})})
-        print(f"  {method} B={b}: peak {r['peak_rss_bytes'] / 2**20:.0f} MiB (after imports "
-              f"and data {r['rss_setup_bytes'] / 2**20:.0f} MiB)")
+        memory.append(
+            {
+                "method": method,
+                "b": b,
+                "peak_rss_bytes": r["peak_rss_bytes"],
+                "rss_after_setup_bytes": r["rss_setup_bytes"],
+                **({"options": r["options"]} if "options" in r else {}),
+            }
+        )
+        print(
+            f"  {method} B={b}: peak {r['peak_rss_bytes'] / 2**20:.0f} MiB (after imports "
+            f"and data {r['rss_setup_bytes'] / 2**20:.0f} MiB)"
+        )
     report["memory"] = memory
 
     report["machine"]["load_average_end"] = load()
     report["total_s"] = time.perf_counter() - t_all
     (out_dir / "benchmarks.json").write_text(json.dumps(report, indent=1))
     (out_dir / "benchmarks.md").write_text(markdown(report))
-    print(f"wrote {out_dir / 'benchmarks.json'} and {out_dir / 'benchmarks.md'} "
-          f"({report['total_s'] / 60:.1f} min)")
+    print(
+        f"wrote {out_dir / 'benchmarks.json'} and {out_dir / 'benchmarks.md'} "
+        f"({report['total_s'] / 60:.1f} min)"
+    )
     if any("error" in r for r in report.get("paper_run", {}).values()):
         sys.exit("gesture-prims run configs/paper.toml failed (see benchmarks.json)")
     del gp
@@ -729,8 +905,11 @@ def markdown(rep: dict) -> str:
         "SciPy: a Python loop over gestures with `scipy.interpolate.CubicSpline` "
         "(greedy and local as in the paper, gradient by SLSQP from each of the package's "
         "starts, the best end per k), timed on a subset: "
-        + ", ".join(f"{k} {v['gestures']} gestures, {fmt_rate(v['per_second'])} gestures/s"
-                    for k, v in sp.items()) + ". Its throughput does not depend on B; the "
+        + ", ".join(
+            f"{k} {v['gestures']} gestures, {fmt_rate(v['per_second'])} gestures/s"
+            for k, v in sp.items()
+        )
+        + ". Its throughput does not depend on B; the "
         "ratios below are package throughput over SciPy throughput.",
         "",
     ]
@@ -740,10 +919,13 @@ def markdown(rep: dict) -> str:
         f"most {g['nit_max']}; {g['infeasible_ends']} ends outside the constraints left out. "
         "One start: the local solution only.",
         "",
-        "Agreement before timing: " + ", ".join(
+        "Agreement before timing: "
+        + ", ".join(
             f"{k}: {v['identical_indices']}/{v['gestures']} gestures with identical indices, "
             f"error curves within {v['max_rel_curve_diff']:.1e} relative"
-            for k, v in rep["agreement"].items()) + ".",
+            for k, v in rep["agreement"].items()
+        )
+        + ".",
         "",
         "## Throughput after compilation (one device, float64 and float32)",
         "",
@@ -755,22 +937,31 @@ def markdown(rep: dict) -> str:
             continue
         note = ""
         if "ratio_vs_float64" in r:
-            note = (f"{r['ratio_vs_float64']:.2f}x float64; indices as float64 in "
-                    f"{100 * r['indices_equal_float64']:.1f}% of gestures")
-        lines.append(f"| {r['method']} | {r['b']} | {r['dtype']} | {r['median_s']:.4f} | "
-                     f"{fmt_rate(r['per_second'])} | {r['ratio_vs_scipy']:.1f} | {note} |")
+            note = (
+                f"{r['ratio_vs_float64']:.2f}x float64; indices as float64 in "
+                f"{100 * r['indices_equal_float64']:.1f}% of gestures"
+            )
+        lines.append(
+            f"| {r['method']} | {r['b']} | {r['dtype']} | {r['median_s']:.4f} | "
+            f"{fmt_rate(r['per_second'])} | {r['ratio_vs_scipy']:.1f} | {note} |"
+        )
     grad = [r for r in rep["package"] if r["method"] == "gradient"]
-    lines += ["", "## Gradient placement (float64, the same starts as SciPy)", "",
-              "Both from the same starts (8, or 1: the local solution), the best end per "
-              "(gesture, k). E ratios over the (gesture, k) of the SciPy subset (E pkg <= E "
-              "SciPy: to 1e-9, and to 1e-4 relative, past the solvers' tolerances); solver steps "
-              "from `refine_times` on those starts, over every (gesture, start, k) of the "
-              "batch; race r/s: after r steps only s starts per k go on (0: every start to "
-              "its end).", "",
-              "| solver | starts | race | B | median s | gestures/s | x SciPy | "
-              "E pkg / E SciPy median | min | max | E pkg <= E SciPy | to 1e-4 | steps median | "
-              "mean | p95 | at max_steps | cut by race |",
-              "|---|---:|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
+    lines += [
+        "",
+        "## Gradient placement (float64, the same starts as SciPy)",
+        "",
+        "Both from the same starts (8, or 1: the local solution), the best end per "
+        "(gesture, k). E ratios over the (gesture, k) of the SciPy subset (E pkg <= E "
+        "SciPy: to 1e-9, and to 1e-4 relative, past the solvers' tolerances); solver steps "
+        "from `refine_times` on those starts, over every (gesture, start, k) of the "
+        "batch; race r/s: after r steps only s starts per k go on (0: every start to "
+        "its end).",
+        "",
+        "| solver | starts | race | B | median s | gestures/s | x SciPy | "
+        "E pkg / E SciPy median | min | max | E pkg <= E SciPy | to 1e-4 | steps median | "
+        "mean | p95 | at max_steps | cut by race |",
+        "|---|---:|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
+    ]
     for r in grad:
         race = f"{r['race_steps']}/{r['survivors']}" if r["race_steps"] else "0"
         lines.append(
@@ -780,39 +971,61 @@ def markdown(rep: dict) -> str:
             f"{100 * r['frac_e_le_scipy']:.1f}% | {100 * r['frac_e_le_scipy_1e4']:.1f}% | "
             f"{r['steps_median']:.0f} | "
             f"{r['steps_mean']:.1f} | {r['steps_p95']:.0f} | {100 * r['frac_max_steps']:.1f}% | "
-            f"{100 * r['frac_cut_by_race']:.1f}% |")
+            f"{100 * r['frac_cut_by_race']:.1f}% |"
+        )
     if grad:
-        lines += ["", f"max_steps {grad[0]['max_steps']}. SciPy's E at the package's times is "
-                  f"within {max(r['e_check_max_rel'] for r in grad):.1e} of the package's E "
-                  "(the two compute the same E); `refine_times`' best E within "
-                  f"{max(r['refine_vs_find_max_rel'] for r in grad):.1e} of "
-                  "`find_primitives`'."]
-    lines += ["", "## Both cores: gestures sharded over 2 host devices", "",
-              "| method | B | gestures/s | x one device | x SciPy |", "|---|---:|---:|---:|---:|"]
+        lines += [
+            "",
+            f"max_steps {grad[0]['max_steps']}. SciPy's E at the package's times is "
+            f"within {max(r['e_check_max_rel'] for r in grad):.1e} of the package's E "
+            "(the two compute the same E); `refine_times`' best E within "
+            f"{max(r['refine_vs_find_max_rel'] for r in grad):.1e} of "
+            "`find_primitives`'.",
+        ]
+    lines += [
+        "",
+        "## Both cores: gestures sharded over 2 host devices",
+        "",
+        "| method | B | gestures/s | x one device | x SciPy |",
+        "|---|---:|---:|---:|---:|",
+    ]
     for r in rep["sharded"]:
-        lines.append(f"| {r['method']} | {r['b']} | {fmt_rate(r['per_second'])} | "
-                     f"{r['speedup_vs_one_device']:.2f} | {r['ratio_vs_scipy']:.0f} |")
-    lines += ["", "## Time to first result (fresh process, warm_start.py)", "",
-              _warm_start_module().table(rep["first_result"])]
+        lines.append(
+            f"| {r['method']} | {r['b']} | {fmt_rate(r['per_second'])} | "
+            f"{r['speedup_vs_one_device']:.2f} | {r['ratio_vs_scipy']:.0f} |"
+        )
+    lines += [
+        "",
+        "## Time to first result (fresh process, warm_start.py)",
+        "",
+        _warm_start_module().table(rep["first_result"]),
+    ]
     opts = next((r["options"] for r in rep["memory"] if "options" in r), None)
     if opts:
-        lines += ["", f"Under peak memory `method=\"gradient\"`: `{opts}`."]
+        lines += ["", f'Under peak memory `method="gradient"`: `{opts}`.']
     if "paper_run" in rep:
         lines += ["", "`gesture-prims run configs/paper.toml`, fresh process:", ""]
         for label, r in rep["paper_run"].items():
             if "error" in r:
-                lines.append(f"- {label} cache: FAILED: "
-                             f"`{r['error'].strip().splitlines()[-1]}`")
+                lines.append(f"- {label} cache: FAILED: `{r['error'].strip().splitlines()[-1]}`")
                 continue
-            lines.append(f"- {label} cache: first result ({r['first_variant']}) after "
-                         f"{r['first_result_s']:.1f} s, whole run {r['process_wall_s']:.1f} s; "
-                         "steps: " + ", ".join(f"{k} {v['seconds']:.2f} s"
-                                               for k, v in r["steps"].items()))
-    lines += ["", "## Peak memory (VmHWM of a fresh process)", "",
-              "| method | B | peak MiB | after imports and data MiB |", "|---|---:|---:|---:|"]
+            lines.append(
+                f"- {label} cache: first result ({r['first_variant']}) after "
+                f"{r['first_result_s']:.1f} s, whole run {r['process_wall_s']:.1f} s; "
+                "steps: " + ", ".join(f"{k} {v['seconds']:.2f} s" for k, v in r["steps"].items())
+            )
+    lines += [
+        "",
+        "## Peak memory (VmHWM of a fresh process)",
+        "",
+        "| method | B | peak MiB | after imports and data MiB |",
+        "|---|---:|---:|---:|",
+    ]
     for r in rep["memory"]:
-        lines.append(f"| {r['method']} | {r['b']} | {r['peak_rss_bytes'] / 2**20:.0f} | "
-                     f"{r['rss_after_setup_bytes'] / 2**20:.0f} |")
+        lines.append(
+            f"| {r['method']} | {r['b']} | {r['peak_rss_bytes'] / 2**20:.0f} | "
+            f"{r['rss_after_setup_bytes'] / 2**20:.0f} |"
+        )
     lines += ["", f"Total benchmark time: {rep['total_s'] / 60:.1f} min.", ""]
     return "\n".join(lines)
 

@@ -47,20 +47,24 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[2]
 RUNS = ("readme", "greedy", "local", "gradient", "exhaustive")
 K = {"greedy": 6, "local": 6, "gradient": 6, "exhaustive": 3}
-EVENTS = {"trace": "/jax/core/compile/jaxpr_trace_duration",
-          "lower": "/jax/core/compile/jaxpr_to_mlir_module_duration",
-          "compile": "/jax/core/compile/backend_compile_duration",
-          "read": "/jax/compilation_cache/cache_retrieval_time_sec"}
-COUNTS = {"hits": "/jax/compilation_cache/cache_hits",
-          "misses": "/jax/compilation_cache/cache_misses"}
+EVENTS = {
+    "trace": "/jax/core/compile/jaxpr_trace_duration",
+    "lower": "/jax/core/compile/jaxpr_to_mlir_module_duration",
+    "compile": "/jax/core/compile/backend_compile_duration",
+    "read": "/jax/compilation_cache/cache_retrieval_time_sec",
+}
+COUNTS = {
+    "hits": "/jax/compilation_cache/cache_hits",
+    "misses": "/jax/compilation_cache/cache_misses",
+}
 
 
 def readme_example(readme: Path = ROOT / "README.md") -> str:
     """The first ```python block after the ``## Python`` heading of `readme`."""
     text = readme.read_text()
-    section = text[text.index("\n## Python"):]
+    section = text[text.index("\n## Python") :]
     start = section.index("```python\n") + len("```python\n")
-    return section[start:section.index("\n```", start)] + "\n"
+    return section[start : section.index("\n```", start)] + "\n"
 
 
 def _process_age() -> float:
@@ -112,8 +116,12 @@ def child_main(run: str) -> None:
     import gesture_prims as gp
 
     t_pkg = time.perf_counter()
-    out = {"run": run, "cache": jax.config.jax_compilation_cache_dir,
-           "jax_s": t_jax - t0, "package_s": t_pkg - t_jax}
+    out = {
+        "run": run,
+        "cache": jax.config.jax_compilation_cache_dir,
+        "jax_s": t_jax - t0,
+        "package_s": t_pkg - t_jax,
+    }
     if run == "readme":
         import builtins
 
@@ -132,8 +140,13 @@ def child_main(run: str) -> None:
             exec(compile(readme_example(), "README.md", "exec"), {"__name__": "__main__"})
         finally:
             builtins.print = real_print
-        out.update(first["events"], data_s=None, first_call_s=first["t"] - t_pkg,
-                   whole_s=time.perf_counter() - t0 + age0, alone_s=None)
+        out.update(
+            first["events"],
+            data_s=None,
+            first_call_s=first["t"] - t_pkg,
+            whole_s=time.perf_counter() - t0 + age0,
+            alone_s=None,
+        )
         t_first, first_cpu = first["t"], first["cpu"]
     else:
         # the README example's data
@@ -153,8 +166,11 @@ def child_main(run: str) -> None:
 
         call()
         t_first, first_cpu = time.perf_counter(), _cpu_seconds()
-        out.update({k: sums[k] - before[k] for k in sums}, data_s=t_data - t_pkg,
-                   first_call_s=t_first - t_data)
+        out.update(
+            {k: sums[k] - before[k] for k in sums},
+            data_s=t_data - t_pkg,
+            first_call_s=t_first - t_data,
+        )
         alone = []
         for _ in range(2):
             a = time.perf_counter()
@@ -172,16 +188,25 @@ def child_main(run: str) -> None:
 
 def run_child(run: str, cache: Path, timeout: float = 1800) -> dict:
     """`run` in a fresh process with the compilation cache in `cache` (only there)."""
-    env = {k: v for k, v in os.environ.items()
-           if k not in ("JAX_COMPILATION_CACHE_DIR", "JAX_ENABLE_COMPILATION_CACHE")}
+    env = {
+        k: v
+        for k, v in os.environ.items()
+        if k not in ("JAX_COMPILATION_CACHE_DIR", "JAX_ENABLE_COMPILATION_CACHE")
+    }
     env["GESTURE_PRIMS_CACHE"] = str(cache)
     env.setdefault("JAX_PLATFORMS", "cpu")
-    proc = subprocess.run([sys.executable, __file__, "--child", run], capture_output=True,
-                          text=True, env=env, cwd=ROOT, timeout=timeout)
+    proc = subprocess.run(
+        [sys.executable, __file__, "--child", run],
+        capture_output=True,
+        text=True,
+        env=env,
+        cwd=ROOT,
+        timeout=timeout,
+    )
     lines = [ln for ln in proc.stdout.splitlines() if ln.startswith("RESULT ")]
     if proc.returncode != 0 or not lines:
         raise RuntimeError(f"warm_start child {run} failed:\n{proc.stderr[-3000:]}")
-    out = json.loads(lines[-1][len("RESULT "):])
+    out = json.loads(lines[-1][len("RESULT ") :])
     if out["cache"] != str(cache.resolve()):
         raise RuntimeError(f"child {run} used the cache {out['cache']}, not {cache}")
     return out
@@ -202,10 +227,13 @@ def measure(runs=RUNS, log=print) -> list[dict]:
                 r["entries"] = len(entries)
                 r["cache_bytes"] = sum(p.stat().st_size for p in entries)
                 rows.append(r)
-                log(f"  {run:10s} {label}: first result {r['first_s']:.2f} s after the "
+                log(
+                    f"  {run:10s} {label}: first result {r['first_s']:.2f} s after the "
                     f"process started (import {r['jax_s'] + r['package_s']:.2f} s, "
                     f"trace {r['trace']:.2f} s, lower {r['lower']:.2f} s, compile/read "
-                    f"{r['compile']:.2f} s)", flush=True)
+                    f"{r['compile']:.2f} s)",
+                    flush=True,
+                )
     finally:
         shutil.rmtree(root, ignore_errors=True)
     return rows
@@ -213,26 +241,33 @@ def measure(runs=RUNS, log=print) -> list[dict]:
 
 def table(rows: list[dict]) -> str:
     """The rows of `measure` as a markdown table."""
+
     def f(x, digits=2):
         return "" if x is None else f"{x:.{digits}f}"
 
-    lines = ["| run | cache | jax | package | data | trace | lower | compile/read | read "
-             "| run+ | alone | first | CPU | hits | misses |",
-             "|---|---|" + "---:|" * 13]
+    lines = [
+        "| run | cache | jax | package | data | trace | lower | compile/read | read "
+        "| run+ | alone | first | CPU | hits | misses |",
+        "|---|---|" + "---:|" * 13,
+    ]
     for r in rows:
         lines.append(
             f"| {r['run']} | {r['cache']} | {f(r['jax_s'])} | {f(r['package_s'])} | "
             f"{f(r['data_s'])} | {f(r['trace'])} | {f(r['lower'])} | {f(r['compile'])} | "
             f"{f(r['read'])} | {f(r['run_s'])} | {f(r['alone_s'], 3)} | "
             f"**{f(r['first_s'])}** | {f(r['cpu_s'])} | {r['hits']:.0f} | "
-            f"{r['misses']:.0f} |")
+            f"{r['misses']:.0f} |"
+        )
     return "\n".join(lines)
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--methods", default=",".join(RUNS),
-                    help=f"comma-separated runs among {', '.join(RUNS)} (default all)")
+    ap.add_argument(
+        "--methods",
+        default=",".join(RUNS),
+        help=f"comma-separated runs among {', '.join(RUNS)} (default all)",
+    )
     ap.add_argument("--out", default="runs/benchmarks", help="output folder")
     ap.add_argument("--child", default=None, help=argparse.SUPPRESS)
     args = ap.parse_args()
@@ -250,14 +285,24 @@ def main() -> None:
         rows = measure(runs)
     except (RuntimeError, subprocess.TimeoutExpired) as err:
         sys.exit(str(err))
-    report = {"command": " ".join(["python", "experiments/benchmarks/warm_start.py",
-                                   *sys.argv[1:]]),
-              "cpus": os.cpu_count(), "load_average_start": load,
-              "load_average_end": [round(x, 2) for x in os.getloadavg()], "rows": rows}
-    md = "\n".join(["# Time to the first result from Python (fresh process)", "",
-                    f"{os.cpu_count()} CPUs, load average {load} at the start, "
-                    f"{report['load_average_end']} at the end; seconds.", "", table(rows),
-                    ""])
+    report = {
+        "command": " ".join(["python", "experiments/benchmarks/warm_start.py", *sys.argv[1:]]),
+        "cpus": os.cpu_count(),
+        "load_average_start": load,
+        "load_average_end": [round(x, 2) for x in os.getloadavg()],
+        "rows": rows,
+    }
+    md = "\n".join(
+        [
+            "# Time to the first result from Python (fresh process)",
+            "",
+            f"{os.cpu_count()} CPUs, load average {load} at the start, "
+            f"{report['load_average_end']} at the end; seconds.",
+            "",
+            table(rows),
+            "",
+        ]
+    )
     out_dir.mkdir(parents=True, exist_ok=True)
     (out_dir / "warm_start.json").write_text(json.dumps(report, indent=1))
     (out_dir / "warm_start.md").write_text(md)

@@ -55,8 +55,10 @@ def _hemisphere(text: str | None):
     except ValueError:
         vector = []
     if len(vector) != 3:
-        raise InputError(f"--hemisphere: expected X,Y,Z (e.g. 1,0,0 forward, 0,0,1 lower, "
-                         f"0,0,0 tracking), got {text!r}")
+        raise InputError(
+            f"--hemisphere: expected X,Y,Z (e.g. 1,0,0 forward, 0,0,1 lower, "
+            f"0,0,0 tracking), got {text!r}"
+        )
     return vector
 
 
@@ -64,8 +66,9 @@ def _silence(text: str) -> tuple[float, float]:
     try:
         start, length = (float(x) for x in text.split(":"))
     except ValueError:
-        raise InputError(f"--silence-at: expected T:S (start and length in seconds, e.g. "
-                         f"2:3), got {text!r}") from None
+        raise InputError(
+            f"--silence-at: expected T:S (start and length in seconds, e.g. 2:3), got {text!r}"
+        ) from None
     if not (start >= 0 and length > 0):
         raise InputError(f"--silence-at: expected T >= 0 and S > 0, got {text!r}")
     return start, length
@@ -85,8 +88,10 @@ class _ProgressLine:
                 parts.append(f"{s}:--")
             else:
                 parts.append(f"{s}:{'ok' if st == ' ' else st}")
-        line = (f"recording {p.elapsed:7.1f} s  {p.rate:6.1f} records/s  {p.n_records} records"
-                f"  {p.n_bytes} bytes  stations {' '.join(parts)}")
+        line = (
+            f"recording {p.elapsed:7.1f} s  {p.rate:6.1f} records/s  {p.n_records} records"
+            f"  {p.n_bytes} bytes  stations {' '.join(parts)}"
+        )
         if p.watchdog_fires:
             line += f"  watchdog {p.watchdog_fires}"
         self.stream.write("\r" + line.ljust(100))
@@ -107,11 +112,18 @@ def cmd_record(args: argparse.Namespace) -> int:
     _positive(args.duration, "--duration")
     _positive(args.baud, "--baud")
     fmt = "binary" if args.binary else "ascii"
-    recorder = Recorder(args.out, args.port, baud=args.baud, stations=_stations(args.stations),
-                        format=fmt, units="inches" if args.inches else "cm",
-                        items=check_items(parse_int_list(args.items, "--items"), fmt),
-                        hemisphere=_hemisphere(args.hemisphere),
-                        watchdog=args.watchdog, give_up=args.give_up)
+    recorder = Recorder(
+        args.out,
+        args.port,
+        baud=args.baud,
+        stations=_stations(args.stations),
+        format=fmt,
+        units="inches" if args.inches else "cm",
+        items=check_items(parse_int_list(args.items, "--items"), fmt),
+        hemisphere=_hemisphere(args.hemisphere),
+        watchdog=args.watchdog,
+        give_up=args.give_up,
+    )
     stop = threading.Event()
     line = _ProgressLine()
     try:
@@ -123,12 +135,18 @@ def cmd_record(args: argparse.Namespace) -> int:
         return EXIT_DEVICE_LOST
     line.end()
     if summary.stop_reason == "device_lost":
-        print(f"gesture-prims record: device lost after {summary.elapsed:.1f} s "
-              f"({summary.error}); kept {summary.n_bytes} bytes, {summary.n_records} records "
-              f"in {summary.path}", file=sys.stderr)
+        print(
+            f"gesture-prims record: device lost after {summary.elapsed:.1f} s "
+            f"({summary.error}); kept {summary.n_bytes} bytes, {summary.n_records} records "
+            f"in {summary.path}",
+            file=sys.stderr,
+        )
         return EXIT_DEVICE_LOST
-    print(f"recorded {summary.n_records} records ({summary.n_bytes} bytes) in "
-          f"{summary.elapsed:.1f} s", file=sys.stderr)
+    print(
+        f"recorded {summary.n_records} records ({summary.n_bytes} bytes) in "
+        f"{summary.elapsed:.1f} s",
+        file=sys.stderr,
+    )
     print(summary.path, flush=True)
     return 0
 
@@ -158,9 +176,13 @@ def cmd_emulate(args: argparse.Namespace) -> int:
         emulator.start()
         try:
             print(emulator.port, flush=True)
-            print(f"FASTRAK emulator on {emulator.port}: stations "
-                  f"{','.join(map(str, emulator.plugged))}, {args.rate:g} Hz, time scale "
-                  f"{args.time_scale:g}; Ctrl-C to stop", file=sys.stderr, flush=True)
+            print(
+                f"FASTRAK emulator on {emulator.port}: stations "
+                f"{','.join(map(str, emulator.plugged))}, {args.rate:g} Hz, time scale "
+                f"{args.time_scale:g}; Ctrl-C to stop",
+                file=sys.stderr,
+                flush=True,
+            )
             while not stop.wait(0.1):
                 if not emulator.running:
                     break
@@ -170,8 +192,7 @@ def cmd_emulate(args: argparse.Namespace) -> int:
         print(f"gesture-prims emulate: error: {emulator.error}", file=sys.stderr)
         return 1
     if emulator.vanished:
-        print("gesture-prims emulate: the device vanished as asked (--vanish-at)",
-              file=sys.stderr)
+        print("gesture-prims emulate: the device vanished as asked (--vanish-at)", file=sys.stderr)
     return 0
 
 
@@ -189,19 +210,35 @@ def add_commands(subparsers) -> None:
     p.add_argument("--stations", default="1,2,3,4", help="stations to record (default 1,2,3,4)")
     p.add_argument("--binary", action="store_true", help="binary records (default ASCII)")
     p.add_argument("--inches", action="store_true", help="positions in inches (default cm)")
-    p.add_argument("--items", default=",".join(map(str, DEFAULT_ITEMS)),
-                   help="output list of every station (default 2,11,1: position, "
-                   "quaternion, CR LF; e.g. 2,4,1 for Euler angles)")
-    p.add_argument("--hemisphere", default=None, metavar="X,Y,Z",
-                   help="hemisphere of operation sent to every station (default: the "
-                   "unit's own; 0,0,0 turns hemisphere tracking on)")
-    p.add_argument("--duration", type=float, default=None,
-                   help="seconds to record (default: until Ctrl-C)")
+    p.add_argument(
+        "--items",
+        default=",".join(map(str, DEFAULT_ITEMS)),
+        help="output list of every station (default 2,11,1: position, "
+        "quaternion, CR LF; e.g. 2,4,1 for Euler angles)",
+    )
+    p.add_argument(
+        "--hemisphere",
+        default=None,
+        metavar="X,Y,Z",
+        help="hemisphere of operation sent to every station (default: the "
+        "unit's own; 0,0,0 turns hemisphere tracking on)",
+    )
+    p.add_argument(
+        "--duration", type=float, default=None, help="seconds to record (default: until Ctrl-C)"
+    )
     p.add_argument("--out", required=True, help="recording folder (new or empty)")
-    p.add_argument("--watchdog", type=float, default=2.0,
-                   help="seconds of silence before the watchdog recovery (default 2)")
-    p.add_argument("--give-up", type=float, default=5.0,
-                   help="seconds of silence before the device counts as lost (default 5)")
+    p.add_argument(
+        "--watchdog",
+        type=float,
+        default=2.0,
+        help="seconds of silence before the watchdog recovery (default 2)",
+    )
+    p.add_argument(
+        "--give-up",
+        type=float,
+        default=5.0,
+        help="seconds of silence before the device counts as lost (default 5)",
+    )
     p.set_defaults(func=cmd_record)
 
     p = subparsers.add_parser(
@@ -214,19 +251,52 @@ def add_commands(subparsers) -> None:
     p.add_argument("--rate", type=float, default=30.0, help="frames per second (default 30)")
     p.add_argument("--stations", default="1,2,3,4", help="receivers plugged in (default 1,2,3,4)")
     p.add_argument("--baud", type=int, default=115200, help="nominal baud rate (default 115200)")
-    p.add_argument("--time-scale", type=float, default=1.0,
-                   help="stream seconds per wall second (default 1: real time)")
+    p.add_argument(
+        "--time-scale",
+        type=float,
+        default=1.0,
+        help="stream seconds per wall second (default 1: real time)",
+    )
     p.add_argument("--seed", type=int, default=0, help="seed of the faults (default 0)")
-    p.add_argument("--garbage-every", type=int, default=0, metavar="N",
-                   help="random bytes after every N-th record")
-    p.add_argument("--truncate-every", type=int, default=0, metavar="N",
-                   help="cut every N-th record short (N >= 2)")
-    p.add_argument("--silence-at", action="append", default=[], metavar="T:S",
-                   help="send nothing for S seconds from stream time T (repeatable)")
-    p.add_argument("--vanish-at", type=float, default=None, metavar="T",
-                   help="vanish at stream time T (see --vanish-mode)")
-    p.add_argument("--vanish-mode", choices=["close", "mute"], default="close",
-                   help="close the pty (default) or keep it open and stop answering")
-    p.add_argument("--duration", type=float, default=None, metavar="T",
-                   help="stop sending frames at stream time T (the port stays open)")
+    p.add_argument(
+        "--garbage-every",
+        type=int,
+        default=0,
+        metavar="N",
+        help="random bytes after every N-th record",
+    )
+    p.add_argument(
+        "--truncate-every",
+        type=int,
+        default=0,
+        metavar="N",
+        help="cut every N-th record short (N >= 2)",
+    )
+    p.add_argument(
+        "--silence-at",
+        action="append",
+        default=[],
+        metavar="T:S",
+        help="send nothing for S seconds from stream time T (repeatable)",
+    )
+    p.add_argument(
+        "--vanish-at",
+        type=float,
+        default=None,
+        metavar="T",
+        help="vanish at stream time T (see --vanish-mode)",
+    )
+    p.add_argument(
+        "--vanish-mode",
+        choices=["close", "mute"],
+        default="close",
+        help="close the pty (default) or keep it open and stop answering",
+    )
+    p.add_argument(
+        "--duration",
+        type=float,
+        default=None,
+        metavar="T",
+        help="stop sending frames at stream time T (the port stays open)",
+    )
     p.set_defaults(func=cmd_emulate)

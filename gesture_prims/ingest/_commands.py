@@ -175,8 +175,16 @@ def _table() -> dict[int, Item]:
 
 #: Every output-list item the package speaks, by item number.
 ITEMS: dict[int, Item] = _table()
-QUANTITIES = ("position", "relative", "angles", "xdircos", "ydircos", "zdircos",
-              "quaternion", "stylus")
+QUANTITIES = (
+    "position",
+    "relative",
+    "angles",
+    "xdircos",
+    "ydircos",
+    "zdircos",
+    "quaternion",
+    "stylus",
+)
 
 ITEM_SPACE, ITEM_CRLF, ITEM_POSITION, ITEM_ANGLES, ITEM_QUATERNION = 0, 1, 2, 4, 11
 SUPPORTED_ITEMS = tuple(ITEMS)
@@ -234,8 +242,7 @@ def list_error(items, format: str | None = None) -> str | None:
         return f"expected at most {MAX_ITEMS} items, got {len(out)}"
     bad = [i for i in out if i not in ITEMS]
     if bad:
-        return (f"unsupported output-list item(s) {bad}; expected items from "
-                f"{list(SUPPORTED_ITEMS)}")
+        return f"unsupported output-list item(s) {bad}; expected items from {list(SUPPORTED_ITEMS)}"
     formats = (format,) if format is not None else FORMATS
     size = min(sum(ITEMS[i].size(f) for i in out) for f in formats)
     if size > MAX_RECORD_DATA:
@@ -260,8 +267,7 @@ def check_station_items(items, stations, format: str | None = None) -> dict[int,
         try:
             table = {int(s): v for s, v in items.items()}
         except (TypeError, ValueError):
-            raise InputError(f"items: expected station numbers as keys, got {items!r}") \
-                from None
+            raise InputError(f"items: expected station numbers as keys, got {items!r}") from None
         missing = [s for s in stations if s not in table]
         if missing:
             raise InputError(f"items: no output list for station(s) {missing}")
@@ -289,10 +295,13 @@ def check_stations(stations) -> tuple[int, ...]:
         )
     if len(out) < len(numbers):
         twice = [s for s in out if numbers.count(s) > 1]
-        which = f"station {twice[0]}" if len(twice) == 1 else \
-            f"stations {', '.join(map(str, twice))}"
-        raise InputError(f"stations: expected distinct station numbers in 1..4, got "
-                         f"{stations!r} ({which} more than once)")
+        which = (
+            f"station {twice[0]}" if len(twice) == 1 else f"stations {', '.join(map(str, twice))}"
+        )
+        raise InputError(
+            f"stations: expected distinct station numbers in 1..4, got "
+            f"{stations!r} ({which} more than once)"
+        )
     return out
 
 
@@ -301,8 +310,9 @@ def parse_int_list(text: str, name: str) -> list[int]:
     try:
         return [int(part) for part in text.split(",") if part.strip()]
     except ValueError:
-        raise InputError(f"{name}: expected comma-separated integers like 1,2,3,4, got {text!r}") \
-            from None
+        raise InputError(
+            f"{name}: expected comma-separated integers like 1,2,3,4, got {text!r}"
+        ) from None
 
 
 def output_list_command(station: int, items) -> bytes:

@@ -100,8 +100,9 @@ class Fastrak:
         for name, value in (("timeout", timeout), ("watchdog", watchdog), ("give_up", give_up)):
             check_number(name, value, lo=0.0, lo_open=True)
         if give_up <= watchdog:
-            raise InputError(f"give_up: expected more seconds than watchdog ({watchdog}), "
-                             f"got {give_up}")
+            raise InputError(
+                f"give_up: expected more seconds than watchdog ({watchdog}), got {give_up}"
+            )
         self.port = port
         self.baud = baud
         self.stations = check_stations(stations)
@@ -115,8 +116,9 @@ class Fastrak:
             except (TypeError, ValueError):
                 vector = ()
             if len(vector) != 3 or not all(math.isfinite(v) for v in vector):
-                raise InputError(f"hemisphere: expected three numbers (x, y, z), got "
-                                 f"{hemisphere!r}")
+                raise InputError(
+                    f"hemisphere: expected three numbers (x, y, z), got {hemisphere!r}"
+                )
             self.hemisphere = vector
         self.timeout = float(timeout)
         self.watchdog = float(watchdog)
@@ -134,8 +136,9 @@ class Fastrak:
     def open(self) -> Fastrak:
         """Open the port (8N1, no flow control); `InputError` if it cannot be opened."""
         try:
-            self._serial = serial.Serial(self.port, baudrate=self.baud, timeout=self.timeout,
-                                         write_timeout=2.0)
+            self._serial = serial.Serial(
+                self.port, baudrate=self.baud, timeout=self.timeout, write_timeout=2.0
+            )
         except (serial.SerialException, OSError, ValueError) as err:
             raise InputError(f"port: cannot open {self.port!r} ({err})") from None
         return self
@@ -186,8 +189,9 @@ class Fastrak:
         except (serial.SerialException, OSError) as err:
             raise DeviceLost(f"read failed ({err})") from None
 
-    def _expect(self, command: bytes, pattern: re.Pattern, what: str,
-                timeout: float = 1.0) -> re.Match:
+    def _expect(
+        self, command: bytes, pattern: re.Pattern, what: str, timeout: float = 1.0
+    ) -> re.Match:
         self.write(command)
         got = bytearray()
         deadline = time.monotonic() + timeout
@@ -196,8 +200,9 @@ class Fastrak:
             m = pattern.search(got)
             if m:
                 return m
-        raise DeviceLost(f"no answer to {what} within {timeout:g} s "
-                         f"(is the baud rate {self.baud} right?)")
+        raise DeviceLost(
+            f"no answer to {what} within {timeout:g} s (is the baud rate {self.baud} right?)"
+        )
 
     def _drain(self, quiet: float = 0.1, limit: float = 2.0) -> int:
         """Read and drop input until `quiet` seconds pass without a byte."""
@@ -243,8 +248,10 @@ class Fastrak:
         states = m.group(1).decode()
         missing = [s for s in self.stations if states[s - 1] != "1"]
         if missing:
-            raise InputError(f"stations: station(s) {missing} are not available on the unit "
-                             f"(station states {states}); plug the receivers in or drop them")
+            raise InputError(
+                f"stations: station(s) {missing} are not available on the unit "
+                f"(station states {states}); plug the receivers in or drop them"
+            )
         for s in self.stations:
             self._check_output_list(s)
         m = self._expect(STATUS, _STATUS_RECORD, "the status request 'S'")
@@ -258,14 +265,17 @@ class Fastrak:
         holds another list than the one sent (it answered the ``O`` command with an
         error: it does not speak one of the items)."""
         pattern = re.compile(rb"2" + str(station).encode() + rb"O([ 0-9]*)\r\n")
-        m = self._expect(output_list_command(station, None), pattern,
-                         f"the output-list query 'O{station}'")
+        m = self._expect(
+            output_list_command(station, None), pattern, f"the output-list query 'O{station}'"
+        )
         text = m.group(1).decode()
         got = tuple(int(text[k : k + 2]) for k in range(0, len(text) - 1, 2))
         if got != self.items[station]:
-            raise InputError(f"items: the unit did not accept output list "
-                             f"{list(self.items[station])} for station {station} (it holds "
-                             f"{list(got)}); choose items it supports")
+            raise InputError(
+                f"items: the unit did not accept output list "
+                f"{list(self.items[station])} for station {station} (it holds "
+                f"{list(got)}); choose items it supports"
+            )
 
     # -- streaming ----------------------------------------------------------------------
 
@@ -291,8 +301,10 @@ class Fastrak:
         if self.streaming:
             silent = now - self._last_data
             if silent >= self.give_up:
-                raise DeviceLost(f"no data for {silent:.1f} s (watchdog re-sent the "
-                                 f"configuration {self.watchdog_fires} times)")
+                raise DeviceLost(
+                    f"no data for {silent:.1f} s (watchdog re-sent the "
+                    f"configuration {self.watchdog_fires} times)"
+                )
             if silent >= self.watchdog and now - self._last_poke >= self.watchdog:
                 self.watchdog_fires += 1
                 kept = self._recover()

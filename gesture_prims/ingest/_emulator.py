@@ -117,16 +117,18 @@ def arm_motion(t: float, period: float = 4.0) -> tuple[np.ndarray, np.ndarray]:
     period = check_number("period", period, lo=0.0, lo_open=True)
     w = 2.0 * np.pi * t / period
     shoulder = _TORSO + _SHOULDER_OFFSET
-    r_upper = attitude_matrix(25.0 * np.sin(w), -40.0 + 25.0 * np.sin(w + 0.7),
-                              30.0 * np.sin(0.5 * w))
+    r_upper = attitude_matrix(
+        25.0 * np.sin(w), -40.0 + 25.0 * np.sin(w + 0.7), 30.0 * np.sin(0.5 * w)
+    )
     flex = 45.0 + 25.0 * np.sin(w + 1.3)
     r_fore = r_upper @ attitude_matrix(0.0, flex, 0.0)
     elbow = shoulder + UPPER_ARM_CM * r_upper[:, 0]
     wrist = elbow + FOREARM_CM * r_fore[:, 0]
     r_wrist = r_fore @ attitude_matrix(0.0, 0.0, 40.0 * np.sin(1.3 * w))
     positions = np.stack([_TORSO, shoulder, elbow, wrist])
-    angles = np.stack([np.zeros(3), attitude_angles(r_upper), attitude_angles(r_fore),
-                       attitude_angles(r_wrist)])
+    angles = np.stack(
+        [np.zeros(3), attitude_angles(r_upper), attitude_angles(r_fore), attitude_angles(r_wrist)]
+    )
     return positions, angles
 
 
@@ -233,8 +235,9 @@ class FastrakEmulator:
             try:
                 start, length = (float(x) for x in spec)
             except (TypeError, ValueError):
-                raise InputError(f"silences: expected (start, seconds) pairs, got {spec!r}") \
-                    from None
+                raise InputError(
+                    f"silences: expected (start, seconds) pairs, got {spec!r}"
+                ) from None
             if not (start >= 0 and length > 0):
                 raise InputError(f"silences: expected start >= 0 and seconds > 0, got {spec!r}")
             self.silences.append((start, length))
@@ -321,8 +324,11 @@ class FastrakEmulator:
 
     def frames_done(self) -> bool:
         """True once `duration` has passed on the stream clock (never without one)."""
-        return self.duration is not None and self._stream0 is not None and \
-            self._next_frame / self.rate >= self.duration
+        return (
+            self.duration is not None
+            and self._stream0 is not None
+            and self._next_frame / self.rate >= self.duration
+        )
 
     def idle(self) -> bool:
         """True once `duration` has passed and every queued byte has been written (or the
@@ -355,8 +361,13 @@ class FastrakEmulator:
         self._garbage_due = False
 
     def _status_record(self) -> bytes:
-        flags = 0x3F0 | (self.format == "binary") | (self.units == "cm") << 1 \
-            | 1 << 2 | self.continuous << 3
+        flags = (
+            0x3F0
+            | (self.format == "binary")
+            | (self.units == "cm") << 1
+            | 1 << 2
+            | self.continuous << 3
+        )
         sensors = sum(1 << (s - 1) for s in self.plugged)
         text = f"21S{flags:03X}    {'F3'}{sensors:X}    4.05{'gesture-prims FASTRAK emulator':<32}"
         return text.encode() + b"\r\n"
@@ -414,8 +425,9 @@ class FastrakEmulator:
         except ValueError:
             self._queue(self._error_record(command))
             return
-        if station not in ALL_STATIONS or any(v is not None and not math.isfinite(v)
-                                              for v in values):
+        if station not in ALL_STATIONS or any(
+            v is not None and not math.isfinite(v) for v in values
+        ):
             self._queue(self._error_record(command))
             return
         handler = getattr(self, "_cmd_" + {b"b": "unboresight"}.get(head, head.decode()))
@@ -443,8 +455,10 @@ class FastrakEmulator:
         if not values:
             self._queue(output_list_record(station, self.items[station]))
             return None
-        if any(v is None or v != int(v) for v in values) \
-                or list_error([int(v) for v in values], self.format) is not None:
+        if (
+            any(v is None or v != int(v) for v in values)
+            or list_error([int(v) for v in values], self.format) is not None
+        ):
             return False
         self.items[station] = tuple(int(v) for v in values)
         return None
@@ -462,8 +476,7 @@ class FastrakEmulator:
             self.active[station] = False
         return None
 
-    def _vector_setting(self, station: int, values, head: str, setting: dict,
-                        scale: float = 1.0):
+    def _vector_setting(self, station: int, values, head: str, setting: dict, scale: float = 1.0):
         """A three-number setting per station (``H``, ``G``, ``N``): no values reads it
         back, else the given ones replace those in `setting`, the rest kept. `scale`:
         the stored unit per device unit (x 1.0 and / 1.0 are exact)."""
@@ -483,8 +496,10 @@ class FastrakEmulator:
         origin, axes = self.alignment[station]
         scale = self._scale()
         if not values:
-            points = np.concatenate([origin, origin + 200 * axes[:, 0],
-                                     origin + 200 * axes[:, 1]]) / scale
+            points = (
+                np.concatenate([origin, origin + 200 * axes[:, 0], origin + 200 * axes[:, 1]])
+                / scale
+            )
             self._numbers_record(station, "A", points)
             return None
         given = self._fill(values, np.array([0, 0, 0, 200, 0, 0, 0, 200, 0.0]) / scale, 9)
@@ -547,8 +562,12 @@ class FastrakEmulator:
         (macro n = 2..5), ``{x|v},1<>`` (off), ``{x|v}<>`` (read back)."""
         head = command[:1].decode()
         text = command[1:].rstrip(b"\r")
-        macros = {2: (0.0, 1.0, 1.0, 0.0), 3: (0.2, 0.2, 0.8, 0.95),
-                  4: (0.2, 0.2, 0.8, 0.95), 5: (0.2, 0.05, 0.8, 0.95)}
+        macros = {
+            2: (0.0, 1.0, 1.0, 0.0),
+            3: (0.2, 0.2, 0.8, 0.95),
+            4: (0.2, 0.2, 0.8, 0.95),
+            5: (0.2, 0.05, 0.8, 0.95),
+        }
         if not text:
             body = "".join(f" {v: .3f}" for v in self.filters[head])
             self._queue(f"2 {head}{body}\r\n".encode())
@@ -565,11 +584,13 @@ class FastrakEmulator:
             return
         ok = values is not None and len(values) <= 4
         if ok:
-            f, low, high, factor = (v if v is not None else c
-                                    for v, c in zip(values + [None] * (4 - len(values)),
-                                                    self.filters[head], strict=True))
-            ok = (0 < f < 1 and (0 < low < high or low == 1.0) and low < high < 1
-                  and 0 < factor < 1)
+            f, low, high, factor = (
+                v if v is not None else c
+                for v, c in zip(
+                    values + [None] * (4 - len(values)), self.filters[head], strict=True
+                )
+            )
+            ok = 0 < f < 1 and (0 < low < high or low == 1.0) and low < high < 1 and 0 < factor < 1
         if not ok:
             self._queue(self._error_record(command))
             return
@@ -583,8 +604,9 @@ class FastrakEmulator:
     def _silenced(self, t: float) -> bool:
         return any(start <= t < start + length for start, length in self.silences)
 
-    def _pose(self, station: int, t: float, boresight: bool = True, motion=None,
-              rotations=None) -> tuple[np.ndarray, np.ndarray]:
+    def _pose(
+        self, station: int, t: float, boresight: bool = True, motion=None, rotations=None
+    ) -> tuple[np.ndarray, np.ndarray]:
         """Position (cm) and attitude matrix station `station` reports at stream time
         `t`: tip offset, hemisphere, alignment and (unless `boresight` is False)
         boresight applied. `motion`: ``self.motion(t)`` if already known; `rotations`:
@@ -612,10 +634,14 @@ class FastrakEmulator:
 
     def _refresh_altered(self) -> None:
         """Which stations have a tip offset, an alignment or a boresight set."""
-        self._altered = {s for s in ALL_STATIONS
-                         if np.any(self.tip[s] != 0) or np.any(self.alignment[s][0] != 0)
-                         or np.any(self.alignment[s][1] != np.eye(3))
-                         or np.any(self.boresight[s] != np.eye(3))}
+        self._altered = {
+            s
+            for s in ALL_STATIONS
+            if np.any(self.tip[s] != 0)
+            or np.any(self.alignment[s][0] != 0)
+            or np.any(self.alignment[s][1] != np.eye(3))
+            or np.any(self.boresight[s] != np.eye(3))
+        }
 
     def _queue_frame(self, k: int, t: float, faults: bool = True) -> None:
         motion = self.motion(t)
@@ -637,27 +663,48 @@ class FastrakEmulator:
             p_cm, rot = poses[s]
             angles = attitude_angles(rot) if s in self._altered else angles_all[s - 1]
             last = self._last_out.get(s)
-            if last is not None and self.increment[s] > 0 \
-                    and np.linalg.norm(p_cm - last) < self.increment[s]:
+            if (
+                last is not None
+                and self.increment[s] > 0
+                and np.linalg.norm(p_cm - last) < self.increment[s]
+            ):
                 continue  # the increment: not moved far enough since its last record
             relative = (p_cm - last) / scale if last is not None else (0.0, 0.0, 0.0)
             self._last_out[s] = p_cm
             position = p_cm / scale
-            data = _encode(s, self.items[s], self.format, self.units, self.status, position,
-                           _Orientation(angles, rot, quaternions.get(s)), relative, 0)
+            data = _encode(
+                s,
+                self.items[s],
+                self.format,
+                self.units,
+                self.status,
+                position,
+                _Orientation(angles, rot, quaternions.get(s)),
+                relative,
+                0,
+            )
             self._n_made += 1
             complete = True
             if faults and self.truncate_every and self._n_made % self.truncate_every == 0:
                 data = data[: int(self._rng.integers(1, len(data)))]
                 complete = False
-            self._queue(data, {"frame": k, "station": s, "t": t, "complete": complete,
-                               "pose": (position, angles, rot)})
+            self._queue(
+                data,
+                {
+                    "frame": k,
+                    "station": s,
+                    "t": t,
+                    "complete": complete,
+                    "pose": (position, angles, rot),
+                },
+            )
             if faults and self.garbage_every and self._n_made % self.garbage_every == 0:
                 self._garbage_due = True
             if complete and self._garbage_due:
                 n = int(self._rng.integers(1, 41))
-                self._queue(_sanitise_garbage(self._rng.integers(0, 256, n, dtype=np.uint8)
-                                              .tobytes()))
+                self._queue(
+                    _sanitise_garbage(self._rng.integers(0, 256, n, dtype=np.uint8).tobytes())
+                )
                 self._garbage_due = False
 
     def _make_frames(self) -> None:
@@ -695,10 +742,19 @@ class FastrakEmulator:
                 if entry is not None and self.log:
                     data = view.obj if isinstance(view.obj, bytes) else bytes(view)
                     position, angles, rotation = entry["pose"]
-                    self._sent.append(SentRecord(entry["frame"], entry["station"], entry["t"],
-                                                 bytes(data), entry["complete"],
-                                                 time.monotonic(), position, angles,
-                                                 rotation))
+                    self._sent.append(
+                        SentRecord(
+                            entry["frame"],
+                            entry["station"],
+                            entry["t"],
+                            bytes(data),
+                            entry["complete"],
+                            time.monotonic(),
+                            position,
+                            angles,
+                            rotation,
+                        )
+                    )
 
     def _read_commands(self) -> None:
         try:
@@ -726,8 +782,11 @@ class FastrakEmulator:
     def _serve(self) -> None:
         try:
             while not self._stop.is_set():
-                if self.vanish_at is not None and self._stream0 is not None \
-                        and self.stream_time() >= self.vanish_at:
+                if (
+                    self.vanish_at is not None
+                    and self._stream0 is not None
+                    and self.stream_time() >= self.vanish_at
+                ):
                     if not self.vanished:
                         # every frame due before the vanishing goes out, however late
                         # this loop got here (a loaded machine): the count is the rate's
@@ -772,8 +831,9 @@ class FastrakEmulator:
             if not self._out or (len(self._out), len(self._out[0][0])) != before:
                 last = time.monotonic()
 
-    def _drain_then_close(self, stall: float = 5.0, limit: float = 60.0,
-                          settle: float = 0.5) -> None:
+    def _drain_then_close(
+        self, stall: float = 5.0, limit: float = 60.0, settle: float = 0.5
+    ) -> None:
         """Vanish after the last byte sent has been read, so what counts as sent is what
         the host could receive; then close the pty. It waits as long as the host keeps
         reading (a loaded machine may starve the reader for a second or more) and gives
@@ -794,8 +854,9 @@ class FastrakEmulator:
                 waiting = (len(self._out), len(self._out[0][0]) if self._out else 0)
             else:
                 try:
-                    waiting = struct.unpack("i", fcntl.ioctl(self._slave, termios.FIONREAD,
-                                                             b"\0\0\0\0"))[0]
+                    waiting = struct.unpack(
+                        "i", fcntl.ioctl(self._slave, termios.FIONREAD, b"\0\0\0\0")
+                    )[0]
                 except OSError:
                     break
                 if waiting:

@@ -62,8 +62,7 @@ from ._commands import (
 )
 from ._poses import attitude_angles, attitude_matrix, matrix_quaternion, quaternion_matrix
 
-_FIXED = {2: re.compile(rb" *[-+]?[0-9]{1,3}\.[0-9]{2}"),
-          4: re.compile(rb"[-+ ][0-9]\.[0-9]{4}")}
+_FIXED = {2: re.compile(rb" *[-+]?[0-9]{1,3}\.[0-9]{2}"), 4: re.compile(rb"[-+ ][0-9]\.[0-9]{4}")}
 _EXTENDED = re.compile(rb"[-+ ][0-9]\.[0-9]{5}E[-+][0-9]{2} ")
 _ASCII_MAX = {2: 999.99, 4: 9.9999}
 _UNIT_TOL = 0.01
@@ -112,6 +111,7 @@ class Record:
 
 # -- fields ------------------------------------------------------------------------------
 
+
 def _full_scale(item: Item, units: str) -> float:
     if item.quantity in ("position", "relative") and units == "inches":
         return item.full_scale / CM_PER_INCH
@@ -157,8 +157,7 @@ def _ascii_extended(value: float) -> bytes:
     return (text[:12].rjust(12) + " ").encode()
 
 
-def encode_item(item: Item, values, format: str, units: str = "cm",
-                phase: bool = False) -> bytes:
+def encode_item(item: Item, values, format: str, units: str = "cm", phase: bool = False) -> bytes:
     """The bytes of one output-list item.
 
     Args:
@@ -174,15 +173,19 @@ def encode_item(item: Item, values, format: str, units: str = "cm",
     if item.kind == "crlf":
         return b"\r\n"
     if values is None or isinstance(values, str | bytes) or len(values) != item.n:
-        raise InputError(f"{item.quantity}: expected {item.n} value(s) for output-list "
-                         f"item {item.code}, got {values!r}")
+        raise InputError(
+            f"{item.quantity}: expected {item.n} value(s) for output-list "
+            f"item {item.code}, got {values!r}"
+        )
     try:
         return _encode_values(item, values, format, units, phase)
     except InputError:
         raise
     except (TypeError, ValueError):
-        raise InputError(f"{item.quantity}: expected {item.n} numbers for output-list item "
-                         f"{item.code}, got {values!r}") from None
+        raise InputError(
+            f"{item.quantity}: expected {item.n} numbers for output-list item "
+            f"{item.code}, got {values!r}"
+        ) from None
 
 
 def _encode_values(item: Item, values, format: str, units: str, phase: bool) -> bytes:
@@ -199,7 +202,8 @@ def _encode_values(item: Item, values, format: str, units: str, phase: bool) -> 
         # clipping before formatting is what `_ascii_fixed` (round, then clip) gives
         limit = _ASCII_MAX[item.decimals]
         return _FIXED_FORMATS[item.decimals, item.n] % tuple(
-            min(max(float(v), -limit), limit) for v in values)
+            min(max(float(v), -limit), limit) for v in values
+        )
     return _FLOATS[item.n].pack(*(float(v) for v in values))
 
 
@@ -227,8 +231,7 @@ def _ascii_fields(chunk: bytes, n: int, width: int, pattern: re.Pattern):
     return tuple(values)
 
 
-def decode_item(item: Item, chunk: bytes, format: str, units: str = "cm",
-                phase: bool = False):
+def decode_item(item: Item, chunk: bytes, format: str, units: str = "cm", phase: bool = False):
     """The value of one item from its bytes `chunk`: True for separators, a tuple of
     floats (the stylus: an int), or None if the bytes are not a valid item."""
     kind = item.kind
@@ -254,6 +257,7 @@ def decode_item(item: Item, chunk: bytes, format: str, units: str = "cm",
 
 
 # -- encoding -----------------------------------------------------------------------------
+
 
 class _Orientation:
     """Angles, quaternion and attitude matrix of one pose, each derived on demand from
@@ -324,12 +328,30 @@ def encode_record(
     (items,) = check_station_items(items, [station], format).values()
     if len(status) != 1 or ord(status) > 127 or ord(status) not in STATUS_CHARS:
         raise InputError(f"status: expected a space or an ASCII letter, got {status!r}")
-    return _encode(station, items, format, units, status, position,
-                   _Orientation(angles, rotation, quaternion), relative, stylus)
+    return _encode(
+        station,
+        items,
+        format,
+        units,
+        status,
+        position,
+        _Orientation(angles, rotation, quaternion),
+        relative,
+        stylus,
+    )
 
 
-def _encode(station: int, items: tuple, format: str, units: str, status: str, position,
-            orientation: _Orientation, relative, stylus: int) -> bytes:
+def _encode(
+    station: int,
+    items: tuple,
+    format: str,
+    units: str,
+    status: str,
+    position,
+    orientation: _Orientation,
+    relative,
+    stylus: int,
+) -> bytes:
     """`encode_record` on checked arguments (the emulator's path, once per record)."""
     out = bytearray(b"0" + str(station).encode() + status.encode("latin-1"))
     phase = True
@@ -352,6 +374,7 @@ def _encode(station: int, items: tuple, format: str, units: str, status: str, po
 
 
 # -- streaming parser -------------------------------------------------------------------
+
 
 class RecordParser:
     """Streaming parser of FASTRAK data records.
@@ -377,8 +400,13 @@ class RecordParser:
         offset: total bytes fed so far.
     """
 
-    def __init__(self, format: str = "ascii", items=UNIT_DEFAULT_ITEMS,
-                 stations=(1, 2, 3, 4), units: str = "cm"):
+    def __init__(
+        self,
+        format: str = "ascii",
+        items=UNIT_DEFAULT_ITEMS,
+        stations=(1, 2, 3, 4),
+        units: str = "cm",
+    ):
         self.format = check_format(format)
         self.units = check_units(units)
         self.stations = check_stations(stations)
@@ -532,8 +560,13 @@ class RecordParser:
         return out
 
 
-def parse_records(data: bytes, format: str = "ascii", items=UNIT_DEFAULT_ITEMS,
-                  stations=(1, 2, 3, 4), units: str = "cm") -> list[Record]:
+def parse_records(
+    data: bytes,
+    format: str = "ascii",
+    items=UNIT_DEFAULT_ITEMS,
+    stations=(1, 2, 3, 4),
+    units: str = "cm",
+) -> list[Record]:
     """All records in the complete byte stream `data` (see `RecordParser`)."""
     check_bytes("data", data)
     parser = RecordParser(format, items, stations, units)
@@ -542,8 +575,16 @@ def parse_records(data: bytes, format: str = "ascii", items=UNIT_DEFAULT_ITEMS,
 
 # -- whole streams as arrays -------------------------------------------------------------
 
-_SIZES = {"position": 3, "relative": 3, "angles": 3, "xdircos": 3, "ydircos": 3,
-          "zdircos": 3, "quaternion": 4, "stylus": 1}
+_SIZES = {
+    "position": 3,
+    "relative": 3,
+    "angles": 3,
+    "xdircos": 3,
+    "ydircos": 3,
+    "zdircos": 3,
+    "quaternion": 4,
+    "stylus": 1,
+}
 
 
 @dataclass(frozen=True)
@@ -613,24 +654,30 @@ def _ascii_fields2(chars: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     sign = (chars == 43) | (chars == 45)
     d, s, g = (lambda i: digit[..., i]), (lambda i: space[..., i]), (lambda i: sign[..., i])
     # the four bytes before the point: spaces, an optional sign, then 1-3 digits
-    head = (d(3) & ((g(0) | s(0)) & d(1) & d(2)
-                    | s(0) & (g(1) | s(1)) & d(2)
-                    | s(0) & s(1) & (g(2) | s(2))))
+    head = d(3) & (
+        (g(0) | s(0)) & d(1) & d(2) | s(0) & (g(1) | s(1)) & d(2) | s(0) & s(1) & (g(2) | s(2))
+    )
     ok = head & (chars[..., 4] == 46) & d(5) & d(6)
     # the digits as an integer count of hundredths: n / 100 is the double nearest the
     # decimal, which is what float() of the field gives
-    value = (n[..., 1] * 10_000 + n[..., 2] * 1_000 + n[..., 3] * 100 + n[..., 5] * 10
-             + n[..., 6]) / 100.0
+    value = (
+        n[..., 1] * 10_000 + n[..., 2] * 1_000 + n[..., 3] * 100 + n[..., 5] * 10 + n[..., 6]
+    ) / 100.0
     return ok, np.where(np.any(chars == 45, axis=-1), -value, value)
 
 
 def _ascii_fields4(chars: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """The same for ``Sx.xxxx`` fields (`'[-+ ][0-9]\\.[0-9]{4}'`)."""
     digit, n = _digits(chars)
-    ok = ((chars[..., 0] == 32) | (chars[..., 0] == 43) | (chars[..., 0] == 45)) \
-        & digit[..., 1] & (chars[..., 2] == 46) & np.all(digit[..., 3:7], axis=-1)
-    value = (n[..., 1] * 10_000 + n[..., 3] * 1_000 + n[..., 4] * 100 + n[..., 5] * 10
-             + n[..., 6]) / 10_000.0
+    ok = (
+        ((chars[..., 0] == 32) | (chars[..., 0] == 43) | (chars[..., 0] == 45))
+        & digit[..., 1]
+        & (chars[..., 2] == 46)
+        & np.all(digit[..., 3:7], axis=-1)
+    )
+    value = (
+        n[..., 1] * 10_000 + n[..., 3] * 1_000 + n[..., 4] * 100 + n[..., 5] * 10 + n[..., 6]
+    ) / 10_000.0
     return ok, np.where(chars[..., 0] == 45, -value, value)
 
 
@@ -702,8 +749,9 @@ def _ascii_arrays(parser: RecordParser, data: bytes) -> RecordArrays | None:
         return None  # overlapping valid windows: the streaming parser decides
     out = {}
     for q in quantities:
-        col = np.concatenate([p[3][q] if q in p[3] else np.full((p[0].shape[0], _SIZES[q]),
-                                                                   np.nan) for p in parts])
+        col = np.concatenate(
+            [p[3][q] if q in p[3] else np.full((p[0].shape[0], _SIZES[q]), np.nan) for p in parts]
+        )
         out[q] = col[order]
     return RecordArrays(
         offset=starts,
@@ -714,8 +762,13 @@ def _ascii_arrays(parser: RecordParser, data: bytes) -> RecordArrays | None:
     )
 
 
-def record_arrays(data: bytes, format: str = "ascii", items=UNIT_DEFAULT_ITEMS,
-                  stations=(1, 2, 3, 4), units: str = "cm") -> RecordArrays:
+def record_arrays(
+    data: bytes,
+    format: str = "ascii",
+    items=UNIT_DEFAULT_ITEMS,
+    stations=(1, 2, 3, 4),
+    units: str = "cm",
+) -> RecordArrays:
     """The records of the complete byte stream `data`, as arrays: exactly the records of
     `parse_records`, found without a Python loop per record for ASCII streams of
     fixed-point items."""
@@ -728,8 +781,9 @@ def record_arrays(data: bytes, format: str = "ascii", items=UNIT_DEFAULT_ITEMS,
     return RecordArrays.from_records(parser.feed(data) + parser.flush(), _quantities(parser))
 
 
-def encode_frames(stations, positions, angles, items=UNIT_DEFAULT_ITEMS, *,
-                  rotations=None) -> list[bytes]:
+def encode_frames(
+    stations, positions, angles, items=UNIT_DEFAULT_ITEMS, *, rotations=None
+) -> list[bytes]:
     """ASCII records of whole frames at once: per frame, one record per station in the
     order given, byte for byte what `encode_record` gives (status ``' '``).
 
@@ -747,20 +801,27 @@ def encode_frames(stations, positions, angles, items=UNIT_DEFAULT_ITEMS, *,
     stations = check_stations(stations)
     items = check_station_items(items, stations, "ascii")[stations[0]]
     arrays = {}
-    for name, value, tail in (("positions", positions, (3,)), ("angles", angles, (3,)),
-                              ("rotations", rotations, (3, 3))):
+    for name, value, tail in (
+        ("positions", positions, (3,)),
+        ("angles", angles, (3,)),
+        ("rotations", rotations, (3, 3)),
+    ):
         if value is None:
             continue
         arr = real_array(name, value, f"(T, S, {', '.join(map(str, tail))})", allow_nan=True)
         if arr.shape[1:] != (len(stations), *tail):
-            raise InputError(f"{name}: expected shape (T, {len(stations)}, "
-                             f"{', '.join(map(str, tail))}) for stations {list(stations)}, got "
-                             f"{arr.shape}")
+            raise InputError(
+                f"{name}: expected shape (T, {len(stations)}, "
+                f"{', '.join(map(str, tail))}) for stations {list(stations)}, got "
+                f"{arr.shape}"
+            )
         arrays[name] = arr
     shapes = {a.shape[0] for a in arrays.values()}
     if len(shapes) > 1:
-        raise InputError(f"positions, angles, rotations: expected one number of frames T, got "
-                         f"{ {k: a.shape for k, a in arrays.items()} }")
+        raise InputError(
+            f"positions, angles, rotations: expected one number of frames T, got "
+            f"{ {k: a.shape for k, a in arrays.items()} }"
+        )
     positions, angles = arrays.get("positions"), arrays.get("angles")
     rotations = arrays.get("rotations")
     orient = None
@@ -776,8 +837,10 @@ def encode_frames(stations, positions, angles, items=UNIT_DEFAULT_ITEMS, *,
                 parts.append(b"\r\n")
                 continue
             if item.kind != "fixed":
-                raise InputError(f"items: encode_frames writes fixed-point ASCII items "
-                                 f"(0-7, 11), got item {code}")
+                raise InputError(
+                    f"items: encode_frames writes fixed-point ASCII items "
+                    f"(0-7, 11), got item {code}"
+                )
             q = item.quantity
             if q in ("position", "relative"):
                 source = positions
@@ -788,12 +851,18 @@ def encode_frames(stations, positions, angles, items=UNIT_DEFAULT_ITEMS, *,
                     orient = _frame_orientation(angles, rotations)
                 source = orient[q]
             if source is None:
-                raise InputError(f"{q}: expected (T, S, {item.n}) values for output-list "
-                                 f"item {code}")
+                raise InputError(
+                    f"{q}: expected (T, S, {item.n}) values for output-list item {code}"
+                )
             fmt = b"%7.2f" if item.decimals == 2 else b"%7.4f"
             parts.append(fmt * item.n)
-            values.append(np.clip(np.asarray(source, float)[:, i, :], -_ASCII_MAX[item.decimals],
-                                  _ASCII_MAX[item.decimals]))
+            values.append(
+                np.clip(
+                    np.asarray(source, float)[:, i, :],
+                    -_ASCII_MAX[item.decimals],
+                    _ASCII_MAX[item.decimals],
+                )
+            )
     table = np.concatenate(values, axis=1)
     fmt = b"".join(parts)
     return [fmt % tuple(row) for row in table.tolist()]
@@ -806,5 +875,10 @@ def _frame_orientation(angles, rotations) -> dict:
         a = np.asarray(angles, float)
         rotations = attitude_matrix(a[..., 0], a[..., 1], a[..., 2])
     rot = np.asarray(rotations, float)
-    return {"angles": attitude_angles(rot), "quaternion": matrix_quaternion(rot),
-            "xdircos": rot[..., 0, :], "ydircos": rot[..., 1, :], "zdircos": rot[..., 2, :]}
+    return {
+        "angles": attitude_angles(rot),
+        "quaternion": matrix_quaternion(rot),
+        "xdircos": rot[..., 0, :],
+        "ydircos": rot[..., 1, :],
+        "zdircos": rot[..., 2, :],
+    }

@@ -34,13 +34,17 @@ def attitude_matrix(azimuth, elevation, roll) -> Float[np.ndarray, "... 3 3"]:
         (..., 3, 3) float64 rotation matrices; columns are the receiver's axes in
         transmitter coordinates.
     """
-    angles = [real_array(name, x, "(...) degrees", allow_nan=True)
-              for name, x in (("azimuth", azimuth), ("elevation", elevation), ("roll", roll))]
+    angles = [
+        real_array(name, x, "(...) degrees", allow_nan=True)
+        for name, x in (("azimuth", azimuth), ("elevation", elevation), ("roll", roll))
+    ]
     try:
         a, e, r = np.broadcast_arrays(*(np.deg2rad(x) for x in angles))
     except ValueError:
-        raise InputError(f"azimuth, elevation, roll: expected broadcastable shapes, got "
-                         f"{[x.shape for x in angles]}") from None
+        raise InputError(
+            f"azimuth, elevation, roll: expected broadcastable shapes, got "
+            f"{[x.shape for x in angles]}"
+        ) from None
     ca, sa = np.cos(a), np.sin(a)
     ce, se = np.cos(e), np.sin(e)
     cr, sr = np.cos(r), np.sin(r)
@@ -154,20 +158,36 @@ def matrix_quaternion(rotation) -> Float[np.ndarray, "... 4"]:
             a = m[sel]
             if case == 0:
                 s = 2.0 * np.sqrt(1.0 + a[:, 0, 0] + a[:, 1, 1] + a[:, 2, 2])
-                part = [0.25 * s, (a[:, 2, 1] - a[:, 1, 2]) / s,
-                        (a[:, 0, 2] - a[:, 2, 0]) / s, (a[:, 1, 0] - a[:, 0, 1]) / s]
+                part = [
+                    0.25 * s,
+                    (a[:, 2, 1] - a[:, 1, 2]) / s,
+                    (a[:, 0, 2] - a[:, 2, 0]) / s,
+                    (a[:, 1, 0] - a[:, 0, 1]) / s,
+                ]
             elif case == 1:
                 s = 2.0 * np.sqrt(1.0 + a[:, 0, 0] - a[:, 1, 1] - a[:, 2, 2])
-                part = [(a[:, 2, 1] - a[:, 1, 2]) / s, 0.25 * s,
-                        (a[:, 0, 1] + a[:, 1, 0]) / s, (a[:, 0, 2] + a[:, 2, 0]) / s]
+                part = [
+                    (a[:, 2, 1] - a[:, 1, 2]) / s,
+                    0.25 * s,
+                    (a[:, 0, 1] + a[:, 1, 0]) / s,
+                    (a[:, 0, 2] + a[:, 2, 0]) / s,
+                ]
             elif case == 2:
                 s = 2.0 * np.sqrt(1.0 - a[:, 0, 0] + a[:, 1, 1] - a[:, 2, 2])
-                part = [(a[:, 0, 2] - a[:, 2, 0]) / s, (a[:, 0, 1] + a[:, 1, 0]) / s,
-                        0.25 * s, (a[:, 1, 2] + a[:, 2, 1]) / s]
+                part = [
+                    (a[:, 0, 2] - a[:, 2, 0]) / s,
+                    (a[:, 0, 1] + a[:, 1, 0]) / s,
+                    0.25 * s,
+                    (a[:, 1, 2] + a[:, 2, 1]) / s,
+                ]
             else:
                 s = 2.0 * np.sqrt(1.0 - a[:, 0, 0] - a[:, 1, 1] + a[:, 2, 2])
-                part = [(a[:, 1, 0] - a[:, 0, 1]) / s, (a[:, 0, 2] + a[:, 2, 0]) / s,
-                        (a[:, 1, 2] + a[:, 2, 1]) / s, 0.25 * s]
+                part = [
+                    (a[:, 1, 0] - a[:, 0, 1]) / s,
+                    (a[:, 0, 2] + a[:, 2, 0]) / s,
+                    (a[:, 1, 2] + a[:, 2, 1]) / s,
+                    0.25 * s,
+                ]
             q[sel] = np.stack(part, axis=1)
     q *= np.where(q[:, :1] < 0, -1.0, 1.0)
     q /= np.linalg.norm(q, axis=1, keepdims=True)
@@ -185,11 +205,15 @@ def dircos_matrix(xdircos, ydircos, zdircos) -> Float[np.ndarray, "... 3 3"]:
         (..., 3, 3) the nearest rotation matrices (polar decomposition: the unit's four
         decimals leave the rows orthonormal only to about 1e-4); NaN rows give NaN.
     """
-    rows = [real_array(name, v, "(..., 3)", allow_nan=True)
-            for name, v in (("xdircos", xdircos), ("ydircos", ydircos), ("zdircos", zdircos))]
+    rows = [
+        real_array(name, v, "(..., 3)", allow_nan=True)
+        for name, v in (("xdircos", xdircos), ("ydircos", ydircos), ("zdircos", zdircos))
+    ]
     if len({v.shape for v in rows}) != 1:
-        raise InputError(f"direction cosines: expected three (..., 3) arrays of one shape, got "
-                         f"{[v.shape for v in rows]}")
+        raise InputError(
+            f"direction cosines: expected three (..., 3) arrays of one shape, got "
+            f"{[v.shape for v in rows]}"
+        )
     m = np.stack(rows, axis=-2)
     if m.shape[-2:] != (3, 3):
         raise InputError(f"direction cosines: expected three (..., 3) arrays, got {m.shape}")
@@ -209,9 +233,17 @@ def angles_quaternion(azimuth, elevation, roll) -> Float[np.ndarray, "... 4"]:
     Returns:
         (..., 4) float64 unit quaternions.
     """
-    a, e, r = np.broadcast_arrays(*(np.deg2rad(np.asarray(x, dtype=float)) / 2
-                                    for x in (azimuth, elevation, roll)))
+    a, e, r = np.broadcast_arrays(
+        *(np.deg2rad(np.asarray(x, dtype=float)) / 2 for x in (azimuth, elevation, roll))
+    )
     ca, sa, ce, se, cr, sr = np.cos(a), np.sin(a), np.cos(e), np.sin(e), np.cos(r), np.sin(r)
-    q = np.stack([ca * ce * cr + sa * se * sr, ca * ce * sr - sa * se * cr,
-                  ca * se * cr + sa * ce * sr, sa * ce * cr - ca * se * sr], axis=-1)
+    q = np.stack(
+        [
+            ca * ce * cr + sa * se * sr,
+            ca * ce * sr - sa * se * cr,
+            ca * se * cr + sa * ce * sr,
+            sa * ce * cr - ca * se * sr,
+        ],
+        axis=-1,
+    )
     return q * np.where(q[..., :1] < 0, -1.0, 1.0)

@@ -185,11 +185,15 @@ class RecordingWriter:
         times = np.asarray(times, float)
         lengths = np.asarray(lengths, np.int64)
         if times.shape != lengths.shape or times.ndim != 1 or int(lengths.sum()) != len(data):
-            raise InputError(f"append_many: expected times and lengths of one shape (n,) "
-                             f"with lengths summing to len(data) = {len(data)}")
+            raise InputError(
+                f"append_many: expected times and lengths of one shape (n,) "
+                f"with lengths summing to len(data) = {len(data)}"
+            )
         offsets = self.n_bytes + np.cumsum(lengths) - lengths
-        lines = "".join(f"{t:.6f} {o} {n}\n" for t, o, n in
-                        zip(times.tolist(), offsets.tolist(), lengths.tolist(), strict=True))
+        lines = "".join(
+            f"{t:.6f} {o} {n}\n"
+            for t, o, n in zip(times.tolist(), offsets.tolist(), lengths.tolist(), strict=True)
+        )
         _write_all(self._raw, data)
         _write_all(self._index, lines.encode())
         self.n_bytes += len(data)
@@ -226,16 +230,27 @@ class RecordingWriter:
 def check_new_recording(out: Path) -> None:
     """Refuse a path that is a file or already holds a recording."""
     if out.exists() and not out.is_dir():
-        raise InputError(f"out: {out} exists and is not a folder; expected a new "
-                         "or empty folder for the recording")
+        raise InputError(
+            f"out: {out} exists and is not a folder; expected a new "
+            "or empty folder for the recording"
+        )
     for name in (RAW_NAME, INDEX_NAME, META_NAME):
         if (out / name).exists():
-            raise InputError(f"out: {out} already holds a recording ({name}); "
-                             "choose a new folder")
+            raise InputError(f"out: {out} already holds a recording ({name}); choose a new folder")
 
 
-def recording_meta(*, port: str, baud: int, stations, items, units: str, format: str,
-                   status_record: str, start_unix: float, hemisphere=None) -> dict:
+def recording_meta(
+    *,
+    port: str,
+    baud: int,
+    stations,
+    items,
+    units: str,
+    format: str,
+    status_record: str,
+    start_unix: float,
+    hemisphere=None,
+) -> dict:
     """The metadata a recording starts with (see the module docstring); `items` is one
     output list for every station or a mapping station -> list."""
     stations = check_stations(stations)
@@ -297,16 +312,33 @@ class Recorder:
         give_up: float = 5.0,
     ):
         self.out = Path(check_path("out", out))
-        self.session = Fastrak(port, baud=baud, stations=stations, format=format, units=units,
-                               items=items, hemisphere=hemisphere, timeout=timeout,
-                               watchdog=watchdog, give_up=give_up)
+        self.session = Fastrak(
+            port,
+            baud=baud,
+            stations=stations,
+            format=format,
+            units=units,
+            items=items,
+            hemisphere=hemisphere,
+            timeout=timeout,
+            watchdog=watchdog,
+            give_up=give_up,
+        )
         self.n_bytes = self.n_chunks = self.n_records = 0
 
     def _meta(self, start_unix: float) -> dict:
         s = self.session
-        return recording_meta(port=s.port, baud=s.baud, stations=s.stations, items=s.items,
-                              units=s.units, format=s.format, status_record=s.status_record,
-                              start_unix=start_unix, hemisphere=s.hemisphere)
+        return recording_meta(
+            port=s.port,
+            baud=s.baud,
+            stations=s.stations,
+            items=s.items,
+            units=s.units,
+            format=s.format,
+            status_record=s.status_record,
+            start_unix=start_unix,
+            hemisphere=s.hemisphere,
+        )
 
     def run(
         self,
@@ -379,9 +411,17 @@ class Recorder:
                     writer.tick(t - t0)
                 if progress is not None and t - last_progress >= progress_every:
                     rate = (parser.n_records - records_at_progress) / (t - last_progress)
-                    progress(Progress(t - t0, self.n_bytes, parser.n_records, rate, dict(status),
-                                      {s: t - v for s, v in seen.items()},
-                                      session.watchdog_fires))
+                    progress(
+                        Progress(
+                            t - t0,
+                            self.n_bytes,
+                            parser.n_records,
+                            rate,
+                            dict(status),
+                            {s: t - v for s, v in seen.items()},
+                            session.watchdog_fires,
+                        )
+                    )
                     last_progress, records_at_progress = t, parser.n_records
             elapsed = time.monotonic() - t0
             if reason != "device_lost":
@@ -393,19 +433,29 @@ class Recorder:
             self.n_records = parser.n_records
         finally:
             writer.close()
-        writer.close({
-            "complete": True,
-            "stop_reason": reason,
-            "error": error,
-            "end_time_utc": _utc(time.time()),
-            "duration_s": elapsed,
-            "n_bytes": self.n_bytes,
-            "n_chunks": self.n_chunks,
-            "n_records": self.n_records,
-            "watchdog_fires": session.watchdog_fires,
-        })
-        return RecordingSummary(self.out, reason, error, elapsed, self.n_bytes, self.n_chunks,
-                                self.n_records, session.watchdog_fires)
+        writer.close(
+            {
+                "complete": True,
+                "stop_reason": reason,
+                "error": error,
+                "end_time_utc": _utc(time.time()),
+                "duration_s": elapsed,
+                "n_bytes": self.n_bytes,
+                "n_chunks": self.n_chunks,
+                "n_records": self.n_records,
+                "watchdog_fires": session.watchdog_fires,
+            }
+        )
+        return RecordingSummary(
+            self.out,
+            reason,
+            error,
+            elapsed,
+            self.n_bytes,
+            self.n_chunks,
+            self.n_records,
+            session.watchdog_fires,
+        )
 
 
 def _write_all(f, data: bytes) -> None:
@@ -504,8 +554,14 @@ def _read_index(path: Path, n_raw: int) -> tuple[np.ndarray, np.ndarray, np.ndar
     return np.array(times, float), np.array(offsets, np.int64), np.array(lengths, np.int64), ok
 
 
-def _byte_times(ends: np.ndarray, times: np.ndarray, offsets: np.ndarray, lengths: np.ndarray,
-                baud: int, timing: str) -> np.ndarray:
+def _byte_times(
+    ends: np.ndarray,
+    times: np.ndarray,
+    offsets: np.ndarray,
+    lengths: np.ndarray,
+    baud: int,
+    timing: str,
+) -> np.ndarray:
     """Receive-time estimates of the bytes at offsets `ends` (see the module docstring)."""
     if len(ends) == 0:
         return np.zeros(0)
@@ -541,8 +597,10 @@ def load_recording(path: str | os.PathLike, *, timing: str = "arrival") -> Recor
     meta_path = folder / META_NAME
     if not meta_path.is_file():
         # the caller names the path (e.g. "skipped PATH: ..."): only its last part here
-        raise InputError(f"path: not a recording ({folder.name!r} has no {META_NAME}); "
-                         "expected a folder written by 'gesture-prims record'")
+        raise InputError(
+            f"path: not a recording ({folder.name!r} has no {META_NAME}); "
+            "expected a folder written by 'gesture-prims record'"
+        )
     try:
         meta = json.loads(meta_path.read_text())
         fmt = check_format(meta["format"])
@@ -551,17 +609,20 @@ def load_recording(path: str | os.PathLike, *, timing: str = "arrival") -> Recor
         units = check_units(meta["units"])
         baud = int(meta.get("baud", 115200))
     except (ValueError, KeyError, TypeError, AttributeError) as err:
-        raise InputError(f"path: its {META_NAME} is not a valid recording meta file ({err})") \
-            from None
+        raise InputError(
+            f"path: its {META_NAME} is not a valid recording meta file ({err})"
+        ) from None
     raw_path = folder / RAW_NAME
     raw = raw_path.read_bytes() if raw_path.is_file() else b""
     times, offsets, lengths, index_ok = _read_index(folder / INDEX_NAME, len(raw))
     found = record_arrays(raw, fmt, items, stations, units)
     n_records, n_stations = found.offset.shape[0], len(stations)
     if raw and not n_records:  # bytes, none of them a record (an empty raw.bin: no frames)
-        raise InputError(f"path: the {len(raw)} bytes of its {RAW_NAME} hold no complete "
-                         f"record; expected FASTRAK data records ({fmt}) of the output lists "
-                         f"in {META_NAME} ({_lists_words(items)})")
+        raise InputError(
+            f"path: the {len(raw)} bytes of its {RAW_NAME} hold no complete "
+            f"record; expected FASTRAK data records ({fmt}) of the output lists "
+            f"in {META_NAME} ({_lists_words(items)})"
+        )
     # a record whose station is not above the previous one's starts a frame
     frame = np.cumsum(np.diff(found.station, prepend=np.iinfo(np.int64).max) <= 0) - 1
     n_frames = int(frame[-1]) + 1 if n_records else 0
@@ -616,8 +677,9 @@ def _rotations(values: dict, n_frames: int, n_stations: int) -> np.ndarray:
     if "quaternion" in values:
         sources.append(lambda: quaternion_matrix(values["quaternion"]))
     if all(q in values for q in ("xdircos", "ydircos", "zdircos")):
-        sources.append(lambda: dircos_matrix(values["xdircos"], values["ydircos"],
-                                             values["zdircos"]))
+        sources.append(
+            lambda: dircos_matrix(values["xdircos"], values["ydircos"], values["zdircos"])
+        )
     if "angles" in values:
         a = values["angles"]
         sources.append(lambda: attitude_matrix(a[..., 0], a[..., 1], a[..., 2]))

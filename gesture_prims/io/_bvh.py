@@ -154,7 +154,8 @@ class _Tokens:
     def __init__(self, path: Path, lines: list[str]):
         self.path = path
         self.items = [
-            (tok, n + 1) for n, line in enumerate(lines)
+            (tok, n + 1)
+            for n, line in enumerate(lines)
             for tok in re.findall(r"[{}]|[^\s{}]+", line)
         ]
         self.pos = 0
@@ -267,10 +268,11 @@ def load_bvh(path: str | os.PathLike) -> BvhMotion:
             f"{tok.peek()!r} (only one ROOT is supported)"
         )
 
-    header = [line.strip() for line in lines[motion_at + 1:motion_at + 3]]
+    header = [line.strip() for line in lines[motion_at + 1 : motion_at + 3]]
     m_frames = re.fullmatch(r"Frames:\s*(\d+)", header[0] if header else "", re.IGNORECASE)
-    m_time = re.fullmatch(r"Frame\s+Time:\s*(\S+)", header[1] if len(header) > 1 else "",
-                          re.IGNORECASE)
+    m_time = re.fullmatch(
+        r"Frame\s+Time:\s*(\S+)", header[1] if len(header) > 1 else "", re.IGNORECASE
+    )
     if not m_frames or not m_time:
         raise InputError(
             f"{path}: line {motion_at + 2}: expected 'Frames: N' and 'Frame Time: SECONDS' "
@@ -285,7 +287,7 @@ def load_bvh(path: str | os.PathLike) -> BvhMotion:
         raise InputError(f"{path}: expected a Frame Time > 0 seconds, got {frame_time}")
 
     n_channels = sum(len(j[3]) for j in joints)
-    rows = [line.split() for line in lines[motion_at + 3:]]
+    rows = [line.split() for line in lines[motion_at + 3 :]]
     first = motion_at + 4
     numbered = [(first + i, r) for i, r in enumerate(rows) if r]
     if len(numbered) != n_frames:
@@ -361,29 +363,79 @@ def _forward_kinematics(joints: list, values: np.ndarray) -> tuple[np.ndarray, n
 # (the joint whose frame holds the upper segment), whatever the skeleton calls it (CMU
 # RightArm or RightShoulder, LeftUpLeg, LeftHip, LeftThigh, lThigh, lfemur, ...).
 _MIDDLE_NAMES = {
-    "arm": ("{S}ForeArm", "{S}LowArm", "{S}LowerArm", "{S}_Forearm", "{s}_forearm",
-            "{S}Elbow", "{s}_elbow", "{s}radius", "forearm.{s}", "lowerarm_{s}"),
-    "leg": ("{S}Leg", "{S}Shin", "{s}Shin", "{S}Knee", "{S}LowerLeg", "{S}LowLeg",
-            "{S}_Calf", "{S}Calf", "{s}_calf", "{s}_knee", "{s}tibia", "shin.{s}", "calf_{s}"),
+    "arm": (
+        "{S}ForeArm",
+        "{S}LowArm",
+        "{S}LowerArm",
+        "{S}_Forearm",
+        "{s}_forearm",
+        "{S}Elbow",
+        "{s}_elbow",
+        "{s}radius",
+        "forearm.{s}",
+        "lowerarm_{s}",
+    ),
+    "leg": (
+        "{S}Leg",
+        "{S}Shin",
+        "{s}Shin",
+        "{S}Knee",
+        "{S}LowerLeg",
+        "{S}LowLeg",
+        "{S}_Calf",
+        "{S}Calf",
+        "{s}_calf",
+        "{s}_knee",
+        "{s}tibia",
+        "shin.{s}",
+        "calf_{s}",
+    ),
 }
 _END_NAMES = {
-    "arm": ("{S}Hand", "{s}Hand", "{S}Wrist", "{S}_Hand", "{s}_hand", "{s}wrist", "{s}_wrist",
-            "hand.{s}", "hand_{s}"),
-    "leg": ("{S}Foot", "{s}Foot", "{S}Ankle", "{S}_Foot", "{s}_foot", "{s}_ankle", "foot.{s}",
-            "foot_{s}"),
+    "arm": (
+        "{S}Hand",
+        "{s}Hand",
+        "{S}Wrist",
+        "{S}_Hand",
+        "{s}_hand",
+        "{s}wrist",
+        "{s}_wrist",
+        "hand.{s}",
+        "hand_{s}",
+    ),
+    "leg": (
+        "{S}Foot",
+        "{s}Foot",
+        "{S}Ankle",
+        "{S}_Foot",
+        "{s}_foot",
+        "{s}_ankle",
+        "foot.{s}",
+        "foot_{s}",
+    ),
 }
 _SIDE = {"right": {"S": "Right", "s": "r"}, "left": {"S": "Left", "s": "l"}}
 _TORSO_NAMES = {
     "spine": ("Spine", "abdomen", "LowerBack", "Spine0", "Spine01", "torso", "Hips", "pelvis"),
-    "neck": ("Neck", "Neck1", "lowerneck", "Spine2", "chest", "Spine3", "upperchest",
-             "NeckTwist01"),
+    "neck": (
+        "Neck",
+        "Neck1",
+        "lowerneck",
+        "Spine2",
+        "chest",
+        "Spine3",
+        "upperchest",
+        "NeckTwist01",
+    ),
 }
 TORSO_ROLES = ("spine", "neck", "left", "right")
 """The torso frame's joints: `spine` to `neck` is "up", `left` to `right` (the upper-arm
 joints by default) "lateral"."""
 LIMB_ROLES = {
-    "right_arm": ("shoulder", "elbow", "wrist"), "left_arm": ("shoulder", "elbow", "wrist"),
-    "right_leg": ("hip", "knee", "ankle"), "left_leg": ("hip", "knee", "ankle"),
+    "right_arm": ("shoulder", "elbow", "wrist"),
+    "left_arm": ("shoulder", "elbow", "wrist"),
+    "right_leg": ("hip", "knee", "ankle"),
+    "left_leg": ("hip", "knee", "ankle"),
 }
 """Each limb's chain roles (upper, middle, end), named ``"<limb>.<role>"`` in `joints=`."""
 TWIST_SOURCES = ("rotations", "positions")
@@ -401,8 +453,11 @@ def _named(bvh: BvhMotion, candidate: str) -> list[int]:
     cand = candidate.lower()
     short = [_short(n) for n in bvh.names]
     whole = [j for j, s in enumerate(short) if s == cand]
-    ends = [j for j, s in enumerate(short)
-            if len(s) > len(cand) and s.endswith(cand) and s[-len(cand) - 1] in "_.- "]
+    ends = [
+        j
+        for j, s in enumerate(short)
+        if len(s) > len(cand) and s.endswith(cand) and s[-len(cand) - 1] in "_.- "
+    ]
     return whole + ends
 
 
@@ -435,8 +490,10 @@ def _upper_of(bvh: BvhMotion, middle: int, label: str) -> int:
     while np.linalg.norm(bvh.offsets[j]) < 1e-9 and bvh.parents[j] >= 0:
         j = int(bvh.parents[j])
     if bvh.parents[j] < 0:
-        raise InputError(f"{bvh.path}: the {label} joint {bvh.names[middle]!r} has no parent "
-                         "joint for the upper segment (pass joints= to name it)")
+        raise InputError(
+            f"{bvh.path}: the {label} joint {bvh.names[middle]!r} has no parent "
+            "joint for the upper segment (pass joints= to name it)"
+        )
     return int(bvh.parents[j])
 
 
@@ -468,15 +525,26 @@ def _chain(bvh: BvhMotion, limb: str, joints: Mapping[str, str]) -> tuple[int, i
     if key in joints:
         middle = bvh.index(joints[key])
     else:
-        middle = _find_joint(bvh, f"{side} {middle_role} ({key})",
-                             tuple(p.format(**fmt) for p in _MIDDLE_NAMES[part]))
+        middle = _find_joint(
+            bvh,
+            f"{side} {middle_role} ({key})",
+            tuple(p.format(**fmt) for p in _MIDDLE_NAMES[part]),
+        )
     key = f"{limb}.{upper_role}"
-    upper = bvh.index(joints[key]) if key in joints else _upper_of(
-        bvh, middle, f"{side} {middle_role}")
+    upper = (
+        bvh.index(joints[key]) if key in joints else _upper_of(bvh, middle, f"{side} {middle_role}")
+    )
     key = f"{limb}.{end_role}"
-    end = bvh.index(joints[key]) if key in joints else _end_of(
-        bvh, middle, f"{side} {end_role} ({key})",
-        tuple(p.format(**fmt) for p in _END_NAMES[part]))
+    end = (
+        bvh.index(joints[key])
+        if key in joints
+        else _end_of(
+            bvh,
+            middle,
+            f"{side} {end_role} ({key})",
+            tuple(p.format(**fmt) for p in _END_NAMES[part]),
+        )
+    )
     return upper, middle, end
 
 
@@ -490,9 +558,12 @@ def _check_joints(joints) -> dict[str, str]:
     if joints is None:
         return {}
     if not isinstance(joints, Mapping) or not all(
-            isinstance(k, str) and isinstance(v, str) for k, v in joints.items()):
-        raise InputError(f"joints: expected None or a mapping from role to joint name "
-                         f"(str -> str), got {joints!r}")
+        isinstance(k, str) and isinstance(v, str) for k, v in joints.items()
+    ):
+        raise InputError(
+            f"joints: expected None or a mapping from role to joint name "
+            f"(str -> str), got {joints!r}"
+        )
     return dict(joints)
 
 
@@ -534,8 +605,11 @@ def bvh_limb_joints(
         raise InputError(f"joints: unknown role(s) {unknown}; expected some of {valid}")
     out: dict[str, int] = {}
     for role in ("spine", "neck"):
-        out[role] = (bvh.index(joints[role]) if role in joints
-                     else _find_joint(bvh, role, _TORSO_NAMES[role]))
+        out[role] = (
+            bvh.index(joints[role])
+            if role in joints
+            else _find_joint(bvh, role, _TORSO_NAMES[role])
+        )
     if out["spine"] == out["neck"]:
         raise InputError(
             f"{bvh.path}: the spine and neck joints coincide ({bvh.names[out['spine']]}); "
@@ -554,8 +628,9 @@ def bvh_limb_joints(
     return out
 
 
-def _upper_rotations(bvh: BvhMotion, upper: int, middle: int, end: int, label: str,
-                     min_flexion: float) -> np.ndarray:
+def _upper_rotations(
+    bvh: BvhMotion, upper: int, middle: int, end: int, label: str, min_flexion: float
+) -> np.ndarray:
     """`(T, 3, 3)` world orientations of the upper segment whose column 1 is the twist
     reference (see the module docstring): the upper joint's orientation times a fixed
     local frame (bone axis, reference, their cross product)."""
@@ -626,14 +701,23 @@ def bvh_limb_angles(
     idx = bvh_limb_joints(bvh, limbs, joints)
     p = bvh.positions
     try:
-        torso = torso_frame_from_joints(p[:, idx["spine"]], p[:, idx["neck"]],
-                                        p[:, idx["left"]], p[:, idx["right"]])
+        torso = torso_frame_from_joints(
+            p[:, idx["spine"]], p[:, idx["neck"]], p[:, idx["left"]], p[:, idx["right"]]
+        )
         chain = {limb: tuple(idx[f"{limb}.{r}"] for r in LIMB_ROLES[limb]) for limb in limbs}
-        rots = {} if twist == "positions" else {
-            limb: _upper_rotations(bvh, *chain[limb], limb, min_flexion) for limb in limbs}
-        return limb_set_angles(torso, {limb: tuple(p[:, j] for j in chain[limb])
-                                       for limb in limbs}, limbs, min_flexion=min_flexion,
-                               upper_rots=rots, twist_axis=1)
+        rots = (
+            {}
+            if twist == "positions"
+            else {limb: _upper_rotations(bvh, *chain[limb], limb, min_flexion) for limb in limbs}
+        )
+        return limb_set_angles(
+            torso,
+            {limb: tuple(p[:, j] for j in chain[limb]) for limb in limbs},
+            limbs,
+            min_flexion=min_flexion,
+            upper_rots=rots,
+            twist_axis=1,
+        )
     except InputError as err:
         raise InputError(f"{bvh.path}: {err}") from err
 
@@ -649,8 +733,9 @@ def _arm_joints(side: str, joints: Mapping[str, str] | None) -> tuple[str, dict[
     joints = _check_joints(joints)
     unknown = sorted(set(joints) - set(_ARM_ROLES) - set(TORSO_ROLES))
     if unknown:
-        raise InputError(f"joints: unknown role(s) {unknown}; expected some of "
-                         f"{[*_ARM_ROLES, *TORSO_ROLES]}")
+        raise InputError(
+            f"joints: unknown role(s) {unknown}; expected some of {[*_ARM_ROLES, *TORSO_ROLES]}"
+        )
     return limb, {f"{limb}.{k}" if k in _ARM_ROLES else k: v for k, v in joints.items()}
 
 
@@ -729,11 +814,14 @@ def _read_bvh_manifest(folder: Path) -> list[_Stretch]:
     unknown = sorted(set(header) - set(MANIFEST_COLUMNS))
     missing = [c for c in ("file", "gesture") if c not in header]
     if unknown or missing or len(set(header)) != len(header):
-        raise InputError(f"{path}: line 1: header {header}; expected the columns file, "
-                         "gesture and optionally subject, repetition, start, stop (each once)")
+        raise InputError(
+            f"{path}: line 1: header {header}; expected the columns file, "
+            "gesture and optionally subject, repetition, start, stop (each once)"
+        )
     if ("start" in header) != ("stop" in header):
-        raise InputError(f"{path}: line 1: header {header}; expected both start and stop, "
-                         "or neither")
+        raise InputError(
+            f"{path}: line 1: header {header}; expected both start and stop, or neither"
+        )
     rows = []
     for line, rec in enumerate(reader, start=2):
         if None in rec or any(v is None for v in rec.values()):
@@ -751,15 +839,28 @@ def _read_bvh_manifest(folder: Path) -> list[_Stretch]:
         elif start is not None and stop is not None and start < stop:
             span = (start, stop)
         else:
-            raise InputError(f"{where}: start {rec.get('start')!r}, stop {rec.get('stop')!r}; "
-                             "expected both empty (the whole file) or start < stop")
+            raise InputError(
+                f"{where}: start {rec.get('start')!r}, stop {rec.get('stop')!r}; "
+                "expected both empty (the whole file) or start < stop"
+            )
         number = rec.get("repetition", "")
         if number and not re.fullmatch(r"[1-9]\d*", number):
-            raise InputError(f"{where}: repetition {number!r}; expected the repetition's "
-                             "number (an integer >= 1), or empty for a recording to cut")
+            raise InputError(
+                f"{where}: repetition {number!r}; expected the repetition's "
+                "number (an integer >= 1), or empty for a recording to cut"
+            )
         number = int(number) if number else None
-        rows.append(_Stretch(folder / rec["file"], Path(rec["file"]).as_posix(), rec["gesture"],
-                             rec.get("subject", ""), span, line, number))
+        rows.append(
+            _Stretch(
+                folder / rec["file"],
+                Path(rec["file"]).as_posix(),
+                rec["gesture"],
+                rec.get("subject", ""),
+                span,
+                line,
+                number,
+            )
+        )
     if not rows:
         raise InputError(f"{path}: no rows; expected one row per labelled file or stretch")
     return rows
@@ -785,13 +886,17 @@ def _layout(path: Path) -> tuple[str, list[_Stretch], list[str]]:
     for sub in sorted(p for p in path.iterdir() if p.is_dir()):
         rows += [_Stretch(p, f"{sub.name}/{p.name}", sub.name) for p in _bvh_files(sub)]
     if not rows:
-        raise InputError(f"{path}: no .bvh files in it (or in its sub-folders) and no "
-                         f"{MANIFEST}")
+        raise InputError(f"{path}: no .bvh files in it (or in its sub-folders) and no {MANIFEST}")
     return "folders", rows, []
 
 
-def _file_angles(path: Path, cols: np.ndarray, limbs: tuple[str, ...],
-                 joints: Mapping[str, str] | None, twist: str):
+def _file_angles(
+    path: Path,
+    cols: np.ndarray,
+    limbs: tuple[str, ...],
+    joints: Mapping[str, str] | None,
+    twist: str,
+):
     """`(times, angles of the set, motion)` of one BVH file (see `bvh_dataset`)."""
     bvh = load_bvh(path)
     try:
@@ -875,21 +980,45 @@ def bvh_dataset(
         if s.span is not None:
             start, stop = s.span
             if stop > times.shape[0]:
-                skipped.append(Skipped(s.file, f"{MANIFEST} line {s.line}: frames "
-                                       f"[{start}, {stop}) run past the file's "
-                                       f"{times.shape[0]} frames"))
+                skipped.append(
+                    Skipped(
+                        s.file,
+                        f"{MANIFEST} line {s.line}: frames "
+                        f"[{start}, {stop}) run past the file's "
+                        f"{times.shape[0]} frames",
+                    )
+                )
                 continue
-            times, angles, motion, frames = (x[start:stop] for x in (times, angles, motion,
-                                                                     frames))
-        recordings.append(Recording(s.gesture, s.subject, s.source, times, angles, frames,
-                                    motion=motion, repetition=s.repetition))
+            times, angles, motion, frames = (x[start:stop] for x in (times, angles, motion, frames))
+        recordings.append(
+            Recording(
+                s.gesture,
+                s.subject,
+                s.source,
+                times,
+                angles,
+                frames,
+                motion=motion,
+                repetition=s.repetition,
+            )
+        )
     if not recordings:
         why = f" ({skipped[0].path}: {skipped[0].reason})" if skipped else ""
         raise InputError(f"{path}: no BVH recording could be used{why}")
     ds = build_dataset(
-        recordings, n=n, spacing=spacing, params=params, limbs=limbs, skip_bad=True,
-        extra={"source": "BVH", "path": str(path), "layout": layout, "twist": twist,
-               "notes": notes},
+        recordings,
+        n=n,
+        spacing=spacing,
+        params=params,
+        limbs=limbs,
+        skip_bad=True,
+        extra={
+            "source": "BVH",
+            "path": str(path),
+            "layout": layout,
+            "twist": twist,
+            "notes": notes,
+        },
         **overrides,
     )
     return dataclasses.replace(ds, skipped=tuple(skipped) + ds.skipped)

@@ -56,15 +56,25 @@ def save_dataset_folder(out: Path, ds, extra: dict) -> Path:
     if out.is_symlink() or (out.exists() and not out.is_dir()):
         raise InputError(f"--out: {out} is not a folder; expected a dataset folder to write")
     if out.is_dir() and any(out.iterdir()) and not _is_dataset(out):
-        raise InputError(f"--out: {out} holds files but no dataset; expected a new or empty "
-                         "folder, or a dataset folder to replace")
+        raise InputError(
+            f"--out: {out} holds files but no dataset; expected a new or empty "
+            "folder, or a dataset folder to replace"
+        )
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = out.parent / f".{out.name}.tmp-{os.getpid()}"
     old = out.parent / f".{out.name}.old-{os.getpid()}"
     shutil.rmtree(tmp, ignore_errors=True)
     try:
-        save_dataset(tmp, ds.X, ds.names, ds.manifest, ds.counts, ds.meta["spacing"],
-                     {**ds.meta.get("extra", {}), **extra}, ds.limbs)
+        save_dataset(
+            tmp,
+            ds.X,
+            ds.names,
+            ds.manifest,
+            ds.counts,
+            ds.meta["spacing"],
+            {**ds.meta.get("extra", {}), **extra},
+            ds.limbs,
+        )
         if out.exists():
             out.rename(old)
         tmp.rename(out)
@@ -92,18 +102,23 @@ def cmd_dataset_build(args: argparse.Namespace) -> int:
         except ValueError:
             eq = ""
         if not eq:
-            raise InputError(f"--segment: {item!r}; expected NAME=NUMBER, a SegmentParams "
-                             "field, e.g. start_speed=30")
+            raise InputError(
+                f"--segment: {item!r}; expected NAME=NUMBER, a SegmentParams "
+                "field, e.g. start_speed=30"
+            )
     limbs = None if args.limbs is None else _limbs(args.limbs)
-    kind, ds = own_dataset(src, n=args.n, limbs=limbs, spacing=args.spacing,
-                           skip_bad=args.skip_bad, **overrides)
+    kind, ds = own_dataset(
+        src, n=args.n, limbs=limbs, spacing=args.spacing, skip_bad=args.skip_bad, **overrides
+    )
     for s in ds.skipped:
         print(f"skipped {s.path}: {s.reason}", file=sys.stderr)
     save_dataset_folder(out, ds, {"input": describe_input(kind, src)})
     counts = ", ".join(f"{name} {int(c)}" for name, c in zip(ds.names, ds.counts, strict=True))
     left = f"; {len(ds.skipped)} file(s) left out" if ds.skipped else ""
-    print(f"{out}: {len(ds.names)} gestures, {int(ds.counts.sum())} repetitions ({counts}) "
-          f"from {kind} {src}, N = {ds.X.shape[2]}, limbs {','.join(ds.limbs)}{left}")
+    print(
+        f"{out}: {len(ds.names)} gestures, {int(ds.counts.sum())} repetitions ({counts}) "
+        f"from {kind} {src}, N = {ds.X.shape[2]}, limbs {','.join(ds.limbs)}{left}"
+    )
     return 1 if ds.skipped else 0
 
 
@@ -112,26 +127,48 @@ def add_commands(subparsers) -> None:
     p = subparsers.add_parser("dataset", help="make a dataset from your own recordings")
     sub = p.add_subparsers(dest="dataset_command", required=True)
     b = sub.add_parser(
-        "build", help="a dataset folder from CSV, BVH or MSRC-12 files",
+        "build",
+        help="a dataset folder from CSV, BVH or MSRC-12 files",
         description="Read one's own recordings, cut recordings into repetitions, resample "
         "each repetition and write the dataset folder DS (dataset.npz, manifest.csv, "
-        "meta.json) that `run` (dataset.source = \"dataset\", dataset.path = DS), "
+        'meta.json) that `run` (dataset.source = "dataset", dataset.path = DS), '
         "`reprocess` and `primitives` (DS/dataset.npz) read.",
-        epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
-    b.add_argument("src", metavar="SRC", help="CSV folder with manifest.csv, BVH folder or "
-                   "file, or MSRC-12 folder (see below)")
+        epilog=EPILOG,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    b.add_argument(
+        "src",
+        metavar="SRC",
+        help="CSV folder with manifest.csv, BVH folder or file, or MSRC-12 folder (see below)",
+    )
     b.add_argument("--out", required=True, metavar="DS", help="the dataset folder to write")
-    b.add_argument("--n", type=int, default=100,
-                   help="samples per repetition after resampling (default 100)")
-    b.add_argument("--spacing", choices=["time", "arclength"], default="time",
-                   help="resample evenly in time or in arc length (default time)")
-    b.add_argument("--limbs", default=None, metavar="LIMB[,LIMB]",
-                   help="limbs the dataset holds, from right_arm, left_arm, right_leg, "
-                   "left_leg (default: CSV the files' own, BVH and MSRC-12 right_arm)")
-    b.add_argument("--segment", action="append", metavar="NAME=NUMBER",
-                   help="a segmentation setting (gesture_prims.SegmentParams), e.g. "
-                   "start_speed=30; repeatable (default: the package's)")
-    b.add_argument("--skip-bad", action="store_true",
-                   help="leave unusable files out, naming each on stderr, exit status 1 "
-                   "(default: the first one is an error, exit status 2)")
+    b.add_argument(
+        "--n", type=int, default=100, help="samples per repetition after resampling (default 100)"
+    )
+    b.add_argument(
+        "--spacing",
+        choices=["time", "arclength"],
+        default="time",
+        help="resample evenly in time or in arc length (default time)",
+    )
+    b.add_argument(
+        "--limbs",
+        default=None,
+        metavar="LIMB[,LIMB]",
+        help="limbs the dataset holds, from right_arm, left_arm, right_leg, "
+        "left_leg (default: CSV the files' own, BVH and MSRC-12 right_arm)",
+    )
+    b.add_argument(
+        "--segment",
+        action="append",
+        metavar="NAME=NUMBER",
+        help="a segmentation setting (gesture_prims.SegmentParams), e.g. "
+        "start_speed=30; repeatable (default: the package's)",
+    )
+    b.add_argument(
+        "--skip-bad",
+        action="store_true",
+        help="leave unusable files out, naming each on stderr, exit status 1 "
+        "(default: the first one is an error, exit status 2)",
+    )
     b.set_defaults(func=cmd_dataset_build)

@@ -78,9 +78,11 @@ class AngleTable:
 def _header_limbs(names: Sequence[str], where: str) -> tuple[tuple[str, ...], np.ndarray]:
     """The limb set of a header's angle columns and, per angle of
     `limb_angle_names(limbs)`, its column among `names`."""
-    expected = (f"expected {TIME_COLUMN!r} first, then the four angles {list(ANGLE_NAMES)} "
-                "of the right arm, or '<limb>.<angle>' for each limb held (limbs "
-                f"{list(LIMBS)}), each once, e.g. time,elevation,azimuth,twist,flexion")
+    expected = (
+        f"expected {TIME_COLUMN!r} first, then the four angles {list(ANGLE_NAMES)} "
+        "of the right arm, or '<limb>.<angle>' for each limb held (limbs "
+        f"{list(LIMBS)}), each once, e.g. time,elevation,azimuth,twist,flexion"
+    )
     found: dict[tuple[str, str], int] = {}
     for i, raw in enumerate(names):
         name = raw.strip()
@@ -118,16 +120,19 @@ def read_angle_csv(path: str | os.PathLike) -> AngleTable:
     except FileNotFoundError:
         raise InputError(f"{path}: file not found") from None
     except UnicodeDecodeError as e:
-        raise InputError(f"{path}: not UTF-8 text (byte {e.start}); expected a CSV file of "
-                         "times and angles") from None
+        raise InputError(
+            f"{path}: not UTF-8 text (byte {e.start}); expected a CSV file of times and angles"
+        ) from None
     except OSError as e:
         raise InputError(f"{path}: cannot read ({e.strerror})") from None
     lines = csv.reader(io.StringIO(text))
     header = next(lines, None)
     if not header or header[0].strip() != TIME_COLUMN:
-        raise InputError(f"{path}: line 1: header {header or []}; expected {TIME_COLUMN!r} "
-                         "(seconds) first, then the angle columns in degrees, e.g. "
-                         "time,elevation,azimuth,twist,flexion")
+        raise InputError(
+            f"{path}: line 1: header {header or []}; expected {TIME_COLUMN!r} "
+            "(seconds) first, then the angle columns in degrees, e.g. "
+            "time,elevation,azimuth,twist,flexion"
+        )
     limbs, cols = _header_limbs(header[1:], str(path))
     width = len(header)
     rows = []
@@ -135,8 +140,10 @@ def read_angle_csv(path: str | os.PathLike) -> AngleTable:
         if not cells or not any(c.strip() for c in cells):
             continue
         if len(cells) != width:
-            raise InputError(f"{path}: line {number}: {len(cells)} cells; expected {width}, "
-                             "one per header column")
+            raise InputError(
+                f"{path}: line {number}: {len(cells)} cells; expected {width}, "
+                "one per header column"
+            )
         values = []
         for name, cell in zip(header, cells, strict=True):
             try:
@@ -145,58 +152,89 @@ def read_angle_csv(path: str | os.PathLike) -> AngleTable:
                 v = math.nan
             if not math.isfinite(v):
                 unit = "seconds" if name.strip() == TIME_COLUMN else "degrees"
-                raise InputError(f"{path}: line {number}: column {name.strip()!r} is "
-                                 f"{cell!r}; expected a finite number ({unit})")
+                raise InputError(
+                    f"{path}: line {number}: column {name.strip()!r} is "
+                    f"{cell!r}; expected a finite number ({unit})"
+                )
             values.append(v)
         if rows and not values[0] > rows[-1][1][0]:
-            raise InputError(f"{path}: line {number}: time {values[0]:g} s is not after "
-                             f"{rows[-1][1][0]:g} s on line {rows[-1][0]}; expected strictly "
-                             "increasing times (seconds)")
+            raise InputError(
+                f"{path}: line {number}: time {values[0]:g} s is not after "
+                f"{rows[-1][1][0]:g} s on line {rows[-1][0]}; expected strictly "
+                "increasing times (seconds)"
+            )
         rows.append((number, values))
     if len(rows) < MIN_ROWS:
-        raise InputError(f"{path}: {len(rows)} frame line(s) after the header; expected at "
-                         f"least {MIN_ROWS}")
+        raise InputError(
+            f"{path}: {len(rows)} frame line(s) after the header; expected at least {MIN_ROWS}"
+        )
     data = np.array([v for _, v in rows], dtype=np.float64)
     return AngleTable(data[:, 0], data[:, 1:][:, cols], limbs)
 
 
 def _csv_files(folder: Path) -> list[Path]:
-    return sorted(p for p in folder.rglob("*") if p.is_file() and p.suffix.lower() == ".csv"
-                  and p != folder / MANIFEST)
+    return sorted(
+        p
+        for p in folder.rglob("*")
+        if p.is_file() and p.suffix.lower() == ".csv" and p != folder / MANIFEST
+    )
 
 
-def _recording(s: _Stretch, folder: Path, limbs: tuple[str, ...] | None,
-               first: tuple[str, tuple[str, ...]] | None) -> tuple[Recording, tuple]:
+def _recording(
+    s: _Stretch,
+    folder: Path,
+    limbs: tuple[str, ...] | None,
+    first: tuple[str, tuple[str, ...]] | None,
+) -> tuple[Recording, tuple]:
     """The `Recording` of one manifest row and the limbs its file holds (first: the
     file that set the dataset's limbs when `limbs` is None)."""
     where = f"{folder / MANIFEST}: line {s.line}"
     if not s.file.is_file():
-        raise InputError(f"{where}: names {s.source}, which is not in the folder; expected "
-                         f"a CSV file of {folder}")
+        raise InputError(
+            f"{where}: names {s.source}, which is not in the folder; expected "
+            f"a CSV file of {folder}"
+        )
     table = read_angle_csv(s.file)
     if limbs is None and first is not None and table.limbs != first[1]:
-        raise InputError(f"{s.file}: line 1: holds the limbs {list(table.limbs)} but "
-                         f"{first[0]} holds {list(first[1])}; expected the same limbs in "
-                         "every file (or choose the limbs to use)")
+        raise InputError(
+            f"{s.file}: line 1: holds the limbs {list(table.limbs)} but "
+            f"{first[0]} holds {list(first[1])}; expected the same limbs in "
+            "every file (or choose the limbs to use)"
+        )
     try:
         cols = limb_columns(limbs or table.limbs, table.limbs)
     except InputError:
-        raise InputError(f"{s.file}: line 1: holds the limbs {list(table.limbs)}; expected "
-                         f"the angles of {list(limbs or ())}") from None
+        raise InputError(
+            f"{s.file}: line 1: holds the limbs {list(table.limbs)}; expected "
+            f"the angles of {list(limbs or ())}"
+        ) from None
     times, angles, motion = table.times, table.angles[:, cols], table.angles
     frames = np.arange(times.shape[0])
     segments = None
     if s.span is not None:
         start, stop = s.span
         if stop > times.shape[0]:
-            raise InputError(f"{where}: frames [{start}, {stop}) of {s.source}; expected "
-                             f"stop <= its {times.shape[0]} frames")
-        times, angles, motion, frames = (x[start:stop] for x in (times, angles, motion,
-                                                                 frames))
+            raise InputError(
+                f"{where}: frames [{start}, {stop}) of {s.source}; expected "
+                f"stop <= its {times.shape[0]} frames"
+            )
+        times, angles, motion, frames = (x[start:stop] for x in (times, angles, motion, frames))
     if s.repetition is not None:
         segments = np.array([[0, times.shape[0]]])
-    return (Recording(s.gesture, s.subject, s.source, times, angles, frames, motion=motion,
-                      segments=segments, repetition=s.repetition), table.limbs)
+    return (
+        Recording(
+            s.gesture,
+            s.subject,
+            s.source,
+            times,
+            angles,
+            frames,
+            motion=motion,
+            segments=segments,
+            repetition=s.repetition,
+        ),
+        table.limbs,
+    )
 
 
 def csv_dataset(
@@ -231,11 +269,14 @@ def csv_dataset(
     check_int("n", n, lo=2)
     limbs = None if limbs is None else check_limbs(limbs)
     if not folder.is_dir():
-        raise InputError(f"{folder}: folder not found; expected a folder of CSV files with "
-                         f"a {MANIFEST}")
+        raise InputError(
+            f"{folder}: folder not found; expected a folder of CSV files with a {MANIFEST}"
+        )
     if not (folder / MANIFEST).is_file():
-        raise InputError(f"{folder}: no {MANIFEST}; expected one naming each CSV file's "
-                         "gesture (columns file, gesture, subject, repetition)")
+        raise InputError(
+            f"{folder}: no {MANIFEST}; expected one naming each CSV file's "
+            "gesture (columns file, gesture, subject, repetition)"
+        )
     stretches = _read_bvh_manifest(folder)
     skipped: list[Skipped] = []
 
@@ -246,13 +287,22 @@ def csv_dataset(
 
     for s in stretches:
         if s.file.suffix.lower() != ".csv":
-            bad(s.file, InputError(f"{folder / MANIFEST}: line {s.line}: names {s.source}; "
-                                   "expected a .csv file"))
+            bad(
+                s.file,
+                InputError(
+                    f"{folder / MANIFEST}: line {s.line}: names {s.source}; expected a .csv file"
+                ),
+            )
     named = {s.file.resolve() for s in stretches}
     for p in _csv_files(folder):
         if p.resolve() not in named:
-            bad(p, InputError(f"{p}: not named in {folder / MANIFEST}; expected a row for "
-                              "every CSV file of the folder (or the file moved out of it)"))
+            bad(
+                p,
+                InputError(
+                    f"{p}: not named in {folder / MANIFEST}; expected a row for "
+                    "every CSV file of the folder (or the file moved out of it)"
+                ),
+            )
     recordings, first, failed = [], None, set()
     for s in stretches:
         if s.file.suffix.lower() != ".csv" or s.file in failed:
@@ -268,9 +318,16 @@ def csv_dataset(
     if not recordings:
         why = f" ({skipped[0].path}: {skipped[0].reason})" if skipped else ""
         raise InputError(f"{folder}: no CSV file could be used{why}")
-    ds = build_dataset(recordings, n=n, spacing=spacing, params=params,
-                       limbs=limbs or first[1], skip_bad=skip_bad,
-                       extra={"source": "CSV", "folder": str(folder)}, **overrides)
+    ds = build_dataset(
+        recordings,
+        n=n,
+        spacing=spacing,
+        params=params,
+        limbs=limbs or first[1],
+        skip_bad=skip_bad,
+        extra={"source": "CSV", "folder": str(folder)},
+        **overrides,
+    )
     return dataclasses.replace(ds, skipped=tuple(skipped) + ds.skipped)
 
 
@@ -335,22 +392,29 @@ def own_dataset(
 
     path = Path(check_path("path", path))
     if not path.exists():
-        raise InputError(f"{path}: not found; expected a folder of CSV files with a "
-                         f"{MANIFEST}, a BVH folder or file, or an MSRC-12 folder")
+        raise InputError(
+            f"{path}: not found; expected a folder of CSV files with a "
+            f"{MANIFEST}, a BVH folder or file, or an MSRC-12 folder"
+        )
     kind = own_data_kind(path)
     if kind is None:
-        raise InputError(f"{path}: not a folder of CSV files with a {MANIFEST} (columns "
-                         "file, gesture, subject, repetition), of .bvh files, or of MSRC-12 "
-                         ".csv/.tagstream files")
+        raise InputError(
+            f"{path}: not a folder of CSV files with a {MANIFEST} (columns "
+            "file, gesture, subject, repetition), of .bvh files, or of MSRC-12 "
+            ".csv/.tagstream files"
+        )
     if kind == "csv":
-        return kind, csv_dataset(path, n=n, limbs=limbs, spacing=spacing, skip_bad=skip_bad,
-                                 **overrides)
+        return kind, csv_dataset(
+            path, n=n, limbs=limbs, spacing=spacing, skip_bad=skip_bad, **overrides
+        )
     limbs = ("right_arm",) if limbs is None else limbs
     build = bvh_dataset if kind == "bvh" else msrc12_dataset
     ds = build(path, n=n, limbs=limbs, spacing=spacing, **overrides)
     if ds.skipped and not skip_bad:
         first = ds.skipped[0]
         more = f" ({len(ds.skipped) - 1} more unusable)" if len(ds.skipped) > 1 else ""
-        raise InputError(f"{first.path}: {first.reason}{more}; expected every file usable "
-                         "(or leave the unusable ones out)")
+        raise InputError(
+            f"{first.path}: {first.reason}{more}; expected every file usable "
+            "(or leave the unusable ones out)"
+        )
     return kind, ds

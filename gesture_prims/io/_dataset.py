@@ -142,8 +142,9 @@ def _check_x(x, where: str, limbs: tuple[str, ...]) -> np.ndarray:
 def _check_names(names, g: int, where: str) -> tuple[str, ...]:
     arr = np.asarray(names)
     if arr.dtype.kind not in "U" or arr.ndim != 1:
-        raise InputError(f"{where}: expected a 1-D array of strings, got dtype {arr.dtype} "
-                         f"shape {arr.shape}")
+        raise InputError(
+            f"{where}: expected a 1-D array of strings, got dtype {arr.dtype} shape {arr.shape}"
+        )
     out = tuple(str(s) for s in arr)
     if len(out) != g:
         raise InputError(f"{where}: expected {g} names, one per gesture of X, got {len(out)}")
@@ -157,17 +158,20 @@ def _check_names(names, g: int, where: str) -> tuple[str, ...]:
 
 def _infer_counts(x: np.ndarray) -> np.ndarray:
     present = np.all(np.isfinite(x), axis=(2, 3))  # (G, R)
-    return np.array([int(np.argmin(row)) if not row.all() else row.size for row in present],
-                    dtype=np.int64)
+    return np.array(
+        [int(np.argmin(row)) if not row.all() else row.size for row in present], dtype=np.int64
+    )
 
 
-def _check_counts(counts, x: np.ndarray, names: Sequence[str], where: str,
-                  angle_names: Sequence[str]) -> np.ndarray:
+def _check_counts(
+    counts, x: np.ndarray, names: Sequence[str], where: str, angle_names: Sequence[str]
+) -> np.ndarray:
     g, r = x.shape[:2]
     c = np.asarray(counts)
     if not np.issubdtype(c.dtype, np.integer) or c.shape != (g,):
-        raise InputError(f"{where}: expected {g} integer repetition counts, got dtype {c.dtype} "
-                         f"shape {c.shape}")
+        raise InputError(
+            f"{where}: expected {g} integer repetition counts, got dtype {c.dtype} shape {c.shape}"
+        )
     c = c.astype(np.int64)
     bad = np.flatnonzero((c < 1) | (c > r))
     if bad.size:
@@ -176,7 +180,7 @@ def _check_counts(counts, x: np.ndarray, names: Sequence[str], where: str,
             f"{where}: gesture {names[i]!r} has count {c[i]}; expected 1 to R = {r} repetitions"
         )
     for gi in range(g):
-        kept, pad = x[gi, : c[gi]], x[gi, c[gi]:]
+        kept, pad = x[gi, : c[gi]], x[gi, c[gi] :]
         if np.any(np.isnan(kept)):
             ri, ni, di = (int(i) for i in np.argwhere(np.isnan(kept))[0])
             raise InputError(
@@ -193,10 +197,10 @@ def _check_counts(counts, x: np.ndarray, names: Sequence[str], where: str,
     return c
 
 
-def _check_degrees(x: np.ndarray, counts: np.ndarray, where: str,
-                   limbs: tuple[str, ...]) -> None:
-    present = np.concatenate([x[g, : counts[g]].reshape(-1, x.shape[-1])
-                              for g in range(x.shape[0])])
+def _check_degrees(x: np.ndarray, counts: np.ndarray, where: str, limbs: tuple[str, ...]) -> None:
+    present = np.concatenate(
+        [x[g, : counts[g]].reshape(-1, x.shape[-1]) for g in range(x.shape[0])]
+    )
     peak = float(np.max(np.abs(present)))
     # a periodic angle (the twist) may sit any whole number of turns away
     fixed = np.array([p is None for p in limb_periods(limbs)])
@@ -222,16 +226,19 @@ def _as_rows(manifest: Iterable) -> list[ManifestRow]:
         elif isinstance(row, Mapping):
             unknown = sorted(set(row) - set(MANIFEST_COLUMNS))
             if unknown:
-                raise InputError(f"manifest[{i}]: unknown column(s) {unknown}; expected "
-                                 f"{list(MANIFEST_COLUMNS)}")
+                raise InputError(
+                    f"manifest[{i}]: unknown column(s) {unknown}; expected {list(MANIFEST_COLUMNS)}"
+                )
             try:
                 rows.append(ManifestRow(**row))
             except TypeError as e:
-                raise InputError(f"manifest[{i}]: {e}; expected at least gesture and "
-                                 "index") from None
+                raise InputError(
+                    f"manifest[{i}]: {e}; expected at least gesture and index"
+                ) from None
         else:
-            raise InputError(f"manifest[{i}]: expected a ManifestRow or a mapping, got "
-                             f"{type(row).__name__}")
+            raise InputError(
+                f"manifest[{i}]: expected a ManifestRow or a mapping, got {type(row).__name__}"
+            )
     return rows
 
 
@@ -249,15 +256,17 @@ def _opt_int(value, what: str) -> int | None:
     return out
 
 
-def _check_manifest(rows: list[ManifestRow], names: Sequence[str], counts: np.ndarray,
-                    where: str) -> tuple[ManifestRow, ...]:
+def _check_manifest(
+    rows: list[ManifestRow], names: Sequence[str], counts: np.ndarray, where: str
+) -> tuple[ManifestRow, ...]:
     seen: dict[tuple[str, int], int] = {}
     out = []
     for i, row in enumerate(rows):
         label = f"{where} row {i + 1}"
         if row.gesture not in names:
-            raise InputError(f"{label}: gesture {row.gesture!r} is not in the dataset's names "
-                             f"{list(names)}")
+            raise InputError(
+                f"{label}: gesture {row.gesture!r} is not in the dataset's names {list(names)}"
+            )
         index = _opt_int(row.index, f"{label}: index")
         g = names.index(row.gesture)
         if index is None or not 0 <= index < counts[g]:
@@ -267,22 +276,37 @@ def _check_manifest(rows: list[ManifestRow], names: Sequence[str], counts: np.nd
             )
         key = (row.gesture, index)
         if key in seen:
-            raise InputError(f"{label}: repeats gesture {row.gesture!r} index {index} "
-                             f"(row {seen[key] + 1}); expected one row per repetition")
+            raise InputError(
+                f"{label}: repeats gesture {row.gesture!r} index {index} "
+                f"(row {seen[key] + 1}); expected one row per repetition"
+            )
         seen[key] = i
         start = _opt_int(row.start, f"{label}: start")
         stop = _opt_int(row.stop, f"{label}: stop")
         if (start is None) != (stop is None) or (
             start is not None and not 0 <= start < stop  # type: ignore[operator]
         ):
-            raise InputError(f"{label}: start {row.start!r}, stop {row.stop!r}; expected both "
-                             "empty or 0 <= start < stop")
-        out.append(dataclasses.replace(
-            row, index=index, subject=str(row.subject or ""), source=str(row.source or ""),
-            repetition=_opt_int(row.repetition, f"{label}: repetition"), start=start, stop=stop,
-        ))
-    missing = [(names[g], r) for g in range(len(names)) for r in range(int(counts[g]))
-               if (names[g], r) not in seen]
+            raise InputError(
+                f"{label}: start {row.start!r}, stop {row.stop!r}; expected both "
+                "empty or 0 <= start < stop"
+            )
+        out.append(
+            dataclasses.replace(
+                row,
+                index=index,
+                subject=str(row.subject or ""),
+                source=str(row.source or ""),
+                repetition=_opt_int(row.repetition, f"{label}: repetition"),
+                start=start,
+                stop=stop,
+            )
+        )
+    missing = [
+        (names[g], r)
+        for g in range(len(names))
+        for r in range(int(counts[g]))
+        if (names[g], r) not in seen
+    ]
     if missing:
         raise InputError(
             f"{where}: no row for {len(missing)} repetition(s), first gesture "
@@ -334,8 +358,13 @@ def save_dataset(
     x = _check_x(X, "X", limbs)
     g, r, n, _ = x.shape
     names_t = _check_names(np.asarray(list(names), dtype=str), g, "names")
-    c = _check_counts(_infer_counts(x) if counts is None else counts, x, names_t, "counts",
-                      limb_angle_names(limbs))
+    c = _check_counts(
+        _infer_counts(x) if counts is None else counts,
+        x,
+        names_t,
+        "counts",
+        limb_angle_names(limbs),
+    )
     _check_degrees(x, c, "X", limbs)
     if spacing not in SPACINGS:
         raise InputError(f"spacing: expected one of {SPACINGS}, got {spacing!r}")
@@ -371,8 +400,10 @@ def _read_meta(path: Path) -> dict:
     if meta.get("format") != FORMAT:
         raise InputError(f"{path}: format is {meta.get('format')!r}; expected {FORMAT!r}")
     if meta.get("format_version") != FORMAT_VERSION:
-        raise InputError(f"{path}: format_version is {meta.get('format_version')!r}; this "
-                         f"version of gesture-prims reads version {FORMAT_VERSION}")
+        raise InputError(
+            f"{path}: format_version is {meta.get('format_version')!r}; this "
+            f"version of gesture-prims reads version {FORMAT_VERSION}"
+        )
     if meta.get("units") != "degrees":
         raise InputError(f"{path}: units is {meta.get('units')!r}; expected 'degrees'")
     raw = meta.get("limbs", list(DEFAULT_LIMBS))
@@ -388,12 +419,13 @@ def _read_meta(path: Path) -> dict:
     except InputError:
         ok = False
     if not ok:
-        raise InputError(f"{path}: angle_names is {names!r}; expected "
-                         f"{list(limb_angle_names(limbs))} for the limbs {list(limbs)}")
+        raise InputError(
+            f"{path}: angle_names is {names!r}; expected "
+            f"{list(limb_angle_names(limbs))} for the limbs {list(limbs)}"
+        )
     meta["limbs"] = list(limbs)
     if meta.get("spacing") not in SPACINGS:
-        raise InputError(f"{path}: spacing is {meta.get('spacing')!r}; expected one of "
-                         f"{SPACINGS}")
+        raise InputError(f"{path}: spacing is {meta.get('spacing')!r}; expected one of {SPACINGS}")
     return meta
 
 
@@ -412,13 +444,17 @@ def _read_manifest(path: Path) -> list[ManifestRow]:
     for i, rec in enumerate(reader, start=2):
         if None in rec or any(v is None for v in rec.values()):
             raise InputError(f"{path}: line {i}: expected {len(MANIFEST_COLUMNS)} columns")
-        rows.append(ManifestRow(
-            gesture=rec["gesture"], index=_opt_int(rec["index"], f"{path}: line {i}: index"),
-            subject=rec["subject"], repetition=_opt_int(rec["repetition"],
-                                                        f"{path}: line {i}: repetition"),
-            source=rec["source"], start=_opt_int(rec["start"], f"{path}: line {i}: start"),
-            stop=_opt_int(rec["stop"], f"{path}: line {i}: stop"),
-        ))
+        rows.append(
+            ManifestRow(
+                gesture=rec["gesture"],
+                index=_opt_int(rec["index"], f"{path}: line {i}: index"),
+                subject=rec["subject"],
+                repetition=_opt_int(rec["repetition"], f"{path}: line {i}: repetition"),
+                source=rec["source"],
+                start=_opt_int(rec["start"], f"{path}: line {i}: start"),
+                stop=_opt_int(rec["stop"], f"{path}: line {i}: stop"),
+            )
+        )
     return rows
 
 
@@ -465,18 +501,25 @@ def load_dataset(folder: str | os.PathLike) -> Dataset:
         counts = np.full(x.shape[0], x.shape[1], np.int64)
     counts = _check_counts(counts, x, names, f"{data_path}: counts", limb_angle_names(limbs))
     _check_degrees(x, counts, f"{data_path}: X", limbs)
-    for key, value in (("n_gestures", x.shape[0]), ("max_repetitions", x.shape[1]),
-                       ("n_samples", x.shape[2])):
+    for key, value in (
+        ("n_gestures", x.shape[0]),
+        ("max_repetitions", x.shape[1]),
+        ("n_samples", x.shape[2]),
+    ):
         if meta.get(key) != value:
-            raise InputError(f"{folder / META_FILE}: {key} is {meta.get(key)!r} but X has "
-                             f"shape {x.shape}; expected {value}")
-    rows = _check_manifest(_read_manifest(folder / MANIFEST_FILE), names, counts,
-                           str(folder / MANIFEST_FILE))
+            raise InputError(
+                f"{folder / META_FILE}: {key} is {meta.get(key)!r} but X has "
+                f"shape {x.shape}; expected {value}"
+            )
+    rows = _check_manifest(
+        _read_manifest(folder / MANIFEST_FILE), names, counts, str(folder / MANIFEST_FILE)
+    )
     return Dataset(X=x, names=names, counts=counts, manifest=rows, meta=meta, folder=folder)
 
 
-def _meta(g: int, r: int, n: int, spacing: str, extra: dict | None,
-          limbs: tuple[str, ...] = DEFAULT_LIMBS) -> dict:
+def _meta(
+    g: int, r: int, n: int, spacing: str, extra: dict | None, limbs: tuple[str, ...] = DEFAULT_LIMBS
+) -> dict:
     return {
         "format": FORMAT,
         "format_version": FORMAT_VERSION,
@@ -557,20 +600,25 @@ def build_dataset(
     if spacing not in SPACINGS:
         raise InputError(f"spacing: expected one of {SPACINGS}, got {spacing!r}")
     if isinstance(recordings, str | bytes | os.PathLike) or not hasattr(recordings, "__iter__"):
-        raise InputError(f"recordings: expected an iterable of Recording, got "
-                         f"{type(recordings).__name__}")
+        raise InputError(
+            f"recordings: expected an iterable of Recording, got {type(recordings).__name__}"
+        )
     by_gesture: dict[str, list[np.ndarray]] = {}
     rows: list[ManifestRow] = []
     skipped: list[Skipped] = []
     for i, rec in enumerate(recordings):
         if not isinstance(rec, Recording):
-            raise InputError(f"recordings[{i}]: expected a Recording (gesture, subject, "
-                             f"source, times, angles), got {type(rec).__name__}")
+            raise InputError(
+                f"recordings[{i}]: expected a Recording (gesture, subject, "
+                f"source, times, angles), got {type(rec).__name__}"
+            )
         try:
             angles = np.asarray(rec.angles)
             if angles.ndim != 2 or angles.shape[1] != 4 * len(limbs):
-                raise InputError(f"angles: expected shape (T, {4 * len(limbs)}), the limbs "
-                                 f"{list(limbs)}, got {angles.shape}")
+                raise InputError(
+                    f"angles: expected shape (T, {4 * len(limbs)}), the limbs "
+                    f"{list(limbs)}, got {angles.shape}"
+                )
             motion = angles if rec.motion is None else np.asarray(rec.motion)
             if rec.segments is not None:
                 segs = np.asarray(rec.segments)
@@ -590,13 +638,23 @@ def build_dataset(
         frames = np.arange(len(rec.times)) if rec.frames is None else np.asarray(rec.frames)
         for k, (a, b) in enumerate(segs):
             number = k + 1 if rec.repetition is None else rec.repetition
-            rows.append(ManifestRow(rec.gesture, len(reps), rec.subject, number, rec.source,
-                                    int(frames[a]), int(frames[b - 1]) + 1))
+            rows.append(
+                ManifestRow(
+                    rec.gesture,
+                    len(reps),
+                    rec.subject,
+                    number,
+                    rec.source,
+                    int(frames[a]),
+                    int(frames[b - 1]) + 1,
+                )
+            )
             reps.append(x[k])
     if not by_gesture:
         why = f" ({skipped[0].path}: {skipped[0].reason})" if skipped else ""
-        raise InputError(f"recordings: expected at least one recording with gestures, got "
-                         f"none{why}")
+        raise InputError(
+            f"recordings: expected at least one recording with gestures, got none{why}"
+        )
     names = tuple(by_gesture)
     counts = np.array([len(v) for v in by_gesture.values()], np.int64)
     X = np.full((len(names), int(counts.max()), n, 4 * len(limbs)), np.nan)
@@ -604,9 +662,14 @@ def build_dataset(
         X[g, : len(reps)] = np.stack(reps)
     info = {"segment_params": dataclasses.asdict(p), **dict(extra or {})}
     _check_degrees(X, counts, "X", limbs)
-    return Dataset(X=X, names=names, counts=counts, manifest=tuple(rows),
-                   meta=_meta(len(names), X.shape[1], n, spacing, info, limbs),
-                   skipped=tuple(skipped))
+    return Dataset(
+        X=X,
+        names=names,
+        counts=counts,
+        manifest=tuple(rows),
+        meta=_meta(len(names), X.shape[1], n, spacing, info, limbs),
+        skipped=tuple(skipped),
+    )
 
 
 def msrc12_dataset(
@@ -668,11 +731,29 @@ def msrc12_dataset(
                 no_tags.append(Skipped(r.path, str(err)))
         recs = [r for r in recs if r.path in segments]
     ds = build_dataset(
-        (Recording(name(r), r.subject, r.path.name, r.times, r.angles[:, cols], r.frames,
-                   motion=r.angles, segments=segments.get(r.path)) for r in recs),
-        n=n, spacing=spacing, params=params, limbs=limbs, skip_bad=True,
-        extra={"source": "MSRC-12", "folder": str(Path(folder)),
-               "notes": [f"{x.path.name}: {x.reason}" for x in found.notes]},
+        (
+            Recording(
+                name(r),
+                r.subject,
+                r.path.name,
+                r.times,
+                r.angles[:, cols],
+                r.frames,
+                motion=r.angles,
+                segments=segments.get(r.path),
+            )
+            for r in recs
+        ),
+        n=n,
+        spacing=spacing,
+        params=params,
+        limbs=limbs,
+        skip_bad=True,
+        extra={
+            "source": "MSRC-12",
+            "folder": str(Path(folder)),
+            "notes": [f"{x.path.name}: {x.reason}" for x in found.notes],
+        },
         **overrides,
     )
     return dataclasses.replace(ds, skipped=found.skipped + tuple(no_tags) + ds.skipped)

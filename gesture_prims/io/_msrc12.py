@@ -52,11 +52,26 @@ from ..kinematics import (
 )
 
 JOINT_NAMES = (
-    "HIP_CENTER", "SPINE", "SHOULDER_CENTER", "HEAD",
-    "SHOULDER_LEFT", "ELBOW_LEFT", "WRIST_LEFT", "HAND_LEFT",
-    "SHOULDER_RIGHT", "ELBOW_RIGHT", "WRIST_RIGHT", "HAND_RIGHT",
-    "HIP_LEFT", "KNEE_LEFT", "ANKLE_LEFT", "FOOT_LEFT",
-    "HIP_RIGHT", "KNEE_RIGHT", "ANKLE_RIGHT", "FOOT_RIGHT",
+    "HIP_CENTER",
+    "SPINE",
+    "SHOULDER_CENTER",
+    "HEAD",
+    "SHOULDER_LEFT",
+    "ELBOW_LEFT",
+    "WRIST_LEFT",
+    "HAND_LEFT",
+    "SHOULDER_RIGHT",
+    "ELBOW_RIGHT",
+    "WRIST_RIGHT",
+    "HAND_RIGHT",
+    "HIP_LEFT",
+    "KNEE_LEFT",
+    "ANKLE_LEFT",
+    "FOOT_LEFT",
+    "HIP_RIGHT",
+    "KNEE_RIGHT",
+    "ANKLE_RIGHT",
+    "FOOT_RIGHT",
 )
 """The 20 Kinect v1 joints in file order (NUI_SKELETON_POSITION_* order)."""
 
@@ -80,8 +95,12 @@ N_COLUMNS = 1 + 4 * len(JOINT_NAMES)
 TICKS_PER_MS = 49875
 """Tagstream ticks per millisecond: `t_us = (tick * 1000 + 49875 // 2) // 49875`."""
 
-LIMB_JOINTS = {"right_arm": (8, 9, 10), "left_arm": (4, 5, 6),
-               "right_leg": (16, 17, 18), "left_leg": (12, 13, 14)}
+LIMB_JOINTS = {
+    "right_arm": (8, 9, 10),
+    "left_arm": (4, 5, 6),
+    "right_leg": (16, 17, 18),
+    "left_leg": (12, 13, 14),
+}
 """Each limb's (upper, middle, end) joints in `JOINT_NAMES` order."""
 KINECT_MIN_FLEXION = 15.0
 """Degrees of flexion from which Kinect v1 joints define a limb's twist (measured on
@@ -134,8 +153,7 @@ class Msrc12Recording:
     subject: str
     instruction: str
     tag_path: Path | None = None
-    dropped_tags: np.ndarray = dataclasses.field(
-        default_factory=lambda: np.zeros(0, np.int64))
+    dropped_tags: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(0, np.int64))
 
     @property
     def name(self) -> str:
@@ -172,8 +190,11 @@ def _parse_fast(text: str) -> tuple[np.ndarray, np.ndarray] | None:
     if values.shape[1] != N_COLUMNS:
         return None
     stamps = values[:, 0]
-    if not (np.all(np.isfinite(values)) and np.all(stamps == np.round(stamps))
-            and np.all(np.abs(stamps) < 2.0**53)):
+    if not (
+        np.all(np.isfinite(values))
+        and np.all(stamps == np.round(stamps))
+        and np.all(np.abs(stamps) < 2.0**53)
+    ):
         return None
     joints = values[:, 1:].reshape(len(values), len(JOINT_NAMES), 4)[..., :3]
     return stamps.astype(np.int64), np.ascontiguousarray(joints)
@@ -326,8 +347,9 @@ def load_msrc12(
     stamps, joints = read_msrc12_csv(csv)
     kept = np.flatnonzero(np.abs(joints).sum(axis=(1, 2)) > 0)
     if kept.size < 2:
-        raise InputError(f"{csv}: {kept.size} frame(s) with a skeleton (of {len(stamps)}); "
-                         "expected at least 2")
+        raise InputError(
+            f"{csv}: {kept.size} frame(s) with a skeleton (of {len(stamps)}); expected at least 2"
+        )
     stamps, joints = stamps[kept], joints[kept]
     step = np.diff(stamps)
     if np.any(step <= 0):
@@ -351,8 +373,10 @@ def load_msrc12(
     if tags:
         tag_path = find_tagstream(csv)
         if tag_path is None:
-            raise InputError(f"{csv.with_suffix('.tagstream')}: MSRC-12 tagstream file not "
-                             "found (the csv's action-point tags)")
+            raise InputError(
+                f"{csv.with_suffix('.tagstream')}: MSRC-12 tagstream file not "
+                "found (the csv's action-point tags)"
+            )
         tag_us, tag_names = read_msrc12_tags(tag_path)
         span_lo, span_hi = stamps[0], stamps[-1]
         outside = (tag_us < span_lo - TAG_SLACK_US) | (tag_us > span_hi + TAG_SLACK_US)
@@ -414,8 +438,9 @@ def tag_segments(tag_frames, n_frames: int) -> np.ndarray:
     if f.dtype.kind not in "iu" or (f.size and (f[0] < 0 or f[-1] >= t)):
         raise InputError(f"tag_frames: expected frame indices in [0, {t}), got {f.tolist()}")
     if f.size == 0:
-        raise InputError("tag_frames: no tag in the recording's frames; expected at least "
-                         "one action point")
+        raise InputError(
+            "tag_frames: no tag in the recording's frames; expected at least one action point"
+        )
     if f.size == 1:
         return np.array([[0, t]], np.int64)
     b = (f[:-1] + f[1:] + 1) // 2  # the first frame of repetition i + 1
@@ -431,8 +456,9 @@ def list_msrc12(folder: str | os.PathLike) -> list[Path]:
     folder = Path(folder)
     if not folder.is_dir():
         raise InputError(f"{folder}: MSRC-12 folder not found")
-    files = sorted(p for p in folder.iterdir()
-                   if p.suffix.lower() == ".csv" and _STEM.match(p.stem))
+    files = sorted(
+        p for p in folder.iterdir() if p.suffix.lower() == ".csv" and _STEM.match(p.stem)
+    )
     if not files:
         raise InputError(f"{folder}: no MSRC-12 recordings (P<A>_<B>_<C>[A]_p<D>.csv) in it")
     return files
@@ -473,8 +499,10 @@ class Msrc12Folder:
 
     def report(self) -> str:
         """One line per skipped file and per note, or "" when every file loaded whole."""
-        return "\n".join([f"skipped {s.path.name}: {s.reason}" for s in self.skipped]
-                         + [f"note {s.path.name}: {s.reason}" for s in self.notes])
+        return "\n".join(
+            [f"skipped {s.path.name}: {s.reason}" for s in self.skipped]
+            + [f"note {s.path.name}: {s.reason}" for s in self.notes]
+        )
 
 
 def _gesture_ids(gesture) -> frozenset[int] | None:
@@ -485,13 +513,16 @@ def _gesture_ids(gesture) -> frozenset[int] | None:
 
     if isinstance(gesture, set | frozenset):
         gesture = list(gesture)
-    if not (isinstance(gesture, list | tuple)
-            or (isinstance(gesture, np.ndarray) and gesture.ndim == 1)):
+    if not (
+        isinstance(gesture, list | tuple) or (isinstance(gesture, np.ndarray) and gesture.ndim == 1)
+    ):
         return frozenset({check_int("gesture", gesture, 1, 12)})
     ids = [check_int(f"gesture[{i}]", g, 1, 12) for i, g in enumerate(gesture)]
     if not ids:
-        raise InputError("gesture: expected a gesture id in 1..12, a sequence of them or "
-                         "None for all, got an empty sequence")
+        raise InputError(
+            "gesture: expected a gesture id in 1..12, a sequence of them or "
+            "None for all, got an empty sequence"
+        )
     return frozenset(ids)
 
 
@@ -521,22 +552,33 @@ def load_msrc12_folder(
     wanted = _gesture_ids(gesture)
     files = list_msrc12(folder)
     stems = {p.stem.lower() for p in files}
-    orphans = sorted(p for p in Path(folder).iterdir()
-                     if p.suffix.lower() == ".tagstream" and p.stem.lower() not in stems)
+    orphans = sorted(
+        p
+        for p in Path(folder).iterdir()
+        if p.suffix.lower() == ".tagstream" and p.stem.lower() not in stems
+    )
     keep = []
     for p in [*files, *orphans]:
         m = _STEM.match(p.stem)
-        if m and ((wanted is None or int(m.group(3)) in wanted)
-                  and (subjects is None or f"p{m.group(5)}" in subjects)):
+        if m and (
+            (wanted is None or int(m.group(3)) in wanted)
+            and (subjects is None or f"p{m.group(5)}" in subjects)
+        ):
             keep.append(p)
     if not keep:
-        raise InputError(f"{folder}: no recording of gesture {gesture} and subjects "
-                         f"{subjects} in it")
+        raise InputError(
+            f"{folder}: no recording of gesture {gesture} and subjects {subjects} in it"
+        )
     recs, skipped, notes = [], [], []
     for p in keep:
         if p.suffix.lower() == ".tagstream":
-            skipped.append(Skipped(p, f"no csv {p.stem}.csv next to the tagstream (the "
-                                      "recording's skeleton frames are missing)"))
+            skipped.append(
+                Skipped(
+                    p,
+                    f"no csv {p.stem}.csv next to the tagstream (the "
+                    "recording's skeleton frames are missing)",
+                )
+            )
             continue
         try:
             rec = load_msrc12(p, limbs=limbs, outside_tags="drop")
@@ -548,8 +590,13 @@ def load_msrc12_folder(
             skipped.append(Skipped(p, f"unreadable ({type(err).__name__}: {text})"))
             continue
         if rec.dropped_tags.size:
-            notes.append(Skipped(p, f"{rec.dropped_tags.size} tag(s) outside the recording "
-                                    f"dropped (tagstream lines {rec.dropped_tags.tolist()})"))
+            notes.append(
+                Skipped(
+                    p,
+                    f"{rec.dropped_tags.size} tag(s) outside the recording "
+                    f"dropped (tagstream lines {rec.dropped_tags.tolist()})",
+                )
+            )
         if rec.tag_path is not None and rec.tag_path.name != p.with_suffix(".tagstream").name:
             notes.append(Skipped(p, f"tagstream found as {rec.tag_path.name}"))
         recs.append(rec)

@@ -71,11 +71,14 @@ def _unit(v: np.ndarray, name: str) -> np.ndarray:
 
 def _skew(s: np.ndarray) -> np.ndarray:
     z = np.zeros(s.shape[:-1])
-    return np.stack([
-        np.stack([z, -s[..., 2], s[..., 1]], -1),
-        np.stack([s[..., 2], z, -s[..., 0]], -1),
-        np.stack([-s[..., 1], s[..., 0], z], -1),
-    ], -2)
+    return np.stack(
+        [
+            np.stack([z, -s[..., 2], s[..., 1]], -1),
+            np.stack([s[..., 2], z, -s[..., 0]], -1),
+            np.stack([-s[..., 1], s[..., 0], z], -1),
+        ],
+        -2,
+    )
 
 
 def rotvec_matrix(rotvec: np.ndarray) -> np.ndarray:
@@ -83,8 +86,9 @@ def rotvec_matrix(rotvec: np.ndarray) -> np.ndarray:
     radians), by Rodrigues' formula `I + sin(t)/t K + (1 - cos(t))/t^2 K^2`."""
     rotvec = real_array("rotvec", rotvec, "(..., 3)", min_ndim=1)
     if rotvec.shape[-1] != 3:
-        raise InputError(f"rotvec: expected rotation vectors of shape (..., 3), got shape "
-                         f"{rotvec.shape}")
+        raise InputError(
+            f"rotvec: expected rotation vectors of shape (..., 3), got shape {rotvec.shape}"
+        )
     theta = np.linalg.norm(rotvec, axis=-1)[..., None, None]
     k = _skew(rotvec)
     # sinc keeps both coefficients exact as t -> 0
@@ -98,10 +102,10 @@ def swing_matrix(elevation: np.ndarray, azimuth: np.ndarray) -> np.ndarray:
     elevation = real_array("elevation", elevation, "(...) degrees")
     azimuth = real_array("azimuth", azimuth, "(...) degrees")
     if elevation.shape != azimuth.shape:
-        raise InputError(f"azimuth: expected the shape of elevation {elevation.shape}, got "
-                         f"{azimuth.shape}")
-    return rotvec_matrix(
-        np.deg2rad(np.stack([np.zeros_like(elevation), elevation, azimuth], -1)))
+        raise InputError(
+            f"azimuth: expected the shape of elevation {elevation.shape}, got {azimuth.shape}"
+        )
+    return rotvec_matrix(np.deg2rad(np.stack([np.zeros_like(elevation), elevation, azimuth], -1)))
 
 
 def _check_points(name: str, x, shape_t: int | None = None) -> np.ndarray:
@@ -125,8 +129,9 @@ def _check_rot(name: str, r, t: int) -> np.ndarray:
     if r.shape == (3, 3):
         r = np.broadcast_to(r, (t, 3, 3))
     if r.shape != (t, 3, 3):
-        raise InputError(f"{name}: expected rotation matrices of shape ({t}, 3, 3) or (3, 3), "
-                         f"got {r.shape}")
+        raise InputError(
+            f"{name}: expected rotation matrices of shape ({t}, 3, 3) or (3, 3), got {r.shape}"
+        )
     if not np.all(np.isfinite(r)):
         raise InputError(f"{name}: NaN or infinite values")
     err = np.abs(np.swapaxes(r, -1, -2) @ r - np.eye(3)).max()
@@ -140,7 +145,8 @@ MAX_TWIST_STEP = 90.0
 
 
 def twist_without_drift(
-    twist: Float[np.ndarray, " T"], measured: Float[np.ndarray, " T"],
+    twist: Float[np.ndarray, " T"],
+    measured: Float[np.ndarray, " T"],
     max_step: float = MAX_TWIST_STEP,
 ) -> Float[np.ndarray, " T"]:
     """A periodic twist over time that never accumulates turns (module docstring).
@@ -162,12 +168,15 @@ def twist_without_drift(
     twist = real_array("twist", twist, "(T,) degrees", ndim=1, allow_nan=True)
     measured = np.asarray(measured)
     if measured.dtype != bool or measured.shape != twist.shape:
-        raise InputError(f"measured: expected a bool array of shape {twist.shape} like twist, "
-                         f"got {measured.dtype} of shape {measured.shape}")
+        raise InputError(
+            f"measured: expected a bool array of shape {twist.shape} like twist, "
+            f"got {measured.dtype} of shape {measured.shape}"
+        )
     if np.any(np.isnan(twist[measured])):
         i = int(np.flatnonzero(measured & np.isnan(twist))[0])
-        raise InputError(f"twist: NaN at measured frame {i}; expected a number wherever "
-                         "measured is True")
+        raise InputError(
+            f"twist: NaN at measured frame {i}; expected a number wherever measured is True"
+        )
     max_step = check_number("max_step", max_step, lo=0.0, lo_open=True)
     if not measured.any():
         return np.zeros_like(twist)
@@ -308,7 +317,8 @@ def torso_frame_from_joints(
     t = spine.shape[0]
     up = _unit(_check_points("shoulder_center", shoulder_center, t) - spine, "spine->neck")
     right = _check_points("shoulder_right", shoulder_right, t) - _check_points(
-        "shoulder_left", shoulder_left, t)
+        "shoulder_left", shoulder_left, t
+    )
     down = -up
     right = _unit(right - np.sum(right * down, -1, keepdims=True) * down, "shoulders")
     forward = np.cross(right, down)
@@ -325,5 +335,7 @@ def segment_lengths(
     shoulder = _check_points("shoulder", shoulder)
     elbow = _check_points("elbow", elbow, shoulder.shape[0])
     wrist = _check_points("wrist", wrist, shoulder.shape[0])
-    return (float(np.median(np.linalg.norm(elbow - shoulder, axis=-1))),
-            float(np.median(np.linalg.norm(wrist - elbow, axis=-1))))
+    return (
+        float(np.median(np.linalg.norm(elbow - shoulder, axis=-1))),
+        float(np.median(np.linalg.norm(wrist - elbow, axis=-1))),
+    )

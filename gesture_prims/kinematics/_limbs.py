@@ -34,8 +34,9 @@ def check_limbs(limbs: Sequence[str] | str, name: str = "limbs") -> tuple[str, .
     try:
         out = tuple(limbs)
     except TypeError:
-        raise InputError(f"{name}: expected a limb name or a sequence of them from "
-                         f"{list(LIMBS)}, got {limbs!r}") from None
+        raise InputError(
+            f"{name}: expected a limb name or a sequence of them from {list(LIMBS)}, got {limbs!r}"
+        ) from None
     if not out:
         raise InputError(f"{name}: expected at least one of {list(LIMBS)}, got none")
     bad = [x for x in out if x not in LIMBS]
@@ -58,8 +59,9 @@ def limb_angle_names(limbs: Sequence[str] | str = DEFAULT_LIMBS) -> tuple[str, .
 def limb_periods(limbs: Sequence[str] | str = DEFAULT_LIMBS) -> tuple[float | None, ...]:
     """The period of each of the `D` angles of a limb set, degrees, None where an angle is
     not periodic: `(None, None, 360, None)` per limb (only the twist is)."""
-    return tuple(TWIST_PERIOD if a == "twist" else None
-                 for _ in check_limbs(limbs) for a in ANGLE_NAMES)
+    return tuple(
+        TWIST_PERIOD if a == "twist" else None for _ in check_limbs(limbs) for a in ANGLE_NAMES
+    )
 
 
 def limb_columns(limbs: Sequence[str] | str, among: Sequence[str] | str = LIMBS) -> np.ndarray:
@@ -81,12 +83,17 @@ def limbs_from_angle_names(names: Sequence[str]) -> tuple[str, ...]:
         return DEFAULT_LIMBS
     if len(names) % 4 == 0 and names:
         limbs = tuple(n.partition(".")[0] for n in names[::4])
-        if all(x in LIMBS for x in limbs) and len(set(limbs)) == len(limbs) \
-                and limb_angle_names(limbs) == names:
+        if (
+            all(x in LIMBS for x in limbs)
+            and len(set(limbs)) == len(limbs)
+            and limb_angle_names(limbs) == names
+        ):
             return limbs
-    raise InputError(f"angle names {list(names)}: expected the four angles "
-                     f"{list(ANGLE_NAMES)} of each limb, named '<limb>.<angle>' with limbs "
-                     f"from {list(LIMBS)}")
+    raise InputError(
+        f"angle names {list(names)}: expected the four angles "
+        f"{list(ANGLE_NAMES)} of each limb, named '<limb>.<angle>' with limbs "
+        f"from {list(LIMBS)}"
+    )
 
 
 def leg_angles(
@@ -111,16 +118,30 @@ def leg_angles(
     **Returns:** `(T, 4)` degrees.
     """
     try:
-        return arm_angles(body_rot, hip, knee, ankle, upper_arm_rot=thigh_rot,
-                          twist_axis=twist_axis, mirror=mirror, min_flexion=min_flexion)
+        return arm_angles(
+            body_rot,
+            hip,
+            knee,
+            ankle,
+            upper_arm_rot=thigh_rot,
+            twist_axis=twist_axis,
+            mirror=mirror,
+            min_flexion=min_flexion,
+        )
     except InputError as err:  # name the leg's arguments, not arm_angles'
         name, sep, rest = str(err).partition(": ")
         raise InputError(f"{_LEG_NAMES.get(name, name)}{sep}{rest}") from None
 
 
-_LEG_NAMES = {"torso_rot": "body_rot", "shoulder": "hip", "elbow": "knee", "wrist": "ankle",
-              "upper_arm_rot": "thigh_rot", "shoulder->elbow": "hip->knee",
-              "elbow->wrist": "knee->ankle"}
+_LEG_NAMES = {
+    "torso_rot": "body_rot",
+    "shoulder": "hip",
+    "elbow": "knee",
+    "wrist": "ankle",
+    "upper_arm_rot": "thigh_rot",
+    "shoulder->elbow": "hip->knee",
+    "elbow->wrist": "knee->ankle",
+}
 """`arm_angles`' argument names in its messages -> `leg_angles`'."""
 
 
@@ -149,11 +170,15 @@ def limb_set_angles(
     """
     limbs = check_limbs(limbs)
     if not isinstance(chains, Mapping):
-        raise InputError(f"chains: expected a mapping from limb name to (upper, middle, end) "
-                         f"joint positions, got {type(chains).__name__}")
+        raise InputError(
+            f"chains: expected a mapping from limb name to (upper, middle, end) "
+            f"joint positions, got {type(chains).__name__}"
+        )
     if upper_rots is not None and not isinstance(upper_rots, Mapping):
-        raise InputError(f"upper_rots: expected None or a mapping from limb name to (T, 3, 3) "
-                         f"attitudes, got {type(upper_rots).__name__}")
+        raise InputError(
+            f"upper_rots: expected None or a mapping from limb name to (T, 3, 3) "
+            f"attitudes, got {type(upper_rots).__name__}"
+        )
     upper_rots = dict(upper_rots or {})
     out = []
     for limb in limbs:
@@ -161,13 +186,24 @@ def limb_set_angles(
             raise InputError(f"chains: no joints for {limb!r}; expected {list(limbs)}")
         joints = chains[limb]
         if not isinstance(joints, tuple | list) or len(joints) != 3:
-            raise InputError(f"chains[{limb!r}]: expected (upper, middle, end) joint "
-                             f"positions, three (T, 3) arrays, got {type(joints).__name__}")
+            raise InputError(
+                f"chains[{limb!r}]: expected (upper, middle, end) joint "
+                f"positions, three (T, 3) arrays, got {type(joints).__name__}"
+            )
         a, b, c = joints
         try:
-            out.append(arm_angles(body_rot, a, b, c, upper_arm_rot=upper_rots.get(limb),
-                                  twist_axis=twist_axis, mirror=limb.startswith("left"),
-                                  min_flexion=min_flexion))
+            out.append(
+                arm_angles(
+                    body_rot,
+                    a,
+                    b,
+                    c,
+                    upper_arm_rot=upper_rots.get(limb),
+                    twist_axis=twist_axis,
+                    mirror=limb.startswith("left"),
+                    min_flexion=min_flexion,
+                )
+            )
         except InputError as err:
             raise InputError(f"{limb}: {err}") from err
     return np.concatenate(out, axis=-1)

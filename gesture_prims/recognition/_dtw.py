@@ -43,10 +43,18 @@ def _round_up(n, step: int = LENGTH_STEP):
 
 
 @partial(jax.jit, static_argnames=("wrap", "banded"))
-def _dtw_chunk(a: Float[Array, "M D P"], la: Int[Array, " P"], b: Float[Array, "M D P"],
-               lb: Int[Array, " P"], rows: Int[Array, ""], cols: Int[Array, ""],
-               band: Float[Array, ""], period: Float[Array, " D"], wrap: bool, banded: bool
-               ) -> Float[Array, " P"]:
+def _dtw_chunk(
+    a: Float[Array, "M D P"],
+    la: Int[Array, " P"],
+    b: Float[Array, "M D P"],
+    lb: Int[Array, " P"],
+    rows: Int[Array, ""],
+    cols: Int[Array, ""],
+    band: Float[Array, ""],
+    period: Float[Array, " D"],
+    wrap: bool,
+    banded: bool,
+) -> Float[Array, " P"]:
     """DTW of `P` pairs `(a[:la], b[:lb])` (time first, pairs last, padded to `M`
     frames), path cost / (la + lb).
 
@@ -99,8 +107,9 @@ def _pad_all(seqs: list[np.ndarray], length: int) -> tuple[np.ndarray, np.ndarra
     return out, np.array([len(s) for s in seqs], np.int32)
 
 
-def _pair_distances(seqs: list[np.ndarray], ii: np.ndarray, jj: np.ndarray,
-                    band: float | None, period: np.ndarray) -> np.ndarray:
+def _pair_distances(
+    seqs: list[np.ndarray], ii: np.ndarray, jj: np.ndarray, band: float | None, period: np.ndarray
+) -> np.ndarray:
     """DTW of the pairs `(seqs[ii[n]], seqs[jj[n]])`, path cost / (T_a + T_b).
 
     Each pair is put with its shorter sequence first (the rows; DTW is symmetric); the
@@ -118,15 +127,22 @@ def _pair_distances(seqs: list[np.ndarray], ii: np.ndarray, jj: np.ndarray,
     values = np.empty(len(ii))
 
     def chunk(s: int) -> tuple[int, int, np.ndarray]:
-        idx = order[s: s + PAIRS_PER_CALL]
+        idx = order[s : s + PAIRS_PER_CALL]
         n = len(idx)
         idx = np.pad(idx, (0, PAIRS_PER_CALL - n), mode="edge")  # static shapes
         cs, cl = short[idx], long_[idx]
-        out = _dtw_chunk(jnp.asarray(padded[:, :, cs]), jnp.asarray(lens[cs]),
-                         jnp.asarray(padded[:, :, cl]), jnp.asarray(lens[cl]),
-                         jnp.asarray(int(lens[cs].max()), jnp.int32),
-                         jnp.asarray(int(lens[cl].max()), jnp.int32), band_value, period,
-                         wrap=wrap, banded=band is not None)
+        out = _dtw_chunk(
+            jnp.asarray(padded[:, :, cs]),
+            jnp.asarray(lens[cs]),
+            jnp.asarray(padded[:, :, cl]),
+            jnp.asarray(lens[cl]),
+            jnp.asarray(int(lens[cs].max()), jnp.int32),
+            jnp.asarray(int(lens[cl].max()), jnp.int32),
+            band_value,
+            period,
+            wrap=wrap,
+            banded=band is not None,
+        )
         return s, n, np.asarray(out)
 
     # one chunk per core at a time: each call is a sequential recursion on one core (the
@@ -134,7 +150,7 @@ def _pair_distances(seqs: list[np.ndarray], ii: np.ndarray, jj: np.ndarray,
     starts = range(0, len(order), PAIRS_PER_CALL)
     with ThreadPoolExecutor(max_workers=max(1, min(os.cpu_count() or 1, len(starts)))) as pool:
         for s, n, out in pool.map(chunk, starts):
-            values[order[s: s + n]] = out[:n]
+            values[order[s : s + n]] = out[:n]
     return values
 
 
@@ -145,8 +161,9 @@ def _check_seqs(name: str, seqs) -> list[np.ndarray]:
     d = seqs[0].shape[1]
     for i, s in enumerate(seqs):
         if s.ndim != 2 or s.shape[1] != d or s.shape[0] < 2:
-            raise InputError(f"{name}[{i}]: expected shape (T, {d}) with T >= 2 frames, got "
-                             f"shape {s.shape}")
+            raise InputError(
+                f"{name}[{i}]: expected shape (T, {d}) with T >= 2 frames, got shape {s.shape}"
+            )
     return [np.asarray(s, np.float64) for s in seqs]
 
 
@@ -180,18 +197,21 @@ def dtw_distances(
     same = b is None
     b = a if same else _check_seqs("b", b)
     if b[0].shape[1] != a[0].shape[1]:
-        raise InputError(f"b: expected {a[0].shape[1]} angles per frame like a, got "
-                         f"{b[0].shape[1]}")
+        raise InputError(
+            f"b: expected {a[0].shape[1]} angles per frame like a, got {b[0].shape[1]}"
+        )
     if band is not None and not band > 0:
-        raise InputError(f"band: expected a positive fraction of the duration or None, got "
-                         f"{band!r}")
+        raise InputError(
+            f"band: expected a positive fraction of the duration or None, got {band!r}"
+        )
     period = _periods(periods, a[0].shape[1])
     if groups is not None:
         groups = np.asarray(groups).reshape(-1)
         if not same or groups.shape != (len(a),):
-            raise InputError(f"groups: expected one group per trajectory of a ({len(a)}) "
-                             f"and b None, got {groups.size} groups"
-                             + ("" if same else " with b given"))
+            raise InputError(
+                f"groups: expected one group per trajectory of a ({len(a)}) "
+                f"and b None, got {groups.size} groups" + ("" if same else " with b given")
+            )
     if same:
         ii, jj = np.triu_indices(len(a), k=1)
         if groups is not None:
@@ -199,8 +219,9 @@ def dtw_distances(
             ii, jj = ii[cross], jj[cross]
         seqs = a
     else:
-        ii, jj = (x.ravel() for x in np.meshgrid(np.arange(len(a)), np.arange(len(b)),
-                                                  indexing="ij"))
+        ii, jj = (
+            x.ravel() for x in np.meshgrid(np.arange(len(a)), np.arange(len(b)), indexing="ij")
+        )
         seqs = a + b
         jj = jj + len(a)
     values = _pair_distances(seqs, ii, jj, band, period) if len(ii) else np.empty(0)
@@ -216,25 +237,34 @@ def dtw_distances(
     return dist
 
 
-def nearest_neighbour_scores(dist: np.ndarray, train_labels: Sequence[str],
-                             classes: Sequence[str]) -> np.ndarray:
+def nearest_neighbour_scores(
+    dist: np.ndarray, train_labels: Sequence[str], classes: Sequence[str]
+) -> np.ndarray:
     """`(M, C)`: for each query row of `dist` `(M, M_train)`, the smallest distance to a
     training trajectory of each class."""
     dist = as_array("dist", dist, "(M, M_train)")
     if dist.ndim != 2 or dist.dtype.kind not in "fiu":
-        raise InputError(f"dist: expected a real array of shape (M, M_train), got shape "
-                         f"{dist.shape}, dtype {dist.dtype}")
+        raise InputError(
+            f"dist: expected a real array of shape (M, M_train), got shape "
+            f"{dist.shape}, dtype {dist.dtype}"
+        )
     if isinstance(train_labels, str):
-        raise InputError(f"train_labels: expected a sequence of M_train = {dist.shape[1]} "
-                         f"labels, got the string {train_labels!r}")
+        raise InputError(
+            f"train_labels: expected a sequence of M_train = {dist.shape[1]} "
+            f"labels, got the string {train_labels!r}"
+        )
     labels = np.asarray([str(v) for v in train_labels])
     if labels.shape != (dist.shape[1],):
-        raise InputError(f"train_labels: expected one label per column of dist "
-                         f"(M_train = {dist.shape[1]}), got {labels.size}")
+        raise InputError(
+            f"train_labels: expected one label per column of dist "
+            f"(M_train = {dist.shape[1]}), got {labels.size}"
+        )
     absent = [c for c in classes if not np.any(labels == str(c))]
     if absent:
-        raise InputError(f"classes: expected classes found in train_labels, got {absent!r} "
-                         "with no training trajectory")
+        raise InputError(
+            f"classes: expected classes found in train_labels, got {absent!r} "
+            "with no training trajectory"
+        )
     return np.stack([dist[:, labels == c].min(axis=1) for c in classes], axis=1)
 
 
@@ -256,8 +286,9 @@ class DTWClassifier:
     def scores(self, trajectories: Sequence[Float[Array, "T D"]]) -> np.ndarray:
         """`(M, C)` distance of each query trajectory to its nearest training trajectory of
         each class (`dtw_distances` units)."""
-        dist = dtw_distances(list(trajectories), list(self.trajectories), band=self.band,
-                             periods=self.periods)
+        dist = dtw_distances(
+            list(trajectories), list(self.trajectories), band=self.band, periods=self.periods
+        )
         return nearest_neighbour_scores(dist, self.labels, self.classes)
 
     def classify(self, trajectories: Sequence[Float[Array, "T D"]]) -> Recognition:
@@ -269,15 +300,19 @@ class DTWClassifier:
         return self.classify(trajectories).best
 
 
-def fit_dtw(trajectories: Sequence[Float[Array, "T D"]], labels: Sequence[str],
-            band: float | None = None, periods: Sequence[float] | None = None
-            ) -> DTWClassifier:
+def fit_dtw(
+    trajectories: Sequence[Float[Array, "T D"]],
+    labels: Sequence[str],
+    band: float | None = None,
+    periods: Sequence[float] | None = None,
+) -> DTWClassifier:
     """A `DTWClassifier` from raw (not resampled) training trajectories `(T_i, D)` degrees
     and their labels `(M,)`; `band`, `periods` as for `dtw_distances`."""
     seqs = _check_seqs("trajectories", trajectories)
     labels = np.asarray([str(v) for v in labels])
     if len(labels) != len(seqs):
-        raise InputError(f"labels: expected one label per trajectory ({len(seqs)}), got "
-                         f"{len(labels)}")
+        raise InputError(
+            f"labels: expected one label per trajectory ({len(seqs)}), got {len(labels)}"
+        )
     per = None if periods is None else tuple(float(p) for p in periods)
     return DTWClassifier(tuple(seqs), labels, tuple(dict.fromkeys(labels.tolist())), band, per)

@@ -183,14 +183,20 @@ class RecognitionConfig:
 
 
 # uniform times are the `uniform` switch, not a method of the list
-_CHOICES = {"methods": tuple(m for m in METHODS if m != "uniform"),
-            "densities": ("none", "det", "diag"),
-            "stream_method": METHODS, "stream_density": ("none", "det", "diag"),
-            "protocol": ("loso", "person_folds"), "learn_start": STARTS, "metric": METRICS}
+_CHOICES = {
+    "methods": tuple(m for m in METHODS if m != "uniform"),
+    "densities": ("none", "det", "diag"),
+    "stream_method": METHODS,
+    "stream_density": ("none", "det", "diag"),
+    "protocol": ("loso", "person_folds"),
+    "learn_start": STARTS,
+    "metric": METRICS,
+}
 
 
-def merge_recognition(raw: dict, origin: str, base: RecognitionConfig | None = None
-                      ) -> RecognitionConfig:
+def merge_recognition(
+    raw: dict, origin: str, base: RecognitionConfig | None = None
+) -> RecognitionConfig:
     """`base` with a ``[recognition]`` mapping applied, each key and its type checked (errors
     name `origin`); `check_recognition` checks the values together."""
     base = base or RecognitionConfig()
@@ -208,59 +214,90 @@ def merge_recognition(raw: dict, origin: str, base: RecognitionConfig | None = N
     try:
         return dataclasses.replace(base, **values)
     except InputError as err:
-        raise ConfigError(f"{origin}: [recognition] {err} (1 <= table_k <= k_max <= 50)"
-                          ) from None
+        raise ConfigError(f"{origin}: [recognition] {err} (1 <= table_k <= k_max <= 50)") from None
 
 
 def check_recognition(rc: RecognitionConfig, origin: str) -> RecognitionConfig:
     """`rc` if its values fit together, else a `ConfigError` naming `origin`."""
     if not 1 <= rc.k_max <= 50 or not 1 <= rc.table_k <= rc.k_max:
-        raise ConfigError(f"{origin}: [recognition] expected 1 <= table_k <= k_max <= 50, got "
-                          f"table_k = {rc.table_k}, k_max = {rc.k_max}")
+        raise ConfigError(
+            f"{origin}: [recognition] expected 1 <= table_k <= k_max <= 50, got "
+            f"table_k = {rc.table_k}, k_max = {rc.k_max}"
+        )
     if not 0 <= rc.tolerance < 0.5 or rc.n_offsets < 1 or rc.n_starts < 1 or rc.folds < 2:
-        raise ConfigError(f"{origin}: [recognition] expected 0 <= tolerance < 0.5, n_offsets, "
-                          "n_starts >= 1 and folds >= 2")
-    if not 0 <= rc.shrinkage <= 1 or rc.min_std < 0 or not 0 < rc.reject_quantile <= 1 \
-            or not rc.reject_scale > 0:
-        raise ConfigError(f"{origin}: [recognition] expected shrinkage in [0, 1], min_std >= 0, "
-                          "reject_quantile in (0, 1], reject_scale > 0")
+        raise ConfigError(
+            f"{origin}: [recognition] expected 0 <= tolerance < 0.5, n_offsets, "
+            "n_starts >= 1 and folds >= 2"
+        )
+    if (
+        not 0 <= rc.shrinkage <= 1
+        or rc.min_std < 0
+        or not 0 < rc.reject_quantile <= 1
+        or not rc.reject_scale > 0
+    ):
+        raise ConfigError(
+            f"{origin}: [recognition] expected shrinkage in [0, 1], min_std >= 0, "
+            "reject_quantile in (0, 1], reject_scale > 0"
+        )
     if rc.protocol not in _CHOICES["protocol"]:
-        raise ConfigError(f"{origin}: [recognition] protocol: expected one of "
-                          f"{_CHOICES['protocol']}, got {rc.protocol!r}")
+        raise ConfigError(
+            f"{origin}: [recognition] protocol: expected one of "
+            f"{_CHOICES['protocol']}, got {rc.protocol!r}"
+        )
     if not 1 <= rc.dtw_step <= 100:
-        raise ConfigError(f"{origin}: [recognition] dtw_step: expected 1..100 (every n-th "
-                          f"frame), got {rc.dtw_step}")
-    if not rc.neighbours or len(set(rc.neighbours)) != len(rc.neighbours) or any(
-            isinstance(n, bool) or not 0 <= n <= 1000 for n in rc.neighbours):
-        raise ConfigError(f"{origin}: [recognition] neighbours: expected distinct integers "
-                          f"0..1000 (0: the Gaussian model), got {list(rc.neighbours)}")
+        raise ConfigError(
+            f"{origin}: [recognition] dtw_step: expected 1..100 (every n-th "
+            f"frame), got {rc.dtw_step}"
+        )
+    if (
+        not rc.neighbours
+        or len(set(rc.neighbours)) != len(rc.neighbours)
+        or any(isinstance(n, bool) or not 0 <= n <= 1000 for n in rc.neighbours)
+    ):
+        raise ConfigError(
+            f"{origin}: [recognition] neighbours: expected distinct integers "
+            f"0..1000 (0: the Gaussian model), got {list(rc.neighbours)}"
+        )
     if len(set(rc.select_neighbours)) != len(rc.select_neighbours) or any(
-            isinstance(n, bool) or not 1 <= n <= 1000 for n in rc.select_neighbours):
-        raise ConfigError(f"{origin}: [recognition] select_neighbours: expected distinct "
-                          f"integers 1..1000 to choose from, got {list(rc.select_neighbours)}")
+        isinstance(n, bool) or not 1 <= n <= 1000 for n in rc.select_neighbours
+    ):
+        raise ConfigError(
+            f"{origin}: [recognition] select_neighbours: expected distinct "
+            f"integers 1..1000 to choose from, got {list(rc.select_neighbours)}"
+        )
     if not rc.select_shrinkage or any(not 0 <= s <= 1 for s in rc.select_shrinkage):
-        raise ConfigError(f"{origin}: [recognition] select_shrinkage: expected values in "
-                          f"[0, 1] to choose from, got {list(rc.select_shrinkage)}")
+        raise ConfigError(
+            f"{origin}: [recognition] select_shrinkage: expected values in "
+            f"[0, 1] to choose from, got {list(rc.select_shrinkage)}"
+        )
     if isinstance(rc.select_folds, bool) or not 2 <= rc.select_folds <= 1000:
-        raise ConfigError(f"{origin}: [recognition] select_folds: expected 2..1000 groups "
-                          f"of training subjects, got {rc.select_folds}")
+        raise ConfigError(
+            f"{origin}: [recognition] select_folds: expected 2..1000 groups "
+            f"of training subjects, got {rc.select_folds}"
+        )
     if isinstance(rc.learn_max_steps, bool) or not 0 <= rc.learn_max_steps <= 10000:
-        raise ConfigError(f"{origin}: [recognition] learn_max_steps: expected 0..10000 BFGS "
-                          f"iterations, got {rc.learn_max_steps}")
+        raise ConfigError(
+            f"{origin}: [recognition] learn_max_steps: expected 0..10000 BFGS "
+            f"iterations, got {rc.learn_max_steps}"
+        )
     if not 2 <= rc.n_person_folds <= 1000:
-        raise ConfigError(f"{origin}: [recognition] n_person_folds: expected 2..1000 folds "
-                          f"of people, got {rc.n_person_folds}")
+        raise ConfigError(
+            f"{origin}: [recognition] n_person_folds: expected 2..1000 folds "
+            f"of people, got {rc.n_person_folds}"
+        )
     return rc
 
 
-def recognition_config(raw: dict, origin: str, base: RecognitionConfig | None = None
-                       ) -> RecognitionConfig:
+def recognition_config(
+    raw: dict, origin: str, base: RecognitionConfig | None = None
+) -> RecognitionConfig:
     """A validated `RecognitionConfig` from a ``[recognition]`` mapping."""
     return check_recognition(merge_recognition(raw, origin, base), origin)
 
 
-def load_recognition_config(path, overrides=(), check: bool = True
-                            ) -> tuple[Config, RecognitionConfig]:
+def load_recognition_config(
+    path, overrides=(), check: bool = True
+) -> tuple[Config, RecognitionConfig]:
     """Read a TOML config: the experiment tables of `gesture_prims._config` plus an
     optional ``[recognition]`` table; ``table.key=value`` overrides, ``recognition.*``
     included, are applied together with the file and the result is checked as a whole
@@ -278,8 +315,9 @@ def load_recognition_config(path, overrides=(), check: bool = True
     return cfg, rcfg
 
 
-def check_recognition_configs(cfg: Config, rcfg: RecognitionConfig, origin: str
-                              ) -> tuple[Config, RecognitionConfig]:
+def check_recognition_configs(
+    cfg: Config, rcfg: RecognitionConfig, origin: str
+) -> tuple[Config, RecognitionConfig]:
     """Both configs checked as a whole, errors naming `origin`."""
     return check_config(cfg, origin), check_recognition(rcfg, origin)
 
@@ -293,8 +331,9 @@ def _recognition_schema(table: str, key: str):
     return hints[key], getattr(RecognitionConfig(), key)
 
 
-def apply_recognition_overrides(cfg: Config, rcfg: RecognitionConfig, overrides,
-                                check: bool = True) -> tuple[Config, RecognitionConfig]:
+def apply_recognition_overrides(
+    cfg: Config, rcfg: RecognitionConfig, overrides, check: bool = True
+) -> tuple[Config, RecognitionConfig]:
     """Split ``recognition.key=value`` overrides from the others and apply them all
     together; then (`check`) the result is checked as a whole, so
     ``recognition.k_max=3 recognition.table_k=3`` is one consistent change."""
@@ -323,9 +362,11 @@ def config_for_data(path: Path) -> Config:
     elif any(path.glob("*.tagstream")):
         source = "msrc12"
     else:
-        raise InputError(f"{path}: not a data folder; expected a recordings folder with "
-                         "manifest.csv, MSRC-12 .csv/.tagstream files or a saved dataset "
-                         "(dataset.npz)")
+        raise InputError(
+            f"{path}: not a data folder; expected a recordings folder with "
+            "manifest.csv, MSRC-12 .csv/.tagstream files or a saved dataset "
+            "(dataset.npz)"
+        )
     return Config(dataset=DatasetConfig(source=source, path=str(path)), source_file="")
 
 
@@ -398,19 +439,24 @@ def _manifest_truth(folder: Path) -> dict[str, list]:
         for row in csv.DictReader(f):
             if row.get("start", "") not in ("", None) and row.get("stop", "") not in ("", None):
                 out.setdefault(row["source"], []).append(
-                    (row["gesture"], int(row["start"]), int(row["stop"])))
+                    (row["gesture"], int(row["start"]), int(row["stop"]))
+                )
     return out
 
 
-def _streams_and_raw(cfg: Config, folder: Path, sources: list, subjects: list,
-                     labels: list) -> tuple[list | None, list, dict[str, str]]:
+def _streams_and_raw(
+    cfg: Config, folder: Path, sources: list, subjects: list, labels: list
+) -> tuple[list | None, list, dict[str, str]]:
     """The raw segment of every repetition (from its source ``file[start:stop]``), the
     whole recordings, and the files that could not be read again (file -> reason; their
     repetitions are to be left out); (None, [], {}) where the sources do not name
     recordings."""
     parsed = [_SOURCE.match(str(s)) for s in sources]
-    if not parsed or not all(parsed) or cfg.dataset.source not in (
-            "simulated", "recordings", "msrc12"):
+    if (
+        not parsed
+        or not all(parsed)
+        or cfg.dataset.source not in ("simulated", "recordings", "msrc12")
+    ):
         return None, [], {}
     files = list(dict.fromkeys(m["file"] for m in parsed))
     loaded: dict[str, tuple] = {}
@@ -421,23 +467,24 @@ def _streams_and_raw(cfg: Config, folder: Path, sources: list, subjects: list,
             if cfg.dataset.source in ("simulated", "recordings"):
                 times, angles = _recording_stream(folder / f)
                 index = np.arange(len(times))
-                subject = next(s for s, m in zip(subjects, parsed, strict=True)
-                               if m["file"] == f)
+                subject = next(s for s, m in zip(subjects, parsed, strict=True) if m["file"] == f)
                 stream = Stream(subject, f, times, angles, truth=truth.get(f, []))
             else:
                 from ..io import load_msrc12
 
                 rec = load_msrc12(folder / f, limbs=cfg.dataset.limbs, outside_tags="drop")
                 times, angles, index = rec.times, rec.angles, np.asarray(rec.frames)
-                label = next(lab for lab, m in zip(labels, parsed, strict=True)
-                             if m["file"] == f)
-                stream = Stream(rec.subject, f, times, angles,
-                                tags=[(label, int(t)) for t in rec.tag_frames])
+                label = next(lab for lab, m in zip(labels, parsed, strict=True) if m["file"] == f)
+                stream = Stream(
+                    rec.subject, f, times, angles, tags=[(label, int(t)) for t in rec.tag_frames]
+                )
         except Exception as err:  # noqa: BLE001 - changed since it was read: left out
             from .._pipeline import describe_error
 
-            failed[f] = ("could not be read again for the raw segments and the stream "
-                         f"({describe_error(err).replace(f'{folder / f}: ', '')})")
+            failed[f] = (
+                "could not be read again for the raw segments and the stream "
+                f"({describe_error(err).replace(f'{folder / f}: ', '')})"
+            )
             continue
         loaded[f] = (times, angles, index)
         streams.append(stream)
@@ -456,14 +503,18 @@ def _streams_and_raw(cfg: Config, folder: Path, sources: list, subjects: list,
 
 def _check_cfg(cfg) -> None:
     if not isinstance(cfg, Config):
-        raise InputError(f"cfg: expected a Config (from load_config or "
-                         f"load_recognition_config), got {type(cfg).__name__}")
+        raise InputError(
+            f"cfg: expected a Config (from load_config or "
+            f"load_recognition_config), got {type(cfg).__name__}"
+        )
 
 
 def _check_rcfg(rcfg) -> None:
     if not isinstance(rcfg, RecognitionConfig):
-        raise InputError(f"rcfg: expected a RecognitionConfig (from "
-                         f"load_recognition_config), got {type(rcfg).__name__}")
+        raise InputError(
+            f"rcfg: expected a RecognitionConfig (from "
+            f"load_recognition_config), got {type(rcfg).__name__}"
+        )
 
 
 def load_labelled(cfg: Config, workdir: Path) -> LabelledData:
@@ -481,8 +532,10 @@ def load_labelled(cfg: Config, workdir: Path) -> LabelledData:
     d = cfg.dataset
     if d.source == "simulated":
         folder = workdir / "data"
-        description = (f"simulated: {d.subjects} subjects x {d.reps} repetitions, seed {d.seed},"
-                       f" {d.rate:g} Hz, through FASTRAK recordings")
+        description = (
+            f"simulated: {d.subjects} subjects x {d.reps} repetitions, seed {d.seed},"
+            f" {d.rate:g} Hz, through FASTRAK recordings"
+        )
     else:
         folder = resolve_path(cfg, d.path)
         description = f"{d.source}: {folder}"
@@ -498,8 +551,11 @@ def load_labelled(cfg: Config, workdir: Path) -> LabelledData:
     if failed:
         keep = np.array([_SOURCE.match(s)["file"] not in failed for s in sources])
         if not keep.any():
-            raise InputError(f"{folder}: no recording could be read again ("
-                             + "; ".join(f"{f}: {why}" for f, why in failed.items()) + ")")
+            raise InputError(
+                f"{folder}: no recording could be read again ("
+                + "; ".join(f"{f}: {why}" for f, why in failed.items())
+                + ")"
+            )
         x, labels = x[keep], labels[keep]
         subjects = [s for s, k in zip(subjects, keep, strict=True) if k]
         sources = [s for s, k in zip(sources, keep, strict=True) if k]
@@ -510,8 +566,19 @@ def load_labelled(cfg: Config, workdir: Path) -> LabelledData:
     classes = [c for c in reps.names if c in set(labels.tolist())]
     left_out = {str(folder / f) for f in failed}
     notes = [(path, note) for path, note in reps.notes if path not in left_out]
-    return LabelledData(description, x, labels.astype(str), np.asarray(subjects), raw,
-                        sources, classes, streams, skipped, usage, notes)
+    return LabelledData(
+        description,
+        x,
+        labels.astype(str),
+        np.asarray(subjects),
+        raw,
+        sources,
+        classes,
+        streams,
+        skipped,
+        usage,
+        notes,
+    )
 
 
 # --- evaluation ---------------------------------------------------------------------------
@@ -530,44 +597,58 @@ def person_folds(persons, n_folds: int) -> list[list[str]]:
     fold 0 = p01 p06 p11 p16 p21 p26, fold 1 = p02 p07 ... p27, ..., fold 4 = p05 p10
     ... p30 (6 people each). Raises `InputError` with fewer people than folds."""
     if isinstance(persons, str):
-        raise InputError(f"persons: expected a sequence of person ids, got the string "
-                         f"{persons!r}")
+        raise InputError(f"persons: expected a sequence of person ids, got the string {persons!r}")
     n_folds = check_int("n_folds", n_folds, 2)
     ids = sorted({str(p) for p in persons}, key=_person_order)
     if len(ids) < n_folds:
-        raise InputError(f"n_person_folds: expected at most as many folds as people, got "
-                         f"{n_folds} folds for {len(ids)} people ({', '.join(ids)})")
+        raise InputError(
+            f"n_person_folds: expected at most as many folds as people, got "
+            f"{n_folds} folds for {len(ids)} people ({', '.join(ids)})"
+        )
     return [ids[f::n_folds] for f in range(n_folds)]
 
 
-def _folds(data: LabelledData, rcfg: RecognitionConfig
-           ) -> tuple[str, list[tuple[str, np.ndarray]], list[list[str]]]:
+def _folds(
+    data: LabelledData, rcfg: RecognitionConfig
+) -> tuple[str, list[tuple[str, np.ndarray]], list[list[str]]]:
     """The protocol's name, its folds `(name, test mask)` and each fold's test people
     (empty for folds by repetition)."""
     subjects = list(dict.fromkeys(data.subjects.tolist()))
     by_subject = len(subjects) >= 2 and "?" not in subjects
     if rcfg.protocol == "person_folds":
         if not by_subject:
-            raise InputError(f"rcfg.protocol: \"person_folds\" needs the subject of every "
-                             f"repetition, got subjects {subjects[:5]}")
+            raise InputError(
+                f'rcfg.protocol: "person_folds" needs the subject of every '
+                f"repetition, got subjects {subjects[:5]}"
+            )
         groups = person_folds(subjects, rcfg.n_person_folds)
-        name = (f"{rcfg.n_person_folds} folds of people (person ids sorted, fold f holds "
-                f"every {rcfg.n_person_folds}-th from the f-th)")
-        return name, [(f"f{f + 1}", np.isin(data.subjects, g)) for f, g in
-                      enumerate(groups)], groups
+        name = (
+            f"{rcfg.n_person_folds} folds of people (person ids sorted, fold f holds "
+            f"every {rcfg.n_person_folds}-th from the f-th)"
+        )
+        return (
+            name,
+            [(f"f{f + 1}", np.isin(data.subjects, g)) for f, g in enumerate(groups)],
+            groups,
+        )
     if rcfg.protocol != "loso":
-        raise InputError(f"rcfg.protocol: expected \"loso\" or \"person_folds\", got "
-                         f"{rcfg.protocol!r}")
+        raise InputError(f'rcfg.protocol: expected "loso" or "person_folds", got {rcfg.protocol!r}')
     if by_subject:
-        return "leave-one-subject-out", [(s, data.subjects == s) for s in subjects], \
-            [[s] for s in subjects]
+        return (
+            "leave-one-subject-out",
+            [(s, data.subjects == s) for s in subjects],
+            [[s] for s in subjects],
+        )
     n_folds = rcfg.folds
     index = np.zeros(len(data.labels), int)
     for c in data.classes:
         idx = np.flatnonzero(data.labels == c)
         index[idx] = np.arange(len(idx)) % n_folds
-    return f"{n_folds}-fold by repetition", [(f"fold {f}", index == f) for f in
-                                             range(n_folds)], [[] for _ in range(n_folds)]
+    return (
+        f"{n_folds}-fold by repetition",
+        [(f"fold {f}", index == f) for f in range(n_folds)],
+        [[] for _ in range(n_folds)],
+    )
 
 
 def _sequences(data: LabelledData) -> np.ndarray:
@@ -581,8 +662,9 @@ def _sequences(data: LabelledData) -> np.ndarray:
     return np.asarray(out)
 
 
-def _sequence_vote(pred: np.ndarray, scores: np.ndarray, classes: list, seq: np.ndarray
-                   ) -> tuple[list[str], np.ndarray]:
+def _sequence_vote(
+    pred: np.ndarray, scores: np.ndarray, classes: list, seq: np.ndarray
+) -> tuple[list[str], np.ndarray]:
     """The answer per sequence: the majority vote of its repetitions' answers `pred`
     `(M,)`; a tie broken by the smallest distance summed over the sequence's
     repetitions (`scores` `(M, C)`, columns `classes`), then by the class order.
@@ -623,9 +705,14 @@ def _errors(truth: np.ndarray, pred: np.ndarray) -> dict:
 
 
 def _fit_kwargs(rcfg: RecognitionConfig) -> dict:
-    return dict(tolerance=rcfg.tolerance, n_offsets=rcfg.n_offsets, shrinkage=rcfg.shrinkage,
-                min_std=rcfg.min_std, reject_quantile=rcfg.reject_quantile,
-                reject_scale=rcfg.reject_scale)
+    return dict(
+        tolerance=rcfg.tolerance,
+        n_offsets=rcfg.n_offsets,
+        shrinkage=rcfg.shrinkage,
+        min_std=rcfg.min_std,
+        reject_quantile=rcfg.reject_quantile,
+        reject_scale=rcfg.reject_scale,
+    )
 
 
 def _match_events(events, stream: Stream) -> dict:
@@ -635,8 +722,16 @@ def _match_events(events, stream: Stream) -> dict:
     else:
         truth = [(lab, f, f + 1) for lab, f in stream.tags]
     hit = np.zeros(len(truth), bool)
-    out = {"truth": len(truth), "events": len(events), "correct": 0, "wrong": 0, "none": 0,
-           "spurious": 0, "spurious_none": 0, "duplicates": 0}
+    out = {
+        "truth": len(truth),
+        "events": len(events),
+        "correct": 0,
+        "wrong": 0,
+        "none": 0,
+        "spurious": 0,
+        "spurious_none": 0,
+        "duplicates": 0,
+    }
     for ev in events:
         a, b = ev.frames
         inter = [max(0, min(b, e) - max(a, s)) for _, s, e in truth]
@@ -669,16 +764,25 @@ def _variants(rcfg: RecognitionConfig) -> tuple[list[tuple[str, str, int]], list
     times, which no density changes, is one placement (``learned:uniform``) after
     ``uniform``."""
     from_uniform = rcfg.learn_start == "uniform"
-    places = [(m, dens) for dens in rcfg.densities for m in rcfg.methods
-              if not (m == "learned" and from_uniform)]
+    places = [
+        (m, dens)
+        for dens in rcfg.densities
+        for m in rcfg.methods
+        if not (m == "learned" and from_uniform)
+    ]
     if rcfg.uniform:
         places.append(("uniform", "none"))
     if from_uniform and "learned" in rcfg.methods:
         places.append(("learned", "none"))
     variants, names = [], []
     for m, dens in places:
-        base = (m if m == "uniform" else "learned:uniform" if m == "learned" and from_uniform
-                else f"{m}/{dens}")
+        base = (
+            m
+            if m == "uniform"
+            else "learned:uniform"
+            if m == "learned" and from_uniform
+            else f"{m}/{dens}"
+        )
         for n in rcfg.neighbours:
             variants.append((m, dens, n))
             names.append(base if n == 0 else f"{base} {n}-NN")
@@ -694,8 +798,11 @@ SELECTED = -1
 
 def _method(rcfg: RecognitionConfig, method: str):
     """What `fit` is given for a variant's method: `Learned` from `learn_start`."""
-    return (Learned(start=rcfg.learn_start, max_steps=rcfg.learn_max_steps)
-            if method == "learned" else method)
+    return (
+        Learned(start=rcfg.learn_start, max_steps=rcfg.learn_max_steps)
+        if method == "learned"
+        else method
+    )
 
 
 _TRAJECTORIES = ("trajectory", "trajectory+tolerance")
@@ -715,8 +822,16 @@ def _dtw_raw(data: LabelledData, rcfg: RecognitionConfig) -> list:
     return [r[np.unique(np.r_[np.arange(0, len(r), step), len(r) - 1])] for r in data.raw]
 
 
-def _fold_key(data: LabelledData, rcfg: RecognitionConfig, name: str, test: np.ndarray,
-              n_folds: int, spacing: str, boundary: str, people=None) -> str:
+def _fold_key(
+    data: LabelledData,
+    rcfg: RecognitionConfig,
+    name: str,
+    test: np.ndarray,
+    n_folds: int,
+    spacing: str,
+    boundary: str,
+    people=None,
+) -> str:
     """The `content_key` of fold `name`: everything `_evaluate_fold` reads. The package
     version and float mode, the fold's output format, the settings (but `figure`), the
     resampling, the fold's name and count (`near_ends` is divided by it), the class
@@ -732,20 +847,49 @@ def _fold_key(data: LabelledData, rcfg: RecognitionConfig, name: str, test: np.n
     settings = {k: v for k, v in dataclasses.asdict(rcfg).items() if k != "figure"}
     raw = None
     if rcfg.dtw and data.raw is not None:
-        raw = ([data.raw[i] for i in np.flatnonzero(train)],
-               [data.raw[i] for i in np.flatnonzero(test)])
+        raw = (
+            [data.raw[i] for i in np.flatnonzero(train)],
+            [data.raw[i] for i in np.flatnonzero(test)],
+        )
     streams = None
     if rcfg.stream:
-        streams = (bool(data.streams), [
-            (st.name, st.subject, np.asarray(st.times), np.asarray(st.angles),
-             [list(t) for t in st.truth], [list(t) for t in st.tags])
-            for st in data.streams if st.subject in people])
-    return content_key("recognition fold", SCHEMA, _FOLD_FORMAT, __version__,
-                       bool(jax.config.jax_enable_x64), settings, spacing, boundary, name,
-                       n_folds, list(data.classes), limb_periods(data.x.shape[-1]),
-                       np.asarray(data.x[train]), data.labels[train].tolist(),
-                       data.subjects[train].tolist(), np.asarray(data.x[test]),
-                       data.labels[test].tolist(), data.subjects[test].tolist(), raw, streams)
+        streams = (
+            bool(data.streams),
+            [
+                (
+                    st.name,
+                    st.subject,
+                    np.asarray(st.times),
+                    np.asarray(st.angles),
+                    [list(t) for t in st.truth],
+                    [list(t) for t in st.tags],
+                )
+                for st in data.streams
+                if st.subject in people
+            ],
+        )
+    return content_key(
+        "recognition fold",
+        SCHEMA,
+        _FOLD_FORMAT,
+        __version__,
+        bool(jax.config.jax_enable_x64),
+        settings,
+        spacing,
+        boundary,
+        name,
+        n_folds,
+        list(data.classes),
+        limb_periods(data.x.shape[-1]),
+        np.asarray(data.x[train]),
+        data.labels[train].tolist(),
+        data.subjects[train].tolist(),
+        np.asarray(data.x[test]),
+        data.labels[test].tolist(),
+        data.subjects[test].tolist(),
+        raw,
+        streams,
+    )
 
 
 def _dtw_groups(folds, m: int) -> np.ndarray | None:
@@ -768,9 +912,16 @@ def _dtw_key(data: LabelledData, rcfg: RecognitionConfig, groups=None) -> str:
     from .._version import __version__
 
     step = () if rcfg.dtw_step == 1 else ("step", rcfg.dtw_step)  # step 1: the key as before
-    return content_key("recognition dtw", __version__, bool(jax.config.jax_enable_x64),
-                       list(data.raw), _dtw_band(rcfg), limb_periods(data.x.shape[-1]),
-                       *step, *(() if groups is None else ("groups", groups)))
+    return content_key(
+        "recognition dtw",
+        __version__,
+        bool(jax.config.jax_enable_x64),
+        list(data.raw),
+        _dtw_band(rcfg),
+        limb_periods(data.x.shape[-1]),
+        *step,
+        *(() if groups is None else ("groups", groups)),
+    )
 
 
 def _strings(rows) -> np.ndarray:
@@ -787,9 +938,17 @@ def _aligned(scores: np.ndarray, have, classes: list) -> np.ndarray:
     return out
 
 
-def _evaluate_fold(data: LabelledData, rcfg: RecognitionConfig, name: str, test: np.ndarray,
-                   n_folds: int, dist: np.ndarray | None, spacing: str, boundary: str,
-                   people=None) -> dict[str, np.ndarray]:
+def _evaluate_fold(
+    data: LabelledData,
+    rcfg: RecognitionConfig,
+    name: str,
+    test: np.ndarray,
+    n_folds: int,
+    dist: np.ndarray | None,
+    spacing: str,
+    boundary: str,
+    people=None,
+) -> dict[str, np.ndarray]:
     """One fold: every variant and baseline fitted on the repetitions outside `test`, and
     asked about those in it. Returns plain arrays (no objects, so the fold can be kept in
     a `Checkpoints` store); `evaluate` merges the folds. Per variant `i` (`_variants`
@@ -817,27 +976,43 @@ def _evaluate_fold(data: LabelledData, rcfg: RecognitionConfig, name: str, test:
     for i, (method, dens, neighbours) in enumerate(variants):
         t0 = time.perf_counter()
         if (method, dens) not in placed:
-            model = fit(xtr, ytr, n_primitives=kmax, method=_method(rcfg, method),
-                        density=dens, groups=gtr, n_starts=rcfg.n_starts, calibrate=False,
-                        **kw)
+            model = fit(
+                xtr,
+                ytr,
+                n_primitives=kmax,
+                method=_method(rcfg, method),
+                density=dens,
+                groups=gtr,
+                n_starts=rcfg.n_starts,
+                calibrate=False,
+                **kw,
+            )
             # the reject thresholds (most of the cost) only where the report shows them
-            placed[method, dens] = (time.perf_counter() - t0, {
-                k: model.at_k(k, calibrate=k == rcfg.table_k) for k in range(1, kmax + 1)})
+            placed[method, dens] = (
+                time.perf_counter() - t0,
+                {k: model.at_k(k, calibrate=k == rcfg.table_k) for k in range(1, kmax + 1)},
+            )
             t0 = time.perf_counter()
         fit_seconds, at_k = placed[method, dens]
         pred, acc, near, scores = [], [], np.zeros(kmax), []
         count, shrink = neighbours, None
         if neighbours == SELECTED:  # chosen on this fold's training subjects, at table_k
-            _, sel = select_neighbours(at_k[rcfg.table_k], rcfg.select_neighbours,
-                                       rcfg.select_shrinkage, rcfg.select_folds,
-                                       metric=rcfg.metric, calibrate=False)
+            _, sel = select_neighbours(
+                at_k[rcfg.table_k],
+                rcfg.select_neighbours,
+                rcfg.select_shrinkage,
+                rcfg.select_folds,
+                metric=rcfg.metric,
+                calibrate=False,
+            )
             count, shrink = sel.neighbours, sel.shrinkage
             out[f"selected_{i}"] = np.asarray([count, shrink], float)
         for k in range(1, kmax + 1):
             mk = at_k[k]
             if count:
-                mk = mk.with_neighbours(count, calibrate=k == rcfg.table_k,
-                                        metric=rcfg.metric, shrinkage=shrink)
+                mk = mk.with_neighbours(
+                    count, calibrate=k == rcfg.table_k, metric=rcfg.metric, shrinkage=shrink
+                )
             t_k = np.asarray(mk.times)[np.asarray(mk.mask)]
             near[k - 1] += np.mean((t_k < 0.1) | (t_k > 0.9)) / n_folds
             rec = mk.classify(xte)
@@ -867,8 +1042,16 @@ def _evaluate_fold(data: LabelledData, rcfg: RecognitionConfig, name: str, test:
         out["dtw_scores"] = _aligned(sc, present, classes)
     sm = None
     if (rcfg.open_set and len(present) >= 3) or (rcfg.stream and data.streams):
-        sm = fit(xtr, ytr, n_primitives=rcfg.table_k, method=rcfg.stream_method,
-                 density=rcfg.stream_density, groups=gtr, n_starts=rcfg.n_starts, **kw)
+        sm = fit(
+            xtr,
+            ytr,
+            n_primitives=rcfg.table_k,
+            method=rcfg.stream_method,
+            density=rcfg.stream_density,
+            groups=gtr,
+            n_starts=rcfg.n_starts,
+            **kw,
+        )
     if rcfg.open_set and len(present) >= 3:
         t0 = time.perf_counter()
         known = sm.classify(xte)
@@ -878,9 +1061,16 @@ def _evaluate_fold(data: LabelledData, rcfg: RecognitionConfig, name: str, test:
         ratios_unknown, rejected, of, per_class = [], 0, 0, {}
         for c in present:
             keep = ytr != c
-            om = fit(xtr[keep], ytr[keep], n_primitives=rcfg.table_k,
-                     method=rcfg.stream_method, density=rcfg.stream_density,
-                     groups=gtr[keep], n_starts=rcfg.n_starts, **kw)
+            om = fit(
+                xtr[keep],
+                ytr[keep],
+                n_primitives=rcfg.table_k,
+                method=rcfg.stream_method,
+                density=rcfg.stream_density,
+                groups=gtr[keep],
+                n_starts=rcfg.n_starts,
+                **kw,
+            )
             unknown = test & (y == c)
             if unknown.any():
                 rec = om.classify(data.x[unknown])
@@ -903,8 +1093,7 @@ def _evaluate_fold(data: LabelledData, rcfg: RecognitionConfig, name: str, test:
         for st in data.streams:
             if st.subject not in people:
                 continue
-            rec = StreamRecogniser(sm, hop_s=rcfg.stream_hop_s, spacing=spacing,
-                                   boundary=boundary)
+            rec = StreamRecogniser(sm, hop_s=rcfg.stream_hop_s, spacing=spacing, boundary=boundary)
             events = recognise_stream(rec, st.times, st.angles)
             counts = _match_events(events, st)
             counts["stream"] = st.name
@@ -912,12 +1101,20 @@ def _evaluate_fold(data: LabelledData, rcfg: RecognitionConfig, name: str, test:
         out["stream_counts"] = np.asarray(json.dumps(stream_counts))
         out["stream_seconds"] = np.asarray(time.perf_counter() - t0)
     yte = y[test]
-    out["log"] = np.asarray(", ".join(
-        [f"{n} {np.mean(out[f'pred_{i}'][rcfg.table_k - 1] == yte):.2f}"
-         for i, n in enumerate(names)]
-        + [f"{b} {np.mean(out[f'traj_pred_{j}'] == yte):.2f}"
-           for j, b in enumerate(_TRAJECTORIES) if f"traj_pred_{j}" in out]
-        + ([f"dtw {np.mean(out['dtw_pred'] == yte):.2f}"] if "dtw_pred" in out else [])))
+    out["log"] = np.asarray(
+        ", ".join(
+            [
+                f"{n} {np.mean(out[f'pred_{i}'][rcfg.table_k - 1] == yte):.2f}"
+                for i, n in enumerate(names)
+            ]
+            + [
+                f"{b} {np.mean(out[f'traj_pred_{j}'] == yte):.2f}"
+                for j, b in enumerate(_TRAJECTORIES)
+                if f"traj_pred_{j}" in out
+            ]
+            + ([f"dtw {np.mean(out['dtw_pred'] == yte):.2f}"] if "dtw_pred" in out else [])
+        )
+    )
     return out
 
 
@@ -934,9 +1131,15 @@ def _fold_unit(name: str) -> str:
     return f"recognition fold {name}"
 
 
-def evaluate(data: LabelledData, rcfg: RecognitionConfig, spacing: str = "time",
-             boundary: str = "not-a-knot", log=print, checkpoints: Checkpoints | None = None,
-             progress: Progress | None = None) -> dict:
+def evaluate(
+    data: LabelledData,
+    rcfg: RecognitionConfig,
+    spacing: str = "time",
+    boundary: str = "not-a-knot",
+    log=print,
+    checkpoints: Checkpoints | None = None,
+    progress: Progress | None = None,
+) -> dict:
     """Every variant and baseline over every fold; returns the results dict (schema v1).
     `spacing`, `boundary`: how `data.x` was resampled (for the streaming check).
 
@@ -963,12 +1166,14 @@ def evaluate(data: LabelledData, rcfg: RecognitionConfig, spacing: str = "time",
     from the store) of those to run, as it goes (for the line of an interrupted
     command)."""
     if not isinstance(data, LabelledData):
-        raise InputError(f"data: expected a LabelledData (from load_labelled), got "
-                         f"{type(data).__name__}")
+        raise InputError(
+            f"data: expected a LabelledData (from load_labelled), got {type(data).__name__}"
+        )
     _check_rcfg(rcfg)
     if checkpoints is not None and not isinstance(checkpoints, Checkpoints):
-        raise InputError(f"checkpoints: expected a Checkpoints store or None, got "
-                         f"{type(checkpoints).__name__}")
+        raise InputError(
+            f"checkpoints: expected a Checkpoints store or None, got {type(checkpoints).__name__}"
+        )
     protocol, folds, fold_people = _folds(data, rcfg)
     people_of = {name: g for (name, _), g in zip(folds, fold_people, strict=True)}
     classes, kmax = data.classes, rcfg.k_max
@@ -1002,8 +1207,9 @@ def evaluate(data: LabelledData, rcfg: RecognitionConfig, spacing: str = "time",
     keys, stored = {}, {}
     if checkpoints is not None:
         for name, test in run:
-            keys[name] = _fold_key(data, rcfg, name, test, len(folds), spacing, boundary,
-                                   people_of[name])
+            keys[name] = _fold_key(
+                data, rcfg, name, test, len(folds), spacing, boundary, people_of[name]
+            )
             stored[name] = checkpoints.load(_fold_unit(name), keys[name])
     dist = None
     if use_dtw and (checkpoints is None or any(stored[name] is None for name, _ in run)):
@@ -1012,18 +1218,30 @@ def evaluate(data: LabelledData, rcfg: RecognitionConfig, spacing: str = "time",
         if checkpoints is not None:
             dkey = _dtw_key(data, rcfg, groups)
             kept = checkpoints.load("recognition dtw", dkey)
-        if kept is not None and kept.get("dist") is not None \
-                and kept["dist"].shape == (len(y), len(y)):
+        if (
+            kept is not None
+            and kept.get("dist") is not None
+            and kept["dist"].shape == (len(y), len(y))
+        ):
             dist, seconds["dtw"] = kept["dist"], float(kept["seconds"])
             log(f"  DTW, {len(y)} x {len(y)} distances: up to date")
         else:
             t0 = time.perf_counter()
-            dist = dtw_distances(_dtw_raw(data, rcfg), band=_dtw_band(rcfg),
-                                 periods=limb_periods(data.x.shape[-1]), groups=groups)
+            dist = dtw_distances(
+                _dtw_raw(data, rcfg),
+                band=_dtw_band(rcfg),
+                periods=limb_periods(data.x.shape[-1]),
+                groups=groups,
+            )
             seconds["dtw"] = time.perf_counter() - t0
             if checkpoints is not None:
-                _keep(checkpoints, "recognition dtw", dkey,
-                      {"dist": dist, "seconds": np.asarray(seconds["dtw"])}, log)
+                _keep(
+                    checkpoints,
+                    "recognition dtw",
+                    dkey,
+                    {"dist": dist, "seconds": np.asarray(seconds["dtw"])},
+                    log,
+                )
             log(f"  DTW, {len(y)} x {len(y)} distances: {seconds['dtw']:.1f} s")
     open_set = {"rejected": 0, "of": 0, "per_class": {}}
     ratios: dict[str, list] = {"known": [], "unknown": []}  # d_best / (99 % quantile)
@@ -1031,16 +1249,22 @@ def evaluate(data: LabelledData, rcfg: RecognitionConfig, spacing: str = "time",
     fold_info = []
     for name, test in run:
         train = ~test
-        fold_info.append({"test": name, "n_train": int(train.sum()), "n_test": int(test.sum()),
-                          "test_subjects": sorted(set(data.subjects[test].tolist()),
-                                                  key=_person_order)})
+        fold_info.append(
+            {
+                "test": name,
+                "n_train": int(train.sum()),
+                "n_test": int(test.sum()),
+                "test_subjects": sorted(set(data.subjects[test].tolist()), key=_person_order),
+            }
+        )
         r = stored.get(name)
         if r is not None:
             progress.done += 1  # counted before its line: a Ctrl-C after the line counts it
             log(f"  fold {name}: up to date ({r['log']})")
         else:
-            r = _evaluate_fold(data, rcfg, name, test, len(folds), dist, spacing, boundary,
-                               people_of[name])
+            r = _evaluate_fold(
+                data, rcfg, name, test, len(folds), dist, spacing, boundary, people_of[name]
+            )
             if use_dtw:
                 r["dtw_seconds"] = np.asarray(seconds["dtw"])
             if checkpoints is not None:
@@ -1052,13 +1276,16 @@ def evaluate(data: LabelledData, rcfg: RecognitionConfig, spacing: str = "time",
             accepted[vname][:, test] = r[f"accepted_{i}"]
             scores[vname][:, test] = r[f"scores_{i}"]
             near_ends[vname] += r[f"near_ends_{i}"]
-            times_at[vname].append({str(c): row.tolist() for c, row in
-                                    zip(r[f"times_classes_{i}"], r[f"times_{i}"], strict=True)})
+            times_at[vname].append(
+                {
+                    str(c): row.tolist()
+                    for c, row in zip(r[f"times_classes_{i}"], r[f"times_{i}"], strict=True)
+                }
+            )
             seconds[vname] += float(r[f"seconds_{i}"])
             if f"selected_{i}" in r:
                 n_sel, s_sel = (float(v) for v in r[f"selected_{i}"])
-                chosen[vname].append({"test": name, "neighbours": int(n_sel),
-                                      "shrinkage": s_sel})
+                chosen[vname].append({"test": name, "neighbours": int(n_sel), "shrinkage": s_sel})
         for j, b in enumerate(_TRAJECTORIES):
             if b in base_pred:
                 base_pred[b][test], base_acc[b][test] = r[f"traj_pred_{j}"], r[f"traj_acc_{j}"]
@@ -1074,8 +1301,9 @@ def evaluate(data: LabelledData, rcfg: RecognitionConfig, spacing: str = "time",
             ratios["unknown"] += r["ratios_unknown"].tolist()
             open_set["rejected"] += int(r["open_rejected"])
             open_set["of"] += int(r["open_of"])
-            for c, (a, b) in zip(r["open_classes"].tolist(), r["open_counts"].tolist(),
-                                 strict=True):
+            for c, (a, b) in zip(
+                r["open_classes"].tolist(), r["open_counts"].tolist(), strict=True
+            ):
                 pc = open_set["per_class"].setdefault(c, [0, 0])
                 pc[0] += a
                 pc[1] += b
@@ -1096,38 +1324,58 @@ def evaluate(data: LabelledData, rcfg: RecognitionConfig, spacing: str = "time",
     for _, test in run:
         seq_ran |= test
     seq_mask = np.asarray([bool(seq_ran[seq == s].all()) for s in seq_names])
-    seq_fold = [np.asarray([bool(test[first[s]]) for s in seq_names]) for _, test in folds
-                if test.any()]
+    seq_fold = [
+        np.asarray([bool(test[first[s]]) for s in seq_names]) for _, test in folds if test.any()
+    ]
 
     def by_sequence(p, sc) -> dict:
         _, answer = _sequence_vote(p, sc, list(classes), seq)
         hit = (answer == seq_truth)[seq_mask]
-        return {"accuracy": float(np.mean(hit)) if hit.size else math.nan,
-                "accuracy_per_fold": [float(np.mean((answer == seq_truth)[f & seq_mask]))
-                                      for f in seq_fold if (f & seq_mask).any()],
-                "confusion": _confusion(seq_truth[seq_mask], answer[seq_mask], classes),
-                "answers": [str(a) if m else "" for a, m in zip(answer, seq_mask, strict=True)]}
+        return {
+            "accuracy": float(np.mean(hit)) if hit.size else math.nan,
+            "accuracy_per_fold": [
+                float(np.mean((answer == seq_truth)[f & seq_mask]))
+                for f in seq_fold
+                if (f & seq_mask).any()
+            ],
+            "confusion": _confusion(seq_truth[seq_mask], answer[seq_mask], classes),
+            "answers": [str(a) if m else "" for a, m in zip(answer, seq_mask, strict=True)],
+        }
 
     out_variants = {}
     for (method, dens, neighbours), vname in zip(variants, names, strict=True):
         p = pred[vname]
         per_seq = [by_sequence(p[k], scores[vname][k]) for k in range(kmax)]
         out_variants[vname] = {
-            "kind": "primitives", "method": method, "density": dens,
+            "kind": "primitives",
+            "method": method,
+            "density": dens,
             "neighbours": "selected" if neighbours == SELECTED else neighbours,
-            **({"selected": chosen[vname], "select_neighbours": list(rcfg.select_neighbours),
-                "select_shrinkage": list(rcfg.select_shrinkage)}
-               if neighbours == SELECTED else {}),
-            **({"start": rcfg.learn_start, "max_steps": rcfg.learn_max_steps}
-               if method == "learned" else {}),
+            **(
+                {
+                    "selected": chosen[vname],
+                    "select_neighbours": list(rcfg.select_neighbours),
+                    "select_shrinkage": list(rcfg.select_shrinkage),
+                }
+                if neighbours == SELECTED
+                else {}
+            ),
+            **(
+                {"start": rcfg.learn_start, "max_steps": rcfg.learn_max_steps}
+                if method == "learned"
+                else {}
+            ),
             "accuracy": [float(np.mean(p[k] == y)) for k in range(kmax)],
             "accuracy_per_fold": [per_fold(p[k]) for k in range(kmax)],
             # calibrated at table_k only (None elsewhere: no thresholds were fitted)
-            "rejected": [float(np.mean(~accepted[vname][k])) if k == rcfg.table_k - 1
-                         else None for k in range(kmax)],
-            "accuracy_with_reject": [float(np.mean((p[k] == y) & accepted[vname][k]))
-                                     if k == rcfg.table_k - 1 else None
-                                     for k in range(kmax)],
+            "rejected": [
+                float(np.mean(~accepted[vname][k])) if k == rcfg.table_k - 1 else None
+                for k in range(kmax)
+            ],
+            "accuracy_with_reject": [
+                float(np.mean((p[k] == y) & accepted[vname][k])) if k == rcfg.table_k - 1 else None
+                for k in range(kmax)
+            ],
             "confusion_table_k": _confusion(y, p[rcfg.table_k - 1], classes),
             "sequence_accuracy": [q["accuracy"] for q in per_seq],
             "sequence_accuracy_per_fold": [q["accuracy_per_fold"] for q in per_seq],
@@ -1142,43 +1390,73 @@ def evaluate(data: LabelledData, rcfg: RecognitionConfig, spacing: str = "time",
     for b, p in base_pred.items():
         q = by_sequence(p, base_scores[b])
         out_variants[b] = {
-            "kind": "baseline", "accuracy": float(np.mean(p == y)), "accuracy_per_fold":
-            per_fold(p), "rejected": float(np.mean(~base_acc[b])),
-            "confusion": _confusion(y, p, classes), "sequence_accuracy": q["accuracy"],
+            "kind": "baseline",
+            "accuracy": float(np.mean(p == y)),
+            "accuracy_per_fold": per_fold(p),
+            "rejected": float(np.mean(~base_acc[b])),
+            "confusion": _confusion(y, p, classes),
+            "sequence_accuracy": q["accuracy"],
             "sequence_accuracy_per_fold": q["accuracy_per_fold"],
-            "sequence_confusion": q["confusion"], "answers": [str(a) for a in p],
-            "sequence_answers": q["answers"], "seconds": seconds[b]}
+            "sequence_confusion": q["confusion"],
+            "answers": [str(a) for a in p],
+            "sequence_answers": q["answers"],
+            "seconds": seconds[b],
+        }
     result = {
-        "schema": SCHEMA, "protocol": protocol, "folds": fold_info, "classes": classes,
+        "schema": SCHEMA,
+        "protocol": protocol,
+        "folds": fold_info,
+        "classes": classes,
         "counts": {c: int(np.sum(y == c)) for c in classes},
-        "subjects": sorted(set(data.subjects.tolist())), "N": int(data.x.shape[1]),
-        "k": list(range(1, kmax + 1)), "variants": out_variants,
-        "repetitions": {"source": [str(v) for v in data.sources],
-                        "label": [str(v) for v in y], "subject": data.subjects.tolist(),
-                        "sequence": seq.tolist()},
+        "subjects": sorted(set(data.subjects.tolist())),
+        "N": int(data.x.shape[1]),
+        "k": list(range(1, kmax + 1)),
+        "variants": out_variants,
+        "repetitions": {
+            "source": [str(v) for v in data.sources],
+            "label": [str(v) for v in y],
+            "subject": data.subjects.tolist(),
+            "sequence": seq.tolist(),
+        },
         "sequences": {
-            "names": seq_names, "label": [str(v) for v in seq_truth],
-            "count": int(seq_mask.sum()), "per_class": {c: int(np.sum(seq_truth[seq_mask] == c))
-                                                        for c in classes},
+            "names": seq_names,
+            "label": [str(v) for v in seq_truth],
+            "count": int(seq_mask.sum()),
+            "per_class": {c: int(np.sum(seq_truth[seq_mask] == c)) for c in classes},
             "rule": "a recording file's repetitions of one gesture; the majority vote of "
-                    "their answers, a tie broken by the smallest summed distance, then by "
-                    "the class order"},
-        "settings": {k: (None if isinstance(v, float) and math.isnan(v) else v)
-                     for k, v in dataclasses.asdict(rcfg).items()},
+            "their answers, a tie broken by the smallest summed distance, then by "
+            "the class order",
+        },
+        "settings": {
+            k: (None if isinstance(v, float) and math.isnan(v) else v)
+            for k, v in dataclasses.asdict(rcfg).items()
+        },
     }
     if open_set["of"]:
         scales = [0.5, 0.75, 1.0, 1.5, 2.0, 3.0, 5.0]
         kn, un = np.asarray(ratios["known"]), np.asarray(ratios["unknown"])
         open_set["threshold_sweep"] = [
-            {"reject_scale": sc, "known_rejected": float(np.mean(kn > sc)),
-             "unknown_rejected": float(np.mean(un > sc))} for sc in scales]
-        result["open_set"] = {**open_set, "rate": open_set["rejected"] / open_set["of"],
-                              "variant": f"{rcfg.stream_method}/{rcfg.stream_density}",
-                              "k": rcfg.table_k}
+            {
+                "reject_scale": sc,
+                "known_rejected": float(np.mean(kn > sc)),
+                "unknown_rejected": float(np.mean(un > sc)),
+            }
+            for sc in scales
+        ]
+        result["open_set"] = {
+            **open_set,
+            "rate": open_set["rejected"] / open_set["of"],
+            "variant": f"{rcfg.stream_method}/{rcfg.stream_density}",
+            "k": rcfg.table_k,
+        }
     if stream_counts:
         total = {k: sum(c[k] for c in stream_counts) for k in stream_counts[0] if k != "stream"}
-        result["stream"] = {"variant": f"{rcfg.stream_method}/{rcfg.stream_density}",
-                            "k": rcfg.table_k, "total": total, "per_stream": stream_counts}
+        result["stream"] = {
+            "variant": f"{rcfg.stream_method}/{rcfg.stream_density}",
+            "k": rcfg.table_k,
+            "total": total,
+            "per_stream": stream_counts,
+        }
     result["seconds"] = seconds
     return result
 
@@ -1190,16 +1468,19 @@ def _pct(v: float) -> str:
     return f"{100 * v:.1f}"
 
 
-def best_variant(res: dict, k: int, measure: str = "accuracy",
-                 controls: bool = True) -> str | None:
+def best_variant(res: dict, k: int, measure: str = "accuracy", controls: bool = True) -> str | None:
     """The primitives variant of `res` with the highest `measure` (``"accuracy"``, per
     repetition, or ``"sequence_accuracy"``) at `k` (the first of a tie, in the table's
     order); without `controls`, not the uniform-times control. None without one (or
     without the measure)."""
-    names = [n for n, v in res["variants"].items()
-             if v["kind"] == "primitives" and measure in v
-             and np.isfinite(v[measure][k - 1])
-             and (controls or v.get("method") != "uniform")]
+    names = [
+        n
+        for n, v in res["variants"].items()
+        if v["kind"] == "primitives"
+        and measure in v
+        and np.isfinite(v[measure][k - 1])
+        and (controls or v.get("method") != "uniform")
+    ]
     return max(names, key=lambda n: res["variants"][n][measure][k - 1], default=None)
 
 
@@ -1214,35 +1495,55 @@ def summary_lines(res: dict) -> list[str]:
     best = best_variant(res, tk)
     if best is not None:
         v = res["variants"][best]
-        seq = (f" ({_pct(v['sequence_accuracy'][tk - 1])} % per sequence)"
-               if "sequence_accuracy" in v else "")
-        out.append(f"most accurate at k = {tk} (table_k), per repetition: {best} "
-                   f"{_pct(v['accuracy'][tk - 1])} %{seq}")
+        seq = (
+            f" ({_pct(v['sequence_accuracy'][tk - 1])} % per sequence)"
+            if "sequence_accuracy" in v
+            else ""
+        )
+        out.append(
+            f"most accurate at k = {tk} (table_k), per repetition: {best} "
+            f"{_pct(v['accuracy'][tk - 1])} %{seq}"
+        )
         placed = best_variant(res, tk, controls=False)
         if placed is not None and placed != best:
             w = res["variants"][placed]
-            seq = (f" ({_pct(w['sequence_accuracy'][tk - 1])} % per sequence)"
-                   if "sequence_accuracy" in w else "")
-            out.append(f"most accurate placement (not the uniform control) at k = {tk}, "
-                       f"per repetition: {placed} {_pct(w['accuracy'][tk - 1])} %{seq}")
+            seq = (
+                f" ({_pct(w['sequence_accuracy'][tk - 1])} % per sequence)"
+                if "sequence_accuracy" in w
+                else ""
+            )
+            out.append(
+                f"most accurate placement (not the uniform control) at k = {tk}, "
+                f"per repetition: {placed} {_pct(w['accuracy'][tk - 1])} %{seq}"
+            )
         seq_best = best_variant(res, tk, "sequence_accuracy")
         if seq_best is not None and seq_best != best:
             s = res["variants"][seq_best]["sequence_accuracy"][tk - 1]
             if s > v["sequence_accuracy"][tk - 1]:
-                out.append(f"most accurate at k = {tk}, per sequence: {seq_best} "
-                           f"{_pct(s)} %")
-        top = max(((n, k) for n, w in res["variants"].items() if w["kind"] == "primitives"
-                   for k in res["k"] if np.isfinite(w["accuracy"][k - 1])),
-                  key=lambda nk: res["variants"][nk[0]]["accuracy"][nk[1] - 1])
+                out.append(f"most accurate at k = {tk}, per sequence: {seq_best} {_pct(s)} %")
+        top = max(
+            (
+                (n, k)
+                for n, w in res["variants"].items()
+                if w["kind"] == "primitives"
+                for k in res["k"]
+                if np.isfinite(w["accuracy"][k - 1])
+            ),
+            key=lambda nk: res["variants"][nk[0]]["accuracy"][nk[1] - 1],
+        )
         if top != (best, tk):
             a = res["variants"][top[0]]["accuracy"][top[1] - 1]
-            out.append(f"most accurate over every k, per repetition: {top[0]} at k = "
-                       f"{top[1]} {_pct(a)} %")
+            out.append(
+                f"most accurate over every k, per repetition: {top[0]} at k = {top[1]} {_pct(a)} %"
+            )
     for b in ("trajectory", "trajectory+tolerance", "dtw"):
         if b in res["variants"]:
             v = res["variants"][b]
-            seq = (f" ({_pct(v['sequence_accuracy'])} % per sequence)"
-                   if "sequence_accuracy" in v else "")
+            seq = (
+                f" ({_pct(v['sequence_accuracy'])} % per sequence)"
+                if "sequence_accuracy" in v
+                else ""
+            )
             out.append(f"{b} baseline, per repetition: {_pct(v['accuracy'])} %{seq}")
     return out
 
@@ -1252,21 +1553,27 @@ def report_markdown(res: dict, title: str, commands: str = "") -> str:
     ks = res["k"]
     tk = res["settings"]["table_k"]
     n = sum(res["counts"].values())
-    lines = [f"# Recognition: {title}", "",
-             f"{res['protocol']}; {len(res['classes'])} classes, {n} repetitions "
-             f"({', '.join(f'{c}: {v}' for c, v in res['counts'].items())}), subjects "
-             f"{', '.join(res['subjects'])}; N = {res['N']}.", ""]
+    lines = [
+        f"# Recognition: {title}",
+        "",
+        f"{res['protocol']}; {len(res['classes'])} classes, {n} repetitions "
+        f"({', '.join(f'{c}: {v}' for c, v in res['counts'].items())}), subjects "
+        f"{', '.join(res['subjects'])}; N = {res['N']}.",
+        "",
+    ]
     if commands:
         lines += ["Command:", "", "```", commands, "```", ""]
     if "folds of people" in res["protocol"]:
         lines += ["Folds (test people; the others train):", ""]
-        lines += [f"- {f['test']}: {' '.join(f['test_subjects'])} ({f['n_test']} test, "
-                  f"{f['n_train']} training repetitions)" for f in res["folds"]] + [""]
+        lines += [
+            f"- {f['test']}: {' '.join(f['test_subjects'])} ({f['n_test']} test, "
+            f"{f['n_train']} training repetitions)"
+            for f in res["folds"]
+        ] + [""]
     seqs = res.get("sequences")
     if seqs:
         per_class = ", ".join(f"{c}: {v}" for c, v in seqs["per_class"].items())
-        lines += [f"{seqs['count']} sequences ({per_class}); a sequence is {seqs['rule']}.",
-                  ""]
+        lines += [f"{seqs['count']} sequences ({per_class}); a sequence is {seqs['rule']}.", ""]
     if res.get("skipped"):
         lines += [f"## Inputs skipped ({len(res['skipped'])})", ""]
         lines += [f"{res['usage'][0].upper()}{res['usage'][1:]}.", ""] if res.get("usage") else []
@@ -1278,107 +1585,163 @@ def report_markdown(res: dict, title: str, commands: str = "") -> str:
     if summary:
         lines += ["## Summary", "", "Accuracy pooled over the folds (the tables below):", ""]
         lines += [f"- {line}." for line in summary] + [""]
-    lines += ["## Accuracy (%) against the number of primitives k", "",
-              "Pooled over the folds, nearest class (no rejection).", "",
-              "| variant | " + " | ".join(f"k={k}" for k in ks) + " | seconds |",
-              "|---" * (len(ks) + 2) + "|"]
+    lines += [
+        "## Accuracy (%) against the number of primitives k",
+        "",
+        "Pooled over the folds, nearest class (no rejection).",
+        "",
+        "| variant | " + " | ".join(f"k={k}" for k in ks) + " | seconds |",
+        "|---" * (len(ks) + 2) + "|",
+    ]
     for name, v in res["variants"].items():
         if v["kind"] == "primitives":
-            lines.append(f"| {name} | " + " | ".join(_pct(a) for a in v["accuracy"])
-                         + f" | {v['seconds']:.1f} |")
+            lines.append(
+                f"| {name} | "
+                + " | ".join(_pct(a) for a in v["accuracy"])
+                + f" | {v['seconds']:.1f} |"
+            )
     has_seq = all("sequence_accuracy" in v for v in res["variants"].values())
     if has_seq:
-        lines += ["", "Per sequence (the vote of its repetitions):", "",
-                  "| variant | " + " | ".join(f"k={k}" for k in ks) + " |",
-                  "|---" * (len(ks) + 1) + "|"]
-        lines += [f"| {name} | " + " | ".join(_pct(a) for a in v["sequence_accuracy"]) + " |"
-                  for name, v in res["variants"].items() if v["kind"] == "primitives"]
+        lines += [
+            "",
+            "Per sequence (the vote of its repetitions):",
+            "",
+            "| variant | " + " | ".join(f"k={k}" for k in ks) + " |",
+            "|---" * (len(ks) + 1) + "|",
+        ]
+        lines += [
+            f"| {name} | " + " | ".join(_pct(a) for a in v["sequence_accuracy"]) + " |"
+            for name, v in res["variants"].items()
+            if v["kind"] == "primitives"
+        ]
     for name, v in res["variants"].items():
         if v.get("neighbours") == "selected" and v.get("selected"):
             picks = [(c["neighbours"], c["shrinkage"]) for c in v["selected"]]
-            counts = ", ".join(f"{n} nearest and shrinkage {s:g} in {picks.count((n, s))}"
-                               for n, s in sorted(set(picks)))
-            lines += ["", f"{name}: in each fold the count (of {v['select_neighbours']}) "
-                      f"and the metric's shrinkage (of {v['select_shrinkage']}) chosen by "
-                      f"cross-validation over its training subjects at k = {tk}: {counts} "
-                      f"of {len(picks)} folds."]
+            counts = ", ".join(
+                f"{n} nearest and shrinkage {s:g} in {picks.count((n, s))}"
+                for n, s in sorted(set(picks))
+            )
+            lines += [
+                "",
+                f"{name}: in each fold the count (of {v['select_neighbours']}) "
+                f"and the metric's shrinkage (of {v['select_shrinkage']}) chosen by "
+                f"cross-validation over its training subjects at k = {tk}: {counts} "
+                f"of {len(picks)} folds.",
+            ]
     seq_head = " per sequence (%) | per fold, per sequence (%) |" if has_seq else ""
-    lines += ["", f"| baseline | per repetition (%) | per fold (%) |{seq_head} seconds |",
-              "|---|---|---|" + ("---|---|" if has_seq else "") + "---|"]
+    lines += [
+        "",
+        f"| baseline | per repetition (%) | per fold (%) |{seq_head} seconds |",
+        "|---|---|---|" + ("---|---|" if has_seq else "") + "---|",
+    ]
     for name, v in res["variants"].items():
         if v["kind"] == "baseline":
-            seq_cells = (f" {_pct(v['sequence_accuracy'])} | "
-                         f"{' / '.join(_pct(a) for a in v['sequence_accuracy_per_fold'])} |"
-                         if has_seq else "")
-            lines.append(f"| {name} | {_pct(v['accuracy'])} | "
-                         f"{' / '.join(_pct(a) for a in v['accuracy_per_fold'])} |{seq_cells} "
-                         f"{v['seconds']:.1f} |")
-    lines += ["", f"## At k = {tk}", "",
-              "| variant | per repetition (%) | per fold (%) |"
-              + (" per sequence (%) |" if has_seq else "")
-              + " known gestures rejected (%) | correct and accepted (%) | primitives "
-              "within 0.1 of an end (%) |", "|---|---|---|" + ("---|" if has_seq else "")
-              + "---|---|---|"]
+            seq_cells = (
+                f" {_pct(v['sequence_accuracy'])} | "
+                f"{' / '.join(_pct(a) for a in v['sequence_accuracy_per_fold'])} |"
+                if has_seq
+                else ""
+            )
+            lines.append(
+                f"| {name} | {_pct(v['accuracy'])} | "
+                f"{' / '.join(_pct(a) for a in v['accuracy_per_fold'])} |{seq_cells} "
+                f"{v['seconds']:.1f} |"
+            )
+    lines += [
+        "",
+        f"## At k = {tk}",
+        "",
+        "| variant | per repetition (%) | per fold (%) |"
+        + (" per sequence (%) |" if has_seq else "")
+        + " known gestures rejected (%) | correct and accepted (%) | primitives "
+        "within 0.1 of an end (%) |",
+        "|---|---|---|" + ("---|" if has_seq else "") + "---|---|---|",
+    ]
     for name, v in res["variants"].items():
         if v["kind"] == "primitives":
             seq_cell = f" {_pct(v['sequence_accuracy'][tk - 1])} |" if has_seq else ""
-            lines.append(f"| {name} | {_pct(v['accuracy'][tk - 1])} | "
-                         f"{' / '.join(_pct(a) for a in v['accuracy_per_fold'][tk - 1])} |"
-                         f"{seq_cell} {_pct(v['rejected'][tk - 1])} | "
-                         f"{_pct(v['accuracy_with_reject'][tk - 1])} | "
-                         f"{_pct(v['near_ends'][tk - 1])} |")
+            lines.append(
+                f"| {name} | {_pct(v['accuracy'][tk - 1])} | "
+                f"{' / '.join(_pct(a) for a in v['accuracy_per_fold'][tk - 1])} |"
+                f"{seq_cell} {_pct(v['rejected'][tk - 1])} | "
+                f"{_pct(v['accuracy_with_reject'][tk - 1])} | "
+                f"{_pct(v['near_ends'][tk - 1])} |"
+            )
         else:
             seq_cell = f" {_pct(v['sequence_accuracy'])} |" if has_seq else ""
-            lines.append(f"| {name} | {_pct(v['accuracy'])} | "
-                         f"{' / '.join(_pct(a) for a in v['accuracy_per_fold'])} |{seq_cell} "
-                         f"{_pct(v['rejected']) if 'dtw' not in name else '-'} | - | - |")
+            lines.append(
+                f"| {name} | {_pct(v['accuracy'])} | "
+                f"{' / '.join(_pct(a) for a in v['accuracy_per_fold'])} |{seq_cell} "
+                f"{_pct(v['rejected']) if 'dtw' not in name else '-'} | - | - |"
+            )
     if "open_set" in res:
         o = res["open_set"]
-        lines += ["", f"Open set ({o['variant']}, k = {o['k']}): each class left out of "
-                  f"training in turn, its held-out repetitions answered \"none\": "
-                  f"{o['rejected']} of {o['of']} ({_pct(o['rate'])} %); per class: "
-                  + ", ".join(f"{c} {a}/{b}" for c, (a, b) in o["per_class"].items()) + ".",
-                  "", "Threshold sweep (the threshold is `reject_scale` x the 99 % quantile of "
-                  "held-out own-class distances):", "",
-                  "| reject_scale | known gestures rejected (%) | unknown class rejected (%) |",
-                  "|---|---|---|"]
-        lines += [f"| {r['reject_scale']:g} | {_pct(r['known_rejected'])} | "
-                  f"{_pct(r['unknown_rejected'])} |" for r in o["threshold_sweep"]]
+        lines += [
+            "",
+            f"Open set ({o['variant']}, k = {o['k']}): each class left out of "
+            f'training in turn, its held-out repetitions answered "none": '
+            f"{o['rejected']} of {o['of']} ({_pct(o['rate'])} %); per class: "
+            + ", ".join(f"{c} {a}/{b}" for c, (a, b) in o["per_class"].items())
+            + ".",
+            "",
+            "Threshold sweep (the threshold is `reject_scale` x the 99 % quantile of "
+            "held-out own-class distances):",
+            "",
+            "| reject_scale | known gestures rejected (%) | unknown class rejected (%) |",
+            "|---|---|---|",
+        ]
+        lines += [
+            f"| {r['reject_scale']:g} | {_pct(r['known_rejected'])} | "
+            f"{_pct(r['unknown_rejected'])} |"
+            for r in o["threshold_sweep"]
+        ]
     if "stream" in res:
         s = res["stream"]["total"]
-        lines += ["", f"Streaming ({res['stream']['variant']}, k = {res['stream']['k']}, the "
-                  "held-out subject's whole recordings through `StreamRecogniser`): "
-                  f"{s['truth']} true gestures, {s['events']} events: {s['correct']} correct, "
-                  f"{s['wrong']} wrong class, {s['none']} answered none, {s['missed']} missed, "
-                  f"{s['duplicates']} duplicates, {s['spurious']} spurious "
-                  f"({s['spurious_none']} of them answered none)."]
+        lines += [
+            "",
+            f"Streaming ({res['stream']['variant']}, k = {res['stream']['k']}, the "
+            "held-out subject's whole recordings through `StreamRecogniser`): "
+            f"{s['truth']} true gestures, {s['events']} events: {s['correct']} correct, "
+            f"{s['wrong']} wrong class, {s['none']} answered none, {s['missed']} missed, "
+            f"{s['duplicates']} duplicates, {s['spurious']} spurious "
+            f"({s['spurious_none']} of them answered none).",
+        ]
     lines += ["", "## Confusion", ""]
     name = best_variant(res, tk)
     shown = []
     if name is not None:
         best = res["variants"][name]
-        shown.append((f"{name} at k = {tk} (the most accurate there per repetition), "
-                      "per repetition",
-                      best["confusion_table_k"]))
+        shown.append(
+            (
+                f"{name} at k = {tk} (the most accurate there per repetition), per repetition",
+                best["confusion_table_k"],
+            )
+        )
         if "sequence_confusion_table_k" in best:
-            shown.append((f"{name} at k = {tk}, per sequence",
-                          best["sequence_confusion_table_k"]))
+            shown.append((f"{name} at k = {tk}, per sequence", best["sequence_confusion_table_k"]))
     for b in ("trajectory", "dtw"):
         if b in res["variants"]:
             shown.append((f"{b}, per repetition", res["variants"][b]["confusion"]))
             if "sequence_confusion" in res["variants"][b]:
                 shown.append((f"{b}, per sequence", res["variants"][b]["sequence_confusion"]))
     for label, m in shown:
-        lines += [f"{label} (rows: truth, columns: answer):", "",
-                  "| | " + " | ".join(res["classes"]) + " |",
-                  "|---" * (len(res["classes"]) + 1) + "|"]
-        lines += [f"| {c} | " + " | ".join(str(v) for v in row) + " |"
-                  for c, row in zip(res["classes"], m, strict=True)]
+        lines += [
+            f"{label} (rows: truth, columns: answer):",
+            "",
+            "| | " + " | ".join(res["classes"]) + " |",
+            "|---" * (len(res["classes"]) + 1) + "|",
+        ]
+        lines += [
+            f"| {c} | " + " | ".join(str(v) for v in row) + " |"
+            for c, row in zip(res["classes"], m, strict=True)
+        ]
         lines.append("")
-    lines += ["Accuracy per variant against k: `recognition.png`; every number: "
-              "`recognition.json`.", "",
-              "Wall time: " + ", ".join(f"{k} {v:.1f} s" for k, v in res["wall_seconds"].items())
-              + ".", ""]
+    lines += [
+        "Accuracy per variant against k: `recognition.png`; every number: `recognition.json`.",
+        "",
+        "Wall time: " + ", ".join(f"{k} {v:.1f} s" for k, v in res["wall_seconds"].items()) + ".",
+        "",
+    ]
     return "\n".join(lines)
 
 
@@ -1391,13 +1754,20 @@ def _accuracy_style(v: dict, colours: dict) -> dict:
     from matplotlib.colors import to_rgb
 
     nb = v.get("neighbours", 0)
-    dash, marker = {0: ((0, (6, 2.5)), "o"), 1: ((0, (1.2, 1.8)), "^"),
-                    "selected": ("-", "s")}.get(nb, ((0, (6, 2, 1.5, 2)), "D"))
+    dash, marker = {0: ((0, (6, 2.5)), "o"), 1: ((0, (1.2, 1.8)), "^"), "selected": ("-", "s")}.get(
+        nb, ((0, (6, 2, 1.5, 2)), "D")
+    )
     colour = np.asarray(to_rgb(colours.get(v["method"], "k")))
     if v.get("density", "none") != "none":
         colour = 0.6 * colour
-    return {"color": tuple(colour), "ls": dash, "marker": marker, "ms": 5, "lw": 1.5,
-            "mfc": None if v.get("density", "none") == "none" else "white"}
+    return {
+        "color": tuple(colour),
+        "ls": dash,
+        "marker": marker,
+        "ms": 5,
+        "lw": 1.5,
+        "mfc": None if v.get("density", "none") == "none" else "white",
+    }
 
 
 def accuracy_figure(res: dict, path: Path | None, title: str):
@@ -1419,30 +1789,45 @@ def accuracy_figure(res: dict, path: Path | None, title: str):
     for name, v in res["variants"].items():
         if v["kind"] != "primitives":
             continue
-        label = name if v["method"] != "uniform" else name.replace(
-            "uniform", "uniform times (control)")
+        label = (
+            name if v["method"] != "uniform" else name.replace("uniform", "uniform times (control)")
+        )
         same = [n for n, acc in drawn.items() if acc == list(v["accuracy"])]
         if same:  # drawn over an equal curve: said, not hidden
             label += f" (the same as {same[0]})"
         drawn[name] = list(v["accuracy"])
-        ax.plot(ks, 100 * np.asarray(v["accuracy"]), **_accuracy_style(v, METHOD_COLOURS),
-                label=label)
-    base_style = {"trajectory": ("k", (0, (8, 3, 2, 3))),
-                  "trajectory+tolerance": ("0.45", (0, (2, 2))),
-                  "dtw": ("C3", (0, (8, 3, 2, 3)))}
+        ax.plot(
+            ks, 100 * np.asarray(v["accuracy"]), **_accuracy_style(v, METHOD_COLOURS), label=label
+        )
+    base_style = {
+        "trajectory": ("k", (0, (8, 3, 2, 3))),
+        "trajectory+tolerance": ("0.45", (0, (2, 2))),
+        "dtw": ("C3", (0, (8, 3, 2, 3))),
+    }
     for name, v in res["variants"].items():
         if v["kind"] == "baseline":
             colour, style = base_style.get(name, ("k", (0, (2, 2))))
-            ax.axhline(100 * v["accuracy"], color=colour, ls=style, lw=1.4,
-                       label=f"{name} ({_pct(v['accuracy'])} %)")
+            ax.axhline(
+                100 * v["accuracy"],
+                color=colour,
+                ls=style,
+                lw=1.4,
+                label=f"{name} ({_pct(v['accuracy'])} %)",
+            )
     ax.axhline(100 / len(res["classes"]), color="0.7", lw=0.8, label="chance")
     ax.set_xlabel("primitives per gesture, k")
     ax.set_ylabel("accuracy, %")
     ax.set_xticks(ks)
     ax.set_title(f"{title}: {res['protocol']}")
     # under the axes: a legend inside would hide the low curves
-    ax.legend(fontsize=7, ncol=2, loc="upper center", bbox_to_anchor=(0.5, -0.13),
-              handlelength=LEGEND_HANDLE, frameon=False)
+    ax.legend(
+        fontsize=7,
+        ncol=2,
+        loc="upper center",
+        bbox_to_anchor=(0.5, -0.13),
+        handlelength=LEGEND_HANDLE,
+        frameon=False,
+    )
     ax.grid(alpha=0.3)
     if path is None:
         return fig
@@ -1452,8 +1837,15 @@ def accuracy_figure(res: dict, path: Path | None, title: str):
     return write_bytes_atomic(path, buf.getvalue())
 
 
-def run_recognition(cfg: Config, rcfg: RecognitionConfig, out: Path, title: str | None = None,
-                    command: str = "", log=print, progress: Progress | None = None) -> dict:
+def run_recognition(
+    cfg: Config,
+    rcfg: RecognitionConfig,
+    out: Path,
+    title: str | None = None,
+    command: str = "",
+    log=print,
+    progress: Progress | None = None,
+) -> dict:
     """Load, evaluate, write `out/recognition.json`, `recognition.md`, `recognition.png` and
     the resolved `config.toml`; returns the results. Each fold (and the DTW matrix) is
     kept in `out/.checkpoints/recognition/` as soon as it is computed, so a run killed
@@ -1463,8 +1855,9 @@ def run_recognition(cfg: Config, rcfg: RecognitionConfig, out: Path, title: str 
     _check_rcfg(rcfg)
     out = Path(check_path("out", out))
     out.mkdir(parents=True, exist_ok=True)
-    remove_stale_temporaries(out, ("config.toml", "recognition.json", "recognition.md",
-                                   "recognition.png"))
+    remove_stale_temporaries(
+        out, ("config.toml", "recognition.json", "recognition.md", "recognition.png")
+    )
     store = out / ".checkpoints" / "recognition"
     if store.is_dir():  # a checkpoint's temporary left by a killed run (one writer here)
         for tmp in store.glob(".*.tmp"):
@@ -1474,12 +1867,20 @@ def run_recognition(cfg: Config, rcfg: RecognitionConfig, out: Path, title: str 
     t0 = time.perf_counter()
     data = load_labelled(cfg, out)
     wall["data"] = time.perf_counter() - t0
-    log(f"{data.description}: {len(data.labels)} repetitions, {len(data.classes)} classes"
-        + (f"; {data.usage}" if data.usage else ""))
+    log(
+        f"{data.description}: {len(data.labels)} repetitions, {len(data.classes)} classes"
+        + (f"; {data.usage}" if data.usage else "")
+    )
     t1 = time.perf_counter()
-    res = evaluate(data, rcfg, spacing=cfg.resampling.spacing,
-                   boundary=cfg.resampling.boundary, log=log, checkpoints=Checkpoints(store),
-                   progress=progress)
+    res = evaluate(
+        data,
+        rcfg,
+        spacing=cfg.resampling.spacing,
+        boundary=cfg.resampling.boundary,
+        log=log,
+        checkpoints=Checkpoints(store),
+        progress=progress,
+    )
     wall["evaluation"] = time.perf_counter() - t1
     title = title or cfg.dataset.source
     res["dataset"] = data.description

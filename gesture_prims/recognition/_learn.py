@@ -134,16 +134,30 @@ class Learned(eqx.Module):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < low:
                 raise InputError(f"{name}: expected an integer >= {low}, got {value!r}")
-        for name, positive in (("penalty", False), ("softmin", True), ("rtol", False),
-                               ("atol", False)):
+        for name, positive in (
+            ("penalty", False),
+            ("softmin", True),
+            ("rtol", False),
+            ("atol", False),
+        ):
             value = getattr(self, name)
-            if (isinstance(value, bool) or not isinstance(value, int | float | np.floating)
-                    or not np.isfinite(value) or value < 0 or (positive and value == 0)):
-                raise InputError(f"{name}: expected a finite number {'>' if positive else '>='}"
-                                 f" 0, got {value!r}")
+            if (
+                isinstance(value, bool)
+                or not isinstance(value, int | float | np.floating)
+                or not np.isfinite(value)
+                or value < 0
+                or (positive and value == 0)
+            ):
+                raise InputError(
+                    f"{name}: expected a finite number {'>' if positive else '>='} 0, got {value!r}"
+                )
         t = self.temperature
-        if t is not None and (isinstance(t, bool) or not isinstance(t, int | float | np.floating)
-                              or not np.isfinite(t) or t <= 0):
+        if t is not None and (
+            isinstance(t, bool)
+            or not isinstance(t, int | float | np.floating)
+            or not np.isfinite(t)
+            or t <= 0
+        ):
             raise InputError(f"temperature: expected a positive number or None, got {t!r}")
         if not isinstance(self.guard, bool | np.bool_):
             raise InputError(f"guard: expected True or False, got {self.guard!r}")
@@ -228,8 +242,9 @@ def _group_codes(subject: np.ndarray, weight: np.ndarray) -> np.ndarray:
     return np.where(have, (np.cumsum(have, axis=1) - 1) % LEARN_FOLDS, -1)
 
 
-def _problem(train, weight, codes, offsets, period, shrinkage, var_floor, softmin,
-             max_reps) -> _Problem:
+def _problem(
+    train, weight, codes, offsets, period, shrinkage, var_floor, softmin, max_reps
+) -> _Problem:
     """The jit arguments of the loss from the padded training set `(C, R, N, D)`."""
     train = np.asarray(train, float)
     weight = np.asarray(weight, float)
@@ -245,14 +260,20 @@ def _problem(train, weight, codes, offsets, period, shrinkage, var_floor, softmi
         pick[ci, : idx.size] = idx
         valid[ci, : idx.size] = True
     return _Problem(
-        x=jnp.asarray(train), weight=jnp.asarray(weight), onehot=jnp.asarray(onehot, float),
+        x=jnp.asarray(train),
+        weight=jnp.asarray(weight),
+        onehot=jnp.asarray(onehot, float),
         loss_x=jnp.asarray(np.take_along_axis(train, pick[:, :, None, None], axis=1)),
         loss_group=jnp.asarray(np.take_along_axis(codes, pick, 1)),
-        loss_valid=jnp.asarray(valid), basis=_cardinal(train.shape[2]),
+        loss_valid=jnp.asarray(valid),
+        basis=_cardinal(train.shape[2]),
         grid=sample_grid(train.shape[2]),
-        offsets=jnp.asarray(offsets, float), period=jnp.asarray(period, float),
-        shrinkage=jnp.asarray(float(shrinkage)), var_floor=jnp.asarray(float(var_floor)),
-        softmin=jnp.asarray(float(softmin)))
+        offsets=jnp.asarray(offsets, float),
+        period=jnp.asarray(period, float),
+        shrinkage=jnp.asarray(float(shrinkage)),
+        var_floor=jnp.asarray(float(var_floor)),
+        softmin=jnp.asarray(float(softmin)),
+    )
 
 
 # --- the loss ------------------------------------------------------------------------------
@@ -291,7 +312,8 @@ def _held_out_stats(p: _Problem, t: Float[Array, "C K"]):
     s2h = jnp.where(ok[..., None, None, None], s2[:, None] - s2g, s2[:, None])
     m = s1h / nh[..., None, None]
     cov = (s2h - nh[..., None, None, None] * m[..., :, None] * m[..., None, :]) / (
-        nh[..., None, None, None] - 1.0)
+        nh[..., None, None, None] - 1.0
+    )
     d = cov.shape[-1]
     eye = jnp.eye(d, dtype=cov.dtype)
     diag = jnp.diagonal(cov, axis1=-2, axis2=-1)[..., None, :] * eye
@@ -299,8 +321,9 @@ def _held_out_stats(p: _Problem, t: Float[Array, "C K"]):
     return mean0, m, jnp.linalg.cholesky(jnp.linalg.inv(reg))
 
 
-def _per_primitive(p: _Problem, t: Float[Array, "C K"], hard: bool = False
-                   ) -> Float[Array, "C L C K"]:
+def _per_primitive(
+    p: _Problem, t: Float[Array, "C K"], hard: bool = False
+) -> Float[Array, "C L C K"]:
     """Held-out distance of every loss repetition `(c, l)` to every class `c'` at each of
     its primitive times: the soft-min (`hard`: min) over the offsets of the squared
     Mahalanobis distance to class c' without the repetition's group. A primitive's entry
@@ -325,8 +348,9 @@ def _per_primitive(p: _Problem, t: Float[Array, "C K"], hard: bool = False
     return jax.vmap(jax.vmap(one))(z, p.loss_group)
 
 
-def _distances(p: _Problem, t: Float[Array, "C K"], kmask: Bool[Array, " K"],
-               hard: bool = False) -> Float[Array, "C L C"]:
+def _distances(
+    p: _Problem, t: Float[Array, "C K"], kmask: Bool[Array, " K"], hard: bool = False
+) -> Float[Array, "C L C"]:
     """`d_c'` of every loss repetition `(c, l)`: the mean of `_per_primitive` over the
     active primitives."""
     best = _per_primitive(p, jnp.where(kmask, t, 0.5), hard)
@@ -366,8 +390,9 @@ def _report(p: _Problem, t, kmask, temperature, t0, penalty):
     d_soft = jnp.sum(jnp.where(kmask, soft, 0.0), axis=-1) / nk
     d_hard = jnp.sum(jnp.where(kmask, hard, 0.0), axis=-1) / nk
     shift = jnp.where(kmask, (t - t0) / DISPLACEMENT_SCALE, 0.0)
-    loss = (_cross_entropy(d_soft, p.loss_valid, temperature)
-            + penalty * jnp.sum(shift * shift) / (t.shape[0] * nk))
+    loss = _cross_entropy(d_soft, p.loss_valid, temperature) + penalty * jnp.sum(shift * shift) / (
+        t.shape[0] * nk
+    )
     right = jnp.argmin(d_hard, axis=-1) == jnp.arange(d_hard.shape[0])[:, None]
     accuracy = jnp.sum(right & p.loss_valid) / jnp.sum(p.loss_valid)
     median = jnp.nanmedian(jnp.where(p.loss_valid, _own(d_soft), jnp.nan))
@@ -387,7 +412,7 @@ def _table(p: _Problem, grid: np.ndarray) -> Float[Array, "C L C U"]:
     c = p.x.shape[0]
     parts = []
     for a in range(0, grid.size, TABLE_CHUNK):
-        chunk = grid[a: a + TABLE_CHUNK]
+        chunk = grid[a : a + TABLE_CHUNK]
         padded = np.pad(chunk, (0, TABLE_CHUNK - chunk.size), constant_values=0.5)
         part = _table_chunk(p, jnp.asarray(np.broadcast_to(padded, (c, TABLE_CHUNK))))
         parts.append(part[..., : chunk.size])
@@ -403,7 +428,7 @@ def _sweep(p: _Problem, t, anchor, k, kmask, table, grid, temperature, penalty, 
     cur = _per_primitive(p, jnp.where(kmask, t, 0.5))  # (C, L, C', K)
     n_c, n_k = t.shape
     nk = jnp.sum(kmask)
-    scale = penalty / (n_c * nk * DISPLACEMENT_SCALE ** 2)
+    scale = penalty / (n_c * nk * DISPLACEMENT_SCALE**2)
 
     def body(i, state):
         t, cur = state
@@ -416,8 +441,10 @@ def _sweep(p: _Problem, t, anchor, k, kmask, table, grid, temperature, penalty, 
         others = kmask & (jnp.arange(n_k) != j)
         clash = jnp.any(others[:, None] & (jnp.abs(grid[None, :] - t[c][:, None]) < gap), axis=0)
         total = jnp.where(clash, jnp.inf, total)
-        now = (_cross_entropy(dsum / nk, p.loss_valid, temperature)
-               + scale * (t[c, j] - anchor[c, j]) ** 2)
+        now = (
+            _cross_entropy(dsum / nk, p.loss_valid, temperature)
+            + scale * (t[c, j] - anchor[c, j]) ** 2
+        )
         best = jnp.argmin(total)
         move = total[best] < now
         t = t.at[c, j].set(jnp.where(move, grid[best], t[c, j]))
@@ -463,16 +490,26 @@ def _solve(a0, p: _Problem, k, kmask, temperature, t0, penalty, gap, solver, max
     return sol.value, sol.stats["num_steps"]
 
 
-def learn_times(train, weight, codes, times_per_k, offsets, period, shrinkage, var_floor,
-                options: Learned) -> tuple[np.ndarray, LearnInfo]:
+def learn_times(
+    train, weight, codes, times_per_k, offsets, period, shrinkage, var_floor, options: Learned
+) -> tuple[np.ndarray, LearnInfo]:
     """Learnt `times_per_k` `(C, K, K)` from the start `times_per_k` (row k - 1 the k-set of
     every class, NaN past k) for the padded training set `train` `(C, R, N, D)`, `weight`
     `(C, R)` and group `codes` `(C, R)` (`_group_codes`); the other arguments as
     `_model._build` uses them."""
     c, kk, _ = times_per_k.shape
     n = np.shape(train)[2]
-    p = _problem(train, weight, np.asarray(codes), offsets, period, shrinkage, var_floor,
-                 options.softmin, options.max_reps)
+    p = _problem(
+        train,
+        weight,
+        np.asarray(codes),
+        offsets,
+        period,
+        shrinkage,
+        var_floor,
+        options.softmin,
+        options.max_reps,
+    )
     gap = GAP_SAMPLES / (n - 1)
     grid = np.arange(1, n - 1) / (n - 1)
     table = _table(p, grid) if options.sweeps else None
@@ -491,29 +528,60 @@ def learn_times(train, weight, codes, times_per_k, offsets, period, shrinkage, v
         anchor = t0
         t1 = ts
         if table is not None:
-            swept = np.asarray(_sweep(p, ts, t0j, jnp.asarray(k), kmask, table,
-                                      jnp.asarray(grid), jnp.asarray(temp), penalty, gap,
-                                      int(options.sweeps)))
+            swept = np.asarray(
+                _sweep(
+                    p,
+                    ts,
+                    t0j,
+                    jnp.asarray(k),
+                    kmask,
+                    table,
+                    jnp.asarray(grid),
+                    jnp.asarray(temp),
+                    penalty,
+                    gap,
+                    int(options.sweeps),
+                )
+            )
             order = np.argsort(np.where(np.asarray(kmask), swept, 2.0), axis=1)
             anchor = np.take_along_axis(t0, order, 1)  # each time keeps its anchor
-            t1 = _to_times(jnp.asarray(_to_logits(np.take_along_axis(swept, order, 1), k,
-                                                  gap)), k, gap)
+            t1 = _to_times(
+                jnp.asarray(_to_logits(np.take_along_axis(swept, order, 1), k, gap)), k, gap
+            )
         a = jnp.asarray(_to_logits(np.asarray(t1), k, gap))
         steps = 0
         if options.max_steps:
-            a, steps = _solve(a, p, jnp.asarray(k), kmask, jnp.asarray(temp),
-                              jnp.asarray(anchor), penalty, gap, solver, options.max_steps)
+            a, steps = _solve(
+                a,
+                p,
+                jnp.asarray(k),
+                kmask,
+                jnp.asarray(temp),
+                jnp.asarray(anchor),
+                penalty,
+                gap,
+                solver,
+                options.max_steps,
+            )
         t1 = _to_times(a, k, gap)
         loss0, acc0, _ = (float(v) for v in _report(p, ts, kmask, temp, t0j, penalty))
-        loss1, acc1, _ = (float(v) for v in _report(p, t1, kmask, temp, jnp.asarray(anchor),
-                                                     penalty))
+        loss1, acc1, _ = (
+            float(v) for v in _report(p, t1, kmask, temp, jnp.asarray(anchor), penalty)
+        )
         keep = not (np.isfinite(loss1) and loss1 <= loss0) or (options.guard and acc1 < acc0)
         learnt = t0[:, :k] if keep else np.asarray(t1)[:, :k]
         out[:, k - 1, :k] = learnt
         shift = float(np.mean(np.abs(learnt - (t0 if keep else anchor)[:, :k])))
-        for f, v in (("loss_start", loss0), ("loss_end", loss1), ("accuracy_start", acc0),
-                     ("accuracy_end", acc1), ("temperature", temp), ("steps", int(steps)),
-                     ("kept_start", keep), ("shift", shift)):
+        for f, v in (
+            ("loss_start", loss0),
+            ("loss_end", loss1),
+            ("accuracy_start", acc0),
+            ("accuracy_end", acc1),
+            ("temperature", temp),
+            ("steps", int(steps)),
+            ("kept_start", keep),
+            ("shift", shift),
+        ):
             rows[f][k - 1] = v
     rows["steps"] = rows["steps"].astype(int)
     rows["kept_start"] = rows["kept_start"].astype(bool)
@@ -527,4 +595,3 @@ def check_learned(method) -> "Learned | None":
     if isinstance(method, str) and method == "learned":
         return Learned()
     return None
-

@@ -216,8 +216,7 @@ def _pooled_covariance(train, weight, times, mask, period):
     (sum n_c - C)): one metric in which the classes are compared, rather than each
     class's own (under which a broad class is near everything)."""
     t = _filled(times, mask)
-    at = jax.vmap(lambda reps, tc: jax.vmap(lambda x: _spline_at(x, tc))(reps),
-                  in_axes=(0, None))
+    at = jax.vmap(lambda reps, tc: jax.vmap(lambda x: _spline_at(x, tc))(reps), in_axes=(0, None))
 
     def at_times(tc):  # every class at one class's times: (C, R, K, D) -> (K, D, D)
         _, cov, n = _moments(at(train, tc), weight[:, None, :], period)
@@ -227,8 +226,9 @@ def _pooled_covariance(train, weight, times, mask, period):
     return jax.lax.map(at_times, t)
 
 
-def _neighbour_chol(train, weight, times, mask, shrinkage, var_floor, period, metric, prec,
-                    pooled=None):
+def _neighbour_chol(
+    train, weight, times, mask, shrinkage, var_floor, period, metric, prec, pooled=None
+):
     """`(C, K, D, D)` the Cholesky factor of the nearest-repetition metric `metric`: the
     class's own precision `prec` (``"class"``) or the regularised inverse of the pooled
     covariance (``"pooled"``; `pooled`, or `_pooled_covariance` of the repetitions with
@@ -244,13 +244,15 @@ def _held_out_scores(train, weight, fold, times, mask, offsets, shrinkage, var_f
     """`(C, R)`: each training repetition's distance to its own class's model fitted
     without its fold (NaN for padding, or where fewer than 2 repetitions remain)."""
     n_folds = int(np.max(np.asarray(fold))) + 1
-    return _held_out_jit(train, weight, fold, times, mask, offsets, shrinkage, var_floor,
-                         period, max(n_folds, 1))
+    return _held_out_jit(
+        train, weight, fold, times, mask, offsets, shrinkage, var_floor, period, max(n_folds, 1)
+    )
 
 
 @partial(jax.jit, static_argnames="n_folds")
-def _held_out_jit(train, weight, fold, times, mask, offsets, shrinkage, var_floor, period,
-                  n_folds: int):
+def _held_out_jit(
+    train, weight, fold, times, mask, offsets, shrinkage, var_floor, period, n_folds: int
+):
     # one model per (class, fold left out), `n_folds` of them, one fold at a time: the
     # memory is that of one model per class, not of one per repetition
     t = _filled(times, mask)
@@ -271,8 +273,9 @@ def _held_out_jit(train, weight, fold, times, mask, offsets, shrinkage, var_floo
     def one(index):
         ci, ri = index // r, index % r
         gi = g[ci, ri]
-        return _distance(yq[ci, ri][None], mean[gi, ci][None], prec[gi, ci][None],
-                         mask[ci][None], period)[0]
+        return _distance(
+            yq[ci, ri][None], mean[gi, ci][None], prec[gi, ci][None], mask[ci][None], period
+        )[0]
 
     d = jax.lax.map(one, jnp.arange(c * r), batch_size=BATCH).reshape(c, r)
     left = n[g, jnp.arange(c)[:, None]]  # repetitions left in each one's model
@@ -359,20 +362,42 @@ class PrimitiveModel(eqx.Module):
         x, single = self._check(x)
         m, x = len(x), _bucket_rows(x)
         if self.neighbours:
-            out = np.asarray(neighbour_scores(
-                jnp.asarray(x), self.times, self.mask, self.mean, self.chol, self.train,
-                self.train_weight, self.period, n=self.neighbours))
+            out = np.asarray(
+                neighbour_scores(
+                    jnp.asarray(x),
+                    self.times,
+                    self.mask,
+                    self.mean,
+                    self.chol,
+                    self.train,
+                    self.train_weight,
+                    self.period,
+                    n=self.neighbours,
+                )
+            )
         else:
-            out = np.asarray(_scores(jnp.asarray(x), self.times, self.mask, self.mean,
-                                     self.prec, self.offsets, self.period))
+            out = np.asarray(
+                _scores(
+                    jnp.asarray(x),
+                    self.times,
+                    self.mask,
+                    self.mean,
+                    self.prec,
+                    self.offsets,
+                    self.period,
+                )
+            )
         out = out[:m]
         return out[0] if single else out
 
     def classify(self, x: Float[Array, "M N D"]) -> Recognition:
         """Nearest class, confidence and "none of these" for `(M, N, D)` repetitions."""
-        return recognition_from_scores(self.scores(np.asarray(x).reshape(
-            (-1,) + np.shape(x)[-2:])), self.classes, np.asarray(self.threshold),
-            self.none_label)
+        return recognition_from_scores(
+            self.scores(np.asarray(x).reshape((-1,) + np.shape(x)[-2:])),
+            self.classes,
+            np.asarray(self.threshold),
+            self.none_label,
+        )
 
     def predict(self, x: Float[Array, "M N D"], reject: bool = False) -> np.ndarray:
         """`(M,)` class names of `(M, N, D)` repetitions; with `reject`, `none_label`
@@ -393,9 +418,13 @@ class PrimitiveModel(eqx.Module):
         times = np.asarray(self.times_per_k)[:, int(k) - 1]
         return _build(self, times, self.offsets, calibrate, n_primitives=int(k))
 
-    def with_neighbours(self, neighbours: int, calibrate: bool = True,
-                        metric: str | None = None, shrinkage: float | None = None
-                        ) -> "PrimitiveModel":
+    def with_neighbours(
+        self,
+        neighbours: int,
+        calibrate: bool = True,
+        metric: str | None = None,
+        shrinkage: float | None = None,
+    ) -> "PrimitiveModel":
         """The same primitives scored by the `neighbours` nearest training repetitions
         of each class (0: the Gaussian model) in `metric` (None: this model's; see
         `fit`), its covariances shrunk by `shrinkage` (None: this model's; it changes
@@ -409,8 +438,7 @@ class PrimitiveModel(eqx.Module):
         changes = {"neighbours": n, "metric": metric}
         if shrinkage is not None:
             changes["shrinkage"] = float(_check_shrinkage(shrinkage))
-        return _build(self, np.asarray(self.times), np.asarray(self.offsets), calibrate,
-                      **changes)
+        return _build(self, np.asarray(self.times), np.asarray(self.offsets), calibrate, **changes)
 
     def with_tolerance(self, tolerance: float, n_offsets: int = 11) -> "PrimitiveModel":
         """The same model with another time tolerance (thresholds recalibrated)."""
@@ -424,14 +452,19 @@ class PrimitiveModel(eqx.Module):
             x = x[None]
         n, d = self.train.shape[2:]
         if x.ndim != 3 or x.shape[1:] != (n, d):
-            raise InputError(f"X: expected repetitions of shape (M, {n}, {d}) resampled like "
-                             f"the training data, got shape {x.shape}")
+            raise InputError(
+                f"X: expected repetitions of shape (M, {n}, {d}) resampled like "
+                f"the training data, got shape {x.shape}"
+            )
         return x, single
 
 
-def recognition_from_scores(scores: np.ndarray, classes: Sequence[str],
-                            threshold: np.ndarray | None = None,
-                            none_label: str = "none") -> Recognition:
+def recognition_from_scores(
+    scores: np.ndarray,
+    classes: Sequence[str],
+    threshold: np.ndarray | None = None,
+    none_label: str = "none",
+) -> Recognition:
     """Labels, confidence and rejection from a `(M, C)` distance matrix (smaller is nearer).
 
     `threshold` `(C,)` rejects where the nearest class's distance exceeds its entry (None:
@@ -439,16 +472,22 @@ def recognition_from_scores(scores: np.ndarray, classes: Sequence[str],
     """
     s = as_array("scores", scores, "(M, C)")
     if s.ndim != 2 or s.dtype.kind not in "fiu":
-        raise InputError(f"scores: expected a real distance matrix of shape (M, C), one column "
-                         f"per class, got shape {s.shape}, dtype {s.dtype}")
+        raise InputError(
+            f"scores: expected a real distance matrix of shape (M, C), one column "
+            f"per class, got shape {s.shape}, dtype {s.dtype}"
+        )
     s = s.astype(float)
     if isinstance(classes, str):
-        raise InputError(f"classes: expected a sequence of C = {s.shape[1]} class names, got "
-                         f"the string {classes!r}")
+        raise InputError(
+            f"classes: expected a sequence of C = {s.shape[1]} class names, got "
+            f"the string {classes!r}"
+        )
     names = np.asarray(list(classes))
     if names.shape != (s.shape[1],):
-        raise InputError(f"classes: expected one class name per column of scores "
-                         f"(C = {s.shape[1]}), got {names.size}")
+        raise InputError(
+            f"classes: expected one class name per column of scores "
+            f"(C = {s.shape[1]}), got {names.size}"
+        )
     order = np.argsort(s, axis=1)
     best = order[:, 0]
     d1 = s[np.arange(len(s)), best]
@@ -460,8 +499,13 @@ def recognition_from_scores(scores: np.ndarray, classes: Sequence[str],
         conf = np.ones(len(s))
     accepted = np.ones(len(s), bool) if threshold is None else d1 <= np.asarray(threshold)[best]
     labels = np.where(accepted, names[best], none_label)
-    return Recognition(labels=labels, best=names[best], confidence=np.clip(conf, 0.0, 1.0),
-                       accepted=accepted, scores=s)
+    return Recognition(
+        labels=labels,
+        best=names[best],
+        confidence=np.clip(conf, 0.0, 1.0),
+        accepted=accepted,
+        scores=s,
+    )
 
 
 def _offsets(tolerance: float, n_offsets: int) -> np.ndarray:
@@ -480,19 +524,24 @@ def _group_classes(x: np.ndarray, labels, groups):
     groups, the same in every class; -1 for padding or without `groups`)."""
     labels = [str(v) for v in np.asarray(labels).reshape(-1).tolist()]
     if len(labels) != x.shape[0]:
-        raise InputError(f"labels: expected one label per repetition ({x.shape[0]}), got "
-                         f"{len(labels)}")
+        raise InputError(
+            f"labels: expected one label per repetition ({x.shape[0]}), got {len(labels)}"
+        )
     classes = tuple(dict.fromkeys(labels))
     if groups is not None:
         groups = [str(g) for g in np.asarray(groups).reshape(-1).tolist()]
         if len(groups) != len(labels):
-            raise InputError(f"groups: expected one group (subject) per repetition "
-                             f"({len(labels)}), got {len(groups)}")
+            raise InputError(
+                f"groups: expected one group (subject) per repetition "
+                f"({len(labels)}), got {len(groups)}"
+            )
     members = [[i for i, v in enumerate(labels) if v == c] for c in classes]
     for c, idx in zip(classes, members, strict=True):
         if len(idx) < 2:
-            raise InputError(f"labels: class {c!r} has {len(idx)} repetition; at least 2 are "
-                             "needed for a covariance")
+            raise InputError(
+                f"labels: class {c!r} has {len(idx)} repetition; at least 2 are "
+                "needed for a covariance"
+            )
     # padded to a multiple of ROWS_STEP (weight 0): the folds of an experiment, whose
     # training sets differ by a few repetitions, share their compiled programs
     r = ROWS_STEP * -(-max(len(idx) for idx in members) // ROWS_STEP)
@@ -515,46 +564,116 @@ def _group_classes(x: np.ndarray, labels, groups):
     return classes, train, weight, fold, subject
 
 
-def _build(base: PrimitiveModel, times: np.ndarray, offsets: np.ndarray,
-           calibrate: bool = True, **changes):
+def _build(
+    base: PrimitiveModel, times: np.ndarray, offsets: np.ndarray, calibrate: bool = True, **changes
+):
     """`base` with new primitive times / offsets: statistics and thresholds recomputed
     (thresholds inf, never rejecting, without `calibrate` or with `reject_scale` inf)."""
-    settings = {f: getattr(base, f) for f in ("n_primitives", "tolerance", "shrinkage",
-                                              "min_std", "reject_quantile", "reject_scale",
-                                              "neighbours", "metric")}
+    settings = {
+        f: getattr(base, f)
+        for f in (
+            "n_primitives",
+            "tolerance",
+            "shrinkage",
+            "min_std",
+            "reject_quantile",
+            "reject_scale",
+            "neighbours",
+            "metric",
+        )
+    }
     settings.update(changes)
     mask = ~np.isnan(times)
     var_floor = settings["min_std"] ** 2
-    mean, prec = _class_stats(base.train, base.train_weight, jnp.asarray(times),
-                              jnp.asarray(mask), settings["shrinkage"], var_floor, base.period)
+    mean, prec = _class_stats(
+        base.train,
+        base.train_weight,
+        jnp.asarray(times),
+        jnp.asarray(mask),
+        settings["shrinkage"],
+        var_floor,
+        base.period,
+    )
     chol = None
     if settings["neighbours"]:
-        chol = _neighbour_chol(base.train, base.train_weight, jnp.asarray(times),
-                               jnp.asarray(mask), settings["shrinkage"], var_floor,
-                               base.period, settings["metric"], prec)
+        chol = _neighbour_chol(
+            base.train,
+            base.train_weight,
+            jnp.asarray(times),
+            jnp.asarray(mask),
+            settings["shrinkage"],
+            var_floor,
+            base.period,
+            settings["metric"],
+            prec,
+        )
     if not calibrate or not np.isfinite(settings["reject_scale"]):
         threshold = np.full(base.train.shape[0], np.inf)
     elif settings["neighbours"]:
-        threshold = _quantile_thresholds(np.asarray(held_out_neighbour_scores(
-            jnp.asarray(times), jnp.asarray(mask), mean, chol, base.train, base.train_weight,
-            base.train_fold, base.period, n=settings["neighbours"])), settings)
+        threshold = _quantile_thresholds(
+            np.asarray(
+                held_out_neighbour_scores(
+                    jnp.asarray(times),
+                    jnp.asarray(mask),
+                    mean,
+                    chol,
+                    base.train,
+                    base.train_weight,
+                    base.train_fold,
+                    base.period,
+                    n=settings["neighbours"],
+                )
+            ),
+            settings,
+        )
     else:
-        threshold = _thresholds(base.train, base.train_weight, base.train_fold, times, mask,
-                                offsets, base.period, settings)
+        threshold = _thresholds(
+            base.train,
+            base.train_weight,
+            base.train_fold,
+            times,
+            mask,
+            offsets,
+            base.period,
+            settings,
+        )
     return PrimitiveModel(
-        classes=base.classes, times=jnp.asarray(times), mask=jnp.asarray(mask), mean=mean,
-        prec=prec, threshold=jnp.asarray(threshold), offsets=jnp.asarray(offsets),
-        period=base.period, train=base.train, train_weight=base.train_weight,
-        train_fold=base.train_fold, train_subject=base.train_subject,
-        times_per_k=base.times_per_k, error_curve=base.error_curve, method=base.method,
-        density=base.density, none_label=base.none_label, chol=chol, **settings)
+        classes=base.classes,
+        times=jnp.asarray(times),
+        mask=jnp.asarray(mask),
+        mean=mean,
+        prec=prec,
+        threshold=jnp.asarray(threshold),
+        offsets=jnp.asarray(offsets),
+        period=base.period,
+        train=base.train,
+        train_weight=base.train_weight,
+        train_fold=base.train_fold,
+        train_subject=base.train_subject,
+        times_per_k=base.times_per_k,
+        error_curve=base.error_curve,
+        method=base.method,
+        density=base.density,
+        none_label=base.none_label,
+        chol=chol,
+        **settings,
+    )
 
 
 def _thresholds(train, weight, fold, times, mask, offsets, period, settings) -> np.ndarray:
-    held = np.asarray(_held_out_scores(
-        jnp.asarray(train), jnp.asarray(weight), jnp.asarray(fold), jnp.asarray(times),
-        jnp.asarray(mask), jnp.asarray(offsets), settings["shrinkage"],
-        settings["min_std"] ** 2, period))
+    held = np.asarray(
+        _held_out_scores(
+            jnp.asarray(train),
+            jnp.asarray(weight),
+            jnp.asarray(fold),
+            jnp.asarray(times),
+            jnp.asarray(mask),
+            jnp.asarray(offsets),
+            settings["shrinkage"],
+            settings["min_std"] ** 2,
+            period,
+        )
+    )
     return _quantile_thresholds(held, settings)
 
 
@@ -595,8 +714,9 @@ def _check_shrinkage(shrinkage):
     return shrinkage
 
 
-def _check_settings(method, density, shrinkage, min_std, reject_quantile, reject_scale,
-                    none_label, classes):
+def _check_settings(
+    method, density, shrinkage, min_std, reject_quantile, reject_scale, none_label, classes
+):
     if method not in METHODS:
         raise InputError(f"method: expected one of {METHODS}, got {method!r}")
     if density not in DENSITIES:
@@ -607,8 +727,9 @@ def _check_settings(method, density, shrinkage, min_std, reject_quantile, reject
     if not 0 < reject_quantile <= 1:
         raise InputError(f"reject_quantile: expected a number in (0, 1], got {reject_quantile!r}")
     if not reject_scale > 0:
-        raise InputError(f"reject_scale: expected a positive number (inf: never reject), got "
-                         f"{reject_scale!r}")
+        raise InputError(
+            f"reject_scale: expected a positive number (inf: never reject), got {reject_scale!r}"
+        )
     if none_label in classes:
         raise InputError(f"none_label: {none_label!r} is also a class name; choose another")
 
@@ -625,31 +746,36 @@ def _unpad(x, labels, groups):
         return x, labels, groups
     repetition_counts(arr)  # NaN inside a repetition is an error; all NaN is padding
     g, r = arr.shape[:2]
-    present = ~np.all(np.isnan(arr), axis=(2, 3)) if arr.dtype.kind == "f" else \
-        np.ones((g, r), bool)
+    present = (
+        ~np.all(np.isnan(arr), axis=(2, 3)) if arr.dtype.kind == "f" else np.ones((g, r), bool)
+    )
     names = [str(v) for v in np.asarray(labels).reshape(-1).tolist()]
     if len(names) != g:
-        raise InputError(f"labels: X of shape {arr.shape} is G = {g} padded gestures; "
-                         f"expected one label per gesture, got {len(names)}")
+        raise InputError(
+            f"labels: X of shape {arr.shape} is G = {g} padded gestures; "
+            f"expected one label per gesture, got {len(names)}"
+        )
     flat_labels = [names[gi] for gi in range(g) for _ in range(int(present[gi].sum()))]
     if groups is not None:
         ga = np.asarray(groups)
         if ga.shape == (g, r):
             groups = ga[present]
         elif ga.ndim != 1 or len(ga) != len(flat_labels):
-            raise InputError(f"groups: expected one group per row of X {(g, r)} or per "
-                             f"repetition present ({len(flat_labels)}), got shape {ga.shape}")
+            raise InputError(
+                f"groups: expected one group per row of X {(g, r)} or per "
+                f"repetition present ({len(flat_labels)}), got shape {ga.shape}"
+            )
     return arr[present], flat_labels, groups
 
 
 def _check_x(x) -> np.ndarray:
     x = float_array("X", x, 3, "(M, N, D)")
     if x.ndim != 3:
-        raise InputError(f"X: expected resampled repetitions of shape (M, N, D), got shape "
-                         f"{x.shape}")
+        raise InputError(
+            f"X: expected resampled repetitions of shape (M, N, D), got shape {x.shape}"
+        )
     if x.shape[1] < 4:
-        raise InputError(f"X: expected at least N = 4 samples per repetition, got shape "
-                         f"{x.shape}")
+        raise InputError(f"X: expected at least N = 4 samples per repetition, got shape {x.shape}")
     return x.astype(np.float64)
 
 
@@ -669,8 +795,10 @@ def _periods(periods, d: int) -> np.ndarray:
         return np.asarray(limb_periods(d))
     p = np.asarray(periods, dtype=float)
     if p.shape != (d,) or not np.all(np.isfinite(p)) or np.any(p < 0):
-        raise InputError(f"periods: expected {d} periods >= 0 degrees (0: not periodic), got "
-                         f"{np.asarray(periods).tolist()}")
+        raise InputError(
+            f"periods: expected {d} periods >= 0 degrees (0: not periodic), got "
+            f"{np.asarray(periods).tolist()}"
+        )
     return p
 
 
@@ -769,14 +897,16 @@ def fit(
     metric = _check_metric(metric)
     learn = check_learned(method)
     method = "learned" if learn is not None else method
-    _check_settings(method, density, shrinkage, min_std, reject_quantile, reject_scale,
-                    none_label, classes)
+    _check_settings(
+        method, density, shrinkage, min_std, reject_quantile, reject_scale, none_label, classes
+    )
     n = x.shape[1]
     k = check_int("n_primitives", n_primitives, 1, n - 2)  # 1 to N - 2; True is no count
     offsets = _offsets(tolerance, n_offsets)
     period = _periods(periods, x.shape[2])
-    mean, cov, _ = _moments(jnp.asarray(train), jnp.asarray(weight)[:, None, :],
-                            jnp.asarray(period))
+    mean, cov, _ = _moments(
+        jnp.asarray(train), jnp.asarray(weight)[:, None, :], jnp.asarray(period)
+    )
     mean = _unwrap_time(np.asarray(mean[:, 0]), period)
     cov = cov[:, 0]
     start = learn.start if learn is not None else method
@@ -789,14 +919,32 @@ def fit(
         times_per_k, curve = np.asarray(res.times_per_k), res.error_curve
     if learn is not None:
         codes = _group_codes(subject, weight)
-        times_per_k, _ = learn_times(train, weight, codes, times_per_k, offsets, period,
-                                     shrinkage, min_std ** 2, learn)
+        times_per_k, _ = learn_times(
+            train, weight, codes, times_per_k, offsets, period, shrinkage, min_std**2, learn
+        )
         curve = None  # the start's E is not the learnt times'
-    base = _skeleton(classes, train, weight, fold, subject, period, jnp.asarray(times_per_k),
-                     curve, k, method, density, float(tolerance), float(shrinkage),
-                     float(min_std), float(reject_quantile), float(reject_scale), none_label)
-    return _build(base, times_per_k[:, k - 1], offsets, calibrate, neighbours=neighbours,
-                  metric=metric)
+    base = _skeleton(
+        classes,
+        train,
+        weight,
+        fold,
+        subject,
+        period,
+        jnp.asarray(times_per_k),
+        curve,
+        k,
+        method,
+        density,
+        float(tolerance),
+        float(shrinkage),
+        float(min_std),
+        float(reject_quantile),
+        float(reject_scale),
+        none_label,
+    )
+    return _build(
+        base, times_per_k[:, k - 1], offsets, calibrate, neighbours=neighbours, metric=metric
+    )
 
 
 def fit_trajectory(
@@ -821,30 +969,78 @@ def fit_trajectory(
     x, labels, groups = _unpad(x, labels, groups)
     x = _check_x(x)
     classes, train, weight, fold, subject = _group_classes(x, labels, groups)
-    _check_settings("local", "none", shrinkage, min_std, reject_quantile, reject_scale,
-                    none_label, classes)
+    _check_settings(
+        "local", "none", shrinkage, min_std, reject_quantile, reject_scale, none_label, classes
+    )
     n = x.shape[1]
     offsets = _offsets(tolerance, n_offsets)
     times = np.broadcast_to(np.arange(n) / (n - 1), (len(classes), n)).copy()
     period = _periods(periods, x.shape[2])
-    base = _skeleton(classes, train, weight, fold, subject, period, None, None, n, "trajectory",
-                     "none", float(tolerance), float(shrinkage), float(min_std),
-                     float(reject_quantile), float(reject_scale), none_label)
+    base = _skeleton(
+        classes,
+        train,
+        weight,
+        fold,
+        subject,
+        period,
+        None,
+        None,
+        n,
+        "trajectory",
+        "none",
+        float(tolerance),
+        float(shrinkage),
+        float(min_std),
+        float(reject_quantile),
+        float(reject_scale),
+        none_label,
+    )
     return _build(base, times, offsets)
 
 
-def _skeleton(classes, train, weight, fold, subject, period, times_per_k, curve, k, method,
-              density, tolerance, shrinkage, min_std, reject_quantile, reject_scale,
-              none_label):
+def _skeleton(
+    classes,
+    train,
+    weight,
+    fold,
+    subject,
+    period,
+    times_per_k,
+    curve,
+    k,
+    method,
+    density,
+    tolerance,
+    shrinkage,
+    min_std,
+    reject_quantile,
+    reject_scale,
+    none_label,
+):
     c, _, _, d = train.shape
     nan = jnp.full((c, 1), jnp.nan)
     return PrimitiveModel(
-        classes=classes, times=nan, mask=jnp.zeros((c, 1), bool), mean=jnp.zeros((c, 1, d)),
-        prec=jnp.zeros((c, 1, d, d)), threshold=jnp.full((c,), jnp.inf),
-        offsets=jnp.zeros(1), period=jnp.asarray(period), train=jnp.asarray(train),
+        classes=classes,
+        times=nan,
+        mask=jnp.zeros((c, 1), bool),
+        mean=jnp.zeros((c, 1, d)),
+        prec=jnp.zeros((c, 1, d, d)),
+        threshold=jnp.full((c,), jnp.inf),
+        offsets=jnp.zeros(1),
+        period=jnp.asarray(period),
+        train=jnp.asarray(train),
         train_weight=jnp.asarray(weight),
-        train_fold=jnp.asarray(fold), train_subject=jnp.asarray(subject),
-        times_per_k=times_per_k, error_curve=curve,
-        n_primitives=k, method=method, density=density, tolerance=tolerance,
-        shrinkage=shrinkage, min_std=min_std, reject_quantile=reject_quantile,
-        reject_scale=reject_scale, none_label=none_label)
+        train_fold=jnp.asarray(fold),
+        train_subject=jnp.asarray(subject),
+        times_per_k=times_per_k,
+        error_curve=curve,
+        n_primitives=k,
+        method=method,
+        density=density,
+        tolerance=tolerance,
+        shrinkage=shrinkage,
+        min_std=min_std,
+        reject_quantile=reject_quantile,
+        reject_scale=reject_scale,
+        none_label=none_label,
+    )

@@ -30,9 +30,14 @@ import jax.numpy as jnp
 from jaxtyping import Array, Bool, Float, Int
 
 
-def _whitened(z: Float[Array, "M N D"], times: Float[Array, " K"], mask: Bool[Array, " K"],
-              mean: Float[Array, "K D"], chol: Float[Array, "K D D"],
-              period: Float[Array, " D"]) -> Float[Array, "M K D"]:
+def _whitened(
+    z: Float[Array, "M N D"],
+    times: Float[Array, " K"],
+    mask: Bool[Array, " K"],
+    mean: Float[Array, "K D"],
+    chol: Float[Array, "K D D"],
+    period: Float[Array, " D"],
+) -> Float[Array, "M K D"]:
     """`w_k(z)` of every repetition at one class's primitive times; 0 in unused slots."""
     from ._model import _wrap, spline_basis
 
@@ -67,41 +72,62 @@ def _pairwise(a: Float[Array, "M K D"], b: Float[Array, "R K D"]) -> Float[Array
     return jnp.maximum(d2, 0.0)  # rounding: never below 0
 
 
-def neighbour_scores(x: Float[Array, "M N D"], times: Float[Array, "C K"],
-                     mask: Bool[Array, "C K"], mean: Float[Array, "C K D"],
-                     chol: Float[Array, "C K D D"], train: Float[Array, "C R N D"],
-                     weight: Float[Array, "C R"], period: Float[Array, " D"], n: int
-                     ) -> Float[Array, "M C"]:
+def neighbour_scores(
+    x: Float[Array, "M N D"],
+    times: Float[Array, "C K"],
+    mask: Bool[Array, "C K"],
+    mean: Float[Array, "C K D"],
+    chol: Float[Array, "C K D D"],
+    train: Float[Array, "C R N D"],
+    weight: Float[Array, "C R"],
+    period: Float[Array, " D"],
+    n: int,
+) -> Float[Array, "M C"]:
     """`(M, C)`: each repetition's mean distance to its `n` nearest training repetitions
     of every class (the module doc's `d_c`)."""
-    return jnp.mean(nearest_distances(x, times, mask, mean, chol, train, weight, period, n),
-                    axis=-1)
+    return jnp.mean(
+        nearest_distances(x, times, mask, mean, chol, train, weight, period, n), axis=-1
+    )
 
 
 @partial(jax.jit, static_argnames="n")
-def nearest_distances(x: Float[Array, "M N D"], times: Float[Array, "C K"],
-                      mask: Bool[Array, "C K"], mean: Float[Array, "C K D"],
-                      chol: Float[Array, "C K D D"], train: Float[Array, "C R N D"],
-                      weight: Float[Array, "C R"], period: Float[Array, " D"], n: int
-                      ) -> Float[Array, "M C n"]:
+def nearest_distances(
+    x: Float[Array, "M N D"],
+    times: Float[Array, "C K"],
+    mask: Bool[Array, "C K"],
+    mean: Float[Array, "C K D"],
+    chol: Float[Array, "C K D D"],
+    train: Float[Array, "C R N D"],
+    weight: Float[Array, "C R"],
+    period: Float[Array, " D"],
+    n: int,
+) -> Float[Array, "M C n"]:
     """`(M, C, n)`: each repetition's distances `d_c(x, x_r)` to its `n` nearest training
     repetitions of every class, ascending (inf where a class has fewer)."""
     k = jnp.maximum(jnp.sum(mask, axis=1), 1)
 
     def per_class(tc, mc, mu, ch, tr, wt, kc):
-        d2 = _pairwise(_whitened(x, tc, mc, mu, ch, period),
-                       _whitened(tr, tc, mc, mu, ch, period)) / kc
+        d2 = (
+            _pairwise(_whitened(x, tc, mc, mu, ch, period), _whitened(tr, tc, mc, mu, ch, period))
+            / kc
+        )
         return _smallest(jnp.where(wt[None] > 0, d2, jnp.inf), n)
 
     return jax.vmap(per_class, out_axes=1)(times, mask, mean, chol, train, weight, k)
 
 
 @partial(jax.jit, static_argnames="n")
-def held_out_neighbour_scores(times: Float[Array, "C K"], mask: Bool[Array, "C K"],
-                              mean: Float[Array, "C K D"], chol: Float[Array, "C K D D"],
-                              train: Float[Array, "C R N D"], weight: Float[Array, "C R"],
-                              fold: Int[Array, "C R"], period: Float[Array, " D"], n: int
-                              ) -> Float[Array, "C R"]:
+def held_out_neighbour_scores(
+    times: Float[Array, "C K"],
+    mask: Bool[Array, "C K"],
+    mean: Float[Array, "C K D"],
+    chol: Float[Array, "C K D D"],
+    train: Float[Array, "C R N D"],
+    weight: Float[Array, "C R"],
+    fold: Int[Array, "C R"],
+    period: Float[Array, " D"],
+    n: int,
+) -> Float[Array, "C R"]:
     """`(C, R)`: each training repetition's distance to the `n` nearest repetitions of its
     class in the other folds (subjects); NaN for padding or where none is left."""
     k = jnp.maximum(jnp.sum(mask, axis=1), 1)

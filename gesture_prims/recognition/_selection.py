@@ -80,21 +80,25 @@ def select_neighbours(
         raise InputError(f"neighbours: expected counts >= 1 to choose from, got {list(neighbours)}")
     grid_s = tuple(float(s) for s in shrinkage)
     if not grid_s or not all(0.0 <= s <= 1.0 for s in grid_s):
-        raise InputError(f"shrinkage: expected values in [0, 1] to choose from, got "
-                         f"{list(shrinkage)}")
+        raise InputError(
+            f"shrinkage: expected values in [0, 1] to choose from, got {list(shrinkage)}"
+        )
     weight = np.asarray(model.train_weight)
-    fold = np.asarray(model.train_subject if model.train_subject is not None
-                      else np.full(weight.shape, -1))
+    fold = np.asarray(
+        model.train_subject if model.train_subject is not None else np.full(weight.shape, -1)
+    )
     if len(np.unique(fold[weight > 0])) < 2:  # fitted without groups: by repetition
         fold = np.where(weight > 0, np.cumsum(weight > 0).reshape(weight.shape) - 1, -1)
     codes = np.unique(fold[weight > 0])
     groups = min(int(n_folds), len(codes))
     if groups < 2:
-        raise InputError(f"n_folds: expected at least 2 groups of training subjects (folds); "
-                         f"the model has {len(codes)} and n_folds = {n_folds}")
+        raise InputError(
+            f"n_folds: expected at least 2 groups of training subjects (folds); "
+            f"the model has {len(codes)} and n_folds = {n_folds}"
+        )
     group_of = {c: i % groups for i, c in enumerate(codes)}
     member = np.vectorize(lambda c: group_of.get(c, -1))(fold)
-    times, mask, var_floor = model.times, model.mask, model.min_std ** 2
+    times, mask, var_floor = model.times, model.mask, model.min_std**2
     label = np.broadcast_to(np.arange(weight.shape[0])[:, None], weight.shape)
     right = np.zeros((len(grid_s), len(grid_n)))
     big = max(grid_n)
@@ -103,16 +107,22 @@ def select_neighbours(
         inner = jnp.asarray(np.where(held, 0.0, weight))
         x = np.asarray(model.train)[held]
         m, xb = len(x), jnp.asarray(_bucket_rows(x))
-        pooled = (_pooled_covariance(model.train, inner, times, mask, model.period)
-                  if metric == "pooled" else None)  # one per group: shrinkage comes after
+        pooled = (
+            _pooled_covariance(model.train, inner, times, mask, model.period)
+            if metric == "pooled"
+            else None
+        )  # one per group: shrinkage comes after
         for i, s in enumerate(grid_s):
-            mean, prec = _class_stats(model.train, inner, times, mask, s, var_floor,
-                                      model.period)
-            chol = _neighbour_chol(model.train, inner, times, mask, s, var_floor,
-                                   model.period, metric, prec, pooled)
+            mean, prec = _class_stats(model.train, inner, times, mask, s, var_floor, model.period)
+            chol = _neighbour_chol(
+                model.train, inner, times, mask, s, var_floor, model.period, metric, prec, pooled
+            )
             # the `big` nearest once; the mean of the first n of them for every n
-            near = np.asarray(nearest_distances(xb, times, mask, mean, chol, model.train,
-                                                inner, model.period, n=big))[:m]
+            near = np.asarray(
+                nearest_distances(
+                    xb, times, mask, mean, chol, model.train, inner, model.period, n=big
+                )
+            )[:m]
             for j, n in enumerate(grid_n):
                 guess = np.argmin(np.mean(near[..., :n], axis=-1), axis=1)
                 right[i, j] += np.sum(guess == label[held])

@@ -72,22 +72,33 @@ class StreamRecogniser:
     - `spacing`, `boundary`: the resampling of the training data (`resample`).
     """
 
-    def __init__(self, model, params: SegmentParams | None = None, window_s: float = 20.0,
-                 settle_s: float = 0.5, hop_s: float = 0.25, spacing: str = "time",
-                 boundary: str = "not-a-knot", **overrides):
+    def __init__(
+        self,
+        model,
+        params: SegmentParams | None = None,
+        window_s: float = 20.0,
+        settle_s: float = 0.5,
+        hop_s: float = 0.25,
+        spacing: str = "time",
+        boundary: str = "not-a-knot",
+        **overrides,
+    ):
         missing = [a for a in ("classify", "n_samples", "classes") if not hasattr(model, a)]
         if missing:
-            raise InputError(f"model: expected a fitted PrimitiveModel (or a model with "
-                             f"classify(X), n_samples and classes), got {type(model).__name__} "
-                             f"without {', '.join(missing)}")
+            raise InputError(
+                f"model: expected a fitted PrimitiveModel (or a model with "
+                f"classify(X), n_samples and classes), got {type(model).__name__} "
+                f"without {', '.join(missing)}"
+            )
         self.model = model
         self.params = _params(params, overrides)
         for name, value in (("window_s", window_s), ("settle_s", settle_s), ("hop_s", hop_s)):
             if not (np.isfinite(value) and value >= 0):
                 raise InputError(f"{name}: expected seconds >= 0, got {value!r}")
         if window_s <= settle_s:
-            raise InputError(f"window_s: expected more than settle_s = {settle_s} s, got "
-                             f"{window_s}")
+            raise InputError(
+                f"window_s: expected more than settle_s = {settle_s} s, got {window_s}"
+            )
         self.window_s, self.settle_s, self.hop_s = float(window_s), float(settle_s), float(hop_s)
         self.spacing, self.boundary = spacing, boundary
         # D from the model (a model without `n_angles`: the four arm angles)
@@ -104,8 +115,7 @@ class StreamRecogniser:
         self._last_scan = -np.inf
         self.events: list[Event] = []
 
-    def push(self, times: Float[np.ndarray, " T"], angles: Float[np.ndarray, "T D"]
-             ) -> list[Event]:
+    def push(self, times: Float[np.ndarray, " T"], angles: Float[np.ndarray, "T D"]) -> list[Event]:
         """Append frames and return the gestures that ended.
 
         **Arguments:** `times` `(T,)` seconds, increasing and after every frame pushed
@@ -122,17 +132,20 @@ class StreamRecogniser:
         elif angles.ndim == 1:  # one frame
             angles = angles[None]
         if angles.shape != (times.shape[0], d):
-            raise InputError(f"angles: expected shape ({times.shape[0]}, {d}) for "
-                             f"{times.shape[0]} frame time(s) of the model's {d} angles, got "
-                             f"{np.shape(angles)}")
+            raise InputError(
+                f"angles: expected shape ({times.shape[0]}, {d}) for "
+                f"{times.shape[0]} frame time(s) of the model's {d} angles, got "
+                f"{np.shape(angles)}"
+            )
         if times.size == 0:
             return []
         if not np.all(np.isfinite(times)) or not np.all(np.isfinite(angles)):
             raise InputError("times, angles: expected finite numbers (drop incomplete frames)")
         previous = self._times[-1:] if self._times.size else times[:0]
         if np.any(np.diff(np.concatenate([previous, times])) <= 0):
-            raise InputError("times: expected strictly increasing seconds, after the frames "
-                             "pushed before")
+            raise InputError(
+                "times: expected strictly increasing seconds, after the frames pushed before"
+            )
         self._times = np.concatenate([self._times, times])
         self._angles = np.concatenate([self._angles, angles])
         keep = self._times >= self._times[-1] - self.window_s
@@ -164,7 +177,7 @@ class StreamRecogniser:
                 continue  # may be cut by the buffer's start
             if not final and (e >= t.size or t[e - 1] > t[-1] - self.settle_s):
                 continue  # not settled yet
-            if not final and dist[e - 1:].min() > self.params.rest_distance:
+            if not final and dist[e - 1 :].min() > self.params.rest_distance:
                 continue  # stopped away from rest: a hold at a key pose, not the end
             if 0.5 * (t[s] + t[e - 1]) <= self._last_end:
                 continue  # already reported
@@ -175,23 +188,35 @@ class StreamRecogniser:
 
     def _classify(self, s: int, e: int) -> Event:
         t, a = self._times[s:e], self._angles[s:e]
-        x = np.asarray(resample(t, a, n=self.model.n_samples, spacing=self.spacing,
-                                boundary=self.boundary))
+        x = np.asarray(
+            resample(t, a, n=self.model.n_samples, spacing=self.spacing, boundary=self.boundary)
+        )
         rec = self.model.classify(x[None])
-        return Event(start=float(t[0]), end=float(t[-1]),
-                     frames=(self._offset + s, self._offset + e), label=str(rec.labels[0]),
-                     best=str(rec.best[0]),
-                     accepted=bool(rec.accepted[0]), confidence=float(rec.confidence[0]),
-                     scores=rec.scores[0], classes=tuple(self.model.classes))
+        return Event(
+            start=float(t[0]),
+            end=float(t[-1]),
+            frames=(self._offset + s, self._offset + e),
+            label=str(rec.labels[0]),
+            best=str(rec.best[0]),
+            accepted=bool(rec.accepted[0]),
+            confidence=float(rec.confidence[0]),
+            scores=rec.scores[0],
+            classes=tuple(self.model.classes),
+        )
 
 
-def recognise_stream(recogniser: StreamRecogniser, times: Float[np.ndarray, " T"],
-                     angles: Float[np.ndarray, "T D"], chunk_s: float = 0.5) -> list[Event]:
+def recognise_stream(
+    recogniser: StreamRecogniser,
+    times: Float[np.ndarray, " T"],
+    angles: Float[np.ndarray, "T D"],
+    chunk_s: float = 0.5,
+) -> list[Event]:
     """Feed a whole stream in chunks of `chunk_s` seconds (as a live source would deliver
     it), flush at the end, and return every event."""
     if not isinstance(recogniser, StreamRecogniser):
-        raise InputError(f"recogniser: expected a StreamRecogniser, got "
-                         f"{type(recogniser).__name__}")
+        raise InputError(
+            f"recogniser: expected a StreamRecogniser, got {type(recogniser).__name__}"
+        )
     return _push_chunks(recogniser, times, angles, chunk_s) + recogniser.flush()
 
 
@@ -203,8 +228,9 @@ def _push_chunks(recogniser: StreamRecogniser, times, angles, chunk_s: float) ->
         raise InputError(f"chunk_s: expected seconds > 0, got {chunk_s!r}")
     edges = np.searchsorted(times, np.arange(times[0], times[-1] + chunk_s, chunk_s)[1:])
     events: list[Event] = []
-    for lo, hi in zip(np.concatenate([[0], edges]), np.concatenate([edges, [len(times)]]),
-                      strict=True):
+    for lo, hi in zip(
+        np.concatenate([[0], edges]), np.concatenate([edges, [len(times)]]), strict=True
+    ):
         if hi > lo:
             events += recogniser.push(times[lo:hi], angles[lo:hi])
     return events
@@ -218,21 +244,27 @@ def _recording_stream(path: Path) -> tuple[np.ndarray, np.ndarray]:
 
     rec = load_recording(path)
     if rec.positions.shape[1] < 4:
-        raise InputError(f"{path}: expected stations 1-4 (torso, shoulder, elbow, wrist), "
-                         f"got {rec.stations.tolist()}")
+        raise InputError(
+            f"{path}: expected stations 1-4 (torso, shoulder, elbow, wrist), "
+            f"got {rec.stations.tolist()}"
+        )
     pos, rot = rec.poses()
     pos, rot = pos[:, :4], rot[:, :4]
     ok = ~np.isnan(pos).any(axis=(1, 2)) & ~np.isnan(rot).any(axis=(1, 2, 3))
     times, pos, rot = rec.times[ok], pos[ok], rot[ok]
     if times.size == 0:
         return times, np.zeros((0, 4))
-    return times, arm_angles(rot[:, 0], pos[:, 1], pos[:, 2], pos[:, 3],
-                             upper_arm_rot=rot[:, 2])
+    return times, arm_angles(rot[:, 0], pos[:, 1], pos[:, 2], pos[:, 3], upper_arm_rot=rot[:, 2])
 
 
 def recognise_recording(
-    path, model, follow: bool = False, poll_s: float = 0.5, idle_s: float = 5.0,
-    chunk_s: float = 0.5, on_event: Callable[[Event], None] | None = None,
+    path,
+    model,
+    follow: bool = False,
+    poll_s: float = 0.5,
+    idle_s: float = 5.0,
+    chunk_s: float = 0.5,
+    on_event: Callable[[Event], None] | None = None,
     recogniser: StreamRecogniser | None = None,
 ) -> Sequence[Event]:
     """Recognise the gestures in a FASTRAK recording folder (stations 1-4).
@@ -252,8 +284,9 @@ def recognise_recording(
     """
     path = Path(check_path("path", path))
     if recogniser is not None and not isinstance(recogniser, StreamRecogniser):
-        raise InputError(f"recogniser: expected a StreamRecogniser or None, got "
-                         f"{type(recogniser).__name__}")
+        raise InputError(
+            f"recogniser: expected a StreamRecogniser or None, got {type(recogniser).__name__}"
+        )
     events: list[Event] = []
 
     def emit(new):

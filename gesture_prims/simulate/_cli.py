@@ -12,11 +12,14 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     out = Path(args.out)
     if (out / "manifest.csv").exists() or (out / "recordings").exists():
         raise InputError(f"--out: {out} already holds a simulated dataset; choose a new folder")
-    ds = simulate_dataset(out, subjects=args.subjects, reps=args.reps, seed=args.seed,
-                          rate=args.rate)
+    ds = simulate_dataset(
+        out, subjects=args.subjects, reps=args.reps, seed=args.seed, rate=args.rate
+    )
     frames = sum(len(s.times) for s in ds.sessions)
-    print(f"{out}: {len(ds.sessions)} subjects x 8 gestures x {args.reps} repetitions, "
-          f"{frames} frames at {args.rate:g} Hz (recordings/, truth/, manifest.csv)")
+    print(
+        f"{out}: {len(ds.sessions)} subjects x 8 gestures x {args.reps} repetitions, "
+        f"{frames} frames at {args.rate:g} Hz (recordings/, truth/, manifest.csv)"
+    )
     return 0
 
 

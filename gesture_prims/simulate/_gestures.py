@@ -39,9 +39,11 @@ GESTURES: tuple[Gesture, ...] = (
         "stop",
         "Hand is moved up in front of the shoulder, and then forward (with a blocking "
         "attitude), and then lowered down.",
-        (KeyPose((-45.0, 8.0, 10.0, 125.0), 1.0, 0.15),
-         KeyPose((-2.0, 6.0, 20.0, 30.0), 0.8, 0.35),
-         KeyPose(REST, 1.1)),
+        (
+            KeyPose((-45.0, 8.0, 10.0, 125.0), 1.0, 0.15),
+            KeyPose((-2.0, 6.0, 20.0, 30.0), 0.8, 0.35),
+            KeyPose(REST, 1.1),
+        ),
         2.6,
     ),
     Gesture(
@@ -53,8 +55,7 @@ GESTURES: tuple[Gesture, ...] = (
     ),
     Gesture(
         "point_right",
-        "A stretched arm is raised to a horizontal position pointing right, and then "
-        "lowered down.",
+        "A stretched arm is raised to a horizontal position pointing right, and then lowered down.",
         (KeyPose((0.0, 88.0, 0.0, 6.0), 1.0, 0.4), KeyPose(REST, 1.0)),
         2.2,
     ),
@@ -62,35 +63,43 @@ GESTURES: tuple[Gesture, ...] = (
         "move_closer",
         "A stretched arm is raised to a horizontal position pointing forward while the "
         "palm is pointing upwards. The hand is then drawn to the chest, and lowered down.",
-        (KeyPose((0.0, 4.0, 80.0, 8.0), 1.0, 0.25),
-         KeyPose((-55.0, -25.0, 40.0, 140.0), 0.9, 0.2),
-         KeyPose(REST, 1.0)),
+        (
+            KeyPose((0.0, 4.0, 80.0, 8.0), 1.0, 0.25),
+            KeyPose((-55.0, -25.0, 40.0, 140.0), 0.9, 0.2),
+            KeyPose(REST, 1.0),
+        ),
         3.0,
     ),
     Gesture(
         "move_away",
         "Hand is moved up in front of the shoulder while elbow is lifted high, and the hand "
         "is then moved forward while pointing down. The arm is then lowered down.",
-        (KeyPose((-15.0, 55.0, -70.0, 130.0), 1.0, 0.2),
-         KeyPose((-5.0, 20.0, -60.0, 45.0), 0.8, 0.25),
-         KeyPose(REST, 1.0)),
+        (
+            KeyPose((-15.0, 55.0, -70.0, 130.0), 1.0, 0.2),
+            KeyPose((-5.0, 20.0, -60.0, 45.0), 0.8, 0.25),
+            KeyPose(REST, 1.0),
+        ),
         2.8,
     ),
     Gesture(
         "move_right",
         "Right hand is moved up in front of the left shoulder. The arm is then stretched "
         "while moved all the way to the right, and then lowered down.",
-        (KeyPose((-25.0, -45.0, 30.0, 120.0), 1.0, 0.2),
-         KeyPose((-5.0, 85.0, 0.0, 10.0), 1.2, 0.2),
-         KeyPose(REST, 1.0)),
+        (
+            KeyPose((-25.0, -45.0, 30.0, 120.0), 1.0, 0.2),
+            KeyPose((-5.0, 85.0, 0.0, 10.0), 1.2, 0.2),
+            KeyPose(REST, 1.0),
+        ),
         3.0,
     ),
     Gesture(
         "move_left",
         "Same movement as Move right but backwards.",
-        (KeyPose((-5.0, 85.0, 0.0, 10.0), 1.0, 0.2),
-         KeyPose((-25.0, -45.0, 30.0, 120.0), 1.2, 0.2),
-         KeyPose(REST, 1.0)),
+        (
+            KeyPose((-5.0, 85.0, 0.0, 10.0), 1.0, 0.2),
+            KeyPose((-25.0, -45.0, 30.0, 120.0), 1.2, 0.2),
+            KeyPose(REST, 1.0),
+        ),
         3.0,
     ),
     Gesture(

@@ -43,8 +43,11 @@ def make_subjects(n: int, rng: np.random.Generator) -> list[Subject]:
             name=f"s{i + 1}",
             upper_len=float(rng.uniform(26.0, 34.0)),
             fore_len=float(rng.uniform(23.0, 30.0)),
-            shoulder_offset=(float(rng.normal(0, 1.0)), float(rng.uniform(16, 21)),
-                             float(-rng.uniform(36, 44))),
+            shoulder_offset=(
+                float(rng.normal(0, 1.0)),
+                float(rng.uniform(16, 21)),
+                float(-rng.uniform(36, 44)),
+            ),
             speed=float(rng.uniform(0.8, 1.25)),
             pose_offsets=rng.normal(scale=[5.0, 5.0, 8.0, 6.0], size=(len(GESTURES), 4, 4)),
         )
@@ -73,8 +76,11 @@ def _waypoints(gesture: Gesture, g: int, subject: Subject, rng, rest: np.ndarray
         if last:
             pose = rest + rng.normal(scale=1.5, size=4)
         else:
-            pose = np.asarray(kp.angles) + subject.pose_offsets[g, j] + rng.normal(
-                scale=[2.5, 2.5, 4.0, 3.0])
+            pose = (
+                np.asarray(kp.angles)
+                + subject.pose_offsets[g, j]
+                + rng.normal(scale=[2.5, 2.5, 4.0, 3.0])
+            )
         move = base * kp.move / total_move * rng.normal(1.0, 0.05)
         hold = max(0.0, kp.hold * rng.normal(1.0, 0.2))
         out.append((_clip_pose(pose), move, hold))
@@ -132,7 +138,7 @@ def perform(
                 if hold > 0:
                     pieces.append(pose + rng.normal(scale=0.1, size=(int(round(hold * rate)), 4)))
                 current = pose
-                n_frames += sum(len(p) for p in pieces[-(2 if hold > 0 else 1):])
+                n_frames += sum(len(p) for p in pieces[-(2 if hold > 0 else 1) :])
             segments.append((g, start, n_frames))
             pieces.append(rest_for(rng.uniform(*rest_range), current))
             n_frames += len(pieces[-1])

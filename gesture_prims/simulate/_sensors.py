@@ -60,14 +60,16 @@ def sensor_stream(
     sub = session.subject
     # body placement: somewhere in front of the transmitter, turned and tilted
     place = attitude_matrix(rng.uniform(-180, 180), rng.normal(0, 4), rng.normal(0, 4))
-    sway = rotvec_matrix(np.deg2rad(1.5) * np.sin(
-        2 * np.pi * np.outer(t, rng.uniform(0.05, 0.2, 3)) + rng.uniform(0, 6, 3)))
+    sway = rotvec_matrix(
+        np.deg2rad(1.5)
+        * np.sin(2 * np.pi * np.outer(t, rng.uniform(0.05, 0.2, 3)) + rng.uniform(0, 6, 3))
+    )
     torso_rot = place @ sway  # (T, 3, 3)
     torso_pos = rng.uniform([-60, -60, -20], [60, 60, 20]) + 2.0 * np.sin(
-        2 * np.pi * np.outer(t, rng.uniform(0.05, 0.15, 3)))
+        2 * np.pi * np.outer(t, rng.uniform(0.05, 0.15, 3))
+    )
     shoulder = torso_pos + np.einsum("tij,j->ti", torso_rot, np.asarray(sub.shoulder_offset))
-    elbow, wrist = arm_positions(session.angles, torso_rot, shoulder, sub.upper_len,
-                                 sub.fore_len)
+    elbow, wrist = arm_positions(session.angles, torso_rot, shoulder, sub.upper_len, sub.fore_len)
     swing = swing_matrix(session.angles[:, 0], session.angles[:, 1])
     tw = np.deg2rad(session.angles[:, 2])[:, None]
     bend = np.cos(tw) * -swing[:, :, 2] + np.sin(tw) * swing[:, :, 1]  # torso frame

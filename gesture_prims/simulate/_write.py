@@ -50,13 +50,25 @@ def frame_bytes(positions: np.ndarray, rotations: np.ndarray) -> list[bytes]:
     return encode_frames(STATIONS, positions, attitude_angles(rotations))
 
 
-def write_recording(out: Path, times: np.ndarray, frames: list[bytes],
-                    rng: np.random.Generator, port: str = "simulated") -> None:
+def write_recording(
+    out: Path,
+    times: np.ndarray,
+    frames: list[bytes],
+    rng: np.random.Generator,
+    port: str = "simulated",
+) -> None:
     """Write frames sent at `times` (seconds) as a recording, in 1-3 reads per frame
     arriving 2-8 ms after the frame time, 1 ms apart."""
-    meta = recording_meta(port=port, baud=115200, stations=STATIONS, items=(2, 4, 1),
-                          units="cm", format="ascii", status_record=STATUS_RECORD,
-                          start_unix=START_UNIX)
+    meta = recording_meta(
+        port=port,
+        baud=115200,
+        stations=STATIONS,
+        items=(2, 4, 1),
+        units="cm",
+        format="ascii",
+        status_record=STATUS_RECORD,
+        start_unix=START_UNIX,
+    )
     size = np.array([len(f) for f in frames], np.int64)
     if np.any(size < 3):
         raise InputError("frames: expected frames of at least 3 bytes")
@@ -79,10 +91,19 @@ def write_recording(out: Path, times: np.ndarray, frames: list[bytes],
         writer.append_many(read_times[keep], pieces[keep], b"".join(frames))
     finally:
         writer.close()
-    writer.close({"complete": True, "stop_reason": "duration", "error": None,
-                  "duration_s": float(times[-1] + 0.01), "n_bytes": writer.n_bytes,
-                  "n_chunks": writer.n_chunks, "n_records": 4 * len(frames),
-                  "watchdog_fires": 0, "simulated": True})
+    writer.close(
+        {
+            "complete": True,
+            "stop_reason": "duration",
+            "error": None,
+            "duration_s": float(times[-1] + 0.01),
+            "n_bytes": writer.n_bytes,
+            "n_chunks": writer.n_chunks,
+            "n_records": 4 * len(frames),
+            "watchdog_fires": 0,
+            "simulated": True,
+        }
+    )
 
 
 def simulate_dataset(
@@ -112,15 +133,23 @@ def simulate_dataset(
         rec = out / "recordings" / person.name
         write_recording(rec, session.times, frame_bytes(stream.positions, stream.rotations), rng)
         buf = io.BytesIO()
-        np.savez(buf, times=session.times, angles=session.angles, segments=session.segments,
-                 gesture_names=np.array(GESTURE_NAMES), upper_len=person.upper_len,
-                 fore_len=person.fore_len, rate=rate)
+        np.savez(
+            buf,
+            times=session.times,
+            angles=session.angles,
+            segments=session.segments,
+            gesture_names=np.array(GESTURE_NAMES),
+            upper_len=person.upper_len,
+            fore_len=person.fore_len,
+            rate=rate,
+        )
         write_bytes_atomic(out / "truth" / f"{person.name}.npz", buf.getvalue())
         counts: dict[int, int] = {}
         for g, start, stop in session.segments:
             counts[g] = counts.get(g, 0) + 1
-            table.writerow([person.name, GESTURE_NAMES[g], counts[g],
-                            f"recordings/{person.name}", start, stop])
+            table.writerow(
+                [person.name, GESTURE_NAMES[g], counts[g], f"recordings/{person.name}", start, stop]
+            )
         sessions.append(session)
         recordings.append(rec)
     write_bytes_atomic(out / "manifest.csv", manifest.getvalue().encode())

@@ -150,7 +150,9 @@ class Checkpoints:
         import numpy as np
 
         try:
-            with np.load(self._path(name), allow_pickle=False) as z:
+            # the file opened here, so that a damaged one is closed too (np.load given a
+            # path leaves it open when the archive cannot be read)
+            with open(self._path(name), "rb") as f, np.load(f, allow_pickle=False) as z:
                 arrays = {k: z[k] for k in z.files}
         except (OSError, ValueError, EOFError, KeyError, zipfile.BadZipFile):
             return None  # missing, cut short or damaged: not there

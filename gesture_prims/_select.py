@@ -42,15 +42,18 @@ How the local search is fast (the numbers are in `experiments/benchmarks/`):
   queue of half the capacity, then the gestures resume in the full one.
 """
 
+from typing import NamedTuple
+
 import jax
 import jax.numpy as jnp
-from jaxtyping import Array, Float, Int
+from jaxtyping import Array, Bool, Float, Int
 
 from ._criterion import criterion_values, sample_grid
 from ._export import ExportedJit
 from ._jax import JIT_OPTIONS  # (and float64)
 from ._spline import (
     Boundary,
+    SystemInputs,
     end_moments,
     moments_from_solution,
     pad_knots,
@@ -110,7 +113,175 @@ def queue_slots(n_gestures: int) -> int:
     return max(1, min(n_gestures, MAX_SLOTS, max(MIN_SLOTS, n_gestures // GESTURES_PER_SLOT)))
 
 
-def _insert_sorted(knots, n_knots, j):
+# --- typed state ------------------------------------------------------------------------------
+
+
+class GridSpline(NamedTuple):
+    """The reconstruction `c(t)` through the grid samples of the current knots and its
+    criterion on the grid, with the pieces of its computation that a step of the local
+    search reuses. `M` knot slots (the first `n_knots` active, the rest padding past
+    the last, see `pad_knots`), `N` grid samples, `D` angles; times on the grid
+    `t_j = j / (N - 1)`, values in degrees."""
+
+    x: Float[Array, " M"]
+    """Padded knot times."""
+    y: Float[Array, "M D"]
+    """Knot values: the mean at the knots."""
+    inputs: SystemInputs
+    """Spacings `h` and slopes of the knots (the moment system's inputs)."""
+    lower: Float[Array, " M"]
+    """Sub-diagonal of the moment system (`system_rows`)."""
+    diag: Float[Array, " M"]
+    """Diagonal of the moment system."""
+    upper: Float[Array, " M"]
+    """Super-diagonal of the moment system."""
+    z: Float[Array, "M D"]
+    """Solution of the moment system (the moments before the not-a-knot ends)."""
+    mom: Float[Array, "M D"]
+    """The moments `M_i = c''(x_i)` (degrees per unit time squared)."""
+    piece: Int[Array, " N"]
+    """The piece `i` (between knots `i` and `i + 1`) of every grid sample."""
+    dx: Float[Array, " N"]
+    """Offset `t_j - x_i` of every grid sample into its piece."""
+    lam: Float[Array, " N"]
+    """The criterion `lambda(t_j) = sum_i w_i beta_i (m_i - c_i)^2` (paper eq. 3)."""
+
+
+class PieceSums(NamedTuple):
+    """Per-piece sums over the grid samples of a piece, with `u` in `[0, 1]` across the
+    piece and the moment-form basis `(v, u, a, b) = (1 - u, u, v^3 - v, u^3 - u)`
+    (`c = y_i v + y_{i+1} u + h_i^2 / 6 (M_i a + M_{i+1} b)`): the ten products of two
+    basis functions weighted by `w beta` (field `fg`: `sum w beta f g`), then the four
+    functions weighted by `w beta m` (field `mf`: `sum w beta m f`, degrees).
+
+    Each field is `(*B, M - 1, D)` (pieces, angles; `B` any leading axes). They depend
+    on a piece's end knots only, not on the spline, so the local search carries them
+    from step to step and recomputes only the two pieces a step changes. Padding
+    pieces hold zeros."""
+
+    vv: Float[Array, "*B P D"]
+    vu: Float[Array, "*B P D"]
+    va: Float[Array, "*B P D"]
+    vb: Float[Array, "*B P D"]
+    uu: Float[Array, "*B P D"]
+    ua: Float[Array, "*B P D"]
+    ub: Float[Array, "*B P D"]
+    aa: Float[Array, "*B P D"]
+    ab: Float[Array, "*B P D"]
+    bb: Float[Array, "*B P D"]
+    mv: Float[Array, "*B P D"]
+    mu: Float[Array, "*B P D"]
+    ma: Float[Array, "*B P D"]
+    mb: Float[Array, "*B P D"]
+
+    @classmethod
+    def zeros(cls, shape: tuple[int, ...], dtype) -> "PieceSums":
+        """All sums 0, each field of `shape`."""
+        zero = jnp.zeros(shape, dtype)
+        return cls(*(zero for _ in cls._fields))
+
+
+class ResidualSums(NamedTuple):
+    """Per piece, the weighted residual times each basis function of `PieceSums`:
+    `sum w beta (m - c) f` over the piece's grid samples, for `f = v, u, a, b`; each
+    `(M - 1, D)` (degrees)."""
+
+    v: Float[Array, "P D"]
+    u: Float[Array, "P D"]
+    a: Float[Array, "P D"]
+    b: Float[Array, "P D"]
+
+
+class Moves(NamedTuple):
+    """The candidate moves of one step of the local search (paper section 6.1: move a
+    primitive by one sample to either side). Candidate `c` moves the knot of sorted rank
+    `c // 2 + 1` (a primitive: rank 1 .. cap) by `-1` if `c` is even, else `+1`; there
+    are `C = 2 cap` of them, ordered by primitive time, `-1` before `+1`."""
+
+    rank: Int[Array, " C"]
+    """Sorted rank `r` of the knot that moves."""
+    step: Int[Array, " C"]
+    """`-1` or `+1` (samples)."""
+    p: Int[Array, " C"]
+    """The knot's sample index now."""
+    q: Int[Array, " C"]
+    """Its sample index after the move (clipped to the grid)."""
+    valid: Bool[Array, " C"]
+    """Whether the move is allowed: an active primitive into a free sample (a move never
+    passes a neighbouring knot)."""
+    t_new: Float[Array, " C"]
+    """The knot's time after the move, `t_q`."""
+    m_new: Float[Array, " C D"]
+    """The mean at `t_q` (degrees)."""
+    h_left: Float[Array, " C"]
+    """The new spacing `t_q - x_{r-1}`."""
+    h_right: Float[Array, " C"]
+    """The new spacing `x_{r+1} - t_q`."""
+
+
+class Evaluation(NamedTuple):
+    """E of the current knots of one slot and of each of its candidate moves."""
+
+    lam: Float[Array, " N"]
+    """The criterion of the current knots on the grid."""
+    e: Float[Array, ""]
+    """Its sum E (grid-evaluated)."""
+    errs: Float[Array, " C"]
+    """E after each candidate move (`Moves`), inf where the move is not allowed."""
+    new: Int[Array, " C"]
+    """The moved knot's new sample index of each candidate."""
+    sums: PieceSums
+    """The per-piece sums of the current pieces (the dirty ones recomputed)."""
+
+
+class SearchState(NamedTuple):
+    """The state of the search of one gesture (leading axes `*B`) that a work queue hands
+    on between its stages (`_queue`, `_widen`). `M = cap + 2` knot slots, capacity
+    `cap` primitives."""
+
+    knots: Int[Array, "*B M"]
+    """Sorted sample indices of the knots, the first `n_knots` active (0 and N - 1
+    included)."""
+    n_knots: Int[Array, "*B"]
+    """Active knots: the primitives placed so far plus the two endpoints."""
+    order: Int[Array, "*B cap"]
+    """The primitives' sample indices in selection order (-1 past the last)."""
+    per_k: Int[Array, "*B cap cap"]
+    """Row `k - 1`: the index set of the search with k primitives (-1 past k)."""
+    curve: Float[Array, "*B cap+1"]
+    """E with 0..k primitives (the error curve; NaN where not reached)."""
+    sums: PieceSums
+    """The per-piece sums of the current pieces, each `(*B, M - 1, D)`."""
+
+
+class Lane(NamedTuple):
+    """The slots of the work queue (leading axis `S`, one gesture each)."""
+
+    search: SearchState
+    """The search of each slot's gesture."""
+    dirty: Int[Array, "S 2"]
+    """The two pieces whose `sums` the next step recomputes (-1: none)."""
+    resume: Bool[Array, " S"]
+    """The gesture has finished its k in an earlier stage: the next step records it and
+    picks the next primitive without a move."""
+    moves: Int[Array, " S"]
+    """Moves taken at the current k."""
+    gesture: Int[Array, " S"]
+    """Each slot's gesture (index into the batch)."""
+    active: Bool[Array, " S"]
+    """Whether the slot holds a gesture still being searched."""
+    mean: Float[Array, "S N D"]
+    """The mean trajectory `m` of each slot's gesture (degrees)."""
+    wbeta: Float[Array, "S N D"]
+    """Its weighted density `w_i beta_i(t_j)`."""
+
+
+# --- greedy selection (paper section 6) -------------------------------------------------------
+
+
+def _insert_sorted(
+    knots: Int[Array, " M"], n_knots: Int[Array, ""], j: Int[Array, ""]
+) -> Int[Array, " M"]:
     """Insert sample index `j` into the first `n_knots` (sorted) entries of `knots`."""
     slot = jnp.arange(knots.shape[0])
     pos = jnp.sum((knots < j) & (slot < n_knots))
@@ -118,18 +289,25 @@ def _insert_sorted(knots, n_knots, j):
     return jnp.where(slot < pos, knots, jnp.where(slot == pos, j, shifted))
 
 
-def _greedy_pick(lam, knots, n_knots):
-    """The free sample with the largest `lambda` (first on ties), int32."""
+def _greedy_pick(
+    lam: Float[Array, " N"], knots: Int[Array, " M"], n_knots: Int[Array, ""]
+) -> Int[Array, ""]:
+    """The greedy pick: the free sample with the largest `lambda` (first on ties; the
+    endpoints and the first `n_knots` of `knots` are taken), int32."""
     active = (jnp.arange(knots.shape[0]) < n_knots).astype(jnp.int32)
     taken = jnp.zeros(lam.shape[0], jnp.int32).at[knots].add(active) > 0
     return jnp.argmax(jnp.where(taken, -jnp.inf, lam)).astype(jnp.int32)
 
 
-def _spline_on_grid(mean, wbeta, knots, n_knots, boundary):
+def _spline_on_grid(
+    mean: Float[Array, "N D"],
+    wbeta: Float[Array, "N D"],
+    knots: Int[Array, " M"],
+    n_knots: Int[Array, ""] | int,
+    boundary: Boundary,
+) -> GridSpline:
     """The reconstruction through the grid samples `knots` (first `n_knots` active) and
-    its criterion on the grid, with the pieces of its computation (a dict: padded knot
-    times `x` and values `y`, spacings `h`, system rows, solution `z`, moments `mom`,
-    piece of every sample `piece` and its offset `dx` into the piece, `lam` (N,)).
+    its criterion on the grid (`GridSpline`).
 
     The spline of `reconstruct_from_indices` (to rounding); the piece of a grid
     sample is counted from the integer knots, one compare per knot, and the piece
@@ -141,14 +319,7 @@ def _spline_on_grid(mean, wbeta, knots, n_knots, boundary):
     x, y = pad_knots(grid[knots], mean[knots], n)
     inp = system_inputs(x, y, n)
     lower, diag, upper, rhs = system_rows(
-        jnp.arange(m),
-        inp["h_prev"],
-        inp["h_next"],
-        inp["s_prev"],
-        inp["s_next"],
-        n,
-        inp["ends"],
-        boundary,
+        jnp.arange(m), inp.h_prev, inp.h_next, inp.s_prev, inp.s_next, n, inp.ends, boundary
     )
     z = tridiagonal_solve(lower, diag, upper, rhs, unroll=UNROLL)
     mom = moments_from_solution(z, x, n, boundary)
@@ -164,23 +335,7 @@ def _spline_on_grid(mean, wbeta, knots, n_knots, boundary):
     coef = jnp.stack(piece_polynomials(x, y, mom), axis=1)[piece]  # (N, 4, D): one gather
     recon = coef[:, 0] + dxc * (coef[:, 1] + dxc * (coef[:, 2] + dxc * coef[:, 3]))
     lam = criterion_values(mean, recon, wbeta)
-    return dict(
-        x=x,
-        y=y,
-        h=inp["h"],
-        h_prev=inp["h_prev"],
-        h_next=inp["h_next"],
-        s_prev=inp["s_prev"],
-        s_next=inp["s_next"],
-        lower=lower,
-        diag=diag,
-        upper=upper,
-        z=z,
-        mom=mom,
-        piece=piece,
-        dx=dx,
-        lam=lam,
-    )
+    return GridSpline(x, y, inp, lower, diag, upper, z, mom, piece, dx, lam)
 
 
 def _select_one(
@@ -189,7 +344,7 @@ def _select_one(
     k: Int[Array, ""],
     cap: int,
     boundary: Boundary,
-):
+) -> tuple[Int[Array, " cap"], Int[Array, "cap cap"], Float[Array, " cap+1"]]:
     """Greedy selection of `k <= cap` primitives for one gesture.
 
     Returns the indices in selection order `(cap,)` (-1 past k), the index set
@@ -201,7 +356,7 @@ def _select_one(
     order = jnp.full(cap, -1, jnp.int32)
     per_k = jnp.full((cap, cap), -1, jnp.int32)
     curve = jnp.full(cap + 1, jnp.nan, dtype)
-    lam = _spline_on_grid(mean, wbeta, knots, 2, boundary)["lam"]
+    lam = _spline_on_grid(mean, wbeta, knots, 2, boundary).lam
     curve = curve.at[0].set(lam.sum())
 
     def body(i, carry):
@@ -210,7 +365,7 @@ def _select_one(
         j = _greedy_pick(lam, knots, n_knots)
         knots = _insert_sorted(knots, n_knots, j)
         order = order.at[i].set(j)
-        lam = _spline_on_grid(mean, wbeta, knots, n_knots + 1, boundary)["lam"]
+        lam = _spline_on_grid(mean, wbeta, knots, n_knots + 1, boundary).lam
         per_k = per_k.at[i].set(jnp.where(jnp.arange(cap) <= i, order, -1))
         curve = curve.at[i + 1].set(lam.sum())
         return knots, order, per_k, curve, lam
@@ -219,7 +374,7 @@ def _select_one(
     return order, per_k, curve
 
 
-# --- local search: one step of one slot ------------------------------------------------------
+# --- local search (paper section 6.1): the named steps of one evaluation ----------------------
 
 
 def _unrolled_sum(x: Float[Array, "... L"]) -> Float[Array, "..."]:
@@ -250,63 +405,23 @@ def _inv3(a: Float[Array, "3 3"]) -> Float[Array, "3 3"]:
     return adj / det
 
 
-# Per-piece sums over the grid samples of a piece, with u in [0, 1] across the piece and the
-# moment-form basis (v, u, a, b) = (1 - u, u, v^3 - v, u^3 - u): the 10 products of two
-# basis functions weighted by w beta, then the 4 functions weighted by w beta m. They
-# depend on the piece's end knots only (not on the spline), so they are carried from step
-# to step and recomputed only for the two pieces a step changes.
-_VV, _VU, _VA, _VB, _UU, _UA, _UB, _AA, _AB, _BB, _MV, _MU, _MA, _MB = range(14)
-N_SUMS = 14
-
-
-def _step_one(
+def _refresh_sums(
     mean: Float[Array, "N D"],
     wbeta: Float[Array, "N D"],
-    knots: Int[Array, " M"],
-    n_knots: Int[Array, ""],
-    sums: Float[Array, "14 M-1 D"],
+    spline: GridSpline,
+    sums: PieceSums,
     dirty: Int[Array, " 2"],
-    boundary: Boundary,
-):
-    """E of the current knots and of every candidate move, for one slot.
-
-    **Arguments:**
-
-    - `mean`, `wbeta`: `(N, D)`.
-    - `knots`: `(M,)` sorted sample indices, the first `n_knots` active (0 and N - 1
-      included), `M = cap + 2`.
-    - `sums`: `(14, M - 1, D)` the per-piece sums (see `_VV`...) of the current pieces,
-      except for the pieces `dirty` `(2,)` (distinct), which are recomputed here.
-
-    **Returns:** `lam` `(N,)` (criterion of the current knots on the grid), `e` (its
-    sum), the candidates' E `(2 cap,)` (inf where the move is not allowed; candidate
-    `c` moves the knot of sorted rank `c // 2 + 1` by `-1` if `c` is even, else `+1`),
-    the candidates' new sample index `(2 cap,)`, and the updated `sums`.
-    """
-    n_samples, _ = mean.shape
-    m = knots.shape[0]
-    cap = m - 2
+) -> PieceSums:
+    """`sums` with the pieces `dirty` `(2,)` (distinct; -1: none) summed afresh over their
+    grid samples (the pieces a move or a new knot changed)."""
     dtype = mean.dtype
-    n = n_knots
-    grid = sample_grid(n_samples, dtype)
-
-    slot = jnp.arange(m)
-    sp = _spline_on_grid(mean, wbeta, knots, n, boundary)
-    x, y, h, mom, z, piece, dx, lam = (
-        sp[key] for key in ("x", "y", "h", "mom", "z", "piece", "dx", "lam")
-    )
-    lower, diag, upper = sp["lower"], sp["diag"], sp["upper"]
-    h_prev, h_next, s_prev, s_next = sp["h_prev"], sp["h_next"], sp["s_prev"], sp["s_next"]
-    e = lam.sum()
-
-    # the sums of the two changed pieces
-    u = dx / h[piece]
+    u = spline.dx / spline.inputs.h[spline.piece]
     v = 1.0 - u
     a = v * v * v - v
     b = u * u * u - u
     prods = jnp.stack([v * v, v * u, v * a, v * b, u * u, u * a, u * b, a * a, a * b, b * b], 0)
     funcs = jnp.stack([v, u, a, b], 0)
-    sel = (piece[None, :] == dirty[:, None]).astype(dtype)  # (2, N)
+    sel = (spline.piece[None, :] == dirty[:, None]).astype(dtype)  # (2, N)
     wm = wbeta * mean
     fresh = jnp.concatenate(
         [
@@ -314,46 +429,77 @@ def _step_one(
             jnp.einsum("fn,in,nd->fid", funcs, sel, wm),
         ],
         axis=0,
-    )  # (14, 2, D)
-    pid = jnp.arange(m - 1)[None, :, None]
-    sums = jnp.where(pid == dirty[0], fresh[:, :1], jnp.where(pid == dirty[1], fresh[:, 1:], sums))
-    # weighted residual times each basis function: sum w beta (m - c) phi, with c in moment
-    # form y_i v + y_{i+1} u + h^2/6 (M_i a + M_{i+1} b) on piece i
+    )  # (14, 2, D), in the order of PieceSums' fields
+    pid = jnp.arange(sums.vv.shape[0])[:, None]
+    return PieceSums(
+        *(
+            jnp.where(pid == dirty[0], f[:1], jnp.where(pid == dirty[1], f[1:], s))
+            for f, s in zip(fresh, sums, strict=True)
+        )
+    )
+
+
+def _residual_sums(spline: GridSpline, s: PieceSums) -> ResidualSums:
+    """`sum w beta (m - c) f` over each piece for the basis functions `f = v, u, a, b`:
+    `sum w beta m f` less the Gram sums times the moment form of `c` on piece `i`,
+    `y_i v + y_{i+1} u + h_i^2/6 (M_i a + M_{i+1} b)`."""
+    y, h, mom = spline.y, spline.inputs.h, spline.mom
     hh = (h * h / 6.0)[:, None]
     yl, yr, ml, mr = y[:-1], y[1:], hh * mom[:-1], hh * mom[1:]
-    gram = {
-        "v": (sums[_VV], sums[_VU], sums[_VA], sums[_VB]),
-        "u": (sums[_VU], sums[_UU], sums[_UA], sums[_UB]),
-        "a": (sums[_VA], sums[_UA], sums[_AA], sums[_AB]),
-        "b": (sums[_VB], sums[_UB], sums[_AB], sums[_BB]),
-    }
-    res = {
-        f: sums[i] - (yl * g[0] + yr * g[1] + ml * g[2] + mr * g[3])
-        for f, i, g in (
-            ("v", _MV, gram["v"]),
-            ("u", _MU, gram["u"]),
-            ("a", _MA, gram["a"]),
-            ("b", _MB, gram["b"]),
-        )
-    }
+    return ResidualSums(
+        v=s.mv - (yl * s.vv + yr * s.vu + ml * s.va + mr * s.vb),
+        u=s.mu - (yl * s.vu + yr * s.uu + ml * s.ua + mr * s.ub),
+        a=s.ma - (yl * s.va + yr * s.ua + ml * s.aa + mr * s.ab),
+        b=s.mb - (yl * s.vb + yr * s.ub + ml * s.ab + mr * s.bb),
+    )
 
-    # candidates: rank r = 1..cap, step -1, +1; the move changes the spacings h_{r-1},
-    # h_r and rows r-1..r+1 of the moment system
+
+def _candidate_moves(
+    mean: Float[Array, "N D"],
+    knots: Int[Array, " M"],
+    n_knots: Int[Array, ""],
+    spline: GridSpline,
+) -> Moves:
+    """Every move of one primitive by one sample to either side (`Moves`), with the
+    moved knot's new time, mean value and the two new spacings next to it."""
+    n_samples = mean.shape[0]
+    cap = knots.shape[0] - 2
+    grid = sample_grid(n_samples, mean.dtype)
     rank = jnp.repeat(jnp.arange(1, cap + 1), 2)
     step = jnp.tile(jnp.array([-1, 1], jnp.int32), cap)
     p = knots[rank]
     q = jnp.clip(p + step, 0, n_samples - 1)
-    valid = (rank <= n - 2) & (p + step != knots[rank - 1]) & (p + step != knots[rank + 1])
-    tq, mq = grid[q], mean[q]
-    ta, tp, tb = x[rank - 1], x[rank], x[rank + 1]
-    ma, mp, mb = y[rank - 1], y[rank], y[rank + 1]
-    k1, k2 = tq - ta, tb - tq  # the two new spacings
+    valid = (rank <= n_knots - 2) & (p + step != knots[rank - 1]) & (p + step != knots[rank + 1])
+    tq = grid[q]
+    x = spline.x
+    return Moves(rank, step, p, q, valid, tq, mean[q], tq - x[rank - 1], x[rank + 1] - tq)
+
+
+def _moment_changes(
+    spline: GridSpline, moves: Moves, n_knots: Int[Array, ""], boundary: Boundary
+) -> Float[Array, "M D C"]:
+    """The change of the moments `dM` of every candidate move, knots x angles x
+    candidates (candidates minor: the sums over pieces and angles then vectorise over
+    candidates).
+
+    A move changes the spacings `h_{r-1}`, `h_r` and so rows `r - 1 .. r + 1` of the
+    tridiagonal moment system `T z = rhs`: `T' = T + U W` with `U` the unit columns of
+    those rows, and by Woodbury `z' = z + T^-1 U (I + W T^-1 U)^-1 (rhs' - T z)` on
+    those rows, a 3 x 3 solve per candidate with the inverse of the current `T`."""
+    inp = spline.inputs
+    x, y, h, z, mom = spline.x, spline.y, inp.h, spline.z, spline.mom
+    m = x.shape[0]
+    dtype = x.dtype
+    n = n_knots
+    rank, k1, k2 = moves.rank, moves.h_left, moves.h_right
+    ma, mb = y[rank - 1], y[rank + 1]
+    mq = moves.m_new
     sl1, sl2 = (mq - ma) / k1[:, None], (mb - mq) / k2[:, None]
     rows = rank[:, None] - 1 + jnp.arange(3)[None, :]  # (C, 3)
-    hp3 = jnp.stack([h_prev[rank - 1], k1, k2], axis=1)
-    hn3 = jnp.stack([k1, k2, h_next[rank + 1]], axis=1)
-    sp3 = jnp.stack([s_prev[rank - 1], sl1, sl2], axis=1)
-    sn3 = jnp.stack([sl1, sl2, s_next[rank + 1]], axis=1)
+    hp3 = jnp.stack([inp.h_prev[rank - 1], k1, k2], axis=1)
+    hn3 = jnp.stack([k1, k2, inp.h_next[rank + 1]], axis=1)
+    sp3 = jnp.stack([inp.s_prev[rank - 1], sl1, sl2], axis=1)
+    sn3 = jnp.stack([sl1, sl2, inp.s_next[rank + 1]], axis=1)
 
     def spacing(j):  # h_j of each candidate, (C,)
         return jnp.where(j == rank - 1, k1, jnp.where(j == rank, k2, h[jnp.clip(j, 0, m - 2)]))
@@ -365,16 +511,19 @@ def _step_one(
         return jnp.where(i <= m - 2, spacing(i), 1.0)
 
     i_end = jnp.maximum(n - 2, 0)
-    ends = tuple(
-        e[:, None] for e in (spacing(0), spacing(1), spacing_prev(i_end), spacing_next(i_end))
-    )
+    ends = (spacing(0), spacing(1), spacing_prev(i_end), spacing_next(i_end))
+    ends = (ends[0][:, None], ends[1][:, None], ends[2][:, None], ends[3][:, None])
     lc, dc, uc, rc = system_rows(rows, hp3, hn3, sp3, sn3, n, ends, boundary)  # (C, 3)
 
-    # moments of every candidate: T' = T + U W with W the changed rows r-1..r+1 (Woodbury)
-    tinv = tridiagonal_solve(lower, diag, upper, jnp.eye(m, dtype=dtype), unroll=UNROLL)
+    # T' = T + U W with W the changed rows r-1..r+1 (Woodbury)
+    tinv = tridiagonal_solve(
+        spline.lower, spline.diag, spline.upper, jnp.eye(m, dtype=dtype), unroll=UNROLL
+    )
     near = jnp.clip(rank[:, None] - 2 + jnp.arange(5)[None, :], 0, m - 1)  # rows r-2..r+2
     tblock = tinv[near[:, :, None], rows[:, None, :]]  # (C, 5, 3)
-    dl, dd, du = lc - lower[rows], dc - diag[rows], uc - upper[rows]  # (C, 3)
+    dl = lc - spline.lower[rows]
+    dd = dc - spline.diag[rows]
+    du = uc - spline.upper[rows]  # (C, 3)
     wy = (
         dl[:, :, None] * tblock[:, 0:3]
         + dd[:, :, None] * tblock[:, 1:4]
@@ -390,13 +539,13 @@ def _step_one(
         + inv[:, :, 1, None] * z3[:, None, 1]
         + inv[:, :, 2, None] * z3[:, None, 2]
     )  # (C, 3, D)
-    # the change of the solution, knots x angles x candidates (candidates minor: the sums
-    # over pieces and angles below then vectorise over candidates)
     dm = sum(tinv[:, rows[:, j]][:, None, :] * w3[:, j].T[None] for j in range(3))  # (M, D, C)
-    cand = jnp.arange(rank.shape[0])
     if boundary == "not-a-knot":
         i = jnp.maximum(n - 2, 1)
-        zr = lambda r: z[r] + dm[r].T  # noqa: E731
+
+        def zr(r):  # the candidates' solution rows r, (C, D)
+            return z[r] + dm[r].T
+
         m0, m_last = end_moments(
             zr(1),
             zr(2),
@@ -406,35 +555,74 @@ def _step_one(
             n,
         )
         dm = dm.at[0].set((m0 - mom[0]).T)
+        slot = jnp.arange(m)
         dm = jnp.where((slot == n - 1)[:, None, None], (m_last - mom[n - 1]).T[None], dm)
+    return dm
 
-    # pieces away from the moved knot: dE = quadratic in (dM_i, dM_{i+1}); the sums of
-    # padding pieces are zeroed, so all pieces are summed, less the two next to the knot
-    act = (jnp.arange(m - 1) <= n - 2)[:, None]
+
+def _far_change(
+    spline: GridSpline,
+    s: PieceSums,
+    res: ResidualSums,
+    dm: Float[Array, "M D C"],
+    moves: Moves,
+    n_knots: Int[Array, ""],
+) -> Float[Array, " C"]:
+    """The change of E on the pieces away from the moved knot, whose ends stay: there the
+    reconstruction changes by `h^2/6 (dM_i a + dM_{i+1} b)`, so E changes by the
+    quadratic `sum w beta (dc^2 - 2 (m - c) dc)` in the two moment changes. The sums of
+    padding pieces are zeroed, so all pieces are summed, less the two next to the knot."""
+    m = spline.x.shape[0]
+    h = spline.inputs.h
+    rank = moves.rank
+    cand = jnp.arange(rank.shape[0])
+    hh = (h * h / 6.0)[:, None]
+    act = (jnp.arange(m - 1) <= n_knots - 2)[:, None]
     hh2 = hh * hh
-    fa = jnp.where(act, hh2 * sums[_AA], 0.0)
-    fab = jnp.where(act, 2.0 * hh2 * sums[_AB], 0.0)
-    fb = jnp.where(act, hh2 * sums[_BB], 0.0)
-    ra = jnp.where(act, 2.0 * hh * res["a"], 0.0)
-    rb = jnp.where(act, 2.0 * hh * res["b"], 0.0)
+    fa = jnp.where(act, hh2 * s.aa, 0.0)
+    fab = jnp.where(act, 2.0 * hh2 * s.ab, 0.0)
+    fb = jnp.where(act, hh2 * s.bb, 0.0)
+    ra = jnp.where(act, 2.0 * hh * res.a, 0.0)
+    rb = jnp.where(act, 2.0 * hh * res.b, 0.0)
 
     def far(fa, fab, fb, ra, rb, dl, dr):
         return dl * (fa * dl + fab * dr - ra) + dr * (fb * dr - rb)
 
-    ex = lambda arr: arr[:, :, None]  # noqa: E731
+    def ex(arr):
+        return arr[:, :, None]
+
     d_far = jnp.sum(far(ex(fa), ex(fab), ex(fb), ex(ra), ex(rb), dm[:-1], dm[1:]), axis=(0, 1))
     da, dp, db = dm[rank - 1, :, cand], dm[rank, :, cand], dm[rank + 1, :, cand]  # (C, D)
     i1, i2 = rank - 1, rank
-    d_far = d_far - _unrolled_sum(
+    return d_far - _unrolled_sum(
         far(fa[i1], fab[i1], fb[i1], ra[i1], rb[i1], da, dp)
         + far(fa[i2], fab[i2], fb[i2], ra[i2], rb[i2], dp, db)
     )
 
-    # the two pieces next to the moved knot p -> q: old pieces [a, p] and [p, b]
+
+def _near_change(
+    wbeta: Float[Array, "N D"],
+    spline: GridSpline,
+    s: PieceSums,
+    res: ResidualSums,
+    dm: Float[Array, "M D C"],
+    moves: Moves,
+) -> Float[Array, "C D"]:
+    """The change of E, per angle, on the two pieces next to the moved knot `p -> q`: the
+    old pieces `[a, p]` and `[p, b]` become `[a, q]` and `[q, b]`. On each old piece the
+    change of the reconstruction is written in the piece's own basis (`(u, a, b)` on
+    `[a, p]`, `(v, a, b)` on `[p, b]`) from its values and second derivatives at the
+    ends, so the same `PieceSums` give its E as a quadratic."""
+    x, y, mom = spline.x, spline.y, spline.mom
+    rank, step, p = moves.rank, moves.step, moves.p
+    cand = jnp.arange(rank.shape[0])
+    da, dp, db = dm[rank - 1, :, cand], dm[rank, :, cand], dm[rank + 1, :, cand]  # (C, D)
+    ta, tp, tb, tq = x[rank - 1], x[rank], x[rank + 1], moves.t_new
+    ma, mp, mb, mq = y[rank - 1], y[rank], y[rank + 1], moves.m_new
     oa, op, ob = mom[rank - 1], mom[rank], mom[rank + 1]
     na, np_, nb = oa + da, op + dp, ob + db
     h1, h2 = (tp - ta)[:, None], (tb - tp)[:, None]
-    k1, k2 = k1[:, None], k2[:, None]
+    k1, k2 = moves.h_left[:, None], moves.h_right[:, None]
     # new left piece [a, q] and its second derivative, at t_p
     s1 = h1 / k1
     o1 = 1.0 - s1
@@ -456,32 +644,151 @@ def _step_one(
     al2 = c_right - mp
     ga2 = h2 * h2 / 6.0 * (cpp_right - op)
     et2 = h2 * h2 / 6.0 * db
-    f1 = sums[:, rank - 1]  # (14, C, D)
-    f2 = sums[:, rank]
-    r1 = {f: arr[rank - 1] for f, arr in res.items()}
-    r2 = {f: arr[rank] for f, arr in res.items()}
+    f1 = jax.tree.map(lambda arr: arr[rank - 1], s)  # (C, D) each
+    f2 = jax.tree.map(lambda arr: arr[rank], s)
+    r1 = jax.tree.map(lambda arr: arr[rank - 1], res)
+    r2 = jax.tree.map(lambda arr: arr[rank], res)
     q1 = (
-        f1[_UU] * be1 * be1
-        + f1[_AA] * ga1 * ga1
-        + f1[_BB] * et1 * et1
-        + 2.0 * (f1[_UA] * be1 * ga1 + f1[_UB] * be1 * et1 + f1[_AB] * ga1 * et1)
-        - 2.0 * (r1["u"] * be1 + r1["a"] * ga1 + r1["b"] * et1)
+        f1.uu * be1 * be1
+        + f1.aa * ga1 * ga1
+        + f1.bb * et1 * et1
+        + 2.0 * (f1.ua * be1 * ga1 + f1.ub * be1 * et1 + f1.ab * ga1 * et1)
+        - 2.0 * (r1.u * be1 + r1.a * ga1 + r1.b * et1)
     )
     q2 = (
-        f2[_VV] * al2 * al2
-        + f2[_AA] * ga2 * ga2
-        + f2[_BB] * et2 * et2
-        + 2.0 * (f2[_VA] * al2 * ga2 + f2[_VB] * al2 * et2 + f2[_AB] * ga2 * et2)
-        - 2.0 * (r2["v"] * al2 + r2["a"] * ga2 + r2["b"] * et2)
+        f2.vv * al2 * al2
+        + f2.aa * ga2 * ga2
+        + f2.bb * et2 * et2
+        + 2.0 * (f2.va * al2 * ga2 + f2.vb * al2 * et2 + f2.ab * ga2 * et2)
+        - 2.0 * (r2.v * al2 + r2.a * ga2 + r2.b * et2)
     )
     # a +1 move leaves sample p on the new left piece, not on [q, b]
     fix = jnp.where((step == 1)[:, None], wbeta[p] * (be1 * be1 - al2 * al2), 0.0)
-    errs = e + d_far + _unrolled_sum(q1 + q2 + fix)
-    return lam, e, jnp.where(valid, errs, jnp.inf), (p + step).astype(jnp.int32), sums
+    return q1 + q2 + fix
 
 
-# per-gesture state of the local search that a work queue hands on (see `_local_queue`)
-_STATE = ("knots", "n", "order", "per_k", "curve", "sums")
+def _step_one(
+    mean: Float[Array, "N D"],
+    wbeta: Float[Array, "N D"],
+    knots: Int[Array, " M"],
+    n_knots: Int[Array, ""],
+    sums: PieceSums,
+    dirty: Int[Array, " 2"],
+    boundary: Boundary,
+) -> Evaluation:
+    """E of the current knots and of every candidate move, for one slot (`Evaluation`).
+
+    **Arguments:**
+
+    - `mean`, `wbeta`: `(N, D)`.
+    - `knots`: `(M,)` sorted sample indices, the first `n_knots` active (0 and N - 1
+      included), `M = cap + 2`.
+    - `sums`: the `PieceSums` `(M - 1, D)` of the current pieces, except for the pieces
+      `dirty` `(2,)` (distinct), which are recomputed here.
+
+    A candidate's E is `E + dE`, with `dE` the change on the pieces away from the moved
+    knot (`_far_change`) and on the two next to it (`_near_change`), accurate to a few
+    1e-14 relative; E itself is evaluated on the grid."""
+    spline = _spline_on_grid(mean, wbeta, knots, n_knots, boundary)
+    e = spline.lam.sum()
+    sums = _refresh_sums(mean, wbeta, spline, sums, dirty)
+    res = _residual_sums(spline, sums)
+    moves = _candidate_moves(mean, knots, n_knots, spline)
+    dm = _moment_changes(spline, moves, n_knots, boundary)
+    d_far = _far_change(spline, sums, res, dm, moves, n_knots)
+    errs = e + d_far + _unrolled_sum(_near_change(wbeta, spline, sums, res, dm, moves))
+    new = (moves.p + moves.step).astype(jnp.int32)
+    return Evaluation(spline.lam, e, jnp.where(moves.valid, errs, jnp.inf), new, sums)
+
+
+# --- local search: the named steps of one slot between evaluations ----------------------------
+
+
+def _moved(search: SearchState, rank: Int[Array, ""], new_j: Int[Array, ""]) -> SearchState:
+    """The search after moving the knot of sorted rank `rank` to sample `new_j` (a move
+    never passes a neighbour: the knots stay sorted, the order keeps its place)."""
+    old_j = search.knots[rank]
+    knots = jnp.where(jnp.arange(search.knots.shape[0]) == rank, new_j, search.knots)
+    order = jnp.where(search.order == old_j, new_j, search.order)
+    return search._replace(knots=knots, order=order)
+
+
+def _recorded(search: SearchState, e: Float[Array, ""]) -> SearchState:
+    """The search with its result at `k = n_knots - 2` (no move lowers E) recorded: E in
+    the error curve, the index set in row `k - 1` of `per_k`."""
+    cap = search.order.shape[0]
+    n_prim = search.n_knots - 2
+    curve = jnp.where(jnp.arange(cap + 1) == n_prim, e, search.curve)
+    row = jnp.where(jnp.arange(cap) < n_prim, search.order, -1)
+    per_k = jnp.where((jnp.arange(cap) == n_prim - 1)[:, None], row[None, :], search.per_k)
+    return search._replace(curve=curve, per_k=per_k)
+
+
+def _grown(search: SearchState, lam: Float[Array, " N"]) -> tuple[SearchState, Int[Array, ""]]:
+    """The search with the next primitive added by the greedy pick (paper section 6), and
+    the piece `pos - 1` that the new knot splits (into pieces `pos - 1` and `pos`; the
+    sums of the later pieces move up by one)."""
+    knots, n = search.knots, search.n_knots
+    j = _greedy_pick(lam, knots, n)
+    slot = jnp.arange(knots.shape[0])
+    pos = jnp.sum((knots < j) & (slot < n), dtype=jnp.int32)
+    pid = jnp.arange(knots.shape[0] - 1)[:, None]
+    sums = jax.tree.map(
+        lambda s: jnp.where(pid > pos, jnp.concatenate([s[:1], s[:-1]]), s), search.sums
+    )
+    order = jnp.where(jnp.arange(search.order.shape[0]) == n - 2, j, search.order)
+    grown = SearchState(_insert_sorted(knots, n, j), n + 1, order, search.per_k, search.curve, sums)
+    return grown, pos
+
+
+def _where(mask: Bool[Array, " S"], new, old):
+    """`new` where `mask` (one entry per slot), else `old`, leaf by leaf."""
+    return jax.tree.map(
+        lambda a, b: jnp.where(mask.reshape((-1,) + (1,) * (a.ndim - 1)), a, b), new, old
+    )
+
+
+def _advance(lane: Lane, ev: Evaluation, k_stop: Int[Array, ""]) -> tuple[Lane, Bool[Array, " S"]]:
+    """One step of every slot after its evaluation: take the best move where it lowers E by
+    more than `local_tolerance`; where none does, the slot's k is done: record it and
+    either stop (k reached `k_stop`) or add the next primitive by the greedy pick.
+
+    Returns the slots after the step and which of them finished their gesture."""
+    search = lane.search._replace(sums=ev.sums)
+    best = jnp.argmin(ev.errs, axis=1)  # first on ties
+    e_best = jnp.take_along_axis(ev.errs, best[:, None], axis=1)[:, 0]
+    scale = jnp.sum(lane.wbeta * lane.mean**2, axis=(1, 2))
+    better = (
+        lane.active
+        & ~lane.resume
+        & (e_best < ev.e - local_tolerance(ev.e, scale))
+        & (lane.moves < MAX_LOCAL_MOVES)
+    )
+    # no move lowers E: k = n - 2 is done; record it, then pick the next primitive
+    finish = lane.active & ~better
+    search = _where(finish, jax.vmap(_recorded)(search, ev.e), search)
+    done = finish & (search.n_knots - 2 >= k_stop)
+    grow = finish & ~done
+    # a move: the knot of rank best // 2 + 1 to its new sample
+    rank = (best // 2 + 1).astype(jnp.int32)
+    new_j = jnp.take_along_axis(ev.new, best[:, None], axis=1)[:, 0]
+    moved = jax.vmap(_moved)(search, rank, new_j)
+    grown, pos = jax.vmap(_grown)(search, ev.lam)
+    pair = jnp.arange(2, dtype=jnp.int32)[None, :]
+    lane = lane._replace(
+        search=_where(better, moved, _where(grow, grown, search)),
+        moves=jnp.where(better, lane.moves + 1, jnp.where(grow, 0, lane.moves)),
+        dirty=jnp.where(
+            better[:, None],
+            rank[:, None] - 1 + pair,
+            jnp.where(grow[:, None], pos[:, None] - 1 + pair, lane.dirty),
+        ),
+        resume=jnp.zeros_like(lane.resume),
+    )
+    return lane, done
+
+
+# --- local search: the work queue -------------------------------------------------------------
 
 
 def _queue(
@@ -491,167 +798,111 @@ def _queue(
     cap: int,
     boundary: Boundary,
     slots: int,
-    start: dict | None,
-):
+    start: SearchState | None,
+) -> tuple[SearchState, Int[Array, ""]]:
     """Greedy + local selection up to `k_stop <= cap` primitives, `slots` gestures at a
     time (work queue).
 
-    `start` is None (every gesture starts from the endpoints alone) or the per-gesture
-    state (`_STATE`, leading axis B) of a search that has finished some k with this
+    `start` is None (every gesture starts from the endpoints alone) or the
+    `SearchState` (leading axis B) of a search that has finished some k with this
     capacity; such a gesture's first step only records that k and picks the next
-    primitive. Returns the per-gesture state after k_stop (`order`, `per_k`, `curve` as
-    `select_primitives` returns them) and the number of loop iterations."""
+    primitive. Returns the `SearchState` of every gesture after k_stop (`order`,
+    `per_k`, `curve` as `select_primitives` returns them) and the number of loop
+    iterations."""
     n_gestures, n_samples, n_angles = mean.shape
     dtype = mean.dtype
     m = cap + 2
-    ks = jnp.arange(cap + 1)
     start_knots = jnp.zeros(m, jnp.int32).at[1].set(n_samples - 1)
 
-    def initial(index):
-        """The state of slots that take gestures `index` (S,)."""
+    def initial(index: Int[Array, " S"]) -> Lane:
+        """Slots that take gestures `index` `(S,)` (their `gesture`, `active`, `mean` and
+        `wbeta` are set by the caller)."""
         count = index.shape[0]
         if start is None:
-            lane = dict(
+            search = SearchState(
                 knots=jnp.tile(start_knots, (count, 1)),
-                n=jnp.full(count, 2, jnp.int32),
+                n_knots=jnp.full(count, 2, jnp.int32),
                 order=jnp.full((count, cap), -1, jnp.int32),
                 per_k=jnp.full((count, cap, cap), -1, jnp.int32),
                 curve=jnp.full((count, cap + 1), jnp.nan, dtype),
-                sums=jnp.zeros((count, N_SUMS, m - 1, n_angles), dtype),
-                dirty=jnp.tile(jnp.array([0, 1], jnp.int32), (count, 1)),
-                resume=jnp.zeros(count, bool),
+                sums=PieceSums.zeros((count, m - 1, n_angles), dtype),
             )
+            dirty = jnp.tile(jnp.array([0, 1], jnp.int32), (count, 1))
+            resume = jnp.zeros(count, bool)
         else:
-            lane = {key: start[key][index] for key in _STATE}
-            lane.update(
-                dirty=jnp.full((count, 2), -1, jnp.int32),  # the sums are current
-                resume=jnp.ones(count, bool),
-            )
-        lane["moves"] = jnp.zeros(count, jnp.int32)
-        return lane
+            search = jax.tree.map(lambda a: a[index], start)
+            dirty = jnp.full((count, 2), -1, jnp.int32)  # the sums are current
+            resume = jnp.ones(count, bool)
+        return Lane(
+            search=search,
+            dirty=dirty,
+            resume=resume,
+            moves=jnp.zeros(count, jnp.int32),
+            gesture=index.astype(jnp.int32),
+            active=jnp.ones(count, bool),
+            mean=mean[index],
+            wbeta=wbeta[index],
+        )
 
     lane = initial(jnp.arange(slots))
-    lane.update(
-        gesture=jnp.arange(slots, dtype=jnp.int32),
-        active=jnp.ones(slots, bool),
-        mean=mean[:slots],
-        wbeta=wbeta[:slots],
-    )
-    out = {key: jnp.zeros((n_gestures,) + lane[key].shape[1:], lane[key].dtype) for key in _STATE}
-    state = (lane, out, jnp.asarray(slots, jnp.int32), jnp.asarray(0, jnp.int32))
+    out = jax.tree.map(lambda a: jnp.zeros((n_gestures,) + a.shape[1:], a.dtype), lane.search)
+    evaluate = jax.vmap(_step_one, in_axes=(0, 0, 0, 0, 0, 0, None))
 
-    def cond(state):
-        return jnp.any(state[0]["active"])
+    def cond(carry):
+        return jnp.any(carry[0].active)
 
-    def body(state):
-        lane, out, next_gesture, steps = state
-        lam, e, errs, new, sums = jax.vmap(_step_one, in_axes=(0, 0, 0, 0, 0, 0, None))(
-            lane["mean"],
-            lane["wbeta"],
-            lane["knots"],
-            lane["n"],
-            lane["sums"],
-            lane["dirty"],
+    def body(carry):
+        lane, out, next_gesture, steps = carry
+        ev = evaluate(
+            lane.mean,
+            lane.wbeta,
+            lane.search.knots,
+            lane.search.n_knots,
+            lane.search.sums,
+            lane.dirty,
             boundary,
         )
-        active = lane["active"]
-        knots, n, order = lane["knots"], lane["n"], lane["order"]
-        best = jnp.argmin(errs, axis=1)  # first on ties
-        e_best = jnp.take_along_axis(errs, best[:, None], axis=1)[:, 0]
-        scale = jnp.sum(lane["wbeta"] * lane["mean"] ** 2, axis=(1, 2))
-        better = (
-            active
-            & ~lane["resume"]
-            & (e_best < e - local_tolerance(e, scale))
-            & (lane["moves"] < MAX_LOCAL_MOVES)
-        )
-        # a move: the knot of rank best // 2 + 1 to its new sample
-        rank = (best // 2 + 1).astype(jnp.int32)
-        new_j = jnp.take_along_axis(new, best[:, None], axis=1)[:, 0]
-        old_j = jnp.take_along_axis(knots, rank[:, None], axis=1)[:, 0]
-        slot = jnp.arange(m)[None, :]
-        moved_knots = jnp.where(slot == rank[:, None], new_j[:, None], knots)
-        moved_order = jnp.where(order == old_j[:, None], new_j[:, None], order)
-        # no move lowers E: k = n - 2 is done; record it, then pick the next primitive
-        finish = active & ~better
-        n_prim = n - 2
-        curve = jnp.where(
-            finish[:, None] & (ks[None, :] == n_prim[:, None]), e[:, None], lane["curve"]
-        )
-        row = jnp.where(jnp.arange(cap)[None, :] < n_prim[:, None], order, -1)
-        per_k = jnp.where(
-            (finish[:, None] & (jnp.arange(cap)[None, :] == n_prim[:, None] - 1))[:, :, None],
-            row[:, None, :],
-            lane["per_k"],
-        )
-        done = finish & (n_prim >= k_stop)
-        grow = finish & ~done
-        j = jax.vmap(_greedy_pick)(lam, knots, n)
-        grown_knots = jax.vmap(_insert_sorted)(knots, n, j)
-        # the new knot splits piece pos - 1 into pieces pos - 1 and pos; later ones shift
-        pos = jnp.sum((knots < j[:, None]) & (slot < n[:, None]), axis=1, dtype=jnp.int32)
-        pid = jnp.arange(m - 1)[None, None, :, None]
-        shifted = jnp.concatenate([sums[:, :, :1], sums[:, :, :-1]], axis=2)
-        grown_sums = jnp.where(pid > pos[:, None, None, None], shifted, sums)
-        pair = jnp.arange(2, dtype=jnp.int32)[None, :]
-        grown_order = jnp.where(jnp.arange(cap)[None, :] == n_prim[:, None], j[:, None], order)
-        lane = dict(
-            lane,
-            knots=jnp.where(
-                better[:, None], moved_knots, jnp.where(grow[:, None], grown_knots, knots)
-            ),
-            order=jnp.where(
-                better[:, None], moved_order, jnp.where(grow[:, None], grown_order, order)
-            ),
-            n=n + grow.astype(jnp.int32),
-            moves=jnp.where(better, lane["moves"] + 1, jnp.where(grow, 0, lane["moves"])),
-            curve=curve,
-            per_k=per_k,
-            sums=jnp.where(grow[:, None, None, None], grown_sums, sums),
-            dirty=jnp.where(
-                better[:, None],
-                rank[:, None] - 1 + pair,
-                jnp.where(grow[:, None], pos[:, None] - 1 + pair, lane["dirty"]),
-            ),
-            resume=jnp.zeros_like(lane["resume"]),
-        )
+        lane, done = _advance(lane, ev, k_stop)
         # a finished gesture: write its state, take the next one
-        dest = jnp.where(done, lane["gesture"], n_gestures)  # out of range: dropped
-        out = {key: out[key].at[dest].set(lane[key], mode="drop") for key in _STATE}
+        dest = jnp.where(done, lane.gesture, n_gestures)  # out of range: dropped
+        out = jax.tree.map(lambda o, a: o.at[dest].set(a, mode="drop"), out, lane.search)
         nxt = next_gesture + jnp.cumsum(done, dtype=jnp.int32) - 1
         load = done & (nxt < n_gestures)
         src = jnp.clip(nxt, 0, n_gestures - 1)
         reset = initial(src)
-        lane = {
-            key: jnp.where(done.reshape((-1,) + (1,) * (val.ndim - 1)), reset[key], val)
-            if key in reset
-            else val
-            for key, val in lane.items()
-        }
-        lane["gesture"] = jnp.where(done, nxt, lane["gesture"])
-        lane["active"] = jnp.where(done, load, active)
-        lane["mean"] = jnp.where(load[:, None, None], mean[src], lane["mean"])
-        lane["wbeta"] = jnp.where(load[:, None, None], wbeta[src], lane["wbeta"])
+        lane = Lane(
+            search=_where(done, reset.search, lane.search),
+            dirty=_where(done, reset.dirty, lane.dirty),
+            resume=_where(done, reset.resume, lane.resume),
+            moves=_where(done, reset.moves, lane.moves),
+            gesture=jnp.where(done, nxt, lane.gesture),
+            active=jnp.where(done, load, lane.active),
+            mean=jnp.where(load[:, None, None], reset.mean, lane.mean),
+            wbeta=jnp.where(load[:, None, None], reset.wbeta, lane.wbeta),
+        )
         return lane, out, next_gesture + jnp.sum(done, dtype=jnp.int32), steps + 1
 
-    _, out, _, steps = jax.lax.while_loop(cond, body, state)
+    carry = (lane, out, jnp.asarray(slots, jnp.int32), jnp.asarray(0, jnp.int32))
+    _, out, _, steps = jax.lax.while_loop(cond, body, carry)
     return out, steps
 
 
-def _widen(state: dict, cap: int) -> dict:
-    """Per-gesture search state (`_STATE`) padded to capacity `cap`."""
-    small = state["order"].shape[1]
-    extra = cap - small
-    pad = lambda a, axes, value: jnp.pad(  # noqa: E731
-        a, [(0, extra if i in axes else 0) for i in range(a.ndim)], constant_values=value
-    )
-    return dict(
-        knots=pad(state["knots"], (1,), 0),
-        n=state["n"],
-        order=pad(state["order"], (1,), -1),
-        per_k=pad(state["per_k"], (1, 2), -1),
-        curve=pad(state["curve"], (1,), jnp.nan),
-        sums=pad(state["sums"], (2,), 0.0),
+def _widen(state: SearchState, cap: int) -> SearchState:
+    """`state` padded to capacity `cap` (more knot slots, primitives and pieces)."""
+    extra = cap - state.order.shape[-1]
+
+    def pad(a, axes, value):
+        return jnp.pad(
+            a, [(0, extra if i in axes else 0) for i in range(a.ndim)], constant_values=value
+        )
+
+    return SearchState(
+        knots=pad(state.knots, (1,), 0),
+        n_knots=state.n_knots,
+        order=pad(state.order, (1,), -1),
+        per_k=pad(state.per_k, (1, 2), -1),
+        curve=pad(state.curve, (1,), jnp.nan),
+        sums=jax.tree.map(lambda s: pad(s, (1,), 0.0), state.sums),
     )
 
 
@@ -662,7 +913,7 @@ def _local_queue(
     cap: int,
     boundary: Boundary,
     slots: int,
-):
+) -> tuple[Int[Array, "B C"], Int[Array, "B C C"], Float[Array, "B C+1"], Int[Array, ""]]:
     """Greedy + local selection for a batch, `slots` gestures at a time (work queue).
 
     In two stages: k up to `cap // 2` with half the capacity (a step costs about a third
@@ -681,7 +932,7 @@ def _local_queue(
     last, more = jax.lax.cond(
         k > half, rest, lambda first: (first, jnp.asarray(0, jnp.int32)), first
     )
-    return last["order"], last["per_k"], last["curve"], steps + more
+    return last.order, last.per_k, last.curve, steps + more
 
 
 def select_batch(

@@ -23,7 +23,7 @@ Everything is differentiable with respect to both the knot values and the knot
 times (the gradient placement needs the latter).
 """
 
-from typing import Literal
+from typing import Literal, NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -38,7 +38,7 @@ Boundary = Literal["natural", "not-a-knot"]
 
 
 def pad_knots(
-    x: Float[Array, " M"], y: Float[Array, "M D"], n_knots: Int[Array, ""]
+    x: Float[Array, " M"], y: Float[Array, "M D"], n_knots: Int[Array, ""] | int
 ) -> tuple[Float[Array, " M"], Float[Array, "M D"]]:
     """Replace the padding slots by harmless knots past the last active one.
 
@@ -106,19 +106,36 @@ def _spacings(x: Float[Array, " M"], dtype) -> tuple[Array, Array, Array]:
     return h, jnp.concatenate([one, h]), jnp.concatenate([h, one])
 
 
+class SystemInputs(NamedTuple):
+    """What the rows of the moment system are built from (`system_rows`), for `M` padded
+    knots (see `pad_knots`) of `D` angles; times in the units of the knot times, values
+    in those of the knot values (degrees)."""
+
+    h: Float[Array, " M-1"]
+    """The knot spacings `h_i = x_{i+1} - x_i`."""
+    h_prev: Float[Array, " M"]
+    """`h_{i-1}` of row `i` (1 at row 0)."""
+    h_next: Float[Array, " M"]
+    """`h_i` of row `i` (1 at row `M - 1`)."""
+    s_prev: Float[Array, "M D"]
+    """The slope `(y_i - y_{i-1}) / h_{i-1}` left of knot `i` (0 at row 0)."""
+    s_next: Float[Array, "M D"]
+    """The slope `(y_{i+1} - y_i) / h_i` right of knot `i` (0 at row `M - 1`)."""
+    ends: tuple[Float[Array, ""], Float[Array, ""], Float[Array, ""], Float[Array, ""]]
+    """`(h_0, h_1, h_{n-3}, h_{n-2})`, the spacings next to the ends (``"not-a-knot"``)."""
+
+
 def system_inputs(
     x: Float[Array, " M"], y: Float[Array, "M D"], n_knots: Int[Array, ""] | int
-) -> dict:
-    """What the rows of the moment system are built from (`system_rows`), for padded
-    knots `x`, `y` (see `pad_knots`): a dict of the spacings `h` `(M - 1,)`, per row
-    `h_prev`, `h_next` `(M,)` (1 out of range) and `s_prev`, `s_next` `(M, D)` (the
-    slopes either side, 0 out of range), and `ends`, the spacings next to the ends."""
+) -> SystemInputs:
+    """The spacings and slopes of padded knots `x` `(M,)`, `y` `(M, D)` (see `pad_knots`)
+    with `n_knots` active, from which `system_rows` builds the moment system."""
     n = jnp.asarray(n_knots)
     h, h_prev, h_next = _spacings(x, y.dtype)
     s = jnp.diff(y, axis=0) / h[:, None]  # (M-1, D)
     zero_d = jnp.zeros((1, y.shape[1]), y.dtype)
     i = jnp.maximum(n - 2, 0)
-    return dict(
+    return SystemInputs(
         h=h,
         h_prev=h_prev,
         h_next=h_next,
@@ -147,12 +164,12 @@ def spline_system(
     inp = system_inputs(x, y, n_knots)
     return system_rows(
         jnp.arange(x.shape[0]),
-        inp["h_prev"],
-        inp["h_next"],
-        inp["s_prev"],
-        inp["s_next"],
+        inp.h_prev,
+        inp.h_next,
+        inp.s_prev,
+        inp.s_next,
         n_knots,
-        inp["ends"],
+        inp.ends,
         boundary,
     )
 

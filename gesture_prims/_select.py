@@ -157,7 +157,9 @@ class PieceSums(NamedTuple):
     Each field is `(*B, M - 1, D)` (pieces, angles; `B` any leading axes). They depend
     on a piece's end knots only, not on the spline, so the local search carries them
     from step to step and recomputes only the two pieces a step changes. Padding
-    pieces hold zeros."""
+    pieces hold zeros. The loop state holds them stacked in field order, one array
+    `(14, M - 1, D)` (the loop then moves one array, not fourteen: a smaller program);
+    `PieceSums(*table)` names them."""
 
     vv: Float[Array, "*B P D"]
     vu: Float[Array, "*B P D"]
@@ -173,12 +175,6 @@ class PieceSums(NamedTuple):
     mu: Float[Array, "*B P D"]
     ma: Float[Array, "*B P D"]
     mb: Float[Array, "*B P D"]
-
-    @classmethod
-    def zeros(cls, shape: tuple[int, ...], dtype) -> "PieceSums":
-        """All sums 0, each field of `shape`."""
-        zero = jnp.zeros(shape, dtype)
-        return cls(*(zero for _ in cls._fields))
 
 
 class ResidualSums(NamedTuple):
@@ -230,8 +226,8 @@ class Evaluation(NamedTuple):
     """E after each candidate move (`Moves`), inf where the move is not allowed."""
     new: Int[Array, " C"]
     """The moved knot's new sample index of each candidate."""
-    sums: PieceSums
-    """The per-piece sums of the current pieces (the dirty ones recomputed)."""
+    sums: Float[Array, "14 P D"]
+    """The `PieceSums` of the current pieces, stacked (the dirty ones recomputed)."""
 
 
 class SearchState(NamedTuple):
@@ -250,8 +246,8 @@ class SearchState(NamedTuple):
     """Row `k - 1`: the index set of the search with k primitives (-1 past k)."""
     curve: Float[Array, "*B cap+1"]
     """E with 0..k primitives (the error curve; NaN where not reached)."""
-    sums: PieceSums
-    """The per-piece sums of the current pieces, each `(*B, M - 1, D)`."""
+    sums: Float[Array, "*B 14 P D"]
+    """The `PieceSums` of the current pieces `(P = M - 1)`, stacked in field order."""
 
 
 class Lane(NamedTuple):
@@ -409,11 +405,11 @@ def _refresh_sums(
     mean: Float[Array, "N D"],
     wbeta: Float[Array, "N D"],
     spline: GridSpline,
-    sums: PieceSums,
+    sums: Float[Array, "14 P D"],
     dirty: Int[Array, " 2"],
-) -> PieceSums:
-    """`sums` with the pieces `dirty` `(2,)` (distinct; -1: none) summed afresh over their
-    grid samples (the pieces a move or a new knot changed)."""
+) -> Float[Array, "14 P D"]:
+    """`sums` (`PieceSums` stacked) with the pieces `dirty` `(2,)` (distinct; -1: none)
+    summed afresh over their grid samples (the pieces a move or a new knot changed)."""
     dtype = mean.dtype
     u = spline.dx / spline.inputs.h[spline.piece]
     v = 1.0 - u
@@ -430,19 +426,15 @@ def _refresh_sums(
         ],
         axis=0,
     )  # (14, 2, D), in the order of PieceSums' fields
-    pid = jnp.arange(sums.vv.shape[0])[:, None]
-    return PieceSums(
-        *(
-            jnp.where(pid == dirty[0], f[:1], jnp.where(pid == dirty[1], f[1:], s))
-            for f, s in zip(fresh, sums, strict=True)
-        )
-    )
+    pid = jnp.arange(sums.shape[1])[None, :, None]
+    return jnp.where(pid == dirty[0], fresh[:, :1], jnp.where(pid == dirty[1], fresh[:, 1:], sums))
 
 
-def _residual_sums(spline: GridSpline, s: PieceSums) -> ResidualSums:
+def _residual_sums(spline: GridSpline, sums: Float[Array, "14 P D"]) -> ResidualSums:
     """`sum w beta (m - c) f` over each piece for the basis functions `f = v, u, a, b`:
     `sum w beta m f` less the Gram sums times the moment form of `c` on piece `i`,
     `y_i v + y_{i+1} u + h_i^2/6 (M_i a + M_{i+1} b)`."""
+    s = PieceSums(*sums)
     y, h, mom = spline.y, spline.inputs.h, spline.mom
     hh = (h * h / 6.0)[:, None]
     yl, yr, ml, mr = y[:-1], y[1:], hh * mom[:-1], hh * mom[1:]
@@ -562,7 +554,7 @@ def _moment_changes(
 
 def _far_change(
     spline: GridSpline,
-    s: PieceSums,
+    sums: Float[Array, "14 P D"],
     res: ResidualSums,
     dm: Float[Array, "M D C"],
     moves: Moves,
@@ -572,6 +564,7 @@ def _far_change(
     reconstruction changes by `h^2/6 (dM_i a + dM_{i+1} b)`, so E changes by the
     quadratic `sum w beta (dc^2 - 2 (m - c) dc)` in the two moment changes. The sums of
     padding pieces are zeroed, so all pieces are summed, less the two next to the knot."""
+    s = PieceSums(*sums)
     m = spline.x.shape[0]
     h = spline.inputs.h
     rank = moves.rank
@@ -603,7 +596,7 @@ def _far_change(
 def _near_change(
     wbeta: Float[Array, "N D"],
     spline: GridSpline,
-    s: PieceSums,
+    sums: Float[Array, "14 P D"],
     res: ResidualSums,
     dm: Float[Array, "M D C"],
     moves: Moves,
@@ -644,8 +637,8 @@ def _near_change(
     al2 = c_right - mp
     ga2 = h2 * h2 / 6.0 * (cpp_right - op)
     et2 = h2 * h2 / 6.0 * db
-    f1 = jax.tree.map(lambda arr: arr[rank - 1], s)  # (C, D) each
-    f2 = jax.tree.map(lambda arr: arr[rank], s)
+    f1 = PieceSums(*sums[:, rank - 1])  # (C, D) each
+    f2 = PieceSums(*sums[:, rank])
     r1 = jax.tree.map(lambda arr: arr[rank - 1], res)
     r2 = jax.tree.map(lambda arr: arr[rank], res)
     q1 = (
@@ -672,7 +665,7 @@ def _step_one(
     wbeta: Float[Array, "N D"],
     knots: Int[Array, " M"],
     n_knots: Int[Array, ""],
-    sums: PieceSums,
+    sums: Float[Array, "14 P D"],
     dirty: Int[Array, " 2"],
     boundary: Boundary,
 ) -> Evaluation:
@@ -683,8 +676,8 @@ def _step_one(
     - `mean`, `wbeta`: `(N, D)`.
     - `knots`: `(M,)` sorted sample indices, the first `n_knots` active (0 and N - 1
       included), `M = cap + 2`.
-    - `sums`: the `PieceSums` `(M - 1, D)` of the current pieces, except for the pieces
-      `dirty` `(2,)` (distinct), which are recomputed here.
+    - `sums`: the `PieceSums` `(14, M - 1, D)` (stacked) of the current pieces, except
+      for the pieces `dirty` `(2,)` (distinct), which are recomputed here.
 
     A candidate's E is `E + dE`, with `dE` the change on the pieces away from the moved
     knot (`_far_change`) and on the two next to it (`_near_change`), accurate to a few
@@ -732,10 +725,9 @@ def _grown(search: SearchState, lam: Float[Array, " N"]) -> tuple[SearchState, I
     j = _greedy_pick(lam, knots, n)
     slot = jnp.arange(knots.shape[0])
     pos = jnp.sum((knots < j) & (slot < n), dtype=jnp.int32)
-    pid = jnp.arange(knots.shape[0] - 1)[:, None]
-    sums = jax.tree.map(
-        lambda s: jnp.where(pid > pos, jnp.concatenate([s[:1], s[:-1]]), s), search.sums
-    )
+    pid = jnp.arange(knots.shape[0] - 1)[None, :, None]
+    shifted = jnp.concatenate([search.sums[:, :1], search.sums[:, :-1]], axis=1)
+    sums = jnp.where(pid > pos, shifted, search.sums)
     order = jnp.where(jnp.arange(search.order.shape[0]) == n - 2, j, search.order)
     grown = SearchState(_insert_sorted(knots, n, j), n + 1, order, search.per_k, search.curve, sums)
     return grown, pos
@@ -825,7 +817,7 @@ def _queue(
                 order=jnp.full((count, cap), -1, jnp.int32),
                 per_k=jnp.full((count, cap, cap), -1, jnp.int32),
                 curve=jnp.full((count, cap + 1), jnp.nan, dtype),
-                sums=PieceSums.zeros((count, m - 1, n_angles), dtype),
+                sums=jnp.zeros((count, len(PieceSums._fields), m - 1, n_angles), dtype),
             )
             dirty = jnp.tile(jnp.array([0, 1], jnp.int32), (count, 1))
             resume = jnp.zeros(count, bool)
@@ -902,7 +894,7 @@ def _widen(state: SearchState, cap: int) -> SearchState:
         order=pad(state.order, (1,), -1),
         per_k=pad(state.per_k, (1, 2), -1),
         curve=pad(state.curve, (1,), jnp.nan),
-        sums=jax.tree.map(lambda s: pad(s, (1,), 0.0), state.sums),
+        sums=pad(state.sums, (2,), 0.0),
     )
 
 

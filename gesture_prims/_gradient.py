@@ -71,7 +71,7 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
-from jaxtyping import Array, Bool, Float, Int
+from jaxtyping import Array, Bool, Float, Int, PyTree
 
 from . import _jax  # noqa: F401  (float64)
 from ._criterion import sample_grid
@@ -362,7 +362,32 @@ def solve_queue(
     )
 
 
-def _queue(solver, fn, load, max_steps, slots, out, order, count, keep_code):
+class _Lane(eqx.Module):
+    """The slots of `solve_queue`'s work queue (leading axis `S`, one problem each)."""
+
+    y: Float[Array, "S n"]
+    """Each slot's iterate (the solver's parameters)."""
+    state: PyTree
+    """The solver's state of each slot (leaves with leading axis `S`)."""
+    problem: Int[Array, " S"]
+    """Each slot's problem (index into the `P` problems)."""
+    steps: Int[Array, " S"]
+    """Solver steps taken on the slot's problem."""
+    active: Bool[Array, " S"]
+    """Whether the slot holds a problem still being solved."""
+
+
+def _queue(
+    solver: "optx.AbstractLeastSquaresSolver | optx.AbstractMinimiser",
+    fn: Callable,
+    load: Callable[[Int[Array, " S"]], PyTree],
+    max_steps: int | Int[Array, ""],
+    slots: int,
+    out: tuple[Float[Array, "P n"], Int[Array, " P"], Int[Array, " P"]],
+    order: Int[Array, " P"],
+    count: int | Int[Array, ""],
+    keep_code: bool | Bool[Array, ""],
+) -> tuple[Float[Array, "P n"], Int[Array, " P"], Int[Array, " P"]]:
     """`solve_queue` on the problems `order[:count]` (`order` `(P,)`, `count` and
     `keep_code` may be traced) of `out = (y, code, steps)` `(P, n), (P,), (P,)`: each
     starts at `y[p]`; its end replaces `y[p]`, its code `code[p]` (unless `keep_code`),
@@ -393,7 +418,7 @@ def _queue(solver, fn, load, max_steps, slots, out, order, count, keep_code):
     entry = jnp.arange(slots, dtype=jnp.int32)
     src = order[jnp.clip(entry, 0, n_problems - 1)]
     y_start = out[0][src]
-    lane = dict(
+    lane = _Lane(
         y=y_start,
         state=jax.vmap(init)(y_start, load(src)),
         problem=src,
@@ -405,12 +430,12 @@ def _queue(solver, fn, load, max_steps, slots, out, order, count, keep_code):
     def body(carry):
         lane, (y_out, code_out, steps_out), next_entry = carry
         # the arguments are gathered again every step (cheaper than carrying them)
-        y, state, done, code, end = jax.vmap(step)(lane["y"], load(lane["problem"]), lane["state"])
-        steps = lane["steps"] + 1
+        y, state, done, code, end = jax.vmap(step)(lane.y, load(lane.problem), lane.state)
+        steps = lane.steps + 1
         over = ~done & (steps >= max_steps)
-        finish = lane["active"] & (done | over)
+        finish = lane.active & (done | over)
         code = jnp.where(over, capped, code).astype(jnp.int32)
-        dest = jnp.where(finish, lane["problem"], n_problems)  # out of range: dropped
+        dest = jnp.where(finish, lane.problem, n_problems)  # out of range: dropped
         code = jnp.where(keep_code, code_out[jnp.clip(dest, 0, n_problems - 1)], code)
         y_out = y_out.at[dest].set(end, mode="drop")
         code_out = code_out.at[dest].set(code, mode="drop")
@@ -418,17 +443,17 @@ def _queue(solver, fn, load, max_steps, slots, out, order, count, keep_code):
         nxt = next_entry + jnp.cumsum(finish, dtype=jnp.int32) - 1
         src = order[jnp.clip(nxt, 0, n_problems - 1)]
         new_y = y_out[src]  # a problem not yet started: its start
-        lane = dict(
+        lane = _Lane(
             y=where(finish, new_y, y),
             state=where(finish, jax.vmap(init)(new_y, load(src)), state),
-            problem=jnp.where(finish, src, lane["problem"]),
+            problem=jnp.where(finish, src, lane.problem),
             steps=jnp.where(finish, 0, steps),
-            active=jnp.where(finish, nxt < count, lane["active"]),
+            active=jnp.where(finish, nxt < count, lane.active),
         )
         return lane, (y_out, code_out, steps_out), next_entry + jnp.sum(finish, dtype=jnp.int32)
 
     _, out, _ = jax.lax.while_loop(
-        lambda c: jnp.any(c[0]["active"]), body, (lane, out, jnp.asarray(slots, jnp.int32))
+        lambda c: jnp.any(c[0].active), body, (lane, out, jnp.asarray(slots, jnp.int32))
     )
     return out
 

@@ -289,8 +289,8 @@ def _check_length(length, label: str = "") -> None:
 
 
 def resample(
-    times: Float[Array, " T"],
-    angles: Float[Array, "T D"],
+    times: Float[Array | np.ndarray, " T"],
+    angles: Float[Array | np.ndarray, "T D"],
     n: int = 100,
     spacing: Spacing = "time",
     boundary: Boundary = "not-a-knot",

@@ -531,21 +531,19 @@ def _moment_changes(
         + inv[:, :, 1, None] * z3[:, None, 1]
         + inv[:, :, 2, None] * z3[:, None, 2]
     )  # (C, 3, D)
-    dm = sum(tinv[:, rows[:, j]][:, None, :] * w3[:, j].T[None] for j in range(3))  # (M, D, C)
+    dm = sum(  # (M, D, C)
+        (tinv[:, rows[:, j]][:, None, :] * w3[:, j].T[None] for j in range(3)),
+        jnp.zeros((), dtype),
+    )
     if boundary == "not-a-knot":
         i = jnp.maximum(n - 2, 1)
 
         def zr(r):  # the candidates' solution rows r, (C, D)
             return z[r] + dm[r].T
 
-        m0, m_last = end_moments(
-            zr(1),
-            zr(2),
-            zr(i),
-            zr(i - 1),
-            *(e[:, None] for e in (spacing(0), spacing(1), spacing_prev(i), spacing_next(i))),
-            n,
-        )
+        h0, h1 = spacing(0)[:, None], spacing(1)[:, None]
+        ha, hb = spacing_prev(i)[:, None], spacing_next(i)[:, None]
+        m0, m_last = end_moments(zr(1), zr(2), zr(i), zr(i - 1), h0, h1, ha, hb, n)
         dm = dm.at[0].set((m0 - mom[0]).T)
         slot = jnp.arange(m)
         dm = jnp.where((slot == n - 1)[:, None, None], (m_last - mom[n - 1]).T[None], dm)

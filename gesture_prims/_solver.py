@@ -255,19 +255,20 @@ def cholesky_solve(a: Float[Array, "n n"], b: Float[Array, " n"]) -> Float[Array
     matrix (five times the whole step of the solver at 11 x 11). NaN where `a` is not
     positive definite."""
     n = a.shape[0]
-    low = [[None] * n for _ in range(n)]
+    zero = jnp.zeros((), a.dtype)
+    low = [[zero] * n for _ in range(n)]  # placeholders, each set before it is read
     for j in range(n):
         d = a[j, j] - sum((low[j][m] * low[j][m] for m in range(j)), jnp.zeros((), a.dtype))
         low[j][j] = jnp.sqrt(d)
         for i in range(j + 1, n):
             off = a[i, j] - sum((low[i][m] * low[j][m] for m in range(j)), jnp.zeros((), a.dtype))
             low[i][j] = off / low[j][j]
-    z = [None] * n  # L z = b
+    z = [zero] * n  # L z = b
     for i in range(n):
         z[i] = (b[i] - sum((low[i][m] * z[m] for m in range(i)), jnp.zeros((), a.dtype))) / low[i][
             i
         ]
-    x = [None] * n  # L^T x = z
+    x = [zero] * n  # L^T x = z
     for i in reversed(range(n)):
         x[i] = (
             z[i] - sum((low[m][i] * x[m] for m in range(i + 1, n)), jnp.zeros((), a.dtype))

@@ -335,9 +335,9 @@ def piece_polynomials(
 
 
 def cubic_spline(
-    x: Float[Array, " M"],
-    y: Float[Array, "M D"],
-    t: Float[Array, " P"],
+    x: Float[Array | np.ndarray, " M"],
+    y: Float[Array | np.ndarray, "M D"],
+    t: Float[Array | np.ndarray, " P"],
     n_knots: Int[Array, ""] | int | None = None,
     boundary: Boundary = "natural",
 ) -> Float[Array, "P D"]:

@@ -205,6 +205,10 @@ class Moves(NamedTuple):
     valid: Bool[Array, " C"]
     """Whether the move is allowed: an active primitive into a free sample (a move never
     passes a neighbouring knot)."""
+    t_knot: tuple[Float[Array, " C"], Float[Array, " C"], Float[Array, " C"]]
+    """The times of the knot and its two neighbours, `x_{r-1}, x_r, x_{r+1}`."""
+    m_knot: tuple[Float[Array, "C D"], Float[Array, "C D"], Float[Array, "C D"]]
+    """Their values (the mean there, degrees)."""
     t_new: Float[Array, " C"]
     """The knot's time after the move, `t_q`."""
     m_new: Float[Array, " C D"]
@@ -463,8 +467,10 @@ def _candidate_moves(
     q = jnp.clip(p + step, 0, n_samples - 1)
     valid = (rank <= n_knots - 2) & (p + step != knots[rank - 1]) & (p + step != knots[rank + 1])
     tq = grid[q]
-    x = spline.x
-    return Moves(rank, step, p, q, valid, tq, mean[q], tq - x[rank - 1], x[rank + 1] - tq)
+    x, y = spline.x, spline.y
+    ta, tp, tb = x[rank - 1], x[rank], x[rank + 1]
+    knot_t, knot_m = (ta, tp, tb), (y[rank - 1], y[rank], y[rank + 1])
+    return Moves(rank, step, p, q, valid, knot_t, knot_m, tq, mean[q], tq - ta, tb - tq)
 
 
 def _moment_changes(
@@ -479,12 +485,12 @@ def _moment_changes(
     those rows, and by Woodbury `z' = z + T^-1 U (I + W T^-1 U)^-1 (rhs' - T z)` on
     those rows, a 3 x 3 solve per candidate with the inverse of the current `T`."""
     inp = spline.inputs
-    x, y, h, z, mom = spline.x, spline.y, inp.h, spline.z, spline.mom
+    x, h, z, mom = spline.x, inp.h, spline.z, spline.mom
     m = x.shape[0]
     dtype = x.dtype
     n = n_knots
     rank, k1, k2 = moves.rank, moves.h_left, moves.h_right
-    ma, mb = y[rank - 1], y[rank + 1]
+    ma, _, mb = moves.m_knot
     mq = moves.m_new
     sl1, sl2 = (mq - ma) / k1[:, None], (mb - mq) / k2[:, None]
     rows = rank[:, None] - 1 + jnp.arange(3)[None, :]  # (C, 3)
@@ -555,6 +561,7 @@ def _far_change(
     sums: Float[Array, "14 P D"],
     res: ResidualSums,
     dm: Float[Array, "M D C"],
+    d_knot: tuple[Float[Array, "C D"], Float[Array, "C D"], Float[Array, "C D"]],
     moves: Moves,
     n_knots: Int[Array, ""],
 ) -> Float[Array, " C"]:
@@ -566,7 +573,6 @@ def _far_change(
     m = spline.x.shape[0]
     h = spline.inputs.h
     rank = moves.rank
-    cand = jnp.arange(rank.shape[0])
     hh = (h * h / 6.0)[:, None]
     act = (jnp.arange(m - 1) <= n_knots - 2)[:, None]
     hh2 = hh * hh
@@ -583,7 +589,7 @@ def _far_change(
         return arr[:, :, None]
 
     d_far = jnp.sum(far(ex(fa), ex(fab), ex(fb), ex(ra), ex(rb), dm[:-1], dm[1:]), axis=(0, 1))
-    da, dp, db = dm[rank - 1, :, cand], dm[rank, :, cand], dm[rank + 1, :, cand]  # (C, D)
+    da, dp, db = d_knot
     i1, i2 = rank - 1, rank
     return d_far - _unrolled_sum(
         far(fa[i1], fab[i1], fb[i1], ra[i1], rb[i1], da, dp)
@@ -596,7 +602,7 @@ def _near_change(
     spline: GridSpline,
     sums: Float[Array, "14 P D"],
     res: ResidualSums,
-    dm: Float[Array, "M D C"],
+    d_knot: tuple[Float[Array, "C D"], Float[Array, "C D"], Float[Array, "C D"]],
     moves: Moves,
 ) -> Float[Array, "C D"]:
     """The change of E, per angle, on the two pieces next to the moved knot `p -> q`: the
@@ -604,12 +610,11 @@ def _near_change(
     change of the reconstruction is written in the piece's own basis (`(u, a, b)` on
     `[a, p]`, `(v, a, b)` on `[p, b]`) from its values and second derivatives at the
     ends, so the same `PieceSums` give its E as a quadratic."""
-    x, y, mom = spline.x, spline.y, spline.mom
+    mom = spline.mom
     rank, step, p = moves.rank, moves.step, moves.p
-    cand = jnp.arange(rank.shape[0])
-    da, dp, db = dm[rank - 1, :, cand], dm[rank, :, cand], dm[rank + 1, :, cand]  # (C, D)
-    ta, tp, tb, tq = x[rank - 1], x[rank], x[rank + 1], moves.t_new
-    ma, mp, mb, mq = y[rank - 1], y[rank], y[rank + 1], moves.m_new
+    da, dp, db = d_knot
+    (ta, tp, tb), tq = moves.t_knot, moves.t_new
+    (ma, mp, mb), mq = moves.m_knot, moves.m_new
     oa, op, ob = mom[rank - 1], mom[rank], mom[rank + 1]
     na, np_, nb = oa + da, op + dp, ob + db
     h1, h2 = (tp - ta)[:, None], (tb - tp)[:, None]
@@ -686,8 +691,10 @@ def _step_one(
     res = _residual_sums(spline, sums)
     moves = _candidate_moves(mean, knots, n_knots, spline)
     dm = _moment_changes(spline, moves, n_knots, boundary)
-    d_far = _far_change(spline, sums, res, dm, moves, n_knots)
-    errs = e + d_far + _unrolled_sum(_near_change(wbeta, spline, sums, res, dm, moves))
+    rank, cand = moves.rank, jnp.arange(moves.rank.shape[0])
+    d_knot = (dm[rank - 1, :, cand], dm[rank, :, cand], dm[rank + 1, :, cand])  # (C, D) each
+    d_far = _far_change(spline, sums, res, dm, d_knot, moves, n_knots)
+    errs = e + d_far + _unrolled_sum(_near_change(wbeta, spline, sums, res, d_knot, moves))
     new = (moves.p + moves.step).astype(jnp.int32)
     return Evaluation(spline.lam, e, jnp.where(moves.valid, errs, jnp.inf), new, sums)
 
@@ -732,10 +739,13 @@ def _grown(search: SearchState, lam: Float[Array, " N"]) -> tuple[SearchState, I
 
 
 def _where(mask: Bool[Array, " S"], new, old):
-    """`new` where `mask` (one entry per slot), else `old`, leaf by leaf."""
-    return jax.tree.map(
-        lambda a, b: jnp.where(mask.reshape((-1,) + (1,) * (a.ndim - 1)), a, b), new, old
-    )
+    """`new` where `mask` (one entry per slot), else `old`, leaf by leaf (a leaf of `new`
+    that is `old`'s own passes through: no select for what a step leaves alone)."""
+
+    def pick(a, b):
+        return b if a is b else jnp.where(mask.reshape((-1,) + (1,) * (a.ndim - 1)), a, b)
+
+    return jax.tree.map(pick, new, old)
 
 
 def _advance(lane: Lane, ev: Evaluation, k_stop: Int[Array, ""]) -> tuple[Lane, Bool[Array, " S"]]:

@@ -23,7 +23,7 @@ from gesture_prims._config import (
 from gesture_prims._primitives import METHODS
 from gesture_prims.io import save_dataset
 from gesture_prims.kinematics import limb_periods
-from gesture_prims.recognition._experiment import (
+from gesture_prims.recognition._rconfig import (
     RecognitionConfig,
     apply_recognition_overrides,
 )

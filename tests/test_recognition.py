@@ -525,7 +525,7 @@ def test_overrides_are_applied_together_then_checked(tmp_path):
     it) are one change; the result, not each override, is checked."""
     from gesture_prims._config import Config, ConfigError
     from gesture_prims.recognition import load_recognition_config
-    from gesture_prims.recognition._experiment import apply_recognition_overrides
+    from gesture_prims.recognition._rconfig import apply_recognition_overrides
 
     _, rc = load_recognition_config(
         "configs/recognition.toml", ["recognition.k_max=3", "recognition.table_k=3"]
@@ -573,7 +573,7 @@ def test_msrc12_raw_segments_match_the_repetitions(tmp_path):
     """The experiment's loader reads the raw segments back from the recordings their
     sources name: resampled, they are the pipeline's repetitions."""
     from gesture_prims.recognition import load_recognition_config
-    from gesture_prims.recognition._experiment import load_labelled
+    from gesture_prims.recognition._data import load_labelled
 
     cfg, _ = load_recognition_config(
         "configs/recognition.toml", ["dataset.source=msrc12", f"dataset.path={MSRC12}"]
@@ -662,7 +662,7 @@ def test_k_max_out_of_range_names_the_override_and_the_key():
     """k_max = 0 (or True) is no count: the RecognitionConfig itself refuses it, and from
     an override the ConfigError names the override and the key."""
     from gesture_prims._config import Config, ConfigError
-    from gesture_prims.recognition._experiment import apply_recognition_overrides
+    from gesture_prims.recognition._rconfig import apply_recognition_overrides
 
     with pytest.raises(
         ConfigError,

@@ -15,10 +15,12 @@ from gesture_prims import InputError
 from gesture_prims._config import Config, ConfigError, load_config
 from gesture_prims.recognition import LabelledData, RecognitionConfig, evaluate
 from gesture_prims.recognition import _experiment as ex
-from gesture_prims.recognition._experiment import (
+from gesture_prims.recognition._data import _sequences
+from gesture_prims.recognition._evaluate import _sequence_vote
+from gesture_prims.recognition._protocol import _dtw_raw, _folds, _method, person_folds
+from gesture_prims.recognition._rconfig import (
     apply_recognition_overrides,
     load_recognition_config,
-    person_folds,
 )
 
 PEOPLE = [f"p{i:02d}" for i in range(1, 31)]
@@ -70,7 +72,7 @@ def _data(subjects: list[str], per: int = 2, classes=("a", "b")) -> LabelledData
 
 def test_folds_of_people_cover_every_repetition_once():
     data = _data(PEOPLE)
-    protocol, folds, people = ex._folds(data, RecognitionConfig(protocol="person_folds"))
+    protocol, folds, people = _folds(data, RecognitionConfig(protocol="person_folds"))
     assert "5 folds of people" in protocol
     assert [n for n, _ in folds] == list(TABLE)
     assert [" ".join(p) for p in people] == list(TABLE.values())
@@ -78,7 +80,7 @@ def test_folds_of_people_cover_every_repetition_once():
     assert np.all(cover == 1)
     for (_, test), group in zip(folds, people, strict=True):
         assert set(data.subjects[test]) == set(group) and test.sum() == 6 * 2 * 2
-    protocol, folds, people = ex._folds(data, RecognitionConfig())  # loso
+    protocol, folds, people = _folds(data, RecognitionConfig())  # loso
     assert protocol == "leave-one-subject-out" and len(folds) == 30
     assert people == [[p] for p in PEOPLE]
 
@@ -86,7 +88,7 @@ def test_folds_of_people_cover_every_repetition_once():
 def test_person_folds_need_subjects_and_a_known_protocol():
     data = _data(["?"])
     with pytest.raises(InputError, match="person_folds.*subject"):
-        ex._folds(data, RecognitionConfig(protocol="person_folds"))
+        _folds(data, RecognitionConfig(protocol="person_folds"))
     with pytest.raises(InputError, match="rcfg.protocol"):
         evaluate(_data(PEOPLE[:3]), RecognitionConfig(protocol="lopo"))
 
@@ -120,7 +122,7 @@ def test_sequence_vote_equals_a_plain_python_vote():
         scores = rng.integers(0, 3, (m, 4)).astype(float)
         if trial % 7 == 0:
             scores[:, 2] = np.inf  # a class the fold's models lack
-        names, got = ex._sequence_vote(np.asarray(pred), scores, classes, np.asarray(seq))
+        names, got = _sequence_vote(np.asarray(pred), scores, classes, np.asarray(seq))
         ref = _plain_vote(pred, scores.tolist(), classes, seq)
         assert names == list(ref) and list(got) == list(ref.values()), trial
 
@@ -130,7 +132,7 @@ def test_sequence_vote_examples():
     seq = np.asarray(["x"] * 4 + ["y"] * 3)
     pred = np.asarray(["a", "b", "a", "b", "b", "b", "a"])
     scores = np.array([[1, 2], [1, 2], [1, 2], [1, 2.0], [5, 1], [5, 1], [0, 9]])
-    names, got = ex._sequence_vote(pred, scores, classes, seq)
+    names, got = _sequence_vote(pred, scores, classes, seq)
     assert names == ["x", "y"]
     assert list(got) == ["a", "b"]  # x: 2-2, a nearer in sum (4 < 8); y: b by 2 votes to 1
 
@@ -138,19 +140,19 @@ def test_sequence_vote_examples():
 def test_dtw_step_keeps_every_nth_frame_and_the_last():
     data = _data(["p1"], per=1)
     data.raw = [np.arange(20.0).reshape(5, 4), np.arange(8.0).reshape(2, 4)]
-    raw = ex._dtw_raw(data, RecognitionConfig(dtw_step=3))
+    raw = _dtw_raw(data, RecognitionConfig(dtw_step=3))
     assert raw[0][:, 0].tolist() == [0, 12, 16] and raw[1].shape == (2, 4)
-    assert ex._dtw_raw(data, RecognitionConfig()) == data.raw
+    assert _dtw_raw(data, RecognitionConfig()) == data.raw
 
 
 def test_sequences_are_files_and_labels():
     data = _data(["p1", "p2"], per=3)
-    seq = ex._sequences(data)
+    seq = _sequences(data)
     assert len(set(seq.tolist())) == 4 and seq[0] == "p1_a.csv|a"
     no_files = LabelledData(
         "t", data.x, data.labels, data.subjects, None, [""] * len(data.labels), data.classes, []
     )
-    assert len(set(ex._sequences(no_files).tolist())) == len(data.labels)
+    assert len(set(_sequences(no_files).tolist())) == len(data.labels)
 
 
 # -- configuration ----------------------------------------------------------------------------
@@ -196,8 +198,6 @@ def test_new_recognition_keys_from_a_file(tmp_path):
     path.write_text('[recognition]\nlearn_max_steps = 0\nmetric = "class"\n')
     _, rc = load_recognition_config(path)
     assert (rc.learn_max_steps, rc.metric) == (0, "class")
-    from gesture_prims.recognition._experiment import _method
-
     assert _method(rc, "learned").max_steps == 0 and _method(rc, "greedy") == "greedy"
     for bad, words in (
         ("learn_max_steps = -1", r"learn_max_steps: expected 0\.\.10000"),

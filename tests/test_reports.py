@@ -21,7 +21,7 @@ from gesture_prims._pipeline import (
     running_best,
 )
 from gesture_prims._run import report_text, rises_with_k
-from gesture_prims.recognition._experiment import report_markdown, summary_lines
+from gesture_prims.recognition._report import report_markdown, summary_lines
 
 # --- the running minimum --------------------------------------------------------------
 
@@ -431,7 +431,7 @@ def test_accuracy_figure_lines_can_be_told_apart():
     pytest.importorskip("matplotlib")
     import matplotlib.pyplot as plt
 
-    from gesture_prims.recognition._experiment import accuracy_figure
+    from gesture_prims.recognition._report import accuracy_figure
 
     res = _recognition_result()
     res["variants"]["greedy/none 1-NN"] = _variant([0.7, 0.8, 0.9], [1.0] * 3, neighbours=1)

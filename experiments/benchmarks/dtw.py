@@ -97,7 +97,7 @@ def msrc12_segments(
     random choice, in order)."""
     from gesture_prims.io import list_msrc12
     from gesture_prims.recognition import load_labelled
-    from gesture_prims.recognition._experiment import config_for_data
+    from gesture_prims.recognition._rconfig import config_for_data
 
     files = list_msrc12(folder)
     with tempfile.TemporaryDirectory() as tmp:

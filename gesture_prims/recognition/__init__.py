@@ -21,16 +21,10 @@ Numerics are JAX (float64, jitted, batched over repetitions, classes and primiti
 I/O is plain Python/NumPy.
 """
 
+from ._data import LabelledData, Stream, load_labelled
 from ._dtw import DTWClassifier, dtw_distances, fit_dtw, nearest_neighbour_scores
-from ._experiment import (
-    LabelledData,
-    RecognitionConfig,
-    Stream,
-    evaluate,
-    load_labelled,
-    load_recognition_config,
-    run_recognition,
-)
+from ._evaluate import evaluate
+from ._experiment import run_recognition
 from ._learn import Learned
 from ._model import (
     ARM_PERIODS,
@@ -40,6 +34,7 @@ from ._model import (
     fit_trajectory,
     recognition_from_scores,
 )
+from ._rconfig import RecognitionConfig, load_recognition_config
 from ._selection import Selection, select_neighbours
 from ._stream import Event, StreamRecogniser, recognise_recording, recognise_stream
 

@@ -21,7 +21,7 @@ def _configs(args: argparse.Namespace):
     ``key=value`` overrides and the option flags applied together, then checked as a
     whole (errors name the file and every override)."""
     from .._config import override_origin
-    from ._experiment import (
+    from ._rconfig import (
         RecognitionConfig,
         apply_recognition_overrides,
         check_recognition_configs,
@@ -91,7 +91,8 @@ def cmd_recognise(args: argparse.Namespace) -> int:
     if args.stream:
         return _stream(args, cfg, rcfg, out, write_json_atomic)
     from .._progress import Progress
-    from ._experiment import run_recognition, summary_lines
+    from ._experiment import run_recognition
+    from ._report import summary_lines
 
     # what a Ctrl-C line counts: the folds finished (each kept in OUT/.checkpoints)
     args.progress = Progress("folds", kept=f"{out}/.checkpoints/recognition/")
@@ -127,7 +128,7 @@ def cmd_recognise(args: argparse.Namespace) -> int:
 def _stream(args, cfg, rcfg, out: Path, write_json_atomic) -> int:
     import numpy as np
 
-    from ._experiment import load_labelled
+    from ._data import load_labelled
     from ._model import fit
     from ._stream import StreamRecogniser, recognise_recording
 

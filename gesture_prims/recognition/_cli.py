@@ -16,6 +16,34 @@ def _csv(text: str) -> list[str]:
     return [t.strip() for t in text.split(",") if t.strip()]
 
 
+def _flag_overrides(args: argparse.Namespace, rcfg) -> list[str]:
+    """The option flags as ``key=value`` overrides (`--data`, `--k-max`, `--methods`,
+    `--densities`, the `--no-*` switches); `--k-max` below the config's `table_k` lowers
+    it too, unless an override sets it."""
+    flags = []
+    if args.data is not None:  # a folder named on the command line: relative to the cwd
+        data = Path(args.data)
+        if not data.is_dir():
+            raise InputError(
+                f"--data {data}: no such folder; expected the folder of the "
+                "config's dataset (e.g. MSRC-12's data folder)"
+            )
+        flags.append(f"dataset.path={json.dumps(str(data.resolve()))}")
+    if args.k_max is not None:
+        table_k_given = any(o.strip().startswith("recognition.table_k") for o in args.overrides)
+        if rcfg.table_k > args.k_max and not table_k_given:
+            flags.append(f"recognition.table_k={args.k_max}")
+        flags.append(f"recognition.k_max={args.k_max}")
+    if args.methods is not None:
+        flags.append(f"recognition.methods={json.dumps(_csv(args.methods))}")
+    if args.densities is not None:
+        flags.append(f"recognition.densities={json.dumps(_csv(args.densities))}")
+    for name in ("dtw", "stream", "open_set", "figure"):
+        if getattr(args, f"no_{name}"):
+            flags.append(f"recognition.{name}=false")
+    return flags
+
+
 def _configs(args: argparse.Namespace):
     """The experiment and recognition configs: the file (or a data folder's defaults), the
     ``key=value`` overrides and the option flags applied together, then checked as a
@@ -43,27 +71,7 @@ def _configs(args: argparse.Namespace):
     else:
         cfg, rcfg = load_recognition_config(path, args.overrides, check=False)
         where = str(path)
-    flags = []
-    if args.data is not None:  # a folder named on the command line: relative to the cwd
-        data = Path(args.data)
-        if not data.is_dir():
-            raise InputError(
-                f"--data {data}: no such folder; expected the folder of the "
-                "config's dataset (e.g. MSRC-12's data folder)"
-            )
-        flags.append(f"dataset.path={json.dumps(str(data.resolve()))}")
-    if args.k_max is not None:
-        table_k_given = any(o.strip().startswith("recognition.table_k") for o in args.overrides)
-        if rcfg.table_k > args.k_max and not table_k_given:
-            flags.append(f"recognition.table_k={args.k_max}")
-        flags.append(f"recognition.k_max={args.k_max}")
-    if args.methods is not None:
-        flags.append(f"recognition.methods={json.dumps(_csv(args.methods))}")
-    if args.densities is not None:
-        flags.append(f"recognition.densities={json.dumps(_csv(args.densities))}")
-    for name in ("dtw", "stream", "open_set", "figure"):
-        if getattr(args, f"no_{name}"):
-            flags.append(f"recognition.{name}=false")
+    flags = _flag_overrides(args, rcfg)
     cfg, rcfg = apply_recognition_overrides(cfg, rcfg, flags, check=False)
     return check_recognition_configs(cfg, rcfg, override_origin([*args.overrides, *flags], where))
 

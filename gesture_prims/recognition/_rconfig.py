@@ -155,6 +155,13 @@ def merge_recognition(
 
 def check_recognition(rc: RecognitionConfig, origin: str) -> RecognitionConfig:
     """`rc` if its values fit together, else a `ConfigError` naming `origin`."""
+    _check_sizes(rc, origin)
+    _check_neighbours(rc, origin)
+    return rc
+
+
+def _check_sizes(rc: RecognitionConfig, origin: str) -> None:
+    """The counts, the fit's settings, the protocol and the DTW step."""
     if not 1 <= rc.k_max <= 50 or not 1 <= rc.table_k <= rc.k_max:
         raise ConfigError(
             f"{origin}: [recognition] expected 1 <= table_k <= k_max <= 50, got "
@@ -185,6 +192,11 @@ def check_recognition(rc: RecognitionConfig, origin: str) -> RecognitionConfig:
             f"{origin}: [recognition] dtw_step: expected 1..100 (every n-th "
             f"frame), got {rc.dtw_step}"
         )
+
+
+def _check_neighbours(rc: RecognitionConfig, origin: str) -> None:
+    """The nearest-repetition counts and their selection, the learning steps and the
+    folds of people."""
     if (
         not rc.neighbours
         or len(set(rc.neighbours)) != len(rc.neighbours)
@@ -221,7 +233,6 @@ def check_recognition(rc: RecognitionConfig, origin: str) -> RecognitionConfig:
             f"{origin}: [recognition] n_person_folds: expected 2..1000 folds "
             f"of people, got {rc.n_person_folds}"
         )
-    return rc
 
 
 def recognition_config(

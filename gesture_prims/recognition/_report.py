@@ -93,10 +93,8 @@ def summary_lines(res: dict) -> list[str]:
     return out
 
 
-def report_markdown(res: dict, title: str, commands: str = "") -> str:
-    """recognition.md: the accuracy table and what the run measured."""
-    ks = res["k"]
-    tk = res["settings"]["table_k"]
+def _heading(res: dict, title: str, commands: str) -> list[str]:
+    """The title, what was run on what, the command, the folds of people and the sequences."""
     n = sum(res["counts"].values())
     lines = [
         f"# Recognition: {title}",
@@ -119,6 +117,12 @@ def report_markdown(res: dict, title: str, commands: str = "") -> str:
     if seqs:
         per_class = ", ".join(f"{c}: {v}" for c, v in seqs["per_class"].items())
         lines += [f"{seqs['count']} sequences ({per_class}); a sequence is {seqs['rule']}.", ""]
+    return lines
+
+
+def _inputs(res: dict) -> list[str]:
+    """The inputs skipped and the notes, where there are some."""
+    lines: list[str] = []
     if res.get("skipped"):
         lines += [f"## Inputs skipped ({len(res['skipped'])})", ""]
         lines += [f"{res['usage'][0].upper()}{res['usage'][1:]}.", ""] if res.get("usage") else []
@@ -126,10 +130,13 @@ def report_markdown(res: dict, title: str, commands: str = "") -> str:
     if res.get("notes"):
         lines += [f"## Notes ({len(res['notes'])})", ""]
         lines += [f"- `{n['input']}`: {n['note']}" for n in res["notes"]] + [""]
-    summary = summary_lines(res)
-    if summary:
-        lines += ["## Summary", "", "Accuracy pooled over the folds (the tables below):", ""]
-        lines += [f"- {line}." for line in summary] + [""]
+    return lines
+
+
+def _accuracy_tables(res: dict, has_seq: bool) -> list[str]:
+    """Accuracy against k per repetition (and per sequence) of every primitives variant."""
+    ks = res["k"]
+    lines: list[str] = []
     lines += [
         "## Accuracy (%) against the number of primitives k",
         "",
@@ -145,7 +152,6 @@ def report_markdown(res: dict, title: str, commands: str = "") -> str:
                 + " | ".join(_pct(a) for a in v["accuracy"])
                 + f" | {v['seconds']:.1f} |"
             )
-    has_seq = all("sequence_accuracy" in v for v in res["variants"].values())
     if has_seq:
         lines += [
             "",
@@ -159,6 +165,13 @@ def report_markdown(res: dict, title: str, commands: str = "") -> str:
             for name, v in res["variants"].items()
             if v["kind"] == "primitives"
         ]
+    return lines
+
+
+def _selections(res: dict) -> list[str]:
+    """What the ``selected-NN`` variants chose in the folds."""
+    tk = res["settings"]["table_k"]
+    lines: list[str] = []
     for name, v in res["variants"].items():
         if v.get("neighbours") == "selected" and v.get("selected"):
             picks = [(c["neighbours"], c["shrinkage"]) for c in v["selected"]]
@@ -173,6 +186,12 @@ def report_markdown(res: dict, title: str, commands: str = "") -> str:
                 f"cross-validation over its training subjects at k = {tk}: {counts} "
                 f"of {len(picks)} folds.",
             ]
+    return lines
+
+
+def _baselines(res: dict, has_seq: bool) -> list[str]:
+    """The baselines' accuracy per repetition, per fold (and per sequence)."""
+    lines: list[str] = []
     seq_head = " per sequence (%) | per fold, per sequence (%) |" if has_seq else ""
     lines += [
         "",
@@ -192,6 +211,13 @@ def report_markdown(res: dict, title: str, commands: str = "") -> str:
                 f"{' / '.join(_pct(a) for a in v['accuracy_per_fold'])} |{seq_cells} "
                 f"{v['seconds']:.1f} |"
             )
+    return lines
+
+
+def _at_table_k(res: dict, has_seq: bool) -> list[str]:
+    """Every variant at ``table_k``: accuracy, rejection, primitives near the ends."""
+    tk = res["settings"]["table_k"]
+    lines: list[str] = []
     lines += [
         "",
         f"## At k = {tk}",
@@ -219,6 +245,12 @@ def report_markdown(res: dict, title: str, commands: str = "") -> str:
                 f"{' / '.join(_pct(a) for a in v['accuracy_per_fold'])} |{seq_cell} "
                 f"{_pct(v['rejected']) if 'dtw' not in name else '-'} | - | - |"
             )
+    return lines
+
+
+def _checks(res: dict) -> list[str]:
+    """The open set (with its threshold sweep) and the streams, where they ran."""
+    lines: list[str] = []
     if "open_set" in res:
         o = res["open_set"]
         lines += [
@@ -251,6 +283,13 @@ def report_markdown(res: dict, title: str, commands: str = "") -> str:
             f"{s['duplicates']} duplicates, {s['spurious']} spurious "
             f"({s['spurious_none']} of them answered none).",
         ]
+    return lines
+
+
+def _confusions(res: dict) -> list[str]:
+    """The confusion matrices of the best variant at ``table_k`` and of the baselines."""
+    tk = res["settings"]["table_k"]
+    lines: list[str] = []
     lines += ["", "## Confusion", ""]
     name = best_variant(res, tk)
     shown = []
@@ -281,6 +320,19 @@ def report_markdown(res: dict, title: str, commands: str = "") -> str:
             for c, row in zip(res["classes"], m, strict=True)
         ]
         lines.append("")
+    return lines
+
+
+def report_markdown(res: dict, title: str, commands: str = "") -> str:
+    """recognition.md: the accuracy table and what the run measured."""
+    lines = _heading(res, title, commands) + _inputs(res)
+    summary = summary_lines(res)
+    if summary:
+        lines += ["## Summary", "", "Accuracy pooled over the folds (the tables below):", ""]
+        lines += [f"- {line}." for line in summary] + [""]
+    has_seq = all("sequence_accuracy" in v for v in res["variants"].values())
+    lines += _accuracy_tables(res, has_seq) + _selections(res) + _baselines(res, has_seq)
+    lines += _at_table_k(res, has_seq) + _checks(res) + _confusions(res)
     lines += [
         "Accuracy per variant against k: `recognition.png`; every number: `recognition.json`.",
         "",

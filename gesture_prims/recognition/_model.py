@@ -70,7 +70,7 @@ from .._primitives import find_primitives
 from .._spline import cubic_spline
 from .._stats import density_weights
 from .._validate import as_array, check_int, float_array
-from ._neighbours import held_out_neighbour_scores, neighbour_scores
+from ._neighbours import NeighbourModel, held_out_neighbour_scores, neighbour_scores
 
 METHODS = ("greedy", "local", "gradient", "exhaustive", "uniform", "learned")
 DENSITIES = ("det", "diag", "none")
@@ -226,18 +226,23 @@ def _pooled_covariance(train, weight, times, mask, period):
     return jax.lax.map(at_times, t)
 
 
-def _neighbour_chol(
-    train, weight, times, mask, shrinkage, var_floor, period, metric, prec, pooled=None
+def _class_metric(
+    train, weight, times, mask, shrinkage, var_floor, period, metric=None, pooled=None
 ):
-    """`(C, K, D, D)` the Cholesky factor of the nearest-repetition metric `metric`: the
-    class's own precision `prec` (``"class"``) or the regularised inverse of the pooled
-    covariance (``"pooled"``; `pooled`, or `_pooled_covariance` of the repetitions with
-    `weight` > 0)."""
+    """The class statistics at the primitive times (`_class_stats`: mean `(C, K, D)`,
+    precision `(C, K, D, D)`) and, with a `metric`, the `(C, K, D, D)` Cholesky factor of
+    the nearest-repetition metric: the class's own precision (``"class"``) or the
+    regularised inverse of the pooled covariance (``"pooled"``; `pooled`, or
+    `_pooled_covariance` of the repetitions with `weight` > 0); None without `metric`."""
+    mean, prec = _class_stats(train, weight, times, mask, shrinkage, var_floor, period)
+    if metric is None:
+        return mean, prec, None
+    metric_prec = prec
     if metric == "pooled":
         if pooled is None:
             pooled = _pooled_covariance(train, weight, times, mask, period)
-        prec = _precision(pooled, shrinkage, var_floor)
-    return jnp.linalg.cholesky(prec)
+        metric_prec = _precision(pooled, shrinkage, var_floor)
+    return mean, prec, jnp.linalg.cholesky(metric_prec)
 
 
 def _held_out_scores(train, weight, fold, times, mask, offsets, shrinkage, var_floor, period):
@@ -350,6 +355,20 @@ class PrimitiveModel(eqx.Module):
         """D, the angles per sample the model expects."""
         return int(self.train.shape[-1])
 
+    def _neighbour_model(self) -> NeighbourModel:
+        """The arrays of the nearest-repetition distances (a model with `neighbours`)."""
+        if self.chol is None:
+            raise InputError("the model has no nearest-repetition metric (neighbours = 0)")
+        return NeighbourModel(
+            self.times,
+            self.mask,
+            self.mean,
+            self.chol,
+            self.train,
+            self.train_weight,
+            self.period,
+        )
+
     def scores(self, x: Float[Array, "M N D"]) -> np.ndarray:
         """Distances `d_c` of repetitions to every class.
 
@@ -363,17 +382,7 @@ class PrimitiveModel(eqx.Module):
         m, x = len(x), _bucket_rows(x)
         if self.neighbours:
             out = np.asarray(
-                neighbour_scores(
-                    jnp.asarray(x),
-                    self.times,
-                    self.mask,
-                    self.mean,
-                    self.chol,
-                    self.train,
-                    self.train_weight,
-                    self.period,
-                    n=self.neighbours,
-                )
+                neighbour_scores(jnp.asarray(x), self._neighbour_model(), n=self.neighbours)
             )
         else:
             out = np.asarray(
@@ -585,7 +594,7 @@ def _build(
     settings.update(changes)
     mask = ~np.isnan(times)
     var_floor = settings["min_std"] ** 2
-    mean, prec = _class_stats(
+    mean, prec, chol = _class_metric(
         base.train,
         base.train_weight,
         jnp.asarray(times),
@@ -593,34 +602,24 @@ def _build(
         settings["shrinkage"],
         var_floor,
         base.period,
+        settings["metric"] if settings["neighbours"] else None,
     )
-    chol = None
-    if settings["neighbours"]:
-        chol = _neighbour_chol(
-            base.train,
-            base.train_weight,
-            jnp.asarray(times),
-            jnp.asarray(mask),
-            settings["shrinkage"],
-            var_floor,
-            base.period,
-            settings["metric"],
-            prec,
-        )
     if not calibrate or not np.isfinite(settings["reject_scale"]):
         threshold = np.full(base.train.shape[0], np.inf)
     elif settings["neighbours"]:
         threshold = _quantile_thresholds(
             np.asarray(
                 held_out_neighbour_scores(
-                    jnp.asarray(times),
-                    jnp.asarray(mask),
-                    mean,
-                    chol,
-                    base.train,
-                    base.train_weight,
+                    NeighbourModel(
+                        jnp.asarray(times),
+                        jnp.asarray(mask),
+                        mean,
+                        chol,
+                        base.train,
+                        base.train_weight,
+                        base.period,
+                    ),
                     base.train_fold,
-                    base.period,
                     n=settings["neighbours"],
                 )
             ),

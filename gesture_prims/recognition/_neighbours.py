@@ -24,6 +24,7 @@ repetition against the class's repetitions of the other subjects (folds).
 """
 
 from functools import partial
+from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -72,39 +73,43 @@ def _pairwise(a: Float[Array, "M K D"], b: Float[Array, "R K D"]) -> Float[Array
     return jnp.maximum(d2, 0.0)  # rounding: never below 0
 
 
+class NeighbourModel(NamedTuple):
+    """What the nearest-repetition distances of `C` classes read (a pytree of arrays):
+
+    - `times` `(C, K)`: each class's primitive times in [0, 1], `mask` `(C, K)` the slots
+      in use (a class with fewer primitives is padded);
+    - `mean` `(C, K, D)` degrees, the class mean at its times (`mu_ck`), and `chol`
+      `(C, K, D, D)` the lower Cholesky factor `L_ck` of the metric;
+    - `train` `(C, R, N, D)` degrees, each class's training repetitions, `weight` `(C, R)`
+      1 for a repetition, 0 for padding;
+    - `period` `(D,)` degrees, each angle's period (0: not periodic).
+    """
+
+    times: Float[Array, "C K"]
+    mask: Bool[Array, "C K"]
+    mean: Float[Array, "C K D"]
+    chol: Float[Array, "C K D D"]
+    train: Float[Array, "C R N D"]
+    weight: Float[Array, "C R"]
+    period: Float[Array, " D"]
+
+
 def neighbour_scores(
-    x: Float[Array, "M N D"],
-    times: Float[Array, "C K"],
-    mask: Bool[Array, "C K"],
-    mean: Float[Array, "C K D"],
-    chol: Float[Array, "C K D D"],
-    train: Float[Array, "C R N D"],
-    weight: Float[Array, "C R"],
-    period: Float[Array, " D"],
-    n: int,
+    x: Float[Array, "M N D"], model: NeighbourModel, n: int
 ) -> Float[Array, "M C"]:
     """`(M, C)`: each repetition's mean distance to its `n` nearest training repetitions
     of every class (the module doc's `d_c`)."""
-    return jnp.mean(
-        nearest_distances(x, times, mask, mean, chol, train, weight, period, n), axis=-1
-    )
+    return jnp.mean(nearest_distances(x, model, n), axis=-1)
 
 
 @partial(jax.jit, static_argnames="n")
 def nearest_distances(
-    x: Float[Array, "M N D"],
-    times: Float[Array, "C K"],
-    mask: Bool[Array, "C K"],
-    mean: Float[Array, "C K D"],
-    chol: Float[Array, "C K D D"],
-    train: Float[Array, "C R N D"],
-    weight: Float[Array, "C R"],
-    period: Float[Array, " D"],
-    n: int,
+    x: Float[Array, "M N D"], model: NeighbourModel, n: int
 ) -> Float[Array, "M C n"]:
     """`(M, C, n)`: each repetition's distances `d_c(x, x_r)` to its `n` nearest training
     repetitions of every class, ascending (inf where a class has fewer)."""
-    k = jnp.maximum(jnp.sum(mask, axis=1), 1)
+    k = jnp.maximum(jnp.sum(model.mask, axis=1), 1)
+    period = model.period
 
     def per_class(tc, mc, mu, ch, tr, wt, kc):
         d2 = (
@@ -113,24 +118,18 @@ def nearest_distances(
         )
         return _smallest(jnp.where(wt[None] > 0, d2, jnp.inf), n)
 
-    return jax.vmap(per_class, out_axes=1)(times, mask, mean, chol, train, weight, k)
+    m = model
+    return jax.vmap(per_class, out_axes=1)(m.times, m.mask, m.mean, m.chol, m.train, m.weight, k)
 
 
 @partial(jax.jit, static_argnames="n")
 def held_out_neighbour_scores(
-    times: Float[Array, "C K"],
-    mask: Bool[Array, "C K"],
-    mean: Float[Array, "C K D"],
-    chol: Float[Array, "C K D D"],
-    train: Float[Array, "C R N D"],
-    weight: Float[Array, "C R"],
-    fold: Int[Array, "C R"],
-    period: Float[Array, " D"],
-    n: int,
+    model: NeighbourModel, fold: Int[Array, "C R"], n: int
 ) -> Float[Array, "C R"]:
     """`(C, R)`: each training repetition's distance to the `n` nearest repetitions of its
     class in the other folds (subjects); NaN for padding or where none is left."""
-    k = jnp.maximum(jnp.sum(mask, axis=1), 1)
+    k = jnp.maximum(jnp.sum(model.mask, axis=1), 1)
+    period = model.period
 
     def per_class(tc, mc, mu, ch, tr, wt, fd, kc):
         w = _whitened(tr, tc, mc, mu, ch, period)
@@ -139,4 +138,5 @@ def held_out_neighbour_scores(
         d = _mean_smallest(jnp.where(other, d2, jnp.inf), n)
         return jnp.where((wt > 0) & jnp.isfinite(d), d, jnp.nan)
 
-    return jax.vmap(per_class)(times, mask, mean, chol, train, weight, fold, k)
+    m = model
+    return jax.vmap(per_class)(m.times, m.mask, m.mean, m.chol, m.train, m.weight, fold, k)

@@ -26,11 +26,10 @@ from ._model import (
     _bucket_rows,
     _check_metric,
     _check_neighbours,
-    _class_stats,
-    _neighbour_chol,
+    _class_metric,
     _pooled_covariance,
 )
-from ._neighbours import nearest_distances
+from ._neighbours import NeighbourModel, nearest_distances
 
 
 class Selection(NamedTuple):
@@ -113,14 +112,15 @@ def select_neighbours(
             else None
         )  # one per group: shrinkage comes after
         for i, s in enumerate(grid_s):
-            mean, prec = _class_stats(model.train, inner, times, mask, s, var_floor, model.period)
-            chol = _neighbour_chol(
-                model.train, inner, times, mask, s, var_floor, model.period, metric, prec, pooled
+            mean, _, chol = _class_metric(
+                model.train, inner, times, mask, s, var_floor, model.period, metric, pooled
             )
             # the `big` nearest once; the mean of the first n of them for every n
             near = np.asarray(
                 nearest_distances(
-                    xb, times, mask, mean, chol, model.train, inner, model.period, n=big
+                    xb,
+                    NeighbourModel(times, mask, mean, chol, model.train, inner, model.period),
+                    n=big,
                 )
             )[:m]
             for j, n in enumerate(grid_n):

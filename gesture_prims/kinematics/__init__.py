@@ -16,6 +16,7 @@ from ._angles import (
     twist_without_drift,
 )
 from ._limbs import (
+    AZIMUTH_PERIOD,
     DEFAULT_LIMBS,
     LIMBS,
     TWIST_PERIOD,
@@ -33,6 +34,7 @@ __all__ = [
     "DEFAULT_LIMBS",
     "LIMBS",
     "MIN_FLEXION",
+    "AZIMUTH_PERIOD",
     "TWIST_PERIOD",
     "arm_angles",
     "arm_positions",

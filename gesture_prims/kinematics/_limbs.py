@@ -24,7 +24,11 @@ LIMBS = ("right_arm", "left_arm", "right_leg", "left_leg")
 DEFAULT_LIMBS = ("right_arm",)
 """The paper's limb set: one arm."""
 TWIST_PERIOD = 360.0
-"""The twist's period, degrees; the other three angles are not periodic."""
+"""The twist's period, degrees: the one angle the trajectory statistics wrap."""
+AZIMUTH_PERIOD = 360.0
+"""The azimuth's range, degrees (-180 to 180, its ends meeting pointing backwards, where
+no gesture goes): linear for the trajectory statistics, circular for the recognition
+models and DTW (`limb_periods(..., azimuth=True)`). Elevation and flexion are linear."""
 
 
 def check_limbs(limbs: Sequence[str] | str, name: str = "limbs") -> tuple[str, ...]:
@@ -56,12 +60,15 @@ def limb_angle_names(limbs: Sequence[str] | str = DEFAULT_LIMBS) -> tuple[str, .
     return tuple(f"{limb}.{a}" for limb in limbs for a in ANGLE_NAMES)
 
 
-def limb_periods(limbs: Sequence[str] | str = DEFAULT_LIMBS) -> tuple[float | None, ...]:
+def limb_periods(
+    limbs: Sequence[str] | str = DEFAULT_LIMBS, *, azimuth: bool = False
+) -> tuple[float | None, ...]:
     """The period of each of the `D` angles of a limb set, degrees, None where an angle is
-    not periodic: `(None, None, 360, None)` per limb (only the twist is)."""
-    return tuple(
-        TWIST_PERIOD if a == "twist" else None for _ in check_limbs(limbs) for a in ANGLE_NAMES
-    )
+    not periodic: `(None, None, 360, None)` per limb (only the twist is: `TWIST_PERIOD`);
+    with `azimuth`, `(None, 360, 360, None)`, the azimuth circular too (`AZIMUTH_PERIOD`,
+    as the recognition models and DTW take it)."""
+    periods = {"twist": TWIST_PERIOD} | ({"azimuth": AZIMUTH_PERIOD} if azimuth else {})
+    return tuple(periods.get(a) for _ in check_limbs(limbs) for a in ANGLE_NAMES)
 
 
 def limb_columns(limbs: Sequence[str] | str, among: Sequence[str] | str = LIMBS) -> np.ndarray:

@@ -184,7 +184,7 @@ def dtw_distances(
     - `band`: Sakoe-Chiba band, the largest `|i / (T_a - 1) - j / (T_b - 1)|` a path may
       take (widened to `1 / (min(T_a, T_b) - 1)` if narrower, so a path exists), or None
       for unconstrained warping.
-    - `periods`: `(D,)` degrees, each angle's period (0: linear); None: `limb_periods(D)`
+    - `periods`: `(D,)` degrees, each angle's period (0: linear); None: `angle_periods(D)`
       (see `fit`).
     - `groups`: with `b` None, `(A,)` a group (a fold of people) per trajectory: the
       pairs within one group are not computed and are NaN (1-NN across folds never

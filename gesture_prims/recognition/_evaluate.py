@@ -19,7 +19,7 @@ from .._progress import Progress
 from ._data import LabelledData, _sequences
 from ._dtw import dtw_distances
 from ._fold import _evaluate_fold
-from ._model import limb_periods
+from ._model import angle_periods
 from ._protocol import (
     _TRAJECTORIES,
     SCHEMA,
@@ -226,7 +226,7 @@ def _dtw_matrix(
     dist = dtw_distances(
         _dtw_raw(data, rcfg),
         band=_dtw_band(rcfg),
-        periods=limb_periods(data.x.shape[-1]),
+        periods=angle_periods(data.x.shape[-1]),
         groups=groups,
     )
     seconds = time.perf_counter() - t0

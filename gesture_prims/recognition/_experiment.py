@@ -44,7 +44,7 @@ have a confusion matrix (truth in rows).
 
 Angles. The models and the DTW baseline wrap the periodic angles of every limb: the
 periods are `ARM_PERIODS` (elevation, azimuth, twist, flexion) repeated per limb, for
-legs as for arms (`limb_periods`).
+legs as for arms (`angle_periods`).
 
 Resume. `run_recognition` keeps each fold's outputs in ``OUT/.checkpoints/recognition/``
 (a `Checkpoints` store) the moment the fold is finished, before its progress line, keyed

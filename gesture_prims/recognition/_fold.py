@@ -17,7 +17,7 @@ import numpy as np
 
 from ._data import LabelledData, Stream
 from ._dtw import nearest_neighbour_scores
-from ._model import fit, fit_trajectory, limb_periods, recognition_from_scores
+from ._model import angle_periods, fit, fit_trajectory, recognition_from_scores
 from ._protocol import _TRAJECTORIES, SELECTED, _fit_kwargs, _method, _variants
 from ._rconfig import RecognitionConfig
 from ._selection import select_neighbours
@@ -339,7 +339,7 @@ def _evaluate_fold(
     `people`'s (default ``[name]``) streams were run; ``log``, the fold's progress
     line."""
     people = [name] if people is None else list(people)
-    kw = {**_fit_kwargs(rcfg), "periods": limb_periods(data.x.shape[-1])}
+    kw = {**_fit_kwargs(rcfg), "periods": angle_periods(data.x.shape[-1])}
     split = _split(data, test)
     classes = list(data.classes)
     out = _variant_outputs(rcfg, split, classes, n_folds, kw)

@@ -62,7 +62,10 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Bool, Float, Int
 
-from .. import _jax  # noqa: F401  (float64)
+from .. import (
+    _jax,  # noqa: F401  (float64)
+    kinematics,
+)
 from .._criterion import DEFAULT_WEIGHTS, sample_grid
 from .._errors import InputError
 from .._gradient import Gradient
@@ -778,20 +781,21 @@ def _check_x(x) -> np.ndarray:
     return x.astype(np.float64)
 
 
-ARM_PERIODS = (0.0, 360.0, 360.0, 0.0)
-"""Periods of elevation, azimuth, twist, flexion, degrees (0: not periodic)."""
+ARM_PERIODS = tuple(p or 0.0 for p in kinematics.limb_periods("right_arm", azimuth=True))
+"""Periods of elevation, azimuth, twist, flexion, degrees (0: not periodic): (0, 360,
+360, 0), `gesture_prims.kinematics.limb_periods` with the azimuth circular."""
 
 
-def limb_periods(d: int) -> tuple[float, ...]:
+def angle_periods(d: int) -> tuple[float, ...]:
     """The period of each of `d` angles: `ARM_PERIODS` per limb of 4 angles (legs have
     the same elevation, azimuth, twist, flexion: `kinematics.limb_angles`), none periodic
     where `d` is not a multiple of 4."""
-    return tuple(ARM_PERIODS) * (d // 4) if d % 4 == 0 and d > 0 else (0.0,) * d
+    return ARM_PERIODS * (d // 4) if d % 4 == 0 and d > 0 else (0.0,) * d
 
 
 def _periods(periods, d: int) -> np.ndarray:
     if periods is None:
-        return np.asarray(limb_periods(d))
+        return np.asarray(angle_periods(d))
     p = np.asarray(periods, dtype=float)
     if p.shape != (d,) or not np.all(np.isfinite(p)) or np.any(p < 0):
         raise InputError(
@@ -869,7 +873,7 @@ def fit(
       this quantile of its held-out own-class distances; `reject_scale=inf` never rejects.
     - `none_label`: the answer for a motion unlike every class.
     - `periods`: `(D,)` degrees, the period of each angle, 0 for a linear one; None:
-      `limb_periods(D)` (azimuth and twist 360 in every limb of 4 angles).
+      `angle_periods(D)` (azimuth and twist 360 in every limb of 4 angles).
     - `boundary`, `weights`, `n_starts`, `solver`: passed to `find_primitives`.
     - `neighbours`: 0 (default): each class is one Gaussian per primitive; n >= 1: a
       repetition's distance to a class is the mean over its n nearest training

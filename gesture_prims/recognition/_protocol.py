@@ -21,7 +21,7 @@ from .._validate import check_int
 from .._version import __version__
 from ._data import LabelledData
 from ._learn import Learned
-from ._model import limb_periods
+from ._model import angle_periods
 from ._rconfig import RecognitionConfig
 
 SCHEMA = "gesture-prims recognition v1"
@@ -228,7 +228,7 @@ def _fold_key(
         name,
         n_folds,
         list(data.classes),
-        limb_periods(data.x.shape[-1]),
+        angle_periods(data.x.shape[-1]),
         np.asarray(data.x[train]),
         data.labels[train].tolist(),
         data.subjects[train].tolist(),
@@ -263,7 +263,7 @@ def _dtw_key(data: LabelledData, rcfg: RecognitionConfig, groups=None) -> str:
         bool(jax.config.jax_enable_x64),
         list(data.raw),
         _dtw_band(rcfg),
-        limb_periods(data.x.shape[-1]),
+        angle_periods(data.x.shape[-1]),
         *step,
         *(() if groups is None else ("groups", groups)),
     )

@@ -379,11 +379,90 @@ def read_config_file(path: str | Path) -> dict:
 def load_config(path: str | Path, overrides: typing.Sequence[str] = ()) -> Config:
     """Read a TOML config and apply ``table.key=value`` overrides, then check the values
     of the result as a whole (the file alone need not be consistent, the result must)."""
+    return read_config(path, overrides)[0]
+
+
+class ConfigTable(typing.NamedTuple):
+    """A table a command reads beside the experiment's (``[recognition]``), the value it
+    becomes given by three functions:
+
+    - `merge(raw, origin, base)`: `base` (None: the defaults) with the mapping `raw`
+      applied, each key and its type checked (errors name `origin`);
+    - `check(value, origin)`: `value` if its values fit together, else a `ConfigError`;
+    - `schema(key)`: ``(type, default)`` of a key, None for one it does not have (for
+      the errors of ``table.key=value`` overrides, `parse_overrides`).
+    """
+
+    merge: typing.Callable[[dict, str, typing.Any], typing.Any]
+    check: typing.Callable[[typing.Any, str], typing.Any]
+    schema: typing.Callable[[str], tuple[type, object] | None]
+
+
+def read_config(
+    path: str | Path,
+    overrides: typing.Sequence[str] = (),
+    tables: typing.Mapping[str, ConfigTable] | None = None,
+    check: bool = True,
+) -> tuple[Config, dict[str, typing.Any]]:
+    """The one reader of config files: the TOML read (`read_config_file`), the experiment
+    tables merged (`merge_config`) and each table of `tables` (name -> `ConfigTable`;
+    optional in the file) by its own `merge`; then the ``table.key=value`` overrides
+    applied together (`apply_table_overrides`) and, with `check`, the result checked as a
+    whole, errors naming the file and the overrides (`check` False: not yet, for more
+    overrides). Returns the `Config` and each extra table's value by name."""
     path = Path(path)
-    cfg = merge_config(read_config_file(path), str(path))
-    cfg = dataclasses.replace(cfg, source_file=str(path.resolve()))
-    cfg = merge_overrides(cfg, overrides)
-    return check_config(cfg, override_origin(overrides, str(path)))
+    tables = tables or {}
+    raw = read_config_file(path)
+    own = {name: raw.pop(name, {}) for name in tables}
+    for name, content in own.items():
+        if not isinstance(content, dict):
+            raise ConfigError(f"{path}: {name}: expected a table [{name}]")
+    cfg = dataclasses.replace(merge_config(raw, str(path)), source_file=str(path.resolve()))
+    values = {name: t.merge(own[name], str(path), None) for name, t in tables.items()}
+    cfg, values = apply_table_overrides(cfg, values, overrides, tables, check=False)
+    if check:
+        return check_tables(cfg, values, tables, override_origin(overrides, str(path)))
+    return cfg, values
+
+
+def check_tables(
+    cfg: Config,
+    values: dict[str, typing.Any],
+    tables: typing.Mapping[str, ConfigTable],
+    origin: str,
+) -> tuple[Config, dict[str, typing.Any]]:
+    """The experiment config and each extra table checked as a whole, errors naming
+    `origin`."""
+    cfg = check_config(cfg, origin)
+    return cfg, {name: tables[name].check(v, origin) for name, v in values.items()}
+
+
+def apply_table_overrides(
+    cfg: Config,
+    values: dict[str, typing.Any],
+    overrides: typing.Sequence[str],
+    tables: typing.Mapping[str, ConfigTable],
+    check: bool = True,
+) -> tuple[Config, dict[str, typing.Any]]:
+    """``table.key=value`` overrides split by table, those of each extra table applied to
+    its value and the others to `cfg`, all together; then (`check`, where there are
+    overrides) the result checked as a whole, so ``recognition.k_max=3
+    recognition.table_k=3`` is one consistent change."""
+    values = dict(values)
+    rest = list(overrides)
+    for name, table in tables.items():
+        mine = [o for o in rest if o.strip().startswith(f"{name}.")]
+        rest = [o for o in rest if not o.strip().startswith(f"{name}.")]
+        schema = table.schema
+        raw = parse_overrides(
+            mine, schema=lambda t, k, n=name, f=schema: f(k) if t == n else None
+        ).get(name, {})
+        if raw:
+            values[name] = table.merge(raw, override_origin(mine), values[name])
+    cfg = merge_overrides(cfg, rest)
+    if check and overrides:
+        return check_tables(cfg, values, tables, override_origin(overrides))
+    return cfg, values
 
 
 def parse_overrides(overrides: typing.Sequence[str], schema=None) -> dict[str, dict]:

@@ -401,3 +401,26 @@ def test_data_folder_option_is_checked(tmp_path, capsys):
     err = capsys.readouterr().err.strip().splitlines()
     assert rc == 2 and len(err) == 1 and "--data" in err[0] and "nope" in err[0]
     assert not out.exists()
+
+
+def test_one_config_reader_for_the_experiment_and_recognition(tmp_path):
+    from gesture_prims._config import read_config
+    from gesture_prims.recognition._rconfig import RECOGNITION_TABLE
+
+    path = tmp_path / "c.toml"
+    path.write_text("[primitives]\nk_max = 4\n\n[recognition]\nk_max = 3\ntable_k = 3\n")
+    # the experiment's loader knows no [recognition] table: only `recognise` reads it
+    with pytest.raises(ConfigError, match=r"c\.toml: \[recognition\]: unknown table"):
+        load_config(path)
+    overrides = ["primitives.k_max=5", "recognition.table_k=2"]
+    cfg, tables = read_config(path, overrides, {"recognition": RECOGNITION_TABLE})
+    assert cfg.primitives.k_max == 5 and cfg.source_file == str(path.resolve())
+    assert (tables["recognition"].k_max, tables["recognition"].table_k) == (3, 2)
+    assert (cfg, tables["recognition"]) == load_recognition_config(path, overrides)
+    # the file and its overrides checked as a whole, the error naming both
+    with pytest.raises(ConfigError, match=r"c\.toml with override 'recognition\.table_k=9'"):
+        read_config(path, ["recognition.table_k=9"], {"recognition": RECOGNITION_TABLE})
+    _, tables = read_config(
+        path, ["recognition.table_k=9"], {"recognition": RECOGNITION_TABLE}, check=False
+    )
+    assert tables["recognition"].table_k == 9

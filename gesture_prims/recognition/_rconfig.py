@@ -22,16 +22,14 @@ from pathlib import Path
 from .._config import (
     Config,
     ConfigError,
+    ConfigTable,
     DatasetConfig,
     _coerce,
     _toml_value,
-    check_config,
+    apply_table_overrides,
+    check_tables,
     config_to_toml,
-    merge_config,
-    merge_overrides,
-    override_origin,
-    parse_overrides,
-    read_config_file,
+    read_config,
 )
 from .._errors import InputError
 from .._validate import check_int
@@ -242,40 +240,36 @@ def recognition_config(
     return check_recognition(merge_recognition(raw, origin, base), origin)
 
 
+def _recognition_schema(key: str) -> tuple[type, object] | None:
+    """`(type, default)` of ``recognition.key`` for the override errors
+    (`parse_overrides`), None for a key it does not have."""
+    hints = typing.get_type_hints(RecognitionConfig)
+    return (hints[key], getattr(RecognitionConfig(), key)) if key in hints else None
+
+
+RECOGNITION_TABLE = ConfigTable(merge_recognition, check_recognition, _recognition_schema)
+"""The ``[recognition]`` table for the config reader (`gesture_prims._config.read_config`)."""
+_TABLES = {"recognition": RECOGNITION_TABLE}
+
+
 def load_recognition_config(
     path, overrides=(), check: bool = True
 ) -> tuple[Config, RecognitionConfig]:
     """Read a TOML config: the experiment tables of `gesture_prims._config` plus an
     optional ``[recognition]`` table; ``table.key=value`` overrides, ``recognition.*``
     included, are applied together with the file and the result is checked as a whole
-    (`check` False: not yet, for more overrides; see `check_recognition_configs`)."""
-    path = Path(path)
-    raw = read_config_file(path)
-    rec_raw = raw.pop("recognition", {})
-    if not isinstance(rec_raw, dict):
-        raise ConfigError(f"{path}: recognition: expected a table [recognition]")
-    cfg = dataclasses.replace(merge_config(raw, str(path)), source_file=str(path.resolve()))
-    rcfg = merge_recognition(rec_raw, str(path))
-    cfg, rcfg = apply_recognition_overrides(cfg, rcfg, overrides, check=False)
-    if check:
-        return check_recognition_configs(cfg, rcfg, override_origin(overrides, str(path)))
-    return cfg, rcfg
+    (`check` False: not yet, for more overrides; see `check_recognition_configs`). The
+    experiment's one reader (`read_config`) with the table `RECOGNITION_TABLE`."""
+    cfg, tables = read_config(path, overrides, _TABLES, check=check)
+    return cfg, tables["recognition"]
 
 
 def check_recognition_configs(
     cfg: Config, rcfg: RecognitionConfig, origin: str
 ) -> tuple[Config, RecognitionConfig]:
     """Both configs checked as a whole, errors naming `origin`."""
-    return check_config(cfg, origin), check_recognition(rcfg, origin)
-
-
-def _recognition_schema(table: str, key: str):
-    """`(type, default)` of ``recognition.key`` for the override errors
-    (`parse_overrides`), None for a key it does not have."""
-    hints = typing.get_type_hints(RecognitionConfig)
-    if table != "recognition" or key not in hints:
-        return None
-    return hints[key], getattr(RecognitionConfig(), key)
+    cfg, tables = check_tables(cfg, {"recognition": rcfg}, _TABLES, origin)
+    return cfg, tables["recognition"]
 
 
 def apply_recognition_overrides(
@@ -283,17 +277,10 @@ def apply_recognition_overrides(
 ) -> tuple[Config, RecognitionConfig]:
     """Split ``recognition.key=value`` overrides from the others and apply them all
     together; then (`check`) the result is checked as a whole, so
-    ``recognition.k_max=3 recognition.table_k=3`` is one consistent change."""
-    rest, mine = [], []
-    for item in overrides:
-        (mine if item.strip().startswith("recognition.") else rest).append(item)
-    raw = parse_overrides(mine, schema=_recognition_schema).get("recognition", {})
-    if raw:
-        rcfg = merge_recognition(raw, override_origin(mine), base=rcfg)
-    cfg = merge_overrides(cfg, rest)
-    if check and overrides:
-        return check_recognition_configs(cfg, rcfg, override_origin(overrides))
-    return cfg, rcfg
+    ``recognition.k_max=3 recognition.table_k=3`` is one consistent change
+    (`apply_table_overrides`)."""
+    cfg, tables = apply_table_overrides(cfg, {"recognition": rcfg}, overrides, _TABLES, check)
+    return cfg, tables["recognition"]
 
 
 def config_for_data(path: Path) -> Config:

@@ -70,6 +70,12 @@ class LabelledData:
 _SOURCE = re.compile(r"^(?P<file>.*)\[(?P<start>\d+):(?P<stop>\d+)\]$")
 
 
+def _source_file(source: str) -> str | None:
+    """The recording file a repetition's source ``file[start:stop]`` names, or None."""
+    m = _SOURCE.match(str(source))
+    return m["file"] if m else None
+
+
 def _manifest_truth(folder: Path) -> dict[str, list]:
     """`(gesture, start, stop)` frames per recording source, from a recordings manifest."""
     path = folder / "manifest.csv"
@@ -99,7 +105,8 @@ def _streams_and_raw(
         or cfg.dataset.source not in ("simulated", "recordings", "msrc12")
     ):
         return None, [], {}
-    files = list(dict.fromkeys(m["file"] for m in parsed))
+    found = [m for m in parsed if m is not None]  # every source, by the check above
+    files = list(dict.fromkeys(m["file"] for m in found))
     loaded: dict[str, tuple] = {}
     streams, failed = [], {}
     truth = _manifest_truth(folder) if cfg.dataset.source != "msrc12" else {}
@@ -108,12 +115,12 @@ def _streams_and_raw(
             if cfg.dataset.source in ("simulated", "recordings"):
                 times, angles = _recording_stream(folder / f)
                 index = np.arange(len(times))
-                subject = next(s for s, m in zip(subjects, parsed, strict=True) if m["file"] == f)
+                subject = next(s for s, m in zip(subjects, found, strict=True) if m["file"] == f)
                 stream = Stream(subject, f, times, angles, truth=truth.get(f, []))
             else:
                 rec = load_msrc12(folder / f, limbs=cfg.dataset.limbs, outside_tags="drop")
                 times, angles, index = rec.times, rec.angles, np.asarray(rec.frames)
-                label = next(lab for lab, m in zip(labels, parsed, strict=True) if m["file"] == f)
+                label = next(lab for lab, m in zip(labels, found, strict=True) if m["file"] == f)
                 stream = Stream(
                     rec.subject, f, times, angles, tags=[(label, int(t)) for t in rec.tag_frames]
                 )
@@ -126,7 +133,7 @@ def _streams_and_raw(
         loaded[f] = (times, angles, index)
         streams.append(stream)
     raw = []
-    for m in parsed:
+    for m in found:
         if m["file"] in failed:
             continue
         times, angles, index = loaded[m["file"]]
@@ -168,7 +175,7 @@ def load_labelled(cfg: Config, workdir: Path) -> LabelledData:
     skipped = list(reps.skipped)
     usage = reps.usage() if reps.members and reps.members[0] < reps.members[1] else ""
     if failed:
-        keep = np.array([_SOURCE.match(s)["file"] not in failed for s in sources])
+        keep = np.array([_source_file(s) not in failed for s in sources])
         if not keep.any():
             raise InputError(
                 f"{folder}: no recording could be read again ("

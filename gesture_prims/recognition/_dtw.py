@@ -21,12 +21,12 @@ from functools import partial
 import jax
 import jax.numpy as jnp
 import numpy as np
-from jaxtyping import Array, Float, Int
+from jaxtyping import Array, ArrayLike, Float, Int
 
 from .. import _jax  # noqa: F401  (float64)
 from .._errors import InputError
 from .._validate import as_array, float_array
-from ._model import Recognition, _periods, _wrap, recognition_from_scores
+from ._model import Labels, Recognition, _periods, _wrap, recognition_from_scores
 
 PAIRS_PER_CALL = 128
 """Pairs per compiled call: the vector every step of the recursion works on (128 was the
@@ -123,7 +123,7 @@ def _pair_distances(
     order = np.lexsort((lens[short], lens[long_], _round_up(lens[short], ROWS_STEP)))
     band_value = jnp.asarray(np.inf if band is None else float(band))
     wrap = bool(np.any(period > 0))
-    period = jnp.asarray(period)
+    period_j = jnp.asarray(period)
     values = np.empty(len(ii))
 
     def chunk(s: int) -> tuple[int, int, np.ndarray]:
@@ -139,7 +139,7 @@ def _pair_distances(
             jnp.asarray(int(lens[cs].max()), jnp.int32),
             jnp.asarray(int(lens[cl].max()), jnp.int32),
             band_value,
-            period,
+            period_j,
             wrap=wrap,
             banded=band is not None,
         )
@@ -168,11 +168,11 @@ def _check_seqs(name: str, seqs) -> list[np.ndarray]:
 
 
 def dtw_distances(
-    a: Sequence[Float[Array, "T D"]],
-    b: Sequence[Float[Array, "T D"]] | None = None,
+    a: Sequence[Float[ArrayLike, "T D"]],
+    b: Sequence[Float[ArrayLike, "T D"]] | None = None,
     band: float | None = None,
     periods: Sequence[float] | None = None,
-    groups: Sequence | None = None,
+    groups: Sequence | np.ndarray | None = None,
 ) -> np.ndarray:
     """DTW distance between every trajectory of `a` and every one of `b`.
 
@@ -193,43 +193,45 @@ def dtw_distances(
     **Returns:** `(A, B)` the cost of the best warping path (sum of frame-to-frame
     Euclidean distances, degrees) divided by `T_a + T_b`.
     """
-    a = _check_seqs("a", a)
+    seqs_a = _check_seqs("a", a)
     same = b is None
-    b = a if same else _check_seqs("b", b)
-    if b[0].shape[1] != a[0].shape[1]:
+    seqs_b = seqs_a if b is None else _check_seqs("b", b)
+    if seqs_b[0].shape[1] != seqs_a[0].shape[1]:
         raise InputError(
-            f"b: expected {a[0].shape[1]} angles per frame like a, got {b[0].shape[1]}"
+            f"b: expected {seqs_a[0].shape[1]} angles per frame like a, got {seqs_b[0].shape[1]}"
         )
     if band is not None and not band > 0:
         raise InputError(
             f"band: expected a positive fraction of the duration or None, got {band!r}"
         )
-    period = _periods(periods, a[0].shape[1])
+    period = _periods(periods, seqs_a[0].shape[1])
+    group = None
     if groups is not None:
-        groups = np.asarray(groups).reshape(-1)
-        if not same or groups.shape != (len(a),):
+        group = np.asarray(groups).reshape(-1)
+        if not same or group.shape != (len(seqs_a),):
             raise InputError(
-                f"groups: expected one group per trajectory of a ({len(a)}) "
-                f"and b None, got {groups.size} groups" + ("" if same else " with b given")
+                f"groups: expected one group per trajectory of a ({len(seqs_a)}) "
+                f"and b None, got {group.size} groups" + ("" if same else " with b given")
             )
     if same:
-        ii, jj = np.triu_indices(len(a), k=1)
-        if groups is not None:
-            cross = groups[ii] != groups[jj]
+        ii, jj = np.triu_indices(len(seqs_a), k=1)
+        if group is not None:
+            cross = group[ii] != group[jj]
             ii, jj = ii[cross], jj[cross]
-        seqs = a
+        seqs = seqs_a
     else:
         ii, jj = (
-            x.ravel() for x in np.meshgrid(np.arange(len(a)), np.arange(len(b)), indexing="ij")
+            x.ravel()
+            for x in np.meshgrid(np.arange(len(seqs_a)), np.arange(len(seqs_b)), indexing="ij")
         )
-        seqs = a + b
-        jj = jj + len(a)
+        seqs = seqs_a + seqs_b
+        jj = jj + len(seqs_a)
     values = _pair_distances(seqs, ii, jj, band, period) if len(ii) else np.empty(0)
     if not same:
-        jj = jj - len(a)
-    dist = np.zeros((len(a), len(b)))
-    if groups is not None:
-        dist[groups[:, None] == groups[None, :]] = np.nan
+        jj = jj - len(seqs_a)
+    dist = np.zeros((len(seqs_a), len(seqs_b)))
+    if group is not None:
+        dist[group[:, None] == group[None, :]] = np.nan
         np.fill_diagonal(dist, 0.0)
     dist[ii, jj] = values
     if same:
@@ -238,7 +240,7 @@ def dtw_distances(
 
 
 def nearest_neighbour_scores(
-    dist: np.ndarray, train_labels: Sequence[str], classes: Sequence[str]
+    dist: Float[ArrayLike, "M M_train"], train_labels: Labels, classes: Sequence[str]
 ) -> np.ndarray:
     """`(M, C)`: for each query row of `dist` `(M, M_train)`, the smallest distance to a
     training trajectory of each class."""
@@ -283,7 +285,7 @@ class DTWClassifier:
     band: float | None = None
     periods: tuple[float, ...] | None = None
 
-    def scores(self, trajectories: Sequence[Float[Array, "T D"]]) -> np.ndarray:
+    def scores(self, trajectories: Sequence[Float[ArrayLike, "T D"]]) -> np.ndarray:
         """`(M, C)` distance of each query trajectory to its nearest training trajectory of
         each class (`dtw_distances` units)."""
         dist = dtw_distances(
@@ -291,28 +293,28 @@ class DTWClassifier:
         )
         return nearest_neighbour_scores(dist, self.labels, self.classes)
 
-    def classify(self, trajectories: Sequence[Float[Array, "T D"]]) -> Recognition:
+    def classify(self, trajectories: Sequence[Float[ArrayLike, "T D"]]) -> Recognition:
         """Nearest class and confidence (`1 - d_best / d_second`); never rejects."""
         return recognition_from_scores(self.scores(trajectories), self.classes)
 
-    def predict(self, trajectories: Sequence[Float[Array, "T D"]]) -> np.ndarray:
+    def predict(self, trajectories: Sequence[Float[ArrayLike, "T D"]]) -> np.ndarray:
         """`(M,)` the class of each query's nearest training trajectory."""
         return self.classify(trajectories).best
 
 
 def fit_dtw(
-    trajectories: Sequence[Float[Array, "T D"]],
-    labels: Sequence[str],
+    trajectories: Sequence[Float[ArrayLike, "T D"]],
+    labels: Labels,
     band: float | None = None,
     periods: Sequence[float] | None = None,
 ) -> DTWClassifier:
     """A `DTWClassifier` from raw (not resampled) training trajectories `(T_i, D)` degrees
     and their labels `(M,)`; `band`, `periods` as for `dtw_distances`."""
     seqs = _check_seqs("trajectories", trajectories)
-    labels = np.asarray([str(v) for v in labels])
-    if len(labels) != len(seqs):
+    names = np.asarray([str(v) for v in labels])
+    if len(names) != len(seqs):
         raise InputError(
-            f"labels: expected one label per trajectory ({len(seqs)}), got {len(labels)}"
+            f"labels: expected one label per trajectory ({len(seqs)}), got {len(names)}"
         )
     per = None if periods is None else tuple(float(p) for p in periods)
-    return DTWClassifier(tuple(seqs), labels, tuple(dict.fromkeys(labels.tolist())), band, per)
+    return DTWClassifier(tuple(seqs), names, tuple(dict.fromkeys(names.tolist())), band, per)

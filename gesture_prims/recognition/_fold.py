@@ -11,10 +11,12 @@ turn), the held-out people's streams (`_stream_outputs`) and the fold's progress
 
 import json
 import time
+import typing
 from typing import NamedTuple
 
 import numpy as np
 
+from .._stats import DensityKind
 from ._data import LabelledData, Stream
 from ._dtw import nearest_neighbour_scores
 from ._model import angle_periods, fit, fit_trajectory, recognition_from_scores
@@ -113,7 +115,7 @@ def _place(
         split.y,
         n_primitives=rcfg.k_max,
         method=_method(rcfg, method),
-        density=density,
+        density=typing.cast(DensityKind, density),  # a choice of RecognitionConfig
         groups=split.groups,
         n_starts=rcfg.n_starts,
         calibrate=False,
@@ -231,7 +233,7 @@ def _table_k_model(
         y,
         n_primitives=rcfg.table_k,
         method=rcfg.stream_method,
-        density=rcfg.stream_density,
+        density=typing.cast(DensityKind, rcfg.stream_density),
         groups=groups,
         n_starts=rcfg.n_starts,
         **kw,

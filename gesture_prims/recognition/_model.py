@@ -52,6 +52,7 @@ classes and primitives are array axes; the k primitives sit in a fixed number
 of slots with a mask, so one compiled function serves every k.
 """
 
+import typing
 from collections.abc import Sequence
 from dataclasses import dataclass
 from functools import partial
@@ -60,7 +61,7 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
-from jaxtyping import Array, Bool, Float, Int
+from jaxtyping import Array, ArrayLike, Bool, Float, Int
 
 from .. import (
     _jax,  # noqa: F401  (float64)
@@ -68,12 +69,16 @@ from .. import (
 )
 from .._criterion import DEFAULT_WEIGHTS, sample_grid
 from .._errors import InputError
-from .._gradient import Gradient
-from .._primitives import find_primitives
-from .._spline import cubic_spline
-from .._stats import density_weights
+from .._gradient import Gradient, Solver
+from .._primitives import Method, find_primitives
+from .._spline import Boundary, cubic_spline
+from .._stats import DensityKind, density_weights
 from .._validate import as_array, check_int, float_array
+from ._learn import Learned, _group_codes, check_learned, learn_times
 from ._neighbours import NeighbourModel, held_out_neighbour_scores, neighbour_scores
+
+Labels = Sequence[str] | np.ndarray
+"""Class names or subjects, one per repetition `(M,)`: a sequence of str or an array."""
 
 METHODS = ("greedy", "local", "gradient", "exhaustive", "uniform", "learned")
 DENSITIES = ("det", "diag", "none")
@@ -83,7 +88,7 @@ ROWS_STEP = 32
 """The training repetitions of a class are padded to a multiple of this."""
 
 
-def _bucket_rows(x: np.ndarray) -> np.ndarray:
+def _bucket_rows(x: np.ndarray | Array) -> np.ndarray | Array:
     """`x` `(M, ...)` padded with copies of its last row to the next power of two rows (at
     least `BATCH`): the test sets of an experiment's folds, a few repetitions apart,
     share one compiled scoring program (a compile costs seconds, a padded row
@@ -372,7 +377,7 @@ class PrimitiveModel(eqx.Module):
             self.period,
         )
 
-    def scores(self, x: Float[Array, "M N D"]) -> np.ndarray:
+    def scores(self, x: Float[ArrayLike, "M N D"]) -> np.ndarray:
         """Distances `d_c` of repetitions to every class.
 
         **Arguments:** `x`: `(M, N, D)` (or one `(N, D)`) repetitions resampled like the
@@ -402,7 +407,7 @@ class PrimitiveModel(eqx.Module):
         out = out[:m]
         return out[0] if single else out
 
-    def classify(self, x: Float[Array, "M N D"]) -> Recognition:
+    def classify(self, x: Float[ArrayLike, "M N D"]) -> Recognition:
         """Nearest class, confidence and "none of these" for `(M, N, D)` repetitions."""
         return recognition_from_scores(
             self.scores(np.asarray(x).reshape((-1,) + np.shape(x)[-2:])),
@@ -411,7 +416,7 @@ class PrimitiveModel(eqx.Module):
             self.none_label,
         )
 
-    def predict(self, x: Float[Array, "M N D"], reject: bool = False) -> np.ndarray:
+    def predict(self, x: Float[ArrayLike, "M N D"], reject: bool = False) -> np.ndarray:
         """`(M,)` class names of `(M, N, D)` repetitions; with `reject`, `none_label`
         where the nearest class rejects the repetition."""
         rec = self.classify(x)
@@ -577,7 +582,11 @@ def _group_classes(x: np.ndarray, labels, groups):
 
 
 def _build(
-    base: PrimitiveModel, times: np.ndarray, offsets: np.ndarray, calibrate: bool = True, **changes
+    base: PrimitiveModel,
+    times: np.ndarray,
+    offsets: Float[ArrayLike, " O"],
+    calibrate: bool = True,
+    **changes,
 ):
     """`base` with new primitive times / offsets: statistics and thresholds recomputed
     (thresholds inf, never rejecting, without `calibrate` or with `reject_scale` inf)."""
@@ -609,7 +618,7 @@ def _build(
     )
     if not calibrate or not np.isfinite(settings["reject_scale"]):
         threshold = np.full(base.train.shape[0], np.inf)
-    elif settings["neighbours"]:
+    elif chol is not None:  # nearest repetitions (neighbours >= 1: a metric was built)
         threshold = _quantile_thresholds(
             np.asarray(
                 held_out_neighbour_scores(
@@ -778,7 +787,7 @@ def _check_x(x) -> np.ndarray:
         )
     if x.shape[1] < 4:
         raise InputError(f"X: expected at least N = 4 samples per repetition, got shape {x.shape}")
-    return x.astype(np.float64)
+    return np.array(x, dtype=np.float64)
 
 
 ARM_PERIODS = tuple(p or 0.0 for p in kinematics.limb_periods("right_arm", azimuth=True))
@@ -822,24 +831,24 @@ def _uniform_times(c: int, k: int) -> np.ndarray:
 
 
 def fit(
-    x: Float[Array, "M N D"],
-    labels: Sequence[str],
+    x: Float[ArrayLike, "M N D"] | Float[ArrayLike, "G R N D"],
+    labels: Labels,
     n_primitives: int = 6,
-    method: str = "local",
-    density: str = "det",
+    method: str | Learned = "local",
+    density: DensityKind = "det",
     tolerance: float = 0.05,
     n_offsets: int = 11,
     shrinkage: float = 0.1,
     min_std: float = 1.0,
-    groups: Sequence[str] | None = None,
+    groups: Labels | None = None,
     reject_quantile: float = 0.99,
     reject_scale: float = 1.5,
     none_label: str = "none",
     periods: Sequence[float] | None = None,
-    boundary: str = "natural",
+    boundary: Boundary = "natural",
     weights: Sequence[float] | None = DEFAULT_WEIGHTS,
     n_starts: int = 8,
-    solver: str = "levenberg-marquardt",
+    solver: Solver = "levenberg-marquardt",
     neighbours: int = 0,
     metric: str = "pooled",
     calibrate: bool = True,
@@ -891,8 +900,6 @@ def fit(
 
     **Returns:** a `PrimitiveModel` with `n_primitives` primitives per class.
     """
-    from ._learn import _group_codes, check_learned, learn_times
-
     x, labels, groups = _unpad(x, labels, groups)
     x = _check_x(x)
     classes, train, weight, fold, subject = _group_classes(x, labels, groups)
@@ -917,8 +924,14 @@ def fit(
         times_per_k, curve = _uniform_times(len(classes), k), None
     else:
         beta = density_weights(cov, density)
-        how = Gradient(solver=solver, n_starts=n_starts) if start == "gradient" else start
-        res = find_primitives(mean, beta, k, method=how, boundary=boundary, weights=weights)
+        how = (
+            Gradient(solver=solver, n_starts=n_starts)
+            if start == "gradient"
+            else typing.cast(Method, start)  # checked by _check_settings
+        )
+        res = find_primitives(
+            mean, beta, n_primitives=k, method=how, boundary=boundary, weights=weights
+        )
         times_per_k, curve = np.asarray(res.times_per_k), res.error_curve
     if learn is not None:
         codes = _group_codes(subject, weight)
@@ -951,13 +964,13 @@ def fit(
 
 
 def fit_trajectory(
-    x: Float[Array, "M N D"],
-    labels: Sequence[str],
+    x: Float[ArrayLike, "M N D"] | Float[ArrayLike, "G R N D"],
+    labels: Labels,
     tolerance: float = 0.0,
     n_offsets: int = 11,
     shrinkage: float = 0.1,
     min_std: float = 1.0,
-    groups: Sequence[str] | None = None,
+    groups: Labels | None = None,
     reject_quantile: float = 0.99,
     reject_scale: float = 1.5,
     none_label: str = "none",

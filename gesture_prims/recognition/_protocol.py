@@ -167,10 +167,18 @@ def _dtw_band(rcfg: RecognitionConfig) -> float | None:
 def _dtw_raw(data: LabelledData, rcfg: RecognitionConfig) -> list:
     """The raw segments the DTW baseline compares: every `dtw_step`-th frame (the last
     frame too where the step skips it, so a segment keeps its span and 2 frames)."""
-    step = rcfg.dtw_step
+    raw, step = _raw_segments(data), rcfg.dtw_step
     if step == 1:
-        return list(data.raw)
-    return [r[np.unique(np.r_[np.arange(0, len(r), step), len(r) - 1])] for r in data.raw]
+        return raw
+    return [r[np.unique(np.r_[np.arange(0, len(r), step), len(r) - 1])] for r in raw]
+
+
+def _raw_segments(data: LabelledData) -> list[np.ndarray]:
+    """The `M` raw segments `(T_i, D)` of the DTW baseline, or an `InputError` where the
+    data has none (a saved dataset)."""
+    if data.raw is None:
+        raise InputError("data.raw: expected the raw segments for DTW, got None")
+    return list(data.raw)
 
 
 def _fold_key(
@@ -221,7 +229,7 @@ def _fold_key(
         SCHEMA,
         _FOLD_FORMAT,
         __version__,
-        bool(jax.config.jax_enable_x64),
+        bool(jax.config.read("jax_enable_x64")),
         settings,
         spacing,
         boundary,
@@ -260,8 +268,8 @@ def _dtw_key(data: LabelledData, rcfg: RecognitionConfig, groups=None) -> str:
     return content_key(
         "recognition dtw",
         __version__,
-        bool(jax.config.jax_enable_x64),
-        list(data.raw),
+        bool(jax.config.read("jax_enable_x64")),
+        _raw_segments(data),
         _dtw_band(rcfg),
         angle_periods(data.x.shape[-1]),
         *step,

@@ -115,6 +115,7 @@ def select_neighbours(
             mean, _, chol = _class_metric(
                 model.train, inner, times, mask, s, var_floor, model.period, metric, pooled
             )
+            assert chol is not None  # a metric was given: its factor
             # the `big` nearest once; the mean of the first n of them for every n
             near = np.asarray(
                 nearest_distances(

@@ -424,3 +424,16 @@ def test_one_config_reader_for_the_experiment_and_recognition(tmp_path):
         path, ["recognition.table_k=9"], {"recognition": RECOGNITION_TABLE}, check=False
     )
     assert tables["recognition"].table_k == 9
+
+
+def test_one_definition_of_the_angles_periods():
+    from gesture_prims.kinematics import AZIMUTH_PERIOD, TWIST_PERIOD, limb_periods
+    from gesture_prims.recognition._model import ARM_PERIODS, angle_periods
+
+    # the trajectory statistics wrap the twist only; recognition and DTW the azimuth too
+    assert limb_periods("right_arm") == (None, None, TWIST_PERIOD, None)
+    both = limb_periods(["right_arm", "left_leg"], azimuth=True)
+    assert both == (None, AZIMUTH_PERIOD, TWIST_PERIOD, None) * 2
+    assert ARM_PERIODS == (0.0, 360.0, 360.0, 0.0)
+    assert angle_periods(8) == ARM_PERIODS * 2
+    assert angle_periods(6) == (0.0,) * 6  # not whole limbs: none periodic

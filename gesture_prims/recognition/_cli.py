@@ -16,33 +16,10 @@ def _csv(text: str) -> list[str]:
     return [t.strip() for t in text.split(",") if t.strip()]
 
 
-def _configs(args: argparse.Namespace):
-    """The experiment and recognition configs: the file (or a data folder's defaults), the
-    ``key=value`` overrides and the option flags applied together, then checked as a
-    whole (errors name the file and every override)."""
-    from .._config import override_origin
-    from ._experiment import (
-        RecognitionConfig,
-        apply_recognition_overrides,
-        check_recognition_configs,
-        config_for_data,
-        load_recognition_config,
-    )
-
-    path = Path(args.input)
-    if not path.exists():
-        raise InputError(
-            f"{path}: no such file or folder; expected a TOML config or a data "
-            "folder (recordings with manifest.csv, MSRC-12 files, a dataset)"
-        )
-    if path.is_dir():
-        cfg, rcfg = apply_recognition_overrides(
-            config_for_data(path), RecognitionConfig(), args.overrides, check=False
-        )
-        where = ""
-    else:
-        cfg, rcfg = load_recognition_config(path, args.overrides, check=False)
-        where = str(path)
+def _flag_overrides(args: argparse.Namespace, rcfg) -> list[str]:
+    """The option flags as ``key=value`` overrides (`--data`, `--k-max`, `--methods`,
+    `--densities`, the `--no-*` switches); `--k-max` below the config's `table_k` lowers
+    it too, unless an override sets it."""
     flags = []
     if args.data is not None:  # a folder named on the command line: relative to the cwd
         data = Path(args.data)
@@ -64,6 +41,37 @@ def _configs(args: argparse.Namespace):
     for name in ("dtw", "stream", "open_set", "figure"):
         if getattr(args, f"no_{name}"):
             flags.append(f"recognition.{name}=false")
+    return flags
+
+
+def _configs(args: argparse.Namespace):
+    """The experiment and recognition configs: the file (or a data folder's defaults), the
+    ``key=value`` overrides and the option flags applied together, then checked as a
+    whole (errors name the file and every override)."""
+    from .._config import override_origin
+    from ._rconfig import (
+        RecognitionConfig,
+        apply_recognition_overrides,
+        check_recognition_configs,
+        config_for_data,
+        load_recognition_config,
+    )
+
+    path = Path(args.input)
+    if not path.exists():
+        raise InputError(
+            f"{path}: no such file or folder; expected a TOML config or a data "
+            "folder (recordings with manifest.csv, MSRC-12 files, a dataset)"
+        )
+    if path.is_dir():
+        cfg, rcfg = apply_recognition_overrides(
+            config_for_data(path), RecognitionConfig(), args.overrides, check=False
+        )
+        where = ""
+    else:
+        cfg, rcfg = load_recognition_config(path, args.overrides, check=False)
+        where = str(path)
+    flags = _flag_overrides(args, rcfg)
     cfg, rcfg = apply_recognition_overrides(cfg, rcfg, flags, check=False)
     return check_recognition_configs(cfg, rcfg, override_origin([*args.overrides, *flags], where))
 
@@ -91,7 +99,8 @@ def cmd_recognise(args: argparse.Namespace) -> int:
     if args.stream:
         return _stream(args, cfg, rcfg, out, write_json_atomic)
     from .._progress import Progress
-    from ._experiment import run_recognition, summary_lines
+    from ._experiment import run_recognition
+    from ._report import summary_lines
 
     # what a Ctrl-C line counts: the folds finished (each kept in OUT/.checkpoints)
     args.progress = Progress("folds", kept=f"{out}/.checkpoints/recognition/")
@@ -127,7 +136,7 @@ def cmd_recognise(args: argparse.Namespace) -> int:
 def _stream(args, cfg, rcfg, out: Path, write_json_atomic) -> int:
     import numpy as np
 
-    from ._experiment import load_labelled
+    from ._data import load_labelled
     from ._model import fit
     from ._stream import StreamRecogniser, recognise_recording
 

@@ -52,6 +52,7 @@ classes and primitives are array axes; the k primitives sit in a fixed number
 of slots with a mask, so one compiled function serves every k.
 """
 
+import typing
 from collections.abc import Sequence
 from dataclasses import dataclass
 from functools import partial
@@ -60,17 +61,24 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
-from jaxtyping import Array, Bool, Float, Int
+from jaxtyping import Array, ArrayLike, Bool, Float, Int
 
-from .. import _jax  # noqa: F401  (float64)
+from .. import (
+    _jax,  # noqa: F401  (float64)
+    kinematics,
+)
 from .._criterion import DEFAULT_WEIGHTS, sample_grid
 from .._errors import InputError
-from .._gradient import Gradient
-from .._primitives import find_primitives
-from .._spline import cubic_spline
-from .._stats import density_weights
+from .._gradient import Gradient, Solver
+from .._primitives import Method, find_primitives
+from .._spline import Boundary, cubic_spline
+from .._stats import DensityKind, density_weights
 from .._validate import as_array, check_int, float_array
-from ._neighbours import held_out_neighbour_scores, neighbour_scores
+from ._learn import Learned, _group_codes, check_learned, learn_times
+from ._neighbours import NeighbourModel, held_out_neighbour_scores, neighbour_scores
+
+Labels = Sequence[str] | np.ndarray
+"""Class names or subjects, one per repetition `(M,)`: a sequence of str or an array."""
 
 METHODS = ("greedy", "local", "gradient", "exhaustive", "uniform", "learned")
 DENSITIES = ("det", "diag", "none")
@@ -80,7 +88,7 @@ ROWS_STEP = 32
 """The training repetitions of a class are padded to a multiple of this."""
 
 
-def _bucket_rows(x: np.ndarray) -> np.ndarray:
+def _bucket_rows(x: np.ndarray | Array) -> np.ndarray | Array:
     """`x` `(M, ...)` padded with copies of its last row to the next power of two rows (at
     least `BATCH`): the test sets of an experiment's folds, a few repetitions apart,
     share one compiled scoring program (a compile costs seconds, a padded row
@@ -226,18 +234,23 @@ def _pooled_covariance(train, weight, times, mask, period):
     return jax.lax.map(at_times, t)
 
 
-def _neighbour_chol(
-    train, weight, times, mask, shrinkage, var_floor, period, metric, prec, pooled=None
+def _class_metric(
+    train, weight, times, mask, shrinkage, var_floor, period, metric=None, pooled=None
 ):
-    """`(C, K, D, D)` the Cholesky factor of the nearest-repetition metric `metric`: the
-    class's own precision `prec` (``"class"``) or the regularised inverse of the pooled
-    covariance (``"pooled"``; `pooled`, or `_pooled_covariance` of the repetitions with
-    `weight` > 0)."""
+    """The class statistics at the primitive times (`_class_stats`: mean `(C, K, D)`,
+    precision `(C, K, D, D)`) and, with a `metric`, the `(C, K, D, D)` Cholesky factor of
+    the nearest-repetition metric: the class's own precision (``"class"``) or the
+    regularised inverse of the pooled covariance (``"pooled"``; `pooled`, or
+    `_pooled_covariance` of the repetitions with `weight` > 0); None without `metric`."""
+    mean, prec = _class_stats(train, weight, times, mask, shrinkage, var_floor, period)
+    if metric is None:
+        return mean, prec, None
+    metric_prec = prec
     if metric == "pooled":
         if pooled is None:
             pooled = _pooled_covariance(train, weight, times, mask, period)
-        prec = _precision(pooled, shrinkage, var_floor)
-    return jnp.linalg.cholesky(prec)
+        metric_prec = _precision(pooled, shrinkage, var_floor)
+    return mean, prec, jnp.linalg.cholesky(metric_prec)
 
 
 def _held_out_scores(train, weight, fold, times, mask, offsets, shrinkage, var_floor, period):
@@ -350,7 +363,21 @@ class PrimitiveModel(eqx.Module):
         """D, the angles per sample the model expects."""
         return int(self.train.shape[-1])
 
-    def scores(self, x: Float[Array, "M N D"]) -> np.ndarray:
+    def _neighbour_model(self) -> NeighbourModel:
+        """The arrays of the nearest-repetition distances (a model with `neighbours`)."""
+        if self.chol is None:
+            raise InputError("the model has no nearest-repetition metric (neighbours = 0)")
+        return NeighbourModel(
+            self.times,
+            self.mask,
+            self.mean,
+            self.chol,
+            self.train,
+            self.train_weight,
+            self.period,
+        )
+
+    def scores(self, x: Float[ArrayLike, "M N D"]) -> np.ndarray:
         """Distances `d_c` of repetitions to every class.
 
         **Arguments:** `x`: `(M, N, D)` (or one `(N, D)`) repetitions resampled like the
@@ -363,17 +390,7 @@ class PrimitiveModel(eqx.Module):
         m, x = len(x), _bucket_rows(x)
         if self.neighbours:
             out = np.asarray(
-                neighbour_scores(
-                    jnp.asarray(x),
-                    self.times,
-                    self.mask,
-                    self.mean,
-                    self.chol,
-                    self.train,
-                    self.train_weight,
-                    self.period,
-                    n=self.neighbours,
-                )
+                neighbour_scores(jnp.asarray(x), self._neighbour_model(), n=self.neighbours)
             )
         else:
             out = np.asarray(
@@ -390,7 +407,7 @@ class PrimitiveModel(eqx.Module):
         out = out[:m]
         return out[0] if single else out
 
-    def classify(self, x: Float[Array, "M N D"]) -> Recognition:
+    def classify(self, x: Float[ArrayLike, "M N D"]) -> Recognition:
         """Nearest class, confidence and "none of these" for `(M, N, D)` repetitions."""
         return recognition_from_scores(
             self.scores(np.asarray(x).reshape((-1,) + np.shape(x)[-2:])),
@@ -399,7 +416,7 @@ class PrimitiveModel(eqx.Module):
             self.none_label,
         )
 
-    def predict(self, x: Float[Array, "M N D"], reject: bool = False) -> np.ndarray:
+    def predict(self, x: Float[ArrayLike, "M N D"], reject: bool = False) -> np.ndarray:
         """`(M,)` class names of `(M, N, D)` repetitions; with `reject`, `none_label`
         where the nearest class rejects the repetition."""
         rec = self.classify(x)
@@ -565,7 +582,11 @@ def _group_classes(x: np.ndarray, labels, groups):
 
 
 def _build(
-    base: PrimitiveModel, times: np.ndarray, offsets: np.ndarray, calibrate: bool = True, **changes
+    base: PrimitiveModel,
+    times: np.ndarray,
+    offsets: Float[ArrayLike, " O"],
+    calibrate: bool = True,
+    **changes,
 ):
     """`base` with new primitive times / offsets: statistics and thresholds recomputed
     (thresholds inf, never rejecting, without `calibrate` or with `reject_scale` inf)."""
@@ -585,7 +606,7 @@ def _build(
     settings.update(changes)
     mask = ~np.isnan(times)
     var_floor = settings["min_std"] ** 2
-    mean, prec = _class_stats(
+    mean, prec, chol = _class_metric(
         base.train,
         base.train_weight,
         jnp.asarray(times),
@@ -593,34 +614,24 @@ def _build(
         settings["shrinkage"],
         var_floor,
         base.period,
+        settings["metric"] if settings["neighbours"] else None,
     )
-    chol = None
-    if settings["neighbours"]:
-        chol = _neighbour_chol(
-            base.train,
-            base.train_weight,
-            jnp.asarray(times),
-            jnp.asarray(mask),
-            settings["shrinkage"],
-            var_floor,
-            base.period,
-            settings["metric"],
-            prec,
-        )
     if not calibrate or not np.isfinite(settings["reject_scale"]):
         threshold = np.full(base.train.shape[0], np.inf)
-    elif settings["neighbours"]:
+    elif chol is not None:  # nearest repetitions (neighbours >= 1: a metric was built)
         threshold = _quantile_thresholds(
             np.asarray(
                 held_out_neighbour_scores(
-                    jnp.asarray(times),
-                    jnp.asarray(mask),
-                    mean,
-                    chol,
-                    base.train,
-                    base.train_weight,
+                    NeighbourModel(
+                        jnp.asarray(times),
+                        jnp.asarray(mask),
+                        mean,
+                        chol,
+                        base.train,
+                        base.train_weight,
+                        base.period,
+                    ),
                     base.train_fold,
-                    base.period,
                     n=settings["neighbours"],
                 )
             ),
@@ -776,23 +787,24 @@ def _check_x(x) -> np.ndarray:
         )
     if x.shape[1] < 4:
         raise InputError(f"X: expected at least N = 4 samples per repetition, got shape {x.shape}")
-    return x.astype(np.float64)
+    return np.array(x, dtype=np.float64)
 
 
-ARM_PERIODS = (0.0, 360.0, 360.0, 0.0)
-"""Periods of elevation, azimuth, twist, flexion, degrees (0: not periodic)."""
+ARM_PERIODS = tuple(p or 0.0 for p in kinematics.limb_periods("right_arm", azimuth=True))
+"""Periods of elevation, azimuth, twist, flexion, degrees (0: not periodic): (0, 360,
+360, 0), `gesture_prims.kinematics.limb_periods` with the azimuth circular."""
 
 
-def limb_periods(d: int) -> tuple[float, ...]:
+def angle_periods(d: int) -> tuple[float, ...]:
     """The period of each of `d` angles: `ARM_PERIODS` per limb of 4 angles (legs have
     the same elevation, azimuth, twist, flexion: `kinematics.limb_angles`), none periodic
     where `d` is not a multiple of 4."""
-    return tuple(ARM_PERIODS) * (d // 4) if d % 4 == 0 and d > 0 else (0.0,) * d
+    return ARM_PERIODS * (d // 4) if d % 4 == 0 and d > 0 else (0.0,) * d
 
 
 def _periods(periods, d: int) -> np.ndarray:
     if periods is None:
-        return np.asarray(limb_periods(d))
+        return np.asarray(angle_periods(d))
     p = np.asarray(periods, dtype=float)
     if p.shape != (d,) or not np.all(np.isfinite(p)) or np.any(p < 0):
         raise InputError(
@@ -819,24 +831,24 @@ def _uniform_times(c: int, k: int) -> np.ndarray:
 
 
 def fit(
-    x: Float[Array, "M N D"],
-    labels: Sequence[str],
+    x: Float[ArrayLike, "M N D"] | Float[ArrayLike, "G R N D"],
+    labels: Labels,
     n_primitives: int = 6,
-    method: str = "local",
-    density: str = "det",
+    method: str | Learned = "local",
+    density: DensityKind = "det",
     tolerance: float = 0.05,
     n_offsets: int = 11,
     shrinkage: float = 0.1,
     min_std: float = 1.0,
-    groups: Sequence[str] | None = None,
+    groups: Labels | None = None,
     reject_quantile: float = 0.99,
     reject_scale: float = 1.5,
     none_label: str = "none",
     periods: Sequence[float] | None = None,
-    boundary: str = "natural",
+    boundary: Boundary = "natural",
     weights: Sequence[float] | None = DEFAULT_WEIGHTS,
     n_starts: int = 8,
-    solver: str = "levenberg-marquardt",
+    solver: Solver = "levenberg-marquardt",
     neighbours: int = 0,
     metric: str = "pooled",
     calibrate: bool = True,
@@ -870,7 +882,7 @@ def fit(
       this quantile of its held-out own-class distances; `reject_scale=inf` never rejects.
     - `none_label`: the answer for a motion unlike every class.
     - `periods`: `(D,)` degrees, the period of each angle, 0 for a linear one; None:
-      `limb_periods(D)` (azimuth and twist 360 in every limb of 4 angles).
+      `angle_periods(D)` (azimuth and twist 360 in every limb of 4 angles).
     - `boundary`, `weights`, `n_starts`, `solver`: passed to `find_primitives`.
     - `neighbours`: 0 (default): each class is one Gaussian per primitive; n >= 1: a
       repetition's distance to a class is the mean over its n nearest training
@@ -888,8 +900,6 @@ def fit(
 
     **Returns:** a `PrimitiveModel` with `n_primitives` primitives per class.
     """
-    from ._learn import _group_codes, check_learned, learn_times
-
     x, labels, groups = _unpad(x, labels, groups)
     x = _check_x(x)
     classes, train, weight, fold, subject = _group_classes(x, labels, groups)
@@ -914,8 +924,14 @@ def fit(
         times_per_k, curve = _uniform_times(len(classes), k), None
     else:
         beta = density_weights(cov, density)
-        how = Gradient(solver=solver, n_starts=n_starts) if start == "gradient" else start
-        res = find_primitives(mean, beta, k, method=how, boundary=boundary, weights=weights)
+        how = (
+            Gradient(solver=solver, n_starts=n_starts)
+            if start == "gradient"
+            else typing.cast(Method, start)  # checked by _check_settings
+        )
+        res = find_primitives(
+            mean, beta, n_primitives=k, method=how, boundary=boundary, weights=weights
+        )
         times_per_k, curve = np.asarray(res.times_per_k), res.error_curve
     if learn is not None:
         codes = _group_codes(subject, weight)
@@ -948,13 +964,13 @@ def fit(
 
 
 def fit_trajectory(
-    x: Float[Array, "M N D"],
-    labels: Sequence[str],
+    x: Float[ArrayLike, "M N D"] | Float[ArrayLike, "G R N D"],
+    labels: Labels,
     tolerance: float = 0.0,
     n_offsets: int = 11,
     shrinkage: float = 0.1,
     min_std: float = 1.0,
-    groups: Sequence[str] | None = None,
+    groups: Labels | None = None,
     reject_quantile: float = 0.99,
     reject_scale: float = 1.5,
     none_label: str = "none",

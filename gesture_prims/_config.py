@@ -29,6 +29,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from ._errors import InputError
+from ._exhaustive import MAX_SUBSETS, subset_count
+from ._segment import SegmentParams
 
 
 class ConfigError(InputError):
@@ -124,12 +126,6 @@ class OutputConfig:
     figure_k: tuple[int, ...] = (2, 4, 8)
 
 
-def _segment_params_type():
-    from ._segment import SegmentParams
-
-    return SegmentParams
-
-
 @dataclass(frozen=True)
 class Config:
     """A whole experiment config; `segmentation` holds `SegmentParams` overrides."""
@@ -223,7 +219,7 @@ def _build_table(table: str, raw: dict, base, origin: str):
 
 
 def _build_segmentation(raw: dict, base: dict, origin: str) -> dict:
-    params = _segment_params_type()
+    params = SegmentParams
     hints = typing.get_type_hints(params)
     known = {f.name for f in dataclasses.fields(params)}
     out = dict(base)
@@ -308,8 +304,6 @@ def _check_exhaustive(cfg: Config, origin: str) -> None:
     p, n = cfg.primitives, cfg.resampling.n
     if "exhaustive" not in p.methods:
         return
-    from ._exhaustive import MAX_SUBSETS, subset_count
-
     count = subset_count(n, p.k_max)
     if count <= MAX_SUBSETS:
         return
@@ -425,7 +419,7 @@ def parse_overrides(overrides: typing.Sequence[str], schema=None) -> dict[str, d
 def override_schema(table: str, key: str) -> tuple[type, object] | None:
     """`(type, default)` of the experiment config's `table.key`, None if it has none."""
     if table == "segmentation":
-        cls = _segment_params_type()
+        cls = SegmentParams
     elif table in TABLES:
         cls = TABLES[table]
     else:

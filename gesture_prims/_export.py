@@ -27,6 +27,9 @@ from pathlib import Path
 
 import jax
 
+from . import _jax
+from ._files import content_key, write_bytes_atomic
+
 FOLDER = "exported"  # under the compilation cache folder
 SUFFIX = ".jaxexport"
 
@@ -46,8 +49,6 @@ def source_digest() -> str:
 def artifact_folder() -> Path | None:
     """Where the artifacts go: ``exported`` in the compilation cache gesture-prims turned
     on, None where that cache is off or the cache in use is the user's own."""
-    from . import _jax
-
     folder = _jax.package_cache_dir()
     return None if folder is None else folder / FOLDER
 
@@ -113,8 +114,6 @@ class ExportedJit:
         return getattr(self.jitted, name)
 
     def _key(self, leaves: list, treedef, static: dict) -> str:
-        from ._files import content_key
-
         return content_key(
             "gesture-prims exported v1",
             self.name,
@@ -140,8 +139,6 @@ class ExportedJit:
             return None
 
     def _export(self, path: Path, key: str, leaves: list, treedef, names: list[str], static: dict):
-        from ._files import write_bytes_atomic
-
         def flat(*flat_leaves):  # the function of the argument leaves alone: an artifact
             # holds plain arrays in and out, not the pytree types of the arguments
             values = jax.tree.unflatten(treedef, flat_leaves)

@@ -18,12 +18,15 @@ Panels that draw the same quantity side by side share its axis scale; lines that
 a legend differ in colour and marker as well as dash (dashes long enough to show).
 """
 
+import io
 import sys
 from pathlib import Path
 
 import numpy as np
 
-from ._poses_figure import poses_figures
+from ._criterion import reconstruct
+from ._files import write_bytes_atomic
+from ._poses_figure import LEGEND_HANDLE, _plt, _variant_style, plain_log_labels, poses_figures
 from .kinematics import ANGLE_NAMES
 
 CAPTIONS = {
@@ -74,20 +77,7 @@ def figure_lines(paths: list[Path]) -> list[str]:
     return lines
 
 
-def _plt():
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
-
-
 def _save(fig, path: Path) -> Path:
-    import io
-
-    from ._files import write_bytes_atomic
-
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=110, bbox_inches="tight")
     _plt().close(fig)
@@ -98,8 +88,6 @@ def error_figure(analysis, path: Path | None):
     """Fig. 7: every variant's RMS error (degrees, `rms` `(G, K+1)`) against k, mean over
     gestures, log scale. Written to `path` (returned); `path` None: the matplotlib Figure,
     not saved (as for every figure here)."""
-    from ._poses_figure import LEGEND_HANDLE, _variant_style, plain_log_labels
-
     plt = _plt()
     fig, ax = plt.subplots(figsize=(7, 4.5))
     for v in analysis.variants.values():
@@ -185,8 +173,6 @@ def reconstruction_figure(
     spline) as grey squares, named in the legend as not primitives. None if the gesture
     or both methods are missing (`draw_figures` picks a gesture that exists,
     `figure_gesture_choice`)."""
-    from ._criterion import reconstruct
-
     if gesture not in analysis.names:
         return None
     methods = [m for m in ("greedy", "local") if f"{m}/{density}" in analysis.variants]

@@ -2,12 +2,23 @@
 
 A process killed while writing (SIGKILL, power loss) leaves the old file whole and at
 most its temporary, ``.<name>.<random>.tmp``; `remove_stale_temporaries` clears those
-when the next run writes there."""
+when the next run writes there.
 
+Also what the outputs are keyed by: `content_key` (a digest of settings and arrays),
+`Checkpoints` (arrays kept by key), and an input's provenance (`input_files`,
+`input_sha256`, `describe_input`: its files and their SHA-256)."""
+
+import hashlib
+import io
 import json
 import os
 import tempfile
+import zipfile
 from pathlib import Path
+
+import numpy as np
+
+from ._errors import InputError
 
 
 def _umask() -> int:
@@ -90,10 +101,6 @@ def content_key(*parts) -> str:
     """A SHA-256 hex digest of `parts`: bytes, strings, NumPy arrays (their dtype, shape
     and bytes), numbers, None, and lists, tuples and dicts of these. Equal parts give
     equal keys; any change to a byte, a shape or a setting gives another."""
-    import hashlib
-
-    import numpy as np
-
     h = hashlib.sha256()
 
     def feed(p) -> None:
@@ -139,16 +146,10 @@ class Checkpoints:
         self.folder = Path(folder)
 
     def _path(self, name: str) -> Path:
-        import hashlib
-
         return self.folder / (hashlib.sha256(name.encode()).hexdigest()[:24] + ".npz")
 
     def load(self, name: str, key: str) -> dict | None:
         """The arrays saved for `name` from `key`, or None."""
-        import zipfile
-
-        import numpy as np
-
         try:
             # the file opened here, so that a damaged one is closed too (np.load given a
             # path leaves it open when the archive cannot be read)
@@ -162,10 +163,6 @@ class Checkpoints:
 
     def save(self, name: str, key: str, arrays: dict) -> Path:
         """Keep `arrays` (str -> array; no object arrays) as `name`'s unit from `key`."""
-        import io
-
-        import numpy as np
-
         if "__key__" in arrays or "__name__" in arrays:
             raise ValueError("checkpoint arrays may not be named __key__ or __name__")
         buf = io.BytesIO()
@@ -179,3 +176,60 @@ class Checkpoints:
         path = self._path(name)
         remove_stale_temporaries(self.folder, (path.name,))
         return write_bytes_atomic(path, buf.getvalue())
+
+
+# --- the provenance of an input: its files and their SHA-256 ------------------------------
+
+
+def input_files(path: Path, top_only: bool = False, exclude: Path | None = None) -> list[Path]:
+    """The files an input consists of: `path` itself if it is a file, else every file
+    under it (only those directly in it with `top_only`, as an MSRC-12 folder is read),
+    none inside `exclude`; sorted by their path relative to `path`, as bytes."""
+    if path.is_file():
+        return [path]
+    found = path.iterdir() if top_only else path.rglob("*")
+    files = [
+        p
+        for p in found
+        if p.is_file() and not (exclude is not None and (exclude in p.parents or exclude == p))
+    ]
+    return sorted(files, key=lambda p: p.relative_to(path).as_posix().encode())
+
+
+def input_sha256(path: Path, top_only: bool = False, exclude: Path | None = None) -> str:
+    """SHA-256 of an input: of its bytes for a file; for a folder, of the lines
+    ``<sha256 of the file>  <path relative to the folder>\n`` of its files
+    (`input_files`), which is what ``cd FOLDER && find . -type f -printf '%P\n' |
+    LC_ALL=C sort | xargs -d '\n' sha256sum | sha256sum`` prints. A file that cannot be
+    read counts by its name and the error, so fixing it changes the hash."""
+    path = Path(path)
+    if not path.exists():
+        raise InputError(f"{path}: not found")
+
+    def file_hash(f: Path) -> str:
+        h = hashlib.sha256()
+        try:
+            with open(f, "rb") as fh:
+                for block in iter(lambda fh=fh: fh.read(1 << 20), b""):
+                    h.update(block)
+        except OSError as err:
+            return f"unreadable ({err.strerror})"
+        return h.hexdigest()
+
+    if path.is_file():
+        return file_hash(path)
+    h = hashlib.sha256()
+    for f in input_files(path, top_only, exclude):
+        h.update(f"{file_hash(f)}  {f.relative_to(path).as_posix()}\n".encode())
+    return h.hexdigest()
+
+
+def describe_input(source: str, path: Path, exclude: Path | None = None) -> dict:
+    """The provenance of an input: the data `source` actually used (``"msrc12"``,
+    ``"csv"``, ``"bvh"``, ``"dataset"``, ``"recordings"``, ``"recording"``,
+    ``"simulated"``), its `path` and its `input_sha256`."""
+    return {
+        "source": source,
+        "path": str(Path(path).resolve()),
+        "sha256": input_sha256(path, source == "msrc12", exclude),
+    }

@@ -8,18 +8,33 @@ results. I/O and orchestration only; every number comes from the package's funct
 
 import csv
 import dataclasses
-import hashlib
+import json
 import math
+import shutil
+import subprocess
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
+import jax
+import jax.monitoring as mon
 import numpy as np
 
 from ._config import Config, resolve_path, variant_plan
+from ._criterion import reconstruct
 from ._errors import InputError
-from ._files import Checkpoints, content_key
+from ._files import Checkpoints, content_key, describe_input
+from ._gradient import Gradient
+from ._parallel import find_primitives_sharded
+from ._primitives import find_primitives
+from ._segment import segment_gestures, split_repetitions
+from ._stats import density_weights, trajectory_stats
+from ._version import __version__
+from .ingest import load_recording
+from .io import bvh_dataset, csv_dataset, load_dataset, msrc12_dataset
+from .kinematics import arm_angles, limb_periods
+from .simulate import simulate_dataset
 
 
 @dataclass
@@ -71,66 +86,9 @@ def describe_error(err: BaseException) -> str:
     return f"unreadable ({type(err).__name__}: {text})"
 
 
-def input_files(path: Path, top_only: bool = False, exclude: Path | None = None) -> list[Path]:
-    """The files an input consists of: `path` itself if it is a file, else every file
-    under it (only those directly in it with `top_only`, as an MSRC-12 folder is read),
-    none inside `exclude`; sorted by their path relative to `path`, as bytes."""
-    if path.is_file():
-        return [path]
-    found = path.iterdir() if top_only else path.rglob("*")
-    files = [
-        p
-        for p in found
-        if p.is_file() and not (exclude is not None and (exclude in p.parents or exclude == p))
-    ]
-    return sorted(files, key=lambda p: p.relative_to(path).as_posix().encode())
-
-
-def input_sha256(path: Path, top_only: bool = False, exclude: Path | None = None) -> str:
-    """SHA-256 of an input: of its bytes for a file; for a folder, of the lines
-    ``<sha256 of the file>  <path relative to the folder>\n`` of its files
-    (`input_files`), which is what ``cd FOLDER && find . -type f -printf '%P\n' |
-    LC_ALL=C sort | xargs -d '\n' sha256sum | sha256sum`` prints. A file that cannot be
-    read counts by its name and the error, so fixing it changes the hash."""
-    path = Path(path)
-    if not path.exists():
-        raise InputError(f"{path}: not found")
-
-    def file_hash(f: Path) -> str:
-        h = hashlib.sha256()
-        try:
-            with open(f, "rb") as fh:
-                for block in iter(lambda fh=fh: fh.read(1 << 20), b""):
-                    h.update(block)
-        except OSError as err:
-            return f"unreadable ({err.strerror})"
-        return h.hexdigest()
-
-    if path.is_file():
-        return file_hash(path)
-    h = hashlib.sha256()
-    for f in input_files(path, top_only, exclude):
-        h.update(f"{file_hash(f)}  {f.relative_to(path).as_posix()}\n".encode())
-    return h.hexdigest()
-
-
-def describe_input(source: str, path: Path, exclude: Path | None = None) -> dict:
-    """The provenance of an input: the data `source` actually used (``"msrc12"``,
-    ``"csv"``, ``"bvh"``, ``"dataset"``, ``"recordings"``, ``"recording"``,
-    ``"simulated"``), its `path` and its `input_sha256`."""
-    return {
-        "source": source,
-        "path": str(Path(path).resolve()),
-        "sha256": input_sha256(path, source == "msrc12", exclude),
-    }
-
-
 def _recording_angles(folder: Path) -> tuple[np.ndarray, np.ndarray]:
     """Frame times and arm angles of a FASTRAK recording (stations 1-4: torso,
     shoulder, elbow, wrist; the elbow receiver gives the humeral twist)."""
-    from .ingest import load_recording
-    from .kinematics import arm_angles
-
     rec = load_recording(folder)
     pos, rot = rec.poses()
     ok = ~np.isnan(pos).any(axis=(1, 2)) & ~np.isnan(rot).any(axis=(1, 2, 3))
@@ -254,8 +212,6 @@ def drop_unusable(reps: Repetitions, cfg: Config | None = None) -> Repetitions:
 def _cut_short(folder: Path) -> str:
     """A note when a recording's raw.bin holds fewer bytes than its finished meta.json
     records, else ""."""
-    import json
-
     try:
         meta = json.loads((folder / "meta.json").read_text())
         expected = int(meta["n_bytes"])
@@ -273,8 +229,6 @@ def _cut_short(folder: Path) -> str:
 def _recording_repetitions(folder: Path, source: str, rows: list[dict], cfg: Config):
     """The labelled, resampled repetitions of one recording of a set: `(row, start,
     stop, x)` each."""
-    from ._segment import segment_gestures, split_repetitions
-
     r = cfg.resampling
     times, angles = _recording_angles(folder / source)
     found = segment_gestures(times, angles, **cfg.segmentation)
@@ -346,8 +300,6 @@ def reps_from_msrc12(folder: Path, cfg: Config) -> Repetitions:
     """MSRC-12 recordings, one gesture per MSRC gesture id (and subject, with
     `per_subject`), only the gesture ids of `dataset.gestures` (all when empty), bad
     files skipped and named (`io.msrc12_dataset`)."""
-    from .io import msrc12_dataset
-
     r, d = cfg.resampling, cfg.dataset
     return reps_from_dataset_object(
         msrc12_dataset(
@@ -365,8 +317,6 @@ def reps_from_msrc12(folder: Path, cfg: Config) -> Repetitions:
 
 def reps_from_bvh(path: Path, cfg: Config) -> Repetitions:
     """BVH motion capture (`io.bvh_dataset`): a folder with a manifest, or one file."""
-    from .io import bvh_dataset
-
     r = cfg.resampling
     return reps_from_dataset_object(
         bvh_dataset(path, n=r.n, limbs=cfg.dataset.limbs, spacing=r.spacing, **cfg.segmentation)
@@ -376,8 +326,6 @@ def reps_from_bvh(path: Path, cfg: Config) -> Repetitions:
 def reps_from_csv(folder: Path, cfg: Config) -> Repetitions:
     """A folder of CSV angle files with its manifest (`io.csv_dataset`), the config's
     limbs, bad files skipped and named."""
-    from .io import csv_dataset
-
     r = cfg.resampling
     return reps_from_dataset_object(
         csv_dataset(
@@ -392,8 +340,6 @@ def reps_from_csv(folder: Path, cfg: Config) -> Repetitions:
 
 
 def reps_from_dataset(folder: Path) -> Repetitions:
-    from .io import load_dataset
-
     return reps_from_dataset_object(load_dataset(folder))
 
 
@@ -421,8 +367,6 @@ def _simulate_whole(data: Path, simulate: Callable[[Path], object]) -> None:
     the next run would refuse (the partial folder is removed; one left by a kill, or a
     `data` left half made by an older version, holding only the simulator's recordings/
     and truth/ and no manifest.csv, is removed first)."""
-    import shutil
-
     partial = data.with_name(".data.partial")
     shutil.rmtree(partial, ignore_errors=True)
     if data.is_dir() and {p.name for p in data.iterdir()} <= {"recordings", "truth"}:
@@ -438,8 +382,6 @@ def _simulate_whole(data: Path, simulate: Callable[[Path], object]) -> None:
 def _load_repetitions(cfg: Config, workdir: Path) -> Repetitions:
     d = cfg.dataset
     if d.source == "simulated":
-        from .simulate import simulate_dataset
-
         data = workdir / "data"
         if not (data / "manifest.csv").exists():
             _simulate_whole(
@@ -485,9 +427,6 @@ class Analysis:
 
 
 def _stats(reps: Repetitions, cfg: Config, allow_singular: bool):
-    from ._stats import trajectory_stats
-    from .kinematics import limb_periods
-
     period = limb_periods(reps.limbs)
     need = 2 if allow_singular else min_repetitions(cfg, reps.x[0].shape[-1])
     for name, x in zip(reps.names, reps.x, strict=True):
@@ -505,8 +444,6 @@ def _stats(reps: Repetitions, cfg: Config, allow_singular: bool):
 
 def rms_curve(mean: np.ndarray, times_per_k: np.ndarray, boundary: str) -> np.ndarray:
     """RMS reconstruction error, degrees, for k = 0..K: `(G, K + 1)`, in one batched call."""
-    from ._criterion import reconstruct
-
     g, k, _ = times_per_k.shape
     times = np.concatenate([np.full((g, 1, k), np.nan), times_per_k], axis=1)  # k = 0 first
     rep = np.repeat(mean[:, None], k + 1, axis=1).reshape(g * (k + 1), *mean.shape[1:])
@@ -552,8 +489,6 @@ class CompileClock:
             self.count += event == COMPILE_EVENTS[-1]
 
     def __enter__(self):
-        import jax.monitoring as mon
-
         self._spans_api = hasattr(mon, "register_event_time_span_listener")
         self._open = True
         if self._spans_api:
@@ -563,8 +498,6 @@ class CompileClock:
         return self
 
     def __exit__(self, *exc):
-        import jax.monitoring as mon
-
         self._open = False  # records nothing more, even where it cannot be unregistered
         if self._spans_api:
             mon.unregister_event_time_span_listener(self._listen)
@@ -604,10 +537,6 @@ PLACEMENT_FIELDS = ("error_curve", "times_per_k", "n_used", "kept_start")
 def placement_key(settings: dict, mean: np.ndarray, beta: np.ndarray) -> str:
     """The `content_key` of one gesture's placement: the package version, the float
     mode, the placement `settings` and the gesture's mean `(N, D)` and density `(N, D)`."""
-    import jax
-
-    from ._version import __version__
-
     return content_key(
         "placement",
         __version__,
@@ -645,13 +574,6 @@ def analyse(
     those of the gestures it placed (0 when none), split into `compile_seconds` (tracing
     and XLA compilation met on the way, `CompileClock`: the first call of a shape) and
     `run_seconds` (the rest); the two sum to `seconds`."""
-    import jax
-
-    from ._gradient import Gradient
-    from ._parallel import find_primitives_sharded
-    from ._primitives import find_primitives
-    from ._stats import density_weights
-
     p = cfg.primitives
     t0 = time.perf_counter()
     if not reps.x:
@@ -750,12 +672,6 @@ def analyse(
 
 def provenance() -> dict:
     """Package version, git commit, jax version and devices."""
-    import subprocess
-
-    import jax
-
-    from ._version import __version__
-
     try:
         commit = (
             subprocess.run(

@@ -25,11 +25,25 @@ from pathlib import Path
 
 import numpy as np
 
+from ._errors import InputError
+from .kinematics import arm_positions
+
 LIMBS = ("right_arm", "left_arm", "right_leg", "left_leg")
 LIMB_COLOURS = {"right_arm": "C3", "left_arm": "C0", "right_leg": "C2", "left_leg": "C1"}
 NEUTRAL = np.array([-90.0, 0.0, 0.0, 0.0])  # hanging / standing straight
 VIEWS = ("front", "side")
 POSE_K = 6  # primitives drawn at most
+
+
+def _plt():
+    """matplotlib's pyplot on the Agg backend, imported on the first drawing (the
+    package's optional dependency: the geometry here and the reports need none)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
 
 
 @dataclass(frozen=True)
@@ -52,8 +66,6 @@ class Body:
 
 def _check_limb(limb: str) -> None:
     if limb not in LIMBS:
-        from ._errors import InputError
-
         raise InputError(f"limb: expected one of {LIMBS}, got {limb!r}")
 
 
@@ -84,8 +96,6 @@ def limb_joints(angles, limb: str, body: Body = Body()) -> np.ndarray:
     **Returns:** `(T, 3, 3)` (or `(3, 3)`): root (shoulder / hip), middle (elbow / knee),
     end (wrist / ankle), metres in the torso frame.
     """
-    from .kinematics import arm_positions
-
     a = np.asarray(angles, dtype=float)
     flat = a.reshape(-1, 4)
     root = np.broadcast_to(limb_root(limb, body), (flat.shape[0], 3))
@@ -106,8 +116,6 @@ def body_points(angles, limbs: tuple[str, ...], body: Body = Body()) -> dict:
     """
     a = np.asarray(angles, dtype=float)
     if a.ndim != 2 or a.shape[1] != 4 * len(limbs):
-        from ._errors import InputError
-
         raise InputError(
             f"angles: expected shape (T, {4 * len(limbs)}) for limbs {limbs}, got {a.shape}"
         )
@@ -366,8 +374,6 @@ def pose_figure(
     - `variant`: whose primitives (default `pose_variant`); `k_max`: at most this many.
     """
     from matplotlib.lines import Line2D
-
-    from ._figures import _plt
 
     plt = _plt()
 

@@ -21,7 +21,7 @@ make the exit status 1; the others are used.
 
 Each input's output goes to ``OUT/<input path, '/' -> '__'>/`` (results.json,
 report.md; both name the config file, the data source and the input with its SHA-256,
-`gesture_prims._pipeline.describe_input`). The key is a SHA-256 of the input's bytes
+`gesture_prims._files.describe_input`). The key is a SHA-256 of the input's bytes
 and the resolved config, kept in results.json (``input_key``): an output whose key
 matches is up to date, and nothing is rewritten. Every input is loaded first, then all
 gestures of all inputs go through each variant in one batched call.
@@ -49,7 +49,9 @@ from ._config import Config, config_to_toml
 from ._errors import InputError
 from ._files import remove_stale_temporaries, write_bytes_atomic, write_json_atomic
 from ._pipeline import (
+    Analysis,
     Repetitions,
+    _recording_angles,
     analyse,
     describe_error,
     describe_input,
@@ -57,12 +59,14 @@ from ._pipeline import (
     reps_from_bvh,
     reps_from_csv,
     reps_from_dataset,
+    reps_from_dataset_object,
     reps_from_msrc12,
     reps_from_recordings,
     results_dict,
 )
 from ._progress import Progress
-from .io import own_data_kind
+from ._run import report_text
+from .io import Recording, build_dataset, own_data_kind
 
 
 def find_inputs(root: Path, exclude: Path | None = None) -> list[tuple[str, Path]]:
@@ -132,9 +136,6 @@ def _load_kind(kind: str, path: Path, cfg: Config) -> Repetitions:
 
 def _single_recording(path: Path, cfg: Config) -> Repetitions:
     """One recording of one gesture, named after its folder."""
-    from ._pipeline import _recording_angles, reps_from_dataset_object
-    from .io import Recording, build_dataset
-
     times, angles = _recording_angles(path)
     r = cfg.resampling
     ds = build_dataset(
@@ -299,8 +300,6 @@ def _write_outputs(
 ) -> None:
     """report.md, then results.json (with the key): results.json is the commit point, so
     a kill between the two leaves an output that the next run redoes."""
-    from ._run import report_text
-
     dest.mkdir(parents=True, exist_ok=True)
     remove_stale_temporaries(dest, ("results.json", "report.md", "key.txt"))
     (dest / "key.txt").unlink(missing_ok=True)  # the key's old place; results.json has it
@@ -325,8 +324,6 @@ def _write_outputs(
 
 
 def _slice_analysis(a, lo: int, hi: int, names: list[str]):
-    from ._pipeline import Analysis
-
     variants = {
         k: {
             f: (

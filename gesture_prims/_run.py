@@ -19,6 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from ._config import Config, config_to_toml
+from ._figures import draw_figures, figure_gesture_choice, figure_lines
 from ._files import (
     Checkpoints,
     remove_stale_temporaries,
@@ -201,8 +202,6 @@ def report_text(
                 why_said = True
     lines += ["", "## Figures", ""]
     if figures:
-        from ._figures import figure_gesture_choice, figure_lines
-
         lines += figure_lines(figures)
         if any(p.stem == "fig5_6_reconstruction" for p in figures):
             _, warning = figure_gesture_choice(analysis, cfg.output.figure_gesture)
@@ -252,10 +251,8 @@ def run_experiment(
     if cfg.output.figures:
         t2 = time.perf_counter()
         try:
-            from ._figures import draw_figures
-
             figures = draw_figures(analysis, cfg, out / "figures")
-        except ImportError:
+        except ImportError:  # matplotlib, imported by the figures as they are drawn
             note = "matplotlib is not installed: pip install 'gesture-prims[plots]'"
         wall["figures"] = time.perf_counter() - t2
         if progress is not None:

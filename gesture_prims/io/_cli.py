@@ -18,6 +18,10 @@ import sys
 from pathlib import Path
 
 from .._errors import InputError
+from .._files import describe_input
+from ..kinematics import check_limbs
+from ._csv import own_dataset
+from ._dataset import DATA_FILE, META_FILE, save_dataset
 
 EPILOG = """\
 SRC is one of:
@@ -36,14 +40,10 @@ renamed); an existing DS must be a dataset folder, which is replaced.
 
 
 def _limbs(text: str) -> tuple[str, ...]:
-    from ..kinematics import check_limbs
-
     return check_limbs([x.strip() for x in text.split(",") if x.strip()], "--limbs")
 
 
 def _is_dataset(folder: Path) -> bool:
-    from ._dataset import DATA_FILE, META_FILE
-
     return (folder / META_FILE).is_file() and (folder / DATA_FILE).is_file()
 
 
@@ -51,8 +51,6 @@ def save_dataset_folder(out: Path, ds, extra: dict) -> Path:
     """Write `ds` as the dataset folder `out`, whole or not at all: built in a temporary
     folder beside it and renamed into place; an existing `out` (a dataset folder, or
     empty) is replaced. Returns `out`."""
-    from ._dataset import save_dataset
-
     if out.is_symlink() or (out.exists() and not out.is_dir()):
         raise InputError(f"--out: {out} is not a folder; expected a dataset folder to write")
     if out.is_dir() and any(out.iterdir()) and not _is_dataset(out):
@@ -88,9 +86,6 @@ def save_dataset_folder(out: Path, ds, extra: dict) -> Path:
 
 
 def cmd_dataset_build(args: argparse.Namespace) -> int:
-    from .._pipeline import describe_input
-    from ._csv import own_dataset
-
     src, out = Path(args.src), Path(args.out)
     if out.resolve() == src.resolve() or src.resolve() in out.resolve().parents:
         raise InputError(f"--out: {out} lies inside SRC {src}; expected a folder outside it")

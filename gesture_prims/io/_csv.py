@@ -53,8 +53,8 @@ from jaxtyping import Float
 from .._errors import InputError
 from .._validate import check_int, check_path
 from ..kinematics import ANGLE_NAMES, LIMBS, check_limbs, limb_columns
-from ._bvh import MANIFEST, _read_bvh_manifest, _Stretch
-from ._dataset import Dataset, Recording, build_dataset
+from ._bvh import MANIFEST, _read_bvh_manifest, _Stretch, bvh_dataset
+from ._dataset import Dataset, Recording, build_dataset, msrc12_dataset
 from ._msrc12 import Skipped, is_msrc12_name
 
 TIME_COLUMN = "time"
@@ -387,9 +387,6 @@ def own_dataset(
 
     **Returns:** `(kind, dataset)`, the kind ``"csv"``, ``"bvh"`` or ``"msrc12"``.
     """
-    from ._bvh import bvh_dataset
-    from ._dataset import msrc12_dataset
-
     path = Path(check_path("path", path))
     if not path.exists():
         raise InputError(

@@ -47,17 +47,19 @@ import numpy as np
 
 from .._errors import InputError
 from .._files import write_bytes_atomic, write_json_atomic
+from .._segment import _params, segment_gestures, split_repetitions
 from .._validate import check_int
 from .._version import __version__
 from ..kinematics import (
     DEFAULT_LIMBS,
+    LIMBS,
     check_limbs,
     limb_angle_names,
     limb_columns,
     limb_periods,
     limbs_from_angle_names,
 )
-from ._msrc12 import Skipped
+from ._msrc12 import Skipped, load_msrc12_folder, tag_segments
 
 FORMAT = "gesture-prims dataset"
 FORMAT_VERSION = 1
@@ -592,8 +594,6 @@ def build_dataset(
     **Returns:** an in-memory `Dataset` (`folder` None), gestures in order of first
     appearance, repetitions in recording order; save it with `save_dataset`.
     """
-    from .._segment import _params, segment_gestures, split_repetitions
-
     limbs = check_limbs(limbs)
     n = check_int("n", n, lo=2)
     p = _params(params, overrides)
@@ -707,9 +707,6 @@ def msrc12_dataset(
     cannot be loaded, or in which no gesture is found, are in the dataset's
     `skipped`; tags dropped from a file are in ``meta["extra"]["notes"]``.
     """
-    from ..kinematics import LIMBS
-    from ._msrc12 import load_msrc12_folder, tag_segments
-
     limbs = check_limbs(limbs)
     check_int("n", n, lo=2)
     if segmentation not in ("motion", "tags"):

@@ -43,7 +43,7 @@ from pathlib import Path
 import numpy as np
 
 from .._errors import InputError
-from .._validate import check_path
+from .._validate import check_int, check_path
 from ..kinematics import (
     DEFAULT_LIMBS,
     check_limbs,
@@ -509,8 +509,6 @@ def _gesture_ids(gesture) -> frozenset[int] | None:
     """The gesture ids a folder loader keeps: None for all, else ids in 1..12."""
     if gesture is None:
         return None
-    from .._validate import check_int
-
     if isinstance(gesture, set | frozenset):
         gesture = list(gesture)
     if not (

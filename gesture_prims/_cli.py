@@ -17,8 +17,18 @@ from pathlib import Path
 
 import numpy as np
 
+from . import density_weights, find_primitives, reconstruct, trajectory_stats
+from ._config import Config, apply_overrides, load_config, variant_plan
 from ._errors import InputError
+from ._exhaustive import MAX_SUBSETS
+from ._files import write_json_atomic
+from ._gradient import SOLVERS
+from ._parallel import enable_compilation_cache, use_host_devices
+from ._primitives import METHODS, method_options
 from ._progress import Progress
+from ._stats import repetition_counts
+from ._version import __version__
+from .kinematics import limb_periods
 
 EXPECTED_INPUT = (
     "expected a dataset folder (holding dataset.npz), its dataset.npz, or an "
@@ -86,7 +96,7 @@ def _load_repetitions(path: Path) -> _Input:
     (`gesture_prims.io.load_dataset`, with its checks, names and limbs), a folder holding
     only dataset.npz, or an .npz with an array X (else its one array); names from its
     `names` array where it has one. X `(R, N, D)` is one gesture."""
-    from .io._dataset import DATA_FILE, META_FILE, load_dataset
+    from .io._dataset import DATA_FILE, META_FILE, load_dataset  # io: a lazy subpackage
 
     if path.is_dir():
         npz = path / DATA_FILE
@@ -148,20 +158,12 @@ def _use_devices(args: argparse.Namespace) -> None:
     """`--host-devices N`: split the CPU into N XLA devices (before JAX starts)."""
     if args.host_devices is None:
         return
-    from ._parallel import use_host_devices
-
     if args.host_devices < 1:
         raise InputError(f"--host-devices: expected a positive count, got {args.host_devices}")
     use_host_devices(args.host_devices)
 
 
 def _cmd_primitives(args: argparse.Namespace) -> int:
-    from . import density_weights, find_primitives, reconstruct, trajectory_stats
-    from ._files import write_json_atomic
-    from ._primitives import method_options
-    from ._stats import repetition_counts
-    from .kinematics import limb_periods
-
     method, options = method_options(args.method, args.solver, args.n_starts, args.seed)
     data = _load_repetitions(Path(args.input))
     x = data.x
@@ -238,9 +240,7 @@ def _named(err: InputError, names: list[str] | None) -> str:
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
-    from ._config import load_config, variant_plan
-    from ._parallel import enable_compilation_cache
-    from ._run import run_experiment
+    from ._run import run_experiment  # the pipeline and its readers: loaded for `run` only
 
     cfg = load_config(args.config, args.overrides)
     _use_devices(args)
@@ -286,9 +286,7 @@ def _name_skipped(skipped) -> None:
 
 
 def _cmd_reprocess(args: argparse.Namespace) -> int:
-    from ._config import Config, apply_overrides, load_config
-    from ._parallel import enable_compilation_cache
-    from ._reprocess import reprocess
+    from ._reprocess import reprocess  # the pipeline and its readers: for `reprocess` only
 
     cfg = (
         load_config(args.config, args.overrides)
@@ -307,12 +305,25 @@ def _cmd_reprocess(args: argparse.Namespace) -> int:
     return 1 if summary["failed"] or summary["bad_files"] else 0
 
 
+def _add_devices_and_overrides(p: argparse.ArgumentParser, overrides_help: str) -> None:
+    """`--host-devices N` and the `key=value` config overrides of `run` and `reprocess`."""
+    p.add_argument(
+        "--host-devices",
+        type=int,
+        default=None,
+        metavar="N",
+        help="split the CPU into N XLA devices and shard the gestures over them "
+        "(accelerators: all local devices are used anyway)",
+    )
+    # default=[]: optional (argparse counts a "*" positional without one as required)
+    p.add_argument("overrides", nargs="*", default=[], metavar="key=value", help=overrides_help)
+
+
 def build_parser() -> argparse.ArgumentParser:
-    from ._exhaustive import MAX_SUBSETS
-    from ._gradient import SOLVERS
-    from ._primitives import METHODS
-    from ._version import __version__
+    # the subpackages' commands, imported as the parser is built: `import gesture_prims`
+    # leaves the subpackages unloaded (a warm start), and so does importing this module
     from .ingest._cli import add_commands as add_ingest_commands
+    from .io._cli import add_commands as add_io_commands
     from .recognition._cli import add_commands as add_recognition_commands
     from .simulate._cli import add_commands as add_simulate_commands
 
@@ -397,21 +408,9 @@ def build_parser() -> argparse.ArgumentParser:
         help="JAX compilation cache folder (default ~/.cache/gesture-prims/jax "
         "or $GESTURE_PRIMS_CACHE)",
     )
-    p.add_argument(
-        "--host-devices",
-        type=int,
-        default=None,
-        metavar="N",
-        help="split the CPU into N XLA devices and shard the gestures over them "
-        "(accelerators: all local devices are used anyway)",
-    )
-    # default=[]: optional (argparse counts a "*" positional without one as required)
-    p.add_argument(
-        "overrides",
-        nargs="*",
-        default=[],
-        metavar="key=value",
-        help="config overrides, TOML values, e.g. primitives.k_max=6 "
+    _add_devices_and_overrides(
+        p,
+        "config overrides, TOML values, e.g. primitives.k_max=6 "
         '\'primitives.methods=["greedy","local"]\'',
     )
     p.set_defaults(func=_cmd_run)
@@ -420,26 +419,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", required=True, help="output folder")
     p.add_argument("--config", help="TOML config (default: the built-in defaults)")
     p.add_argument("--cache-dir", default=None, help="JAX compilation cache folder")
-    p.add_argument(
-        "--host-devices",
-        type=int,
-        default=None,
-        metavar="N",
-        help="split the CPU into N XLA devices and shard the gestures over them "
-        "(accelerators: all local devices are used anyway)",
-    )
-    p.add_argument(
-        "overrides",
-        nargs="*",
-        default=[],
-        metavar="key=value",
-        help="config overrides, TOML values, as for run",
-    )
+    _add_devices_and_overrides(p, "config overrides, TOML values, as for run")
     p.set_defaults(func=_cmd_reprocess)
     add_ingest_commands(sub)
     add_simulate_commands(sub)
     add_recognition_commands(sub)
-    __import__("gesture_prims.io._cli", fromlist=["_"]).add_commands(sub)
+    add_io_commands(sub)
     return parser
 
 

@@ -54,22 +54,24 @@ AXIS = "gestures"
 def use_host_devices(count: int | None = None) -> int:
     """Ask XLA for `count` CPU devices (default: one per core), for the sharded path.
 
-    XLA reads this (``--xla_force_host_platform_device_count`` in `XLA_FLAGS`) when JAX
-    starts its backends, so it must run before the first computation; it leaves an
-    existing setting in `XLA_FLAGS` alone. Accelerator devices are not affected.
+    JAX reads this (its ``jax_num_cpu_devices`` option) when it starts its backends, so
+    it must run before the first computation; it leaves an existing setting alone (the
+    option set already, or ``--xla_force_host_platform_device_count`` in `XLA_FLAGS`).
+    Accelerator devices are not affected.
 
     **Returns:** the number of CPU devices asked for, or 0 if it is too late (the
     backends are running) or `XLA_FLAGS` already says.
     """
-    from jax._src import xla_bridge
-
-    flag = "--xla_force_host_platform_device_count"
-    flags = os.environ.get("XLA_FLAGS", "")
-    if flag in flags or xla_bridge.backends_are_initialized():
+    if "--xla_force_host_platform_device_count" in os.environ.get("XLA_FLAGS", ""):
         return 0
-    count = count or os.cpu_count() or 1
-    os.environ["XLA_FLAGS"] = f"{flags} {flag}={int(count)}".strip()
-    return int(count)
+    if jax.config.jax_num_cpu_devices >= 0:  # set already (-1: not set)
+        return 0
+    count = int(count or os.cpu_count() or 1)
+    try:
+        jax.config.update("jax_num_cpu_devices", count)
+    except RuntimeError:  # JAX refuses it once its backends are running
+        return 0
+    return count
 
 
 def gesture_mesh(devices: Sequence[jax.Device] | None = None) -> Mesh:

@@ -6,7 +6,6 @@ results. I/O and orchestration only; every number comes from the package's funct
     results_dict(analysis, ...)      the results.json content
 """
 
-import csv
 import dataclasses
 import json
 import math
@@ -28,12 +27,12 @@ from ._files import Checkpoints, content_key, describe_input
 from ._gradient import Gradient
 from ._parallel import find_primitives_sharded
 from ._primitives import find_primitives
+from ._recordings import ManifestRow, read_manifest, recording_angles
 from ._segment import segment_gestures, split_repetitions
 from ._stats import density_weights, trajectory_stats
 from ._version import __version__
-from .ingest import load_recording
 from .io import bvh_dataset, csv_dataset, load_dataset, msrc12_dataset
-from .kinematics import arm_angles, limb_periods
+from .kinematics import limb_periods
 from .simulate import simulate_dataset
 
 
@@ -86,46 +85,19 @@ def describe_error(err: BaseException) -> str:
     return f"unreadable ({type(err).__name__}: {text})"
 
 
-def _recording_angles(folder: Path) -> tuple[np.ndarray, np.ndarray]:
-    """Frame times and arm angles of a FASTRAK recording (stations 1-4: torso,
-    shoulder, elbow, wrist; the elbow receiver gives the humeral twist)."""
-    rec = load_recording(folder)
-    pos, rot = rec.poses()
-    ok = ~np.isnan(pos).any(axis=(1, 2)) & ~np.isnan(rot).any(axis=(1, 2, 3))
-    if ok.sum() < 10:
-        raw = folder / "raw.bin"
-        size = raw.stat().st_size if raw.is_file() else 0
-        raise InputError(
-            f"{folder}: {int(ok.sum())} complete frame(s) of stations 1-4 in "
-            f"{size} bytes of raw.bin (of {len(ok)} frames parsed); expected "
-            "at least 10: the recording is empty, cut short or not FASTRAK "
-            "records of the output list in meta.json"
-        )
-    pos, rot, times = pos[ok], rot[ok], rec.times[ok]
-    angles = arm_angles(rot[:, 0], pos[:, 1], pos[:, 2], pos[:, 3], upper_arm_rot=rot[:, 2])
-    return times, angles
-
-
-def _read_manifest(folder: Path) -> list[dict]:
-    path = folder / "manifest.csv"
-    if not path.is_file():
-        raise InputError(
-            f"{folder}: no manifest.csv (columns subject, gesture, repetition, "
-            "source[, start, stop]) naming the gesture of each recording"
-        )
-    with open(path, newline="") as f:
-        rows = list(csv.DictReader(f))
-    missing = {"subject", "gesture", "source"} - set(rows[0] if rows else {})
-    if missing:
-        raise InputError(f"{path}: missing column(s) {sorted(missing)}")
-    return rows
-
-
-def _label_segments(found: np.ndarray, rows: list[dict]) -> list[tuple[dict, int, int]]:
-    """Match found segments to manifest rows: by overlap where the rows give frames, else
-    every segment takes the recording's one gesture."""
-    if rows and rows[0].get("start", "") not in ("", None):
-        truth = np.array([[int(r["start"]), int(r["stop"])] for r in rows])
+def _label_segments(
+    found: np.ndarray, rows: list[ManifestRow]
+) -> list[tuple[ManifestRow, int, int]]:
+    """Match found segments to one recording's manifest rows: by overlap where the rows
+    give frames, else every segment takes the recording's one gesture."""
+    framed = [r.start is not None for r in rows]
+    if any(framed):
+        if not all(framed):
+            raise InputError(
+                f"{rows[0].source}: some manifest rows give start/stop frames and some "
+                "do not; expected frames in every row of a recording or in none"
+            )
+        truth = np.array([[r.start, r.stop] for r in rows])
         out = []
         for s, e in found:
             inter = np.clip(np.minimum(e, truth[:, 1]) - np.maximum(s, truth[:, 0]), 0, None)
@@ -133,10 +105,10 @@ def _label_segments(found: np.ndarray, rows: list[dict]) -> list[tuple[dict, int
             if inter[j] > 0:
                 out.append((rows[j], int(s), int(e)))
         return out
-    gestures = {r["gesture"] for r in rows}
+    gestures = {r.gesture for r in rows}
     if len(gestures) != 1:
         raise InputError(
-            f"{rows[0]['source']}: several gestures in one recording need "
+            f"{rows[0].source}: several gestures in one recording need "
             "start/stop frames in the manifest"
         )
     return [(rows[0], int(s), int(e)) for s, e in found]
@@ -226,11 +198,11 @@ def _cut_short(folder: Path) -> str:
     )
 
 
-def _recording_repetitions(folder: Path, source: str, rows: list[dict], cfg: Config):
+def _recording_repetitions(folder: Path, source: str, rows: list[ManifestRow], cfg: Config):
     """The labelled, resampled repetitions of one recording of a set: `(row, start,
     stop, x)` each."""
     r = cfg.resampling
-    times, angles = _recording_angles(folder / source)
+    times, angles = recording_angles(folder / source, min_frames=10)
     found = segment_gestures(times, angles, **cfg.segmentation)
     labelled = _label_segments(found, rows)
     if not labelled:
@@ -256,10 +228,9 @@ def reps_from_recordings(folder: Path, cfg: Config) -> Repetitions:
             f'wrist); expected dataset.limbs = ["right_arm"], got '
             f"{list(cfg.dataset.limbs)}"
         )
-    rows = _read_manifest(folder)
-    by_source: dict[str, list[dict]] = {}
-    for row in rows:
-        by_source.setdefault(row["source"], []).append(row)
+    by_source: dict[str, list[ManifestRow]] = {}
+    for row in read_manifest(folder):
+        by_source.setdefault(row.source, []).append(row)
     groups: dict[str, tuple[list, list, list]] = {}
     skipped: list[tuple[str, str]] = []
     notes: list[tuple[str, str]] = []
@@ -273,9 +244,9 @@ def reps_from_recordings(folder: Path, cfg: Config) -> Repetitions:
         if note := _cut_short(folder / source):
             notes.append((str(folder / source), note))
         for row, s, e, rep in found:
-            xs, subjects, sources = groups.setdefault(row["gesture"], ([], [], []))
+            xs, subjects, sources = groups.setdefault(row.gesture, ([], [], []))
             xs.append(rep)
-            subjects.append(row["subject"])
+            subjects.append(row.subject)
             sources.append(f"{source}[{s}:{e}]")
     if not groups:
         why = f" ({skipped[0][0]}: {skipped[0][1]})" if skipped else ""

@@ -51,7 +51,6 @@ from ._files import remove_stale_temporaries, write_bytes_atomic, write_json_ato
 from ._pipeline import (
     Analysis,
     Repetitions,
-    _recording_angles,
     analyse,
     describe_error,
     describe_input,
@@ -65,6 +64,7 @@ from ._pipeline import (
     results_dict,
 )
 from ._progress import Progress
+from ._recordings import recording_angles
 from ._run import report_text
 from .io import Recording, build_dataset, own_data_kind
 
@@ -136,7 +136,7 @@ def _load_kind(kind: str, path: Path, cfg: Config) -> Repetitions:
 
 def _single_recording(path: Path, cfg: Config) -> Repetitions:
     """One recording of one gesture, named after its folder."""
-    times, angles = _recording_angles(path)
+    times, angles = recording_angles(path, min_frames=10)
     r = cfg.resampling
     ds = build_dataset(
         [Recording(path.name, "", path.name, times, angles)],

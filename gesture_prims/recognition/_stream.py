@@ -26,6 +26,7 @@ import numpy as np
 from jaxtyping import Float
 
 from .._errors import InputError
+from .._recordings import recording_angles
 from .._resample import resample
 from .._segment import SegmentParams, _params, segment_gestures, segment_signals
 from .._validate import check_path
@@ -236,25 +237,9 @@ def _push_chunks(recogniser: StreamRecogniser, times, angles, chunk_s: float) ->
     return events
 
 
-def _recording_stream(path: Path) -> tuple[np.ndarray, np.ndarray]:
-    """Frame times and arm angles of the complete frames of a FASTRAK recording (the
-    frames `gesture_prims._pipeline` segments, so frame indices agree)."""
-    from ..ingest import load_recording
-    from ..kinematics import arm_angles
-
-    rec = load_recording(path)
-    if rec.positions.shape[1] < 4:
-        raise InputError(
-            f"{path}: expected stations 1-4 (torso, shoulder, elbow, wrist), "
-            f"got {rec.stations.tolist()}"
-        )
-    pos, rot = rec.poses()
-    pos, rot = pos[:, :4], rot[:, :4]
-    ok = ~np.isnan(pos).any(axis=(1, 2)) & ~np.isnan(rot).any(axis=(1, 2, 3))
-    times, pos, rot = rec.times[ok], pos[ok], rot[ok]
-    if times.size == 0:
-        return times, np.zeros((0, 4))
-    return times, arm_angles(rot[:, 0], pos[:, 1], pos[:, 2], pos[:, 3], upper_arm_rot=rot[:, 2])
+# the recording-to-angles path of the whole package (`_recordings`), under the name
+# `_experiment` imports
+_recording_stream = recording_angles
 
 
 def recognise_recording(
@@ -296,7 +281,7 @@ def recognise_recording(
         events.extend(new)
 
     if not follow:
-        times, angles = _recording_stream(path)
+        times, angles = recording_angles(path)
         if times.size < 3:
             raise InputError(f"{path}: fewer than 3 complete frames of stations 1-4")
         rec = recogniser or StreamRecogniser(model)  # the recording is named first
@@ -307,7 +292,7 @@ def recognise_recording(
     seen, last_new = -np.inf, time.monotonic()
     while time.monotonic() - last_new < idle_s:
         try:
-            times, angles = _recording_stream(path)
+            times, angles = recording_angles(path)
         except InputError:
             times, angles = np.zeros(0), np.zeros((0, 4))
         fresh = times > seen

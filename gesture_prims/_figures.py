@@ -91,12 +91,12 @@ def error_figure(analysis, path: Path | None):
     plt = _plt()
     fig, ax = plt.subplots(figsize=(7, 4.5))
     for v in analysis.variants.values():
-        rms = np.nanmean(v["rms"], axis=0)
+        rms = np.nanmean(v.rms, axis=0)
         k = np.arange(rms.shape[0])
         ax.plot(
             k[1:],
             rms[1:],
-            label=f"{v['method']}, density {v['density']}",
+            label=f"{v.method}, density {v.density}",
             **{**_variant_style(v), "ms": 6},
         )
     from matplotlib.ticker import MaxNLocator
@@ -179,7 +179,7 @@ def reconstruction_figure(
     if not methods:
         return None
     g = analysis.names.index(gesture)
-    k_avail = analysis.variants[f"{methods[0]}/{density}"]["times_per_k"].shape[1]
+    k_avail = analysis.variants[f"{methods[0]}/{density}"].times_per_k.shape[1]
     ks = [k for k in ks if 1 <= k <= k_avail]
     if not ks:
         return None
@@ -197,7 +197,7 @@ def reconstruction_figure(
     for method in methods:
         v = analysis.variants[f"{method}/{density}"]
         for k in ks:
-            times = v["times_per_k"][g, k - 1, :k]
+            times = v.times_per_k[g, k - 1, :k]
             times = times[np.isfinite(times)]
             recon = np.asarray(reconstruct(mean, times, boundary))
             for i in range(d):
@@ -252,8 +252,8 @@ def density_figure(analysis, path: Path | None, k: int = 4):
         ax = axes[g // cols, g % cols]
         beta = analysis.beta["det"][g, :, 0]
         ax.plot(t, beta, "C1-")
-        if local is not None and local["times_per_k"].shape[1] >= k:
-            for tk in local["times_per_k"][g, k - 1, :k]:
+        if local is not None and local.times_per_k.shape[1] >= k:
+            for tk in local.times_per_k[g, k - 1, :k]:
                 ax.axvline(tk, color="C0", lw=0.8, ls="--")
         ax.set_title(name, fontsize=9)
     lo, hi = density_limits(analysis.beta["det"][..., 0])

@@ -376,6 +376,43 @@ def _load_repetitions(cfg: Config, workdir: Path) -> Repetitions:
     return reps_from_dataset(path)
 
 
+GESTURE_FIELDS = ("error_curve", "rms", "times_per_k", "n_used", "kept_start")
+
+
+@dataclass(frozen=True)
+class Variant:
+    """One variant's primitives (a method with a density kind) for every gesture; the
+    arrays have the gesture axis first.
+
+    - `method`, `density`: e.g. ``"local"``, ``"det"``.
+    - `error_curve`: `(G, K+1)` the criterion E for k = 0..K (NaN where not computed).
+    - `rms`: `(G, K+1)` RMS reconstruction error, degrees (`rms_curve`).
+    - `times_per_k`: `(G, K, K)` the primitive times in (0, 1) of the set of k, row
+      `k - 1`, columns `:k` (NaN after).
+    - `n_used`: `(G,)` the largest k placed; `kept_start`: `(G, K)`, whether the set of
+      k keeps the start point (`Primitives.kept_start`).
+    - `seconds`: wall seconds placing them, `compile_seconds` of it tracing and
+      compiling (`CompileClock`), `run_seconds` the rest; `compilations`: XLA
+      compilations met.
+    """
+
+    method: str
+    density: str
+    error_curve: np.ndarray
+    rms: np.ndarray
+    times_per_k: np.ndarray
+    n_used: np.ndarray
+    kept_start: np.ndarray
+    seconds: float = 0.0
+    compile_seconds: float = 0.0
+    run_seconds: float = 0.0
+    compilations: int = 0
+
+    def gestures(self, lo: int, hi: int) -> "Variant":
+        """The same variant for gestures `lo:hi` only (the timings are the batch's)."""
+        return dataclasses.replace(self, **{f: getattr(self, f)[lo:hi] for f in GESTURE_FIELDS})
+
+
 @dataclass
 class Analysis:
     """Everything `analyse` computed; arrays have the gesture axis first.
@@ -383,18 +420,31 @@ class Analysis:
     - `mean` `(G, N, D)`, `var` `(G, N, D)` (per-angle variance), `beta` per density
       kind `(G, N, D)`;
     - `limbs`: the limb set of the `D = 4 x L` angles;
-    - `variants`: name ``"method/density"`` -> dict with `error_curve` `(G, K+1)`,
-      `rms` `(G, K+1)` degrees, `times_per_k` `(G, K, K)`, `seconds`.
+    - `variants`: name ``"method/density"`` -> its `Variant`;
+    - `seconds`: wall seconds of the ``"statistics"`` and the ``"primitives"``.
     """
 
     names: list[str]
     counts: list[int]
     mean: np.ndarray
     var: np.ndarray
-    beta: dict
-    variants: dict
-    seconds: dict
+    beta: dict[str, np.ndarray]
+    variants: dict[str, Variant]
+    seconds: dict[str, float]
     limbs: tuple[str, ...] = ("right_arm",)
+
+    def gestures(self, lo: int, hi: int, names: list[str] | None = None) -> "Analysis":
+        """The analysis of gestures `lo:hi` only, named `names` (default: theirs)."""
+        return Analysis(
+            self.names[lo:hi] if names is None else names,
+            self.counts[lo:hi],
+            self.mean[lo:hi],
+            self.var[lo:hi],
+            {k: b[lo:hi] for k, b in self.beta.items()},
+            {k: v.gestures(lo, hi) for k, v in self.variants.items()},
+            self.seconds,
+            self.limbs,
+        )
 
 
 def _stats(reps: Repetitions, cfg: Config, allow_singular: bool):
@@ -578,6 +628,7 @@ def analyse(
             for u, key in zip(units, keys, strict=True)
         ]
         todo = [g for g, f in enumerate(found) if f is None]
+        clock = CompileClock()  # 0 seconds, 0 compilations where nothing is placed
         if todo:
             # with several local devices the gestures are split over them (same numbers);
             # the exhaustive search runs its subset loop on the host and stays on one device
@@ -587,7 +638,7 @@ def analyse(
                 else find_primitives
             )
             how = Gradient(solver=p.solver, n_starts=p.n_starts) if method == "gradient" else method
-            with CompileClock() as clock:
+            with clock:
                 res = solve(
                     mean[todo],
                     beta[kind][todo],
@@ -604,20 +655,20 @@ def analyse(
                     checkpoints.save(units[g], keys[g], found[g])
         placed = {f: np.stack([u[f] for u in found]) for f in PLACEMENT_FIELDS}
         elapsed = time.perf_counter() - start if todo else 0.0
-        compiled = min(clock.seconds, elapsed) if todo else 0.0
-        variants[name] = {
-            "method": method,
-            "density": kind,
-            "error_curve": placed["error_curve"],
-            "rms": rms_curve(mean, placed["times_per_k"], p.boundary),
-            "times_per_k": placed["times_per_k"],
-            "n_used": placed["n_used"],
-            "kept_start": placed["kept_start"],
-            "seconds": elapsed,
-            "compile_seconds": compiled,
-            "run_seconds": elapsed - compiled,
-            "compilations": clock.count if todo else 0,
-        }
+        compiled = min(clock.seconds, elapsed)
+        variants[name] = Variant(
+            method,
+            kind,
+            error_curve=placed["error_curve"],
+            rms=rms_curve(mean, placed["times_per_k"], p.boundary),
+            times_per_k=placed["times_per_k"],
+            n_used=placed["n_used"],
+            kept_start=placed["kept_start"],
+            seconds=elapsed,
+            compile_seconds=compiled,
+            run_seconds=elapsed - compiled,
+            compilations=clock.count,
+        )
         if progress is not None:
             kept = len(mean) - len(todo)
             progress(
@@ -694,19 +745,19 @@ def results_dict(analysis: Analysis, reps: Repetitions, cfg: Config, wall: dict)
             "variants": {},
         }
         for vname, v in analysis.variants.items():
-            k = v["times_per_k"].shape[1]
-            best_e, from_e = running_best(v["error_curve"][g])
-            best_r, from_r = running_best(v["rms"][g])
+            k = v.times_per_k.shape[1]
+            best_e, from_e = running_best(v.error_curve[g])
+            best_r, from_r = running_best(v.rms[g])
             entry["variants"][vname] = {
-                "error_curve": _list(v["error_curve"][g]),
-                "rms_degrees": _list(v["rms"][g]),
+                "error_curve": _list(v.error_curve[g]),
+                "rms_degrees": _list(v.rms[g]),
                 # the best set with at most k primitives (the curve may rise with k)
                 "error_curve_best_at_most_k": _list(best_e),
                 "error_curve_best_from_k": from_e.tolist(),
                 "rms_degrees_best_at_most_k": _list(best_r),
                 "rms_degrees_best_from_k": from_r.tolist(),
-                "primitive_times": [_list(v["times_per_k"][g, i, : i + 1]) for i in range(k)],
-                "n_used": int(v["n_used"][g]),
+                "primitive_times": [_list(v.times_per_k[g, i, : i + 1]) for i in range(k)],
+                "n_used": int(v.n_used[g]),
             }
         gestures.append(entry)
     return {
@@ -734,10 +785,12 @@ def results_dict(analysis: Analysis, reps: Repetitions, cfg: Config, wall: dict)
         "notes": [{"input": path, "note": note} for path, note in reps.notes],
         "variants": {
             k: {
-                "method": v["method"],
-                "density": v["density"],
-                "seconds": v["seconds"],
-                **{f: v[f] for f in ("compile_seconds", "run_seconds", "compilations") if f in v},
+                "method": v.method,
+                "density": v.density,
+                "seconds": v.seconds,
+                "compile_seconds": v.compile_seconds,
+                "run_seconds": v.run_seconds,
+                "compilations": v.compilations,
             }
             for k, v in analysis.variants.items()
         },

@@ -205,12 +205,11 @@ def pose_times(analysis, g: int, variant: str, k_max: int = POSE_K) -> np.ndarra
     """Gesture `g`'s primitive times `(k,)` in (0, 1), sorted, for `variant` at
     `k = min(k_max, K, n_used)`; primitives not placed (NaN) are dropped."""
     v = analysis.variants[variant]
-    k = min(k_max, v["times_per_k"].shape[1])
-    if "n_used" in v:
-        k = min(k, int(np.asarray(v["n_used"])[g]))
+    k = min(k_max, v.times_per_k.shape[1])
+    k = min(k, int(np.asarray(v.n_used)[g]))
     if k < 1:
         return np.zeros(0)
-    times = np.asarray(v["times_per_k"][g, k - 1, :k], dtype=float)
+    times = np.asarray(v.times_per_k[g, k - 1, :k], dtype=float)
     return np.sort(times[np.isfinite(times)])
 
 
@@ -242,11 +241,12 @@ DENSITY_DASHES = {
 LEGEND_HANDLE = 4.0  # legend line length, font sizes: room for two dash periods
 
 
-def _variant_style(v: dict) -> dict:
-    """Line style of a variant `v` (its ``method`` and ``density``), the same in every
-    figure: colour and marker shape by method, dash and marker fill by density (filled
-    for ``"none"``, open otherwise), so two variants differ in two of them at least."""
-    method, density = v.get("method", ""), v.get("density", "")
+def _variant_style(v) -> dict:
+    """Line style of a variant `v` (a `_pipeline.Variant`: its `method` and `density`),
+    the same in every figure: colour and marker shape by method, dash and marker fill by
+    density (filled for ``"none"``, open otherwise), so two variants differ in two of
+    them at least."""
+    method, density = v.method, v.density
     return {
         "color": METHOD_COLOURS.get(method, "k"),
         "marker": METHOD_MARKERS.get(method, "x"),
@@ -275,11 +275,11 @@ def draw_curve(ax, analysis, g: int, chosen: str, k: int) -> None:
     """Gesture `g`'s RMS error (degrees) against k for every variant, log y; the drawn
     variant's point at `k` ringed."""
     for name, v in analysis.variants.items():
-        rms = np.asarray(v["rms"][g], dtype=float)
+        rms = np.asarray(v.rms[g], dtype=float)
         ks = np.arange(rms.shape[0])
         y = np.where(rms > 0, rms, np.nan)
         ax.plot(ks[1:], y[1:], label=name, **_variant_style(v))
-    rms = np.asarray(analysis.variants[chosen]["rms"][g], dtype=float)
+    rms = np.asarray(analysis.variants[chosen].rms[g], dtype=float)
     if 0 < k < rms.shape[0] and rms[k] > 0:
         ax.plot(
             [k],

@@ -49,7 +49,6 @@ from ._config import Config, config_to_toml
 from ._errors import InputError
 from ._files import remove_stale_temporaries, write_bytes_atomic, write_json_atomic
 from ._pipeline import (
-    Analysis,
     Repetitions,
     analyse,
     describe_error,
@@ -290,7 +289,7 @@ def _analyse_group(limbs, group, cfg, failed):
     out, offset = [], 0
     for item in group:
         g = len(item[3].names)
-        out.append((item, _slice_analysis(analysis, offset, offset + g, item[3].names), seconds))
+        out.append((item, analysis.gestures(offset, offset + g, item[3].names), seconds))
         offset += g
     return out
 
@@ -321,27 +320,3 @@ def _write_outputs(
         ).encode(),
     )
     write_json_atomic(dest / "results.json", results)
-
-
-def _slice_analysis(a, lo: int, hi: int, names: list[str]):
-    variants = {
-        k: {
-            f: (
-                v[f][lo:hi]
-                if f in ("error_curve", "rms", "times_per_k", "n_used", "kept_start")
-                else v[f]
-            )
-            for f in v
-        }
-        for k, v in a.variants.items()
-    }
-    return Analysis(
-        names,
-        a.counts[lo:hi],
-        a.mean[lo:hi],
-        a.var[lo:hi],
-        {k: b[lo:hi] for k, b in a.beta.items()},
-        variants,
-        a.seconds,
-        a.limbs,
-    )

@@ -28,6 +28,7 @@ from ._files import (
 )
 from ._pipeline import (
     Analysis,
+    Variant,
     analyse,
     load_repetitions,
     provenance_line,
@@ -47,18 +48,18 @@ def _comparison_table(analysis: Analysis, density: str) -> list[str]:
     if not methods:
         return []
     opt = analysis.variants.get(f"exhaustive/{density}")
-    k_max = analysis.variants[f"{methods[0]}/{density}"]["error_curve"].shape[1] - 1
+    k_max = analysis.variants[f"{methods[0]}/{density}"].error_curve.shape[1] - 1
     lines = [f"| k | {' | '.join(methods)} |", "|---" * (len(methods) + 1) + "|"]
     for k in range(1, k_max + 1):
         cells = []
         for m in methods:
-            curve = analysis.variants[f"{m}/{density}"]["error_curve"]
+            curve = analysis.variants[f"{m}/{density}"].error_curve
             if k >= curve.shape[1]:
                 cells.append("-")
                 continue
             cell = f"{np.nanmedian(curve[:, k]):.4g}"
-            if opt is not None and k < opt["error_curve"].shape[1] and m != "exhaustive":
-                gap = curve[:, k] / opt["error_curve"][:, k] - 1
+            if opt is not None and k < opt.error_curve.shape[1] and m != "exhaustive":
+                gap = curve[:, k] / opt.error_curve[:, k] - 1
                 cell += f" ({np.nanmedian(gap):+.1%})"
             cells.append(cell)
         lines.append(f"| {k} | {' | '.join(cells)} |")
@@ -75,15 +76,14 @@ RISING_WHY = (
 )
 
 
-def mean_rms(v: dict) -> np.ndarray:
+def mean_rms(v: Variant) -> np.ndarray:
     """A variant's RMS error (degrees) for k = 0..K, mean over gestures: `(K+1,)`."""
-    return np.nanmean(v["rms"], axis=0)
+    return np.nanmean(v.rms, axis=0)
 
 
-def timing(v: dict) -> tuple[float, float]:
-    """A variant's compile and run seconds (`analyse`); all run when not split."""
-    compile_s = float(v.get("compile_seconds", 0.0))
-    return compile_s, float(v.get("run_seconds", v["seconds"] - compile_s))
+def timing(v: Variant) -> tuple[float, float]:
+    """A variant's compile and run seconds (`analyse`)."""
+    return float(v.compile_seconds), float(v.run_seconds)
 
 
 def rises_with_k(curve, rtol: float = 1e-9) -> list[int]:
@@ -162,7 +162,7 @@ def report_text(
         lines.append(
             f"| {name} | "
             + " | ".join(cells)
-            + f" | {compile_s:.2f} | {run_s:.2f} | {v['seconds']:.2f} |"
+            + f" | {compile_s:.2f} | {run_s:.2f} | {v.seconds:.2f} |"
         )
         rises = rises_with_k(rms)
         if rises:
@@ -194,7 +194,7 @@ def report_text(
             for m in ("greedy", "local", "gradient", "exhaustive"):
                 v = analysis.variants.get(f"{m}/{density}")
                 if v is not None:
-                    median = np.nanmedian(v["error_curve"], axis=0)
+                    median = np.nanmedian(v.error_curve, axis=0)
                     if rises := rises_with_k(median):
                         rising.append(rising_sentence(m, "median E", median, rises, ".4g"))
             if rising:

@@ -1,6 +1,7 @@
 """The run's figures: the pose geometry (NumPy), every figure for D = 4 and D = 8, shared
 axis limits of the stick panels, the report's figure list."""
 
+import dataclasses
 import struct
 import types
 
@@ -11,7 +12,7 @@ from gesture_prims import InputError
 from gesture_prims import _poses_figure as pf
 from gesture_prims._config import Config
 from gesture_prims._figures import angle_labels, figure_lines
-from gesture_prims._pipeline import Analysis
+from gesture_prims._pipeline import Analysis, Variant
 
 BODY = pf.Body()
 ARM = BODY.upper_arm + BODY.forearm
@@ -140,16 +141,16 @@ def _analysis(d: int, n: int = 41) -> Analysis:
     variants = {}
     for scale, method in ((1.0, "greedy"), (0.7, "local")):
         rms = scale * 30.0 / (1 + np.arange(K + 1))[None] * np.ones((g, 1))
-        variants[f"{method}/det"] = {
-            "method": method,
-            "density": "det",
-            "error_curve": rms**2,
-            "rms": rms,
-            "times_per_k": times,
-            "n_used": np.full(g, K),
-            "kept_start": np.ones(g, bool),
-            "seconds": 0.1,
-        }
+        variants[f"{method}/det"] = Variant(
+            method,
+            "det",
+            error_curve=rms**2,
+            rms=rms,
+            times_per_k=times,
+            n_used=np.full(g, K),
+            kept_start=np.ones((g, K), bool),
+            seconds=0.1,
+        )
     return Analysis(list(NAMES), [5] * g, mean, var, beta, variants, {"statistics": 0.0})
 
 
@@ -157,7 +158,9 @@ def test_pose_times_sorted_and_limited_by_n_used():
     a = _analysis(4)
     np.testing.assert_allclose(pf.pose_times(a, 0, "local/det"), [0.2, 0.35, 0.5, 0.8])
     np.testing.assert_allclose(pf.pose_times(a, 0, "local/det", k_max=2), [0.2, 0.5])
-    a.variants["local/det"]["n_used"] = np.array([3, 0, 4])
+    a.variants["local/det"] = dataclasses.replace(
+        a.variants["local/det"], n_used=np.array([3, 0, 4])
+    )
     np.testing.assert_allclose(pf.pose_times(a, 0, "local/det"), [0.2, 0.5, 0.8])
     assert pf.pose_times(a, 1, "local/det").shape == (0,)
     assert pf.pose_variant(a) == "local/det"
@@ -398,7 +401,7 @@ def test_every_variant_line_differs_in_two_of_colour_marker_dash(mpl):
     from gesture_prims._figures import error_figure
 
     variants = [
-        {"method": m, "density": d}
+        types.SimpleNamespace(method=m, density=d)
         for m in ("greedy", "local", "gradient", "exhaustive")
         for d in ("none", "det")
     ]

@@ -16,6 +16,7 @@ from gesture_prims._pipeline import (
     Analysis,
     CompileClock,
     Repetitions,
+    Variant,
     analyse,
     results_dict,
     running_best,
@@ -80,19 +81,19 @@ def _analysis() -> Analysis:
     variants = {}
     for name, row in CURVES.items():
         rms = np.asarray(row)[None] * np.array([[0.5], [1.0], [1.5]])  # mean = row
-        variants[name] = {
-            "method": name.split("/")[0],
-            "density": "det",
-            "error_curve": rms**2,
-            "rms": rms,
-            "times_per_k": times,
-            "n_used": np.full(g, K),
-            "kept_start": np.ones((g, K), bool),
-            "seconds": 0.75,
-            "compile_seconds": 0.5,
-            "run_seconds": 0.25,
-            "compilations": 2,
-        }
+        variants[name] = Variant(
+            name.split("/")[0],
+            "det",
+            error_curve=rms**2,
+            rms=rms,
+            times_per_k=times,
+            n_used=np.full(g, K),
+            kept_start=np.ones((g, K), bool),
+            seconds=0.75,
+            compile_seconds=0.5,
+            run_seconds=0.25,
+            compilations=2,
+        )
     return Analysis(
         list(NAMES),
         [6] * g,
@@ -148,16 +149,16 @@ def test_rising_curves_are_named_and_shown_with_their_running_minimum():
     assert "not nested optima" in text and text.count("not nested optima") == 1
     # the E table's medians (E = rms^2 here): the same sentence for the method
     _, e_rows = _table(text, "## Placement methods compared (E, density det)")
-    e = np.median(a.variants["greedy/det"]["error_curve"], axis=0)
+    e = np.median(a.variants["greedy/det"].error_curve, axis=0)
     assert e_rows["3"][0] == f"{e[3]:.4g}"
     assert (
         f"- greedy: the median E rises with k from k = 2 to 3 ({e[2]:.4g} -> "
         f"{e[3]:.4g}; the best with at most 3 is {e[2]:.4g}, from k' = 2)."
     ) in text
     # a curve that falls everywhere: no sentence, no extra row
-    for v in a.variants.values():
-        v["rms"] = np.sort(v["rms"], axis=1)[:, ::-1].copy()
-        v["error_curve"] = v["rms"] ** 2
+    for name, v in a.variants.items():
+        rms = np.sort(v.rms, axis=1)[:, ::-1].copy()
+        a.variants[name] = dataclasses.replace(v, rms=rms, error_curve=rms**2)
     text = report_text(a, _cfg(k_max=K, densities=("det",)), [], {"total": 1.0})
     assert "rises with k" not in text and "best with at most k" not in text
 
@@ -177,8 +178,8 @@ def test_results_json_carries_the_running_minimum_per_gesture():
         for name, v in a.variants.items():
             got = entry["variants"][name]
             for field, curve in (
-                ("rms_degrees", v["rms"][g]),
-                ("error_curve", v["error_curve"][g]),
+                ("rms_degrees", v.rms[g]),
+                ("error_curve", v.error_curve[g]),
             ):
                 best, k_from = _running_best_loop(curve)
                 np.testing.assert_allclose(got[f"{field}_best_at_most_k"], best)
@@ -232,16 +233,16 @@ def test_analyse_splits_each_variant_into_compile_and_run():
     cfg = _cfg(k_max=3, methods=("greedy",), densities=("none",), exhaustive_k=0)
     a = analyse(reps, cfg)
     for v in a.variants.values():
-        assert v["compile_seconds"] >= 0 and v["run_seconds"] >= 0
-        assert v["compile_seconds"] + v["run_seconds"] == pytest.approx(v["seconds"])
+        assert v.compile_seconds >= 0 and v.run_seconds >= 0
+        assert v.compile_seconds + v.run_seconds == pytest.approx(v.seconds)
     text = report_text(a, cfg, [], {"total": 1.0})
     head, rows = _table(text, "## RMS reconstruction error")
     assert head[-3:] == ["compile s", "run s", "seconds"]
     for name, v in a.variants.items():
         assert rows[name][-3:] == [
-            f"{v['compile_seconds']:.2f}",
-            f"{v['run_seconds']:.2f}",
-            f"{v['seconds']:.2f}",
+            f"{v.compile_seconds:.2f}",
+            f"{v.run_seconds:.2f}",
+            f"{v.seconds:.2f}",
         ]
         compile_s, run_s, total = (float(c) for c in rows[name][-3:])
         assert abs(compile_s + run_s - total) <= 0.011  # sums, up to the rounding

@@ -26,6 +26,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 import jax
+from jax.core import Tracer
 
 from . import _jax
 from ._files import content_key, write_bytes_atomic
@@ -90,9 +91,7 @@ class ExportedJit:
         static = {k: v for k, v in bound.arguments.items() if k in self.static_argnames}
         names = [k for k in bound.arguments if k not in self.static_argnames]
         leaves, treedef = jax.tree.flatten([bound.arguments[k] for k in names])
-        if any(isinstance(x, jax.core.Tracer) for x in leaves) or not all(
-            map(_single_device, leaves)
-        ):
+        if any(isinstance(x, Tracer) for x in leaves) or not all(map(_single_device, leaves)):
             return self.jitted(*args, **kwargs)
         key = self._key(leaves, treedef, static)
         if key in self._failed:

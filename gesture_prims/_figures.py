@@ -299,7 +299,7 @@ def draw_figures(analysis, cfg, folder: Path, limbs: tuple[str, ...] | None = No
     """
     if limbs is None:
         limbs = tuple(getattr(cfg.dataset, "limbs", ("right_arm",)))
-    out = [error_figure(analysis, folder / "fig7_error.png")]
+    error = error_figure(analysis, folder / "fig7_error.png")
     density = "det" if "det" in cfg.primitives.densities else cfg.primitives.densities[0]
     gesture, warning = figure_gesture_choice(analysis, cfg.output.figure_gesture)
     if warning:
@@ -318,5 +318,6 @@ def draw_figures(analysis, cfg, folder: Path, limbs: tuple[str, ...] | None = No
         )
     )
     dens = density_figure(analysis, folder / "fig2_density.png")
-    out += [p for p in (rec, dens) if p is not None]
+    # each a Path, given one; None where not drawn
+    out = [p for p in (error, rec, dens) if isinstance(p, Path)]
     return out + poses_figures(analysis, folder, limbs, _save)

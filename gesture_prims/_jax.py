@@ -95,7 +95,7 @@ def enable_compilation_cache(path: str | os.PathLike | None = None) -> Path | No
         folder = folder.resolve()
         why = _writable(folder)
     except (OSError, RuntimeError) as err:  # RuntimeError: no home folder to be found
-        folder, why = path or "~/.cache/gesture-prims/jax", f"{type(err).__name__}: {err}"
+        folder, why = Path(path or "~/.cache/gesture-prims/jax"), f"{type(err).__name__}: {err}"
     if why is not None:
         if not _warned:
             _warned = True

@@ -130,7 +130,7 @@ def arm_frames(
     arm = [numbers.index(s) for s in ARM_STATIONS]
     pos, rot = np.asarray(positions)[:, arm], np.asarray(rotations)[:, arm]
     complete = ~np.isnan(pos).any(axis=(1, 2)) & ~np.isnan(rot).any(axis=(1, 2, 3))
-    return complete, pos, rot
+    return np.asarray(complete, bool), pos, rot
 
 
 def recording_angles(

@@ -315,7 +315,7 @@ def csv_dataset(
             continue
         first = first or (s.source, held)
         recordings.append(rec)
-    if not recordings:
+    if not recordings or first is None:  # (first: set with the first recording)
         why = f" ({skipped[0].path}: {skipped[0].reason})" if skipped else ""
         raise InputError(f"{folder}: no CSV file could be used{why}")
     ds = build_dataset(

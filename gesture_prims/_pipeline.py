@@ -28,7 +28,7 @@ from ._gradient import Gradient
 from ._parallel import find_primitives_sharded
 from ._primitives import find_primitives
 from ._recordings import ManifestRow, read_manifest, recording_angles
-from ._segment import segment_gestures, split_repetitions
+from ._segment import SegmentParams, segment_gestures, split_repetitions
 from ._stats import density_weights, trajectory_stats
 from ._version import __version__
 from .io import bvh_dataset, csv_dataset, load_dataset, msrc12_dataset
@@ -198,12 +198,51 @@ def _cut_short(folder: Path) -> str:
     )
 
 
-def _recording_repetitions(folder: Path, source: str, rows: list[ManifestRow], cfg: Config):
+@dataclass(frozen=True)
+class DataParams:
+    """The data stage's parameters, resolved once from the config at the command's entry
+    (`data_params`): how the inputs become resampled repetitions.
+
+    - `segmentation`: the `SegmentParams` of `segment_gestures` (the config's
+      ``[segmentation]`` over the defaults).
+    - `n`, `spacing`, `boundary`: the resampling (``[resampling]``): samples per
+      repetition, ``"time"`` or ``"arclength"``, the spline's end condition.
+    - `limbs`: the limb set of the angles (``dataset.limbs``).
+    - `per_subject`, `gestures`, `cut`: MSRC-12 only: one gesture per gesture id and
+      subject, the gesture ids kept (all when empty), and how recordings are cut
+      (``dataset.segmentation``: ``"motion"`` or ``"tags"``).
+    """
+
+    segmentation: SegmentParams
+    n: int = 100
+    spacing: str = "time"
+    boundary: str = "not-a-knot"
+    limbs: tuple[str, ...] = ("right_arm",)
+    per_subject: bool = False
+    gestures: tuple[int, ...] = ()
+    cut: str = "motion"
+
+
+def data_params(cfg: Config) -> DataParams:
+    """The `DataParams` of `cfg`: read from it here only, once per command."""
+    r, d = cfg.resampling, cfg.dataset
+    return DataParams(
+        SegmentParams(**cfg.segmentation),
+        n=r.n,
+        spacing=r.spacing,
+        boundary=r.boundary,
+        limbs=tuple(d.limbs),
+        per_subject=d.per_subject,
+        gestures=tuple(d.gestures),
+        cut=d.segmentation,
+    )
+
+
+def _recording_repetitions(folder: Path, source: str, rows: list[ManifestRow], data: DataParams):
     """The labelled, resampled repetitions of one recording of a set: `(row, start,
     stop, x)` each."""
-    r = cfg.resampling
     times, angles = recording_angles(folder / source, min_frames=10)
-    found = segment_gestures(times, angles, **cfg.segmentation)
+    found = segment_gestures(times, angles, data.segmentation)
     labelled = _label_segments(found, rows)
     if not labelled:
         raise InputError(
@@ -211,22 +250,24 @@ def _recording_repetitions(folder: Path, source: str, rows: list[ManifestRow], c
             f"({len(found)} segment(s) found)"
         )
     segs = np.array([[s, e] for _, s, e in labelled])
-    x, _ = split_repetitions(times, angles, segs, n=r.n, spacing=r.spacing, boundary=r.boundary)
+    x, _ = split_repetitions(
+        times, angles, segs, n=data.n, spacing=data.spacing, boundary=data.boundary
+    )
     return [(row, s, e, rep) for (row, s, e), rep in zip(labelled, x, strict=True)]
 
 
-def reps_from_recordings(folder: Path, cfg: Config) -> Repetitions:
+def reps_from_recordings(folder: Path, data: DataParams) -> Repetitions:
     """Every recording named in `folder/manifest.csv`: angles, segments, labels (by
     overlap with the manifest's frames where it has them), resampled.
 
     A recording that cannot be used (missing, corrupt, empty, no gesture found) is named
     in `skipped` with the reason and the others are used (`members` says how many);
     `InputError` only when the manifest is unusable or no recording is."""
-    if cfg.dataset.limbs != ("right_arm",):
+    if data.limbs != ("right_arm",):
         raise InputError(
             f"{folder}: FASTRAK recordings hold one arm (torso, shoulder, elbow, "
             f'wrist); expected dataset.limbs = ["right_arm"], got '
-            f"{list(cfg.dataset.limbs)}"
+            f"{list(data.limbs)}"
         )
     by_source: dict[str, list[ManifestRow]] = {}
     for row in read_manifest(folder):
@@ -236,7 +277,7 @@ def reps_from_recordings(folder: Path, cfg: Config) -> Repetitions:
     notes: list[tuple[str, str]] = []
     for source, source_rows in by_source.items():
         try:
-            found = _recording_repetitions(folder, source, source_rows, cfg)
+            found = _recording_repetitions(folder, source, source_rows, data)
         except Exception as err:  # noqa: BLE001 - one recording never stops the set
             why = describe_error(err).replace(f"{folder / source}: ", "")
             skipped.append((str(folder / source), why))
@@ -267,45 +308,44 @@ def reps_from_recordings(folder: Path, cfg: Config) -> Repetitions:
     )
 
 
-def reps_from_msrc12(folder: Path, cfg: Config) -> Repetitions:
+def reps_from_msrc12(folder: Path, data: DataParams) -> Repetitions:
     """MSRC-12 recordings, one gesture per MSRC gesture id (and subject, with
-    `per_subject`), only the gesture ids of `dataset.gestures` (all when empty), bad
-    files skipped and named (`io.msrc12_dataset`)."""
-    r, d = cfg.resampling, cfg.dataset
+    `per_subject`), only the gesture ids of `gestures` (all when empty), bad files
+    skipped and named (`io.msrc12_dataset`)."""
     return reps_from_dataset_object(
         msrc12_dataset(
             folder,
-            n=r.n,
-            limbs=d.limbs,
-            spacing=r.spacing,
-            per_subject=d.per_subject,
-            gesture=list(d.gestures) or None,
-            segmentation=d.segmentation,
-            **cfg.segmentation,
+            n=data.n,
+            limbs=data.limbs,
+            spacing=data.spacing,
+            params=data.segmentation,
+            per_subject=data.per_subject,
+            gesture=list(data.gestures) or None,
+            segmentation=data.cut,
         )
     )
 
 
-def reps_from_bvh(path: Path, cfg: Config) -> Repetitions:
+def reps_from_bvh(path: Path, data: DataParams) -> Repetitions:
     """BVH motion capture (`io.bvh_dataset`): a folder with a manifest, or one file."""
-    r = cfg.resampling
     return reps_from_dataset_object(
-        bvh_dataset(path, n=r.n, limbs=cfg.dataset.limbs, spacing=r.spacing, **cfg.segmentation)
+        bvh_dataset(
+            path, n=data.n, limbs=data.limbs, spacing=data.spacing, params=data.segmentation
+        )
     )
 
 
-def reps_from_csv(folder: Path, cfg: Config) -> Repetitions:
+def reps_from_csv(folder: Path, data: DataParams) -> Repetitions:
     """A folder of CSV angle files with its manifest (`io.csv_dataset`), the config's
     limbs, bad files skipped and named."""
-    r = cfg.resampling
     return reps_from_dataset_object(
         csv_dataset(
             folder,
-            n=r.n,
-            limbs=cfg.dataset.limbs,
-            spacing=r.spacing,
+            n=data.n,
+            limbs=data.limbs,
+            spacing=data.spacing,
+            params=data.segmentation,
             skip_bad=True,
-            **cfg.segmentation,
         )
     )
 
@@ -351,28 +391,28 @@ def _simulate_whole(data: Path, simulate: Callable[[Path], object]) -> None:
 
 
 def _load_repetitions(cfg: Config, workdir: Path) -> Repetitions:
-    d = cfg.dataset
+    d, data = cfg.dataset, data_params(cfg)
     if d.source == "simulated":
-        data = workdir / "data"
-        if not (data / "manifest.csv").exists():
+        simulated = workdir / "data"
+        if not (simulated / "manifest.csv").exists():
             _simulate_whole(
-                data,
+                simulated,
                 lambda folder: simulate_dataset(
                     folder, subjects=d.subjects, reps=d.reps, seed=d.seed, rate=d.rate
                 ),
             )
-        return reps_from_recordings(data, cfg)
+        return reps_from_recordings(simulated, data)
     path = resolve_path(cfg, d.path)
     if d.source == "bvh" and path.is_file():
-        return reps_from_bvh(path, cfg)
+        return reps_from_bvh(path, data)
     if not path.is_dir():
         raise InputError(f"dataset.path: {path} is not a folder")
     if d.source == "bvh":
-        return reps_from_bvh(path, cfg)
+        return reps_from_bvh(path, data)
     if d.source == "recordings":
-        return reps_from_recordings(path, cfg)
+        return reps_from_recordings(path, data)
     if d.source == "msrc12":
-        return reps_from_msrc12(path, cfg)
+        return reps_from_msrc12(path, data)
     return reps_from_dataset(path)
 
 
@@ -496,17 +536,17 @@ class CompileClock:
         self._spans_api = False
         self._open = False
 
-    def _listen(self, event: str, start: float, end: float, **_) -> None:
+    def _listen(self, event: str, start_time: float, end_time: float, **_) -> None:
         if self._open and event in COMPILE_EVENTS:
-            self.spans.append((start, end))
+            self.spans.append((start_time, end_time))
             self.count += event == COMPILE_EVENTS[-1]
 
-    def _listen_duration(self, event: str, seconds: float, **_) -> None:
+    def _listen_duration(self, event: str, duration_secs: float, **_) -> None:
         # a JAX without time spans: durations only; the trace event is left out there,
         # as it can nest (a jit traced inside another's trace)
         if self._open and event in COMPILE_EVENTS[1:]:
-            end = (self.spans[-1][1] if self.spans else 0.0) + seconds
-            self.spans.append((end - seconds, end))
+            end = (self.spans[-1][1] if self.spans else 0.0) + duration_secs
+            self.spans.append((end - duration_secs, end))
             self.count += event == COMPILE_EVENTS[-1]
 
     def __enter__(self):
@@ -650,10 +690,10 @@ def analyse(
                 )
                 jax.block_until_ready(res)
             for i, g in enumerate(todo):
-                found[g] = {f: np.asarray(getattr(res, f))[i] for f in PLACEMENT_FIELDS}
+                found[g] = arrays = {f: np.asarray(getattr(res, f))[i] for f in PLACEMENT_FIELDS}
                 if checkpoints is not None:
-                    checkpoints.save(units[g], keys[g], found[g])
-        placed = {f: np.stack([u[f] for u in found]) for f in PLACEMENT_FIELDS}
+                    checkpoints.save(units[g], keys[g], arrays)
+        placed = {f: np.stack([u[f] for u in found if u is not None]) for f in PLACEMENT_FIELDS}
         elapsed = time.perf_counter() - start if todo else 0.0
         compiled = min(clock.seconds, elapsed)
         variants[name] = Variant(

@@ -49,8 +49,10 @@ from ._config import Config, config_to_toml
 from ._errors import InputError
 from ._files import remove_stale_temporaries, write_bytes_atomic, write_json_atomic
 from ._pipeline import (
+    DataParams,
     Repetitions,
     analyse,
+    data_params,
     describe_error,
     describe_input,
     drop_unusable,
@@ -114,34 +116,35 @@ def _finished(dest: Path, key: str) -> dict | None:
     return results
 
 
-def _load(kind: str, path: Path, cfg: Config, origin: dict | None = None) -> Repetitions:
-    reps = dataclasses.replace(_load_kind(kind, path, cfg), origin=origin)
+def _load(
+    kind: str, path: Path, data: DataParams, cfg: Config, origin: dict | None = None
+) -> Repetitions:
+    reps = dataclasses.replace(_load_kind(kind, path, data), origin=origin)
     return drop_unusable(reps, cfg)
 
 
-def _load_kind(kind: str, path: Path, cfg: Config) -> Repetitions:
+def _load_kind(kind: str, path: Path, data: DataParams) -> Repetitions:
     if kind == "dataset":
         return reps_from_dataset(path)
     if kind == "recordings":
-        return reps_from_recordings(path, cfg)
+        return reps_from_recordings(path, data)
     if kind == "recording":
-        return _single_recording(path, cfg)
+        return _single_recording(path, data)
     if kind == "csv":
-        return reps_from_csv(path, cfg)
+        return reps_from_csv(path, data)
     if kind == "bvh":
-        return reps_from_bvh(path, cfg)
-    return reps_from_msrc12(path, cfg)
+        return reps_from_bvh(path, data)
+    return reps_from_msrc12(path, data)
 
 
-def _single_recording(path: Path, cfg: Config) -> Repetitions:
+def _single_recording(path: Path, data: DataParams) -> Repetitions:
     """One recording of one gesture, named after its folder."""
     times, angles = recording_angles(path, min_frames=10)
-    r = cfg.resampling
     ds = build_dataset(
         [Recording(path.name, "", path.name, times, angles)],
-        n=r.n,
-        spacing=r.spacing,
-        **cfg.segmentation,
+        n=data.n,
+        spacing=data.spacing,
+        params=data.segmentation,
     )
     return reps_from_dataset_object(ds)
 
@@ -191,6 +194,7 @@ def reprocess(root: Path, out: Path, cfg: Config, progress: Progress | None = No
             "file, gesture, subject, repetition: see `gesture-prims dataset "
             "build --help`)"
         )
+    data = data_params(cfg)  # the data stage's parameters, read from cfg once
     todo, skipped, failed, bad_files = [], [], [], []
     progress = progress or Progress("inputs")
     progress.total = len(inputs)
@@ -232,7 +236,7 @@ def reprocess(root: Path, out: Path, cfg: Config, progress: Progress | None = No
                 )
                 continue
             loading = time.perf_counter()
-            reps = _load(kind, path, cfg, origin)
+            reps = _load(kind, path, data, cfg, origin)
             load_s[name] = time.perf_counter() - loading
         except Exception as err:  # noqa: BLE001 - one input never stops the others
             why = describe_error(err)

@@ -410,9 +410,8 @@ def pose_figure(
         frameon=False,
         bbox_to_anchor=lay["legend"],
     )
-    fig.text(
-        *lay["caption"], pose_caption(lay["width"]), fontsize=7.5, ha="left", va="top", color="0.25"
-    )
+    x, y = lay["caption"]
+    fig.text(x, y, pose_caption(lay["width"]), fontsize=7.5, ha="left", va="top", color="0.25")
     what = {
         0: f"{variant} placed no primitives; the mean pose at t = 0",
         1: f"the primitive of {variant} as a pose of the mean trajectory",

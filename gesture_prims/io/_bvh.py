@@ -704,7 +704,12 @@ def bvh_limb_angles(
         torso = torso_frame_from_joints(
             p[:, idx["spine"]], p[:, idx["neck"]], p[:, idx["left"]], p[:, idx["right"]]
         )
-        chain = {limb: tuple(idx[f"{limb}.{r}"] for r in LIMB_ROLES[limb]) for limb in limbs}
+        # the (root, middle, end) joint index of each limb
+        chain = {
+            limb: (idx[f"{limb}.{r0}"], idx[f"{limb}.{r1}"], idx[f"{limb}.{r2}"])
+            for limb in limbs
+            for r0, r1, r2 in [LIMB_ROLES[limb]]
+        }
         rots = (
             {}
             if twist == "positions"
@@ -712,7 +717,7 @@ def bvh_limb_angles(
         )
         return limb_set_angles(
             torso,
-            {limb: tuple(p[:, j] for j in chain[limb]) for limb in limbs},
+            {limb: (p[:, j0], p[:, j1], p[:, j2]) for limb, (j0, j1, j2) in chain.items()},
             limbs,
             min_flexion=min_flexion,
             upper_rots=rots,

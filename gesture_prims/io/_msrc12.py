@@ -361,7 +361,12 @@ def load_msrc12(
     times = (stamps - stamps[0]) / 1e6
     try:
         torso = torso_frame_from_joints(joints[:, 1], joints[:, 2], joints[:, 4], joints[:, 8])
-        chains = {limb: tuple(joints[:, j] for j in LIMB_JOINTS[limb]) for limb in limbs}
+        # (root, middle, end) joints of each limb, (T, 3) each
+        chains = {
+            limb: (joints[:, j0], joints[:, j1], joints[:, j2])
+            for limb in limbs
+            for j0, j1, j2 in [LIMB_JOINTS[limb]]
+        }
         angles = limb_set_angles(torso, chains, limbs, min_flexion=KINECT_MIN_FLEXION)
     except InputError as err:
         raise InputError(f"{csv}: {err}") from err

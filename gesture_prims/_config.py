@@ -407,11 +407,13 @@ def parse_overrides(overrides: typing.Sequence[str], schema=None) -> dict[str, d
             value = text.strip()
         known = schema(table, name)
         if known is not None:
+            kind, default = known
             where = f"override {item!r}: [{table}] {name}"
             try:
-                _coerce(value, known[0], where)
+                _coerce(value, kind, where)
             except ConfigError as err:
-                raise ConfigError(f"{err}; {_toml_hint(f'{table}.{name}', *known, text)}") from None
+                hint = _toml_hint(f"{table}.{name}", kind, default, text)
+                raise ConfigError(f"{err}; {hint}") from None
         raw.setdefault(table, {})[name] = value
     return raw
 
@@ -431,10 +433,11 @@ def override_schema(table: str, key: str) -> tuple[type, object] | None:
 def _table_hint(key: str, text: str) -> str:
     """For an override without its table (``methods=[greedy]``): the table(s) that have
     the key, with the override as it should read."""
-    tables = [t for t in (*TABLES, "segmentation") if override_schema(t, key) is not None]
+    schemas = {t: found for t in (*TABLES, "segmentation") if (found := override_schema(t, key))}
+    tables = list(schemas)
     if not tables:
         return ""
-    kind, default = override_schema(tables[0], key)
+    kind, default = schemas[tables[0]]
     example = f"{tables[0]}.{key}={_toml_example(kind, default, text)}"
     also = f" (also a key of [{'], ['.join(tables[1:])}])" if tables[1:] else ""
     return f"; {key} is a key of [{tables[0]}]{also}: {_quoted(example)}"
@@ -468,8 +471,9 @@ def _toml_example(kind, default, text: str) -> str:
     if typing.get_origin(kind) is tuple:
         inner = typing.get_args(kind)[0]
         pieces = [p.strip().strip("'\"") for p in text.strip().strip("[]()").split(",")]
-        items = [_scalar_example(inner, p, None) for p in pieces if p]
-        if not items or None in items:
+        examples = [_scalar_example(inner, p, None) for p in pieces if p]
+        items = [x for x in examples if x is not None]
+        if not items or len(items) < len(examples):
             items = [_toml_value(v) for v in default] or [
                 _scalar_example(inner, "", None) or _PLACEHOLDER[inner]
             ]

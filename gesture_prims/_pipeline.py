@@ -4,6 +4,10 @@ results. I/O and orchestration only; every number comes from the package's funct
     load_repetitions(cfg, workdir)   recordings / MSRC-12 / dataset -> Repetitions
     analyse(reps, cfg)               all gestures batched per variant -> Analysis
     results_dict(analysis, ...)      the results.json content
+
+The data stage reads the config once, at its entry (`data_params` -> `DataParams`);
+the readers below it (`reps_from_recordings`, ...) get only those parameters. Each
+variant's primitives are a `Variant`; a recording set is read by `_recordings`.
 """
 
 import dataclasses

@@ -18,12 +18,15 @@ Panels that draw the same quantity side by side share its axis scale; lines that
 a legend differ in colour and marker as well as dash (dashes long enough to show).
 """
 
+import io
 import sys
 from pathlib import Path
 
 import numpy as np
 
-from ._poses_figure import poses_figures
+from ._criterion import reconstruct
+from ._files import write_bytes_atomic
+from ._poses_figure import LEGEND_HANDLE, _plt, _variant_style, plain_log_labels, poses_figures
 from .kinematics import ANGLE_NAMES
 
 CAPTIONS = {
@@ -74,20 +77,7 @@ def figure_lines(paths: list[Path]) -> list[str]:
     return lines
 
 
-def _plt():
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
-
-
 def _save(fig, path: Path) -> Path:
-    import io
-
-    from ._files import write_bytes_atomic
-
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=110, bbox_inches="tight")
     _plt().close(fig)
@@ -98,17 +88,15 @@ def error_figure(analysis, path: Path | None):
     """Fig. 7: every variant's RMS error (degrees, `rms` `(G, K+1)`) against k, mean over
     gestures, log scale. Written to `path` (returned); `path` None: the matplotlib Figure,
     not saved (as for every figure here)."""
-    from ._poses_figure import LEGEND_HANDLE, _variant_style, plain_log_labels
-
     plt = _plt()
     fig, ax = plt.subplots(figsize=(7, 4.5))
     for v in analysis.variants.values():
-        rms = np.nanmean(v["rms"], axis=0)
+        rms = np.nanmean(v.rms, axis=0)
         k = np.arange(rms.shape[0])
         ax.plot(
             k[1:],
             rms[1:],
-            label=f"{v['method']}, density {v['density']}",
+            label=f"{v.method}, density {v.density}",
             **{**_variant_style(v), "ms": 6},
         )
     from matplotlib.ticker import MaxNLocator
@@ -185,15 +173,13 @@ def reconstruction_figure(
     spline) as grey squares, named in the legend as not primitives. None if the gesture
     or both methods are missing (`draw_figures` picks a gesture that exists,
     `figure_gesture_choice`)."""
-    from ._criterion import reconstruct
-
     if gesture not in analysis.names:
         return None
     methods = [m for m in ("greedy", "local") if f"{m}/{density}" in analysis.variants]
     if not methods:
         return None
     g = analysis.names.index(gesture)
-    k_avail = analysis.variants[f"{methods[0]}/{density}"]["times_per_k"].shape[1]
+    k_avail = analysis.variants[f"{methods[0]}/{density}"].times_per_k.shape[1]
     ks = [k for k in ks if 1 <= k <= k_avail]
     if not ks:
         return None
@@ -211,7 +197,7 @@ def reconstruction_figure(
     for method in methods:
         v = analysis.variants[f"{method}/{density}"]
         for k in ks:
-            times = v["times_per_k"][g, k - 1, :k]
+            times = v.times_per_k[g, k - 1, :k]
             times = times[np.isfinite(times)]
             recon = np.asarray(reconstruct(mean, times, boundary))
             for i in range(d):
@@ -266,8 +252,8 @@ def density_figure(analysis, path: Path | None, k: int = 4):
         ax = axes[g // cols, g % cols]
         beta = analysis.beta["det"][g, :, 0]
         ax.plot(t, beta, "C1-")
-        if local is not None and local["times_per_k"].shape[1] >= k:
-            for tk in local["times_per_k"][g, k - 1, :k]:
+        if local is not None and local.times_per_k.shape[1] >= k:
+            for tk in local.times_per_k[g, k - 1, :k]:
                 ax.axvline(tk, color="C0", lw=0.8, ls="--")
         ax.set_title(name, fontsize=9)
     lo, hi = density_limits(analysis.beta["det"][..., 0])
@@ -313,7 +299,7 @@ def draw_figures(analysis, cfg, folder: Path, limbs: tuple[str, ...] | None = No
     """
     if limbs is None:
         limbs = tuple(getattr(cfg.dataset, "limbs", ("right_arm",)))
-    out = [error_figure(analysis, folder / "fig7_error.png")]
+    error = error_figure(analysis, folder / "fig7_error.png")
     density = "det" if "det" in cfg.primitives.densities else cfg.primitives.densities[0]
     gesture, warning = figure_gesture_choice(analysis, cfg.output.figure_gesture)
     if warning:
@@ -332,5 +318,6 @@ def draw_figures(analysis, cfg, folder: Path, limbs: tuple[str, ...] | None = No
         )
     )
     dens = density_figure(analysis, folder / "fig2_density.png")
-    out += [p for p in (rec, dens) if p is not None]
+    # each a Path, given one; None where not drawn
+    out = [p for p in (error, rec, dens) if isinstance(p, Path)]
     return out + poses_figures(analysis, folder, limbs, _save)

@@ -4,22 +4,40 @@ results. I/O and orchestration only; every number comes from the package's funct
     load_repetitions(cfg, workdir)   recordings / MSRC-12 / dataset -> Repetitions
     analyse(reps, cfg)               all gestures batched per variant -> Analysis
     results_dict(analysis, ...)      the results.json content
+
+The data stage reads the config once, at its entry (`data_params` -> `DataParams`);
+the readers below it (`reps_from_recordings`, ...) get only those parameters. Each
+variant's primitives are a `Variant`; a recording set is read by `_recordings`.
 """
 
-import csv
 import dataclasses
-import hashlib
+import json
 import math
+import shutil
+import subprocess
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
+import jax
+import jax.monitoring as mon
 import numpy as np
 
 from ._config import Config, resolve_path, variant_plan
+from ._criterion import reconstruct
 from ._errors import InputError
-from ._files import Checkpoints, content_key
+from ._files import Checkpoints, content_key, describe_input
+from ._gradient import Gradient
+from ._parallel import find_primitives_sharded
+from ._primitives import find_primitives
+from ._recordings import ManifestRow, read_manifest, recording_angles
+from ._segment import SegmentParams, segment_gestures, split_repetitions
+from ._stats import density_weights, trajectory_stats
+from ._version import __version__
+from .io import bvh_dataset, csv_dataset, load_dataset, msrc12_dataset
+from .kinematics import limb_periods
+from .simulate import simulate_dataset
 
 
 @dataclass
@@ -71,103 +89,19 @@ def describe_error(err: BaseException) -> str:
     return f"unreadable ({type(err).__name__}: {text})"
 
 
-def input_files(path: Path, top_only: bool = False, exclude: Path | None = None) -> list[Path]:
-    """The files an input consists of: `path` itself if it is a file, else every file
-    under it (only those directly in it with `top_only`, as an MSRC-12 folder is read),
-    none inside `exclude`; sorted by their path relative to `path`, as bytes."""
-    if path.is_file():
-        return [path]
-    found = path.iterdir() if top_only else path.rglob("*")
-    files = [
-        p
-        for p in found
-        if p.is_file() and not (exclude is not None and (exclude in p.parents or exclude == p))
-    ]
-    return sorted(files, key=lambda p: p.relative_to(path).as_posix().encode())
-
-
-def input_sha256(path: Path, top_only: bool = False, exclude: Path | None = None) -> str:
-    """SHA-256 of an input: of its bytes for a file; for a folder, of the lines
-    ``<sha256 of the file>  <path relative to the folder>\n`` of its files
-    (`input_files`), which is what ``cd FOLDER && find . -type f -printf '%P\n' |
-    LC_ALL=C sort | xargs -d '\n' sha256sum | sha256sum`` prints. A file that cannot be
-    read counts by its name and the error, so fixing it changes the hash."""
-    path = Path(path)
-    if not path.exists():
-        raise InputError(f"{path}: not found")
-
-    def file_hash(f: Path) -> str:
-        h = hashlib.sha256()
-        try:
-            with open(f, "rb") as fh:
-                for block in iter(lambda fh=fh: fh.read(1 << 20), b""):
-                    h.update(block)
-        except OSError as err:
-            return f"unreadable ({err.strerror})"
-        return h.hexdigest()
-
-    if path.is_file():
-        return file_hash(path)
-    h = hashlib.sha256()
-    for f in input_files(path, top_only, exclude):
-        h.update(f"{file_hash(f)}  {f.relative_to(path).as_posix()}\n".encode())
-    return h.hexdigest()
-
-
-def describe_input(source: str, path: Path, exclude: Path | None = None) -> dict:
-    """The provenance of an input: the data `source` actually used (``"msrc12"``,
-    ``"csv"``, ``"bvh"``, ``"dataset"``, ``"recordings"``, ``"recording"``,
-    ``"simulated"``), its `path` and its `input_sha256`."""
-    return {
-        "source": source,
-        "path": str(Path(path).resolve()),
-        "sha256": input_sha256(path, source == "msrc12", exclude),
-    }
-
-
-def _recording_angles(folder: Path) -> tuple[np.ndarray, np.ndarray]:
-    """Frame times and arm angles of a FASTRAK recording (stations 1-4: torso,
-    shoulder, elbow, wrist; the elbow receiver gives the humeral twist)."""
-    from .ingest import load_recording
-    from .kinematics import arm_angles
-
-    rec = load_recording(folder)
-    pos, rot = rec.poses()
-    ok = ~np.isnan(pos).any(axis=(1, 2)) & ~np.isnan(rot).any(axis=(1, 2, 3))
-    if ok.sum() < 10:
-        raw = folder / "raw.bin"
-        size = raw.stat().st_size if raw.is_file() else 0
-        raise InputError(
-            f"{folder}: {int(ok.sum())} complete frame(s) of stations 1-4 in "
-            f"{size} bytes of raw.bin (of {len(ok)} frames parsed); expected "
-            "at least 10: the recording is empty, cut short or not FASTRAK "
-            "records of the output list in meta.json"
-        )
-    pos, rot, times = pos[ok], rot[ok], rec.times[ok]
-    angles = arm_angles(rot[:, 0], pos[:, 1], pos[:, 2], pos[:, 3], upper_arm_rot=rot[:, 2])
-    return times, angles
-
-
-def _read_manifest(folder: Path) -> list[dict]:
-    path = folder / "manifest.csv"
-    if not path.is_file():
-        raise InputError(
-            f"{folder}: no manifest.csv (columns subject, gesture, repetition, "
-            "source[, start, stop]) naming the gesture of each recording"
-        )
-    with open(path, newline="") as f:
-        rows = list(csv.DictReader(f))
-    missing = {"subject", "gesture", "source"} - set(rows[0] if rows else {})
-    if missing:
-        raise InputError(f"{path}: missing column(s) {sorted(missing)}")
-    return rows
-
-
-def _label_segments(found: np.ndarray, rows: list[dict]) -> list[tuple[dict, int, int]]:
-    """Match found segments to manifest rows: by overlap where the rows give frames, else
-    every segment takes the recording's one gesture."""
-    if rows and rows[0].get("start", "") not in ("", None):
-        truth = np.array([[int(r["start"]), int(r["stop"])] for r in rows])
+def _label_segments(
+    found: np.ndarray, rows: list[ManifestRow]
+) -> list[tuple[ManifestRow, int, int]]:
+    """Match found segments to one recording's manifest rows: by overlap where the rows
+    give frames, else every segment takes the recording's one gesture."""
+    framed = [r.start is not None for r in rows]
+    if any(framed):
+        if not all(framed):
+            raise InputError(
+                f"{rows[0].source}: some manifest rows give start/stop frames and some "
+                "do not; expected frames in every row of a recording or in none"
+            )
+        truth = np.array([[r.start, r.stop] for r in rows])
         out = []
         for s, e in found:
             inter = np.clip(np.minimum(e, truth[:, 1]) - np.maximum(s, truth[:, 0]), 0, None)
@@ -175,10 +109,10 @@ def _label_segments(found: np.ndarray, rows: list[dict]) -> list[tuple[dict, int
             if inter[j] > 0:
                 out.append((rows[j], int(s), int(e)))
         return out
-    gestures = {r["gesture"] for r in rows}
+    gestures = {r.gesture for r in rows}
     if len(gestures) != 1:
         raise InputError(
-            f"{rows[0]['source']}: several gestures in one recording need "
+            f"{rows[0].source}: several gestures in one recording need "
             "start/stop frames in the manifest"
         )
     return [(rows[0], int(s), int(e)) for s, e in found]
@@ -254,8 +188,6 @@ def drop_unusable(reps: Repetitions, cfg: Config | None = None) -> Repetitions:
 def _cut_short(folder: Path) -> str:
     """A note when a recording's raw.bin holds fewer bytes than its finished meta.json
     records, else ""."""
-    import json
-
     try:
         meta = json.loads((folder / "meta.json").read_text())
         expected = int(meta["n_bytes"])
@@ -270,14 +202,51 @@ def _cut_short(folder: Path) -> str:
     )
 
 
-def _recording_repetitions(folder: Path, source: str, rows: list[dict], cfg: Config):
+@dataclass(frozen=True)
+class DataParams:
+    """The data stage's parameters, resolved once from the config at the command's entry
+    (`data_params`): how the inputs become resampled repetitions.
+
+    - `segmentation`: the `SegmentParams` of `segment_gestures` (the config's
+      ``[segmentation]`` over the defaults).
+    - `n`, `spacing`, `boundary`: the resampling (``[resampling]``): samples per
+      repetition, ``"time"`` or ``"arclength"``, the spline's end condition.
+    - `limbs`: the limb set of the angles (``dataset.limbs``).
+    - `per_subject`, `gestures`, `cut`: MSRC-12 only: one gesture per gesture id and
+      subject, the gesture ids kept (all when empty), and how recordings are cut
+      (``dataset.segmentation``: ``"motion"`` or ``"tags"``).
+    """
+
+    segmentation: SegmentParams
+    n: int = 100
+    spacing: str = "time"
+    boundary: str = "not-a-knot"
+    limbs: tuple[str, ...] = ("right_arm",)
+    per_subject: bool = False
+    gestures: tuple[int, ...] = ()
+    cut: str = "motion"
+
+
+def data_params(cfg: Config) -> DataParams:
+    """The `DataParams` of `cfg`: read from it here only, once per command."""
+    r, d = cfg.resampling, cfg.dataset
+    return DataParams(
+        SegmentParams(**cfg.segmentation),
+        n=r.n,
+        spacing=r.spacing,
+        boundary=r.boundary,
+        limbs=tuple(d.limbs),
+        per_subject=d.per_subject,
+        gestures=tuple(d.gestures),
+        cut=d.segmentation,
+    )
+
+
+def _recording_repetitions(folder: Path, source: str, rows: list[ManifestRow], data: DataParams):
     """The labelled, resampled repetitions of one recording of a set: `(row, start,
     stop, x)` each."""
-    from ._segment import segment_gestures, split_repetitions
-
-    r = cfg.resampling
-    times, angles = _recording_angles(folder / source)
-    found = segment_gestures(times, angles, **cfg.segmentation)
+    times, angles = recording_angles(folder / source, min_frames=10)
+    found = segment_gestures(times, angles, data.segmentation)
     labelled = _label_segments(found, rows)
     if not labelled:
         raise InputError(
@@ -285,33 +254,34 @@ def _recording_repetitions(folder: Path, source: str, rows: list[dict], cfg: Con
             f"({len(found)} segment(s) found)"
         )
     segs = np.array([[s, e] for _, s, e in labelled])
-    x, _ = split_repetitions(times, angles, segs, n=r.n, spacing=r.spacing, boundary=r.boundary)
+    x, _ = split_repetitions(
+        times, angles, segs, n=data.n, spacing=data.spacing, boundary=data.boundary
+    )
     return [(row, s, e, rep) for (row, s, e), rep in zip(labelled, x, strict=True)]
 
 
-def reps_from_recordings(folder: Path, cfg: Config) -> Repetitions:
+def reps_from_recordings(folder: Path, data: DataParams) -> Repetitions:
     """Every recording named in `folder/manifest.csv`: angles, segments, labels (by
     overlap with the manifest's frames where it has them), resampled.
 
     A recording that cannot be used (missing, corrupt, empty, no gesture found) is named
     in `skipped` with the reason and the others are used (`members` says how many);
     `InputError` only when the manifest is unusable or no recording is."""
-    if cfg.dataset.limbs != ("right_arm",):
+    if data.limbs != ("right_arm",):
         raise InputError(
             f"{folder}: FASTRAK recordings hold one arm (torso, shoulder, elbow, "
             f'wrist); expected dataset.limbs = ["right_arm"], got '
-            f"{list(cfg.dataset.limbs)}"
+            f"{list(data.limbs)}"
         )
-    rows = _read_manifest(folder)
-    by_source: dict[str, list[dict]] = {}
-    for row in rows:
-        by_source.setdefault(row["source"], []).append(row)
+    by_source: dict[str, list[ManifestRow]] = {}
+    for row in read_manifest(folder):
+        by_source.setdefault(row.source, []).append(row)
     groups: dict[str, tuple[list, list, list]] = {}
     skipped: list[tuple[str, str]] = []
     notes: list[tuple[str, str]] = []
     for source, source_rows in by_source.items():
         try:
-            found = _recording_repetitions(folder, source, source_rows, cfg)
+            found = _recording_repetitions(folder, source, source_rows, data)
         except Exception as err:  # noqa: BLE001 - one recording never stops the set
             why = describe_error(err).replace(f"{folder / source}: ", "")
             skipped.append((str(folder / source), why))
@@ -319,9 +289,9 @@ def reps_from_recordings(folder: Path, cfg: Config) -> Repetitions:
         if note := _cut_short(folder / source):
             notes.append((str(folder / source), note))
         for row, s, e, rep in found:
-            xs, subjects, sources = groups.setdefault(row["gesture"], ([], [], []))
+            xs, subjects, sources = groups.setdefault(row.gesture, ([], [], []))
             xs.append(rep)
-            subjects.append(row["subject"])
+            subjects.append(row.subject)
             sources.append(f"{source}[{s}:{e}]")
     if not groups:
         why = f" ({skipped[0][0]}: {skipped[0][1]})" if skipped else ""
@@ -342,58 +312,49 @@ def reps_from_recordings(folder: Path, cfg: Config) -> Repetitions:
     )
 
 
-def reps_from_msrc12(folder: Path, cfg: Config) -> Repetitions:
+def reps_from_msrc12(folder: Path, data: DataParams) -> Repetitions:
     """MSRC-12 recordings, one gesture per MSRC gesture id (and subject, with
-    `per_subject`), only the gesture ids of `dataset.gestures` (all when empty), bad
-    files skipped and named (`io.msrc12_dataset`)."""
-    from .io import msrc12_dataset
-
-    r, d = cfg.resampling, cfg.dataset
+    `per_subject`), only the gesture ids of `gestures` (all when empty), bad files
+    skipped and named (`io.msrc12_dataset`)."""
     return reps_from_dataset_object(
         msrc12_dataset(
             folder,
-            n=r.n,
-            limbs=d.limbs,
-            spacing=r.spacing,
-            per_subject=d.per_subject,
-            gesture=list(d.gestures) or None,
-            segmentation=d.segmentation,
-            **cfg.segmentation,
+            n=data.n,
+            limbs=data.limbs,
+            spacing=data.spacing,
+            params=data.segmentation,
+            per_subject=data.per_subject,
+            gesture=list(data.gestures) or None,
+            segmentation=data.cut,
         )
     )
 
 
-def reps_from_bvh(path: Path, cfg: Config) -> Repetitions:
+def reps_from_bvh(path: Path, data: DataParams) -> Repetitions:
     """BVH motion capture (`io.bvh_dataset`): a folder with a manifest, or one file."""
-    from .io import bvh_dataset
-
-    r = cfg.resampling
     return reps_from_dataset_object(
-        bvh_dataset(path, n=r.n, limbs=cfg.dataset.limbs, spacing=r.spacing, **cfg.segmentation)
+        bvh_dataset(
+            path, n=data.n, limbs=data.limbs, spacing=data.spacing, params=data.segmentation
+        )
     )
 
 
-def reps_from_csv(folder: Path, cfg: Config) -> Repetitions:
+def reps_from_csv(folder: Path, data: DataParams) -> Repetitions:
     """A folder of CSV angle files with its manifest (`io.csv_dataset`), the config's
     limbs, bad files skipped and named."""
-    from .io import csv_dataset
-
-    r = cfg.resampling
     return reps_from_dataset_object(
         csv_dataset(
             folder,
-            n=r.n,
-            limbs=cfg.dataset.limbs,
-            spacing=r.spacing,
+            n=data.n,
+            limbs=data.limbs,
+            spacing=data.spacing,
+            params=data.segmentation,
             skip_bad=True,
-            **cfg.segmentation,
         )
     )
 
 
 def reps_from_dataset(folder: Path) -> Repetitions:
-    from .io import load_dataset
-
     return reps_from_dataset_object(load_dataset(folder))
 
 
@@ -421,8 +382,6 @@ def _simulate_whole(data: Path, simulate: Callable[[Path], object]) -> None:
     the next run would refuse (the partial folder is removed; one left by a kill, or a
     `data` left half made by an older version, holding only the simulator's recordings/
     and truth/ and no manifest.csv, is removed first)."""
-    import shutil
-
     partial = data.with_name(".data.partial")
     shutil.rmtree(partial, ignore_errors=True)
     if data.is_dir() and {p.name for p in data.iterdir()} <= {"recordings", "truth"}:
@@ -436,31 +395,66 @@ def _simulate_whole(data: Path, simulate: Callable[[Path], object]) -> None:
 
 
 def _load_repetitions(cfg: Config, workdir: Path) -> Repetitions:
-    d = cfg.dataset
+    d, data = cfg.dataset, data_params(cfg)
     if d.source == "simulated":
-        from .simulate import simulate_dataset
-
-        data = workdir / "data"
-        if not (data / "manifest.csv").exists():
+        simulated = workdir / "data"
+        if not (simulated / "manifest.csv").exists():
             _simulate_whole(
-                data,
+                simulated,
                 lambda folder: simulate_dataset(
                     folder, subjects=d.subjects, reps=d.reps, seed=d.seed, rate=d.rate
                 ),
             )
-        return reps_from_recordings(data, cfg)
+        return reps_from_recordings(simulated, data)
     path = resolve_path(cfg, d.path)
     if d.source == "bvh" and path.is_file():
-        return reps_from_bvh(path, cfg)
+        return reps_from_bvh(path, data)
     if not path.is_dir():
         raise InputError(f"dataset.path: {path} is not a folder")
     if d.source == "bvh":
-        return reps_from_bvh(path, cfg)
+        return reps_from_bvh(path, data)
     if d.source == "recordings":
-        return reps_from_recordings(path, cfg)
+        return reps_from_recordings(path, data)
     if d.source == "msrc12":
-        return reps_from_msrc12(path, cfg)
+        return reps_from_msrc12(path, data)
     return reps_from_dataset(path)
+
+
+GESTURE_FIELDS = ("error_curve", "rms", "times_per_k", "n_used", "kept_start")
+
+
+@dataclass(frozen=True)
+class Variant:
+    """One variant's primitives (a method with a density kind) for every gesture; the
+    arrays have the gesture axis first.
+
+    - `method`, `density`: e.g. ``"local"``, ``"det"``.
+    - `error_curve`: `(G, K+1)` the criterion E for k = 0..K (NaN where not computed).
+    - `rms`: `(G, K+1)` RMS reconstruction error, degrees (`rms_curve`).
+    - `times_per_k`: `(G, K, K)` the primitive times in (0, 1) of the set of k, row
+      `k - 1`, columns `:k` (NaN after).
+    - `n_used`: `(G,)` the largest k placed; `kept_start`: `(G, K)`, whether the set of
+      k keeps the start point (`Primitives.kept_start`).
+    - `seconds`: wall seconds placing them, `compile_seconds` of it tracing and
+      compiling (`CompileClock`), `run_seconds` the rest; `compilations`: XLA
+      compilations met.
+    """
+
+    method: str
+    density: str
+    error_curve: np.ndarray
+    rms: np.ndarray
+    times_per_k: np.ndarray
+    n_used: np.ndarray
+    kept_start: np.ndarray
+    seconds: float = 0.0
+    compile_seconds: float = 0.0
+    run_seconds: float = 0.0
+    compilations: int = 0
+
+    def gestures(self, lo: int, hi: int) -> "Variant":
+        """The same variant for gestures `lo:hi` only (the timings are the batch's)."""
+        return dataclasses.replace(self, **{f: getattr(self, f)[lo:hi] for f in GESTURE_FIELDS})
 
 
 @dataclass
@@ -470,24 +464,34 @@ class Analysis:
     - `mean` `(G, N, D)`, `var` `(G, N, D)` (per-angle variance), `beta` per density
       kind `(G, N, D)`;
     - `limbs`: the limb set of the `D = 4 x L` angles;
-    - `variants`: name ``"method/density"`` -> dict with `error_curve` `(G, K+1)`,
-      `rms` `(G, K+1)` degrees, `times_per_k` `(G, K, K)`, `seconds`.
+    - `variants`: name ``"method/density"`` -> its `Variant`;
+    - `seconds`: wall seconds of the ``"statistics"`` and the ``"primitives"``.
     """
 
     names: list[str]
     counts: list[int]
     mean: np.ndarray
     var: np.ndarray
-    beta: dict
-    variants: dict
-    seconds: dict
+    beta: dict[str, np.ndarray]
+    variants: dict[str, Variant]
+    seconds: dict[str, float]
     limbs: tuple[str, ...] = ("right_arm",)
+
+    def gestures(self, lo: int, hi: int, names: list[str] | None = None) -> "Analysis":
+        """The analysis of gestures `lo:hi` only, named `names` (default: theirs)."""
+        return Analysis(
+            self.names[lo:hi] if names is None else names,
+            self.counts[lo:hi],
+            self.mean[lo:hi],
+            self.var[lo:hi],
+            {k: b[lo:hi] for k, b in self.beta.items()},
+            {k: v.gestures(lo, hi) for k, v in self.variants.items()},
+            self.seconds,
+            self.limbs,
+        )
 
 
 def _stats(reps: Repetitions, cfg: Config, allow_singular: bool):
-    from ._stats import trajectory_stats
-    from .kinematics import limb_periods
-
     period = limb_periods(reps.limbs)
     need = 2 if allow_singular else min_repetitions(cfg, reps.x[0].shape[-1])
     for name, x in zip(reps.names, reps.x, strict=True):
@@ -505,8 +509,6 @@ def _stats(reps: Repetitions, cfg: Config, allow_singular: bool):
 
 def rms_curve(mean: np.ndarray, times_per_k: np.ndarray, boundary: str) -> np.ndarray:
     """RMS reconstruction error, degrees, for k = 0..K: `(G, K + 1)`, in one batched call."""
-    from ._criterion import reconstruct
-
     g, k, _ = times_per_k.shape
     times = np.concatenate([np.full((g, 1, k), np.nan), times_per_k], axis=1)  # k = 0 first
     rep = np.repeat(mean[:, None], k + 1, axis=1).reshape(g * (k + 1), *mean.shape[1:])
@@ -538,22 +540,20 @@ class CompileClock:
         self._spans_api = False
         self._open = False
 
-    def _listen(self, event: str, start: float, end: float, **_) -> None:
+    def _listen(self, event: str, start_time: float, end_time: float, **_) -> None:
         if self._open and event in COMPILE_EVENTS:
-            self.spans.append((start, end))
+            self.spans.append((start_time, end_time))
             self.count += event == COMPILE_EVENTS[-1]
 
-    def _listen_duration(self, event: str, seconds: float, **_) -> None:
+    def _listen_duration(self, event: str, duration_secs: float, **_) -> None:
         # a JAX without time spans: durations only; the trace event is left out there,
         # as it can nest (a jit traced inside another's trace)
         if self._open and event in COMPILE_EVENTS[1:]:
-            end = (self.spans[-1][1] if self.spans else 0.0) + seconds
-            self.spans.append((end - seconds, end))
+            end = (self.spans[-1][1] if self.spans else 0.0) + duration_secs
+            self.spans.append((end - duration_secs, end))
             self.count += event == COMPILE_EVENTS[-1]
 
     def __enter__(self):
-        import jax.monitoring as mon
-
         self._spans_api = hasattr(mon, "register_event_time_span_listener")
         self._open = True
         if self._spans_api:
@@ -563,8 +563,6 @@ class CompileClock:
         return self
 
     def __exit__(self, *exc):
-        import jax.monitoring as mon
-
         self._open = False  # records nothing more, even where it cannot be unregistered
         if self._spans_api:
             mon.unregister_event_time_span_listener(self._listen)
@@ -604,10 +602,6 @@ PLACEMENT_FIELDS = ("error_curve", "times_per_k", "n_used", "kept_start")
 def placement_key(settings: dict, mean: np.ndarray, beta: np.ndarray) -> str:
     """The `content_key` of one gesture's placement: the package version, the float
     mode, the placement `settings` and the gesture's mean `(N, D)` and density `(N, D)`."""
-    import jax
-
-    from ._version import __version__
-
     return content_key(
         "placement",
         __version__,
@@ -645,13 +639,6 @@ def analyse(
     those of the gestures it placed (0 when none), split into `compile_seconds` (tracing
     and XLA compilation met on the way, `CompileClock`: the first call of a shape) and
     `run_seconds` (the rest); the two sum to `seconds`."""
-    import jax
-
-    from ._gradient import Gradient
-    from ._parallel import find_primitives_sharded
-    from ._primitives import find_primitives
-    from ._stats import density_weights
-
     p = cfg.primitives
     t0 = time.perf_counter()
     if not reps.x:
@@ -685,6 +672,7 @@ def analyse(
             for u, key in zip(units, keys, strict=True)
         ]
         todo = [g for g, f in enumerate(found) if f is None]
+        clock = CompileClock()  # 0 seconds, 0 compilations where nothing is placed
         if todo:
             # with several local devices the gestures are split over them (same numbers);
             # the exhaustive search runs its subset loop on the host and stays on one device
@@ -694,7 +682,7 @@ def analyse(
                 else find_primitives
             )
             how = Gradient(solver=p.solver, n_starts=p.n_starts) if method == "gradient" else method
-            with CompileClock() as clock:
+            with clock:
                 res = solve(
                     mean[todo],
                     beta[kind][todo],
@@ -706,25 +694,25 @@ def analyse(
                 )
                 jax.block_until_ready(res)
             for i, g in enumerate(todo):
-                found[g] = {f: np.asarray(getattr(res, f))[i] for f in PLACEMENT_FIELDS}
+                found[g] = arrays = {f: np.asarray(getattr(res, f))[i] for f in PLACEMENT_FIELDS}
                 if checkpoints is not None:
-                    checkpoints.save(units[g], keys[g], found[g])
-        placed = {f: np.stack([u[f] for u in found]) for f in PLACEMENT_FIELDS}
+                    checkpoints.save(units[g], keys[g], arrays)
+        placed = {f: np.stack([u[f] for u in found if u is not None]) for f in PLACEMENT_FIELDS}
         elapsed = time.perf_counter() - start if todo else 0.0
-        compiled = min(clock.seconds, elapsed) if todo else 0.0
-        variants[name] = {
-            "method": method,
-            "density": kind,
-            "error_curve": placed["error_curve"],
-            "rms": rms_curve(mean, placed["times_per_k"], p.boundary),
-            "times_per_k": placed["times_per_k"],
-            "n_used": placed["n_used"],
-            "kept_start": placed["kept_start"],
-            "seconds": elapsed,
-            "compile_seconds": compiled,
-            "run_seconds": elapsed - compiled,
-            "compilations": clock.count if todo else 0,
-        }
+        compiled = min(clock.seconds, elapsed)
+        variants[name] = Variant(
+            method,
+            kind,
+            error_curve=placed["error_curve"],
+            rms=rms_curve(mean, placed["times_per_k"], p.boundary),
+            times_per_k=placed["times_per_k"],
+            n_used=placed["n_used"],
+            kept_start=placed["kept_start"],
+            seconds=elapsed,
+            compile_seconds=compiled,
+            run_seconds=elapsed - compiled,
+            compilations=clock.count,
+        )
         if progress is not None:
             kept = len(mean) - len(todo)
             progress(
@@ -750,12 +738,6 @@ def analyse(
 
 def provenance() -> dict:
     """Package version, git commit, jax version and devices."""
-    import subprocess
-
-    import jax
-
-    from ._version import __version__
-
     try:
         commit = (
             subprocess.run(
@@ -807,19 +789,19 @@ def results_dict(analysis: Analysis, reps: Repetitions, cfg: Config, wall: dict)
             "variants": {},
         }
         for vname, v in analysis.variants.items():
-            k = v["times_per_k"].shape[1]
-            best_e, from_e = running_best(v["error_curve"][g])
-            best_r, from_r = running_best(v["rms"][g])
+            k = v.times_per_k.shape[1]
+            best_e, from_e = running_best(v.error_curve[g])
+            best_r, from_r = running_best(v.rms[g])
             entry["variants"][vname] = {
-                "error_curve": _list(v["error_curve"][g]),
-                "rms_degrees": _list(v["rms"][g]),
+                "error_curve": _list(v.error_curve[g]),
+                "rms_degrees": _list(v.rms[g]),
                 # the best set with at most k primitives (the curve may rise with k)
                 "error_curve_best_at_most_k": _list(best_e),
                 "error_curve_best_from_k": from_e.tolist(),
                 "rms_degrees_best_at_most_k": _list(best_r),
                 "rms_degrees_best_from_k": from_r.tolist(),
-                "primitive_times": [_list(v["times_per_k"][g, i, : i + 1]) for i in range(k)],
-                "n_used": int(v["n_used"][g]),
+                "primitive_times": [_list(v.times_per_k[g, i, : i + 1]) for i in range(k)],
+                "n_used": int(v.n_used[g]),
             }
         gestures.append(entry)
     return {
@@ -847,10 +829,12 @@ def results_dict(analysis: Analysis, reps: Repetitions, cfg: Config, wall: dict)
         "notes": [{"input": path, "note": note} for path, note in reps.notes],
         "variants": {
             k: {
-                "method": v["method"],
-                "density": v["density"],
-                "seconds": v["seconds"],
-                **{f: v[f] for f in ("compile_seconds", "run_seconds", "compilations") if f in v},
+                "method": v.method,
+                "density": v.density,
+                "seconds": v.seconds,
+                "compile_seconds": v.compile_seconds,
+                "run_seconds": v.run_seconds,
+                "compilations": v.compilations,
             }
             for k, v in analysis.variants.items()
         },

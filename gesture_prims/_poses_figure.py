@@ -25,11 +25,25 @@ from pathlib import Path
 
 import numpy as np
 
+from ._errors import InputError
+from .kinematics import arm_positions
+
 LIMBS = ("right_arm", "left_arm", "right_leg", "left_leg")
 LIMB_COLOURS = {"right_arm": "C3", "left_arm": "C0", "right_leg": "C2", "left_leg": "C1"}
 NEUTRAL = np.array([-90.0, 0.0, 0.0, 0.0])  # hanging / standing straight
 VIEWS = ("front", "side")
 POSE_K = 6  # primitives drawn at most
+
+
+def _plt():
+    """matplotlib's pyplot on the Agg backend, imported on the first drawing (the
+    package's optional dependency: the geometry here and the reports need none)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
 
 
 @dataclass(frozen=True)
@@ -52,8 +66,6 @@ class Body:
 
 def _check_limb(limb: str) -> None:
     if limb not in LIMBS:
-        from ._errors import InputError
-
         raise InputError(f"limb: expected one of {LIMBS}, got {limb!r}")
 
 
@@ -84,8 +96,6 @@ def limb_joints(angles, limb: str, body: Body = Body()) -> np.ndarray:
     **Returns:** `(T, 3, 3)` (or `(3, 3)`): root (shoulder / hip), middle (elbow / knee),
     end (wrist / ankle), metres in the torso frame.
     """
-    from .kinematics import arm_positions
-
     a = np.asarray(angles, dtype=float)
     flat = a.reshape(-1, 4)
     root = np.broadcast_to(limb_root(limb, body), (flat.shape[0], 3))
@@ -106,8 +116,6 @@ def body_points(angles, limbs: tuple[str, ...], body: Body = Body()) -> dict:
     """
     a = np.asarray(angles, dtype=float)
     if a.ndim != 2 or a.shape[1] != 4 * len(limbs):
-        from ._errors import InputError
-
         raise InputError(
             f"angles: expected shape (T, {4 * len(limbs)}) for limbs {limbs}, got {a.shape}"
         )
@@ -197,12 +205,11 @@ def pose_times(analysis, g: int, variant: str, k_max: int = POSE_K) -> np.ndarra
     """Gesture `g`'s primitive times `(k,)` in (0, 1), sorted, for `variant` at
     `k = min(k_max, K, n_used)`; primitives not placed (NaN) are dropped."""
     v = analysis.variants[variant]
-    k = min(k_max, v["times_per_k"].shape[1])
-    if "n_used" in v:
-        k = min(k, int(np.asarray(v["n_used"])[g]))
+    k = min(k_max, v.times_per_k.shape[1])
+    k = min(k, int(np.asarray(v.n_used)[g]))
     if k < 1:
         return np.zeros(0)
-    times = np.asarray(v["times_per_k"][g, k - 1, :k], dtype=float)
+    times = np.asarray(v.times_per_k[g, k - 1, :k], dtype=float)
     return np.sort(times[np.isfinite(times)])
 
 
@@ -234,11 +241,12 @@ DENSITY_DASHES = {
 LEGEND_HANDLE = 4.0  # legend line length, font sizes: room for two dash periods
 
 
-def _variant_style(v: dict) -> dict:
-    """Line style of a variant `v` (its ``method`` and ``density``), the same in every
-    figure: colour and marker shape by method, dash and marker fill by density (filled
-    for ``"none"``, open otherwise), so two variants differ in two of them at least."""
-    method, density = v.get("method", ""), v.get("density", "")
+def _variant_style(v) -> dict:
+    """Line style of a variant `v` (a `_pipeline.Variant`: its `method` and `density`),
+    the same in every figure: colour and marker shape by method, dash and marker fill by
+    density (filled for ``"none"``, open otherwise), so two variants differ in two of
+    them at least."""
+    method, density = v.method, v.density
     return {
         "color": METHOD_COLOURS.get(method, "k"),
         "marker": METHOD_MARKERS.get(method, "x"),
@@ -267,11 +275,11 @@ def draw_curve(ax, analysis, g: int, chosen: str, k: int) -> None:
     """Gesture `g`'s RMS error (degrees) against k for every variant, log y; the drawn
     variant's point at `k` ringed."""
     for name, v in analysis.variants.items():
-        rms = np.asarray(v["rms"][g], dtype=float)
+        rms = np.asarray(v.rms[g], dtype=float)
         ks = np.arange(rms.shape[0])
         y = np.where(rms > 0, rms, np.nan)
         ax.plot(ks[1:], y[1:], label=name, **_variant_style(v))
-    rms = np.asarray(analysis.variants[chosen]["rms"][g], dtype=float)
+    rms = np.asarray(analysis.variants[chosen].rms[g], dtype=float)
     if 0 < k < rms.shape[0] and rms[k] > 0:
         ax.plot(
             [k],
@@ -367,8 +375,6 @@ def pose_figure(
     """
     from matplotlib.lines import Line2D
 
-    from ._figures import _plt
-
     plt = _plt()
 
     variant = variant or pose_variant(analysis)
@@ -404,9 +410,8 @@ def pose_figure(
         frameon=False,
         bbox_to_anchor=lay["legend"],
     )
-    fig.text(
-        *lay["caption"], pose_caption(lay["width"]), fontsize=7.5, ha="left", va="top", color="0.25"
-    )
+    x, y = lay["caption"]
+    fig.text(x, y, pose_caption(lay["width"]), fontsize=7.5, ha="left", va="top", color="0.25")
     what = {
         0: f"{variant} placed no primitives; the mean pose at t = 0",
         1: f"the primitive of {variant} as a pose of the mean trajectory",

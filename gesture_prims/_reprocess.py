@@ -21,7 +21,7 @@ make the exit status 1; the others are used.
 
 Each input's output goes to ``OUT/<input path, '/' -> '__'>/`` (results.json,
 report.md; both name the config file, the data source and the input with its SHA-256,
-`gesture_prims._pipeline.describe_input`). The key is a SHA-256 of the input's bytes
+`gesture_prims._files.describe_input`). The key is a SHA-256 of the input's bytes
 and the resolved config, kept in results.json (``input_key``): an output whose key
 matches is up to date, and nothing is rewritten. Every input is loaded first, then all
 gestures of all inputs go through each variant in one batched call.
@@ -49,20 +49,25 @@ from ._config import Config, config_to_toml
 from ._errors import InputError
 from ._files import remove_stale_temporaries, write_bytes_atomic, write_json_atomic
 from ._pipeline import (
+    DataParams,
     Repetitions,
     analyse,
+    data_params,
     describe_error,
     describe_input,
     drop_unusable,
     reps_from_bvh,
     reps_from_csv,
     reps_from_dataset,
+    reps_from_dataset_object,
     reps_from_msrc12,
     reps_from_recordings,
     results_dict,
 )
 from ._progress import Progress
-from .io import own_data_kind
+from ._recordings import recording_angles
+from ._run import report_text
+from .io import Recording, build_dataset, own_data_kind
 
 
 def find_inputs(root: Path, exclude: Path | None = None) -> list[tuple[str, Path]]:
@@ -111,37 +116,35 @@ def _finished(dest: Path, key: str) -> dict | None:
     return results
 
 
-def _load(kind: str, path: Path, cfg: Config, origin: dict | None = None) -> Repetitions:
-    reps = dataclasses.replace(_load_kind(kind, path, cfg), origin=origin)
+def _load(
+    kind: str, path: Path, data: DataParams, cfg: Config, origin: dict | None = None
+) -> Repetitions:
+    reps = dataclasses.replace(_load_kind(kind, path, data), origin=origin)
     return drop_unusable(reps, cfg)
 
 
-def _load_kind(kind: str, path: Path, cfg: Config) -> Repetitions:
+def _load_kind(kind: str, path: Path, data: DataParams) -> Repetitions:
     if kind == "dataset":
         return reps_from_dataset(path)
     if kind == "recordings":
-        return reps_from_recordings(path, cfg)
+        return reps_from_recordings(path, data)
     if kind == "recording":
-        return _single_recording(path, cfg)
+        return _single_recording(path, data)
     if kind == "csv":
-        return reps_from_csv(path, cfg)
+        return reps_from_csv(path, data)
     if kind == "bvh":
-        return reps_from_bvh(path, cfg)
-    return reps_from_msrc12(path, cfg)
+        return reps_from_bvh(path, data)
+    return reps_from_msrc12(path, data)
 
 
-def _single_recording(path: Path, cfg: Config) -> Repetitions:
+def _single_recording(path: Path, data: DataParams) -> Repetitions:
     """One recording of one gesture, named after its folder."""
-    from ._pipeline import _recording_angles, reps_from_dataset_object
-    from .io import Recording, build_dataset
-
-    times, angles = _recording_angles(path)
-    r = cfg.resampling
+    times, angles = recording_angles(path, min_frames=10)
     ds = build_dataset(
         [Recording(path.name, "", path.name, times, angles)],
-        n=r.n,
-        spacing=r.spacing,
-        **cfg.segmentation,
+        n=data.n,
+        spacing=data.spacing,
+        params=data.segmentation,
     )
     return reps_from_dataset_object(ds)
 
@@ -191,6 +194,7 @@ def reprocess(root: Path, out: Path, cfg: Config, progress: Progress | None = No
             "file, gesture, subject, repetition: see `gesture-prims dataset "
             "build --help`)"
         )
+    data = data_params(cfg)  # the data stage's parameters, read from cfg once
     todo, skipped, failed, bad_files = [], [], [], []
     progress = progress or Progress("inputs")
     progress.total = len(inputs)
@@ -232,7 +236,7 @@ def reprocess(root: Path, out: Path, cfg: Config, progress: Progress | None = No
                 )
                 continue
             loading = time.perf_counter()
-            reps = _load(kind, path, cfg, origin)
+            reps = _load(kind, path, data, cfg, origin)
             load_s[name] = time.perf_counter() - loading
         except Exception as err:  # noqa: BLE001 - one input never stops the others
             why = describe_error(err)
@@ -289,7 +293,7 @@ def _analyse_group(limbs, group, cfg, failed):
     out, offset = [], 0
     for item in group:
         g = len(item[3].names)
-        out.append((item, _slice_analysis(analysis, offset, offset + g, item[3].names), seconds))
+        out.append((item, analysis.gestures(offset, offset + g, item[3].names), seconds))
         offset += g
     return out
 
@@ -299,8 +303,6 @@ def _write_outputs(
 ) -> None:
     """report.md, then results.json (with the key): results.json is the commit point, so
     a kill between the two leaves an output that the next run redoes."""
-    from ._run import report_text
-
     dest.mkdir(parents=True, exist_ok=True)
     remove_stale_temporaries(dest, ("results.json", "report.md", "key.txt"))
     (dest / "key.txt").unlink(missing_ok=True)  # the key's old place; results.json has it
@@ -322,29 +324,3 @@ def _write_outputs(
         ).encode(),
     )
     write_json_atomic(dest / "results.json", results)
-
-
-def _slice_analysis(a, lo: int, hi: int, names: list[str]):
-    from ._pipeline import Analysis
-
-    variants = {
-        k: {
-            f: (
-                v[f][lo:hi]
-                if f in ("error_curve", "rms", "times_per_k", "n_used", "kept_start")
-                else v[f]
-            )
-            for f in v
-        }
-        for k, v in a.variants.items()
-    }
-    return Analysis(
-        names,
-        a.counts[lo:hi],
-        a.mean[lo:hi],
-        a.var[lo:hi],
-        {k: b[lo:hi] for k, b in a.beta.items()},
-        variants,
-        a.seconds,
-        a.limbs,
-    )

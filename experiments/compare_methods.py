@@ -128,13 +128,19 @@ def main() -> None:
         beta = gp.density_weights(stats.cov, kind)
         curves, seconds = {}, {}
         for method in METHODS:
-            gp.find_primitives(stats.mean, beta, args.k, method=method_arg(method))  # compile
+            gp.find_primitives(
+                stats.mean, beta, n_primitives=args.k, method=method_arg(method)
+            )  # compile
             res, seconds[method] = timed(
-                gp.find_primitives, stats.mean, beta, args.k, method=method_arg(method)
+                gp.find_primitives, stats.mean, beta, n_primitives=args.k, method=method_arg(method)
             )
             curves[method] = np.asarray(res.error_curve)
         ex, seconds["exhaustive"] = timed(
-            gp.find_primitives, stats.mean, beta, args.exhaustive_k, method="exhaustive"
+            gp.find_primitives,
+            stats.mean,
+            beta,
+            n_primitives=args.exhaustive_k,
+            method="exhaustive",
         )
         curves["exhaustive"] = np.asarray(ex.error_curve)
         opt = curves["exhaustive"]
@@ -189,7 +195,7 @@ def main() -> None:
     # the optimistix solvers on the same starts (density "det")
     beta = gp.density_weights(stats.cov, "det")
     wbeta = np.asarray(beta) / stats.mean.shape[-1]  # w = 1/D per angle, as find_primitives
-    local = gp.find_primitives(stats.mean, beta, args.k, method="local")
+    local = gp.find_primitives(stats.mean, beta, n_primitives=args.k, method="local")
     e_local = np.asarray(local.error_curve)[:, 1:]
     local_sorted = np.sort(np.asarray(local.times_per_k, np.float64), axis=-1)  # NaN last
     starts = start_times(stats.mean, wbeta, local_sorted, N_STARTS, "natural", seed=0)
@@ -262,15 +268,18 @@ def main() -> None:
 
     def loop():
         out = [
-            gp.find_primitives(stats.mean[i], beta[i], args.k, method=GRADIENT) for i in range(g)
+            gp.find_primitives(stats.mean[i], beta[i], n_primitives=args.k, method=GRADIENT)
+            for i in range(g)
         ]
         loop_curves[:] = [np.asarray(r.error_curve) for r in out]
         return out[-1]
 
     loop()
     _, sec_loop = timed(loop)
-    gp.find_primitives(stats.mean, beta, args.k, method=GRADIENT)  # compile
-    batch, sec_batch = timed(gp.find_primitives, stats.mean, beta, args.k, method=GRADIENT)
+    gp.find_primitives(stats.mean, beta, n_primitives=args.k, method=GRADIENT)  # compile
+    batch, sec_batch = timed(
+        gp.find_primitives, stats.mean, beta, n_primitives=args.k, method=GRADIENT
+    )
     # a gesture's random starts (k above the seeded ones) depend on the batch they are
     # drawn for, so the loop's E need not be the batch's
     diff = np.abs(np.stack(loop_curves) / np.asarray(batch.error_curve) - 1)[:, 1:]

@@ -9,7 +9,8 @@ from . import _jax  # noqa: F401, I001  (float64 before anything else)
 from typing import TYPE_CHECKING
 from ._criterion import criterion, mean_curve, reconstruct, sample_grid, total_error
 from ._errors import InputError
-from ._gradient import Gradient
+from ._methods import AbstractMethod, Exhaustive, Gradient, Greedy, Local
+from ._parallel import find_primitives_sharded
 from ._primitives import Primitives, find_primitives, solver_message
 from ._resample import resample, resample_many
 from ._segment import SegmentParams, segment_gestures, split_repetitions
@@ -47,8 +48,12 @@ __all__ = [
     "io",
     "kinematics",
     "recognition",
+    "AbstractMethod",
+    "Exhaustive",
     "Gradient",
+    "Greedy",
     "InputError",
+    "Local",
     "Primitives",
     "SegmentParams",
     "TrajectoryStats",
@@ -56,6 +61,7 @@ __all__ = [
     "cubic_spline",
     "density_weights",
     "find_primitives",
+    "find_primitives_sharded",
     "mean_curve",
     "reconstruct",
     "resample",

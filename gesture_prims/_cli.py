@@ -158,11 +158,18 @@ def _use_devices(args: argparse.Namespace) -> None:
 def _cmd_primitives(args: argparse.Namespace) -> int:
     from . import density_weights, find_primitives, reconstruct, trajectory_stats
     from ._files import write_json_atomic
-    from ._primitives import method_options
+    from ._methods import Gradient, as_method
     from ._stats import repetition_counts
     from .kinematics import limb_periods
 
-    method, options = method_options(args.method, args.solver, args.n_starts, args.seed)
+    given = {k: getattr(args, k) for k in ("solver", "n_starts", "seed")}
+    given = {k: v for k, v in given.items() if v is not None}
+    if given and args.method != "gradient":
+        raise InputError(
+            f"{', '.join(given)}: options of method 'gradient', got method={args.method!r}"
+        )
+    method = args.method
+    options = Gradient(**given) if method == "gradient" else as_method(method)
     data = _load_repetitions(Path(args.input))
     x = data.x
     period = limb_periods(data.limbs) if data.limbs is not None else None
@@ -176,8 +183,8 @@ def _cmd_primitives(args: argparse.Namespace) -> int:
     res = find_primitives(
         stats.mean,
         beta,
-        args.k,
-        method=options if method == "gradient" else method,
+        n_primitives=args.k,
+        method=options,
         boundary=args.boundary,
         threshold=args.threshold,
     )
@@ -309,8 +316,9 @@ def _cmd_reprocess(args: argparse.Namespace) -> int:
 
 def build_parser() -> argparse.ArgumentParser:
     from ._exhaustive import MAX_SUBSETS
-    from ._gradient import SOLVERS
-    from ._primitives import METHODS
+    from ._methods import METHODS, SOLVERS
+    from ._stats import DENSITIES
+    from ._validate import BOUNDARIES
     from ._version import __version__
     from .ingest._cli import add_commands as add_ingest_commands
     from .recognition._cli import add_commands as add_recognition_commands
@@ -350,13 +358,13 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument(
         "--density",
-        choices=["det", "diag", "none"],
+        choices=list(DENSITIES),
         default="det",
         help="density beta: det |C + eps I|^(-1/2), diag 1/C_ii, none 1; default %(default)s",
     )
     p.add_argument(
         "--boundary",
-        choices=["natural", "not-a-knot"],
+        choices=list(BOUNDARIES),
         default="natural",
         help="reconstruction spline boundary (default %(default)s)",
     )

@@ -29,6 +29,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from ._errors import InputError
+from ._methods import METHODS, SOLVERS
+from ._stats import DENSITIES
+from ._validate import BOUNDARIES
 
 
 class ConfigError(InputError):
@@ -147,12 +150,12 @@ CHOICES = {
     ("dataset", "limbs"): ("right_arm", "left_arm", "right_leg", "left_leg"),
     ("dataset", "segmentation"): ("motion", "tags"),
     ("resampling", "spacing"): ("time", "arclength"),
-    ("resampling", "boundary"): ("natural", "not-a-knot"),
-    ("primitives", "densities"): ("none", "det", "diag"),
-    # every method of find_primitives (`gesture_prims._primitives.METHODS`)
-    ("primitives", "methods"): ("greedy", "local", "gradient", "exhaustive"),
-    ("primitives", "boundary"): ("natural", "not-a-knot"),
-    ("primitives", "solver"): ("levenberg-marquardt", "bfgs"),
+    ("resampling", "boundary"): BOUNDARIES,
+    # each set of choices is defined once, as a Literal (`typing.get_args`)
+    ("primitives", "densities"): DENSITIES,
+    ("primitives", "methods"): METHODS,  # every method of find_primitives
+    ("primitives", "boundary"): BOUNDARIES,
+    ("primitives", "solver"): SOLVERS,
 }
 TABLES = {
     "dataset": DatasetConfig,

@@ -46,14 +46,16 @@ def subset_count(n_samples: int, k_max: int) -> int:
     return sum(comb(n_samples - 2, k) for k in range(1, k_max + 1))
 
 
-def check_feasible(n_samples: int, k_max: int) -> None:
+def check_feasible(n_samples: int, k_max: int, max_subsets: int = MAX_SUBSETS) -> None:
+    """Refuse (`InputError`) a search over more than `max_subsets` subsets per gesture
+    (`Exhaustive.max_subsets`) before any work."""
     count = subset_count(n_samples, k_max)
-    if count > MAX_SUBSETS:
+    if count > max_subsets:
         raise InputError(
             f"n_primitives: with method='exhaustive', {count:,} subsets of N - 2 = "
             f"{n_samples - 2} samples for "
-            f"k = 1..{k_max} exceed the limit of {MAX_SUBSETS:,}; use fewer primitives "
-            "(k <= 3 at N = 100 is feasible) or method='gradient'"
+            f"k = 1..{k_max} exceed the limit of {max_subsets:,} (Exhaustive(max_subsets=...)); "
+            "use fewer primitives (k <= 3 at N = 100 is feasible) or method='gradient'"
         )
 
 

@@ -31,6 +31,9 @@ c_i(t_j))`, `E = sum r^2`:
   It stops when an accepted step lowers E by at most `rtol E + atol`.
 - ``"bfgs"``: `optx.BFGS` on E (the gradient by reverse mode, a backtracking line
   search); `rtol`, `atol` as optimistix's Cauchy test.
+- an optimistix solver object (`optx.BFGS(rtol=..., atol=...)`,
+  `optx.LevenbergMarquardt(...)`, ...) with its own tolerances: a least-squares
+  solver gets the residuals, a minimiser E (`Gradient.minimises`).
 
 `experiments/compare_methods.py` runs both on the same starts (steps, wall time, E).
 
@@ -65,9 +68,8 @@ import functools
 import itertools
 from collections.abc import Callable
 from math import comb
-from typing import TYPE_CHECKING, Literal
+from typing import TYPE_CHECKING
 
-import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -75,8 +77,15 @@ from jaxtyping import Array, Bool, Float, Int
 
 from . import _jax  # noqa: F401  (float64)
 from ._criterion import sample_grid
-from ._errors import InputError
 from ._export import ExportedJit
+from ._methods import (  # noqa: F401  (the options live with the other methods'; re-exported)
+    BFGS_MIN_ATOL,
+    MAX_STEPS,
+    POLISH_RTOL,
+    SOLVERS,
+    Gradient,
+    SolverName,
+)
 from ._spline import Boundary, spline_evaluate, spline_moments
 
 if TYPE_CHECKING:
@@ -85,13 +94,8 @@ if TYPE_CHECKING:
 # optimistix (and `_solver`, built on it) is imported where a solve is set up, not at
 # import: half a second of a warm start that greedy and local selection never need.
 
-Solver = Literal["levenberg-marquardt", "bfgs"]
-SOLVERS = ("levenberg-marquardt", "bfgs")
 GAP_FRACTION = 1.0  # minimum gap between knots (and to the endpoints), in sample spacings
 START_FLOOR = 0.01  # a start's gaps are widened to at least (1 + this) sample spacings
-MAX_STEPS = 128
-POLISH_RTOL = 1e-12  # the best start's solve goes on to this tolerance (Gradient.polish_rtol)
-BFGS_MIN_ATOL = 1e-12  # the least atol BFGS's Cauchy test gets (see Gradient.optimistix_solver)
 SEED_MAX_K = 3  # seed starts from a grid search over sample subsets up to this k
 SEED_FULL_K = 2  # up to this k the grid search is over every subset (the discrete optimum)
 SEED_FULL_SUBSETS = 5000  # ... when there are at most this many (N <= 101 at k = 2)
@@ -103,93 +107,6 @@ MAX_SLOTS = 32  # slots of the work queue on a CPU: one per 8 problems, at least
 MAX_SLOTS_ACCELERATOR = 1024  # the same on a GPU or TPU (wide vector units, no cache to fit)
 MIN_SLOTS = 16
 PROBLEMS_PER_SLOT = 8
-
-
-class Gradient(eqx.Module):
-    """The gradient method and its options: pass it as `find_primitives(...,
-    method=gp.Gradient(...))`; ``method="gradient"`` is `Gradient()`.
-
-    - `solver`: ``"levenberg-marquardt"`` (default) or ``"bfgs"`` (see `_gradient.py`).
-    - `n_starts`: starts per k, the local solution first (default 8).
-    - `seed`: seed of the random starts (default 0).
-    - `rtol`, `atol`: the solve of one start ends when a step lowers E by at most
-      `rtol * E + atol` (Levenberg-Marquardt; defaults 1e-6 and 0: E to about six
-      digits, far below the differences between basins), or by optimistix's Cauchy
-      test with these tolerances (BFGS).
-    - `max_steps`: the most solver steps per start (default 128; the polish of the
-      best start may take as many again); a start that
-      reaches it keeps its end when that is better (its code says so).
-    - `polish_rtol`: Levenberg-Marquardt only: the best start of each (gesture, k) is
-      solved on until a step lowers E by at most `polish_rtol * E + atol` (default
-      1e-12: the result to rounding; the other starts only as far as ranking needs).
-    - `race_steps`, `survivors`: with `race_steps > 0`, after that many steps of every
-      start only the local start and the `survivors - 1` lowest-E others of each k go
-      on (successive halving: about a fifth less time, E a little higher; see
-      `experiments/compare_methods.py`); the default 0 runs every start to its end.
-
-    An equinox module: `rtol`, `atol`, `polish_rtol` and `max_steps` are traced (one
-    compilation serves any values), the others are static.
-    """
-
-    solver: Solver = eqx.field(default="levenberg-marquardt", static=True)
-    n_starts: int = eqx.field(default=8, static=True)
-    seed: int = eqx.field(default=0, static=True)
-    rtol: float = 1e-6
-    atol: float = 0.0
-    max_steps: int = MAX_STEPS
-    polish_rtol: float = POLISH_RTOL
-    race_steps: int = eqx.field(default=0, static=True)
-    survivors: int = eqx.field(default=3, static=True)
-
-    def __check_init__(self):
-        if self.solver not in SOLVERS:
-            raise InputError(f"solver: expected one of {SOLVERS}, got {self.solver!r}")
-        for name in ("n_starts", "max_steps", "survivors"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < 1:
-                raise InputError(f"{name}: expected a positive integer, got {value!r}")
-        for name in ("seed", "race_steps"):
-            value = getattr(self, name)
-            if (
-                isinstance(value, bool)
-                or not isinstance(value, int | np.integer)
-                or (name == "race_steps" and value < 0)
-            ):
-                raise InputError(
-                    f"{name}: expected an integer{' >= 0' * (name != 'seed')}, got {value!r}"
-                )
-        if self.race_steps >= self.max_steps:
-            raise InputError(
-                f"race_steps: expected fewer than max_steps = {self.max_steps}, "
-                f"got {self.race_steps}"
-            )
-        for name in ("rtol", "atol", "polish_rtol"):
-            value = getattr(self, name)
-            if (
-                isinstance(value, bool)
-                or not isinstance(value, int | float | np.floating)
-                or not np.isfinite(value)
-                or value < 0
-            ):
-                raise InputError(f"{name}: expected a finite number >= 0, got {value!r}")
-        if self.rtol == 0 and self.atol == 0:
-            raise InputError(
-                "rtol, atol: expected at least one > 0 (else no solve ends before max_steps)"
-            )
-
-    def optimistix_solver(self, rtol=None):
-        """The optimistix solver object this configures (with `rtol` in place of
-        `self.rtol` where given, e.g. `polish_rtol`)."""
-        import optimistix as optx
-
-        from ._solver import CholeskyLevenbergMarquardt
-
-        rtol = self.rtol if rtol is None else rtol
-        if self.solver == "bfgs":
-            # optimistix's Cauchy test compares |y_diff| with atol + rtol |y| entry by entry:
-            # with atol = 0 the padding entries past k (0 against 0) never pass it
-            return optx.BFGS(rtol=rtol, atol=jnp.maximum(self.atol, BFGS_MIN_ATOL))
-        return CholeskyLevenbergMarquardt(rtol=rtol, atol=self.atol)
 
 
 def min_gap(n_samples: int) -> float:
@@ -300,13 +217,21 @@ def queue_slots(n_problems: int) -> int:
     return max(1, min(n_problems, most, max(MIN_SLOTS, n_problems // PROBLEMS_PER_SLOT)))
 
 
+def result_code(result: "optx.RESULTS") -> Int[Array, "..."]:
+    """The integer code of an optimistix result (`optx.RESULTS` item, an equinox
+    enumeration item: a pytree whose one leaf is the code), 0 for success: what a
+    `Primitives.solver_result` holds (`solver_message` turns it back into words)."""
+    (code,) = jax.tree.leaves(result)
+    return code
+
+
 def usable(code: Int[Array, "..."]) -> Bool[Array, "..."]:
     """Whether a solve with optimistix result `code` ended downhill of its start: it
     succeeded, or ran out of steps (still downhill; its end is kept when better)."""
     import optimistix as optx
 
-    return (code == optx.RESULTS.successful._value) | (
-        code == optx.RESULTS.nonlinear_max_steps_reached._value
+    return (code == result_code(optx.RESULTS.successful)) | (
+        code == result_code(optx.RESULTS.nonlinear_max_steps_reached)
     )
 
 
@@ -383,7 +308,7 @@ def _queue(solver, fn, load, max_steps, slots, out, order, count, keep_code):
         y, state, _ = solver.step(fn, y, args, {}, state, tags)
         done, result = solver.terminate(fn, y, args, {}, state, tags)
         end, _, _ = solver.postprocess(fn, y, None, args, {}, state, tags, result)
-        return y, state, done, result._value, end
+        return y, state, done, result_code(result), end
 
     def where(mask, new, old):
         return jax.tree.map(
@@ -400,7 +325,7 @@ def _queue(solver, fn, load, max_steps, slots, out, order, count, keep_code):
         steps=jnp.zeros(slots, jnp.int32),
         active=entry < count,
     )
-    capped = optx.RESULTS.nonlinear_max_steps_reached._value
+    capped = result_code(optx.RESULTS.nonlinear_max_steps_reached)
 
     def body(carry):
         lane, (y_out, code_out, steps_out), next_entry = carry
@@ -490,7 +415,7 @@ def refine_batch(
             z, jnp.arange(n_problems, dtype=jnp.int32)
         )
 
-    if options.solver == "bfgs":
+    if options.minimises:
 
         def fn(z, args):
             return jnp.sum(_residuals(z, args, gap, boundary) ** 2), None
@@ -513,7 +438,7 @@ def refine_batch(
         # lowest-E others of each (gesture, k) that had not ended go on (a start left
         # out keeps its end, with the code nonlinear_max_steps_reached)
         e = energy(z).reshape(shape)
-        running = (code == optx.RESULTS.nonlinear_max_steps_reached._value).reshape(shape)
+        running = (code == result_code(optx.RESULTS.nonlinear_max_steps_reached)).reshape(shape)
         first = jnp.arange(n_starts)[None, :, None] == 0
         key = jnp.where(first, -jnp.inf, jnp.where(running & jnp.isfinite(e), e, jnp.inf))
         return pad(problem_index(jnp.argsort(key, axis=1)[:, : options.survivors], n_starts))
@@ -528,7 +453,7 @@ def refine_batch(
     phases = [(every, options.rtol, options.race_steps if race else options.max_steps, False)]
     if race:
         phases.append((survivors, options.rtol, options.max_steps - options.race_steps, False))
-    if options.solver == "levenberg-marquardt":
+    if options.polishes:
         phases.append((best, options.polish_rtol, options.max_steps, True))
     rtols = jnp.stack([jnp.asarray(p[1], mean.dtype) for p in phases])
     caps = jnp.stack([jnp.asarray(p[2], jnp.int32) for p in phases])

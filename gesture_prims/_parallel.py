@@ -32,17 +32,11 @@ from jaxtyping import Array, Float
 
 from . import _jax  # noqa: F401  (float64, the compilation cache)
 from ._criterion import DEFAULT_WEIGHTS
-from ._gradient import Gradient, Solver, refine_batch, refine_times
+from ._gradient import refine_batch, refine_times
 from ._jax import JIT_OPTIONS, default_cache_dir, enable_compilation_cache  # re-exported
-from ._primitives import (
-    Method,
-    Primitives,
-    method_options,
-    solve_flat,
-    unflatten,
-    validate_inputs,
-)
-from ._select import select_batch
+from ._methods import Gradient, Method, as_method
+from ._primitives import Primitives, solve_flat, unflatten, validate_inputs
+from ._select import LOCAL_RTOL, select_batch
 from ._spline import Boundary
 
 AXIS = "gestures"
@@ -132,31 +126,33 @@ def _sharded_refine(mesh: Mesh, boundary: Boundary, options: Gradient):
 def _sharded_select(mesh: Mesh, cap: int, boundary: Boundary, local: bool):
     spec = P(AXIS)
 
-    def block(mean, wbeta, k):
-        return select_batch(mean, wbeta, k, cap, boundary, local)
+    def block(mean, wbeta, k, tolerance):
+        return select_batch(mean, wbeta, k, cap, boundary, local, tolerance)
 
-    run = _shard_map(block, mesh=mesh, in_specs=(spec, spec, P()), out_specs=(spec, spec, spec))
+    run = _shard_map(
+        block, mesh=mesh, in_specs=(spec, spec, P(), P()), out_specs=(spec, spec, spec)
+    )
     return jax.jit(run, compiler_options=JIT_OPTIONS or None)
 
 
 def find_primitives_sharded(
     mean: Float[Array, "... N D"],
     beta: Float[Array, "... N D"],
-    n_primitives: int = 10,
-    mesh: Mesh | None = None,
     *,
-    method: Method | Gradient = "greedy",
+    n_primitives: int = 10,
+    method: Method = "greedy",
     boundary: Boundary = "natural",
     weights: Sequence[float] | None = DEFAULT_WEIGHTS,
     threshold: float | None = None,
-    solver: Solver | None = None,
-    n_starts: int | None = None,
-    seed: int | None = None,
+    mesh: Mesh | Sequence[jax.Device] | None = None,
 ) -> Primitives:
-    """`find_primitives` with the gestures sharded over the devices of `mesh`.
+    """`find_primitives` with the gestures sharded over the devices of `mesh`
+    (`gesture_prims.find_primitives(..., devices=...)` calls this).
 
     **Arguments:** those of `gesture_prims.find_primitives` (the same meaning, shapes
-    and checks), and `mesh`: default `gesture_mesh()` (all local devices).
+    and checks; keyword-only after the arrays), and `mesh`: a one-axis mesh from
+    `gesture_mesh`, or a sequence of devices (its mesh); default `gesture_mesh()` (all
+    local devices).
 
     Each device runs the selection and the gradient refinement on its own block of
     gestures (`jax.shard_map`, a work queue per device; BFGS, whose optimistix linear
@@ -167,8 +163,9 @@ def find_primitives_sharded(
     **Returns:** the same `Primitives`, with the same numbers as the one-device call;
     its arrays are sharded over the mesh along the (flattened) gesture axis.
     """
-    mesh = gesture_mesh() if mesh is None else mesh
-    method, options = method_options(method, solver, n_starts, seed)
+    if mesh is None or not isinstance(mesh, Mesh):
+        mesh = gesture_mesh(mesh)
+    method = as_method(method)
     mean, beta, w, k = validate_inputs(
         mean, beta, n_primitives, method, boundary, weights, threshold
     )
@@ -178,14 +175,14 @@ def find_primitives_sharded(
     flat_mean = np.asarray(mean).reshape((-1, n, d))
     flat_wbeta = (np.asarray(beta, dtype) * np.asarray(w, dtype)).reshape((-1, n, d))
 
-    def select(mean, wbeta, k, cap, boundary, local):
-        return _sharded_select(mesh, cap, boundary, local)(mean, wbeta, k)
+    def select(mean, wbeta, k, cap, boundary, local, tolerance=LOCAL_RTOL):
+        return _sharded_select(mesh, cap, boundary, local)(mean, wbeta, k, tolerance)
 
-    def refine(mean, wbeta, start, boundary, options):
+    def refine(mean, wbeta, start, boundary, options: Gradient):
         start = jax.device_put(start, NamedSharding(mesh, P(AXIS)))
-        if options.solver == "bfgs":
-            # optimistix's BFGS does not run inside shard_map (its linear operators
-            # compare shapes with shardings); jit partitions the solve instead
+        if not options.polishes:
+            # optimistix's BFGS (and any solver object) does not run inside shard_map (its
+            # linear operators compare shapes with shardings); jit partitions the solve
             return refine_times(mean, wbeta, start, boundary, options)
         return _sharded_refine(mesh, boundary, options)(mean, wbeta, start)
 
@@ -198,7 +195,6 @@ def find_primitives_sharded(
         method,
         boundary,
         threshold,
-        options,
         select=select,
         refine=refine,
     )

@@ -698,7 +698,7 @@ def analyse(
                 res = solve(
                     mean[todo],
                     beta[kind][todo],
-                    k,
+                    n_primitives=k,
                     method=how,
                     boundary=p.boundary,
                     weights=p.weights or None,

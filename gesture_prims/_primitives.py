@@ -2,20 +2,31 @@
 
 import functools
 from collections.abc import Sequence
-from typing import Literal
 
 import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
+from jax.sharding import Mesh
 from jaxtyping import Array, Bool, Float, Int
 
 from . import _jax  # noqa: F401  (float64)
 from ._criterion import DEFAULT_WEIGHTS
 from ._errors import InputError
 from ._exhaustive import check_feasible, exhaustive_primitives
-from ._gradient import Gradient, Solver, nearest_samples, refine_times, start_times
-from ._select import capacity, select_primitives
+from ._gradient import nearest_samples, refine_times, start_times
+from ._methods import (  # noqa: F401  (METHODS, MethodName re-exported)
+    METHODS,
+    AbstractMethod,
+    Exhaustive,
+    Gradient,
+    Greedy,
+    Local,
+    Method,
+    MethodName,
+    as_method,
+)
+from ._select import LOCAL_RTOL, capacity, select_primitives
 from ._spline import Boundary
 from ._validate import (
     check_boundary,
@@ -25,9 +36,6 @@ from ._validate import (
     check_weights,
     float_array,
 )
-
-Method = Literal["greedy", "local", "gradient", "exhaustive"]
-METHODS = ("greedy", "local", "gradient", "exhaustive")
 
 
 class Primitives(eqx.Module):
@@ -70,44 +78,22 @@ def solver_message(code: int) -> str:
     """The optimistix message for a `Primitives.solver_result` code ('' for success)."""
     import optimistix as optx
 
-    messages = optx.RESULTS._index_to_message
-    code = check_int("code", code, lo=0, hi=len(messages) - 1)
-    return messages[code]
+    code = check_int("code", code, lo=0, hi=len(optx.RESULTS) - 1)
+    # an optimistix result is an equinox enumeration item, a pytree whose one leaf is the
+    # code: the item of `code` is that structure with `code` as its leaf, and
+    # `RESULTS[item]` its message
+    item = jax.tree.unflatten(jax.tree.structure(optx.RESULTS.successful), [np.int32(code)])
+    return optx.RESULTS[item]
 
 
 def _index_times(indices, n_samples, dtype):
     return jnp.where(indices >= 0, indices.astype(dtype) / (n_samples - 1), jnp.nan)
 
 
-def method_options(method, solver=None, n_starts=None, seed=None) -> tuple[str, Gradient]:
-    """`(method name, Gradient options)` from `find_primitives`' `method` (a name or a
-    `Gradient`) and its `solver`, `n_starts`, `seed` (None: the default)."""
-    given = {
-        k: v
-        for k, v in (("solver", solver), ("n_starts", n_starts), ("seed", seed))
-        if v is not None
-    }
-    if isinstance(method, Gradient):
-        if given:
-            raise InputError(
-                f"{', '.join(given)}: expected inside method=Gradient(...), not beside it"
-            )
-        return "gradient", method
-    if isinstance(method, str) and method in METHODS:
-        if given and method != "gradient":
-            raise InputError(
-                f"{', '.join(given)}: options of method 'gradient', got method={method!r}"
-            )
-        return method, Gradient(**given)
-    raise InputError(f"method: expected one of {METHODS} or a gp.Gradient(...), got {method!r}")
-
-
-def validate_inputs(mean, beta, n_primitives, method, boundary, weights, threshold):
-    """Check the arguments of `find_primitives` (raising `InputError`; `method` a name,
-    see `method_options`); returns `mean` and `beta` as arrays, the weights `w` `(D,)`
-    and `K`."""
-    if method not in METHODS:
-        raise InputError(f"method: expected one of {METHODS}, got {method!r}")
+def validate_inputs(mean, beta, n_primitives, method: AbstractMethod, boundary, weights, threshold):
+    """Check the arguments of `find_primitives` (raising `InputError`; `method` an object,
+    see `as_method`); returns `mean` and `beta` as arrays, the weights `w` `(D,)` and
+    `K`."""
     check_boundary(boundary)
     mean = float_array("mean", mean, 2, "(..., N, D)")
     beta = float_array("beta", beta, 2, "(..., N, D)", what="density", nonnegative=True)
@@ -122,22 +108,21 @@ def validate_inputs(mean, beta, n_primitives, method, boundary, weights, thresho
     if threshold is not None:
         check_number("threshold", threshold)
 
-    if method == "exhaustive":
-        check_feasible(n, k)
+    if isinstance(method, Exhaustive):
+        check_feasible(n, k, method.max_subsets)
     return mean, beta, w, k
 
 
 def find_primitives(
     mean: Float[Array, "... N D"],
     beta: Float[Array, "... N D"],
+    *,
     n_primitives: int = 10,
-    method: Method | Gradient = "greedy",
+    method: Method = "greedy",
     boundary: Boundary = "natural",
     weights: Sequence[float] | None = DEFAULT_WEIGHTS,
     threshold: float | None = None,
-    solver: Solver | None = None,
-    n_starts: int | None = None,
-    seed: int | None = None,
+    devices: Sequence[jax.Device] | Mesh | None = None,
 ) -> Primitives:
     """Find the primitives of one gesture `(N, D)` or of a batch `(..., N, D)` at once.
 
@@ -146,21 +131,26 @@ def find_primitives(
     - `mean`: mean trajectories `m(t_j)`, shape `(..., N, D)`, degrees, on the
       grid `t_j = j / (N - 1)`.
     - `beta`: density `beta_i(t_j)`, shape `(..., N, D)` (`density_weights`).
+
+    Everything after the arrays is keyword-only:
+
     - `n_primitives`: K, the most primitives to place, `1 <= K <= N - 2`.
-    - `method`: ``"greedy"`` (paper section 6); ``"local"`` (greedy with the
-      one-step local optimisation of section 6.1 after every new primitive);
-      ``"gradient"`` (the local solution at every k refined over continuous
-      times, never worse than its start: `Gradient()`, or a `gp.Gradient(...)` with
-      its options, see `Gradient`); ``"exhaustive"`` (the optimum over all sample
-      subsets at every k; small problems only).
+    - `method`: a method object with its options, or its name (`METHODS`) for the
+      default object: `Greedy()` or ``"greedy"`` (paper section 6); `Local()` or
+      ``"local"`` (greedy with the one-step local optimisation of section 6.1 after
+      every new primitive); `Gradient(...)` or ``"gradient"`` (the local solution at
+      every k refined over continuous times with optimistix, never worse than its
+      start); `Exhaustive()` or ``"exhaustive"`` (the optimum over all sample subsets
+      at every k; small problems only). See `gesture_prims._methods`.
     - `boundary`: reconstruction spline boundary, ``"natural"`` or ``"not-a-knot"``.
     - `weights`: the criterion's per-angle weights `w`, `D` numbers summing to 1
       (eq. 11); None (default): `1/D` each, D taken from `mean` (0.25 for one limb).
     - `threshold`: stop as soon as E falls below this (E with 0 primitives
       included); `n_used` then says how many primitives were used.
-    - `solver`, `n_starts`, `seed`: for ``"gradient"``, shorthands for
-      `Gradient(solver=..., n_starts=..., seed=...)` (None: its defaults,
-      ``"levenberg-marquardt"``, 8, 0).
+    - `devices`: None (default): the default device; else the gestures are sharded
+      over these devices (a sequence of `jax.Device`, or a one-axis `jax.sharding.Mesh`
+      from `gesture_prims._parallel.gesture_mesh`), each running its own block, with
+      the same numbers (`gesture_prims._parallel.find_primitives_sharded`).
 
     **Returns:** a `Primitives` result; every field has the batch shape of `mean`
     in front.
@@ -168,17 +158,28 @@ def find_primitives(
     Calling this for every K up to 10 compiles once per method and boundary
     (then once per doubling of K: see `_select.capacity`).
     """
-    method, options = method_options(method, solver, n_starts, seed)
+    if devices is not None:
+        from ._parallel import find_primitives_sharded  # it builds on this module
+
+        return find_primitives_sharded(
+            mean,
+            beta,
+            n_primitives=n_primitives,
+            method=method,
+            boundary=boundary,
+            weights=weights,
+            threshold=threshold,
+            mesh=devices,
+        )
+    method = as_method(method)
     mean, beta, w, k = validate_inputs(
         mean, beta, n_primitives, method, boundary, weights, threshold
     )
     n, d = mean.shape[-2:]
     batch = mean.shape[:-2]
-    if 0 in batch:  # no gestures: the greedy search gives every method's empty result
-        method = "greedy"
     flat_mean = jnp.asarray(mean).reshape((-1, n, d))
     flat_wbeta = (jnp.asarray(beta, mean.dtype) * jnp.asarray(w, mean.dtype)).reshape((-1, n, d))
-    flat = solve_flat(flat_mean, flat_wbeta, k, method, boundary, threshold, options)
+    flat = solve_flat(flat_mean, flat_wbeta, k, method, boundary, threshold)
     return unflatten(flat, batch)
 
 
@@ -191,37 +192,47 @@ def solve_flat(
     flat_mean: Float[Array, "B N D"],
     flat_wbeta: Float[Array, "B N D"],
     k: int,
-    method: Method,
+    method: AbstractMethod,
     boundary: Boundary,
     threshold: float | None,
-    options: Gradient,
     select=select_primitives,
     refine=refine_times,
 ) -> Primitives:
     """`find_primitives` on validated input: a flat batch of means `(B, N, D)` and
-    weighted densities `w_i beta_i` `(B, N, D)`; every field of the result has the
-    leading axis `B`. `select` and `refine` stand in for `select_primitives` and
-    `refine_times` (same signatures): `gesture_prims._parallel` passes sharded ones."""
+    weighted densities `w_i beta_i` `(B, N, D)`, and a method object; every field of
+    the result has the leading axis `B`. `select` and `refine` stand in for
+    `select_primitives` and `refine_times` (same signatures): `gesture_prims._parallel`
+    passes sharded ones."""
+    if flat_mean.shape[0] == 0:  # no gestures: the greedy search gives every method's
+        method = Greedy()  # empty result
     n = flat_mean.shape[1]
     dtype = flat_mean.dtype
     n_flat = flat_mean.shape[0]
     solver_result = jnp.zeros((n_flat, k), jnp.int32)
     kept_start = jnp.zeros((n_flat, k), bool)
-    if method == "exhaustive":
+    if isinstance(method, Exhaustive):
         per_k, curve = exhaustive_primitives(flat_mean, flat_wbeta, k, boundary)
         per_k, curve = jnp.asarray(per_k, jnp.int32), jnp.asarray(curve, dtype)
         order = per_k[:, -1]
         per_k_times = _index_times(per_k, n, dtype)
     else:
         cap = capacity(k)
+        # the gradient method starts from the local solution (with its default tolerance)
+        tolerance = method.tolerance if isinstance(method, Local) else LOCAL_RTOL
         order, per_k, curve = select(
-            flat_mean, flat_wbeta, jnp.asarray(k), cap, boundary, method != "greedy"
+            flat_mean,
+            flat_wbeta,
+            jnp.asarray(k),
+            cap,
+            boundary,
+            not isinstance(method, Greedy),
+            tolerance,
         )
         order, per_k, curve = order[:, :k], per_k[:, :k, :k], curve[:, : k + 1]
         per_k_times = _index_times(per_k, n, dtype)
-    if method == "gradient":
+    if isinstance(method, Gradient):
         per_k_times, curve_k, solver_result, kept_start = _refine(
-            flat_mean, flat_wbeta, per_k, n, boundary, options, refine
+            flat_mean, flat_wbeta, per_k, n, boundary, method, refine
         )
         curve = curve.at[:, 1:].set(curve_k)
         per_k = nearest_samples(per_k_times, n)

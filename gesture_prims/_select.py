@@ -78,11 +78,14 @@ GESTURES_PER_SLOT = 8
 UNROLL = 1
 
 
-def local_tolerance(e: Float[Array, "..."], scale: Float[Array, "..."]) -> Float[Array, "..."]:
+def local_tolerance(
+    e: Float[Array, "..."], scale: Float[Array, "..."], rtol: float | Float[Array, ""] = LOCAL_RTOL
+) -> Float[Array, "..."]:
     """How much a move of the local search must lower E to be taken (DESIGN.md: "by more
     than rounding"): `rtol * E + 256 eps^2 * S`, with `S = sum_ij w_i beta_ij m_ij^2`
     (the E of a zero reconstruction: the size of the numbers whose differences E sums
-    the squares of) and `rtol = LOCAL_RTOL` (1e-10) in float64, `4 eps` in float32.
+    the squares of) and `rtol` (`Local.tolerance`, default `LOCAL_RTOL` = 1e-10; in
+    float32 at least `4 eps`).
 
     A residual is rounding when it is a few ulps of the mean, so E is rounding below
     about `eps^2 S`: a mean that the spline through few knots reproduces exactly (a
@@ -90,7 +93,8 @@ def local_tolerance(e: Float[Array, "..."], scale: Float[Array, "..."]) -> Float
     noise. Above it a move must gain `rtol` of E, far below any difference the error
     curve shows (and, in float32, about the precision of the candidates' E)."""
     eps = float(jnp.finfo(e.dtype).eps)
-    rtol = LOCAL_RTOL if e.dtype == jnp.float64 else 4 * eps
+    if e.dtype != jnp.float64:
+        rtol = jnp.maximum(jnp.asarray(rtol, e.dtype), 4 * eps)
     return rtol * e + 256 * eps * eps * scale
 
 
@@ -492,6 +496,7 @@ def _queue(
     boundary: Boundary,
     slots: int,
     start: dict | None,
+    tolerance: float | Float[Array, ""] = LOCAL_RTOL,
 ):
     """Greedy + local selection up to `k_stop <= cap` primitives, `slots` gestures at a
     time (work queue).
@@ -499,8 +504,9 @@ def _queue(
     `start` is None (every gesture starts from the endpoints alone) or the per-gesture
     state (`_STATE`, leading axis B) of a search that has finished some k with this
     capacity; such a gesture's first step only records that k and picks the next
-    primitive. Returns the per-gesture state after k_stop (`order`, `per_k`, `curve` as
-    `select_primitives` returns them) and the number of loop iterations."""
+    primitive. `tolerance`: `local_tolerance`'s `rtol`. Returns the per-gesture state
+    after k_stop (`order`, `per_k`, `curve` as `select_primitives` returns them) and the
+    number of loop iterations."""
     n_gestures, n_samples, n_angles = mean.shape
     dtype = mean.dtype
     m = cap + 2
@@ -562,7 +568,7 @@ def _queue(
         better = (
             active
             & ~lane["resume"]
-            & (e_best < e - local_tolerance(e, scale))
+            & (e_best < e - local_tolerance(e, scale, tolerance))
             & (lane["moves"] < MAX_LOCAL_MOVES)
         )
         # a move: the knot of rank best // 2 + 1 to its new sample
@@ -662,6 +668,7 @@ def _local_queue(
     cap: int,
     boundary: Boundary,
     slots: int,
+    tolerance: float | Float[Array, ""] = LOCAL_RTOL,
 ):
     """Greedy + local selection for a batch, `slots` gestures at a time (work queue).
 
@@ -672,11 +679,11 @@ def _local_queue(
     Returns `order`, `per_k`, `curve` as `select_primitives` does, and the number of
     loop iterations (steps of all slots at once)."""
     half = cap // 2
-    first, steps = _queue(mean, wbeta, jnp.minimum(k, half), half, boundary, slots, None)
+    first, steps = _queue(mean, wbeta, jnp.minimum(k, half), half, boundary, slots, None, tolerance)
     first = _widen(first, cap)
 
     def rest(first):
-        return _queue(mean, wbeta, k, cap, boundary, slots, first)
+        return _queue(mean, wbeta, k, cap, boundary, slots, first, tolerance)
 
     last, more = jax.lax.cond(
         k > half, rest, lambda first: (first, jnp.asarray(0, jnp.int32)), first
@@ -691,6 +698,7 @@ def select_batch(
     cap: int,
     boundary: Boundary,
     local: bool,
+    tolerance: float | Float[Array, ""] = LOCAL_RTOL,
 ) -> tuple[Int[Array, "B C"], Int[Array, "B C C"], Float[Array, "B C+1"]]:
     """Greedy (``local=False``) or greedy + local selection for a batch of gestures
     (traceable; `select_primitives` is its compiled form).
@@ -703,13 +711,15 @@ def select_batch(
     - `cap`: static capacity `C` (see `capacity`).
     - `boundary`: reconstruction spline boundary (static).
     - `local`: run the local search after each new primitive (static).
+    - `tolerance`: the local search's relative tolerance (`Local.tolerance`, traced).
 
     **Returns:** `(order (B, C), per_k (B, C, C), curve (B, C + 1))`: the indices in
     selection order (-1 past k), the index set after each k, and E with 0..k
     primitives (NaN past k).
     """
     if local:
-        return _local_queue(mean, wbeta, k, cap, boundary, queue_slots(mean.shape[0]))[:3]
+        slots = queue_slots(mean.shape[0])
+        return _local_queue(mean, wbeta, k, cap, boundary, slots, tolerance)[:3]
     return jax.vmap(_select_one, in_axes=(0, 0, None, None, None))(mean, wbeta, k, cap, boundary)
 
 

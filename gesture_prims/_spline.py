@@ -23,8 +23,6 @@ Everything is differentiable with respect to both the knot values and the knot
 times (the gradient placement needs the latter).
 """
 
-from typing import Literal
-
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -32,9 +30,14 @@ from jaxtyping import Array, Float, Int
 
 from . import _jax  # noqa: F401  (float64)
 from ._errors import InputError
-from ._validate import check_boundary, check_increasing, check_int, float_array, is_traced
-
-Boundary = Literal["natural", "not-a-knot"]
+from ._validate import (  # Boundary: defined once, beside BOUNDARIES
+    Boundary,
+    check_boundary,
+    check_increasing,
+    check_int,
+    float_array,
+    is_traced,
+)
 
 
 def pad_knots(

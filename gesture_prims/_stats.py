@@ -1,7 +1,7 @@
 """Per-sample statistics of a gesture's repetitions and the density (paper sections 3 and 5)."""
 
 import functools
-from typing import Literal
+from typing import Literal, get_args
 
 import equinox as eqx
 import jax
@@ -14,6 +14,8 @@ from ._errors import InputError
 from ._validate import as_array, check_bool, check_number, float_array, is_traced
 
 DensityKind = Literal["det", "diag", "none"]
+"""The densities `beta` of `density_weights` (DESIGN.md)."""
+DENSITIES: tuple[str, ...] = get_args(DensityKind)
 EPS = 1e-9
 
 
@@ -253,8 +255,8 @@ def density_weights(
 
     **Returns:** `beta`, shape `(..., N, D)`, unnormalised.
     """
-    if kind not in ("det", "diag", "none"):
-        raise InputError(f"kind: expected 'det', 'diag' or 'none', got {kind!r}")
+    if kind not in DENSITIES:
+        raise InputError(f"kind: expected one of {DENSITIES}, got {kind!r}")
     cov = float_array("cov", cov, 3, "(..., N, D, D)")
     if not is_traced(eps):
         eps = check_number("eps", eps, lo=0.0)

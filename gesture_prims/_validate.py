@@ -6,13 +6,16 @@ expected. Traced values (inside a user's own jit) are passed through unchecked.
 
 import os
 from collections.abc import Sequence
+from typing import Literal, get_args
 
 import jax
 import numpy as np
 
 from ._errors import InputError
 
-BOUNDARIES = ("natural", "not-a-knot")
+Boundary = Literal["natural", "not-a-knot"]
+"""Reconstruction spline boundary (re-exported by `_spline`): SciPy's CubicSpline's."""
+BOUNDARIES: tuple[str, ...] = get_args(Boundary)
 
 
 def is_traced(x) -> bool:

@@ -256,151 +256,170 @@ CASES = [
     case(
         "find_primitives",
         "n_primitives-bool",
-        lambda d: gp.find_primitives(d.mean, d.beta, True),
+        lambda d: gp.find_primitives(d.mean, d.beta, n_primitives=True),
         r"n_primitives: expected an integer",
     ),
     case(
         "find_primitives",
         "n_primitives-float",
-        lambda d: gp.find_primitives(d.mean, d.beta, 2.5),
+        lambda d: gp.find_primitives(d.mean, d.beta, n_primitives=2.5),
         r"n_primitives: expected an integer",
     ),
     case(
         "find_primitives",
         "n_primitives-str",
-        lambda d: gp.find_primitives(d.mean, d.beta, "3"),
+        lambda d: gp.find_primitives(d.mean, d.beta, n_primitives="3"),
         r"n_primitives: expected an integer",
     ),
     case(
         "find_primitives",
         "n_primitives-0",
-        lambda d: gp.find_primitives(d.mean, d.beta, 0),
+        lambda d: gp.find_primitives(d.mean, d.beta, n_primitives=0),
         r"n_primitives: .*from 1 to 10",
     ),
     case(
         "find_primitives",
         "n_primitives-N-1",
-        lambda d: gp.find_primitives(d.mean, d.beta, N - 1),
+        lambda d: gp.find_primitives(d.mean, d.beta, n_primitives=N - 1),
         r"n_primitives: .*from 1 to 10",
     ),
     case(
         "find_primitives",
         "threshold-str",
-        lambda d: gp.find_primitives(d.mean, d.beta, 3, threshold="1"),
+        lambda d: gp.find_primitives(d.mean, d.beta, n_primitives=3, threshold="1"),
         r"threshold: expected",
     ),
     case(
         "find_primitives",
         "threshold-inf",
-        lambda d: gp.find_primitives(d.mean, d.beta, 3, threshold=INF),
+        lambda d: gp.find_primitives(d.mean, d.beta, n_primitives=3, threshold=INF),
         r"threshold: expected",
     ),
     case(
         "find_primitives",
         "threshold-nan",
-        lambda d: gp.find_primitives(d.mean, d.beta, 3, threshold=NAN),
+        lambda d: gp.find_primitives(d.mean, d.beta, n_primitives=3, threshold=NAN),
         r"threshold: expected",
     ),
     case(
         "find_primitives",
         "threshold-bool",
-        lambda d: gp.find_primitives(d.mean, d.beta, 3, threshold=True),
+        lambda d: gp.find_primitives(d.mean, d.beta, n_primitives=3, threshold=True),
         r"threshold: expected",
     ),
     case(
         "find_primitives",
         "method",
-        lambda d: gp.find_primitives(d.mean, d.beta, 3, "best"),
+        lambda d: gp.find_primitives(d.mean, d.beta, n_primitives=3, method="best"),
         r"method: expected",
     ),
     case(
         "find_primitives",
         "boundary",
-        lambda d: gp.find_primitives(d.mean, d.beta, 3, boundary="clamped"),
+        lambda d: gp.find_primitives(d.mean, d.beta, n_primitives=3, boundary="clamped"),
         r"boundary: expected",
     ),
     case(
         "find_primitives",
         "weights-sum",
-        lambda d: gp.find_primitives(d.mean, d.beta, 3, weights=(0.3,) * 4),
+        lambda d: gp.find_primitives(d.mean, d.beta, n_primitives=3, weights=(0.3,) * 4),
         r"weights: must sum",
     ),
     case(
         "find_primitives",
         "weights-length",
-        lambda d: gp.find_primitives(d.mean, d.beta, 3, weights=(1.0,)),
+        lambda d: gp.find_primitives(d.mean, d.beta, n_primitives=3, weights=(1.0,)),
         r"weights: expected 4",
     ),
     case(
         "find_primitives",
         "weights-str",
-        lambda d: gp.find_primitives(d.mean, d.beta, 3, weights="even"),
+        lambda d: gp.find_primitives(d.mean, d.beta, n_primitives=3, weights="even"),
         r"weights: expected",
     ),
     case(
         "find_primitives",
         "weights-nan",
-        lambda d: gp.find_primitives(d.mean, d.beta, 3, weights=(NAN, 0.5, 0.25, 0.25)),
+        lambda d: gp.find_primitives(
+            d.mean, d.beta, n_primitives=3, weights=(NAN, 0.5, 0.25, 0.25)
+        ),
         r"weights: expected finite",
     ),
     case(
         "find_primitives",
         "mean-NaN",
-        lambda d: gp.find_primitives(np.where(d.grid[:, None] > 0.5, NAN, d.mean), d.beta, 3),
+        lambda d: gp.find_primitives(
+            np.where(d.grid[:, None] > 0.5, NAN, d.mean), d.beta, n_primitives=3
+        ),
         r"mean: .*NaN",
     ),
     case(
         "find_primitives",
         "mean-scalar",
-        lambda d: gp.find_primitives(1.0, 1.0, 3),
+        lambda d: gp.find_primitives(1.0, 1.0, n_primitives=3),
         r"mean: expected shape",
     ),
     case(
         "find_primitives",
         "mean-N=3",
-        lambda d: gp.find_primitives(d.mean[:3], d.beta[:3], 1),
+        lambda d: gp.find_primitives(d.mean[:3], d.beta[:3], n_primitives=1),
         r"mean: .*N = 4",
     ),
     case(
         "find_primitives",
         "mean-D=0",
-        lambda d: gp.find_primitives(np.zeros((N, 0)), np.zeros((N, 0)), 3),
+        lambda d: gp.find_primitives(np.zeros((N, 0)), np.zeros((N, 0)), n_primitives=3),
         r"mean: .*D >= 1",
     ),
     case(
         "find_primitives",
         "beta-shape",
-        lambda d: gp.find_primitives(d.mean, d.beta[:, :3], 3),
+        lambda d: gp.find_primitives(d.mean, d.beta[:, :3], n_primitives=3),
         r"beta: expected the shape",
     ),
     case(
         "find_primitives",
         "beta-negative",
-        lambda d: gp.find_primitives(d.mean, -d.beta, 3),
+        lambda d: gp.find_primitives(d.mean, -d.beta, n_primitives=3),
         r"beta: expected a non-negative",
     ),
     case(
         "find_primitives",
         "beta-bool",
-        lambda d: gp.find_primitives(d.mean, d.beta > 0, 3),
+        lambda d: gp.find_primitives(d.mean, d.beta > 0, n_primitives=3),
         r"beta: .*dtype bool",
     ),
     case(
         "find_primitives",
         "solver",
-        lambda d: gp.find_primitives(d.mean, d.beta, 3, "gradient", solver="newton"),
+        lambda d: gp.find_primitives(
+            d.mean, d.beta, n_primitives=3, method=gp.Gradient(solver="newton")
+        ),
         r"solver: expected",
     ),
     case(
         "find_primitives",
-        "n_starts-beside-local",
-        lambda d: gp.find_primitives(d.mean, d.beta, 3, "local", n_starts=2),
-        r"n_starts: options of method 'gradient'",
+        "method-object-bad",
+        lambda d: gp.find_primitives(d.mean, d.beta, n_primitives=3, method=gp.Greedy),
+        r"method: expected one of \('greedy', 'local', 'gradient', 'exhaustive'\) or a method",
+    ),
+    case("Local", "tolerance-negative", lambda d: gp.Local(tolerance=-1.0), r"tolerance: expected"),
+    case("Local", "tolerance-nan", lambda d: gp.Local(tolerance=NAN), r"tolerance: expected"),
+    case("Exhaustive", "max_subsets-0", lambda d: gp.Exhaustive(max_subsets=0), r"max_subsets: "),
+    case(
+        "find_primitives",
+        "exhaustive-over-max_subsets",
+        lambda d: gp.find_primitives(
+            d.mean, d.beta, n_primitives=2, method=gp.Exhaustive(max_subsets=10)
+        ),
+        r"exceed the limit of 10 \(Exhaustive\(max_subsets=...\)\)",
     ),
     case(
         "find_primitives",
         "exhaustive-too-big",
-        lambda d: gp.find_primitives(np.zeros((400, D)), np.ones((400, D)), 9, "exhaustive"),
+        lambda d: gp.find_primitives(
+            np.zeros((400, D)), np.ones((400, D)), n_primitives=9, method="exhaustive"
+        ),
         r"exhaustive",
     ),
     case("Gradient", "solver", lambda d: gp.Gradient(solver="newton"), r"solver: expected"),
@@ -1819,7 +1838,9 @@ def test_count_of_names_and_cases():
 @pytest.mark.parametrize("method", ["greedy", "local", "gradient", "exhaustive"])
 def test_works_empty_batch(method):
     k = 3
-    res = gp.find_primitives(np.zeros((0, 2, N, D)), np.ones((0, 2, N, D)), k, method=method)
+    res = gp.find_primitives(
+        np.zeros((0, 2, N, D)), np.ones((0, 2, N, D)), n_primitives=k, method=method
+    )
     shapes = {
         "indices": (k,),
         "times": (k,),
@@ -1941,7 +1962,7 @@ def test_eps_and_threshold_reject_junk(value):
     with pytest.raises(gp.InputError, match=r"^eps: expected"):
         gp.density_weights(d.cov, eps=value)
     with pytest.raises(gp.InputError, match=r"^threshold: expected"):
-        gp.find_primitives(d.mean, d.beta, 3, threshold=value)
+        gp.find_primitives(d.mean, d.beta, n_primitives=3, threshold=value)
 
 
 @settings(max_examples=40, deadline=None)
@@ -1949,7 +1970,7 @@ def test_eps_and_threshold_reject_junk(value):
 def test_counts_reject_junk(value):
     d = data()
     with pytest.raises(gp.InputError, match=r"^n_primitives: expected an integer"):
-        gp.find_primitives(d.mean, d.beta, value)
+        gp.find_primitives(d.mean, d.beta, n_primitives=value)
     if not (isinstance(value, int) and not isinstance(value, bool) and value >= 2):
         with pytest.raises(gp.InputError, match=r"^n: expected"):
             gp.sample_grid(value)

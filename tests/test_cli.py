@@ -26,7 +26,7 @@ def test_primitives_command_matches_the_api(tmp_path, rng):
     assert proc.returncode == 0, proc.stderr
     got = json.loads((out / "primitives.json").read_text())
     st = gp.trajectory_stats(x)
-    res = gp.find_primitives(st.mean, gp.density_weights(st.cov), 3, method="greedy")
+    res = gp.find_primitives(st.mean, gp.density_weights(st.cov), n_primitives=3, method="greedy")
     for g in range(2):
         assert got["gestures"][g]["indices"] == np.asarray(res.indices[g]).tolist()
         np.testing.assert_allclose(got["gestures"][g]["error_curve"], res.error_curve[g])

@@ -215,7 +215,9 @@ def test_run_places_the_exhaustive_optimum_as_find_primitives_does(tmp_path, rng
     res = json.loads((out / "results.json").read_text())
     assert list(res["variants"]) == ["exhaustive/det"]
     st = gp.trajectory_stats(x, period=limb_periods("right_arm"))
-    want = gp.find_primitives(st.mean, gp.density_weights(st.cov, "det"), 3, method="exhaustive")
+    want = gp.find_primitives(
+        st.mean, gp.density_weights(st.cov, "det"), n_primitives=3, method="exhaustive"
+    )
     for g, entry in enumerate(res["gestures"]):
         got = entry["variants"]["exhaustive/det"]
         np.testing.assert_allclose(got["error_curve"], np.asarray(want.error_curve[g]), rtol=1e-10)

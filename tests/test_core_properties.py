@@ -37,7 +37,7 @@ def _error(mean, beta, indices, boundary):
 def test_local_result_is_a_one_step_local_minimum(problem):
     rng, kind, boundary = problem
     mean, beta = _problem(rng, kind)
-    res = gp.find_primitives(mean, beta, K, method="local", boundary=boundary)
+    res = gp.find_primitives(mean, beta, n_primitives=K, method="local", boundary=boundary)
     # every one-sample move of every primitive, at every k, in one batched evaluation
     owner, moves, best = [], [], []
     for g in range(mean.shape[0]):
@@ -70,7 +70,7 @@ def test_local_search_never_raises_the_error_of_its_start(problem):
     rng, kind, boundary = problem
     mean, beta = _problem(rng, kind)
     g_all = mean.shape[0]
-    res = gp.find_primitives(mean, beta, K, method="local", boundary=boundary)
+    res = gp.find_primitives(mean, beta, n_primitives=K, method="local", boundary=boundary)
     per_k = np.asarray(res.indices_per_k)
     for k in range(1, K + 1):
         prev = per_k[:, k - 2, : k - 1] if k > 1 else np.zeros((g_all, 0), int)
@@ -90,9 +90,9 @@ def test_local_search_never_raises_the_error_of_its_start(problem):
 def test_batch_equals_one_at_a_time(problem, method):
     rng, kind, boundary = problem
     mean, beta = _problem(rng, kind)
-    batch = gp.find_primitives(mean, beta, K, method=method, boundary=boundary)
+    batch = gp.find_primitives(mean, beta, n_primitives=K, method=method, boundary=boundary)
     for g in range(mean.shape[0]):
-        one = gp.find_primitives(mean[g], beta[g], K, method=method, boundary=boundary)
+        one = gp.find_primitives(mean[g], beta[g], n_primitives=K, method=method, boundary=boundary)
         np.testing.assert_array_equal(one.indices, batch.indices[g])
         np.testing.assert_allclose(one.error_curve, batch.error_curve[g], rtol=1e-12)
         assert one.indices.shape == (K,) and one.error_curve.shape == (K + 1,)
@@ -100,17 +100,17 @@ def test_batch_equals_one_at_a_time(problem, method):
 
 def test_leading_batch_axes_are_kept(rng):
     mean, beta = _problem(rng, "det", g=6)
-    res = gp.find_primitives(mean.reshape(2, 3, N, 4), beta.reshape(2, 3, N, 4), 4)
-    flat = gp.find_primitives(mean, beta, 4)
+    res = gp.find_primitives(mean.reshape(2, 3, N, 4), beta.reshape(2, 3, N, 4), n_primitives=4)
+    flat = gp.find_primitives(mean, beta, n_primitives=4)
     assert res.indices.shape == (2, 3, 4) and res.error_curve.shape == (2, 3, 5)
     np.testing.assert_array_equal(res.indices.reshape(6, 4), flat.indices)
 
 
 def test_threshold_stops_as_soon_as_error_falls_below(rng):
     mean, beta = _problem(rng, "det", g=4)
-    full = gp.find_primitives(mean, beta, 10, method="local")
+    full = gp.find_primitives(mean, beta, n_primitives=10, method="local")
     thr = float(np.median(np.asarray(full.error_curve[:, 4])))
-    res = gp.find_primitives(mean, beta, 10, method="local", threshold=thr)
+    res = gp.find_primitives(mean, beta, n_primitives=10, method="local", threshold=thr)
     for g in range(4):
         curve = np.asarray(full.error_curve[g])
         below = np.nonzero(curve < thr)[0]
@@ -135,7 +135,8 @@ def test_one_compilation_serves_k_1_to_10(rng):
     for method in ("greedy", "local"):
         before = select_primitives._cache_size()
         curves = [
-            gp.find_primitives(stats.mean, beta, k, method=method).error_curve for k in range(1, 11)
+            gp.find_primitives(stats.mean, beta, n_primitives=k, method=method).error_curve
+            for k in range(1, 11)
         ]
         assert select_primitives._cache_size() - before == 1
         # and the k runs are consistent: run k's curve is a prefix of run 10's

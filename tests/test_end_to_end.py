@@ -58,7 +58,7 @@ def test_emulator_bytes_to_primitives(tmp_path):
     x = x.reshape(2, 5, 60, 4)  # in order: five of each
     st = gp.trajectory_stats(x)
     beta = gp.density_weights(st.cov)
-    res = gp.find_primitives(st.mean, beta, 4, method="local")
+    res = gp.find_primitives(st.mean, beta, n_primitives=4, method="local")
     curve = np.asarray(res.error_curve)
     assert curve.shape == (2, 5) and np.all(curve[:, 4] < curve[:, 0])
     # raise hand goes overhead, point forward stays near horizontal

@@ -33,8 +33,8 @@ def _problem(rng, kind="det", g=4, n=40):
 def test_gradient_never_worse_than_local(kind, boundary, rng):
     mean, beta = _problem(rng, kind)
     k = 6
-    loc = gp.find_primitives(mean, beta, k, method="local", boundary=boundary)
-    grad = gp.find_primitives(mean, beta, k, method="gradient", boundary=boundary)
+    loc = gp.find_primitives(mean, beta, n_primitives=k, method="local", boundary=boundary)
+    grad = gp.find_primitives(mean, beta, n_primitives=k, method="gradient", boundary=boundary)
     e_loc, e_grad = np.asarray(loc.error_curve), np.asarray(grad.error_curve)
     assert np.all(e_grad <= e_loc * (1 + 1e-12))
     assert np.mean(e_grad[:, 1:] < e_loc[:, 1:] * (1 - 1e-6)) > 0.5  # it does improve
@@ -50,7 +50,9 @@ def test_gradient_never_worse_than_local(kind, boundary, rng):
     assert np.array_equal(np.asarray(grad.indices), np.floor(t * 39 + 0.5).astype(int))
     # a solve cut at its first step cannot move (max_steps is traced: no new compilation):
     # where no other start begins lower the local start is kept, exactly, and flagged
-    cut = gp.find_primitives(mean, beta, k, method=gp.Gradient(max_steps=1), boundary=boundary)
+    cut = gp.find_primitives(
+        mean, beta, n_primitives=k, method=gp.Gradient(max_steps=1), boundary=boundary
+    )
     kept = np.asarray(cut.kept_start)
     assert kept.any()
     np.testing.assert_array_equal(
@@ -74,8 +76,8 @@ def test_gradient_reaches_the_discrete_optimum_for_small_k(boundary, rng):
     result is at most its E (by construction); for k = 3 the seeds come from a grid of
     every few samples and reach it on most gestures."""
     mean, beta = _problem(rng, "det")  # the shapes of the tests above: no new compilation
-    ex = gp.find_primitives(mean, beta, 3, method="exhaustive", boundary=boundary)
-    grad = gp.find_primitives(mean, beta, 6, method="gradient", boundary=boundary)
+    ex = gp.find_primitives(mean, beta, n_primitives=3, method="exhaustive", boundary=boundary)
+    grad = gp.find_primitives(mean, beta, n_primitives=6, method="gradient", boundary=boundary)
     e_grad, e_ex = np.asarray(grad.error_curve[:, 1:4]), np.asarray(ex.error_curve[:, 1:])
     assert np.all(e_grad[:, :2] <= e_ex[:, :2] * (1 + 1e-12))
     assert np.mean(e_grad[:, 2] <= e_ex[:, 2] * (1 + 1e-9)) >= 0.75
@@ -133,7 +135,7 @@ def test_solver_second_order_term_saves_steps(rng):
 
     mean, beta = _problem(rng, "det", g=4, n=40)
     wbeta = np.asarray(beta) * 0.25
-    loc = gp.find_primitives(mean, beta, 5, method="local")
+    loc = gp.find_primitives(mean, beta, n_primitives=5, method="local")
     times = np.sort(np.asarray(loc.times_per_k), axis=-1)
     gap = min_gap(40)
     grid = jnp.arange(40) / 39
@@ -248,7 +250,7 @@ def test_exhaustive_matches_brute_force(boundary, rng):
     n, k_max = 14, 3
     mean, beta = _problem(rng, "det", g=3, n=n)
     w = np.full(4, 0.25)
-    res = gp.find_primitives(mean, beta, k_max, method="exhaustive", boundary=boundary)
+    res = gp.find_primitives(mean, beta, n_primitives=k_max, method="exhaustive", boundary=boundary)
     for g in range(3):
         m, b = np.asarray(mean[g]), np.asarray(beta[g])
         for k in range(1, k_max + 1):
@@ -264,7 +266,7 @@ def test_exhaustive_matches_brute_force(boundary, rng):
             res.error_curve[g, 0], ref.error(m, b, w, [0, n - 1], boundary), rtol=1e-9
         )
     # the optimum is never worse than local search
-    loc = gp.find_primitives(mean, beta, k_max, method="local", boundary=boundary)
+    loc = gp.find_primitives(mean, beta, n_primitives=k_max, method="local", boundary=boundary)
     assert np.all(np.asarray(res.error_curve) <= np.asarray(loc.error_curve) * (1 + 1e-12))
 
 
@@ -315,12 +317,12 @@ def test_piece_tables_give_the_error_of_every_subset(boundary, rng, monkeypatch)
 def test_exhaustive_refuses_large_problems(rng):
     mean, beta = _problem(rng, "det", g=1, n=100)
     with pytest.raises(gp.InputError, match=r"exhaustive.*exceed the limit"):
-        gp.find_primitives(mean, beta, 6, method="exhaustive")
+        gp.find_primitives(mean, beta, n_primitives=6, method="exhaustive")
 
 
 def _one_start(mean, beta, k=6):
     """The local solution of `mean` as the only start, `(B, 1, k, 10)`, and `w beta`."""
-    loc = gp.find_primitives(mean, beta, k, method="local")
+    loc = gp.find_primitives(mean, beta, n_primitives=k, method="local")
     start = np.sort(np.asarray(loc.times_per_k), axis=-1)
     start = np.pad(start, ((0, 0), (0, 0), (0, 10 - k)), constant_values=np.nan)[:, None]
     return start, np.asarray(beta) * 0.25, loc
@@ -343,18 +345,19 @@ def test_vmapped_solve_compiles_once(rng):
 @pytest.mark.slow
 def test_both_solvers_and_bad_options(rng):
     mean, beta = _problem(rng, "none")
-    loc = gp.find_primitives(mean, beta, 6, method="local")
+    loc = gp.find_primitives(mean, beta, n_primitives=6, method="local")
     for solver in ("levenberg-marquardt", "bfgs"):
-        res = gp.find_primitives(mean, beta, 6, method="gradient", solver=solver)
+        res = gp.find_primitives(mean, beta, n_primitives=6, method=gp.Gradient(solver=solver))
         assert np.all(np.asarray(res.error_curve) <= np.asarray(loc.error_curve) * (1 + 1e-12))
     with pytest.raises(gp.InputError, match="solver"):
-        gp.find_primitives(mean, beta, 6, method="gradient", solver="adam")
+        gp.find_primitives(mean, beta, n_primitives=6, method=gp.Gradient(solver="adam"))
     with pytest.raises(gp.InputError, match="n_starts"):
-        gp.find_primitives(mean, beta, 6, method="gradient", n_starts=0)
-    with pytest.raises(gp.InputError, match="inside method=Gradient"):
-        gp.find_primitives(mean, beta, 6, method=gp.Gradient(), n_starts=2)
-    with pytest.raises(gp.InputError, match="options of method 'gradient'"):
-        gp.find_primitives(mean, beta, 6, method="local", solver="bfgs")
+        gp.find_primitives(mean, beta, n_primitives=6, method=gp.Gradient(n_starts=0))
+    # the gradient's options live in Gradient(...) only: no shorthands beside it
+    with pytest.raises(TypeError, match="n_starts"):
+        gp.find_primitives(mean, beta, n_primitives=6, method=gp.Gradient(), n_starts=2)  # type: ignore[call-arg]
+    with pytest.raises(TypeError, match="solver"):
+        gp.find_primitives(mean, beta, n_primitives=6, method="local", solver="bfgs")  # type: ignore[call-arg]
     for bad in (
         dict(rtol=-1.0),
         dict(atol=float("nan")),
@@ -467,10 +470,10 @@ def test_a_gesture_alone_gets_its_result_in_the_batch(rng):
     starts are drawn per seed and k, not per batch): the same four gestures in reverse
     order, and one gesture repeated in place of the others (same shapes: one compile)."""
     mean, beta = _problem(rng, "det")
-    batch = gp.find_primitives(mean, beta, 6, method="gradient")
+    batch = gp.find_primitives(mean, beta, n_primitives=6, method="gradient")
     for order in ([3, 2, 1, 0], [2, 2, 2, 2]):
         other = gp.find_primitives(
-            np.asarray(mean)[order], np.asarray(beta)[order], 6, method="gradient"
+            np.asarray(mean)[order], np.asarray(beta)[order], n_primitives=6, method="gradient"
         )
         row = order.index(2)
         np.testing.assert_allclose(

@@ -46,7 +46,11 @@ def test_gradient_primitives_are_distinct_samples(boundary):
             means.append(np.asarray(st.mean))
             betas.append(np.asarray(gp.density_weights(st.cov, kind)))
     res = gp.find_primitives(
-        np.stack(means), np.stack(betas), k, boundary=boundary, method=gp.Gradient(n_starts=2)
+        np.stack(means),
+        np.stack(betas),
+        n_primitives=k,
+        boundary=boundary,
+        method=gp.Gradient(n_starts=2),
     )
     tk = np.asarray(res.times_per_k)
     ik = np.asarray(res.indices_per_k)

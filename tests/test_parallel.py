@@ -19,7 +19,7 @@ SCRIPT = textwrap.dedent("""
     sys.path.insert(0, "tests")
     from conftest import random_gestures
     import gesture_prims as gp
-    from gesture_prims._parallel import find_primitives_sharded, gesture_mesh, shard_gestures
+    from gesture_prims._parallel import gesture_mesh, shard_gestures
 
     x = random_gestures(np.random.default_rng(3), 7, 6, 30)  # B = 7: not a multiple of 4
     st = gp.trajectory_stats(x)
@@ -29,17 +29,18 @@ SCRIPT = textwrap.dedent("""
     out = {"devices": len(jax.devices()), "shards": len(placed.sharding.device_set),
            "spec": placed.sharding.spec == jax.sharding.PartitionSpec("gestures"),
            "padded": placed.shape[0], "b": b}
-    runs = {"greedy": {}, "local": {}, "gradient": {"n_starts": 2}}
-    for method, kw in runs.items():
+    runs = {"greedy": gp.Greedy(), "local": "local", "gradient": gp.Gradient(n_starts=2)}
+    for method, how in runs.items():
         k = 2 if method == "gradient" else 5
-        res = find_primitives_sharded(st.mean, beta, k, mesh=mesh, method=method, **kw)
+        # the public sharded call: find_primitives(..., devices=...)
+        res = gp.find_primitives(st.mean, beta, n_primitives=k, method=how, devices=mesh)
         out[method] = {"indices": np.asarray(res.indices).tolist(),
                        "curve": np.asarray(res.error_curve).tolist(),
                        "result_devices": len(res.error_curve.sharding.device_set)}
     # a batch with two leading axes, float32
-    res = find_primitives_sharded(np.asarray(st.mean[:6], np.float32).reshape(2, 3, 30, 4),
-                                  np.asarray(beta[:6], np.float32).reshape(2, 3, 30, 4), 3,
-                                  method="local")
+    res = gp.find_primitives_sharded(np.asarray(st.mean[:6], np.float32).reshape(2, 3, 30, 4),
+                                     np.asarray(beta[:6], np.float32).reshape(2, 3, 30, 4),
+                                     n_primitives=3, method="local", mesh=jax.devices())
     out["float32"] = {"dtype": str(res.error_curve.dtype), "shape": list(res.indices.shape),
                       "indices": np.asarray(res.indices).reshape(6, 3).tolist()}
     print(json.dumps(out))
@@ -98,14 +99,14 @@ def test_four_devices_give_the_numbers_of_one():
 LARGE = textwrap.dedent("""
     import json
     import numpy as np
+    import jax
     import gesture_prims as gp
-    from gesture_prims._parallel import find_primitives_sharded
 
     rng = np.random.default_rng(0)
     mean = rng.normal(size=(2049, 100, 4)).cumsum(axis=1)
     beta = rng.uniform(0.5, 2.0, size=mean.shape)
-    one = gp.find_primitives(mean, beta, 10)
-    two = find_primitives_sharded(mean, beta, 10)
+    one = gp.find_primitives(mean, beta, n_primitives=10)
+    two = gp.find_primitives(mean, beta, n_primitives=10, devices=jax.local_devices())
     print(json.dumps({"same": bool(np.array_equal(one.indices, two.indices)),
                       "curve": float(np.max(np.abs(one.error_curve - two.error_curve)
                                             / np.abs(one.error_curve)))}))
@@ -151,7 +152,7 @@ CACHE_SCRIPT = textwrap.dedent("""
     import gesture_prims as gp
     x = np.random.default_rng(0).normal(size=(2, 6, 20, 4)).cumsum(axis=2)
     st = gp.trajectory_stats(x)
-    gp.find_primitives(st.mean, gp.density_weights(st.cov), 3, method="local")
+    gp.find_primitives(st.mean, gp.density_weights(st.cov), n_primitives=3, method="local")
     print(len(hits))
 """)
 

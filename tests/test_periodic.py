@@ -81,8 +81,8 @@ def test_whole_turns_change_nothing(seed, d):
     np.testing.assert_allclose(b.mean, a.mean, atol=1e-8)
     for kind in ("det", "diag"):
         ba, bb = gp.density_weights(a.cov, kind), gp.density_weights(b.cov, kind)
-        ra = gp.find_primitives(a.mean, ba, 5, method="local", weights=(1 / d,) * d)
-        rb = gp.find_primitives(b.mean, bb, 5, method="local", weights=(1 / d,) * d)
+        ra = gp.find_primitives(a.mean, ba, n_primitives=5, method="local", weights=(1 / d,) * d)
+        rb = gp.find_primitives(b.mean, bb, n_primitives=5, method="local", weights=(1 / d,) * d)
         np.testing.assert_array_equal(ra.indices, rb.indices)
         np.testing.assert_allclose(rb.error_curve, ra.error_curve, rtol=1e-6)
 
@@ -107,7 +107,9 @@ def test_core_matches_the_reference_for_every_limb_set(d, local, rng):
     stats = gp.trajectory_stats(x)
     beta = gp.density_weights(stats.cov, "diag")
     w = (1.0 / d,) * d
-    res = gp.find_primitives(stats.mean, beta, 6, method="local" if local else "greedy", weights=w)
+    res = gp.find_primitives(
+        stats.mean, beta, n_primitives=6, method="local" if local else "greedy", weights=w
+    )
     for g in range(2):
         mean, cov = ref.stats(x[g])
         idx, curve, _ = ref.select(mean, ref.density(cov, "diag"), 6, w=w, local=local)

@@ -43,7 +43,7 @@ def _api(x, method, period=PERIOD):
     extra = {"n_starts": 2} if method == "gradient" else {}
     st = gp.trajectory_stats(x, period=period)
     return gp.find_primitives(
-        st.mean, gp.density_weights(st.cov), K[method], method=method, **extra
+        st.mean, gp.density_weights(st.cov), n_primitives=K[method], method=method, **extra
     )
 
 

@@ -92,9 +92,11 @@ def test_find_primitives_of_padded_gestures(alone, padded_stats, method):
     k = 2 if method in ("gradient", "exhaustive") else 4
     kw = {"n_starts": 2} if method == "gradient" else {}
     got = gp.find_primitives(
-        padded_stats[0], gp.density_weights(padded_stats[1]), k, method=method, **kw
+        padded_stats[0], gp.density_weights(padded_stats[1]), n_primitives=k, method=method, **kw
     )
-    ref = gp.find_primitives(alone[0], gp.density_weights(alone[1]), k, method=method, **kw)
+    ref = gp.find_primitives(
+        alone[0], gp.density_weights(alone[1]), n_primitives=k, method=method, **kw
+    )
     np.testing.assert_array_equal(got.indices, ref.indices)
     np.testing.assert_allclose(got.error_curve, ref.error_curve, rtol=1e-10)
     np.testing.assert_allclose(got.times, ref.times, rtol=1e-8)
@@ -186,8 +188,8 @@ def test_default_weights_are_one_over_d(d):
     np.testing.assert_allclose(gp.total_error(st.mean, recon, beta), e_ref, rtol=RTOL)
     np.testing.assert_allclose(gp.total_error(st.mean, recon, beta, w), e_ref, rtol=RTOL)
     for method in ("greedy", "exhaustive"):
-        got = gp.find_primitives(st.mean, beta, 2, method=method)
-        ref = gp.find_primitives(st.mean, beta, 2, method=method, weights=w)
+        got = gp.find_primitives(st.mean, beta, n_primitives=2, method=method)
+        ref = gp.find_primitives(st.mean, beta, n_primitives=2, method=method, weights=w)
         np.testing.assert_array_equal(got.indices, ref.indices)
         np.testing.assert_allclose(got.error_curve, ref.error_curve, rtol=RTOL)
     labels = ["a"] * (d + 2) + ["b"] * (d + 2)

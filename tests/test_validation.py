@@ -22,7 +22,7 @@ def test_errors_are_value_errors():
 def test_weights_must_sum_to_one(problem, weights):
     _, mean, beta = problem
     with pytest.raises(gp.InputError, match="weights"):
-        gp.find_primitives(mean, beta, 3, weights=weights)
+        gp.find_primitives(mean, beta, n_primitives=3, weights=weights)
     with pytest.raises(gp.InputError, match="weights"):
         gp.criterion(mean, mean, beta, weights=weights)
 
@@ -30,7 +30,7 @@ def test_weights_must_sum_to_one(problem, weights):
 def test_negative_weight(problem):
     _, mean, beta = problem
     with pytest.raises(gp.InputError, match="non-negative"):
-        gp.find_primitives(mean, beta, 3, weights=(1.5, -0.5, 0.0, 0.0))
+        gp.find_primitives(mean, beta, n_primitives=3, weights=(1.5, -0.5, 0.0, 0.0))
 
 
 def test_nan_input_is_named(problem):
@@ -42,11 +42,11 @@ def test_nan_input_is_named(problem):
     bad = np.array(mean)
     bad[0, 4, 1] = np.inf
     with pytest.raises(gp.InputError, match="mean: .*NaN or infinite"):
-        gp.find_primitives(bad, beta, 3)
+        gp.find_primitives(bad, beta, n_primitives=3)
     bad_beta = np.array(beta)
     bad_beta[0, 0, 0] = np.nan
     with pytest.raises(gp.InputError, match="beta"):
-        gp.find_primitives(mean, bad_beta, 3)
+        gp.find_primitives(mean, bad_beta, n_primitives=3)
 
 
 def test_too_few_repetitions_says_singular_and_eps(rng):
@@ -65,7 +65,7 @@ def test_too_few_samples(rng):
     st = gp.trajectory_stats(x)
     beta = gp.density_weights(st.cov)
     with pytest.raises(gp.InputError, match="N = 4"):
-        gp.find_primitives(st.mean, beta, 1)
+        gp.find_primitives(st.mean, beta, n_primitives=1)
     with pytest.raises(gp.InputError, match="N = 4"):
         gp.reconstruct(st.mean, np.full((1, 1), 0.5))
 
@@ -73,15 +73,15 @@ def test_too_few_samples(rng):
 def test_shapes_and_options(problem):
     _, mean, beta = problem
     with pytest.raises(gp.InputError, match="beta: expected the shape"):
-        gp.find_primitives(mean, beta[:, :-1], 3)
+        gp.find_primitives(mean, beta[:, :-1], n_primitives=3)
     with pytest.raises(gp.InputError, match="n_primitives"):
-        gp.find_primitives(mean, beta, 19)
+        gp.find_primitives(mean, beta, n_primitives=19)
     with pytest.raises(gp.InputError, match="n_primitives"):
-        gp.find_primitives(mean, beta, 0)
+        gp.find_primitives(mean, beta, n_primitives=0)
     with pytest.raises(gp.InputError, match="method"):
-        gp.find_primitives(mean, beta, 3, method="simplex")
+        gp.find_primitives(mean, beta, n_primitives=3, method="simplex")
     with pytest.raises(gp.InputError, match="boundary"):
-        gp.find_primitives(mean, beta, 3, boundary="clamped")
+        gp.find_primitives(mean, beta, n_primitives=3, boundary="clamped")
     with pytest.raises(gp.InputError, match="kind"):
         gp.density_weights(np.eye(4)[None], kind="volume")
     with pytest.raises(gp.InputError, match=r"times: .*inside \(0, 1\)"):

@@ -146,7 +146,7 @@ EXPORT_SCRIPT = textwrap.dedent("""
     x = np.cumsum(rng.normal(size=(2, 6, 12, 4)), axis=2)
     st = gp.trajectory_stats(x)
     method = gp.Gradient(n_starts=2) if sys.argv[1] == "gradient" else sys.argv[1]
-    res = gp.find_primitives(st.mean, gp.density_weights(st.cov), 3, method=method)
+    res = gp.find_primitives(st.mean, gp.density_weights(st.cov), n_primitives=3, method=method)
     np.save(sys.argv[2], np.asarray(res.times_per_k))
     print(json.dumps({"traced": traced}))
 """)

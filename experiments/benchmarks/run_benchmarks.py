@@ -259,7 +259,7 @@ def package_starts(mean, beta, n_starts: int, seed: int = 0) -> np.ndarray:
     import gesture_prims as gp
     from gesture_prims._gradient import start_times
 
-    res = gp.find_primitives(mean, beta, K, method="local")
+    res = gp.find_primitives(mean, beta, n_primitives=K, method="local")
     local = np.sort(np.asarray(res.times_per_k, np.float64), axis=-1)  # NaN last
     return start_times(mean, beta * WEIGHTS, local, n_starts, "natural", seed)
 
@@ -351,12 +351,12 @@ def time_package(mean, beta, method, repeats, **kw):
     import gesture_prims as gp
 
     t0 = time.perf_counter()
-    res = block(gp.find_primitives(mean, beta, K, method=method, **kw))
+    res = block(gp.find_primitives(mean, beta, n_primitives=K, method=method, **kw))
     first = time.perf_counter() - t0
     times = []
     for _ in range(repeats):
         t0 = time.perf_counter()
-        block(gp.find_primitives(mean, beta, K, method=method, **kw))
+        block(gp.find_primitives(mean, beta, n_primitives=K, method=method, **kw))
         times.append(time.perf_counter() - t0)
     return res, first, float(np.median(times)), float(np.min(times))
 
@@ -416,11 +416,13 @@ def child_main(args) -> None:
         mesh = gesture_mesh()
 
         def run():
-            return block(find_primitives_sharded(mean, beta, K, mesh=mesh, method=args.method))
+            return block(
+                find_primitives_sharded(mean, beta, n_primitives=K, mesh=mesh, method=args.method)
+            )
     else:
 
         def run():
-            return block(gp.find_primitives(mean, beta, K, method=args.method))
+            return block(gp.find_primitives(mean, beta, n_primitives=K, method=args.method))
 
     res = run()
     out["first_s"] = time.perf_counter() - t0
@@ -527,7 +529,7 @@ def check_agreement(mean, beta, n_check: int) -> dict:
 
     out = {}
     for method in ("greedy", "local"):
-        res = gp.find_primitives(mean[:n_check], beta[:n_check], K, method=method)
+        res = gp.find_primitives(mean[:n_check], beta[:n_check], n_primitives=K, method=method)
         same, worst = 0, 0.0
         for g in range(n_check):
             order, curve, _ = sp_select(mean[g], beta[g], K, local=method == "local")

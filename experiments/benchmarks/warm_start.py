@@ -161,7 +161,7 @@ def child_main(run: str) -> None:
         before = dict(sums)
 
         def call():
-            res = gp.find_primitives(st.mean, beta, K[run], method=run)
+            res = gp.find_primitives(st.mean, beta, n_primitives=K[run], method=run)
             return np.asarray(res.error_curve)
 
         call()

@@ -96,7 +96,15 @@ from .._progress import Progress
 from .._validate import check_int, check_path
 from ._dtw import dtw_distances, nearest_neighbour_scores
 from ._learn import STARTS, Learned
-from ._model import METHODS, METRICS, fit, fit_trajectory, limb_periods, recognition_from_scores
+from ._model import (
+    DENSITIES,
+    METHODS,
+    METRICS,
+    fit,
+    fit_trajectory,
+    limb_periods,
+    recognition_from_scores,
+)
 from ._selection import select_neighbours
 from ._stream import StreamRecogniser, _recording_stream, recognise_stream
 
@@ -185,9 +193,9 @@ class RecognitionConfig:
 # uniform times are the `uniform` switch, not a method of the list
 _CHOICES = {
     "methods": tuple(m for m in METHODS if m != "uniform"),
-    "densities": ("none", "det", "diag"),
+    "densities": DENSITIES,
     "stream_method": METHODS,
-    "stream_density": ("none", "det", "diag"),
+    "stream_density": DENSITIES,
     "protocol": ("loso", "person_folds"),
     "learn_start": STARTS,
     "metric": METRICS,

@@ -55,6 +55,7 @@ of slots with a mask, so one compiled function serves every k.
 from collections.abc import Sequence
 from dataclasses import dataclass
 from functools import partial
+from typing import Literal, get_args
 
 import equinox as eqx
 import jax
@@ -65,15 +66,17 @@ from jaxtyping import Array, Bool, Float, Int
 from .. import _jax  # noqa: F401  (float64)
 from .._criterion import DEFAULT_WEIGHTS, sample_grid
 from .._errors import InputError
-from .._gradient import Gradient
+from .._methods import Gradient, MethodName
 from .._primitives import find_primitives
 from .._spline import cubic_spline
-from .._stats import density_weights
+from .._stats import DENSITIES, density_weights
 from .._validate import as_array, check_int, float_array
 from ._neighbours import held_out_neighbour_scores, neighbour_scores
 
-METHODS = ("greedy", "local", "gradient", "exhaustive", "uniform", "learned")
-DENSITIES = ("det", "diag", "none")
+RecognitionMethod = Literal[MethodName, "uniform", "learned"]
+"""Placements of the recognition models: every method of `find_primitives`, uniform
+times, and learned times (`gesture_prims.recognition._learn`)."""
+METHODS: tuple[str, ...] = get_args(RecognitionMethod)
 BATCH = 32
 """Repetitions scored per vmapped chunk inside `lax.map` (bounds the memory)."""
 ROWS_STEP = 32
@@ -915,7 +918,9 @@ def fit(
     else:
         beta = density_weights(cov, density)
         how = Gradient(solver=solver, n_starts=n_starts) if start == "gradient" else start
-        res = find_primitives(mean, beta, k, method=how, boundary=boundary, weights=weights)
+        res = find_primitives(
+            mean, beta, n_primitives=k, method=how, boundary=boundary, weights=weights
+        )
         times_per_k, curve = np.asarray(res.times_per_k), res.error_curve
     if learn is not None:
         codes = _group_codes(subject, weight)

@@ -118,6 +118,31 @@ def _is_solver_object(solver) -> bool:
     return isinstance(solver, optx.AbstractLeastSquaresSolver | optx.AbstractMinimiser)
 
 
+def _check_solver_state(solver) -> None:
+    """Refuse a solver whose state is not a pytree of arrays: the work queue of
+    `_gradient.solve_queue` keeps every slot's state in arrays and swaps them with
+    `jnp.where` (optx.LevenbergMarquardt's state holds a lineax operator with a jaxpr).
+    Checked on a two-parameter problem, by shape only (`jax.eval_shape`)."""
+    import jax
+    import jax.numpy as jnp
+    import optimistix as optx
+
+    minimiser = isinstance(solver, optx.AbstractMinimiser)
+
+    def fn(y, args):
+        return (jnp.sum(y**2) if minimiser else y), None
+
+    y = jnp.ones(2)
+    f_struct, aux_struct = jax.eval_shape(lambda: fn(y, None))
+    try:
+        jax.eval_shape(lambda: solver.init(fn, y, None, {}, f_struct, aux_struct, frozenset()))
+    except TypeError:
+        raise InputError(
+            f"solver: expected a solver whose state is arrays only (optx.BFGS(...), "
+            f"gesture_prims._solver.CholeskyLevenbergMarquardt(...), ...), got {solver!r}"
+        ) from None
+
+
 class Gradient(AbstractMethod):
     """The gradient method and its options: pass it as `find_primitives(...,
     method=gp.Gradient(...))`; ``method="gradient"`` is `Gradient()`.
@@ -125,13 +150,15 @@ class Gradient(AbstractMethod):
     - `solver`: ``"levenberg-marquardt"`` (default) or ``"bfgs"`` (see `_gradient.py`),
       with the tolerances `rtol`, `atol` and `polish_rtol` below; or an optimistix
       least-squares solver or minimiser object with its own tolerances, such as
-      `optx.BFGS(rtol=1e-8, atol=1e-10)` or `optx.LevenbergMarquardt(rtol=1e-8,
-      atol=1e-10)` (a least-squares solver gets the residuals `r_ij`, a minimiser
-      `E = sum r^2`; every start is solved with it as given, no polish). An object
-      must be hashable (floats as tolerances, not arrays): it is static, so a new
-      one compiles again. A minimiser's atol should be > 0: optimistix's Cauchy test
-      compares the parameters entry by entry, and the padding past k never passes
-      a zero atol.
+      `optx.BFGS(rtol=1e-8, atol=1e-10)` or
+      `gesture_prims._solver.CholeskyLevenbergMarquardt(rtol=1e-8, atol=0.0)` (a
+      least-squares solver gets the residuals `r_ij`, a minimiser `E = sum r^2`;
+      every start is solved with it as given, no polish). An object must be hashable
+      (floats as tolerances, not arrays): it is static, so a new one compiles again;
+      and its state must be arrays only, as the work queue swaps it per slot
+      (`optx.LevenbergMarquardt`'s holds a lineax operator: refused). A minimiser's
+      atol should be > 0: optimistix's Cauchy test compares the parameters entry by
+      entry, and the padding past k never passes a zero atol.
     - `n_starts`: starts per k, the local solution first (default 8).
     - `seed`: seed of the random starts (default 0).
     - `rtol`, `atol`: with a named solver, the solve of one start ends when a step
@@ -187,6 +214,7 @@ class Gradient(AbstractMethod):
                     f"solver: expected a hashable solver (float tolerances, not arrays), "
                     f"got {self.solver!r}"
                 ) from None
+            _check_solver_state(self.solver)
         for name in ("n_starts", "max_steps", "survivors"):
             _check_positive_int(name, getattr(self, name))
         if not _is_int(self.seed):

@@ -82,7 +82,9 @@ def solver_message(code: int) -> str:
     # an optimistix result is an equinox enumeration item, a pytree whose one leaf is the
     # code: the item of `code` is that structure with `code` as its leaf, and
     # `RESULTS[item]` its message
-    item = jax.tree.unflatten(jax.tree.structure(optx.RESULTS.successful), [np.int32(code)])
+    item = jax.tree.unflatten(
+        jax.tree.structure(optx.RESULTS.successful), [np.asarray(code, np.int32)]
+    )
     return optx.RESULTS[item]
 
 

@@ -212,7 +212,7 @@ def _cmd_primitives(args: argparse.Namespace) -> int:
             for g in range(x.shape[0])
         ],
     }
-    if method == "gradient":
+    if isinstance(options, Gradient):
         out["gradient"] = {
             "solver": options.solver,
             "n_starts": options.n_starts,

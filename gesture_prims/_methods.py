@@ -66,7 +66,7 @@ class AbstractMethod(eqx.Module):
 
     `name` is the method's string alias (`MethodName`)."""
 
-    name: eqx.AbstractClassVar[str]
+    name: ClassVar[str]
 
 
 class Greedy(AbstractMethod):
@@ -263,7 +263,8 @@ class Gradient(AbstractMethod):
         if self.solver == "bfgs":
             # optimistix's Cauchy test compares |y_diff| with atol + rtol |y| entry by entry:
             # with atol = 0 the padding entries past k (0 against 0) never pass it
-            return optx.BFGS(rtol=rtol, atol=jnp.maximum(self.atol, BFGS_MIN_ATOL))
+            atol = jnp.maximum(self.atol, BFGS_MIN_ATOL)  # traced: an array, not a float
+            return optx.BFGS(rtol=rtol, atol=atol)  # pyright: ignore[reportArgumentType]
         return CholeskyLevenbergMarquardt(rtol=rtol, atol=self.atol)
 
 

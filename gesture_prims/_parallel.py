@@ -23,6 +23,7 @@ process's own blocks (`jax.make_array_from_callback`), and ``"greedy"`` and
 import functools
 import os
 from collections.abc import Sequence
+from typing import TYPE_CHECKING
 
 import jax
 import numpy as np
@@ -38,6 +39,11 @@ from ._methods import Gradient, Method, as_method
 from ._primitives import Primitives, solve_flat, unflatten, validate_inputs
 from ._select import LOCAL_RTOL, select_batch
 from ._spline import Boundary
+
+if TYPE_CHECKING:
+    from typing import Any, TypeAlias
+
+    Device: TypeAlias = Any  # a `jax.Device` (which pyright takes for a variable)
 
 AXIS = "gestures"
 
@@ -66,7 +72,7 @@ def use_host_devices(count: int | None = None) -> int:
     return int(count)
 
 
-def gesture_mesh(devices: Sequence[jax.Device] | None = None) -> Mesh:
+def gesture_mesh(devices: "Sequence[Device] | None" = None) -> Mesh:
     """A one-axis mesh (axis ``"gestures"``) over `devices` (default: all local devices)."""
     devices = jax.local_devices() if devices is None else list(devices)
     return Mesh(np.array(devices), (AXIS,))
@@ -144,7 +150,7 @@ def find_primitives_sharded(
     boundary: Boundary = "natural",
     weights: Sequence[float] | None = DEFAULT_WEIGHTS,
     threshold: float | None = None,
-    mesh: Mesh | Sequence[jax.Device] | None = None,
+    mesh: "Mesh | Sequence[Device] | None" = None,
 ) -> Primitives:
     """`find_primitives` with the gestures sharded over the devices of `mesh`
     (`gesture_prims.find_primitives(..., devices=...)` calls this).

@@ -1,7 +1,8 @@
 """`find_primitives`: the one entry point to every placement method, and its result."""
 
 import functools
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
+from typing import TYPE_CHECKING
 
 import equinox as eqx
 import jax
@@ -36,6 +37,11 @@ from ._validate import (
     check_weights,
     float_array,
 )
+
+if TYPE_CHECKING:
+    from typing import Any, TypeAlias
+
+    Device: TypeAlias = Any  # a `jax.Device` (which pyright takes for a variable)
 
 
 class Primitives(eqx.Module):
@@ -124,7 +130,7 @@ def find_primitives(
     boundary: Boundary = "natural",
     weights: Sequence[float] | None = DEFAULT_WEIGHTS,
     threshold: float | None = None,
-    devices: Sequence[jax.Device] | Mesh | None = None,
+    devices: "Sequence[Device] | Mesh | None" = None,
 ) -> Primitives:
     """Find the primitives of one gesture `(N, D)` or of a batch `(..., N, D)` at once.
 
@@ -197,8 +203,8 @@ def solve_flat(
     method: AbstractMethod,
     boundary: Boundary,
     threshold: float | None,
-    select=select_primitives,
-    refine=refine_times,
+    select: Callable = select_primitives,
+    refine: Callable = refine_times,
 ) -> Primitives:
     """`find_primitives` on validated input: a flat batch of means `(B, N, D)` and
     weighted densities `w_i beta_i` `(B, N, D)`, and a method object; every field of
@@ -292,7 +298,7 @@ def _assemble(
     )
 
 
-def _refine(mean, wbeta, per_k, n, boundary, options: Gradient, refine=refine_times):
+def _refine(mean, wbeta, per_k, n, boundary, options: Gradient, refine: Callable = refine_times):
     """Refine from `n_starts` starts at every k, keep the best end; times back in
     selection order. Start 0 is the local solution, which a failed or no-better
     best end leaves in place (flagged)."""

@@ -40,10 +40,10 @@ def dataset(padded, tmp_path_factory):
 
 
 def _api(x, method, period=PERIOD):
-    extra = {"n_starts": 2} if method == "gradient" else {}
+    how = gp.Gradient(n_starts=2) if method == "gradient" else method
     st = gp.trajectory_stats(x, period=period)
     return gp.find_primitives(
-        st.mean, gp.density_weights(st.cov), n_primitives=K[method], method=method, **extra
+        st.mean, gp.density_weights(st.cov), n_primitives=K[method], method=how
     )
 
 

@@ -90,13 +90,11 @@ def test_density_of_padded_gestures(alone, padded_stats, kind):
 )
 def test_find_primitives_of_padded_gestures(alone, padded_stats, method):
     k = 2 if method in ("gradient", "exhaustive") else 4
-    kw = {"n_starts": 2} if method == "gradient" else {}
+    how = gp.Gradient(n_starts=2) if method == "gradient" else method
     got = gp.find_primitives(
-        padded_stats[0], gp.density_weights(padded_stats[1]), n_primitives=k, method=method, **kw
+        padded_stats[0], gp.density_weights(padded_stats[1]), n_primitives=k, method=how
     )
-    ref = gp.find_primitives(
-        alone[0], gp.density_weights(alone[1]), n_primitives=k, method=method, **kw
-    )
+    ref = gp.find_primitives(alone[0], gp.density_weights(alone[1]), n_primitives=k, method=how)
     np.testing.assert_array_equal(got.indices, ref.indices)
     np.testing.assert_allclose(got.error_curve, ref.error_curve, rtol=1e-10)
     np.testing.assert_allclose(got.times, ref.times, rtol=1e-8)

@@ -215,6 +215,14 @@ class Gradient(AbstractMethod):
                     f"got {self.solver!r}"
                 ) from None
             _check_solver_state(self.solver)
+            defaults = {"rtol": 1e-6, "atol": 0.0, "polish_rtol": POLISH_RTOL}
+            for name, default in defaults.items():
+                if getattr(self, name) != default:
+                    raise InputError(
+                        f"{name}: the tolerances of a solver object are its own: expected "
+                        f"them on the solver ({type(self.solver).__name__}(rtol=..., "
+                        f"atol=...)), got {name}={getattr(self, name)!r} beside it"
+                    )
         for name in ("n_starts", "max_steps", "survivors"):
             _check_positive_int(name, getattr(self, name))
         if not _is_int(self.seed):
@@ -280,7 +288,7 @@ assert tuple(_ALIASES) == METHODS  # one list: the classes and the Literal agree
 def as_method(method) -> AbstractMethod:
     """The method object of `method`: a method object as it is, a name of `METHODS` as
     its default object (``"local"`` -> `Local()`); anything else is an `InputError`."""
-    if isinstance(method, AbstractMethod):
+    if isinstance(method, tuple(_ALIASES.values())):
         return method
     if isinstance(method, str) and method in _ALIASES:
         return _ALIASES[method]()

@@ -95,6 +95,10 @@ def test_options_after_the_arrays_are_keyword_only(data):
             lambda: gp.Gradient(solver=optx.LevenbergMarquardt(rtol=1e-8, atol=1e-8)),
             r"^solver: expected a solver whose state is arrays only",
         ),
+        (
+            lambda: gp.Gradient(solver=optx.BFGS(rtol=1e-8, atol=1e-8), rtol=1e-3),
+            r"^rtol: the tolerances of a solver object are its own",
+        ),
         (lambda: gp.Gradient(n_starts=0), r"^n_starts: "),
         (lambda: gp.Gradient(max_steps=0), r"^max_steps: "),
     ],
@@ -104,9 +108,13 @@ def test_bad_options_name_the_option(make, match):
         make()
 
 
+class _Own(_methods.AbstractMethod):
+    name = "own"
+
+
 def test_bad_method_names_the_choices(data):
     mean, beta = data
-    for bad in ("best", gp.Local, 3):
+    for bad in ("best", gp.Local, 3, _Own()):
         with pytest.raises(gp.InputError, match=r"^method: expected one of \('greedy', 'local'"):
             gp.find_primitives(mean, beta, n_primitives=K, method=bad)  # type: ignore[arg-type]
 

@@ -22,11 +22,11 @@ from ._config import Config, apply_overrides, load_config, variant_plan
 from ._errors import InputError
 from ._exhaustive import MAX_SUBSETS
 from ._files import write_json_atomic
-from ._gradient import SOLVERS
+from ._methods import METHODS, SOLVERS, Gradient, as_method
 from ._parallel import enable_compilation_cache, use_host_devices
-from ._primitives import METHODS, method_options
 from ._progress import Progress
-from ._stats import repetition_counts
+from ._stats import DENSITIES, repetition_counts
+from ._validate import BOUNDARIES
 from ._version import __version__
 from .kinematics import limb_periods
 
@@ -164,7 +164,14 @@ def _use_devices(args: argparse.Namespace) -> None:
 
 
 def _cmd_primitives(args: argparse.Namespace) -> int:
-    method, options = method_options(args.method, args.solver, args.n_starts, args.seed)
+    given = {k: getattr(args, k) for k in ("solver", "n_starts", "seed")}
+    given = {k: v for k, v in given.items() if v is not None}
+    if given and args.method != "gradient":
+        raise InputError(
+            f"{', '.join(given)}: options of method 'gradient', got method={args.method!r}"
+        )
+    method = args.method
+    options = Gradient(**given) if method == "gradient" else as_method(method)
     data = _load_repetitions(Path(args.input))
     x = data.x
     period = limb_periods(data.limbs) if data.limbs is not None else None
@@ -178,8 +185,8 @@ def _cmd_primitives(args: argparse.Namespace) -> int:
     res = find_primitives(
         stats.mean,
         beta,
-        args.k,
-        method=options if method == "gradient" else method,
+        n_primitives=args.k,
+        method=options,
         boundary=args.boundary,
         threshold=args.threshold,
     )
@@ -207,7 +214,7 @@ def _cmd_primitives(args: argparse.Namespace) -> int:
             for g in range(x.shape[0])
         ],
     }
-    if method == "gradient":
+    if isinstance(options, Gradient):
         out["gradient"] = {
             "solver": options.solver,
             "n_starts": options.n_starts,
@@ -361,13 +368,13 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument(
         "--density",
-        choices=["det", "diag", "none"],
+        choices=list(DENSITIES),
         default="det",
         help="density beta: det |C + eps I|^(-1/2), diag 1/C_ii, none 1; default %(default)s",
     )
     p.add_argument(
         "--boundary",
-        choices=["natural", "not-a-knot"],
+        choices=list(BOUNDARIES),
         default="natural",
         help="reconstruction spline boundary (default %(default)s)",
     )

@@ -56,6 +56,7 @@ import typing
 from collections.abc import Sequence
 from dataclasses import dataclass
 from functools import partial
+from typing import Literal, get_args
 
 import equinox as eqx
 import jax
@@ -69,10 +70,10 @@ from .. import (
 )
 from .._criterion import DEFAULT_WEIGHTS, sample_grid
 from .._errors import InputError
-from .._gradient import Gradient, Solver
-from .._primitives import Method, find_primitives
+from .._methods import Gradient, MethodName, SolverName
+from .._primitives import find_primitives
 from .._spline import Boundary, cubic_spline
-from .._stats import DensityKind, density_weights
+from .._stats import DENSITIES, DensityKind, density_weights
 from .._validate import as_array, check_int, float_array
 from ._learn import Learned, _group_codes, check_learned, learn_times
 from ._neighbours import NeighbourModel, held_out_neighbour_scores, neighbour_scores
@@ -80,8 +81,10 @@ from ._neighbours import NeighbourModel, held_out_neighbour_scores, neighbour_sc
 Labels = Sequence[str] | np.ndarray
 """Class names or subjects, one per repetition `(M,)`: a sequence of str or an array."""
 
-METHODS = ("greedy", "local", "gradient", "exhaustive", "uniform", "learned")
-DENSITIES = ("det", "diag", "none")
+RecognitionMethod = Literal[MethodName, "uniform", "learned"]
+"""Placements of the recognition models: every method of `find_primitives`, uniform
+times, and learned times (`gesture_prims.recognition._learn`)."""
+METHODS: tuple[str, ...] = get_args(RecognitionMethod)
 BATCH = 32
 """Repetitions scored per vmapped chunk inside `lax.map` (bounds the memory)."""
 ROWS_STEP = 32
@@ -848,7 +851,7 @@ def fit(
     boundary: Boundary = "natural",
     weights: Sequence[float] | None = DEFAULT_WEIGHTS,
     n_starts: int = 8,
-    solver: Solver = "levenberg-marquardt",
+    solver: SolverName = "levenberg-marquardt",
     neighbours: int = 0,
     metric: str = "pooled",
     calibrate: bool = True,
@@ -927,7 +930,7 @@ def fit(
         how = (
             Gradient(solver=solver, n_starts=n_starts)
             if start == "gradient"
-            else typing.cast(Method, start)  # checked by _check_settings
+            else typing.cast(MethodName, start)  # checked by _check_settings
         )
         res = find_primitives(
             mean, beta, n_primitives=k, method=how, boundary=boundary, weights=weights

@@ -34,7 +34,7 @@ from .._config import (
 from .._errors import InputError
 from .._validate import check_int
 from ._learn import STARTS
-from ._model import METHODS, METRICS
+from ._model import DENSITIES, METHODS, METRICS
 
 
 @dataclass(frozen=True)
@@ -119,9 +119,9 @@ class RecognitionConfig:
 # uniform times are the `uniform` switch, not a method of the list
 _CHOICES = {
     "methods": tuple(m for m in METHODS if m != "uniform"),
-    "densities": ("none", "det", "diag"),
+    "densities": DENSITIES,
     "stream_method": METHODS,
-    "stream_density": ("none", "det", "diag"),
+    "stream_density": DENSITIES,
     "protocol": ("loso", "person_folds"),
     "learn_start": STARTS,
     "metric": METRICS,

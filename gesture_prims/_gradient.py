@@ -70,6 +70,7 @@ from collections.abc import Callable
 from math import comb
 from typing import TYPE_CHECKING
 
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np

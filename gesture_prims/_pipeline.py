@@ -28,7 +28,7 @@ from ._config import Config, resolve_path, variant_plan
 from ._criterion import reconstruct
 from ._errors import InputError
 from ._files import Checkpoints, content_key, describe_input
-from ._gradient import Gradient
+from ._methods import Gradient
 from ._parallel import find_primitives_sharded
 from ._primitives import find_primitives
 from ._recordings import ManifestRow, read_manifest, recording_angles

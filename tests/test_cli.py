@@ -8,6 +8,7 @@ import numpy as np
 from conftest import random_gestures
 
 import gesture_prims as gp
+from gesture_prims._cli import main
 
 
 def _run(*args):
@@ -33,19 +34,28 @@ def test_primitives_command_matches_the_api(tmp_path, rng):
     assert not list(out.glob(".*.tmp"))  # no temporary left behind
 
 
-def test_bad_input_is_one_line_and_status_2(tmp_path, rng):
+def test_bad_input_is_one_line_and_status_2(tmp_path, rng, capsys):
+    """One real process (its exit status and stderr as a shell sees them), then the other
+    cases through the console script's own function (`main`: the same parsing, messages
+    and status, without a process's import each)."""
     np.savez(tmp_path / "flat.npz", X=np.zeros((3, 2)))
     x = random_gestures(rng, 1, 3, 30)  # 3 repetitions: singular covariance
     np.savez(tmp_path / "few.npz", X=x)
     (tmp_path / "junk.npz").write_bytes(b"not a zip")
-    for name, words in [
+    cases = [
+        ("junk.npz", "npz"),
         ("flat.npz", "shape"),
         ("few.npz", "singular"),
-        ("junk.npz", "npz"),
         ("missing.npz", "no such file"),
-    ]:
-        proc = _run("primitives", str(tmp_path / name), "--out", str(tmp_path / "o"))
-        assert proc.returncode == 2
-        lines = proc.stderr.strip().splitlines()
-        assert len(lines) == 1 and words in lines[0] and "Traceback" not in proc.stderr
+    ]
+    for i, (name, words) in enumerate(cases):
+        args = ["primitives", str(tmp_path / name), "--out", str(tmp_path / "o")]
+        if i == 0:
+            proc = _run(*args)
+            status, err = proc.returncode, proc.stderr
+        else:
+            status, err = main(args), capsys.readouterr().err
+        assert status == 2, name
+        lines = err.strip().splitlines()
+        assert len(lines) == 1 and words in lines[0] and "Traceback" not in err, (name, err)
     assert not (tmp_path / "o").exists()

@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 from conftest import MSRC12, needs_msrc12
 
+from gesture_prims._cli import main
 from gesture_prims._config import ConfigError, apply_overrides, config_to_toml, load_config
 
 SMALL = [
@@ -184,12 +185,13 @@ def test_run_writes_the_results_schema(small_run):
         assert (out / "figures" / fig).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
-def test_run_rejects_bad_input_in_one_line(tmp_path):
+def test_run_rejects_bad_input_in_one_line(tmp_path, capsys):
     proc = _cli("run", "configs/paper.toml", "primitives.k_max=zero", "--out", str(tmp_path))
     assert proc.returncode == 2 and len(proc.stderr.strip().splitlines()) == 1
     assert "k_max" in proc.stderr and "Traceback" not in proc.stderr
-    proc = _cli("run", str(tmp_path / "missing.toml"))
-    assert proc.returncode == 2 and "cannot read" in proc.stderr
+    # the second case through the console script's own function (no second process)
+    assert main(["run", str(tmp_path / "missing.toml")]) == 2
+    assert "cannot read" in capsys.readouterr().err
 
 
 @pytest.mark.slow

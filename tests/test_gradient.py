@@ -66,8 +66,11 @@ def test_gradient_never_worse_than_local(kind, boundary, rng):
     assert np.all(np.asarray(cut.error_curve)[:, 1:] <= e_loc[:, 1:] * (1 + 1e-12))
 
 
+# natural in the quick suite: its gradient run of four gestures of N = 40 (the local
+# search, then the refinement) is compiled once for this test, `_one_start` and
+# test_a_gesture_alone_gets_its_result_in_the_batch
 @pytest.mark.parametrize(
-    "boundary", [pytest.param("natural", marks=pytest.mark.slow), "not-a-knot"]
+    "boundary", ["natural", pytest.param("not-a-knot", marks=pytest.mark.slow)]
 )
 def test_gradient_reaches_the_discrete_optimum_for_small_k(boundary, rng):
     """For k <= 2 every sample subset is a seed, so the discrete optimum is a start and the

@@ -51,7 +51,9 @@ def test_selection_matches_reference(method, boundary, kind, rng):
     st = gp.trajectory_stats(x)
     beta = gp.density_weights(st.cov, kind)
     weights = (0.4, 0.3, 0.2, 0.1)
-    res = gp.find_primitives(st.mean, beta, k, method=method, boundary=boundary, weights=weights)
+    res = gp.find_primitives(
+        st.mean, beta, n_primitives=k, method=method, boundary=boundary, weights=weights
+    )
     for g in range(4):
         order, curve, per_k = ref.select(
             np.asarray(st.mean[g]),
@@ -70,10 +72,12 @@ def test_selection_matches_reference(method, boundary, kind, rng):
 
 
 def test_error_curve_equals_error_of_reconstruction(rng):
-    x = random_gestures(rng, 3, 6, 60)
+    # the shapes of test_selection_matches_reference (4 gestures, N = 40; k = 6 and 8 share
+    # one knot capacity): its compiled local search serves this test too
+    x = random_gestures(rng, 4, 6, 40)
     st = gp.trajectory_stats(x)
     beta = gp.density_weights(st.cov)
-    res = gp.find_primitives(st.mean, beta, 6, method="local")
+    res = gp.find_primitives(st.mean, beta, n_primitives=6, method="local")
     for i in range(6):
         recon = gp.reconstruct(st.mean, res.times_per_k[:, i])
         np.testing.assert_allclose(

@@ -6,6 +6,7 @@ import sys
 import numpy as np
 import pytest
 
+from gesture_prims._cli import main
 from gesture_prims.ingest import attitude_matrix, load_recording
 from gesture_prims.kinematics import arm_angles, arm_positions
 from gesture_prims.simulate import (
@@ -92,24 +93,17 @@ def test_same_seed_same_bytes(tmp_path):
     assert (a.recordings[0] / "raw.bin").read_bytes() == (b.recordings[0] / "raw.bin").read_bytes()
 
 
-def test_simulate_command(tmp_path):
-    run = [
-        sys.executable,
-        "-m",
-        "gesture_prims",
-        "simulate",
-        "--out",
-        str(tmp_path / "d"),
-        "--subjects",
-        "1",
-        "--reps",
-        "1",
-    ]
-    proc = subprocess.run(run, capture_output=True, text=True, timeout=120)
+def test_simulate_command(tmp_path, capsys):
+    args = ["simulate", "--out", str(tmp_path / "d"), "--subjects", "1", "--reps", "1"]
+    proc = subprocess.run(
+        [sys.executable, "-m", "gesture_prims", *args], capture_output=True, text=True, timeout=120
+    )
     assert proc.returncode == 0 and "1 subjects" in proc.stdout
     assert (tmp_path / "d" / "recordings" / "s1" / "raw.bin").stat().st_size > 0
-    again = subprocess.run(run, capture_output=True, text=True, timeout=120)
-    assert again.returncode == 2 and "already holds" in again.stderr
+    # again into the same folder, through the console script's own function (no second
+    # process): refused
+    assert main(args) == 2
+    assert "already holds" in capsys.readouterr().err
 
 
 def test_segmentation_finds_every_simulated_gesture(sessions):

@@ -129,9 +129,10 @@ def test_missing_records_are_nan_and_inches_are_converted(tmp_path):
     assert np.all(chunk.times >= rec.times) and np.all(np.diff(chunk.times) >= 0)
 
 
-@pytest.mark.slow
 def test_cut_files_still_load(tmp_path):
-    emu = FastrakEmulator(rate=30, time_scale=20, duration=5.0)
+    # 3 s of stream (360 records, 0.2 s of wall time); with duration=5.0 the recording ran
+    # into the 30-s give-up of `_record` (stop_reason "device_lost", all 600 records in)
+    emu = FastrakEmulator(rate=30, time_scale=20, duration=3.0)
     with emu:
         _record(emu, tmp_path / "full")
     full = load_recording(tmp_path / "full")

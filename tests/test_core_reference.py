@@ -72,7 +72,9 @@ def test_selection_matches_reference(method, boundary, kind, rng):
 
 
 def test_error_curve_equals_error_of_reconstruction(rng):
-    x = random_gestures(rng, 3, 6, 60)
+    # the shapes of test_selection_matches_reference (4 gestures, N = 40; k = 6 and 8 share
+    # one knot capacity): its compiled local search serves this test too
+    x = random_gestures(rng, 4, 6, 40)
     st = gp.trajectory_stats(x)
     beta = gp.density_weights(st.cov)
     res = gp.find_primitives(st.mean, beta, n_primitives=6, method="local")

@@ -8,7 +8,6 @@ A repetition's source ``file[start:stop]`` names its recording and frames (`_SOU
 the repetitions of one file and gesture form a sequence (`_sequences`).
 """
 
-import csv
 import re
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -18,9 +17,9 @@ import numpy as np
 from .._config import Config, resolve_path
 from .._errors import InputError
 from .._pipeline import describe_error, load_repetitions
+from .._recordings import MANIFEST, read_manifest, recording_angles
 from ..io import load_msrc12
 from ._rconfig import _check_cfg
-from ._stream import _recording_stream
 
 
 @dataclass
@@ -77,17 +76,14 @@ def _source_file(source: str) -> str | None:
 
 
 def _manifest_truth(folder: Path) -> dict[str, list]:
-    """`(gesture, start, stop)` frames per recording source, from a recordings manifest."""
-    path = folder / "manifest.csv"
-    if not path.is_file():
+    """`(gesture, start, stop)` frames per recording source, from a recordings manifest
+    (`read_manifest`; {} where the folder has none)."""
+    if not (folder / MANIFEST).is_file():
         return {}
     out: dict[str, list] = {}
-    with open(path, newline="") as f:
-        for row in csv.DictReader(f):
-            if row.get("start", "") not in ("", None) and row.get("stop", "") not in ("", None):
-                out.setdefault(row["source"], []).append(
-                    (row["gesture"], int(row["start"]), int(row["stop"]))
-                )
+    for row in read_manifest(folder):
+        if row.start is not None:
+            out.setdefault(row.source, []).append((row.gesture, row.start, row.stop))
     return out
 
 
@@ -113,7 +109,7 @@ def _streams_and_raw(
     for f in files:
         try:
             if cfg.dataset.source in ("simulated", "recordings"):
-                times, angles = _recording_stream(folder / f)
+                times, angles = recording_angles(folder / f)
                 index = np.arange(len(times))
                 subject = next(s for s, m in zip(subjects, found, strict=True) if m["file"] == f)
                 stream = Stream(subject, f, times, angles, truth=truth.get(f, []))

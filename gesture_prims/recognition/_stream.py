@@ -237,11 +237,6 @@ def _push_chunks(recogniser: StreamRecogniser, times, angles, chunk_s: float) ->
     return events
 
 
-# the recording-to-angles path of the whole package (`_recordings`), under the name
-# `_experiment` imports
-_recording_stream = recording_angles
-
-
 def recognise_recording(
     path,
     model,

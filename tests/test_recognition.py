@@ -184,8 +184,6 @@ def test_periodic_angles_are_wrapped(sim, model):
     xtr = sim["x"][tr].copy()
     xtr[::3, :, 2] += 360.0
     xtr[1::5, :, 1] -= 360.0
-    # calibrate=False: the reject thresholds (a held-out model per subject and class) are
-    # read by neither assertion; the times and the scores are those of a calibrated fit
     shifted = fit(
         xtr,
         sim["labels"][tr],
@@ -193,19 +191,13 @@ def test_periodic_angles_are_wrapped(sim, model):
         method="local",
         density="det",
         groups=sim["groups"][tr],
-        calibrate=False,
     )
     np.testing.assert_allclose(np.asarray(shifted.times), np.asarray(model.times))
     xte = sim["x"][test].copy()
     xte[::2, :, 2] -= 720.0
     np.testing.assert_allclose(shifted.scores(xte), model.scores(sim["x"][test]), rtol=1e-7)
     linear = fit(
-        xtr,
-        sim["labels"][tr],
-        n_primitives=6,
-        groups=sim["groups"][tr],
-        periods=(0, 0, 0, 0),
-        calibrate=False,
+        xtr, sim["labels"][tr], n_primitives=6, groups=sim["groups"][tr], periods=(0, 0, 0, 0)
     )
     assert np.mean(linear.predict(xte) == sim["labels"][test]) < 0.9  # without: lost
 

@@ -355,9 +355,9 @@ def test_both_solvers_and_bad_options(rng):
         gp.find_primitives(mean, beta, n_primitives=6, method=gp.Gradient(n_starts=0))
     # the gradient's options live in Gradient(...) only: no shorthands beside it
     with pytest.raises(TypeError, match="n_starts"):
-        gp.find_primitives(mean, beta, n_primitives=6, method=gp.Gradient(), n_starts=2)  # type: ignore[call-arg]
+        gp.find_primitives(mean, beta, n_primitives=6, method=gp.Gradient(), n_starts=2)  # type: ignore[call-arg]  (old call on purpose)
     with pytest.raises(TypeError, match="solver"):
-        gp.find_primitives(mean, beta, n_primitives=6, method="local", solver="bfgs")  # type: ignore[call-arg]
+        gp.find_primitives(mean, beta, n_primitives=6, method="local", solver="bfgs")  # type: ignore[call-arg]  (old call on purpose)
     for bad in (
         dict(rtol=-1.0),
         dict(atol=float("nan")),

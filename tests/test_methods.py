@@ -70,11 +70,11 @@ def test_local_tolerance_stops_moves(data):
 def test_options_after_the_arrays_are_keyword_only(data):
     mean, beta = data
     with pytest.raises(TypeError, match="positional"):
-        gp.find_primitives(mean, beta, K)  # type: ignore[misc]
+        gp.find_primitives(mean, beta, K)  # type: ignore[misc]  (old call on purpose)
     with pytest.raises(TypeError, match="positional"):
-        gp.find_primitives(mean, beta, K, "local")  # type: ignore[misc]
+        gp.find_primitives(mean, beta, K, "local")  # type: ignore[misc]  (old call on purpose)
     with pytest.raises(TypeError, match="positional"):
-        gp.find_primitives_sharded(mean, beta, K)  # type: ignore[misc]
+        gp.find_primitives_sharded(mean, beta, K)  # type: ignore[misc]  (old call on purpose)
     for removed in ("solver", "n_starts", "seed"):  # they belong in Gradient(...)
         with pytest.raises(TypeError, match=removed):
             gp.find_primitives(mean, beta, n_primitives=K, method="gradient", **{removed: 1})

@@ -403,6 +403,18 @@ CASES = [
         lambda d: gp.find_primitives(d.mean, d.beta, n_primitives=3, method=gp.Greedy),
         r"method: expected one of \('greedy', 'local', 'gradient', 'exhaustive'\) or a method",
     ),
+    case(
+        "find_primitives_sharded",
+        "n_primitives-0",
+        lambda d: gp.find_primitives_sharded(d.mean, d.beta, n_primitives=0),
+        r"n_primitives: expected",
+    ),
+    case(
+        "find_primitives_sharded",
+        "method-unknown",
+        lambda d: gp.find_primitives_sharded(d.mean, d.beta, n_primitives=2, method="best"),
+        r"method: expected one of",
+    ),
     case("Local", "tolerance-negative", lambda d: gp.Local(tolerance=-1.0), r"tolerance: expected"),
     case("Local", "tolerance-nan", lambda d: gp.Local(tolerance=NAN), r"tolerance: expected"),
     case("Exhaustive", "max_subsets-0", lambda d: gp.Exhaustive(max_subsets=0), r"max_subsets: "),
@@ -1762,6 +1774,9 @@ NOT_DRIVEN = {
     "gp.recognition",
     # exceptions
     "gp.InputError",
+    # methods without options: the base class, and greedy (`gp.Greedy()` takes nothing)
+    "gp.AbstractMethod",
+    "gp.Greedy",
     "ingest.DeviceLost",
     # results and records: dataclasses the package fills in, not user input
     "gp.Primitives",

@@ -119,7 +119,7 @@ class ExportedJit:
             source_digest(),
             jax.__version__,
             jax.default_backend(),
-            bool(jax.config.jax_enable_x64),
+            bool(jax.config.read("jax_enable_x64")),
             str(treedef),
             [str(jax.typeof(x)) for x in leaves],
             {k: repr(v) for k, v in static.items()},

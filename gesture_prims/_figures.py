@@ -20,6 +20,7 @@ a legend differ in colour and marker as well as dash (dashes long enough to show
 
 import io
 import sys
+import typing
 from pathlib import Path
 
 import numpy as np
@@ -27,6 +28,7 @@ import numpy as np
 from ._criterion import reconstruct
 from ._files import write_bytes_atomic
 from ._poses_figure import LEGEND_HANDLE, _plt, _variant_style, plain_log_labels, poses_figures
+from ._validate import Boundary
 from .kinematics import ANGLE_NAMES
 
 CAPTIONS = {
@@ -199,7 +201,8 @@ def reconstruction_figure(
         for k in ks:
             times = v.times_per_k[g, k - 1, :k]
             times = times[np.isfinite(times)]
-            recon = np.asarray(reconstruct(mean, times, boundary))
+            # `boundary` is one of BOUNDARIES, checked when the config was read
+            recon = np.asarray(reconstruct(mean, times, typing.cast(Boundary, boundary)))
             for i in range(d):
                 _draw_angle(axes[i, col], t, mean[:, i], sd[:, i], recon[:, i], np.sort(times))
             label = "optimised (local)" if method == "local" else "greedy"

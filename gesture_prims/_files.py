@@ -170,7 +170,8 @@ class Checkpoints:
             buf,
             __key__=np.array(key),
             __name__=np.array(name),
-            **{k: np.asarray(v) for k, v in arrays.items()},
+            # pyright reads the ** arrays as possibly `allow_pickle`; they are arrays
+            **{k: np.asarray(v) for k, v in arrays.items()},  # pyright: ignore[reportArgumentType]
         )
         self.folder.mkdir(parents=True, exist_ok=True)
         path = self._path(name)

@@ -82,9 +82,11 @@ def enable_compilation_cache(path: str | os.PathLike | None = None) -> Path | No
     global _warned, _ours
     from jax.experimental.compilation_cache import compilation_cache as cc
 
-    current = jax.config.jax_compilation_cache_dir
+    # the cache flags are registered at runtime, unseen by pyright, and jax.config.read
+    # raises for flags with a context manager: read as attributes
+    current = jax.config.jax_compilation_cache_dir  # pyright: ignore[reportAttributeAccessIssue]
     if path is None:
-        if not jax.config.jax_enable_compilation_cache:
+        if not jax.config.jax_enable_compilation_cache:  # pyright: ignore[reportAttributeAccessIssue]
             return None  # turned off by the user
         if current is not None:
             return Path(current)  # the user's own cache, or ours already on
@@ -121,9 +123,13 @@ def package_cache_dir() -> Path | None:
     """The compilation cache folder gesture-prims turned on (`enable_compilation_cache`)
     while it is the one in use; None where the cache is off or is the user's own (set
     for JAX before the import), which the package adds nothing to."""
-    if _ours is None or not jax.config.jax_enable_compilation_cache:
+    # the flags are registered at runtime, unseen by pyright, and jax.config.read
+    # raises for flags with a context manager: read as attributes
+    enabled = jax.config.jax_enable_compilation_cache  # pyright: ignore[reportAttributeAccessIssue]
+    if _ours is None or not enabled:
         return None
-    return _ours if jax.config.jax_compilation_cache_dir == str(_ours) else None
+    current = jax.config.jax_compilation_cache_dir  # pyright: ignore[reportAttributeAccessIssue]
+    return _ours if current == str(_ours) else None
 
 
 enable_compilation_cache()

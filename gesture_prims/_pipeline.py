@@ -16,6 +16,7 @@ import math
 import shutil
 import subprocess
 import time
+import typing
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -28,12 +29,13 @@ from ._config import Config, resolve_path, variant_plan
 from ._criterion import reconstruct
 from ._errors import InputError
 from ._files import Checkpoints, content_key, describe_input
-from ._methods import Gradient
+from ._methods import Gradient, MethodName, SolverName
 from ._parallel import find_primitives_sharded
 from ._primitives import find_primitives
 from ._recordings import ManifestRow, read_manifest, recording_angles
 from ._segment import SegmentParams, segment_gestures, split_repetitions
-from ._stats import density_weights, trajectory_stats
+from ._stats import DensityKind, density_weights, trajectory_stats
+from ._validate import Boundary
 from ._version import __version__
 from .io import bvh_dataset, csv_dataset, load_dataset, msrc12_dataset
 from .kinematics import limb_periods
@@ -501,7 +503,8 @@ def _stats(reps: Repetitions, cfg: Config, allow_singular: bool):
     for x in reps.x:
         # the det density's rank rule is checked above: a singular covariance is only
         # passed on where the config allows it or no density uses the determinant
-        st = trajectory_stats(x, period=period, allow_singular=True)
+        # NumPy in, as the core accepts ; cast for the Array annotation
+        st = trajectory_stats(typing.cast(jax.Array, x), period=period, allow_singular=True)
         means.append(np.asarray(st.mean))
         covs.append(np.asarray(st.cov))
     return np.stack(means), np.stack(covs)
@@ -512,7 +515,10 @@ def rms_curve(mean: np.ndarray, times_per_k: np.ndarray, boundary: str) -> np.nd
     g, k, _ = times_per_k.shape
     times = np.concatenate([np.full((g, 1, k), np.nan), times_per_k], axis=1)  # k = 0 first
     rep = np.repeat(mean[:, None], k + 1, axis=1).reshape(g * (k + 1), *mean.shape[1:])
-    recon = np.asarray(reconstruct(rep, times.reshape(g * (k + 1), k), boundary))
+    # `boundary` is one of BOUNDARIES, checked when the config was read
+    recon = np.asarray(
+        reconstruct(rep, times.reshape(g * (k + 1), k), typing.cast(Boundary, boundary))
+    )
     err = (rep - recon).reshape(g, k + 1, -1)
     return np.sqrt(np.mean(err**2, axis=-1))
 
@@ -605,7 +611,7 @@ def placement_key(settings: dict, mean: np.ndarray, beta: np.ndarray) -> str:
     return content_key(
         "placement",
         __version__,
-        bool(jax.config.jax_enable_x64),
+        bool(jax.config.read("jax_enable_x64")),
         settings,
         np.asarray(mean, np.float64),
         np.asarray(beta, np.float64),
@@ -652,7 +658,11 @@ def analyse(
     threshold = None if math.isnan(p.threshold) else p.threshold
     for method, kind, k in variant_plan(cfg):
         if kind not in beta:
-            beta[kind] = np.asarray(density_weights(cov, kind))
+            # `kind` is one of DENSITIES, checked when the config was read; NumPy `cov`
+            # is what the core accepts, cast for its Array annotation
+            beta[kind] = np.asarray(
+                density_weights(typing.cast(jax.Array, cov), typing.cast(DensityKind, kind))
+            )
         start = time.perf_counter()
         name = f"{method}/{kind}"
         settings = {
@@ -681,14 +691,20 @@ def analyse(
                 if jax.local_device_count() > 1 and method != "exhaustive"
                 else find_primitives
             )
-            how = Gradient(solver=p.solver, n_starts=p.n_starts) if method == "gradient" else method
+            # `method`, `p.solver` and `p.boundary` were checked against METHODS, SOLVERS
+            # and BOUNDARIES when the config was read
+            how = (
+                Gradient(solver=typing.cast(SolverName, p.solver), n_starts=p.n_starts)
+                if method == "gradient"
+                else typing.cast(MethodName, method)
+            )
             with clock:
                 res = solve(
-                    mean[todo],
+                    typing.cast(jax.Array, mean[todo]),  # NumPy, as the core accepts
                     beta[kind][todo],
                     n_primitives=k,
                     method=how,
-                    boundary=p.boundary,
+                    boundary=typing.cast(Boundary, p.boundary),
                     weights=p.weights or None,
                     threshold=threshold,
                 )
@@ -757,7 +773,7 @@ def provenance() -> dict:
         "jax_version": jax.__version__,
         "jax_backend": jax.default_backend(),
         "devices": [str(d) for d in jax.devices()],
-        "x64": bool(jax.config.jax_enable_x64),
+        "x64": bool(jax.config.read("jax_enable_x64")),
     }
 
 

@@ -88,12 +88,14 @@ up" circles at the lowest point, where the cuts go).
 """
 
 import dataclasses
+import typing
 
 import numpy as np
+from jaxtyping import Array
 
 from ._errors import InputError
-from ._resample import resample_many
-from ._validate import float_array
+from ._resample import Spacing, resample_many
+from ._validate import Boundary, float_array
 from .kinematics import swing_matrix
 
 
@@ -338,7 +340,12 @@ def _check_stream(times, angles) -> tuple[np.ndarray, np.ndarray]:
             f"times: expected strictly increasing seconds, but times[{i}] = {times[i]!r} <= "
             f"times[{i - 1}] = {times[i - 1]!r}"
         )
-    return times.astype(np.float64), angles.astype(np.float64)
+    # float_array keeps a JAX array as JAX (then so does astype); the segmentation's
+    # NumPy operations take it alike, so it is typed as the NumPy it is used as
+    return (
+        typing.cast(np.ndarray, times.astype(np.float64)),
+        typing.cast(np.ndarray, angles.astype(np.float64)),
+    )
 
 
 def _running_median(x: np.ndarray, width: int) -> np.ndarray:
@@ -751,12 +758,13 @@ def split_repetitions(
     segments = _check_segments(segments, times.shape[0])
     if segments.shape[0] == 0:
         raise InputError("segments: no gesture found in the recording; expected at least one")
+    # NumPy pieces, as the core accepts; `spacing` and `boundary` are checked there
     x = resample_many(
-        [times[a:b] for a, b in segments],
-        [angles[a:b] for a, b in segments],
+        [typing.cast(Array, times[a:b]) for a, b in segments],
+        [typing.cast(Array, angles[a:b]) for a, b in segments],
         n=n,
-        spacing=spacing,
-        boundary=boundary,
+        spacing=typing.cast(Spacing, spacing),
+        boundary=typing.cast(Boundary, boundary),
     )
     return np.asarray(x), segments
 

@@ -39,6 +39,7 @@ import dataclasses
 import io
 import json
 import os
+import typing
 import zipfile
 from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
@@ -449,7 +450,8 @@ def _read_manifest(path: Path) -> list[ManifestRow]:
         rows.append(
             ManifestRow(
                 gesture=rec["gesture"],
-                index=_opt_int(rec["index"], f"{path}: line {i}: index"),
+                # None (an empty cell) is refused with its row by _check_manifest
+                index=typing.cast(int, _opt_int(rec["index"], f"{path}: line {i}: index")),
                 subject=rec["subject"],
                 repetition=_opt_int(rec["repetition"], f"{path}: line {i}: repetition"),
                 source=rec["source"],

@@ -18,6 +18,7 @@ recorder (``gesture-prims record``) appends to it, i.e. live recognition.
 """
 
 import time
+import typing
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -27,9 +28,9 @@ from jaxtyping import Float
 
 from .._errors import InputError
 from .._recordings import recording_angles
-from .._resample import resample
+from .._resample import Spacing, resample
 from .._segment import SegmentParams, _params, segment_gestures, segment_signals
-from .._validate import check_path
+from .._validate import Boundary, check_path
 
 
 @dataclass(frozen=True)
@@ -190,7 +191,14 @@ class StreamRecogniser:
     def _classify(self, s: int, e: int) -> Event:
         t, a = self._times[s:e], self._angles[s:e]
         x = np.asarray(
-            resample(t, a, n=self.model.n_samples, spacing=self.spacing, boundary=self.boundary)
+            # `spacing` and `boundary` are checked by `resample` itself
+            resample(
+                t,
+                a,
+                n=self.model.n_samples,
+                spacing=typing.cast(Spacing, self.spacing),
+                boundary=typing.cast(Boundary, self.boundary),
+            )
         )
         rec = self.model.classify(x[None])
         return Event(

@@ -25,6 +25,7 @@ import dataclasses
 import math
 import tomllib
 import typing
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -376,7 +377,7 @@ def read_config_file(path: str | Path) -> dict:
         raise ConfigError(f"{path}: not valid TOML ({err})") from None
 
 
-def load_config(path: str | Path, overrides: typing.Sequence[str] = ()) -> Config:
+def load_config(path: str | Path, overrides: Sequence[str] = ()) -> Config:
     """Read a TOML config and apply ``table.key=value`` overrides, then check the values
     of the result as a whole (the file alone need not be consistent, the result must)."""
     path = Path(path)
@@ -386,7 +387,7 @@ def load_config(path: str | Path, overrides: typing.Sequence[str] = ()) -> Confi
     return check_config(cfg, override_origin(overrides, str(path)))
 
 
-def parse_overrides(overrides: typing.Sequence[str], schema=None) -> dict[str, dict]:
+def parse_overrides(overrides: Sequence[str], schema=None) -> dict[str, dict]:
     """``table.key=value`` strings as a mapping ``{table: {key: value}}`` (a later
     override of the same key wins); a value is read as TOML, or as a string when it is
     not TOML (``dataset.source=msrc12``).
@@ -505,20 +506,20 @@ def _scalar_example(kind, text: str, default) -> str | None:
     return _toml_value(default)
 
 
-def override_origin(overrides: typing.Sequence[str], base: str = "") -> str:
+def override_origin(overrides: Sequence[str], base: str = "") -> str:
     """How errors name a config and its overrides: ``"override 'a=1' 'b=2'"``, after the
     file's name when there is one."""
     text = "override " + " ".join(repr(o) for o in overrides) if overrides else ""
     return " with ".join(p for p in (base, text) if p) or "<config>"
 
 
-def merge_overrides(cfg: Config, overrides: typing.Sequence[str]) -> Config:
+def merge_overrides(cfg: Config, overrides: Sequence[str]) -> Config:
     """`cfg` with the overrides applied, each key checked, the values not yet together."""
     raw = parse_overrides(overrides)
     return merge_config(raw, override_origin(overrides), base=cfg) if raw else cfg
 
 
-def apply_overrides(cfg: Config, overrides: typing.Sequence[str]) -> Config:
+def apply_overrides(cfg: Config, overrides: Sequence[str]) -> Config:
     """Apply ``table.key=value`` overrides with the file's validation: all together, then
     the result checked as a whole (so ``dataset.source=msrc12 dataset.path=...`` is one
     consistent change)."""

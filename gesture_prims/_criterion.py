@@ -16,7 +16,7 @@ from collections.abc import Sequence
 import jax
 import jax.numpy as jnp
 import numpy as np
-from jaxtyping import Array, Float, Int
+from jaxtyping import Array, ArrayLike, Float, Int
 
 from . import _jax  # noqa: F401  (float64)
 from ._errors import InputError
@@ -53,7 +53,9 @@ def _mean_curve(mean: Float[Array, "N D"], t: Float[Array, " P"]) -> Float[Array
     return cubic_spline(grid, mean, t, boundary="natural")
 
 
-def mean_curve(mean: Float[Array, "... N D"], t: Float[Array, " P"]) -> Float[Array, "... P D"]:
+def mean_curve(
+    mean: Float[ArrayLike, "... N D"], t: Float[ArrayLike, " P"]
+) -> Float[Array, "... P D"]:
     """`m~(t)`: the natural cubic spline through the N mean samples, at times `t` in [0, 1].
 
     - `mean`: shape `(N, D)` for one gesture or `(..., N, D)` for a batch, `N >= 2`.
@@ -131,8 +133,8 @@ def _reconstruct(mean, times, boundary):
 
 
 def reconstruct(
-    mean: Float[Array, "... N D"],
-    times: Float[Array, "... K"],
+    mean: Float[ArrayLike, "... N D"],
+    times: Float[ArrayLike, "... K"],
     boundary: Boundary = "natural",
 ) -> Float[Array, "... N D"]:
     """Rebuild the trajectory from its primitives: the cubic spline through `t = 0`,
@@ -180,9 +182,9 @@ def _weighted_density(beta, weights, n_angles, dtype):
 
 
 def criterion(
-    mean: Float[Array, "... N D"],
-    recon: Float[Array, "... N D"],
-    beta: Float[Array, "... N D"],
+    mean: Float[ArrayLike, "... N D"],
+    recon: Float[ArrayLike, "... N D"],
+    beta: Float[ArrayLike, "... N D"],
     weights: Sequence[float] | None = None,
 ) -> Float[Array, "... N"]:
     """The criterion `lambda(t_j) = sum_i w_i beta_i(t_j) (m_i(t_j) - c_i(t_j))^2`
@@ -211,9 +213,9 @@ def criterion(
 
 
 def total_error(
-    mean: Float[Array, "... N D"],
-    recon: Float[Array, "... N D"],
-    beta: Float[Array, "... N D"],
+    mean: Float[ArrayLike, "... N D"],
+    recon: Float[ArrayLike, "... N D"],
+    beta: Float[ArrayLike, "... N D"],
     weights: Sequence[float] | None = None,
 ) -> Float[Array, "..."]:
     """Total error `E = sum_j lambda(t_j)` over the N samples; shape `(...)`."""

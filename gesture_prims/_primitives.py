@@ -8,7 +8,7 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
-from jaxtyping import Array, Bool, Float, Int
+from jaxtyping import Array, ArrayLike, Bool, Float, Int
 
 from . import _jax  # noqa: F401  (float64)
 from ._criterion import DEFAULT_WEIGHTS
@@ -128,8 +128,8 @@ def validate_inputs(mean, beta, n_primitives, method, boundary, weights, thresho
 
 
 def find_primitives(
-    mean: Float[Array, "... N D"],
-    beta: Float[Array, "... N D"],
+    mean: Float[ArrayLike, "... N D"],
+    beta: Float[ArrayLike, "... N D"],
     n_primitives: int = 10,
     method: Method | Gradient = "greedy",
     boundary: Boundary = "natural",

@@ -36,7 +36,7 @@ from typing import Literal
 import jax
 import jax.numpy as jnp
 import numpy as np
-from jaxtyping import Array, Float, Int
+from jaxtyping import Array, ArrayLike, Float, Int
 
 from . import _jax  # noqa: F401  (float64)
 from ._errors import InputError
@@ -289,8 +289,8 @@ def _check_length(length, label: str = "") -> None:
 
 
 def resample(
-    times: Float[Array, " T"],
-    angles: Float[Array, "T D"],
+    times: Float[ArrayLike, " T"],
+    angles: Float[ArrayLike, "T D"],
     n: int = 100,
     spacing: Spacing = "time",
     boundary: Boundary = "not-a-knot",
@@ -336,8 +336,8 @@ def resample(
 
 
 def resample_many(
-    times_list: Sequence[Float[Array, " T"]],
-    angles_list: Sequence[Float[Array, "T D"]],
+    times_list: Sequence[Float[ArrayLike, " T"]],
+    angles_list: Sequence[Float[ArrayLike, "T D"]],
     n: int = 100,
     spacing: Spacing = "time",
     boundary: Boundary = "not-a-knot",

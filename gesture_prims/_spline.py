@@ -28,7 +28,7 @@ from typing import Literal
 import jax
 import jax.numpy as jnp
 import numpy as np
-from jaxtyping import Array, Float, Int
+from jaxtyping import Array, ArrayLike, Float, Int
 
 from . import _jax  # noqa: F401  (float64)
 from ._errors import InputError
@@ -164,7 +164,7 @@ def system_rows(
     s_prev: Float[Array, "*R D"],
     s_next: Float[Array, "*R D"],
     n_knots: Int[Array, ""] | int,
-    ends: tuple[Float[Array, "*R"], Float[Array, "*R"], Float[Array, "*R"], Float[Array, "*R"]],
+    ends: tuple[Float[Array, "*#R"], Float[Array, "*#R"], Float[Array, "*#R"], Float[Array, "*#R"]],
     boundary: Boundary = "natural",
 ) -> tuple[Float[Array, "*R"], Float[Array, "*R"], Float[Array, "*R"], Float[Array, "*R D"]]:
     """Rows `row` (any shape `R`) of the system of `spline_system`.
@@ -318,10 +318,10 @@ def piece_polynomials(
 
 
 def cubic_spline(
-    x: Float[Array, " M"],
-    y: Float[Array, "M D"],
-    t: Float[Array, " P"],
-    n_knots: Int[Array, ""] | int | None = None,
+    x: Float[ArrayLike, " M"],
+    y: Float[ArrayLike, "M D"],
+    t: Float[ArrayLike, " P"],
+    n_knots: Int[ArrayLike, ""] | int | None = None,
     boundary: Boundary = "natural",
 ) -> Float[Array, "P D"]:
     """Interpolate knots `(x, y)` with a cubic spline and evaluate it at `t`.

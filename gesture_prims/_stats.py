@@ -7,7 +7,7 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
-from jaxtyping import Array, Bool, Float
+from jaxtyping import Array, ArrayLike, Bool, Float
 
 from . import _jax  # noqa: F401  (float64)
 from ._errors import InputError
@@ -152,7 +152,7 @@ def check_period(period, d: int) -> np.ndarray:
 
 
 def trajectory_stats(
-    x: Float[Array, "... R N D"], period=None, allow_singular: bool = False
+    x: Float[ArrayLike, "... R N D"], period=None, allow_singular: bool = False
 ) -> TrajectoryStats:
     """Mean and covariance at every sample of the resampled repetitions (paper section 3).
 
@@ -240,7 +240,7 @@ def _density(cov: Float[Array, "... N D D"], kind: DensityKind, eps: float):
 
 
 def density_weights(
-    cov: Float[Array, "... N D D"], kind: DensityKind = "det", eps: float = EPS
+    cov: Float[ArrayLike, "... N D D"], kind: DensityKind = "det", eps: float = EPS
 ) -> Float[Array, "... N D"]:
     """The density `beta_i(t_j)` of the training data at every sample (paper section 5).
 

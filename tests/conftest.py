@@ -60,6 +60,25 @@ def rng():
     return np.random.default_rng(12345)
 
 
+@pytest.fixture(autouse=True)
+def _bad_input_unchecked(request):
+    """A test marked `bad_input` runs without jaxtyping's run-time checks (the session's
+    ``--jaxtyping-packages``): it feeds wrong types or shapes on purpose, to test the
+    package's own checks (an `InputError` naming the argument) as a user, who runs no
+    such hook, meets them."""
+    if request.node.get_closest_marker("bad_input") is None:
+        yield
+        return
+    import jaxtyping
+
+    before = jaxtyping.config.jaxtyping_disable
+    jaxtyping.config.update("jaxtyping_disable", True)
+    try:
+        yield
+    finally:
+        jaxtyping.config.update("jaxtyping_disable", before)
+
+
 def pytest_configure(config):
     """The persistent JAX compilation cache is off for the test session, set before any
     test module imports the package (which turns the cache on from `GESTURE_PRIMS_CACHE`),
@@ -69,9 +88,16 @@ def pytest_configure(config):
     reads back an executable another process wrote: one shared session cache once
     crashed a pytest-xdist worker in CI (a native fault inside a jitted gradient
     selection). The cache itself is tested by tests/test_warm_start.py and
-    tests/test_parallel.py, each case with its own folder."""
+    tests/test_parallel.py, each case with its own folder.
+
+    NumPy-style dtype promotion is strict in the session and in its subprocesses (jax
+    reads `JAX_NUMPY_DTYPE_PROMOTION`): an operation that mixes dtypes without an
+    explicit cast is an error, so no float32 or int silently widens (or narrows) a
+    float64 computation."""
     os.environ["GESTURE_PRIMS_CACHE"] = "off"
     os.environ.pop("JAX_COMPILATION_CACHE_DIR", None)
+    os.environ["JAX_NUMPY_DTYPE_PROMOTION"] = "strict"
     import jax
 
     jax.config.update("jax_enable_compilation_cache", False)  # in case jax was set up before
+    jax.config.update("jax_numpy_dtype_promotion", "strict")

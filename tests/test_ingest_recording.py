@@ -217,9 +217,9 @@ def test_sigkill_loses_at_most_the_last_second(tmp_path):
             time.sleep(0.02)
         t_kill = time.monotonic()
         os.kill(proc.pid, signal.SIGKILL)
-        proc.wait()
+        _, stderr = proc.communicate(timeout=60)  # waits, and closes the stderr pipe
         time.sleep(0.3)
-    assert proc.returncode == -signal.SIGKILL, proc.stderr.read().decode()
+    assert proc.returncode == -signal.SIGKILL, stderr.decode()
     rec = load_recording(out)
     sent = emu.complete_records()
     kept = parse_records(raw.read_bytes(), items=DEFAULT_ITEMS)

@@ -52,7 +52,7 @@ barely depend on the twist below it, so the round trip to positions stays exact.
 """
 
 import numpy as np
-from jaxtyping import Float
+from jaxtyping import Bool, Float
 
 from .._errors import InputError
 from .._validate import check_bool, check_int, check_number, real_array
@@ -146,7 +146,7 @@ MAX_TWIST_STEP = 90.0
 
 def twist_without_drift(
     twist: Float[np.ndarray, " T"],
-    measured: Float[np.ndarray, " T"],
+    measured: Bool[np.ndarray, " T"],
     max_step: float = MAX_TWIST_STEP,
 ) -> Float[np.ndarray, " T"]:
     """A periodic twist over time that never accumulates turns (module docstring).
@@ -200,7 +200,7 @@ def twist_without_drift(
 
 
 def arm_angles(
-    torso_rot: Float[np.ndarray, "T 3 3"],
+    torso_rot: Float[np.ndarray, "T 3 3"] | Float[np.ndarray, "3 3"],
     shoulder: Float[np.ndarray, "T 3"],
     elbow: Float[np.ndarray, "T 3"],
     wrist: Float[np.ndarray, "T 3"],
@@ -263,7 +263,7 @@ def arm_angles(
 
 def arm_positions(
     angles: Float[np.ndarray, "T 4"],
-    torso_rot: Float[np.ndarray, "T 3 3"],
+    torso_rot: Float[np.ndarray, "T 3 3"] | Float[np.ndarray, "3 3"],
     shoulder: Float[np.ndarray, "T 3"],
     upper_len: float,
     fore_len: float,

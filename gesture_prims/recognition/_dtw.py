@@ -21,7 +21,7 @@ from functools import partial
 import jax
 import jax.numpy as jnp
 import numpy as np
-from jaxtyping import Array, Float, Int
+from jaxtyping import Array, ArrayLike, Float, Int
 
 from .. import _jax  # noqa: F401  (float64)
 from .._errors import InputError
@@ -168,8 +168,8 @@ def _check_seqs(name: str, seqs) -> list[np.ndarray]:
 
 
 def dtw_distances(
-    a: Sequence[Float[Array, "T D"]],
-    b: Sequence[Float[Array, "T D"]] | None = None,
+    a: Sequence[Float[ArrayLike, "T D"]],
+    b: Sequence[Float[ArrayLike, "T D"]] | None = None,
     band: float | None = None,
     periods: Sequence[float] | None = None,
     groups: Sequence | None = None,
@@ -301,7 +301,7 @@ class DTWClassifier:
 
 
 def fit_dtw(
-    trajectories: Sequence[Float[Array, "T D"]],
+    trajectories: Sequence[Float[ArrayLike, "T D"]],
     labels: Sequence[str],
     band: float | None = None,
     periods: Sequence[float] | None = None,

@@ -60,7 +60,7 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
-from jaxtyping import Array, Bool, Float, Int
+from jaxtyping import Array, ArrayLike, Bool, Float, Int
 
 from .. import _jax  # noqa: F401  (float64)
 from .._criterion import DEFAULT_WEIGHTS, sample_grid
@@ -819,7 +819,7 @@ def _uniform_times(c: int, k: int) -> np.ndarray:
 
 
 def fit(
-    x: Float[Array, "M N D"],
+    x: Float[ArrayLike, "M N D"],
     labels: Sequence[str],
     n_primitives: int = 6,
     method: str = "local",
@@ -948,7 +948,7 @@ def fit(
 
 
 def fit_trajectory(
-    x: Float[Array, "M N D"],
+    x: Float[ArrayLike, "M N D"],
     labels: Sequence[str],
     tolerance: float = 0.0,
     n_offsets: int = 11,

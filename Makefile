@@ -14,9 +14,13 @@ $(STAMP): pyproject.toml
 
 venv: $(STAMP)
 
+# pyright in basic mode over gesture_prims/ (pyproject [tool.basedpyright]), against the
+# venv's packages: without --pythonpath, jax and jaxtyping are unresolved and every shape
+# string reads as an undefined name
 lint: $(STAMP)
 	$(BIN)/ruff check gesture_prims tests experiments
 	$(BIN)/ruff format --check gesture_prims tests experiments
+	$(BIN)/basedpyright --pythonpath $(BIN)/python
 
 # two pytest workers (one per core; each file's tests stay on one worker, so module
 # fixtures run once): 9.5 min here on 2 cores, under the 10-min budget because the

@@ -97,7 +97,7 @@ def repetition_counts(x: np.ndarray, name: str = "X") -> np.ndarray:
     if x.ndim < 3 or x.dtype.kind not in "fc":
         return np.full(x.shape[:-3], x.shape[-3] if x.ndim >= 3 else 0)
     flat = x.reshape(x.shape[:-2] + (-1,))
-    padding = np.isnan(flat).all(axis=-1)
+    padding = np.all(np.isnan(flat), axis=-1)
     bad = ~np.isfinite(flat) & ~padding[..., None]
     if np.any(bad):
         first = tuple(int(i) for i in np.argwhere(bad)[0])

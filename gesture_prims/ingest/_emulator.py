@@ -341,10 +341,13 @@ class FastrakEmulator:
         self.format = "ascii"
         self.units = "inches"
         self.continuous = False
-        self.items = {s: UNIT_DEFAULT_ITEMS for s in ALL_STATIONS}
+        self.items: dict[int, tuple[int, ...]] = {s: UNIT_DEFAULT_ITEMS for s in ALL_STATIONS}
         self.active = {s: s in self.plugged for s in ALL_STATIONS}
         self.hemisphere = {s: np.array([1.0, 0.0, 0.0]) for s in ALL_STATIONS}
-        self.alignment = {s: (np.zeros(3), np.eye(3)) for s in ALL_STATIONS}  # origin cm, axes
+        # origin cm, axes
+        self.alignment: dict[int, tuple[np.ndarray, np.ndarray]] = {
+            s: (np.zeros(3), np.eye(3)) for s in ALL_STATIONS
+        }
         self.boresight = {s: np.eye(3) for s in ALL_STATIONS}
         self.boresight_angles = {s: np.zeros(3) for s in ALL_STATIONS}
         self.increment = {s: 0.0 for s in ALL_STATIONS}  # cm
@@ -583,7 +586,7 @@ class FastrakEmulator:
             self.filters[head] = macros[2]
             return
         ok = values is not None and len(values) <= 4
-        if ok:
+        if values is not None and ok:
             f, low, high, factor = (
                 v if v is not None else c
                 for v, c in zip(

@@ -43,6 +43,7 @@ import math
 import re
 import struct
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -476,7 +477,7 @@ class RecordParser:
     def _decode(self, buf: bytearray, start: int) -> Record | None:
         length = self._length_at(buf, start)
         raw = bytes(buf[start : start + length])
-        found: dict[str, object] = {}
+        found: dict[str, Any] = {}
         for item, off, size, phase in self._layout[raw[1]]:
             value = decode_item(item, raw[off : off + size], self.format, self.units, phase)
             if value is None:
@@ -738,6 +739,7 @@ def _ascii_arrays(parser: RecordParser, data: bytes) -> RecordArrays | None:
                 fields = windows[:, off : off + size].reshape(-1, item.n, 7)
                 good, v = (_ascii_fields2 if item.decimals == 2 else _ascii_fields4)(fields)
                 ok &= np.all(good, axis=1) & _plausible_rows(item, v)
+                assert item.quantity is not None  # a data item, not a separator
                 values.setdefault(item.quantity, v)
         parts.append((starts[ok], digit - 48, length, {q: v[ok] for q, v in values.items()}))
     starts = np.concatenate([p[0] for p in parts])

@@ -217,7 +217,7 @@ def dircos_matrix(xdircos, ydircos, zdircos) -> Float[np.ndarray, "... 3 3"]:
     m = np.stack(rows, axis=-2)
     if m.shape[-2:] != (3, 3):
         raise InputError(f"direction cosines: expected three (..., 3) arrays, got {m.shape}")
-    bad = np.isnan(m).any(axis=(-2, -1))
+    bad = np.any(np.isnan(m), axis=(-2, -1))
     u, _, vt = np.linalg.svd(np.where(bad[..., None, None], np.eye(3), m))
     out = u @ vt
     return np.where(bad[..., None, None], np.nan, out)

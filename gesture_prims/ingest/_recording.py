@@ -507,7 +507,7 @@ class Recording:
     rotations: Float[np.ndarray, "T S 3 3"] | None = None
     values: dict = field(default_factory=dict, repr=False)
 
-    def poses(self) -> tuple[Float[np.ndarray, "T S 3"], Float[np.ndarray, "T S 3 3"]]:
+    def poses(self) -> tuple[Float[np.ndarray, "T S 3"], Float[np.ndarray, "T S 3 3"] | None]:
         """(positions in cm (T, S, 3), rotation matrices (T, S, 3, 3)), whichever item
         carried the orientation."""
         return self.positions, self.rotations
@@ -684,7 +684,7 @@ def _rotations(values: dict, n_frames: int, n_stations: int) -> np.ndarray:
         a = values["angles"]
         sources.append(lambda: attitude_matrix(a[..., 0], a[..., 1], a[..., 2]))
     for source in sources:
-        missing = np.isnan(out).any(axis=(-2, -1))
+        missing = np.any(np.isnan(out), axis=(-2, -1))
         if not missing.any():
             break
         out = np.where(missing[..., None, None], source(), out)

@@ -322,7 +322,8 @@ def resample(
     """
     _check_options(n, spacing, boundary)
     times, angles = _check_repetition(times, angles)
-    dtype = jnp.result_type(times.dtype, angles.dtype, jnp.float32)
+    with jax.numpy_dtype_promotion("standard"):  # the target dtype, chosen explicitly
+        dtype = jnp.result_type(times.dtype, angles.dtype, jnp.float32)
     t = times.shape[0]
     x, y = _pad(times, angles, bucket_size(t), dtype)
     samples, sample_times, length = _resample_one(
@@ -388,7 +389,8 @@ def resample_many(
                 f"angles_list[{r}]: expected D = {d} angles like angles_list[0], "
                 f"got shape {a.shape}"
             )
-    dtype = jnp.result_type(*[a.dtype for rep in reps for a in rep], jnp.float32)
+    with jax.numpy_dtype_promotion("standard"):  # the target dtype, chosen explicitly
+        dtype = jnp.result_type(*[a.dtype for rep in reps for a in rep], jnp.float32)
     counts = [rep[0].shape[0] for rep in reps]
     slots = bucket_size(max(counts))
     padded = [_pad(ti, ai, slots, dtype) for ti, ai in reps]

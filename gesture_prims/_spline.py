@@ -45,7 +45,7 @@ def pad_knots(
     Padding slot `i >= n` gets time `x_{n-1} + (i - n + 1)` and value `y_{n-1}`,
     so every interval has positive width and no NaN can leak into the solve.
     """
-    slot = jnp.arange(x.shape[0])
+    slot = jnp.arange(x.shape[0], dtype=n_knots.dtype)  # n_knots may be int32
     active = slot < n_knots
     x_last = x[n_knots - 1]
     x = jnp.where(active, x, x_last + (slot - n_knots + 1).astype(x.dtype))
@@ -319,11 +319,11 @@ def piece_polynomials(
 
 def cubic_spline(
     x: Float[ArrayLike, " M"],
-    y: Float[ArrayLike, "M D"],
+    y: Float[ArrayLike, " M *D"],
     t: Float[ArrayLike, " P"],
     n_knots: Int[ArrayLike, ""] | int | None = None,
     boundary: Boundary = "natural",
-) -> Float[Array, "P D"]:
+) -> Float[Array, " P *D"]:
     """Interpolate knots `(x, y)` with a cubic spline and evaluate it at `t`.
 
     **Arguments:**

@@ -226,7 +226,7 @@ def _check_counts(counts: np.ndarray, shape: tuple[int, ...], allow_singular: bo
 
 
 @functools.partial(jax.jit, static_argnames="kind")
-def _density(cov: Float[Array, "... N D D"], kind: DensityKind, eps: float):
+def _density(cov: Float[Array, "... N D D"], kind: DensityKind, eps: Float[ArrayLike, ""]):
     d = cov.shape[-1]
     if kind == "none":
         return jnp.ones(cov.shape[:-1], cov.dtype)

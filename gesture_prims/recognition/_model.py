@@ -60,7 +60,7 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
-from jaxtyping import Array, ArrayLike, Bool, Float, Int
+from jaxtyping import Array, ArrayLike, Bool, Float, Int, Shaped
 
 from .. import _jax  # noqa: F401  (float64)
 from .._criterion import DEFAULT_WEIGHTS, sample_grid
@@ -820,7 +820,7 @@ def _uniform_times(c: int, k: int) -> np.ndarray:
 
 def fit(
     x: Float[ArrayLike, "M N D"],
-    labels: Sequence[str],
+    labels: Sequence[str] | Shaped[np.ndarray, " M"],
     n_primitives: int = 6,
     method: str = "local",
     density: str = "det",

@@ -37,6 +37,13 @@ from ._validate import check_boundary, check_increasing, check_int, float_array,
 Boundary = Literal["natural", "not-a-knot"]
 
 
+def _active(n_knots: Int[ArrayLike, ""]) -> Int[Array, ""]:
+    """The active-knot count as JAX's default integer (that of `jnp.arange`), whatever
+    integer the caller holds it in (the selection's are int32): row indices meet it
+    without a mixed-dtype promotion. Counts are small; the cast keeps the value."""
+    return jnp.asarray(n_knots, dtype=int)
+
+
 def pad_knots(
     x: Float[Array, " M"], y: Float[Array, "M D"], n_knots: Int[Array, ""]
 ) -> tuple[Float[Array, " M"], Float[Array, "M D"]]:
@@ -45,7 +52,8 @@ def pad_knots(
     Padding slot `i >= n` gets time `x_{n-1} + (i - n + 1)` and value `y_{n-1}`,
     so every interval has positive width and no NaN can leak into the solve.
     """
-    slot = jnp.arange(x.shape[0], dtype=n_knots.dtype)  # n_knots may be int32
+    n_knots = _active(n_knots)
+    slot = jnp.arange(x.shape[0])
     active = slot < n_knots
     x_last = x[n_knots - 1]
     x = jnp.where(active, x, x_last + (slot - n_knots + 1).astype(x.dtype))
@@ -113,7 +121,7 @@ def system_inputs(
     knots `x`, `y` (see `pad_knots`): a dict of the spacings `h` `(M - 1,)`, per row
     `h_prev`, `h_next` `(M,)` (1 out of range) and `s_prev`, `s_next` `(M, D)` (the
     slopes either side, 0 out of range), and `ends`, the spacings next to the ends."""
-    n = jnp.asarray(n_knots)
+    n = _active(n_knots)
     h, h_prev, h_next = _spacings(x, y.dtype)
     s = jnp.diff(y, axis=0) / h[:, None]  # (M-1, D)
     zero_d = jnp.zeros((1, y.shape[1]), y.dtype)
@@ -181,7 +189,7 @@ def system_rows(
 
     **Returns:** `(lower, diag, upper, rhs)` of those rows.
     """
-    n = jnp.asarray(n_knots)
+    n = _active(n_knots)
     interior = (row >= 1) & (row <= n - 2)
     lower = jnp.where(interior, h_prev, 0.0)
     diag = jnp.where(interior, 2.0 * (h_prev + h_next), 1.0)
@@ -220,7 +228,7 @@ def moments_from_solution(
     `M_{n-1}` filled in from the third-derivative conditions."""
     if boundary != "not-a-knot":
         return z
-    n = jnp.asarray(n_knots)
+    n = _active(n_knots)
     row = jnp.arange(x.shape[0])
     m0, m_last = not_a_knot_ends(z, x, n)
     z = z.at[0].set(m0)
@@ -232,7 +240,7 @@ def not_a_knot_ends(
 ) -> tuple[Float[Array, " D"], Float[Array, " D"]]:
     """The not-a-knot end moments `(M_0, M_{n-1})` from the solution `z` of
     `spline_system` (padded knot times `x`)."""
-    n = jnp.asarray(n_knots)
+    n = _active(n_knots)
     _, h_prev, h_next = _spacings(x, z.dtype)
     i = jnp.maximum(n - 2, 1)
     return end_moments(z[1], z[2], z[i], z[i - 1], h_next[0], h_next[1], h_prev[i], h_next[i], n)
@@ -242,7 +250,7 @@ def end_moments(z1, z2, zi, zim1, h0, h1, a, b, n_knots):
     """`(M_0, M_{n-1})` of a not-a-knot spline from the solution rows 1, 2, `i` and
     `i - 1` (`i = max(n - 2, 1)`) and the spacings `h_0`, `h_1`, `a = h_{i-1}`, `b = h_i`
     (arrays of any matching shapes)."""
-    n = jnp.asarray(n_knots)
+    n = _active(n_knots)
     m0 = z1 * (1.0 + h0 / h1) - z2 * (h0 / h1)
     m_last = zi * (1.0 + b / a) - zim1 * (b / a)
     m0 = jnp.where(n == 3, z1, m0)
@@ -269,7 +277,7 @@ def spline_moments(
 
     **Returns:** the moments `M_i`, shape `(M, D)`; zero in padding slots.
     """
-    n = jnp.asarray(n_knots)
+    n = _active(n_knots)
     x, y = pad_knots(x, y, n)
     lower, diag, upper, rhs = spline_system(x, y, n, boundary)
     z = tridiagonal_solve(lower, diag, upper, rhs)
@@ -290,7 +298,7 @@ def spline_evaluate(
     Times outside `[x_0, x_{n-1}]` extrapolate the end pieces, as SciPy does.
     Returns shape `(P, D)`.
     """
-    n = jnp.asarray(n_knots)
+    n = _active(n_knots)
     x, y = pad_knots(x, y, n)
     # Per-piece polynomial y_i + c1 dx + c2 dx^2 + c3 dx^3 first (O(M D)), so each of the
     # P points costs a gather and three multiply-adds: several times faster than

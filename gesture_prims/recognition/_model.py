@@ -828,7 +828,7 @@ def fit(
     n_offsets: int = 11,
     shrinkage: float = 0.1,
     min_std: float = 1.0,
-    groups: Sequence[str] | None = None,
+    groups: Sequence[str] | Shaped[np.ndarray, " M"] | None = None,
     reject_quantile: float = 0.99,
     reject_scale: float = 1.5,
     none_label: str = "none",
@@ -949,12 +949,12 @@ def fit(
 
 def fit_trajectory(
     x: Float[ArrayLike, "M N D"],
-    labels: Sequence[str],
+    labels: Sequence[str] | Shaped[np.ndarray, " M"],
     tolerance: float = 0.0,
     n_offsets: int = 11,
     shrinkage: float = 0.1,
     min_std: float = 1.0,
-    groups: Sequence[str] | None = None,
+    groups: Sequence[str] | Shaped[np.ndarray, " M"] | None = None,
     reject_quantile: float = 0.99,
     reject_scale: float = 1.5,
     none_label: str = "none",

@@ -107,10 +107,8 @@ def nearest_distances(
     k = jnp.maximum(jnp.sum(mask, axis=1), 1)
 
     def per_class(tc, mc, mu, ch, tr, wt, kc):
-        d2 = (
-            _pairwise(_whitened(x, tc, mc, mu, ch, period), _whitened(tr, tc, mc, mu, ch, period))
-            / kc
-        )
+        d2 = _pairwise(_whitened(x, tc, mc, mu, ch, period), _whitened(tr, tc, mc, mu, ch, period))
+        d2 = d2 / kc.astype(d2.dtype)  # the count cast, not promoted
         return _smallest(jnp.where(wt[None] > 0, d2, jnp.inf), n)
 
     return jax.vmap(per_class, out_axes=1)(times, mask, mean, chol, train, weight, k)

@@ -102,8 +102,8 @@ def reconstruct_from_indices(
 
 
 def criterion_values(
-    mean: Float[Array, "N D"], recon: Float[Array, "N D"], wbeta: Float[Array, "N D"]
-) -> Float[Array, " N"]:
+    mean: Float[Array, "... N D"], recon: Float[Array, "... N D"], wbeta: Float[Array, "... N D"]
+) -> Float[Array, "... N"]:
     """`lambda(t_j)` from the weighted density `wbeta = w_i beta_i(t_j)` (eqs. 11, 12)."""
     return jnp.sum(wbeta * (mean - recon) ** 2, axis=-1)
 

@@ -65,7 +65,7 @@ def _piece_sums_one(
     residual is zero); zero where b <= a."""
     n = mean.shape[0]
     grid = sample_grid(n, mean.dtype)
-    j = jnp.arange(n)
+    j = jnp.arange(n, dtype=jnp.int32)
 
     def for_start(a):
         h = grid - grid[a]  # (N_b,)
@@ -99,7 +99,7 @@ def _subset_error(sums, mean, knots, n_knots, boundary):
         + 2.0 * ca * cb * s[:, 4]
         + cb * cb * s[:, 5]
     )
-    active = jnp.arange(knots.shape[0] - 1) < n_knots - 1
+    active = jnp.arange(knots.shape[0] - 1, dtype=jnp.int32) < n_knots - 1
     return jnp.sum(jnp.where(active[:, None], e, 0.0))
 
 

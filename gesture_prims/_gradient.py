@@ -205,24 +205,27 @@ def times_to_params(
     `gap + floor` are widened to that first (then the times are those of the widened
     gaps, renormalised to sum to 1)."""
     cap = times.shape[0]
-    slot = jnp.arange(cap + 1)
-    inner = jnp.where(jnp.arange(cap) < k, times, 1.0)
+    slot = jnp.arange(cap + 1, dtype=jnp.int32)
+    inner = jnp.where(jnp.arange(cap, dtype=jnp.int32) < k, times, 1.0)
     knots = jnp.concatenate([jnp.zeros(1, times.dtype), inner, jnp.ones(1, times.dtype)])
     gaps = jnp.diff(knots)  # (cap + 1,), gap r between knot r and r + 1; zero past k
     free = jnp.where(slot <= k, jnp.maximum(gaps - gap, floor), 0.0)
     return jnp.sqrt(free / jnp.sum(free))
 
 
-def params_to_knots(q: Float[Array, " C+1"], k: Int[Array, ""], gap: float) -> Float[Array, " C+2"]:
+def params_to_knots(q: Float[Array, " Q"], k: Int[Array, ""], gap: float) -> Float[Array, " Q+1"]:
     """Knot times `0, t_1, ..., t_k, 1` (then padding) from the parameters `q`: gap `i`
     is `h + (1 - (k + 1) h) q_i^2 / sum_j q_j^2` (j <= k)."""
-    slot = jnp.arange(q.shape[0])
+    slot = jnp.arange(q.shape[0], dtype=jnp.int32)
     active = slot <= k
     w = jnp.where(active, q * q, 0.0)
     p = w / (jnp.sum(w) + jnp.finfo(q.dtype).tiny)
-    gaps = jnp.where(active, gap + (1.0 - (k + 1) * gap) * p, 0.0)
+    # the free share 1 - (k + 1) h, in float64 as an int count times a float would be,
+    # then in the parameters' dtype
+    free = (1.0 - jnp.asarray(k + 1, float) * gap).astype(q.dtype)
+    gaps = jnp.where(active, gap + free * p, 0.0)
     knots = jnp.concatenate([jnp.zeros(1, q.dtype), jnp.cumsum(gaps)])
-    return jnp.where(jnp.arange(knots.shape[0]) >= k + 1, 1.0, knots)
+    return jnp.where(jnp.arange(knots.shape[0], dtype=jnp.int32) >= k + 1, 1.0, knots)
 
 
 @functools.partial(jax.jit, static_argnames="n_samples")
@@ -255,7 +258,7 @@ def _mean_at(
     n = mean.shape[0]
     h = 1.0 / (n - 1)
     i = jnp.clip(jnp.floor(x * (n - 1)).astype(jnp.int32), 0, n - 2)
-    u = (x - i * h) / h
+    u = (x - (jnp.asarray(i, float) * h).astype(x.dtype)) / h  # the piece's start, cast
     v = 1.0 - u
     return (
         mean[i] * v[:, None]
@@ -288,7 +291,7 @@ def _residuals(z, args, gap, boundary):
 def _times_energy(times, k, mean, sqrt_wbeta, mean_moments, boundary):
     """E at the exact sorted times `times[:k]` `(C,)` (NaN padded)."""
     cap = times.shape[0]
-    inner = jnp.where(jnp.arange(cap) < k, times, 1.0)
+    inner = jnp.where(jnp.arange(cap, dtype=jnp.int32) < k, times, 1.0)
     x = jnp.concatenate([jnp.zeros(1, times.dtype), inner, jnp.ones(1, times.dtype)])
     r = _knot_residuals(x, mean, sqrt_wbeta, mean_moments, k, boundary)
     return jnp.sum(r * r)
@@ -314,10 +317,11 @@ def problem_index(pick: Int[Array, "B M K"], n_starts: int) -> Int[Array, " B*M*
     """Flat problem indices (gesture, start, k) of `refine_batch`'s queue (row-major over
     `(B, S, K)`) of the starts `pick[b, m, k - 1]` of every gesture b and k."""
     b, _, k_max = pick.shape
+    pick = pick.astype(jnp.int32)  # argmin's int64; the indices are int32
     return (
         (
-            (jnp.arange(b)[:, None, None] * n_starts + pick) * k_max
-            + jnp.arange(k_max)[None, None, :]
+            (jnp.arange(b, dtype=jnp.int32)[:, None, None] * n_starts + pick) * k_max
+            + jnp.arange(k_max, dtype=jnp.int32)[None, None, :]
         )
         .reshape(-1)
         .astype(jnp.int32)
@@ -514,7 +518,7 @@ def refine_batch(
         # out keeps its end, with the code nonlinear_max_steps_reached)
         e = energy(z).reshape(shape)
         running = (code == optx.RESULTS.nonlinear_max_steps_reached._value).reshape(shape)
-        first = jnp.arange(n_starts)[None, :, None] == 0
+        first = jnp.arange(n_starts, dtype=jnp.int32)[None, :, None] == 0
         key = jnp.where(first, -jnp.inf, jnp.where(running & jnp.isfinite(e), e, jnp.inf))
         return pad(problem_index(jnp.argsort(key, axis=1)[:, : options.survivors], n_starts))
 
@@ -550,7 +554,7 @@ def refine_batch(
         # a solve that ran out of steps still moved downhill: keep its end if it is better
         ok = usable(code) & jnp.isfinite(e1) & (e1 < e0)
         times = jnp.where(ok, params_to_knots(z, k, gap)[1:-1], t0)
-        times = jnp.where(jnp.arange(cap) < k, times, jnp.nan)
+        times = jnp.where(jnp.arange(cap, dtype=jnp.int32) < k, times, jnp.nan)
         return times, jnp.where(ok, e1, e0), ~ok
 
     times, e, kept = jax.vmap(finish)(z, flat_start, ks, code, gesture)
@@ -630,7 +634,7 @@ def _cardinal_basis(
     def one(kn, count):
         x, eye = grid[kn], jnp.eye(m, dtype=grid.dtype)  # knots past the count: ignored
         basis = spline_evaluate(x, eye, spline_moments(x, eye, count, boundary), count, grid)
-        return jnp.where(jnp.arange(m) < count, basis, 0.0)
+        return jnp.where(jnp.arange(m, dtype=jnp.int32) < count, basis, 0.0)
 
     return jax.vmap(one)(knots, counts)
 

@@ -251,7 +251,7 @@ def _assemble(
     else:
         below = curve < threshold
         n_used = jnp.where(jnp.any(below, axis=1), jnp.argmax(below, axis=1), k).astype(jnp.int32)
-        slot = jnp.arange(k)
+        slot = jnp.arange(k, dtype=jnp.int32)
         # the result is the set with n_used primitives (after local search, earlier
         # primitives may sit elsewhere than in the K-set)
         at_n = jnp.maximum(n_used - 1, 0)[:, None, None]
@@ -261,11 +261,13 @@ def _assemble(
         solver_result = jnp.where(slot[None] < n_used[:, None], solver_result, 0)
         kept_start = jnp.where(slot[None] < n_used[:, None], kept_start, False)
         order = jnp.take_along_axis(per_k, at_n, axis=1)[:, 0]
-        curve = jnp.where(jnp.arange(k + 1)[None, :] <= n_used[:, None], curve, jnp.nan)
+        curve = jnp.where(
+            jnp.arange(k + 1, dtype=jnp.int32)[None, :] <= n_used[:, None], curve, jnp.nan
+        )
     times = jnp.take_along_axis(per_k_times, jnp.maximum(n_used - 1, 0)[:, None, None], axis=1)[
         :, 0
     ]
-    times = jnp.where(jnp.arange(k)[None] < n_used[:, None], times, jnp.nan)
+    times = jnp.where(jnp.arange(k, dtype=jnp.int32)[None] < n_used[:, None], times, jnp.nan)
 
     return Primitives(
         indices=order,

@@ -183,6 +183,7 @@ def _resample_core(
     """
     dtype = y.dtype
     x = x.astype(dtype)
+    n_knots = jnp.asarray(n_knots, dtype=int)  # int32 from the caller; meets int64 indices
     t0 = x[0]
     span = x[n_knots - 1] - t0
     u_knots = (x - t0) / span  # padding slots are replaced inside the spline

@@ -112,15 +112,15 @@ def queue_slots(n_gestures: int) -> int:
 
 def _insert_sorted(knots, n_knots, j):
     """Insert sample index `j` into the first `n_knots` (sorted) entries of `knots`."""
-    slot = jnp.arange(knots.shape[0])
-    pos = jnp.sum((knots < j) & (slot < n_knots))
+    slot = jnp.arange(knots.shape[0], dtype=jnp.int32)
+    pos = jnp.sum((knots < j) & (slot < n_knots), dtype=jnp.int32)
     shifted = jnp.concatenate([knots[:1], knots[:-1]])
     return jnp.where(slot < pos, knots, jnp.where(slot == pos, j, shifted))
 
 
 def _greedy_pick(lam, knots, n_knots):
     """The free sample with the largest `lambda` (first on ties), int32."""
-    active = (jnp.arange(knots.shape[0]) < n_knots).astype(jnp.int32)
+    active = (jnp.arange(knots.shape[0], dtype=jnp.int32) < n_knots).astype(jnp.int32)
     taken = jnp.zeros(lam.shape[0], jnp.int32).at[knots].add(active) > 0
     return jnp.argmax(jnp.where(taken, -jnp.inf, lam)).astype(jnp.int32)
 
@@ -141,7 +141,7 @@ def _spline_on_grid(mean, wbeta, knots, n_knots, boundary):
     x, y = pad_knots(grid[knots], mean[knots], n)
     inp = system_inputs(x, y, n)
     lower, diag, upper, rhs = system_rows(
-        jnp.arange(m),
+        jnp.arange(m, dtype=jnp.int32),
         inp["h_prev"],
         inp["h_next"],
         inp["s_prev"],
@@ -152,9 +152,9 @@ def _spline_on_grid(mean, wbeta, knots, n_knots, boundary):
     )
     z = tridiagonal_solve(lower, diag, upper, rhs, unroll=UNROLL)
     mom = moments_from_solution(z, x, n, boundary)
-    slot = jnp.arange(m)
+    slot = jnp.arange(m, dtype=jnp.int32)
     inner = (slot >= 1) & (slot <= n - 2)
-    sample = jnp.arange(n_samples)
+    sample = jnp.arange(n_samples, dtype=jnp.int32)
     # knots major, samples minor: the count over knots vectorises over samples
     piece = jnp.sum(
         (knots[:, None] <= sample[None, :]) & inner[:, None], axis=0, dtype=jnp.int32
@@ -211,7 +211,7 @@ def _select_one(
         knots = _insert_sorted(knots, n_knots, j)
         order = order.at[i].set(j)
         lam = _spline_on_grid(mean, wbeta, knots, n_knots + 1, boundary)["lam"]
-        per_k = per_k.at[i].set(jnp.where(jnp.arange(cap) <= i, order, -1))
+        per_k = per_k.at[i].set(jnp.where(jnp.arange(cap, dtype=jnp.int32) <= i, order, -1))
         curve = curve.at[i + 1].set(lam.sum())
         return knots, order, per_k, curve, lam
 
@@ -290,7 +290,7 @@ def _step_one(
     n = n_knots
     grid = sample_grid(n_samples, dtype)
 
-    slot = jnp.arange(m)
+    slot = jnp.arange(m, dtype=jnp.int32)
     sp = _spline_on_grid(mean, wbeta, knots, n, boundary)
     x, y, h, mom, z, piece, dx, lam = (
         sp[key] for key in ("x", "y", "h", "mom", "z", "piece", "dx", "lam")
@@ -315,7 +315,7 @@ def _step_one(
         ],
         axis=0,
     )  # (14, 2, D)
-    pid = jnp.arange(m - 1)[None, :, None]
+    pid = jnp.arange(m - 1, dtype=jnp.int32)[None, :, None]
     sums = jnp.where(pid == dirty[0], fresh[:, :1], jnp.where(pid == dirty[1], fresh[:, 1:], sums))
     # weighted residual times each basis function: sum w beta (m - c) phi, with c in moment
     # form y_i v + y_{i+1} u + h^2/6 (M_i a + M_{i+1} b) on piece i
@@ -339,7 +339,7 @@ def _step_one(
 
     # candidates: rank r = 1..cap, step -1, +1; the move changes the spacings h_{r-1},
     # h_r and rows r-1..r+1 of the moment system
-    rank = jnp.repeat(jnp.arange(1, cap + 1), 2)
+    rank = jnp.repeat(jnp.arange(1, cap + 1, dtype=jnp.int32), 2)
     step = jnp.tile(jnp.array([-1, 1], jnp.int32), cap)
     p = knots[rank]
     q = jnp.clip(p + step, 0, n_samples - 1)
@@ -349,7 +349,7 @@ def _step_one(
     ma, mp, mb = y[rank - 1], y[rank], y[rank + 1]
     k1, k2 = tq - ta, tb - tq  # the two new spacings
     sl1, sl2 = (mq - ma) / k1[:, None], (mb - mq) / k2[:, None]
-    rows = rank[:, None] - 1 + jnp.arange(3)[None, :]  # (C, 3)
+    rows = rank[:, None] - 1 + jnp.arange(3, dtype=jnp.int32)[None, :]  # (C, 3)
     hp3 = jnp.stack([h_prev[rank - 1], k1, k2], axis=1)
     hn3 = jnp.stack([k1, k2, h_next[rank + 1]], axis=1)
     sp3 = jnp.stack([s_prev[rank - 1], sl1, sl2], axis=1)
@@ -372,7 +372,9 @@ def _step_one(
 
     # moments of every candidate: T' = T + U W with W the changed rows r-1..r+1 (Woodbury)
     tinv = tridiagonal_solve(lower, diag, upper, jnp.eye(m, dtype=dtype), unroll=UNROLL)
-    near = jnp.clip(rank[:, None] - 2 + jnp.arange(5)[None, :], 0, m - 1)  # rows r-2..r+2
+    near = jnp.clip(
+        rank[:, None] - 2 + jnp.arange(5, dtype=jnp.int32)[None, :], 0, m - 1
+    )  # rows r-2..r+2
     tblock = tinv[near[:, :, None], rows[:, None, :]]  # (C, 5, 3)
     dl, dd, du = lc - lower[rows], dc - diag[rows], uc - upper[rows]  # (C, 3)
     wy = (
@@ -393,7 +395,7 @@ def _step_one(
     # the change of the solution, knots x angles x candidates (candidates minor: the sums
     # over pieces and angles below then vectorise over candidates)
     dm = sum(tinv[:, rows[:, j]][:, None, :] * w3[:, j].T[None] for j in range(3))  # (M, D, C)
-    cand = jnp.arange(rank.shape[0])
+    cand = jnp.arange(rank.shape[0], dtype=jnp.int32)
     if boundary == "not-a-knot":
         i = jnp.maximum(n - 2, 1)
         zr = lambda r: z[r] + dm[r].T  # noqa: E731
@@ -410,7 +412,7 @@ def _step_one(
 
     # pieces away from the moved knot: dE = quadratic in (dM_i, dM_{i+1}); the sums of
     # padding pieces are zeroed, so all pieces are summed, less the two next to the knot
-    act = (jnp.arange(m - 1) <= n - 2)[:, None]
+    act = (jnp.arange(m - 1, dtype=jnp.int32) <= n - 2)[:, None]
     hh2 = hh * hh
     fa = jnp.where(act, hh2 * sums[_AA], 0.0)
     fab = jnp.where(act, 2.0 * hh2 * sums[_AB], 0.0)
@@ -504,7 +506,7 @@ def _queue(
     n_gestures, n_samples, n_angles = mean.shape
     dtype = mean.dtype
     m = cap + 2
-    ks = jnp.arange(cap + 1)
+    ks = jnp.arange(cap + 1, dtype=jnp.int32)
     start_knots = jnp.zeros(m, jnp.int32).at[1].set(n_samples - 1)
 
     def initial(index):
@@ -530,7 +532,7 @@ def _queue(
         lane["moves"] = jnp.zeros(count, jnp.int32)
         return lane
 
-    lane = initial(jnp.arange(slots))
+    lane = initial(jnp.arange(slots, dtype=jnp.int32))
     lane.update(
         gesture=jnp.arange(slots, dtype=jnp.int32),
         active=jnp.ones(slots, bool),
@@ -569,7 +571,7 @@ def _queue(
         rank = (best // 2 + 1).astype(jnp.int32)
         new_j = jnp.take_along_axis(new, best[:, None], axis=1)[:, 0]
         old_j = jnp.take_along_axis(knots, rank[:, None], axis=1)[:, 0]
-        slot = jnp.arange(m)[None, :]
+        slot = jnp.arange(m, dtype=jnp.int32)[None, :]
         moved_knots = jnp.where(slot == rank[:, None], new_j[:, None], knots)
         moved_order = jnp.where(order == old_j[:, None], new_j[:, None], order)
         # no move lowers E: k = n - 2 is done; record it, then pick the next primitive
@@ -578,9 +580,11 @@ def _queue(
         curve = jnp.where(
             finish[:, None] & (ks[None, :] == n_prim[:, None]), e[:, None], lane["curve"]
         )
-        row = jnp.where(jnp.arange(cap)[None, :] < n_prim[:, None], order, -1)
+        row = jnp.where(jnp.arange(cap, dtype=jnp.int32)[None, :] < n_prim[:, None], order, -1)
         per_k = jnp.where(
-            (finish[:, None] & (jnp.arange(cap)[None, :] == n_prim[:, None] - 1))[:, :, None],
+            (finish[:, None] & (jnp.arange(cap, dtype=jnp.int32)[None, :] == n_prim[:, None] - 1))[
+                :, :, None
+            ],
             row[:, None, :],
             lane["per_k"],
         )
@@ -590,11 +594,13 @@ def _queue(
         grown_knots = jax.vmap(_insert_sorted)(knots, n, j)
         # the new knot splits piece pos - 1 into pieces pos - 1 and pos; later ones shift
         pos = jnp.sum((knots < j[:, None]) & (slot < n[:, None]), axis=1, dtype=jnp.int32)
-        pid = jnp.arange(m - 1)[None, None, :, None]
+        pid = jnp.arange(m - 1, dtype=jnp.int32)[None, None, :, None]
         shifted = jnp.concatenate([sums[:, :, :1], sums[:, :, :-1]], axis=2)
         grown_sums = jnp.where(pid > pos[:, None, None, None], shifted, sums)
         pair = jnp.arange(2, dtype=jnp.int32)[None, :]
-        grown_order = jnp.where(jnp.arange(cap)[None, :] == n_prim[:, None], j[:, None], order)
+        grown_order = jnp.where(
+            jnp.arange(cap, dtype=jnp.int32)[None, :] == n_prim[:, None], j[:, None], order
+        )
         lane = dict(
             lane,
             knots=jnp.where(

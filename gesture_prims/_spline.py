@@ -45,7 +45,7 @@ def _active(n_knots: Int[ArrayLike, ""]) -> Int[Array, ""]:
 
 
 def pad_knots(
-    x: Float[Array, " M"], y: Float[Array, "M D"], n_knots: Int[Array, ""]
+    x: Float[Array, " M"], y: Float[Array, "M D"], n_knots: Int[ArrayLike, ""]
 ) -> tuple[Float[Array, " M"], Float[Array, "M D"]]:
     """Replace the padding slots by harmless knots past the last active one.
 
@@ -189,7 +189,7 @@ def system_rows(
 
     **Returns:** `(lower, diag, upper, rhs)` of those rows.
     """
-    n = _active(n_knots)
+    n = jnp.asarray(n_knots, dtype=row.dtype)  # the rows' integer (int32 in the selection)
     interior = (row >= 1) & (row <= n - 2)
     lower = jnp.where(interior, h_prev, 0.0)
     diag = jnp.where(interior, 2.0 * (h_prev + h_next), 1.0)
@@ -306,7 +306,8 @@ def spline_evaluate(
     c0, c1, c2, c3 = piece_polynomials(x, y, moments)
     # few knots: compare against all (vectorises); many: binary search
     method = "compare_all" if x.shape[0] <= 64 else "scan"
-    i = jnp.clip(jnp.searchsorted(x, t, side="right", method=method) - 1, 0, n - 2)
+    piece = jnp.searchsorted(x, t, side="right", method=method).astype(n.dtype)  # int32
+    i = jnp.clip(piece - 1, 0, n - 2)
     dx = (t - x[i])[:, None]
     if derivative == 1:
         return c1[i] + dx * (2.0 * c2[i] + dx * (3.0 * c3[i]))

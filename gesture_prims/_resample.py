@@ -338,8 +338,8 @@ def resample(
 
 
 def resample_many(
-    times_list: Sequence[Float[ArrayLike, " T"]],
-    angles_list: Sequence[Float[ArrayLike, "T D"]],
+    times_list: Sequence[Float[ArrayLike, " _T"]],  # ragged: each its own T
+    angles_list: Sequence[Float[ArrayLike, "_T D"]],
     n: int = 100,
     spacing: Spacing = "time",
     boundary: Boundary = "not-a-knot",

@@ -6,6 +6,9 @@ from conftest import random_gestures
 
 import gesture_prims as gp
 
+# every test here feeds bad input on purpose (tests/conftest.py: the checks are off)
+pytestmark = pytest.mark.bad_input
+
 
 @pytest.fixture
 def problem(rng):

@@ -176,7 +176,7 @@ def _distance(y, mean, prec, mask, period):
     dev = _wrap(y - mean[:, :, None, :], period)
     r2 = jnp.einsum("ckoi,ckij,ckoj->cko", dev, prec, dev)
     best = jnp.min(r2, axis=-1)
-    k = jnp.maximum(jnp.sum(mask, axis=-1), 1)
+    k = jnp.maximum(jnp.sum(mask, axis=-1), 1).astype(best.dtype)  # the count, cast
     return jnp.sum(jnp.where(mask, best, 0.0), axis=-1) / k
 
 

@@ -132,7 +132,8 @@ def held_out_neighbour_scores(
 
     def per_class(tc, mc, mu, ch, tr, wt, fd, kc):
         w = _whitened(tr, tc, mc, mu, ch, period)
-        d2 = _pairwise(w, w) / kc
+        d2 = _pairwise(w, w)
+        d2 = d2 / kc.astype(d2.dtype)  # the count cast, not promoted
         other = (wt[None] > 0) & (fd[None, :] != fd[:, None])
         d = _mean_smallest(jnp.where(other, d2, jnp.inf), n)
         return jnp.where((wt > 0) & jnp.isfinite(d), d, jnp.nan)

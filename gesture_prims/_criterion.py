@@ -34,7 +34,7 @@ DEFAULT_WEIGHTS = None
 """The criterion's default weights: None, `1/D` for each of the `D` angles."""
 
 
-def sample_grid(n: int, dtype=jnp.float64) -> Float[Array, " N"]:
+def sample_grid(n: int | np.integer, dtype=jnp.float64) -> Float[Array, " N"]:
     """The normalised time grid `t_j = j / (N - 1)`, shape `(N,)`; `n >= 2` (both
     endpoints), `dtype` a floating dtype."""
     if not is_traced(n):

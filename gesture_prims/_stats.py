@@ -87,7 +87,7 @@ def _stats(x: Float[Array, "... R N D"], period: Float[Array, " D"]) -> Trajecto
     return TrajectoryStats(mean=mean, cov=cov)
 
 
-def repetition_counts(x: np.ndarray, name: str = "X") -> np.ndarray:
+def repetition_counts(x: np.ndarray, name: str = "X") -> np.ndarray | np.integer:
     """The repetitions present per gesture of NaN-padded repetitions `x` `(..., R, N, D)`:
     `(...)` int, the repetitions that hold numbers. A repetition entirely NaN is padding
     (a dataset's gestures with fewer than `R` repetitions, `gesture_prims.io`); one that

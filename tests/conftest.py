@@ -61,12 +61,13 @@ def rng():
 
 
 @pytest.fixture(autouse=True)
-def _bad_input_unchecked(request):
-    """A test marked `bad_input` runs without jaxtyping's run-time checks (the session's
-    ``--jaxtyping-packages``): it feeds wrong types or shapes on purpose, to test the
-    package's own checks (an `InputError` naming the argument) as a user, who runs no
-    such hook, meets them."""
-    if request.node.get_closest_marker("bad_input") is None:
+def _unchecked(request):
+    """A test marked `unchecked` runs without jaxtyping's run-time checks (the session's
+    ``--jaxtyping-packages``, pyproject.toml): one that feeds wrong types or shapes on
+    purpose, to test the package's own checks (an `InputError` naming the argument) as a
+    user, who runs no such hook, meets them; or one that drives the tracker emulator in
+    real time, where the checks' cost on every record would miss its deadlines."""
+    if request.node.get_closest_marker("unchecked") is None:
         yield
         return
     import jaxtyping

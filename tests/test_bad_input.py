@@ -1724,13 +1724,13 @@ def _check(call, match):
 
 
 @pytest.mark.parametrize("name, call, match", ALL_PLAIN)
-@pytest.mark.bad_input
+@pytest.mark.unchecked
 def test_bad_input(name, call, match):
     _check(lambda: call(data()), match)
 
 
 @pytest.mark.parametrize("name, call, match", ALL_TMP)
-@pytest.mark.bad_input
+@pytest.mark.unchecked
 def test_bad_input_files(name, call, match, tmp_path):
     _check(lambda: call(data(), tmp_path), match)
 
@@ -1898,7 +1898,7 @@ HYPOTHESIS_DRIVEN = (
 _knots = st.lists(st.floats(0.0, 1.0, allow_nan=False), min_size=6, max_size=6)
 
 
-@pytest.mark.bad_input
+@pytest.mark.unchecked
 @settings(max_examples=40, deadline=None)
 @given(_knots)
 def test_spline_knots_increasing_or_input_error(xs):
@@ -1933,7 +1933,7 @@ _junk = st.one_of(
 )
 
 
-@pytest.mark.bad_input
+@pytest.mark.unchecked
 @settings(max_examples=40, deadline=None)
 @given(_junk)
 def test_eps_and_threshold_reject_junk(value):
@@ -1948,7 +1948,7 @@ def test_eps_and_threshold_reject_junk(value):
         gp.find_primitives(d.mean, d.beta, 3, threshold=value)
 
 
-@pytest.mark.bad_input
+@pytest.mark.unchecked
 @settings(max_examples=40, deadline=None)
 @given(st.one_of(_junk, st.floats(), st.integers(max_value=0), st.integers(min_value=N - 1)))
 def test_counts_reject_junk(value):

@@ -95,6 +95,7 @@ def _stream_like_vrpn(port: serial.Serial, binary: bool, seconds: float):
 
 
 @pytest.mark.parametrize("binary", [True, False], ids=["binary", "ascii"])
+@pytest.mark.unchecked
 def test_vrpn_style_client_streams_four_stations(binary):
     with (
         FastrakEmulator(rate=30, time_scale=1.0) as emu,

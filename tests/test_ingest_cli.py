@@ -51,6 +51,7 @@ def test_add_commands_wires_both_commands():
     assert args.func is cmd_emulate and args.silence_at == ["1:2", "5:1"]
 
 
+@pytest.mark.unchecked
 def test_emulate_prints_device_first_and_record_reads_it(tmp_path, capsys):
     emu = _cli("emulate", "--time-scale", "10", "--garbage-every", "5", "--truncate-every", "9")
     try:
@@ -74,6 +75,7 @@ def test_emulate_prints_device_first_and_record_reads_it(tmp_path, capsys):
     assert "Traceback" not in err
 
 
+@pytest.mark.unchecked
 def test_record_ctrl_c_stops_cleanly(tmp_path):
     out = tmp_path / "rec"
     with FastrakEmulator(time_scale=5) as emu:
@@ -95,6 +97,7 @@ def test_record_ctrl_c_stops_cleanly(tmp_path):
 
 
 @pytest.mark.parametrize("mode", ["close", "mute"])
+@pytest.mark.unchecked
 def test_record_lost_device_exit_3_keeps_data(tmp_path, capsys, mode):
     out = tmp_path / "rec"
     with FastrakEmulator(time_scale=5, vanish_at=2.0, vanish_mode=mode) as emu:
@@ -150,6 +153,7 @@ def test_bad_input_is_one_line_and_exit_2(tmp_path, capsys, argv, expected):
     assert not (tmp_path / "a").exists()
 
 
+@pytest.mark.unchecked
 def test_record_items_and_hemisphere_reach_the_unit(tmp_path, capsys):
     out = tmp_path / "rec"
     with FastrakEmulator(time_scale=5) as emu:

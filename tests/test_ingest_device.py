@@ -23,6 +23,9 @@ from gesture_prims.ingest import (
     status_flags,
 )
 
+# the emulator streams in real time here (tests/conftest.py: unchecked)
+pytestmark = pytest.mark.unchecked
+
 
 def _read_until_idle(dev: Fastrak, emu: FastrakEmulator, limit: float = 30.0, quiet=0.3):
     """Records until the emulator has nothing more to send and the line is quiet."""

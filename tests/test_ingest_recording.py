@@ -74,6 +74,7 @@ def _frames_sent(emu: FastrakEmulator, stations):
     return np.array(frames), pos, rot
 
 
+@pytest.mark.unchecked
 def test_sixty_seconds_four_stations_nothing_dropped(tmp_path):
     emu = FastrakEmulator(rate=30, time_scale=20, duration=60.0)
     with emu:
@@ -107,6 +108,7 @@ def test_sixty_seconds_four_stations_nothing_dropped(tmp_path):
     assert meta["status_record"].startswith("21S")
 
 
+@pytest.mark.unchecked
 def test_missing_records_are_nan_and_inches_are_converted(tmp_path):
     emu = FastrakEmulator(
         rate=30, time_scale=20, duration=10.0, truncate_every=5, garbage_every=3, stations=(1, 2, 4)
@@ -130,6 +132,7 @@ def test_missing_records_are_nan_and_inches_are_converted(tmp_path):
 
 
 @pytest.mark.slow
+@pytest.mark.unchecked
 def test_cut_files_still_load(tmp_path):
     emu = FastrakEmulator(rate=30, time_scale=20, duration=5.0)
     with emu:
@@ -199,6 +202,7 @@ def test_existing_recording_is_refused(tmp_path):
         load_recording(tmp_path / "nothing-here")
 
 
+@pytest.mark.unchecked
 def test_sigkill_loses_at_most_the_last_second(tmp_path):
     """A recorder killed with SIGKILL mid-stream leaves a loadable recording that holds
     everything the emulator sent up to within a second of the kill."""

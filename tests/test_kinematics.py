@@ -102,7 +102,7 @@ def test_segment_lengths_are_robust_to_glitches(rng):
     assert up == pytest.approx(30.0) and fore == pytest.approx(25.0)
 
 
-@pytest.mark.bad_input
+@pytest.mark.unchecked
 def test_bad_input_is_named():
     with pytest.raises(InputError, match="elbow: expected positions of shape"):
         arm_angles(np.eye(3), np.zeros((5, 3)), np.zeros((5, 2)), np.zeros((5, 3)))

@@ -242,7 +242,7 @@ def _with(array, index, value):
         ({"boundary": "clamped"}, r"boundary: expected one of"),
     ],
 )
-@pytest.mark.bad_input
+@pytest.mark.unchecked
 def test_bad_input_raises(kwargs, match):
     args = {"times": _T, "angles": _A, **kwargs}
     with pytest.raises(InputError, match=match) as info:
@@ -250,7 +250,7 @@ def test_bad_input_raises(kwargs, match):
     assert isinstance(info.value, InputError)
 
 
-@pytest.mark.bad_input
+@pytest.mark.unchecked
 def test_resample_many_bad_input_names_the_repetition():
     times, angles = [_T, _T], [_A, _A]
     with pytest.raises(InputError, match=r"times_list\[1\]: expected strictly increasing"):

@@ -390,7 +390,7 @@ def test_overrides_and_params_agree():
         ({"activity_quantile": 1.5}, "activity_quantile"),
     ],
 )
-@pytest.mark.bad_input
+@pytest.mark.unchecked
 def test_bad_params_raise(kwargs, match):
     times = np.arange(50) / 25.0
     angles = np.zeros((50, 4))
@@ -409,13 +409,13 @@ def test_bad_params_raise(kwargs, match):
         (np.arange(4.0), np.r_[np.zeros((3, 4)), [[0, np.nan, 0, 0]]], "NaN"),
     ],
 )
-@pytest.mark.bad_input
+@pytest.mark.unchecked
 def test_bad_input_raises(times, angles, match):
     with pytest.raises(InputError, match=match):
         segment_gestures(times, angles)
 
 
-@pytest.mark.bad_input
+@pytest.mark.unchecked
 def test_params_type_is_checked():
     with pytest.raises(InputError, match="params"):
         segment_gestures(np.arange(5.0), np.zeros((5, 4)), params={"start_speed": 3})

@@ -149,7 +149,7 @@ def test_with_neighbours_shrinkage_is_a_refit_with_it():
         ({"metric": "own"}, r"^metric: expected one of"),
     ],
 )
-@pytest.mark.bad_input
+@pytest.mark.unchecked
 def test_bad_grids_are_refused(kwargs, match):
     x, y, g = _data()
     model = fit(x, y, n_primitives=2, method="uniform", groups=g, calibrate=False)

@@ -6,8 +6,8 @@ from conftest import random_gestures
 
 import gesture_prims as gp
 
-# every test here feeds bad input on purpose (tests/conftest.py: the checks are off)
-pytestmark = pytest.mark.bad_input
+# every test here feeds bad input on purpose (tests/conftest.py: unchecked)
+pytestmark = pytest.mark.unchecked
 
 
 @pytest.fixture

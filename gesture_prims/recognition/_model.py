@@ -264,7 +264,8 @@ def _held_out_jit(
     yq = at(train, tq.reshape(c, -1)).reshape(train.shape[:2] + (k, o, -1))  # (C, R, K, O, D)
 
     def without(g):
-        mean, cov, n = _moments(y0, (weight * (fold != g))[:, None, :], period)
+        kept = (fold != g).astype(weight.dtype)  # the folds kept, as 1.0 / 0.0
+        mean, cov, n = _moments(y0, (weight * kept)[:, None, :], period)
         return mean[:, 0], _precision(cov[:, 0], shrinkage, var_floor), n[:, 0]
 
     mean, prec, n = jax.lax.map(without, jnp.arange(n_folds))  # (G, C, ...)

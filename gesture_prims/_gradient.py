@@ -71,7 +71,7 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
-from jaxtyping import Array, Bool, Float, Int
+from jaxtyping import Array, ArrayLike, Bool, Float, Int
 
 from . import _jax  # noqa: F401  (float64)
 from ._criterion import sample_grid
@@ -198,7 +198,7 @@ def min_gap(n_samples: int) -> float:
 
 
 def times_to_params(
-    times: Float[Array, " C"], k: Int[Array, ""], gap: float, floor: float = 0.0
+    times: Float[Array, " C"], k: Int[ArrayLike, ""], gap: float, floor: float = 0.0
 ) -> Float[Array, " C+1"]:
     """Parameters `q` `(C + 1,)` of sorted times `times[:k]` (the rest ignored; inverse of
     `params_to_knots`, `q` normalised to unit length, zero past k). Gaps narrower than
@@ -213,7 +213,9 @@ def times_to_params(
     return jnp.sqrt(free / jnp.sum(free))
 
 
-def params_to_knots(q: Float[Array, " Q"], k: Int[Array, ""], gap: float) -> Float[Array, " Q+1"]:
+def params_to_knots(
+    q: Float[Array, " Q"], k: Int[ArrayLike, ""], gap: float
+) -> Float[Array, " Q+1"]:
     """Knot times `0, t_1, ..., t_k, 1` (then padding) from the parameters `q`: gap `i`
     is `h + (1 - (k + 1) h) q_i^2 / sum_j q_j^2` (j <= k)."""
     slot = jnp.arange(q.shape[0], dtype=jnp.int32)

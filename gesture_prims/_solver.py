@@ -91,8 +91,8 @@ class CholeskyLevenbergMarquardt(optx.AbstractLeastSquaresSolver):
       `False` is plain Levenberg-Marquardt on `J^T J`.
     """
 
-    rtol: float
-    atol: float
+    rtol: float | Scalar  # a traced scalar in the gradient's phases
+    atol: float | Scalar
     norm: Callable[[PyTree], Scalar] = optx.max_norm
     secant: bool = eqx.field(default=True, static=True)
 

@@ -198,7 +198,9 @@ def trajectory_stats(
     return _stats(jnp.asarray(x), jnp.asarray(per, dtype=x.dtype))
 
 
-def _check_counts(counts: np.ndarray, shape: tuple[int, ...], allow_singular: bool) -> None:
+def _check_counts(
+    counts: np.ndarray | np.integer, shape: tuple[int, ...], allow_singular: bool
+) -> None:
     """Raise `InputError` unless every gesture has at least 2 repetitions present (`D + 1`
     unless `allow_singular`); `counts` `(...)` from `repetition_counts`, `shape` X's."""
     r, d = shape[-3], shape[-1]

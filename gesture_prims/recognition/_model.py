@@ -351,7 +351,7 @@ class PrimitiveModel(eqx.Module):
         """D, the angles per sample the model expects."""
         return int(self.train.shape[-1])
 
-    def scores(self, x: Float[Array, "M N D"]) -> np.ndarray:
+    def scores(self, x: Float[ArrayLike, "M N D"]) -> np.ndarray:
         """Distances `d_c` of repetitions to every class.
 
         **Arguments:** `x`: `(M, N, D)` (or one `(N, D)`) repetitions resampled like the
@@ -391,7 +391,7 @@ class PrimitiveModel(eqx.Module):
         out = out[:m]
         return out[0] if single else out
 
-    def classify(self, x: Float[Array, "M N D"]) -> Recognition:
+    def classify(self, x: Float[ArrayLike, "M N D"]) -> Recognition:
         """Nearest class, confidence and "none of these" for `(M, N, D)` repetitions."""
         return recognition_from_scores(
             self.scores(np.asarray(x).reshape((-1,) + np.shape(x)[-2:])),
@@ -400,7 +400,7 @@ class PrimitiveModel(eqx.Module):
             self.none_label,
         )
 
-    def predict(self, x: Float[Array, "M N D"], reject: bool = False) -> np.ndarray:
+    def predict(self, x: Float[ArrayLike, "M N D"], reject: bool = False) -> np.ndarray:
         """`(M,)` class names of `(M, N, D)` repetitions; with `reject`, `none_label`
         where the nearest class rejects the repetition."""
         rec = self.classify(x)

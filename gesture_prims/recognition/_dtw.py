@@ -168,8 +168,8 @@ def _check_seqs(name: str, seqs) -> list[np.ndarray]:
 
 
 def dtw_distances(
-    a: Sequence[Float[ArrayLike, "T D"]],
-    b: Sequence[Float[ArrayLike, "T D"]] | None = None,
+    a: Sequence[Float[ArrayLike, "_T D"]],
+    b: Sequence[Float[ArrayLike, "_T D"]] | None = None,
     band: float | None = None,
     periods: Sequence[float] | None = None,
     groups: Sequence | None = None,
@@ -283,7 +283,7 @@ class DTWClassifier:
     band: float | None = None
     periods: tuple[float, ...] | None = None
 
-    def scores(self, trajectories: Sequence[Float[ArrayLike, "T D"]]) -> np.ndarray:
+    def scores(self, trajectories: Sequence[Float[ArrayLike, "_T D"]]) -> np.ndarray:
         """`(M, C)` distance of each query trajectory to its nearest training trajectory of
         each class (`dtw_distances` units)."""
         dist = dtw_distances(
@@ -291,17 +291,17 @@ class DTWClassifier:
         )
         return nearest_neighbour_scores(dist, self.labels, self.classes)
 
-    def classify(self, trajectories: Sequence[Float[ArrayLike, "T D"]]) -> Recognition:
+    def classify(self, trajectories: Sequence[Float[ArrayLike, "_T D"]]) -> Recognition:
         """Nearest class and confidence (`1 - d_best / d_second`); never rejects."""
         return recognition_from_scores(self.scores(trajectories), self.classes)
 
-    def predict(self, trajectories: Sequence[Float[ArrayLike, "T D"]]) -> np.ndarray:
+    def predict(self, trajectories: Sequence[Float[ArrayLike, "_T D"]]) -> np.ndarray:
         """`(M,)` the class of each query's nearest training trajectory."""
         return self.classify(trajectories).best
 
 
 def fit_dtw(
-    trajectories: Sequence[Float[ArrayLike, "T D"]],
+    trajectories: Sequence[Float[ArrayLike, "_T D"]],
     labels: Sequence[str],
     band: float | None = None,
     periods: Sequence[float] | None = None,

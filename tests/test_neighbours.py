@@ -144,6 +144,7 @@ def test_with_neighbours_is_a_refit_with_them_and_zero_is_the_gaussian_model():
 
 
 @pytest.mark.parametrize("bad", [-1, True, 1.5, 12])
+@pytest.mark.unchecked
 def test_neighbours_are_checked(bad):
     x, y, g = _data()
     with pytest.raises(InputError, match=r"^neighbours: expected an integer from 0 to 11"):
@@ -153,6 +154,7 @@ def test_neighbours_are_checked(bad):
 
 
 @pytest.mark.parametrize("bad", ["own", None, 1])
+@pytest.mark.unchecked
 def test_metric_is_checked(bad):
     x, y, g = _data()
     with pytest.raises(InputError, match=r"^metric: expected one of \['pooled', 'class'\]"):

@@ -566,7 +566,11 @@ def _group_classes(x: np.ndarray, labels, groups):
 
 
 def _build(
-    base: PrimitiveModel, times: np.ndarray, offsets: np.ndarray, calibrate: bool = True, **changes
+    base: PrimitiveModel,
+    times: np.ndarray,
+    offsets: Float[ArrayLike, " O"],
+    calibrate: bool = True,
+    **changes,
 ):
     """`base` with new primitive times / offsets: statistics and thresholds recomputed
     (thresholds inf, never rejecting, without `calibrate` or with `reject_scale` inf)."""

@@ -60,7 +60,7 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
-from jaxtyping import Array, ArrayLike, Bool, Float, Int, Shaped
+from jaxtyping import Array, ArrayLike, Bool, Float, Int
 
 from .. import _jax  # noqa: F401  (float64)
 from .._criterion import DEFAULT_WEIGHTS, sample_grid
@@ -824,8 +824,8 @@ def _uniform_times(c: int, k: int) -> np.ndarray:
 
 
 def fit(
-    x: Float[ArrayLike, "M N D"],
-    labels: Sequence[str] | Shaped[np.ndarray, " M"],
+    x: Float[ArrayLike, "M N D"] | Float[ArrayLike, "G R N D"],  # or padded per gesture
+    labels: Sequence[str] | np.ndarray,
     n_primitives: int = 6,
     method: str = "local",
     density: str = "det",
@@ -833,7 +833,7 @@ def fit(
     n_offsets: int = 11,
     shrinkage: float = 0.1,
     min_std: float = 1.0,
-    groups: Sequence[str] | Shaped[np.ndarray, " M"] | None = None,
+    groups: Sequence[str] | np.ndarray | None = None,
     reject_quantile: float = 0.99,
     reject_scale: float = 1.5,
     none_label: str = "none",
@@ -954,12 +954,12 @@ def fit(
 
 def fit_trajectory(
     x: Float[ArrayLike, "M N D"],
-    labels: Sequence[str] | Shaped[np.ndarray, " M"],
+    labels: Sequence[str] | np.ndarray,
     tolerance: float = 0.0,
     n_offsets: int = 11,
     shrinkage: float = 0.1,
     min_std: float = 1.0,
-    groups: Sequence[str] | Shaped[np.ndarray, " M"] | None = None,
+    groups: Sequence[str] | np.ndarray | None = None,
     reject_quantile: float = 0.99,
     reject_scale: float = 1.5,
     none_label: str = "none",

@@ -201,6 +201,7 @@ _soft = jax.jit(lambda p, t, kmask: L._distances(p, t, kmask))
         ({"guard": "yes"}, "guard"),
     ],
 )
+@pytest.mark.unchecked
 def test_learned_options_are_checked(kwargs, name):
     with pytest.raises(InputError, match=f"^{name}:"):
         Learned(**kwargs)

@@ -91,14 +91,18 @@ def pytest_configure(config):
     selection). The cache itself is tested by tests/test_warm_start.py and
     tests/test_parallel.py, each case with its own folder.
 
-    NumPy-style dtype promotion is strict in the session and in its subprocesses (jax
+    With the run-time checks on (``--jaxtyping-packages``, pyproject.toml), NumPy-style
+    dtype promotion is strict in the session and in its subprocesses (jax
     reads `JAX_NUMPY_DTYPE_PROMOTION`): an operation that mixes dtypes without an
     explicit cast is an error, so no float32 or int silently widens (or narrows) a
     float64 computation."""
     os.environ["GESTURE_PRIMS_CACHE"] = "off"
     os.environ.pop("JAX_COMPILATION_CACHE_DIR", None)
-    os.environ["JAX_NUMPY_DTYPE_PROMOTION"] = "strict"
+    checks = bool(config.getoption("jaxtyping_packages", None))  # pyproject.toml
+    if checks:
+        os.environ["JAX_NUMPY_DTYPE_PROMOTION"] = "strict"
     import jax
 
     jax.config.update("jax_enable_compilation_cache", False)  # in case jax was set up before
-    jax.config.update("jax_numpy_dtype_promotion", "strict")
+    if checks:
+        jax.config.update("jax_numpy_dtype_promotion", "strict")

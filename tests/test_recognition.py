@@ -675,6 +675,7 @@ def test_k_max_out_of_range_names_the_override_and_the_key():
     assert RecognitionConfig(k_max=np.int64(4)).k_max == 4
 
 
+@pytest.mark.unchecked
 def test_fit_refuses_a_bool_count_before_any_work(monkeypatch):
     """n_primitives=True was read as 1 and ran a whole fit; now an InputError before the
     moments (the first JAX call) are computed."""

@@ -69,7 +69,9 @@ def _dtw_chunk(
     fa = jnp.maximum(la - 1, 1).astype(dtype)
     fb = jnp.maximum(lb - 1, 1).astype(dtype)
     # the band in normalised time, never narrower than one cell (a path always exists)
-    width = jnp.maximum(band, 1.0 / jnp.maximum(jnp.minimum(la, lb) - 1, 1))
+    # (the count in float64, as int / float promotes it, then in the band's dtype)
+    cells = jnp.asarray(jnp.maximum(jnp.minimum(la, lb) - 1, 1), float)
+    width = jnp.maximum(band, (1.0 / cells).astype(jnp.result_type(band)))
 
     def row(i, carry):
         prev, result = carry  # D[i-1, :] (M, P), the distances so far (P,)
@@ -172,7 +174,7 @@ def dtw_distances(
     b: Sequence[Float[ArrayLike, "_T D"]] | None = None,
     band: float | None = None,
     periods: Sequence[float] | None = None,
-    groups: Sequence | None = None,
+    groups: Sequence | np.ndarray | None = None,
 ) -> np.ndarray:
     """DTW distance between every trajectory of `a` and every one of `b`.
 
@@ -238,7 +240,7 @@ def dtw_distances(
 
 
 def nearest_neighbour_scores(
-    dist: np.ndarray, train_labels: Sequence[str], classes: Sequence[str]
+    dist: np.ndarray, train_labels: Sequence[str] | np.ndarray, classes: Sequence[str]
 ) -> np.ndarray:
     """`(M, C)`: for each query row of `dist` `(M, M_train)`, the smallest distance to a
     training trajectory of each class."""
@@ -302,7 +304,7 @@ class DTWClassifier:
 
 def fit_dtw(
     trajectories: Sequence[Float[ArrayLike, "_T D"]],
-    labels: Sequence[str],
+    labels: Sequence[str] | np.ndarray,
     band: float | None = None,
     periods: Sequence[float] | None = None,
 ) -> DTWClassifier:

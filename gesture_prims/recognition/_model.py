@@ -138,7 +138,7 @@ def _window(times, mask, offsets) -> Float[Array, "C K O"]:
     return jnp.clip(_filled(times, mask)[:, :, None] + offsets, 0.0, 1.0)
 
 
-def _wrap(d, period: Float[Array, " D"]):
+def _wrap(d, period: Float[Array, "*#P"]):  # (D,), or (D, 1) against (D, P) in DTW
     """Differences `d` (..., D) with the periodic angles wrapped into [-period/2, period/2)."""
     safe = jnp.where(period > 0, period, 1.0)
     return jnp.where(period > 0, d - safe * jnp.floor(d / safe + 0.5), d)

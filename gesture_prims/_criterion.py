@@ -16,7 +16,7 @@ from collections.abc import Sequence
 import jax
 import jax.numpy as jnp
 import numpy as np
-from jaxtyping import Array, Float, Int
+from jaxtyping import Array, ArrayLike, Float, Int
 
 from . import _jax  # noqa: F401  (float64)
 from ._errors import InputError
@@ -34,7 +34,7 @@ DEFAULT_WEIGHTS = None
 """The criterion's default weights: None, `1/D` for each of the `D` angles."""
 
 
-def sample_grid(n: int, dtype=jnp.float64) -> Float[Array, " N"]:
+def sample_grid(n: int | np.integer, dtype=jnp.float64) -> Float[Array, " N"]:
     """The normalised time grid `t_j = j / (N - 1)`, shape `(N,)`; `n >= 2` (both
     endpoints), `dtype` a floating dtype."""
     if not is_traced(n):
@@ -54,7 +54,7 @@ def _mean_curve(mean: Float[Array, "N D"], t: Float[Array, " P"]) -> Float[Array
 
 
 def mean_curve(
-    mean: Float[Array | np.ndarray, "... N D"], t: Float[Array | np.ndarray, " P"]
+    mean: Float[ArrayLike, "... N D"], t: Float[ArrayLike, " P"]
 ) -> Float[Array, "... P D"]:
     """`m~(t)`: the natural cubic spline through the N mean samples, at times `t` in [0, 1].
 
@@ -102,8 +102,8 @@ def reconstruct_from_indices(
 
 
 def criterion_values(
-    mean: Float[Array, "N D"], recon: Float[Array, "N D"], wbeta: Float[Array, "N D"]
-) -> Float[Array, " N"]:
+    mean: Float[Array, "... N D"], recon: Float[Array, "... N D"], wbeta: Float[Array, "... N D"]
+) -> Float[Array, "... N"]:
     """`lambda(t_j)` from the weighted density `wbeta = w_i beta_i(t_j)` (eqs. 11, 12)."""
     return jnp.sum(wbeta * (mean - recon) ** 2, axis=-1)
 
@@ -133,8 +133,8 @@ def _reconstruct(mean, times, boundary):
 
 
 def reconstruct(
-    mean: Float[Array | np.ndarray, "... N D"],
-    times: Float[Array | np.ndarray, "... K"],
+    mean: Float[ArrayLike, "... N D"],
+    times: Float[ArrayLike, "... K"],
     boundary: Boundary = "natural",
 ) -> Float[Array, "... N D"]:
     """Rebuild the trajectory from its primitives: the cubic spline through `t = 0`,
@@ -182,9 +182,9 @@ def _weighted_density(beta, weights, n_angles, dtype):
 
 
 def criterion(
-    mean: Float[Array | np.ndarray, "... N D"],
-    recon: Float[Array | np.ndarray, "... N D"],
-    beta: Float[Array | np.ndarray, "... N D"],
+    mean: Float[ArrayLike, "... N D"],
+    recon: Float[ArrayLike, "... N D"],
+    beta: Float[ArrayLike, "... N D"],
     weights: Sequence[float] | None = None,
 ) -> Float[Array, "... N"]:
     """The criterion `lambda(t_j) = sum_i w_i beta_i(t_j) (m_i(t_j) - c_i(t_j))^2`
@@ -213,9 +213,9 @@ def criterion(
 
 
 def total_error(
-    mean: Float[Array, "... N D"],
-    recon: Float[Array, "... N D"],
-    beta: Float[Array, "... N D"],
+    mean: Float[ArrayLike, "... N D"],
+    recon: Float[ArrayLike, "... N D"],
+    beta: Float[ArrayLike, "... N D"],
     weights: Sequence[float] | None = None,
 ) -> Float[Array, "..."]:
     """Total error `E = sum_j lambda(t_j)` over the N samples; shape `(...)`."""

@@ -9,7 +9,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 from jax.sharding import Mesh
-from jaxtyping import Array, Bool, Float, Int
+from jaxtyping import Array, ArrayLike, Bool, Float, Int
 
 from . import _jax  # noqa: F401  (float64)
 from ._criterion import DEFAULT_WEIGHTS
@@ -122,8 +122,8 @@ def validate_inputs(mean, beta, n_primitives, method: AbstractMethod, boundary, 
 
 
 def find_primitives(
-    mean: Float[Array, "... N D"],
-    beta: Float[Array, "... N D"],
+    mean: Float[ArrayLike, "... N D"],
+    beta: Float[ArrayLike, "... N D"],
     *,
     n_primitives: int = 10,
     method: Method = "greedy",
@@ -270,7 +270,7 @@ def _assemble(
     else:
         below = curve < threshold
         n_used = jnp.where(jnp.any(below, axis=1), jnp.argmax(below, axis=1), k).astype(jnp.int32)
-        slot = jnp.arange(k)
+        slot = jnp.arange(k, dtype=jnp.int32)
         # the result is the set with n_used primitives (after local search, earlier
         # primitives may sit elsewhere than in the K-set)
         at_n = jnp.maximum(n_used - 1, 0)[:, None, None]
@@ -280,11 +280,13 @@ def _assemble(
         solver_result = jnp.where(slot[None] < n_used[:, None], solver_result, 0)
         kept_start = jnp.where(slot[None] < n_used[:, None], kept_start, False)
         order = jnp.take_along_axis(per_k, at_n, axis=1)[:, 0]
-        curve = jnp.where(jnp.arange(k + 1)[None, :] <= n_used[:, None], curve, jnp.nan)
+        curve = jnp.where(
+            jnp.arange(k + 1, dtype=jnp.int32)[None, :] <= n_used[:, None], curve, jnp.nan
+        )
     times = jnp.take_along_axis(per_k_times, jnp.maximum(n_used - 1, 0)[:, None, None], axis=1)[
         :, 0
     ]
-    times = jnp.where(jnp.arange(k)[None] < n_used[:, None], times, jnp.nan)
+    times = jnp.where(jnp.arange(k, dtype=jnp.int32)[None] < n_used[:, None], times, jnp.nan)
 
     return Primitives(
         indices=order,

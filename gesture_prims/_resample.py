@@ -36,7 +36,7 @@ from typing import Literal
 import jax
 import jax.numpy as jnp
 import numpy as np
-from jaxtyping import Array, Float, Int
+from jaxtyping import Array, ArrayLike, Float, Int
 
 from . import _jax  # noqa: F401  (float64)
 from ._errors import InputError
@@ -183,6 +183,7 @@ def _resample_core(
     """
     dtype = y.dtype
     x = x.astype(dtype)
+    n_knots = jnp.asarray(n_knots, dtype=int)  # int32 from the caller; meets int64 indices
     t0 = x[0]
     span = x[n_knots - 1] - t0
     u_knots = (x - t0) / span  # padding slots are replaced inside the spline
@@ -289,8 +290,8 @@ def _check_length(length, label: str = "") -> None:
 
 
 def resample(
-    times: Float[Array | np.ndarray, " T"],
-    angles: Float[Array | np.ndarray, "T D"],
+    times: Float[ArrayLike, " T"],
+    angles: Float[ArrayLike, "T D"],
     n: int = 100,
     spacing: Spacing = "time",
     boundary: Boundary = "not-a-knot",
@@ -322,7 +323,8 @@ def resample(
     """
     _check_options(n, spacing, boundary)
     times, angles = _check_repetition(times, angles)
-    dtype = jnp.result_type(times.dtype, angles.dtype, jnp.float32)
+    with jax.numpy_dtype_promotion("standard"):  # the target dtype, chosen explicitly
+        dtype = jnp.result_type(times.dtype, angles.dtype, jnp.float32)
     t = times.shape[0]
     x, y = _pad(times, angles, bucket_size(t), dtype)
     samples, sample_times, length = _resample_one(
@@ -336,8 +338,8 @@ def resample(
 
 
 def resample_many(
-    times_list: Sequence[Float[Array, " T"]],
-    angles_list: Sequence[Float[Array, "T D"]],
+    times_list: Sequence[Float[ArrayLike, " _T"]],  # ragged: each its own T
+    angles_list: Sequence[Float[ArrayLike, "_T D"]],
     n: int = 100,
     spacing: Spacing = "time",
     boundary: Boundary = "not-a-knot",
@@ -388,7 +390,8 @@ def resample_many(
                 f"angles_list[{r}]: expected D = {d} angles like angles_list[0], "
                 f"got shape {a.shape}"
             )
-    dtype = jnp.result_type(*[a.dtype for rep in reps for a in rep], jnp.float32)
+    with jax.numpy_dtype_promotion("standard"):  # the target dtype, chosen explicitly
+        dtype = jnp.result_type(*[a.dtype for rep in reps for a in rep], jnp.float32)
     counts = [rep[0].shape[0] for rep in reps]
     slots = bucket_size(max(counts))
     padded = [_pad(ti, ai, slots, dtype) for ti, ai in reps]

@@ -28,7 +28,7 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 import numpy as np
-from jaxtyping import Array, Float, Int
+from jaxtyping import Array, ArrayLike, Float, Int
 
 from . import _jax  # noqa: F401  (float64)
 from ._errors import InputError
@@ -42,14 +42,22 @@ from ._validate import (  # Boundary: defined once, beside BOUNDARIES
 )
 
 
+def _active(n_knots: Int[ArrayLike, ""]) -> Int[Array, ""]:
+    """The active-knot count as JAX's default integer (that of `jnp.arange`), whatever
+    integer the caller holds it in (the selection's are int32): row indices meet it
+    without a mixed-dtype promotion. Counts are small; the cast keeps the value."""
+    return jnp.asarray(n_knots, dtype=int)
+
+
 def pad_knots(
-    x: Float[Array, " M"], y: Float[Array, "M D"], n_knots: Int[Array, ""] | int
+    x: Float[Array, " M"], y: Float[Array, "M D"], n_knots: Int[ArrayLike, ""]
 ) -> tuple[Float[Array, " M"], Float[Array, "M D"]]:
     """Replace the padding slots by harmless knots past the last active one.
 
     Padding slot `i >= n` gets time `x_{n-1} + (i - n + 1)` and value `y_{n-1}`,
     so every interval has positive width and no NaN can leak into the solve.
     """
+    n_knots = _active(n_knots)
     slot = jnp.arange(x.shape[0])
     active = slot < n_knots
     x_last = x[n_knots - 1]
@@ -135,7 +143,7 @@ def system_inputs(
 ) -> SystemInputs:
     """The spacings and slopes of padded knots `x` `(M,)`, `y` `(M, D)` (see `pad_knots`)
     with `n_knots` active, from which `system_rows` builds the moment system."""
-    n = jnp.asarray(n_knots)
+    n = _active(n_knots)
     h, h_prev, h_next = _spacings(x, y.dtype)
     s = jnp.diff(y, axis=0) / h[:, None]  # (M-1, D)
     zero_d = jnp.zeros((1, y.shape[1]), y.dtype)
@@ -186,7 +194,7 @@ def system_rows(
     s_prev: Float[Array, "*R D"],
     s_next: Float[Array, "*R D"],
     n_knots: Int[Array, ""] | int,
-    ends: tuple[Float[Array, "*R"], Float[Array, "*R"], Float[Array, "*R"], Float[Array, "*R"]],
+    ends: tuple[Float[Array, "*#R"], Float[Array, "*#R"], Float[Array, "*#R"], Float[Array, "*#R"]],
     boundary: Boundary = "natural",
 ) -> tuple[Float[Array, "*R"], Float[Array, "*R"], Float[Array, "*R"], Float[Array, "*R D"]]:
     """Rows `row` (any shape `R`) of the system of `spline_system`.
@@ -203,7 +211,7 @@ def system_rows(
 
     **Returns:** `(lower, diag, upper, rhs)` of those rows.
     """
-    n = jnp.asarray(n_knots)
+    n = jnp.asarray(n_knots, dtype=row.dtype)  # the rows' integer (int32 in the selection)
     interior = (row >= 1) & (row <= n - 2)
     lower = jnp.where(interior, h_prev, 0.0)
     diag = jnp.where(interior, 2.0 * (h_prev + h_next), 1.0)
@@ -242,7 +250,7 @@ def moments_from_solution(
     `M_{n-1}` filled in from the third-derivative conditions."""
     if boundary != "not-a-knot":
         return z
-    n = jnp.asarray(n_knots)
+    n = _active(n_knots)
     row = jnp.arange(x.shape[0])
     m0, m_last = not_a_knot_ends(z, x, n)
     z = z.at[0].set(m0)
@@ -254,7 +262,7 @@ def not_a_knot_ends(
 ) -> tuple[Float[Array, " D"], Float[Array, " D"]]:
     """The not-a-knot end moments `(M_0, M_{n-1})` from the solution `z` of
     `spline_system` (padded knot times `x`)."""
-    n = jnp.asarray(n_knots)
+    n = _active(n_knots)
     _, h_prev, h_next = _spacings(x, z.dtype)
     i = jnp.maximum(n - 2, 1)
     return end_moments(z[1], z[2], z[i], z[i - 1], h_next[0], h_next[1], h_prev[i], h_next[i], n)
@@ -264,7 +272,7 @@ def end_moments(z1, z2, zi, zim1, h0, h1, a, b, n_knots):
     """`(M_0, M_{n-1})` of a not-a-knot spline from the solution rows 1, 2, `i` and
     `i - 1` (`i = max(n - 2, 1)`) and the spacings `h_0`, `h_1`, `a = h_{i-1}`, `b = h_i`
     (arrays of any matching shapes)."""
-    n = jnp.asarray(n_knots)
+    n = _active(n_knots)
     m0 = z1 * (1.0 + h0 / h1) - z2 * (h0 / h1)
     m_last = zi * (1.0 + b / a) - zim1 * (b / a)
     m0 = jnp.where(n == 3, z1, m0)
@@ -291,7 +299,7 @@ def spline_moments(
 
     **Returns:** the moments `M_i`, shape `(M, D)`; zero in padding slots.
     """
-    n = jnp.asarray(n_knots)
+    n = _active(n_knots)
     x, y = pad_knots(x, y, n)
     lower, diag, upper, rhs = spline_system(x, y, n, boundary)
     z = tridiagonal_solve(lower, diag, upper, rhs)
@@ -312,7 +320,7 @@ def spline_evaluate(
     Times outside `[x_0, x_{n-1}]` extrapolate the end pieces, as SciPy does.
     Returns shape `(P, D)`.
     """
-    n = jnp.asarray(n_knots)
+    n = _active(n_knots)
     x, y = pad_knots(x, y, n)
     # Per-piece polynomial y_i + c1 dx + c2 dx^2 + c3 dx^3 first (O(M D)), so each of the
     # P points costs a gather and three multiply-adds: several times faster than
@@ -320,7 +328,8 @@ def spline_evaluate(
     c0, c1, c2, c3 = piece_polynomials(x, y, moments)
     # few knots: compare against all (vectorises); many: binary search
     method = "compare_all" if x.shape[0] <= 64 else "scan"
-    i = jnp.clip(jnp.searchsorted(x, t, side="right", method=method) - 1, 0, n - 2)
+    piece = jnp.searchsorted(x, t, side="right", method=method).astype(n.dtype)  # int32
+    i = jnp.clip(piece - 1, 0, n - 2)
     dx = (t - x[i])[:, None]
     if derivative == 1:
         return c1[i] + dx * (2.0 * c2[i] + dx * (3.0 * c3[i]))
@@ -340,12 +349,12 @@ def piece_polynomials(
 
 
 def cubic_spline(
-    x: Float[Array | np.ndarray, " M"],
-    y: Float[Array | np.ndarray, "M D"],
-    t: Float[Array | np.ndarray, " P"],
-    n_knots: Int[Array, ""] | int | None = None,
+    x: Float[ArrayLike, " M"],
+    y: Float[ArrayLike, " M *D"],
+    t: Float[ArrayLike, " P"],
+    n_knots: Int[ArrayLike, ""] | int | None = None,
     boundary: Boundary = "natural",
-) -> Float[Array, "P D"]:
+) -> Float[Array, " P *D"]:
     """Interpolate knots `(x, y)` with a cubic spline and evaluate it at `t`.
 
     **Arguments:**

@@ -7,7 +7,7 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
-from jaxtyping import Array, Bool, Float
+from jaxtyping import Array, ArrayLike, Bool, Float
 
 from . import _jax  # noqa: F401  (float64)
 from ._errors import InputError
@@ -89,7 +89,7 @@ def _stats(x: Float[Array, "... R N D"], period: Float[Array, " D"]) -> Trajecto
     return TrajectoryStats(mean=mean, cov=cov)
 
 
-def repetition_counts(x: np.ndarray, name: str = "X") -> np.ndarray:
+def repetition_counts(x: np.ndarray, name: str = "X") -> np.ndarray | np.integer:
     """The repetitions present per gesture of NaN-padded repetitions `x` `(..., R, N, D)`:
     `(...)` int, the repetitions that hold numbers. A repetition entirely NaN is padding
     (a dataset's gestures with fewer than `R` repetitions, `gesture_prims.io`); one that
@@ -99,7 +99,7 @@ def repetition_counts(x: np.ndarray, name: str = "X") -> np.ndarray:
     if x.ndim < 3 or x.dtype.kind not in "fc":
         return np.full(x.shape[:-3], x.shape[-3] if x.ndim >= 3 else 0)
     flat = x.reshape(x.shape[:-2] + (-1,))
-    padding = np.isnan(flat).all(axis=-1)
+    padding = np.all(np.isnan(flat), axis=-1)
     bad = ~np.isfinite(flat) & ~padding[..., None]
     if np.any(bad):
         first = tuple(int(i) for i in np.argwhere(bad)[0])
@@ -154,7 +154,7 @@ def check_period(period, d: int) -> np.ndarray:
 
 
 def trajectory_stats(
-    x: Float[Array, "... R N D"], period=None, allow_singular: bool = False
+    x: Float[ArrayLike, "... R N D"], period=None, allow_singular: bool = False
 ) -> TrajectoryStats:
     """Mean and covariance at every sample of the resampled repetitions (paper section 3).
 
@@ -200,7 +200,9 @@ def trajectory_stats(
     return _stats(jnp.asarray(x), jnp.asarray(per, dtype=x.dtype))
 
 
-def _check_counts(counts: np.ndarray, shape: tuple[int, ...], allow_singular: bool) -> None:
+def _check_counts(
+    counts: np.ndarray | np.integer, shape: tuple[int, ...], allow_singular: bool
+) -> None:
     """Raise `InputError` unless every gesture has at least 2 repetitions present (`D + 1`
     unless `allow_singular`); `counts` `(...)` from `repetition_counts`, `shape` X's."""
     r, d = shape[-3], shape[-1]
@@ -228,7 +230,7 @@ def _check_counts(counts: np.ndarray, shape: tuple[int, ...], allow_singular: bo
 
 
 @functools.partial(jax.jit, static_argnames="kind")
-def _density(cov: Float[Array, "... N D D"], kind: DensityKind, eps: float):
+def _density(cov: Float[Array, "... N D D"], kind: DensityKind, eps: Float[ArrayLike, ""]):
     d = cov.shape[-1]
     if kind == "none":
         return jnp.ones(cov.shape[:-1], cov.dtype)
@@ -242,7 +244,7 @@ def _density(cov: Float[Array, "... N D D"], kind: DensityKind, eps: float):
 
 
 def density_weights(
-    cov: Float[Array, "... N D D"], kind: DensityKind = "det", eps: float = EPS
+    cov: Float[ArrayLike, "... N D D"], kind: DensityKind = "det", eps: float = EPS
 ) -> Float[Array, "... N D"]:
     """The density `beta_i(t_j)` of the training data at every sample (paper section 5).
 

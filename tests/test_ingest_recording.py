@@ -74,6 +74,7 @@ def _frames_sent(emu: FastrakEmulator, stations):
     return np.array(frames), pos, rot
 
 
+@pytest.mark.unchecked
 def test_sixty_seconds_four_stations_nothing_dropped(tmp_path):
     emu = FastrakEmulator(rate=30, time_scale=20, duration=60.0)
     with emu:
@@ -107,6 +108,7 @@ def test_sixty_seconds_four_stations_nothing_dropped(tmp_path):
     assert meta["status_record"].startswith("21S")
 
 
+@pytest.mark.unchecked
 def test_missing_records_are_nan_and_inches_are_converted(tmp_path):
     emu = FastrakEmulator(
         rate=30, time_scale=20, duration=10.0, truncate_every=5, garbage_every=3, stations=(1, 2, 4)
@@ -129,6 +131,7 @@ def test_missing_records_are_nan_and_inches_are_converted(tmp_path):
     assert np.all(chunk.times >= rec.times) and np.all(np.diff(chunk.times) >= 0)
 
 
+@pytest.mark.unchecked
 def test_cut_files_still_load(tmp_path):
     # 3 s of stream (360 records, 0.2 s of wall time); with duration=5.0 the recording ran
     # into the 30-s give-up of `_record` (stop_reason "device_lost", all 600 records in)
@@ -200,6 +203,7 @@ def test_existing_recording_is_refused(tmp_path):
         load_recording(tmp_path / "nothing-here")
 
 
+@pytest.mark.unchecked
 def test_sigkill_loses_at_most_the_last_second(tmp_path):
     """A recorder killed with SIGKILL mid-stream leaves a loadable recording that holds
     everything the emulator sent up to within a second of the kill."""
@@ -218,9 +222,9 @@ def test_sigkill_loses_at_most_the_last_second(tmp_path):
             time.sleep(0.02)
         t_kill = time.monotonic()
         os.kill(proc.pid, signal.SIGKILL)
-        proc.wait()
+        _, stderr = proc.communicate(timeout=60)  # waits, and closes the stderr pipe
         time.sleep(0.3)
-    assert proc.returncode == -signal.SIGKILL, proc.stderr.read().decode()
+    assert proc.returncode == -signal.SIGKILL, stderr.decode()
     rec = load_recording(out)
     sent = emu.complete_records()
     kept = parse_records(raw.read_bytes(), items=DEFAULT_ITEMS)

@@ -149,7 +149,7 @@ def _window(times, mask, offsets) -> Float[Array, "C K O"]:
     return jnp.clip(_filled(times, mask)[:, :, None] + offsets, 0.0, 1.0)
 
 
-def _wrap(d, period: Float[Array, " D"]):
+def _wrap(d, period: Float[Array, "*#P"]):  # (D,), or (D, 1) against (D, P) in DTW
     """Differences `d` (..., D) with the periodic angles wrapped into [-period/2, period/2)."""
     safe = jnp.where(period > 0, period, 1.0)
     return jnp.where(period > 0, d - safe * jnp.floor(d / safe + 0.5), d)
@@ -187,7 +187,7 @@ def _distance(y, mean, prec, mask, period):
     dev = _wrap(y - mean[:, :, None, :], period)
     r2 = jnp.einsum("ckoi,ckij,ckoj->cko", dev, prec, dev)
     best = jnp.min(r2, axis=-1)
-    k = jnp.maximum(jnp.sum(mask, axis=-1), 1)
+    k = jnp.maximum(jnp.sum(mask, axis=-1), 1).astype(best.dtype)  # the count, cast
     return jnp.sum(jnp.where(mask, best, 0.0), axis=-1) / k
 
 
@@ -280,7 +280,8 @@ def _held_out_jit(
     yq = at(train, tq.reshape(c, -1)).reshape(train.shape[:2] + (k, o, -1))  # (C, R, K, O, D)
 
     def without(g):
-        mean, cov, n = _moments(y0, (weight * (fold != g))[:, None, :], period)
+        kept = (fold != g).astype(weight.dtype)  # the folds kept, as 1.0 / 0.0
+        mean, cov, n = _moments(y0, (weight * kept)[:, None, :], period)
         return mean[:, 0], _precision(cov[:, 0], shrinkage, var_floor), n[:, 0]
 
     mean, prec, n = jax.lax.map(without, jnp.arange(n_folds))  # (G, C, ...)

@@ -205,7 +205,7 @@ def _cmd_primitives(args: argparse.Namespace) -> int:
         "gestures": [
             {
                 **({"name": data.names[g]} if data.names is not None else {}),
-                "repetitions": int(counts[g]),
+                "repetitions": int(np.asarray(counts)[g]),
                 "indices": np.asarray(res.indices[g]).tolist(),
                 "times": _json_floats(res.times[g]),
                 "error_curve": _json_floats(res.error_curve[g]),

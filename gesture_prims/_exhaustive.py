@@ -169,7 +169,8 @@ def exhaustive_primitives(
             )
             for i in range(0, b, GESTURE_BLOCK)
         ]
-        return tuple(np.concatenate(p) for p in zip(*parts, strict=True))
+        indices, curves = (np.concatenate(p) for p in zip(*parts, strict=True))
+        return indices, curves
     m = k_max + 2
     sums = piece_sums(mean, wbeta)
     per_k = np.full((b, k_max, k_max), -1, np.int64)

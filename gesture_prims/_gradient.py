@@ -447,14 +447,9 @@ def refine_batch(
             z, jnp.arange(n_problems, dtype=jnp.int32)
         )
 
-    if options.minimises:
-
-        def fn(z, args):
-            return jnp.sum(_residuals(z, args, gap, boundary) ** 2), None
-    else:
-
-        def fn(z, args):
-            return _residuals(z, args, gap, boundary), None
+    def fn(z, args):  # E for a minimiser, the residuals for a least-squares solver
+        r = _residuals(z, args, gap, boundary)
+        return (jnp.sum(r**2) if options.minimises else r), None
 
     def pad(problem):  # (order (P,), count) of a queue over `problem`
         return (

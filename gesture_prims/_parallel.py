@@ -29,7 +29,7 @@ import jax
 import numpy as np
 from jax.sharding import Mesh, NamedSharding
 from jax.sharding import PartitionSpec as P
-from jaxtyping import Array, Float
+from jaxtyping import Array, ArrayLike, Float
 
 from . import _jax  # noqa: F401  (float64, the compilation cache)
 from ._criterion import DEFAULT_WEIGHTS
@@ -64,7 +64,8 @@ def use_host_devices(count: int | None = None) -> int:
     """
     if "--xla_force_host_platform_device_count" in os.environ.get("XLA_FLAGS", ""):
         return 0
-    if jax.config.jax_num_cpu_devices >= 0:  # set already (-1: not set)
+    # attribute read (config.read refuses flags with a context manager; not in the stubs)
+    if jax.config.jax_num_cpu_devices >= 0:  # pyright: ignore[reportAttributeAccessIssue]  # set already (-1: not set)
         return 0
     count = int(count or os.cpu_count() or 1)
     try:
@@ -86,7 +87,7 @@ def padded_size(n_gestures: int, mesh: Mesh) -> int:
     return -(-n_gestures // size) * size
 
 
-def shard_gestures(x: Float[Array, "B ..."], mesh: Mesh) -> tuple[Float[Array, "B2 ..."], int]:
+def shard_gestures(x: Float[ArrayLike, "B ..."], mesh: Mesh) -> tuple[Float[Array, "B2 ..."], int]:
     """Put `x` on the mesh, its leading (gesture) axis split over the devices.
 
     **Arguments:**
@@ -98,15 +99,15 @@ def shard_gestures(x: Float[Array, "B ..."], mesh: Mesh) -> tuple[Float[Array, "
     padded to `padded_size(B, mesh)` gestures by repeating the last one, and the
     original `B` (strip the padding from results with `[:B]`).
     """
-    x = np.asarray(x)
-    b = x.shape[0]
+    host = np.asarray(x)
+    b = host.shape[0]
     pad = padded_size(b, mesh) - b
     if pad:
-        x = np.concatenate([x, np.repeat(x[-1:], pad, axis=0)])
+        host = np.concatenate([host, np.repeat(host[-1:], pad, axis=0)])
     sharding = NamedSharding(mesh, P(AXIS))
     if jax.process_count() == 1:
-        return jax.device_put(x, sharding), b
-    return jax.make_array_from_callback(x.shape, sharding, lambda index: x[index]), b
+        return jax.device_put(host, sharding), b
+    return jax.make_array_from_callback(host.shape, sharding, lambda index: host[index]), b
 
 
 def _shard_map(f, **kw):
@@ -144,8 +145,8 @@ def _sharded_select(mesh: Mesh, cap: int, boundary: Boundary, local: bool):
 
 
 def find_primitives_sharded(
-    mean: Float[Array, "... N D"],
-    beta: Float[Array, "... N D"],
+    mean: Float[ArrayLike, "... N D"],
+    beta: Float[ArrayLike, "... N D"],
     *,
     n_primitives: int = 10,
     method: Method = "greedy",

@@ -9,6 +9,7 @@ from collections.abc import Sequence
 from typing import Literal, get_args
 
 import jax
+import jax.core
 import numpy as np
 
 from ._errors import InputError

@@ -16,11 +16,12 @@ venv: $(STAMP)
 
 # pyright in basic mode over gesture_prims/ (pyproject [tool.basedpyright]), against the
 # venv's packages: without --pythonpath, jax and jaxtyping are unresolved and every shape
-# string reads as an undefined name
+# string reads as an undefined name; -p: this config, never a pyrightconfig.json that pyright
+# would otherwise pick up from a folder above the clone
 lint: $(STAMP)
 	$(BIN)/ruff check gesture_prims tests experiments
 	$(BIN)/ruff format --check gesture_prims tests experiments
-	$(BIN)/basedpyright --pythonpath $(BIN)/python
+	$(BIN)/basedpyright -p pyproject.toml --pythonpath $(BIN)/python
 
 # two pytest workers (one per core; each file's tests stay on one worker, so module
 # fixtures run once): 9.5 min here on 2 cores, under the 10-min budget because the

@@ -25,7 +25,7 @@ import dataclasses
 import math
 import tomllib
 import typing
-from collections.abc import Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -391,15 +391,15 @@ class ConfigTable(typing.NamedTuple):
       the errors of ``table.key=value`` overrides, `parse_overrides`).
     """
 
-    merge: typing.Callable[[dict, str, typing.Any], typing.Any]
-    check: typing.Callable[[typing.Any, str], typing.Any]
-    schema: typing.Callable[[str], tuple[type, object] | None]
+    merge: Callable[[dict, str, typing.Any], typing.Any]
+    check: Callable[[typing.Any, str], typing.Any]
+    schema: Callable[[str], tuple[type, object] | None]
 
 
 def read_config(
     path: str | Path,
-    overrides: typing.Sequence[str] = (),
-    tables: typing.Mapping[str, ConfigTable] | None = None,
+    overrides: Sequence[str] = (),
+    tables: Mapping[str, ConfigTable] | None = None,
     check: bool = True,
 ) -> tuple[Config, dict[str, typing.Any]]:
     """The one reader of config files: the TOML read (`read_config_file`), the experiment
@@ -426,7 +426,7 @@ def read_config(
 def check_tables(
     cfg: Config,
     values: dict[str, typing.Any],
-    tables: typing.Mapping[str, ConfigTable],
+    tables: Mapping[str, ConfigTable],
     origin: str,
 ) -> tuple[Config, dict[str, typing.Any]]:
     """The experiment config and each extra table checked as a whole, errors naming
@@ -438,8 +438,8 @@ def check_tables(
 def apply_table_overrides(
     cfg: Config,
     values: dict[str, typing.Any],
-    overrides: typing.Sequence[str],
-    tables: typing.Mapping[str, ConfigTable],
+    overrides: Sequence[str],
+    tables: Mapping[str, ConfigTable],
     check: bool = True,
 ) -> tuple[Config, dict[str, typing.Any]]:
     """``table.key=value`` overrides split by table, those of each extra table applied to

@@ -30,8 +30,16 @@ lint: $(STAMP)
 # in-process. The compilation cache is off in the tests (tests/conftest.py).
 PYTEST_WORKERS ?= 2
 
+# jaxtyping's run-time checks of every annotated function of the package (shapes and
+# dtypes, by beartype; an int is a float, PEP 484's tower, as pyright reads them), which
+# also make NumPy-style dtype promotion strict (tests/conftest.py); tests marked
+# `unchecked` feed wrong types on purpose or drive the emulator in real time. On in
+# `make test`; `make test-slow` runs without them until its tests are through them.
+# CHECKS= turns them off.
+CHECKS ?= --jaxtyping-packages="gesture_prims,beartype.beartype(conf=beartype.BeartypeConf(is_pep484_tower=True))"
+
 test: lint
-	$(BIN)/python -m pytest -q -n $(PYTEST_WORKERS) --dist loadfile -m "not slow"
+	$(BIN)/python -m pytest -q -n $(PYTEST_WORKERS) --dist loadfile -m "not slow" $(CHECKS)
 
 # the tests marked `slow`: the command-line kill-and-resume runs, the property tests
 # over random gesture sets, every limb set and boundary (about 30 min of worker time)

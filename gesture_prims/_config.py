@@ -393,7 +393,7 @@ class ConfigTable(typing.NamedTuple):
 
     merge: Callable[[dict, str, typing.Any], typing.Any]
     check: Callable[[typing.Any, str], typing.Any]
-    schema: Callable[[str], tuple[type, object] | None]
+    schema: Callable[[str], tuple[typing.Any, object] | None]
 
 
 def read_config(
@@ -501,7 +501,7 @@ def parse_overrides(overrides: Sequence[str], schema=None) -> dict[str, dict]:
     return raw
 
 
-def override_schema(table: str, key: str) -> tuple[type, object] | None:
+def override_schema(table: str, key: str) -> tuple[typing.Any, object] | None:
     """`(type, default)` of the experiment config's `table.key`, None if it has none."""
     if table == "segmentation":
         cls = SegmentParams

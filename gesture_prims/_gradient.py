@@ -132,10 +132,11 @@ def times_to_params(
 
 
 def params_to_knots(
-    q: Float[Array, " Q"], k: Int[ArrayLike, ""], gap: float
+    q: Float[ArrayLike, " Q"], k: Int[ArrayLike, ""], gap: float
 ) -> Float[Array, " Q+1"]:
     """Knot times `0, t_1, ..., t_k, 1` (then padding) from the parameters `q`: gap `i`
     is `h + (1 - (k + 1) h) q_i^2 / sum_j q_j^2` (j <= k)."""
+    q = jnp.asarray(q)
     slot = jnp.arange(q.shape[0], dtype=jnp.int32)
     active = slot <= k
     w = jnp.where(active, q * q, 0.0)
@@ -228,7 +229,7 @@ def result_code(result: "optx.RESULTS") -> Int[Array, "..."]:
     enumeration item: a pytree whose one leaf is the code), 0 for success: what a
     `Primitives.solver_result` holds (`solver_message` turns it back into words)."""
     (code,) = jax.tree.leaves(result)
-    return code
+    return jnp.asarray(code)  # a NumPy scalar outside jit
 
 
 def usable(code: Int[Array, "..."]) -> Bool[Array, "..."]:

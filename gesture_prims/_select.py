@@ -287,8 +287,8 @@ def _insert_sorted(
     knots: Int[Array, " M"], n_knots: Int[Array, ""], j: Int[Array, ""]
 ) -> Int[Array, " M"]:
     """Insert sample index `j` into the first `n_knots` (sorted) entries of `knots`."""
-    slot = jnp.arange(knots.shape[0])
-    pos = jnp.sum((knots < j) & (slot < n_knots))
+    slot = jnp.arange(knots.shape[0], dtype=jnp.int32)
+    pos = jnp.sum((knots < j) & (slot < n_knots), dtype=jnp.int32)
     shifted = jnp.concatenate([knots[:1], knots[:-1]])
     return jnp.where(slot < pos, knots, jnp.where(slot == pos, j, shifted))
 
@@ -298,7 +298,7 @@ def _greedy_pick(
 ) -> Int[Array, ""]:
     """The greedy pick: the free sample with the largest `lambda` (first on ties; the
     endpoints and the first `n_knots` of `knots` are taken), int32."""
-    active = (jnp.arange(knots.shape[0]) < n_knots).astype(jnp.int32)
+    active = (jnp.arange(knots.shape[0], dtype=jnp.int32) < n_knots).astype(jnp.int32)
     taken = jnp.zeros(lam.shape[0], jnp.int32).at[knots].add(active) > 0
     return jnp.argmax(jnp.where(taken, -jnp.inf, lam)).astype(jnp.int32)
 
@@ -323,13 +323,20 @@ def _spline_on_grid(
     x, y = pad_knots(grid[knots], mean[knots], n)
     inp = system_inputs(x, y, n)
     lower, diag, upper, rhs = system_rows(
-        jnp.arange(m), inp.h_prev, inp.h_next, inp.s_prev, inp.s_next, n, inp.ends, boundary
+        jnp.arange(m, dtype=jnp.int32),
+        inp.h_prev,
+        inp.h_next,
+        inp.s_prev,
+        inp.s_next,
+        n,
+        inp.ends,
+        boundary,
     )
     z = tridiagonal_solve(lower, diag, upper, rhs, unroll=UNROLL)
     mom = moments_from_solution(z, x, n, boundary)
-    slot = jnp.arange(m)
+    slot = jnp.arange(m, dtype=jnp.int32)
     inner = (slot >= 1) & (slot <= n - 2)
-    sample = jnp.arange(n_samples)
+    sample = jnp.arange(n_samples, dtype=jnp.int32)
     # knots major, samples minor: the count over knots vectorises over samples
     piece = jnp.sum(
         (knots[:, None] <= sample[None, :]) & inner[:, None], axis=0, dtype=jnp.int32
@@ -370,7 +377,7 @@ def _select_one(
         knots = _insert_sorted(knots, n_knots, j)
         order = order.at[i].set(j)
         lam = _spline_on_grid(mean, wbeta, knots, n_knots + 1, boundary).lam
-        per_k = per_k.at[i].set(jnp.where(jnp.arange(cap) <= i, order, -1))
+        per_k = per_k.at[i].set(jnp.where(jnp.arange(cap, dtype=jnp.int32) <= i, order, -1))
         curve = curve.at[i + 1].set(lam.sum())
         return knots, order, per_k, curve, lam
 
@@ -425,7 +432,9 @@ def _refresh_sums(
     b = u * u * u - u
     prods = jnp.stack([v * v, v * u, v * a, v * b, u * u, u * a, u * b, a * a, a * b, b * b], 0)
     funcs = jnp.stack([v, u, a, b], 0)
-    sel = (spline.piece[None, :] == dirty[:, None]).astype(dtype)  # (2, N)
+    sel = (spline.piece[None, :] == dirty[:, None].astype(spline.piece.dtype)).astype(
+        dtype
+    )  # (2, N)
     wm = wbeta * mean
     fresh = jnp.concatenate(
         [
@@ -434,7 +443,7 @@ def _refresh_sums(
         ],
         axis=0,
     )  # (14, 2, D), in the order of PieceSums' fields
-    pid = jnp.arange(sums.shape[1])[None, :, None]
+    pid = jnp.arange(sums.shape[1], dtype=jnp.int32)[None, :, None]
     return jnp.where(pid == dirty[0], fresh[:, :1], jnp.where(pid == dirty[1], fresh[:, 1:], sums))
 
 
@@ -465,7 +474,7 @@ def _candidate_moves(
     n_samples = mean.shape[0]
     cap = knots.shape[0] - 2
     grid = sample_grid(n_samples, mean.dtype)
-    rank = jnp.repeat(jnp.arange(1, cap + 1), 2)
+    rank = jnp.repeat(jnp.arange(1, cap + 1, dtype=jnp.int32), 2)
     step = jnp.tile(jnp.array([-1, 1], jnp.int32), cap)
     p = knots[rank]
     q = jnp.clip(p + step, 0, n_samples - 1)
@@ -497,7 +506,7 @@ def _moment_changes(
     ma, _, mb = moves.m_knot
     mq = moves.m_new
     sl1, sl2 = (mq - ma) / k1[:, None], (mb - mq) / k2[:, None]
-    rows = rank[:, None] - 1 + jnp.arange(3)[None, :]  # (C, 3)
+    rows = rank[:, None] - 1 + jnp.arange(3, dtype=jnp.int32)[None, :]  # (C, 3)
     hp3 = jnp.stack([inp.h_prev[rank - 1], k1, k2], axis=1)
     hn3 = jnp.stack([k1, k2, inp.h_next[rank + 1]], axis=1)
     sp3 = jnp.stack([inp.s_prev[rank - 1], sl1, sl2], axis=1)
@@ -521,7 +530,9 @@ def _moment_changes(
     tinv = tridiagonal_solve(
         spline.lower, spline.diag, spline.upper, jnp.eye(m, dtype=dtype), unroll=UNROLL
     )
-    near = jnp.clip(rank[:, None] - 2 + jnp.arange(5)[None, :], 0, m - 1)  # rows r-2..r+2
+    near = jnp.clip(
+        rank[:, None] - 2 + jnp.arange(5, dtype=jnp.int32)[None, :], 0, m - 1
+    )  # rows r-2..r+2
     tblock = tinv[near[:, :, None], rows[:, None, :]]  # (C, 5, 3)
     dl = lc - spline.lower[rows]
     dd = dc - spline.diag[rows]
@@ -555,7 +566,7 @@ def _moment_changes(
         ha, hb = spacing_prev(i)[:, None], spacing_next(i)[:, None]
         m0, m_last = end_moments(zr(1), zr(2), zr(i), zr(i - 1), h0, h1, ha, hb, n)
         dm = dm.at[0].set((m0 - mom[0]).T)
-        slot = jnp.arange(m)
+        slot = jnp.arange(m, dtype=jnp.int32)
         dm = jnp.where((slot == n - 1)[:, None, None], (m_last - mom[n - 1]).T[None], dm)
     return dm
 
@@ -578,7 +589,7 @@ def _far_change(
     h = spline.inputs.h
     rank = moves.rank
     hh = (h * h / 6.0)[:, None]
-    act = (jnp.arange(m - 1) <= n_knots - 2)[:, None]
+    act = (jnp.arange(m - 1, dtype=jnp.int32) <= n_knots - 2)[:, None]
     hh2 = hh * hh
     fa = jnp.where(act, hh2 * s.aa, 0.0)
     fab = jnp.where(act, 2.0 * hh2 * s.ab, 0.0)
@@ -695,7 +706,7 @@ def _step_one(
     res = _residual_sums(spline, sums)
     moves = _candidate_moves(mean, knots, n_knots, spline)
     dm = _moment_changes(spline, moves, n_knots, boundary)
-    rank, cand = moves.rank, jnp.arange(moves.rank.shape[0])
+    rank, cand = moves.rank, jnp.arange(moves.rank.shape[0], dtype=jnp.int32)
     d_knot = (dm[rank - 1, :, cand], dm[rank, :, cand], dm[rank + 1, :, cand])  # (C, D) each
     d_far = _far_change(spline, sums, res, dm, d_knot, moves, n_knots)
     errs = e + d_far + _unrolled_sum(_near_change(wbeta, spline, sums, res, d_knot, moves))
@@ -710,7 +721,9 @@ def _moved(search: SearchState, rank: Int[Array, ""], new_j: Int[Array, ""]) -> 
     """The search after moving the knot of sorted rank `rank` to sample `new_j` (a move
     never passes a neighbour: the knots stay sorted, the order keeps its place)."""
     old_j = search.knots[rank]
-    knots = jnp.where(jnp.arange(search.knots.shape[0]) == rank, new_j, search.knots)
+    knots = jnp.where(
+        jnp.arange(search.knots.shape[0], dtype=jnp.int32) == rank, new_j, search.knots
+    )
     order = jnp.where(search.order == old_j, new_j, search.order)
     return search._replace(knots=knots, order=order)
 
@@ -720,9 +733,11 @@ def _recorded(search: SearchState, e: Float[Array, ""]) -> SearchState:
     the error curve, the index set in row `k - 1` of `per_k`."""
     cap = search.order.shape[0]
     n_prim = search.n_knots - 2
-    curve = jnp.where(jnp.arange(cap + 1) == n_prim, e, search.curve)
-    row = jnp.where(jnp.arange(cap) < n_prim, search.order, -1)
-    per_k = jnp.where((jnp.arange(cap) == n_prim - 1)[:, None], row[None, :], search.per_k)
+    curve = jnp.where(jnp.arange(cap + 1, dtype=jnp.int32) == n_prim, e, search.curve)
+    row = jnp.where(jnp.arange(cap, dtype=jnp.int32) < n_prim, search.order, -1)
+    per_k = jnp.where(
+        (jnp.arange(cap, dtype=jnp.int32) == n_prim - 1)[:, None], row[None, :], search.per_k
+    )
     return search._replace(curve=curve, per_k=per_k)
 
 
@@ -732,12 +747,12 @@ def _grown(search: SearchState, lam: Float[Array, " N"]) -> tuple[SearchState, I
     sums of the later pieces move up by one)."""
     knots, n = search.knots, search.n_knots
     j = _greedy_pick(lam, knots, n)
-    slot = jnp.arange(knots.shape[0])
+    slot = jnp.arange(knots.shape[0], dtype=jnp.int32)
     pos = jnp.sum((knots < j) & (slot < n), dtype=jnp.int32)
-    pid = jnp.arange(knots.shape[0] - 1)[None, :, None]
+    pid = jnp.arange(knots.shape[0] - 1, dtype=jnp.int32)[None, :, None]
     shifted = jnp.concatenate([search.sums[:, :1], search.sums[:, :-1]], axis=1)
     sums = jnp.where(pid > pos, shifted, search.sums)
-    order = jnp.where(jnp.arange(search.order.shape[0]) == n - 2, j, search.order)
+    order = jnp.where(jnp.arange(search.order.shape[0], dtype=jnp.int32) == n - 2, j, search.order)
     grown = SearchState(_insert_sorted(knots, n, j), n + 1, order, search.per_k, search.curve, sums)
     return grown, pos
 
@@ -853,7 +868,7 @@ def _queue(
             wbeta=wbeta[index],
         )
 
-    lane = initial(jnp.arange(slots))
+    lane = initial(jnp.arange(slots, dtype=jnp.int32))
     out = jax.tree.map(lambda a: jnp.zeros((n_gestures,) + a.shape[1:], a.dtype), lane.search)
     evaluate = jax.vmap(_step_one, in_axes=(0, 0, 0, 0, 0, 0, None))
 

@@ -103,6 +103,7 @@ def test_options_after_the_arrays_are_keyword_only(data):
         (lambda: gp.Gradient(max_steps=0), r"^max_steps: "),
     ],
 )
+@pytest.mark.unchecked  # wrong types on purpose: the package's own checks
 def test_bad_options_name_the_option(make, match):
     with pytest.raises(gp.InputError, match=match):
         make()
@@ -112,6 +113,7 @@ class _Own(_methods.AbstractMethod):
     name = "own"
 
 
+@pytest.mark.unchecked  # wrong types on purpose: the package's own checks
 def test_bad_method_names_the_choices(data):
     mean, beta = data
     for bad in ("best", gp.Local, 3, _Own()):

@@ -658,6 +658,7 @@ def test_recognise_command_streams_a_recording(sim, recording, tmp_path, capsys)
     assert [e["label"] for e in events] == [GESTURE_NAMES[g] for g, _, _ in recording[1].segments]
 
 
+@pytest.mark.unchecked  # a NumPy integer for an int on purpose: the package's own checks
 def test_k_max_out_of_range_names_the_override_and_the_key():
     """k_max = 0 (or True) is no count: the RecognitionConfig itself refuses it, and from
     an override the ConfigError names the override and the key."""

@@ -86,13 +86,17 @@ def test_refreshed_piece_sums_are_the_sums_over_each_piece():
     refresh = jax.jit(S._refresh_sums)
     table = jnp.zeros((14, CAP + 1, D))
     for dirty in ([0, 1], [2, 3]):  # the four active pieces, two at a time
-        table = refresh(jnp.asarray(mean), jnp.asarray(wbeta), sp, table, jnp.asarray(dirty))
+        table = refresh(
+            jnp.asarray(mean), jnp.asarray(wbeta), sp, table, jnp.asarray(dirty, jnp.int32)
+        )  # the queue's dirty pieces are int32
     np.testing.assert_allclose(
         np.asarray(table), _numpy_piece_sums(mean, wbeta, knots, n), rtol=1e-12, atol=1e-12
     )
     assert not np.any(np.asarray(table)[:, n - 1 :])  # the padding piece stays 0
     # a step with no dirty piece leaves the sums alone
-    again = refresh(jnp.asarray(mean), jnp.asarray(wbeta), sp, table, jnp.asarray([-1, -1]))
+    again = refresh(
+        jnp.asarray(mean), jnp.asarray(wbeta), sp, table, jnp.asarray([-1, -1], jnp.int32)
+    )
     np.testing.assert_array_equal(np.asarray(again), np.asarray(table))
 
 
@@ -143,7 +147,7 @@ def test_each_candidates_moments_and_error_are_those_of_its_moved_knots(boundary
     step = jax.jit(S._step_one, static_argnames="boundary")
     ev = step(
         jnp.asarray(mean), jnp.asarray(wbeta), jnp.asarray(knots), n, table,
-        jnp.asarray([-1, -1]), boundary=boundary,
+        jnp.asarray([-1, -1], jnp.int32), boundary=boundary,
     )  # fmt: skip
     e = reference.error(mean, wbeta, 1.0, list(knots[:n]), boundary)
     assert float(ev.e) == pytest.approx(e, rel=1e-10)

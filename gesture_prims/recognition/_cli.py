@@ -138,6 +138,7 @@ def _stream(args, cfg, rcfg, out: Path, write_json_atomic) -> int:
 
     from ._data import load_labelled
     from ._model import fit
+    from ._protocol import _fit_kwargs
     from ._stream import StreamRecogniser, recognise_recording
 
     out.mkdir(parents=True, exist_ok=True)
@@ -153,13 +154,8 @@ def _stream(args, cfg, rcfg, out: Path, write_json_atomic) -> int:
         method=rcfg.stream_method,
         density=rcfg.stream_density,
         groups=data.subjects,
-        tolerance=rcfg.tolerance,
-        n_offsets=rcfg.n_offsets,
-        shrinkage=rcfg.shrinkage,
-        min_std=rcfg.min_std,
-        reject_quantile=rcfg.reject_quantile,
-        reject_scale=rcfg.reject_scale,
         n_starts=rcfg.n_starts,
+        **_fit_kwargs(rcfg),  # the fit settings of the experiment's models
     )
     rec = StreamRecogniser(
         model, spacing=cfg.resampling.spacing, boundary=cfg.resampling.boundary, **cfg.segmentation

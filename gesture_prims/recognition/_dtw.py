@@ -88,7 +88,9 @@ def _dtw_chunk(
             cost = jnp.sqrt(jnp.sum(diff**2, axis=0))
             ok = row_ok & (j < lb)
             if banded:
-                ok = ok & (jnp.abs(i / fa - j / fb) <= width + 1e-9)
+                ok = ok & (
+                    jnp.abs(jnp.asarray(i, dtype) / fa - jnp.asarray(j, dtype) / fb) <= width + 1e-9
+                )
             d = jnp.where(ok, cost + jnp.minimum(up[j], left), inf)
             return d, cur.at[j].set(d)
 

@@ -381,7 +381,7 @@ class PrimitiveModel(eqx.Module):
             self.period,
         )
 
-    def scores(self, x: Float[ArrayLike, "M N D"]) -> np.ndarray:
+    def scores(self, x: Float[ArrayLike, "M N D"] | Float[ArrayLike, "N D"]) -> np.ndarray:
         """Distances `d_c` of repetitions to every class.
 
         **Arguments:** `x`: `(M, N, D)` (or one `(N, D)`) repetitions resampled like the

@@ -240,7 +240,7 @@ def recognition_config(
     return check_recognition(merge_recognition(raw, origin, base), origin)
 
 
-def _recognition_schema(key: str) -> tuple[type, object] | None:
+def _recognition_schema(key: str) -> tuple[typing.Any, object] | None:
     """`(type, default)` of ``recognition.key`` for the override errors
     (`parse_overrides`), None for a key it does not have."""
     hints = typing.get_type_hints(RecognitionConfig)

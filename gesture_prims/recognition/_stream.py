@@ -24,7 +24,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-from jaxtyping import Float
+from jaxtyping import ArrayLike, Float
 
 from .._errors import InputError
 from .._recordings import recording_angles
@@ -117,7 +117,11 @@ class StreamRecogniser:
         self._last_scan = -np.inf
         self.events: list[Event] = []
 
-    def push(self, times: Float[np.ndarray, " T"], angles: Float[np.ndarray, "T D"]) -> list[Event]:
+    def push(
+        self,
+        times: Float[ArrayLike, " T"] | float,
+        angles: Float[ArrayLike, "T D"] | Float[ArrayLike, " D"],
+    ) -> list[Event]:
         """Append frames and return the gestures that ended.
 
         **Arguments:** `times` `(T,)` seconds, increasing and after every frame pushed

@@ -18,6 +18,13 @@ needs_msrc12 = pytest.mark.skipif(
 )
 
 
+# The canonical problem size of the tests: a test whose point is not a particular size uses
+# G gestures of R repetitions, N samples and D angles, so that the programs compiled for it
+# (the selection compiles in 10-20 s per shape) serve every later test of the same pytest
+# worker instead of compiling again.
+CANON_G, CANON_R, CANON_N, CANON_D = 3, 6, 30, 4
+
+
 def load_script(relative: str, name: str):
     """A script of the repository (e.g. ``experiments/benchmarks/dtw.py``) imported as a
     module named `name`, without running its ``main``."""

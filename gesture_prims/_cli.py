@@ -91,32 +91,30 @@ def _read_npz(path: Path) -> dict[str, np.ndarray]:
         raise InputError(f"{path}: not a readable .npz archive ({err}); {EXPECTED_INPUT}") from None
 
 
-def _load_repetitions(path: Path) -> _Input:
-    """The repetitions of `gesture-prims primitives`' input `path`: a dataset folder
-    (`gesture_prims.io.load_dataset`, with its checks, names and limbs), a folder holding
-    only dataset.npz, or an .npz with an array X (else its one array); names from its
-    `names` array where it has one. X `(R, N, D)` is one gesture."""
-    from .io._dataset import DATA_FILE, META_FILE, load_dataset  # io: a lazy subpackage
+def _input_npz(path: Path, data_file: str) -> Path:
+    """The .npz of `gesture-prims primitives`' input `path`: the dataset file
+    `data_file` of a folder, or the file itself; an `InputError` naming what a folder
+    without it holds, or a path that does not exist."""
+    if not path.is_dir():
+        if not path.exists():
+            raise InputError(f"{path}: no such file or folder; {EXPECTED_INPUT}")
+        return path
+    npz = path / data_file
+    if not npz.is_file():
+        found = sorted(p.name + ("/" if p.is_dir() else "") for p in path.iterdir())
+        listing = (
+            ", ".join(found[:8]) + (f", ... ({len(found)} in all)" if len(found) > 8 else "")
+            or "nothing"
+        )
+        raise InputError(
+            f"{path}: a folder without {data_file} (found: {listing}); {EXPECTED_INPUT}"
+        )
+    return npz
 
-    if path.is_dir():
-        npz = path / DATA_FILE
-        if not npz.is_file():
-            found = sorted(p.name + ("/" if p.is_dir() else "") for p in path.iterdir())
-            listing = (
-                ", ".join(found[:8]) + (f", ... ({len(found)} in all)" if len(found) > 8 else "")
-                or "nothing"
-            )
-            raise InputError(
-                f"{path}: a folder without {DATA_FILE} (found: {listing}); {EXPECTED_INPUT}"
-            )
-    elif path.exists():
-        npz = path
-    else:
-        raise InputError(f"{path}: no such file or folder; {EXPECTED_INPUT}")
-    arrays = _read_npz(npz)  # what the file is, before the dataset's own checks
-    if npz.name == DATA_FILE and (npz.parent / META_FILE).is_file():
-        ds = load_dataset(npz.parent)
-        return _Input(np.asarray(ds.X), list(ds.names), ds.limbs)
+
+def _npz_x(npz: Path, arrays: dict[str, np.ndarray]) -> np.ndarray:
+    """The repetitions `(G, R, N, D)` of a plain .npz: its array X (else its one
+    array), real numbers; `(R, N, D)` is one gesture."""
     if "X" in arrays:
         x = arrays["X"]
     elif len(arrays) == 1:
@@ -129,16 +127,36 @@ def _load_repetitions(path: Path) -> _Input:
         x = x[None]
     if x.ndim != 4:
         raise InputError(f"{npz}: X must have shape (G, R, N, D) or (R, N, D), got {x.shape}")
-    names = None
-    if "names" in arrays and "X" in arrays:
-        raw = arrays["names"]
-        if raw.dtype.kind not in "US" or raw.shape != (x.shape[0],):
-            raise InputError(
-                f"{npz}: names has shape {raw.shape} and dtype {raw.dtype}; "
-                f"expected {x.shape[0]} gesture names (strings)"
-            )
-        names = [str(v) for v in raw.tolist()]
-    return _Input(x.astype(np.float64), names, None)
+    return x
+
+
+def _npz_names(npz: Path, arrays: dict[str, np.ndarray], g: int) -> list[str] | None:
+    """The `g` gesture names of a plain .npz (its `names` array, beside X), or None."""
+    if "names" not in arrays or "X" not in arrays:
+        return None
+    raw = arrays["names"]
+    if raw.dtype.kind not in "US" or raw.shape != (g,):
+        raise InputError(
+            f"{npz}: names has shape {raw.shape} and dtype {raw.dtype}; "
+            f"expected {g} gesture names (strings)"
+        )
+    return [str(v) for v in raw.tolist()]
+
+
+def _load_repetitions(path: Path) -> _Input:
+    """The repetitions of `gesture-prims primitives`' input `path`: a dataset folder
+    (`gesture_prims.io.load_dataset`, with its checks, names and limbs), a folder holding
+    only dataset.npz, or an .npz with an array X (else its one array); names from its
+    `names` array where it has one. X `(R, N, D)` is one gesture."""
+    from .io._dataset import DATA_FILE, META_FILE, load_dataset  # io: a lazy subpackage
+
+    npz = _input_npz(path, DATA_FILE)
+    arrays = _read_npz(npz)  # what the file is, before the dataset's own checks
+    if npz.name == DATA_FILE and (npz.parent / META_FILE).is_file():
+        ds = load_dataset(npz.parent)
+        return _Input(np.asarray(ds.X), list(ds.names), ds.limbs)
+    x = _npz_x(npz, arrays)
+    return _Input(x.astype(np.float64), _npz_names(npz, arrays, x.shape[0]), None)
 
 
 def _process_age() -> float:

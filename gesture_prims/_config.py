@@ -165,31 +165,43 @@ TABLES = {
 _PLURAL = {str: "strings", int: "integers", float: "numbers", bool: "booleans"}
 
 
+class _Scalar(typing.NamedTuple):
+    """How a config value of one scalar type is read: whether TOML's value is one
+    (`accepts`; a bool is no number), the type in words, and the value it becomes."""
+
+    accepts: Callable[[object], bool]
+    words: str
+    convert: Callable[[typing.Any], typing.Any]
+
+
+def _as_is(value):
+    return value
+
+
+_SCALARS = {
+    bool: _Scalar(lambda v: isinstance(v, bool), "true or false", _as_is),
+    int: _Scalar(lambda v: isinstance(v, int) and not isinstance(v, bool), "an integer", _as_is),
+    float: _Scalar(
+        lambda v: isinstance(v, int | float) and not isinstance(v, bool), "a number", float
+    ),
+    str: _Scalar(lambda v: isinstance(v, str), "a string", _as_is),
+}
+
+
 def _coerce(value, kind, where: str):
-    """`value` as the annotated type `kind`, or a ConfigError naming `where`."""
-    origin = typing.get_origin(kind)
-    if origin is tuple:
+    """`value` as the annotated type `kind` (a scalar of `_SCALARS` or a tuple of one),
+    or a ConfigError naming `where`."""
+    if typing.get_origin(kind) is tuple:
         inner = typing.get_args(kind)[0]
         if not isinstance(value, list | tuple):
             raise ConfigError(f"{where}: expected a list of {_PLURAL[inner]}, got {value!r}")
         return tuple(_coerce(v, inner, where) for v in value)
-    if kind is bool:
-        if not isinstance(value, bool):
-            raise ConfigError(f"{where}: expected true or false, got {value!r}")
-        return value
-    if kind is int:
-        if isinstance(value, bool) or not isinstance(value, int):
-            raise ConfigError(f"{where}: expected an integer, got {value!r}")
-        return value
-    if kind is float:
-        if isinstance(value, bool) or not isinstance(value, int | float):
-            raise ConfigError(f"{where}: expected a number, got {value!r}")
-        return float(value)
-    if kind is str:
-        if not isinstance(value, str):
-            raise ConfigError(f"{where}: expected a string, got {value!r}")
-        return value
-    raise ConfigError(f"{where}: unsupported type {kind}")  # pragma: no cover
+    scalar = _SCALARS.get(kind)
+    if scalar is None:
+        raise ConfigError(f"{where}: unsupported type {kind}")  # pragma: no cover
+    if not scalar.accepts(value):
+        raise ConfigError(f"{where}: expected {scalar.words}, got {value!r}")
+    return scalar.convert(value)
 
 
 def _check_choice(table: str, key: str, value, where: str) -> None:
@@ -235,7 +247,8 @@ def _build_segmentation(raw: dict, base: dict, origin: str) -> dict:
     return out
 
 
-def _check_values(cfg: Config, origin: str) -> Config:
+def _check_sizes(cfg: Config, origin: str) -> None:
+    """N within 4..10000, k_max within 1..N-2, some densities and methods."""
     p, r = cfg.primitives, cfg.resampling
     if not 4 <= r.n <= 10_000:
         raise ConfigError(f"{origin}: [resampling] n: expected 4..10000 samples, got {r.n}")
@@ -245,7 +258,12 @@ def _check_values(cfg: Config, origin: str) -> Config:
         )
     if not p.densities or not p.methods:
         raise ConfigError(f"{origin}: [primitives] densities and methods must not be empty")
-    d = cfg.dataset
+
+
+def _check_angles(cfg: Config, origin: str) -> None:
+    """Distinct limbs, at least one; weights (if any) for their `D = 4 x L` angles,
+    non-negative, summing to 1; the exhaustive and gradient counts in range."""
+    p, d = cfg.primitives, cfg.dataset
     if not d.limbs or len(set(d.limbs)) != len(d.limbs):
         raise ConfigError(
             f"{origin}: [dataset] limbs: expected distinct limbs, at least one, got {list(d.limbs)}"
@@ -264,6 +282,12 @@ def _check_values(cfg: Config, origin: str) -> Config:
             f"{origin}: [primitives] exhaustive_k >= 0 and n_starts >= 1 "
             f"expected, got {p.exhaustive_k}, {p.n_starts}"
         )
+
+
+def _check_dataset(cfg: Config, origin: str) -> None:
+    """A path for every source but the simulated one, the simulator's counts positive,
+    MSRC-12 gesture ids and tag segmentation only with the MSRC-12 source."""
+    d = cfg.dataset
     if d.source != "simulated" and not d.path:
         raise ConfigError(f"{origin}: [dataset] path: source {d.source!r} needs a path")
     if d.subjects < 1 or d.reps < 1:
@@ -284,7 +308,13 @@ def _check_values(cfg: Config, origin: str) -> Config:
             f'"msrc12" (its action points), got source {d.source!r}; '
             'expected "motion"'
         )
-    _check_exhaustive(cfg, origin)
+
+
+def _check_values(cfg: Config, origin: str) -> Config:
+    """`cfg` if its values fit together, else the first `ConfigError` met, in this
+    order: sizes, angles, dataset, the exhaustive search's limit."""
+    for check in (_check_sizes, _check_angles, _check_dataset, _check_exhaustive):
+        check(cfg, origin)
     return cfg
 
 
@@ -545,7 +575,7 @@ def _type_words(kind) -> str:
     if typing.get_origin(kind) is tuple:
         inner = typing.get_args(kind)[0]
         return f"a list of {_PLURAL[inner]}"
-    return {bool: "true or false", int: "an integer", float: "a number", str: "a string"}[kind]
+    return _SCALARS[kind].words
 
 
 def _toml_example(kind, default, text: str) -> str:

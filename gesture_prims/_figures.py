@@ -20,7 +20,6 @@ a legend differ in colour and marker as well as dash (dashes long enough to show
 
 import io
 import sys
-import typing
 from pathlib import Path
 
 import numpy as np
@@ -28,6 +27,7 @@ import numpy as np
 from ._criterion import reconstruct
 from ._files import write_bytes_atomic
 from ._poses_figure import LEGEND_HANDLE, _plt, _variant_style, plain_log_labels, poses_figures
+from ._stages import OutputParams
 from ._validate import Boundary
 from .kinematics import ANGLE_NAMES
 
@@ -163,7 +163,7 @@ def reconstruction_figure(
     analysis,
     gesture: str,
     ks,
-    boundary: str,
+    boundary: Boundary,
     density: str,
     path: Path | None,
     limbs: tuple[str, ...] = ("right_arm",),
@@ -201,8 +201,7 @@ def reconstruction_figure(
         for k in ks:
             times = v.times_per_k[g, k - 1, :k]
             times = times[np.isfinite(times)]
-            # `boundary` is one of BOUNDARIES, checked when the config was read
-            recon = np.asarray(reconstruct(mean, times, typing.cast(Boundary, boundary)))
+            recon = np.asarray(reconstruct(mean, times, boundary))
             for i in range(d):
                 _draw_angle(axes[i, col], t, mean[:, i], sd[:, i], recon[:, i], np.sort(times))
             label = "optimised (local)" if method == "local" else "greedy"
@@ -289,22 +288,25 @@ def density_limits(beta) -> tuple[float, float]:
     return float(10 ** (lo - pad)), float(10 ** (hi + pad))
 
 
-def draw_figures(analysis, cfg, folder: Path, limbs: tuple[str, ...] | None = None) -> list[Path]:
+def draw_figures(
+    analysis, output: OutputParams, folder: Path, limbs: tuple[str, ...] | None = None
+) -> list[Path]:
     """Every figure into `folder`; returns the paths written.
 
     - `analysis`: a `_pipeline.Analysis`, angles `(G, N, D)` with D = 4 x len(limbs).
-    - `cfg`: the run's `Config` (primitives, output, dataset.limbs).
-    - `limbs`: the limb set of the angles; default `cfg.dataset.limbs` (or one right arm).
+    - `output`: the output stage's parameters (`_stages.OutputParams`: the density
+      kinds, the spline's boundary, the figure gesture and its k, the limbs).
+    - `limbs`: the limb set of the angles; default `output.limbs`.
 
     An `output.figure_gesture` not in the data: one line on stderr (``warning: ...``,
     naming the gestures one can choose) and the reconstruction figure of the first
     gesture, so a figure is drawn and the report says which (`figure_gesture_choice`).
     """
     if limbs is None:
-        limbs = tuple(getattr(cfg.dataset, "limbs", ("right_arm",)))
+        limbs = output.limbs
     error = error_figure(analysis, folder / "fig7_error.png")
-    density = "det" if "det" in cfg.primitives.densities else cfg.primitives.densities[0]
-    gesture, warning = figure_gesture_choice(analysis, cfg.output.figure_gesture)
+    density = "det" if "det" in output.densities else output.densities[0]
+    gesture, warning = figure_gesture_choice(analysis, output.figure_gesture)
     if warning:
         print(f"warning: {warning}", file=sys.stderr, flush=True)
     rec = (
@@ -313,8 +315,8 @@ def draw_figures(analysis, cfg, folder: Path, limbs: tuple[str, ...] | None = No
         else reconstruction_figure(
             analysis,
             gesture,
-            cfg.output.figure_k,
-            cfg.primitives.boundary,
+            output.figure_k,
+            output.boundary,
             density,
             folder / "fig5_6_reconstruction.png",
             limbs=limbs,

@@ -1,13 +1,15 @@
 """The whole chain for an experiment: data -> repetitions -> statistics -> primitives ->
 results. I/O and orchestration only; every number comes from the package's functions.
 
-    load_repetitions(cfg, workdir)   recordings / MSRC-12 / dataset -> Repetitions
-    analyse(reps, cfg)               all gestures batched per variant -> Analysis
-    results_dict(analysis, ...)      the results.json content
+    read_repetitions(data, workdir, stats)    recordings / MSRC-12 / dataset -> Repetitions
+    analyse(reps, stats, placement)           all gestures batched per variant -> Analysis
+    results_dict(analysis, reps, output, ...) the results.json content
 
-The data stage reads the config once, at its entry (`data_params` -> `DataParams`);
-the readers below it (`reps_from_recordings`, ...) get only those parameters. Each
-variant's primitives are a `Variant`; a recording set is read by `_recordings`.
+Each stage takes its own parameters (`_stages`: `DataParams`, `StatsParams`,
+`PlacementParams`, `OutputParams`), resolved once from the config at the command's
+entry (`stage_params`); `load_repetitions(cfg, ...)` is such an entry, for the callers
+that hold a `Config`. Each variant's primitives are a `Variant`; a recording set is
+read by `_recordings`.
 """
 
 import dataclasses
@@ -25,16 +27,23 @@ import jax
 import jax.monitoring as mon
 import numpy as np
 
-from ._config import Config, resolve_path, variant_plan
+from ._config import Config
 from ._criterion import reconstruct
 from ._errors import InputError
 from ._files import Checkpoints, content_key, describe_input
-from ._methods import Gradient, MethodName, SolverName
+from ._methods import Gradient, MethodName
 from ._parallel import find_primitives_sharded
 from ._primitives import find_primitives
 from ._recordings import ManifestRow, read_manifest, recording_angles
-from ._segment import SegmentParams, segment_gestures, split_repetitions
-from ._stats import DensityKind, density_weights, trajectory_stats
+from ._segment import segment_gestures, split_repetitions
+from ._stages import (
+    DataParams,
+    OutputParams,
+    PlacementParams,
+    StatsParams,
+    stage_params,
+)
+from ._stats import density_weights, trajectory_stats
 from ._validate import Boundary
 from ._version import __version__
 from .io import bvh_dataset, csv_dataset, load_dataset, msrc12_dataset
@@ -143,11 +152,12 @@ def reps_from_dataset_object(ds) -> Repetitions:
     return Repetitions(names, x, subjects, sources, ds.limbs, skipped, members)
 
 
-def min_repetitions(cfg: Config | None, d: int) -> int:
-    """The fewest repetitions a gesture of `d` angles needs under `cfg`: `d + 1` for the
+def min_repetitions(stats: StatsParams | None, d: int) -> int:
+    """The fewest repetitions a gesture of `d` angles needs under `stats`: `d + 1` for the
     ``"det"`` density (a full-rank covariance; fewer give a determinant of 0 and a density
-    set by eps alone), unless ``primitives.allow_singular``; 2 otherwise (ddof = 1)."""
-    if cfg is None or cfg.primitives.allow_singular or "det" not in cfg.primitives.densities:
+    set by eps alone), unless `stats.allow_singular`; 2 otherwise (ddof = 1), and 2 for
+    `stats` None."""
+    if stats is None or stats.allow_singular or "det" not in stats.densities:
         return 2
     return d + 1
 
@@ -162,12 +172,12 @@ def _too_few(r: int, d: int, need: int) -> str:
     )
 
 
-def drop_unusable(reps: Repetitions, cfg: Config | None = None) -> Repetitions:
+def drop_unusable(reps: Repetitions, stats: StatsParams | None = None) -> Repetitions:
     """`reps` without the gestures of too few repetitions, each named in `skipped` (e.g.
     one MSRC-12 subject who did a gesture once): fewer than 2 (no covariance), or, with
-    `cfg`, fewer than `min_repetitions(cfg, D)` (the ``"det"`` density's `D + 1`)."""
+    `stats`, fewer than `min_repetitions(stats, D)` (the ``"det"`` density's `D + 1`)."""
     d = reps.x[0].shape[-1] if reps.x else 0
-    need = min_repetitions(cfg, d)
+    need = min_repetitions(stats, d)
     keep = [g for g, x in enumerate(reps.x) if x.shape[0] >= need]
     skipped = reps.skipped + [
         (f"gesture {name!r}", _too_few(x.shape[0], d, need))
@@ -201,46 +211,6 @@ def _cut_short(folder: Path) -> str:
     return (
         f"raw.bin holds {size} of the {expected} bytes meta.json records (cut short); "
         f"the frames it holds are used"
-    )
-
-
-@dataclass(frozen=True)
-class DataParams:
-    """The data stage's parameters, resolved once from the config at the command's entry
-    (`data_params`): how the inputs become resampled repetitions.
-
-    - `segmentation`: the `SegmentParams` of `segment_gestures` (the config's
-      ``[segmentation]`` over the defaults).
-    - `n`, `spacing`, `boundary`: the resampling (``[resampling]``): samples per
-      repetition, ``"time"`` or ``"arclength"``, the spline's end condition.
-    - `limbs`: the limb set of the angles (``dataset.limbs``).
-    - `per_subject`, `gestures`, `cut`: MSRC-12 only: one gesture per gesture id and
-      subject, the gesture ids kept (all when empty), and how recordings are cut
-      (``dataset.segmentation``: ``"motion"`` or ``"tags"``).
-    """
-
-    segmentation: SegmentParams
-    n: int = 100
-    spacing: str = "time"
-    boundary: str = "not-a-knot"
-    limbs: tuple[str, ...] = ("right_arm",)
-    per_subject: bool = False
-    gestures: tuple[int, ...] = ()
-    cut: str = "motion"
-
-
-def data_params(cfg: Config) -> DataParams:
-    """The `DataParams` of `cfg`: read from it here only, once per command."""
-    r, d = cfg.resampling, cfg.dataset
-    return DataParams(
-        SegmentParams(**cfg.segmentation),
-        n=r.n,
-        spacing=r.spacing,
-        boundary=r.boundary,
-        limbs=tuple(d.limbs),
-        per_subject=d.per_subject,
-        gestures=tuple(d.gestures),
-        cut=d.segmentation,
     )
 
 
@@ -361,21 +331,30 @@ def reps_from_dataset(folder: Path) -> Repetitions:
 
 
 def load_repetitions(cfg: Config, workdir: Path, density_rule: bool = True) -> Repetitions:
-    """The config's dataset as resampled repetitions; the simulated one is written to
-    `workdir/data` first (recordings in the recorder's format, the whole chain runs).
+    """The config's dataset as resampled repetitions: an entry for the callers that hold
+    a `Config`, resolved here once (`stage_params`) and read by `read_repetitions`, with
+    the density rule of the config's statistics where `density_rule`, else 2 or more
+    repetitions a gesture."""
+    params = stage_params(cfg)
+    return read_repetitions(params.data, workdir, params.stats if density_rule else None)
+
+
+def read_repetitions(
+    data: DataParams, workdir: Path, stats: StatsParams | None = None
+) -> Repetitions:
+    """The data stage: `data`'s input as resampled repetitions; the simulated one is
+    written to `workdir/data` first (recordings in the recorder's format, the whole chain
+    runs).
 
     Recordings and files that cannot be used, and gestures of too few repetitions (fewer
-    than 2, or with `density_rule` fewer than the config's densities need,
-    `min_repetitions`), are named in `skipped` and left out. Their `origin` names the
-    input (`describe_input`)."""
-    reps = _load_repetitions(cfg, workdir)
-    data = (
-        workdir / "data"
-        if cfg.dataset.source == "simulated"
-        else resolve_path(cfg, cfg.dataset.path)
-    )
-    reps = dataclasses.replace(reps, origin=describe_input(cfg.dataset.source, data))
-    return drop_unusable(reps, cfg if density_rule else None)
+    than 2, or with `stats` fewer than its densities need, `min_repetitions`), are named
+    in `skipped` and left out. Their `origin` names the input (`describe_input`)."""
+    reps = _load_repetitions(data, workdir)
+    # the simulated source is written to workdir/data; every other has its path (checked
+    # by `_load_repetitions`)
+    path = workdir / "data" if data.path is None else data.path
+    reps = dataclasses.replace(reps, origin=describe_input(data.source, path))
+    return drop_unusable(reps, stats)
 
 
 def _simulate_whole(data: Path, simulate: Callable[[Path], object]) -> None:
@@ -396,28 +375,29 @@ def _simulate_whole(data: Path, simulate: Callable[[Path], object]) -> None:
     partial.rename(data)
 
 
-def _load_repetitions(cfg: Config, workdir: Path) -> Repetitions:
-    d, data = cfg.dataset, data_params(cfg)
-    if d.source == "simulated":
+def _load_repetitions(data: DataParams, workdir: Path) -> Repetitions:
+    if data.source == "simulated":
         simulated = workdir / "data"
         if not (simulated / "manifest.csv").exists():
             _simulate_whole(
                 simulated,
                 lambda folder: simulate_dataset(
-                    folder, subjects=d.subjects, reps=d.reps, seed=d.seed, rate=d.rate
+                    folder, subjects=data.subjects, reps=data.reps, seed=data.seed, rate=data.rate
                 ),
             )
         return reps_from_recordings(simulated, data)
-    path = resolve_path(cfg, d.path)
-    if d.source == "bvh" and path.is_file():
+    path = data.path
+    if path is None:
+        raise InputError(f"dataset.path: source {data.source!r} needs a path")
+    if data.source == "bvh" and path.is_file():
         return reps_from_bvh(path, data)
     if not path.is_dir():
         raise InputError(f"dataset.path: {path} is not a folder")
-    if d.source == "bvh":
+    if data.source == "bvh":
         return reps_from_bvh(path, data)
-    if d.source == "recordings":
+    if data.source == "recordings":
         return reps_from_recordings(path, data)
-    if d.source == "msrc12":
+    if data.source == "msrc12":
         return reps_from_msrc12(path, data)
     return reps_from_dataset(path)
 
@@ -493,9 +473,13 @@ class Analysis:
         )
 
 
-def _stats(reps: Repetitions, cfg: Config, allow_singular: bool):
+def _stats(reps: Repetitions, stats: StatsParams):
+    """The statistics stage: mean `(G, N, D)` and covariance `(G, N, D, D)` of every
+    gesture (degrees, squared degrees), each repetition's periodic angles shifted by
+    whole turns (`trajectory_stats`); too few repetitions for `stats`
+    (`min_repetitions`) an `InputError` naming the gesture."""
     period = limb_periods(reps.limbs)
-    need = 2 if allow_singular else min_repetitions(cfg, reps.x[0].shape[-1])
+    need = min_repetitions(stats, reps.x[0].shape[-1])
     for name, x in zip(reps.names, reps.x, strict=True):
         if x.shape[0] < need:
             raise InputError(f"gesture {name!r}: {_too_few(x.shape[0], x.shape[-1], need)}")
@@ -510,15 +494,13 @@ def _stats(reps: Repetitions, cfg: Config, allow_singular: bool):
     return np.stack(means), np.stack(covs)
 
 
-def rms_curve(mean: np.ndarray, times_per_k: np.ndarray, boundary: str) -> np.ndarray:
-    """RMS reconstruction error, degrees, for k = 0..K: `(G, K + 1)`, in one batched call."""
+def rms_curve(mean: np.ndarray, times_per_k: np.ndarray, boundary: Boundary) -> np.ndarray:
+    """RMS reconstruction error, degrees, for k = 0..K: `(G, K + 1)`, in one batched call
+    (`mean` `(G, N, D)` degrees, `times_per_k` `(G, K, K)` as `Variant`'s)."""
     g, k, _ = times_per_k.shape
     times = np.concatenate([np.full((g, 1, k), np.nan), times_per_k], axis=1)  # k = 0 first
     rep = np.repeat(mean[:, None], k + 1, axis=1).reshape(g * (k + 1), *mean.shape[1:])
-    # `boundary` is one of BOUNDARIES, checked when the config was read
-    recon = np.asarray(
-        reconstruct(rep, times.reshape(g * (k + 1), k), typing.cast(Boundary, boundary))
-    )
+    recon = np.asarray(reconstruct(rep, times.reshape(g * (k + 1), k), boundary))
     err = (rep - recon).reshape(g, k + 1, -1)
     return np.sqrt(np.mean(err**2, axis=-1))
 
@@ -618,24 +600,58 @@ def placement_key(settings: dict, mean: np.ndarray, beta: np.ndarray) -> str:
     )
 
 
+def _placement_settings(method: MethodName, kind: str, k: int, placement: PlacementParams):
+    """Every setting one variant's placement reads, as `placement_key` keys it."""
+    settings = {
+        "method": method,
+        "density": kind,
+        "k": k,
+        "boundary": placement.boundary,
+        "weights": list(placement.weights),
+        "threshold": placement.threshold,
+    }
+    if method == "gradient":
+        settings.update(solver=placement.solver, n_starts=placement.n_starts)
+    return settings
+
+
+def _how(method: MethodName, placement: PlacementParams) -> Gradient | MethodName:
+    """The `find_primitives` method of `method`: the gradient one with `placement`'s
+    solver and starts, the others by name."""
+    if method == "gradient":
+        return Gradient(solver=placement.solver, n_starts=placement.n_starts)
+    return method
+
+
+def _progress_label(name: str, placed: int, total: int) -> str:
+    """What `analyse`'s `progress` says of a variant that placed `placed` of `total`
+    gestures (the others kept from checkpoints)."""
+    if placed == total:
+        return name
+    if not placed:
+        return f"{name} (up to date)"
+    return f"{name} ({placed} of {total} gestures placed, the others kept)"
+
+
 def analyse(
     reps: Repetitions,
-    cfg: Config,
-    allow_singular: bool | None = None,
+    stats: StatsParams,
+    placement: PlacementParams,
     progress: Callable[[str, float], None] | None = None,
     checkpoints: Checkpoints | None = None,
 ) -> Analysis:
-    """Statistics and every variant's primitives, all gestures batched per call.
+    """The statistics and placement stages: statistics and every variant's primitives,
+    all gestures batched per call.
 
-    The variants are `variant_plan(cfg)`'s: every method of ``primitives.methods``
-    (``"exhaustive"`` included, up to k_max) per density kind, then the exhaustive
-    optimum up to ``primitives.exhaustive_k`` where the methods have no exhaustive.
+    The variants are `placement.plan`'s (`_config.variant_plan`): every method of
+    ``primitives.methods`` (``"exhaustive"`` included, up to k_max) per density kind,
+    then the exhaustive optimum up to ``primitives.exhaustive_k`` where the methods have
+    no exhaustive.
 
-    A gesture of too few repetitions for the config's densities (`min_repetitions`) is
-    an `InputError` naming it and its count; `allow_singular` (default: the config's
-    ``primitives.allow_singular``) accepts 2 or more. `progress`, if given, is called
-    after each variant with its name ("greedy/none", ...; "greedy/none (up to date)" when
-    `checkpoints` had every gesture) and its seconds.
+    A gesture of too few repetitions for `stats` (`min_repetitions`) is an `InputError`
+    naming it and its count; `stats.allow_singular` accepts 2 or more. `progress`, if
+    given, is called after each variant with its name ("greedy/none", ...;
+    "greedy/none (up to date)" when `checkpoints` had every gesture) and its seconds.
 
     `checkpoints`, if given, keeps each (variant, gesture)'s primitives as soon as its
     variant is computed, keyed by the gesture's mean and density and every setting the
@@ -645,36 +661,20 @@ def analyse(
     those of the gestures it placed (0 when none), split into `compile_seconds` (tracing
     and XLA compilation met on the way, `CompileClock`: the first call of a shape) and
     `run_seconds` (the rest); the two sum to `seconds`."""
-    p = cfg.primitives
     t0 = time.perf_counter()
     if not reps.x:
         raise InputError("repetitions: expected at least one gesture, got none")
-    if allow_singular is None:
-        allow_singular = p.allow_singular
-    mean, cov = _stats(reps, cfg, allow_singular)
+    mean, cov = _stats(reps, stats)
     seconds = {"statistics": time.perf_counter() - t0}
     var = np.diagonal(cov, axis1=-2, axis2=-1)
     beta, variants = {}, {}
-    threshold = None if math.isnan(p.threshold) else p.threshold
-    for method, kind, k in variant_plan(cfg):
+    for method, kind, k in placement.plan:
         if kind not in beta:
-            # `kind` is one of DENSITIES, checked when the config was read; NumPy `cov`
-            # is what the core accepts, cast for its Array annotation
-            beta[kind] = np.asarray(
-                density_weights(typing.cast(jax.Array, cov), typing.cast(DensityKind, kind))
-            )
+            # NumPy `cov` is what the core accepts, cast for its Array annotation
+            beta[kind] = np.asarray(density_weights(typing.cast(jax.Array, cov), kind))
         start = time.perf_counter()
         name = f"{method}/{kind}"
-        settings = {
-            "method": method,
-            "density": kind,
-            "k": k,
-            "boundary": p.boundary,
-            "weights": list(p.weights),
-            "threshold": threshold,
-        }
-        if method == "gradient":
-            settings.update(solver=p.solver, n_starts=p.n_starts)
+        settings = _placement_settings(method, kind, k, placement)
         keys = [placement_key(settings, mean[g], beta[kind][g]) for g in range(len(mean))]
         units = [f"{name} {g}" for g in reps.names]
         found = [
@@ -691,22 +691,15 @@ def analyse(
                 if jax.local_device_count() > 1 and method != "exhaustive"
                 else find_primitives
             )
-            # `method`, `p.solver` and `p.boundary` were checked against METHODS, SOLVERS
-            # and BOUNDARIES when the config was read
-            how = (
-                Gradient(solver=typing.cast(SolverName, p.solver), n_starts=p.n_starts)
-                if method == "gradient"
-                else typing.cast(MethodName, method)
-            )
             with clock:
                 res = solve(
                     typing.cast(jax.Array, mean[todo]),  # NumPy, as the core accepts
                     beta[kind][todo],
                     n_primitives=k,
-                    method=how,
-                    boundary=typing.cast(Boundary, p.boundary),
-                    weights=p.weights or None,
-                    threshold=threshold,
+                    method=_how(method, placement),
+                    boundary=placement.boundary,
+                    weights=placement.weights or None,
+                    threshold=placement.threshold,
                 )
                 jax.block_until_ready(res)
             for i, g in enumerate(todo):
@@ -720,7 +713,7 @@ def analyse(
             method,
             kind,
             error_curve=placed["error_curve"],
-            rms=rms_curve(mean, placed["times_per_k"], p.boundary),
+            rms=rms_curve(mean, placed["times_per_k"], placement.boundary),
             times_per_k=placed["times_per_k"],
             n_used=placed["n_used"],
             kept_start=placed["kept_start"],
@@ -730,15 +723,7 @@ def analyse(
             compilations=clock.count,
         )
         if progress is not None:
-            kept = len(mean) - len(todo)
-            progress(
-                name
-                if not kept
-                else f"{name} (up to date)"
-                if not todo
-                else f"{name} ({len(todo)} of {len(mean)} gestures placed, the others kept)",
-                elapsed,
-            )
+            progress(_progress_label(name, len(todo), len(mean)), elapsed)
     seconds["primitives"] = time.perf_counter() - t0 - seconds["statistics"]
     return Analysis(
         reps.names,
@@ -777,11 +762,12 @@ def provenance() -> dict:
     }
 
 
-def provenance_line(cfg: Config, origin: dict | None) -> str:
-    """The report's line naming the config file and the input (`describe_input`)."""
-    config = f"Config: `{cfg.source_file or 'defaults'}`"
+def provenance_line(output: OutputParams, origin: dict | None) -> str:
+    """The report's line naming the config file and the input (`describe_input`; None:
+    the dataset source only)."""
+    config = f"Config: `{output.config}`"
     if origin is None:
-        return f"{config}; dataset source `{cfg.dataset.source}`"
+        return f"{config}; dataset source `{output.dataset_source}`"
     return (
         f"{config}; data source `{origin['source']}`, input `{origin['path']}` "
         f"(SHA-256 `{origin['sha256']}`)"
@@ -792,10 +778,11 @@ def _list(a) -> list:
     return np.asarray(a, dtype=float).tolist()
 
 
-def results_dict(analysis: Analysis, reps: Repetitions, cfg: Config, wall: dict) -> dict:
-    """The content of results.json (schema version 1); ``config`` is the config file
-    (or ``"defaults"``), ``data`` the input read (`Repetitions.origin`: source, path,
-    sha256)."""
+def results_dict(analysis: Analysis, reps: Repetitions, output: OutputParams, wall: dict) -> dict:
+    """The output stage's results.json content (schema version 1); ``config`` is the
+    config file (or ``"defaults"``, `output.config`), ``data`` the input read
+    (`Repetitions.origin`: source, path, sha256), ``primitives_config`` the config's
+    ``[primitives]`` table; `wall` the wall seconds of each step."""
     gestures = []
     for g, name in enumerate(analysis.names):
         entry = {
@@ -822,7 +809,7 @@ def results_dict(analysis: Analysis, reps: Repetitions, cfg: Config, wall: dict)
         gestures.append(entry)
     return {
         "schema": "gesture-prims results v1",
-        "config": cfg.source_file or "defaults",
+        "config": output.config,
         "data": reps.origin,
         "measure": {
             "error_curve": "E, the density-weighted criterion summed over samples "
@@ -856,5 +843,5 @@ def results_dict(analysis: Analysis, reps: Repetitions, cfg: Config, wall: dict)
         },
         "gestures": gestures,
         "provenance": {**provenance(), "wall_seconds": wall},
-        "primitives_config": dataclasses.asdict(cfg.primitives),
+        "primitives_config": dict(output.primitives_table),
     }

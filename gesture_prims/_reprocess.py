@@ -43,16 +43,16 @@ import hashlib
 import json
 import sys
 import time
+from dataclasses import dataclass, field
 from pathlib import Path
 
 from ._config import Config, config_to_toml
 from ._errors import InputError
 from ._files import remove_stale_temporaries, write_bytes_atomic, write_json_atomic
 from ._pipeline import (
-    DataParams,
+    Analysis,
     Repetitions,
     analyse,
-    data_params,
     describe_error,
     describe_input,
     drop_unusable,
@@ -67,6 +67,14 @@ from ._pipeline import (
 from ._progress import Progress
 from ._recordings import recording_angles
 from ._run import report_text
+from ._stages import (
+    DataParams,
+    OutputParams,
+    PlacementParams,
+    StageParams,
+    StatsParams,
+    stage_params,
+)
 from .io import Recording, build_dataset, own_data_kind
 
 
@@ -95,11 +103,12 @@ def find_inputs(root: Path, exclude: Path | None = None) -> list[tuple[str, Path
     return found
 
 
-def input_key(origin: dict, cfg: Config) -> str:
-    """SHA-256 of the resolved config, the input's kind and name and its files' hash
-    (`origin`, from `describe_input`: every file's name and bytes; a file that cannot
-    be read counts by its name and the error, so fixing it changes the key)."""
-    h = hashlib.sha256(config_to_toml(dataclasses.replace(cfg, source_file="")).encode())
+def input_key(origin: dict, config: str) -> str:
+    """SHA-256 of the resolved config (`config`: its TOML without the file's name, as
+    `reprocess` makes it), the input's kind and name and its files' hash (`origin`, from
+    `describe_input`: every file's name and bytes; a file that cannot be read counts by
+    its name and the error, so fixing it changes the key)."""
+    h = hashlib.sha256(config.encode())
     h.update(f"\0{origin['source']}\0{Path(origin['path']).name}\0{origin['sha256']}".encode())
     return h.hexdigest()
 
@@ -117,10 +126,12 @@ def _finished(dest: Path, key: str) -> dict | None:
 
 
 def _load(
-    kind: str, path: Path, data: DataParams, cfg: Config, origin: dict | None = None
+    kind: str, path: Path, data: DataParams, stats: StatsParams, origin: dict | None = None
 ) -> Repetitions:
+    """The data stage for one input of `kind`: its repetitions (`origin` named), without
+    the gestures of too few for `stats` (`drop_unusable`)."""
     reps = dataclasses.replace(_load_kind(kind, path, data), origin=origin)
-    return drop_unusable(reps, cfg)
+    return drop_unusable(reps, stats)
 
 
 def _load_kind(kind: str, path: Path, data: DataParams) -> Repetitions:
@@ -173,15 +184,25 @@ def _name_bad(name: str, skipped, members, notes=()) -> list[tuple[str, str]]:
     return list(skipped)
 
 
-def reprocess(root: Path, out: Path, cfg: Config, progress: Progress | None = None) -> dict:
-    """Reprocess every input under `root` into `out`; returns the inputs done, skipped
-    (up to date) and failed (with the messages), and the units inside inputs that could
-    not be used (`bad_files`: a recording of a set, an MSRC-12 recording without a
-    skeleton, a gesture of too few repetitions), with the reasons; those are named again
-    when their input is up to date. Nothing is written outside `out`. `progress`, if
-    given, counts the inputs whose outputs are finished (up to date or written) of all
-    found, as it goes (for the line of an interrupted command)."""
-    root, out = Path(root), Path(out)
+@dataclass
+class _Tally:
+    """What `reprocess` has met so far: the inputs to analyse (`todo`: `(name, dest, key,
+    reps)`), their load seconds, the output names taken, the inputs up to date
+    (`skipped`), failed (`(path, reason)`) and the units inside inputs left out
+    (`bad_files`: `(path, reason)`)."""
+
+    todo: list[tuple[str, Path, str, Repetitions]] = field(default_factory=list)
+    load_s: dict[str, float] = field(default_factory=dict)
+    names: set[str] = field(default_factory=set)
+    skipped: list[str] = field(default_factory=list)
+    failed: list[tuple[str, str]] = field(default_factory=list)
+    bad_files: list[tuple[str, str]] = field(default_factory=list)
+
+
+def _inputs_under(root: Path, out: Path) -> tuple[list[tuple[str, Path]], Path | None]:
+    """Every input under `root` (`find_inputs`) and the folder left out of the search
+    (`out`, where it lies inside `root`; else None); an `InputError` when `root` is not a
+    folder or holds no input."""
     if not root.is_dir():
         raise InputError(f"INPUT_DIR: {root} is not a folder")
     inside = out.resolve() if root.resolve() in out.resolve().parents else None
@@ -194,85 +215,159 @@ def reprocess(root: Path, out: Path, cfg: Config, progress: Progress | None = No
             "file, gesture, subject, repetition: see `gesture-prims dataset "
             "build --help`)"
         )
-    data = data_params(cfg)  # the data stage's parameters, read from cfg once
-    todo, skipped, failed, bad_files = [], [], [], []
-    progress = progress or Progress("inputs")
-    progress.total = len(inputs)
-    load_s: dict[str, float] = {}
-    names: set[str] = set()
-    for i, (kind, path) in enumerate(inputs):
-        _progress(i, len(inputs), f"loading {path.name}")
-        rel = path.relative_to(root)
-        name = root.name if rel == Path(".") else str(rel).replace("/", "__")
-        dest = out / name
-        if name in names:
-            failed.append((str(path), f"its output folder {dest} is another input's"))
-            _say(f"skipped {path}: its output folder {dest} is another input's")
-            continue
-        names.add(name)
-        if dest.is_symlink():  # written through, it would put outputs outside --out
-            failed.append((str(path), f"its output folder {dest} is a symbolic link"))
-            _say(
-                f"skipped {path}: its output folder {dest} is a symbolic link; refusing "
-                "to write through it"
-            )
-            continue
-        try:
-            origin = describe_input(kind, path, exclude)
-            key = input_key(origin, cfg)
-            done = _finished(dest, key)
-            if done is not None:
-                skipped.append(name)
-                progress.done += 1
-                # a writer killed after this output was finished may have left a temporary
-                remove_stale_temporaries(dest, ("results.json", "report.md", "key.txt"))
-                # the input's own bad units, named again: the status stays 1 on a resume
-                members = done.get("members")
-                bad_files += _name_bad(
-                    name,
-                    [(s["input"], s["reason"]) for s in done.get("skipped", [])],
-                    members and (members["used"], members["total"], members["what"]),
-                    [(n["input"], n["note"]) for n in done.get("notes", [])],
-                )
-                continue
-            loading = time.perf_counter()
-            reps = _load(kind, path, data, cfg, origin)
-            load_s[name] = time.perf_counter() - loading
-        except Exception as err:  # noqa: BLE001 - one input never stops the others
-            why = describe_error(err)
-            failed.append((str(path), why))
-            _say(f"skipped {path}: {why}")
-            continue
-        bad_files += _name_bad(name, reps.skipped, reps.members, reps.notes)
-        todo.append((name, dest, key, reps))
-    _progress(len(inputs), len(inputs), "analysing")
-    # all gestures of all inputs of the same shape (limb set: D; samples: N) in one batch
-    # per variant
+    return inputs, exclude
+
+
+def _output_name(root: Path, path: Path) -> str:
+    """The output folder's name of the input `path` under `root`: its path from `root`,
+    '/' -> '__' (`root`'s own name for `root` itself)."""
+    rel = path.relative_to(root)
+    return root.name if rel == Path(".") else str(rel).replace("/", "__")
+
+
+def _refused(path: Path, name: str, dest: Path, tally: _Tally) -> bool:
+    """Whether the input `path`'s output folder `dest` cannot be used (another input's,
+    or a symbolic link that writes would go through): then a failure, named on stderr."""
+    if name in tally.names:
+        tally.failed.append((str(path), f"its output folder {dest} is another input's"))
+        _say(f"skipped {path}: its output folder {dest} is another input's")
+        return True
+    tally.names.add(name)
+    if dest.is_symlink():  # written through, it would put outputs outside --out
+        tally.failed.append((str(path), f"its output folder {dest} is a symbolic link"))
+        _say(
+            f"skipped {path}: its output folder {dest} is a symbolic link; refusing "
+            "to write through it"
+        )
+        return True
+    return False
+
+
+def _up_to_date(name: str, dest: Path, done: dict, tally: _Tally) -> None:
+    """An input whose finished results.json `done` in `dest` matches its key: a
+    temporary a killed writer may have left is removed, and the input's own bad units
+    are named again (the status stays 1 on a resume)."""
+    remove_stale_temporaries(dest, ("results.json", "report.md", "key.txt"))
+    members = done.get("members")
+    tally.bad_files += _name_bad(
+        name,
+        [(s["input"], s["reason"]) for s in done.get("skipped", [])],
+        members and (members["used"], members["total"], members["what"]),
+        [(n["input"], n["note"]) for n in done.get("notes", [])],
+    )
+
+
+def _take_input(
+    kind: str,
+    path: Path,
+    dest: Path,
+    exclude: Path | None,
+    config: str,
+    params: StageParams,
+    tally: _Tally,
+    progress: Progress,
+) -> None:
+    """One input of `kind` at `path`, its outputs to go to `dest`: refused, up to date
+    (its key, of `config` and its bytes, matches `dest`'s results.json), failed (named
+    on stderr), or loaded (the data stage, `params.data` and `params.stats`) for the
+    batched analysis."""
+    name = dest.name
+    if _refused(path, name, dest, tally):
+        return
+    try:
+        origin = describe_input(kind, path, exclude)
+        key = input_key(origin, config)
+        done = _finished(dest, key)
+        if done is not None:
+            tally.skipped.append(name)
+            progress.done += 1
+            _up_to_date(name, dest, done, tally)
+            return
+        loading = time.perf_counter()
+        reps = _load(kind, path, params.data, params.stats, origin)
+        tally.load_s[name] = time.perf_counter() - loading
+    except Exception as err:  # noqa: BLE001 - one input never stops the others
+        why = describe_error(err)
+        tally.failed.append((str(path), why))
+        _say(f"skipped {path}: {why}")
+        return
+    tally.bad_files += _name_bad(name, reps.skipped, reps.members, reps.notes)
+    tally.todo.append((name, dest, key, reps))
+
+
+def _analyse_and_write(tally: _Tally, params: StageParams, progress: Progress) -> list[str]:
+    """Every input of `tally.todo` analysed, all gestures of the same shape (limb set:
+    D; samples: N) in one batch per variant, and its outputs written; returns the names
+    of the inputs written (the others are failures in `tally.failed`)."""
     groups: dict[tuple, list] = {}
-    for item in todo:
+    for item in tally.todo:
         reps = item[3]
         groups.setdefault((tuple(reps.limbs), reps.x[0].shape[-2]), []).append(item)
     written = []
     for (limbs, _), group in groups.items():
-        for item, part, seconds in _analyse_group(limbs, group, cfg, failed):
+        for item, part, seconds in _analyse_group(
+            limbs, group, params.stats, params.placement, tally.failed
+        ):
             name, dest, key, reps = item
-            wall = {"load": load_s[name], "analysis_batch": seconds}
+            wall = {"load": tally.load_s[name], "analysis_batch": seconds}
             try:
-                _write_outputs(dest, key, name, part, reps, cfg, wall)
+                _write_outputs(dest, key, name, part, reps, params.output, wall)
             except OSError as err:
-                failed.append((str(dest), f"cannot write the outputs ({describe_error(err)})"))
-                _say(f"failed {dest}: cannot write the outputs ({describe_error(err)})")
+                why = f"cannot write the outputs ({describe_error(err)})"
+                tally.failed.append((str(dest), why))
+                _say(f"failed {dest}: {why}")
                 continue
             written.append(name)
             progress.done += 1
+    return written
+
+
+def reprocess(root: Path, out: Path, cfg: Config, progress: Progress | None = None) -> dict:
+    """Reprocess every input under `root` into `out`; returns the inputs done, skipped
+    (up to date) and failed (with the messages), and the units inside inputs that could
+    not be used (`bad_files`: a recording of a set, an MSRC-12 recording without a
+    skeleton, a gesture of too few repetitions), with the reasons; those are named again
+    when their input is up to date. Nothing is written outside `out`. `progress`, if
+    given, counts the inputs whose outputs are finished (up to date or written) of all
+    found, as it goes (for the line of an interrupted command).
+
+    The command's entry: `cfg` is resolved here once into each stage's parameters
+    (`stage_params`) and the inputs' keys' config part."""
+    root, out = Path(root), Path(out)
+    inputs, exclude = _inputs_under(root, out)
+    params = stage_params(cfg)
+    # every input's key holds the resolved config, without its file's name: the same
+    # settings in another file give the same outputs
+    config = config_to_toml(dataclasses.replace(cfg, source_file=""))
+    tally = _Tally()
+    progress = progress or Progress("inputs")
+    progress.total = len(inputs)
+    for i, (kind, path) in enumerate(inputs):
+        _progress(i, len(inputs), f"loading {path.name}")
+        dest = out / _output_name(root, path)
+        _take_input(kind, path, dest, exclude, config, params, tally, progress)
+    _progress(len(inputs), len(inputs), "analysing")
+    written = _analyse_and_write(tally, params, progress)
     sys.stderr.write("\n")
-    return {"done": written, "skipped": skipped, "failed": failed, "bad_files": bad_files}
+    return {
+        "done": written,
+        "skipped": tally.skipped,
+        "failed": tally.failed,
+        "bad_files": tally.bad_files,
+    }
 
 
-def _analyse_group(limbs, group, cfg, failed):
-    """`(item, analysis, seconds)` for every input of `group` (one limb set): all in one
-    batch; if the batch is refused (`InputError`), each input alone, so one input's
-    problem is that input's failure only."""
+def _analyse_group(
+    limbs: tuple[str, ...],
+    group: list,
+    stats: StatsParams,
+    placement: PlacementParams,
+    failed: list[tuple[str, str]],
+) -> list[tuple[tuple, Analysis, float]]:
+    """`(item, analysis, seconds)` for every input of `group` (one limb set; `item`:
+    `(name, dest, key, reps)`): all in one batch (`analyse` with `stats` and
+    `placement`); if the batch is refused (`InputError`), each input alone, so one
+    input's problem is that input's failure only (in `failed`)."""
     merged = Repetitions(
         [f"{n}::{g}" for n, _, _, r in group for g in r.names],
         [x for *_, r in group for x in r.x],
@@ -282,10 +377,12 @@ def _analyse_group(limbs, group, cfg, failed):
     )
     start = time.perf_counter()
     try:
-        analysis = analyse(merged, cfg)
+        analysis = analyse(merged, stats, placement)
     except InputError as err:
         if len(group) > 1:
-            return [r for item in group for r in _analyse_group(limbs, [item], cfg, failed)]
+            return [
+                r for item in group for r in _analyse_group(limbs, [item], stats, placement, failed)
+            ]
         failed.append((group[0][0], str(err)))
         _say(f"skipped {group[0][0]}: {err}")
         return []
@@ -299,21 +396,28 @@ def _analyse_group(limbs, group, cfg, failed):
 
 
 def _write_outputs(
-    dest: Path, key: str, name: str, part, reps: Repetitions, cfg: Config, wall: dict
+    dest: Path,
+    key: str,
+    name: str,
+    part: Analysis,
+    reps: Repetitions,
+    output: OutputParams,
+    wall: dict,
 ) -> None:
-    """report.md, then results.json (with the key): results.json is the commit point, so
-    a kill between the two leaves an output that the next run redoes."""
+    """The output stage of one input: report.md, then results.json (with the key):
+    results.json is the commit point, so a kill between the two leaves an output that
+    the next run redoes."""
     dest.mkdir(parents=True, exist_ok=True)
     remove_stale_temporaries(dest, ("results.json", "report.md", "key.txt"))
     (dest / "key.txt").unlink(missing_ok=True)  # the key's old place; results.json has it
-    results = results_dict(part, reps, cfg, wall)
+    results = results_dict(part, reps, output, wall)
     results["input"] = name
     results["input_key"] = key
     write_bytes_atomic(
         dest / "report.md",
         report_text(
             part,
-            cfg,
+            output,
             [],
             wall,
             "reprocess draws no figures",

@@ -330,6 +330,7 @@ def test_the_repetition_rule_in_the_pipeline():
     from gesture_prims._config import Config, PrimitivesConfig
     from gesture_prims._errors import InputError
     from gesture_prims._pipeline import Repetitions, analyse, drop_unusable, min_repetitions
+    from gesture_prims._stages import stage_params
 
     rng = np.random.default_rng(0)
     reps = Repetitions(
@@ -344,13 +345,13 @@ def test_the_repetition_rule_in_the_pipeline():
         match=r"gesture 'b': 4 repetition\(s\) of 4 angles; the "
         r"\"det\" density needs at least 5",
     ):
-        analyse(reps, cfg)
-    kept = drop_unusable(reps, cfg)
+        analyse(reps, stage_params(cfg).stats, stage_params(cfg).placement)
+    kept = drop_unusable(reps, stage_params(cfg).stats)
     assert kept.names == ["a"] and kept.skipped[0][0] == "gesture 'b'"
     singular = dataclasses.replace(cfg, primitives=PrimitivesConfig(allow_singular=True))
     diag = dataclasses.replace(cfg, primitives=PrimitivesConfig(densities=("none", "diag")))
-    assert [min_repetitions(c, 4) for c in (cfg, singular, diag)] == [5, 2, 2]
-    assert drop_unusable(reps, singular).names == ["a", "b"]
+    assert [min_repetitions(stage_params(c).stats, 4) for c in (cfg, singular, diag)] == [5, 2, 2]
+    assert drop_unusable(reps, stage_params(singular).stats).names == ["a", "b"]
 
 
 @pytest.mark.slow

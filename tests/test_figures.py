@@ -13,6 +13,7 @@ from gesture_prims import _poses_figure as pf
 from gesture_prims._config import Config
 from gesture_prims._figures import angle_labels, figure_lines
 from gesture_prims._pipeline import Analysis, Variant
+from gesture_prims._stages import stage_params
 
 BODY = pf.Body()
 ARM = BODY.upper_arm + BODY.forearm
@@ -206,11 +207,8 @@ def test_draw_figures_writes_every_png(mpl, tmp_path, limbs):
     from gesture_prims._figures import draw_figures
 
     a = _analysis(4 * len(limbs))
-    base = Config()
-    cfg = types.SimpleNamespace(
-        dataset=types.SimpleNamespace(limbs=limbs), primitives=base.primitives, output=base.output
-    )
-    paths = draw_figures(a, cfg, tmp_path / "figures")
+    output = dataclasses.replace(stage_params(Config()).output, limbs=limbs)
+    paths = draw_figures(a, output, tmp_path / "figures")
     names = sorted(p.name for p in paths)
     assert names == sorted(
         [
@@ -237,10 +235,14 @@ def test_draw_figures_writes_every_png(mpl, tmp_path, limbs):
 def test_draw_figures_takes_the_limbs_argument_over_the_config(mpl, tmp_path):
     from gesture_prims._figures import draw_figures
 
-    paths = draw_figures(_analysis(8), Config(), tmp_path, limbs=("right_arm", "right_leg"))
+    paths = draw_figures(
+        _analysis(8), stage_params(Config()).output, tmp_path, limbs=("right_arm", "right_leg")
+    )
     assert any(p.name == "poses_kick.png" for p in paths)
     # angles that do not match the limb set: the paper's figures, no poses
-    paths = draw_figures(_analysis(8), Config(), tmp_path / "b", limbs=("right_arm",))
+    paths = draw_figures(
+        _analysis(8), stage_params(Config()).output, tmp_path / "b", limbs=("right_arm",)
+    )
     assert not any(p.name.startswith("poses_") for p in paths) and len(paths) == 3
 
 
@@ -283,12 +285,12 @@ def test_report_lists_the_poses_figures(mpl, tmp_path):
     from gesture_prims._run import report_text
 
     a = _analysis(4)
-    cfg = Config()
-    paths = draw_figures(a, cfg, tmp_path)
-    text = report_text(a, cfg, paths, {"total": 1.0})
+    output = stage_params(Config()).output
+    paths = draw_figures(a, output, tmp_path)
+    text = report_text(a, output, paths, {"total": 1.0})
     assert "`figures/poses_kick.png`" in text and "primitives as poses" in text
     assert "`figures/fig7_error.png`: RMS reconstruction error" in text
-    assert "none drawn (output.figures = false)" in report_text(a, cfg, [], {"total": 1.0})
+    assert "none drawn (output.figures = false)" in report_text(a, output, [], {"total": 1.0})
 
 
 # --- what the figures say (issue 17) --------------------------------------------------
@@ -354,17 +356,17 @@ def test_a_figure_gesture_not_in_the_data_warns_and_draws_the_first(mpl, tmp_pat
     for name in NAMES:
         assert repr(name) in warning
     # limbs that do not match the angles: the paper's three figures only (no poses, fast)
-    paths = draw_figures(a, cfg, tmp_path, limbs=("right_arm", "left_arm"))
+    paths = draw_figures(a, stage_params(cfg).output, tmp_path, limbs=("right_arm", "left_arm"))
     assert len(paths) == 3
     err = capsys.readouterr().err.splitlines()
     assert err == [f"warning: {warning}"]
     assert "'wave' is not in the data" in err[0] and "'move_left'" in err[0]
     assert (tmp_path / "fig5_6_reconstruction.png") in paths
-    text = report_text(a, cfg, paths, {"total": 1.0})
+    text = report_text(a, stage_params(cfg).output, paths, {"total": 1.0})
     assert f"- Warning: {warning}." in text
     # a gesture that is there: no warning, none in the report
     ok = dataclasses.replace(cfg, output=dataclasses.replace(cfg.output, figure_gesture="kick"))
-    assert "Warning" not in report_text(a, ok, paths, {"total": 1.0})
+    assert "Warning" not in report_text(a, stage_params(ok).output, paths, {"total": 1.0})
 
 
 def test_density_panels_share_one_log_scale(mpl):

@@ -22,6 +22,7 @@ from gesture_prims._pipeline import (
     running_best,
 )
 from gesture_prims._run import report_text, rises_with_k
+from gesture_prims._stages import stage_params
 from gesture_prims.recognition._report import report_markdown, summary_lines
 
 # --- the running minimum --------------------------------------------------------------
@@ -124,7 +125,9 @@ def _table(text: str, heading: str) -> tuple[list[str], dict[str, list[str]]]:
 
 def test_rising_curves_are_named_and_shown_with_their_running_minimum():
     a = _analysis()
-    text = report_text(a, _cfg(k_max=K, densities=("det",)), [], {"total": 1.0})
+    text = report_text(
+        a, stage_params(_cfg(k_max=K, densities=("det",))).output, [], {"total": 1.0}
+    )
     head, rows = _table(text, "## RMS reconstruction error")
     ks = [int(h.removeprefix("k=")) for h in head[1:] if h.startswith("k=")]
     assert ks == [1, 2, 3, 4]  # k = 3 (where the curves rise) shown with the defaults
@@ -159,13 +162,17 @@ def test_rising_curves_are_named_and_shown_with_their_running_minimum():
     for name, v in a.variants.items():
         rms = np.sort(v.rms, axis=1)[:, ::-1].copy()
         a.variants[name] = dataclasses.replace(v, rms=rms, error_curve=rms**2)
-    text = report_text(a, _cfg(k_max=K, densities=("det",)), [], {"total": 1.0})
+    text = report_text(
+        a, stage_params(_cfg(k_max=K, densities=("det",))).output, [], {"total": 1.0}
+    )
     assert "rises with k" not in text and "best with at most k" not in text
 
 
 def test_the_summary_line_of_the_run_report_matches_its_data():
     a = _analysis()
-    text = report_text(a, _cfg(k_max=K, densities=("det",)), [], {"data": 0.5, "total": 1.0})
+    text = report_text(
+        a, stage_params(_cfg(k_max=K, densities=("det",))).output, [], {"data": 0.5, "total": 1.0}
+    )
     assert f"{len(NAMES)} gestures, {sum(a.counts)} repetitions, N = 21" in text
     assert "Wall time: data 0.5 s, total 1.0 s." in text
 
@@ -173,7 +180,7 @@ def test_the_summary_line_of_the_run_report_matches_its_data():
 def test_results_json_carries_the_running_minimum_per_gesture():
     a = _analysis()
     reps = Repetitions(list(NAMES), [np.zeros((6, 21, 4))] * 3, [["s1"] * 6] * 3, [[""] * 6] * 3)
-    res = results_dict(a, reps, _cfg(k_max=K), {"total": 1.0})
+    res = results_dict(a, reps, stage_params(_cfg(k_max=K)).output, {"total": 1.0})
     for g, entry in enumerate(res["gestures"]):
         for name, v in a.variants.items():
             got = entry["variants"][name]
@@ -231,11 +238,12 @@ def test_analyse_splits_each_variant_into_compile_and_run():
     x = [base + rng.normal(0, 2, (7, 16, 4)), 0.5 * base + rng.normal(0, 2, (7, 16, 4))]
     reps = Repetitions(["p", "q"], x, [["s"] * 7] * 2, [[""] * 7] * 2)
     cfg = _cfg(k_max=3, methods=("greedy",), densities=("none",), exhaustive_k=0)
-    a = analyse(reps, cfg)
+    params = stage_params(cfg)
+    a = analyse(reps, params.stats, params.placement)
     for v in a.variants.values():
         assert v.compile_seconds >= 0 and v.run_seconds >= 0
         assert v.compile_seconds + v.run_seconds == pytest.approx(v.seconds)
-    text = report_text(a, cfg, [], {"total": 1.0})
+    text = report_text(a, params.output, [], {"total": 1.0})
     head, rows = _table(text, "## RMS reconstruction error")
     assert head[-3:] == ["compile s", "run s", "seconds"]
     for name, v in a.variants.items():
@@ -246,7 +254,7 @@ def test_analyse_splits_each_variant_into_compile_and_run():
         ]
         compile_s, run_s, total = (float(c) for c in rows[name][-3:])
         assert abs(compile_s + run_s - total) <= 0.011  # sums, up to the rounding
-    res = results_dict(a, reps, cfg, {"total": 1.0})
+    res = results_dict(a, reps, params.output, {"total": 1.0})
     for v in res["variants"].values():
         assert v["compile_seconds"] + v["run_seconds"] == pytest.approx(v["seconds"])
         assert isinstance(v["compilations"], int)

@@ -22,6 +22,7 @@ from pathlib import Path
 
 from ._config import Config, resolve_path, variant_plan
 from ._methods import MethodName, SolverName
+from ._resample import Spacing
 from ._segment import SegmentParams
 from ._stats import DensityKind
 from ._validate import Boundary
@@ -47,8 +48,8 @@ class DataParams:
 
     segmentation: SegmentParams
     n: int = 100
-    spacing: str = "time"
-    boundary: str = "not-a-knot"
+    spacing: Spacing = "time"
+    boundary: Boundary = "not-a-knot"
     limbs: tuple[str, ...] = ("right_arm",)
     per_subject: bool = False
     gestures: tuple[int, ...] = ()
@@ -134,13 +135,13 @@ class StageParams(typing.NamedTuple):
 
 
 def data_params(cfg: Config) -> DataParams:
-    """The `DataParams` of `cfg`."""
+    """The `DataParams` of `cfg` (checked: its choices are the `Literal` types')."""
     r, d = cfg.resampling, cfg.dataset
     return DataParams(
         SegmentParams(**cfg.segmentation),
         n=r.n,
-        spacing=r.spacing,
-        boundary=r.boundary,
+        spacing=typing.cast(Spacing, r.spacing),
+        boundary=typing.cast(Boundary, r.boundary),
         limbs=tuple(d.limbs),
         per_subject=d.per_subject,
         gestures=tuple(d.gestures),

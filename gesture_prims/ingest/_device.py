@@ -20,7 +20,7 @@ import time
 import serial
 
 from .._errors import InputError
-from .._validate import check_int, check_number
+from .._checks import check_int, check_number
 from ._commands import (
     ALL_STATIONS,
     ASCII_FORMAT,

@@ -68,7 +68,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .._errors import InputError
-from .._validate import check_int, check_number
+from .._checks import check_int, check_number
 from ._commands import (
     ALL_STATIONS,
     CM_PER_INCH,

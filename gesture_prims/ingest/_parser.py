@@ -48,7 +48,7 @@ from typing import Any
 import numpy as np
 
 from .._errors import InputError
-from .._validate import check_bytes, real_array
+from .._checks import check_bytes, real_array
 from ._commands import (
     CM_PER_INCH,
     ITEMS,

@@ -19,7 +19,7 @@ import numpy as np
 from jaxtyping import Float
 
 from .._errors import InputError
-from .._validate import real_array
+from .._checks import real_array
 from ._commands import CM_PER_INCH, check_units
 
 

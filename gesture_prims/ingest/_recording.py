@@ -76,7 +76,7 @@ from jaxtyping import Float
 
 from .._errors import InputError
 from .._files import write_json_atomic
-from .._validate import check_path
+from .._checks import check_path
 from .._version import __version__
 from ._commands import (
     ALL_STATIONS,

@@ -77,7 +77,7 @@ from pathlib import Path
 import numpy as np
 
 from .._errors import InputError
-from .._validate import check_int, check_number, check_path
+from .._checks import check_int, check_number, check_path
 from ..kinematics import (
     DEFAULT_LIMBS,
     LIMBS,

@@ -51,7 +51,7 @@ import numpy as np
 from jaxtyping import Float
 
 from .._errors import InputError
-from .._validate import check_int, check_path
+from .._checks import check_int, check_path
 from ..kinematics import ANGLE_NAMES, LIMBS, check_limbs, limb_columns
 from ._bvh import MANIFEST, _read_bvh_manifest, _Stretch, bvh_dataset
 from ._dataset import Dataset, Recording, build_dataset, msrc12_dataset

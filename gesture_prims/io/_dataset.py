@@ -49,7 +49,7 @@ import numpy as np
 from .._errors import InputError
 from .._files import write_bytes_atomic, write_json_atomic
 from .._segment import _params, segment_gestures, split_repetitions
-from .._validate import check_int
+from .._checks import check_int
 from .._version import __version__
 from ..kinematics import (
     DEFAULT_LIMBS,

@@ -43,7 +43,7 @@ from pathlib import Path
 import numpy as np
 
 from .._errors import InputError
-from .._validate import check_int, check_path
+from .._checks import check_int, check_path
 from ..kinematics import (
     DEFAULT_LIMBS,
     check_limbs,

@@ -55,7 +55,7 @@ import numpy as np
 from jaxtyping import Bool, Float
 
 from .._errors import InputError
-from .._validate import check_bool, check_int, check_number, real_array
+from .._checks import check_bool, check_int, check_number, real_array
 
 ANGLE_NAMES = ("elevation", "azimuth", "twist", "flexion")
 MIN_FLEXION = 1.0  # degrees: below this the forearm does not define the twist

@@ -25,22 +25,30 @@ from ._version import __version__ as __version__
 # (README, "Compilation cache").
 _SUBPACKAGES = ("ingest", "io", "kinematics", "recognition")
 
+# The dataset builders load with the file readers, on first use, for the same reason.
+_DATASET_BUILDERS = ("build_dataset", "bvh_dataset", "csv_dataset", "msrc12_dataset", "own_dataset")
+
 if TYPE_CHECKING:
     from . import ingest, io, kinematics, recognition
+    from ._datasets import build_dataset, bvh_dataset, csv_dataset, msrc12_dataset, own_dataset
 
 
 def __getattr__(name: str):
-    if name in _SUBPACKAGES:
-        import importlib
+    import importlib
 
+    if name in _SUBPACKAGES:
         module = importlib.import_module(f".{name}", __name__)
         globals()[name] = module
         return module
+    if name in _DATASET_BUILDERS:
+        value = getattr(importlib.import_module("._datasets", __name__), name)
+        globals()[name] = value
+        return value
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 def __dir__() -> list[str]:
-    return sorted(set(globals()) | set(_SUBPACKAGES))
+    return sorted(set(globals()) | set(_SUBPACKAGES) | set(_DATASET_BUILDERS))
 
 
 __all__ = [
@@ -57,12 +65,17 @@ __all__ = [
     "Primitives",
     "SegmentParams",
     "TrajectoryStats",
+    "build_dataset",
+    "bvh_dataset",
     "criterion",
+    "csv_dataset",
     "cubic_spline",
     "density_weights",
     "find_primitives",
     "find_primitives_sharded",
     "mean_curve",
+    "msrc12_dataset",
+    "own_dataset",
     "reconstruct",
     "resample",
     "resample_many",

@@ -329,8 +329,8 @@ def _add_devices_and_overrides(p: argparse.ArgumentParser, overrides_help: str) 
 def build_parser() -> argparse.ArgumentParser:
     # the subpackages' commands, imported as the parser is built: `import gesture_prims`
     # leaves the subpackages unloaded (a warm start), and so does importing this module
+    from ._dataset_cli import add_commands as add_dataset_commands
     from .ingest._cli import add_commands as add_ingest_commands
-    from .io._cli import add_commands as add_io_commands
     from .recognition._cli import add_commands as add_recognition_commands
     from .simulate._cli import add_commands as add_simulate_commands
 
@@ -431,7 +431,7 @@ def build_parser() -> argparse.ArgumentParser:
     add_ingest_commands(sub)
     add_simulate_commands(sub)
     add_recognition_commands(sub)
-    add_io_commands(sub)
+    add_dataset_commands(sub)
     return parser
 
 

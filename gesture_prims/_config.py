@@ -50,7 +50,7 @@ class DatasetConfig:
       `gesture-prims record` or `simulate`, with a manifest.csv naming the
       gesture of each), ``"msrc12"`` (a folder of MSRC-12 csv/tagstream files),
       ``"bvh"`` (BVH motion capture: a folder of .bvh files with a manifest.csv, or
-      one .bvh file of repetitions; `gesture_prims.io.bvh_dataset`) or ``"dataset"``
+      one .bvh file of repetitions; `gesture_prims.bvh_dataset`) or ``"dataset"``
       (a folder saved by `gesture_prims.io.save_dataset`).
     - `path`: the folder (or BVH file) for the non-simulated sources; relative
       paths are relative to the config file.

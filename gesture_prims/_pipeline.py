@@ -27,6 +27,7 @@ import numpy as np
 
 from ._config import Config, resolve_path, variant_plan
 from ._criterion import reconstruct
+from ._datasets import bvh_dataset, csv_dataset, msrc12_dataset
 from ._errors import InputError
 from ._files import Checkpoints, content_key, describe_input
 from ._methods import Gradient, MethodName, SolverName
@@ -37,7 +38,7 @@ from ._segment import SegmentParams, segment_gestures, split_repetitions
 from ._stats import DensityKind, density_weights, trajectory_stats
 from ._validate import Boundary
 from ._version import __version__
-from .io import bvh_dataset, csv_dataset, load_dataset, msrc12_dataset
+from .io import load_dataset
 from .kinematics import limb_periods
 from .simulate import simulate_dataset
 
@@ -317,7 +318,7 @@ def reps_from_recordings(folder: Path, data: DataParams) -> Repetitions:
 def reps_from_msrc12(folder: Path, data: DataParams) -> Repetitions:
     """MSRC-12 recordings, one gesture per MSRC gesture id (and subject, with
     `per_subject`), only the gesture ids of `gestures` (all when empty), bad files
-    skipped and named (`io.msrc12_dataset`)."""
+    skipped and named (`msrc12_dataset`)."""
     return reps_from_dataset_object(
         msrc12_dataset(
             folder,
@@ -333,7 +334,7 @@ def reps_from_msrc12(folder: Path, data: DataParams) -> Repetitions:
 
 
 def reps_from_bvh(path: Path, data: DataParams) -> Repetitions:
-    """BVH motion capture (`io.bvh_dataset`): a folder with a manifest, or one file."""
+    """BVH motion capture (`bvh_dataset`): a folder with a manifest, or one file."""
     return reps_from_dataset_object(
         bvh_dataset(
             path, n=data.n, limbs=data.limbs, spacing=data.spacing, params=data.segmentation
@@ -342,7 +343,7 @@ def reps_from_bvh(path: Path, data: DataParams) -> Repetitions:
 
 
 def reps_from_csv(folder: Path, data: DataParams) -> Repetitions:
-    """A folder of CSV angle files with its manifest (`io.csv_dataset`), the config's
+    """A folder of CSV angle files with its manifest (`csv_dataset`), the config's
     limbs, bad files skipped and named."""
     return reps_from_dataset_object(
         csv_dataset(

@@ -9,9 +9,9 @@ Inputs found under INPUT_DIR (searched recursively, the first match wins per fol
 - a folder with ``raw.bin`` and ``meta.json`` outside such a set: one recording of one
   gesture, repeated; the gesture is named after the folder;
 - a folder with a ``manifest.csv`` whose ``file`` column names CSV angle files: one's
-  own recordings or repetitions (`gesture_prims.io.csv_dataset`);
+  own recordings or repetitions (`gesture_prims.csv_dataset`);
 - a folder with a ``manifest.csv`` naming ``.bvh`` files, or holding ``.bvh`` files:
-  BVH motion capture (`gesture_prims.io.bvh_dataset`);
+  BVH motion capture (`gesture_prims.bvh_dataset`);
 - a folder holding MSRC-12 ``.csv`` / ``.tagstream`` files (e.g. the published
   ``MicrosoftGestureDataset-RC/data``): one input, one gesture per MSRC-12 gesture id
   over all subjects (or per gesture and subject with ``dataset.per_subject``).
@@ -46,6 +46,7 @@ import time
 from pathlib import Path
 
 from ._config import Config, config_to_toml
+from ._datasets import build_dataset
 from ._errors import InputError
 from ._files import remove_stale_temporaries, write_bytes_atomic, write_json_atomic
 from ._pipeline import (
@@ -67,7 +68,7 @@ from ._pipeline import (
 from ._progress import Progress
 from ._recordings import recording_angles
 from ._run import report_text
-from .io import Recording, build_dataset, own_data_kind
+from .io import Recording, own_data_kind
 
 
 def find_inputs(root: Path, exclude: Path | None = None) -> list[tuple[str, Path]]:

@@ -318,6 +318,15 @@ def _params(params: SegmentParams | None, overrides: dict) -> SegmentParams:
     return dataclasses.replace(params, **overrides) if overrides else params
 
 
+def segment_params(params: SegmentParams | None = None, **overrides) -> SegmentParams:
+    """The `SegmentParams` that `segment_gestures(times, angles, params, **overrides)`
+    cuts by: `params` (None: the defaults) with the fields named in `overrides`
+    replaced. Raises `InputError` for a `params` that is not a `SegmentParams` or an
+    override that is not one of its fields (the dataset builders resolve theirs here,
+    once, and record them in the dataset's metadata)."""
+    return _params(params, overrides)
+
+
 def _check_stream(times, angles) -> tuple[np.ndarray, np.ndarray]:
     times = float_array("times", times, 1, "(T,)")
     angles = float_array("angles", angles, 2, "(T, 4 x L)")

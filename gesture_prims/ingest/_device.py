@@ -19,8 +19,8 @@ import time
 
 import serial
 
-from .._errors import InputError
 from .._checks import check_int, check_number
+from .._errors import InputError
 from ._commands import (
     ALL_STATIONS,
     ASCII_FORMAT,

@@ -67,8 +67,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .._errors import InputError
 from .._checks import check_int, check_number
+from .._errors import InputError
 from ._commands import (
     ALL_STATIONS,
     CM_PER_INCH,

@@ -47,8 +47,8 @@ from typing import Any
 
 import numpy as np
 
-from .._errors import InputError
 from .._checks import check_bytes, real_array
+from .._errors import InputError
 from ._commands import (
     CM_PER_INCH,
     ITEMS,

@@ -18,8 +18,8 @@ from __future__ import annotations
 import numpy as np
 from jaxtyping import Float
 
-from .._errors import InputError
 from .._checks import real_array
+from .._errors import InputError
 from ._commands import CM_PER_INCH, check_units
 
 

@@ -74,9 +74,9 @@ from pathlib import Path
 import numpy as np
 from jaxtyping import Float
 
+from .._checks import check_path
 from .._errors import InputError
 from .._files import write_json_atomic
-from .._checks import check_path
 from .._version import __version__
 from ._commands import (
     ALL_STATIONS,

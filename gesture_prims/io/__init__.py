@@ -3,31 +3,34 @@
 - MSRC-12 Kinect recordings (`load_msrc12`, `load_msrc12_folder`; `tag_segments`, the
   repetitions its action points mark), see `_msrc12.py`.
 - BVH skeletons (`load_bvh`, `bvh_arm_angles`), see `_bvh.py`.
-- One's own angle files as CSV with a manifest (`read_angle_csv`, `csv_dataset`) and
-  which own-data folder a path is (`own_data_kind`), see `_csv.py`.
-- Datasets of resampled repetitions on disk (`save_dataset`, `load_dataset`,
-  `build_dataset`, `msrc12_dataset`), see `_dataset.py`.
+- One's own angle files as CSV with a manifest (`read_angle_csv`) and which own-data
+  folder a path is (`own_data_kind`), see `_csv.py`.
+- The dataset format: resampled repetitions on disk (`save_dataset`, `load_dataset`,
+  `Dataset`, `ManifestRow`) and the continuous recordings they are cut from
+  (`Recording`), see `_dataset.py`.
 
-Plain Python/NumPy; nothing here runs under jit.
+Plain Python/NumPy: nothing here imports JAX or the package's numerics. The builders
+that cut recordings into repetitions and resample them sit above, with the pipeline:
+`gesture_prims.build_dataset`, `msrc12_dataset`, `csv_dataset`, `own_dataset`,
+`bvh_dataset` (`gesture_prims/_datasets.py`).
 """
+
+import warnings
 
 from ._bvh import (
     BvhMotion,
     bvh_arm_angles,
     bvh_arm_joints,
-    bvh_dataset,
     bvh_limb_angles,
     bvh_limb_joints,
     load_bvh,
 )
-from ._csv import AngleTable, csv_dataset, own_data_kind, own_dataset, read_angle_csv
+from ._csv import AngleTable, own_data_kind, read_angle_csv
 from ._dataset import (
     Dataset,
     ManifestRow,
     Recording,
-    build_dataset,
     load_dataset,
-    msrc12_dataset,
     save_dataset,
 )
 from ._msrc12 import (
@@ -50,9 +53,7 @@ from ._msrc12 import (
 
 __all__ = [
     "AngleTable",
-    "csv_dataset",
     "own_data_kind",
-    "own_dataset",
     "read_angle_csv",
     "GESTURE_NAMES",
     "JOINT_NAMES",
@@ -67,10 +68,8 @@ __all__ = [
     "ManifestRow",
     "Msrc12Recording",
     "Recording",
-    "build_dataset",
     "bvh_arm_angles",
     "bvh_arm_joints",
-    "bvh_dataset",
     "bvh_limb_angles",
     "bvh_limb_joints",
     "list_msrc12",
@@ -78,9 +77,27 @@ __all__ = [
     "load_dataset",
     "load_msrc12",
     "load_msrc12_folder",
-    "msrc12_dataset",
     "tag_segments",
     "read_msrc12_csv",
     "read_msrc12_tags",
     "save_dataset",
 ]
+
+
+# The builders moved up to `gesture_prims` (they segment and resample through JAX); their
+# old names here still work, loaded on first use, so that importing io never loads the
+# pipeline.
+_MOVED = ("build_dataset", "bvh_dataset", "csv_dataset", "msrc12_dataset", "own_dataset")
+
+
+def __getattr__(name: str):
+    if name in _MOVED:
+        import gesture_prims
+
+        warnings.warn(
+            f"gesture_prims.io.{name} is now gesture_prims.{name}; the io name will go",
+            DeprecationWarning,
+            stacklevel=2,
+        )
+        return getattr(gesture_prims, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

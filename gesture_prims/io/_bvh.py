@@ -63,7 +63,8 @@ takes its zero from a fixed axis of the upper joint (the local axis most
 perpendicular to the bone), so the files of one skeleton still agree with each other.
 ``twist="positions"`` computes it from positions only, like the position-only sources.
 
-Datasets of BVH files: `bvh_dataset` (see there for the layouts and the manifest).
+Datasets of BVH files: `gesture_prims.bvh_dataset` (see there for the layouts and the
+manifest), from the recordings read here (`_bvh_recordings`).
 """
 
 import csv
@@ -76,8 +77,8 @@ from pathlib import Path
 
 import numpy as np
 
+from .._checks import check_number, check_path
 from .._errors import InputError
-from .._checks import check_int, check_number, check_path
 from ..kinematics import (
     DEFAULT_LIMBS,
     LIMBS,
@@ -87,7 +88,7 @@ from ..kinematics import (
     limb_set_angles,
     torso_frame_from_joints,
 )
-from ._dataset import Dataset, Recording, build_dataset
+from ._dataset import Recording
 from ._msrc12 import Skipped
 
 _ROT = {"xrotation": 0, "yrotation": 1, "zrotation": 2}
@@ -444,6 +445,12 @@ MAX_BONE_SPREAD = 2.0
 upper joint's frame within this (the joint turns with the segment)."""
 
 
+def _check_twist(twist: str) -> str:
+    if twist not in TWIST_SOURCES:
+        raise InputError(f"twist: expected one of {TWIST_SOURCES}, got {twist!r}")
+    return twist
+
+
 def _short(name: str) -> str:
     return name.rsplit(":", 1)[-1].rsplit("|", 1)[-1].lower()
 
@@ -695,8 +702,7 @@ def bvh_limb_angles(
     """
     _check_bvh(bvh)
     limbs = check_limbs(limbs)
-    if twist not in TWIST_SOURCES:
-        raise InputError(f"twist: expected one of {TWIST_SOURCES}, got {twist!r}")
+    _check_twist(twist)
     min_flexion = check_number("min_flexion", min_flexion, lo=0.0)
     idx = bvh_limb_joints(bvh, limbs, joints)
     p = bvh.positions
@@ -781,7 +787,7 @@ def bvh_arm_angles(
 MANIFEST = "manifest.csv"
 MANIFEST_COLUMNS = ("file", "gesture", "subject", "repetition", "start", "stop")
 """The ``manifest.csv`` columns of a folder of one's own files (BVH here, CSV in
-`gesture_prims.io.csv_dataset`); ``file`` and ``gesture`` are required. A row with a
+`gesture_prims.csv_dataset`); ``file`` and ``gesture`` are required. A row with a
 ``repetition`` number names a file (or stretch) that is one repetition; without, a
 recording that is cut into repetitions."""
 
@@ -876,7 +882,7 @@ def _bvh_files(folder: Path) -> list[Path]:
 
 
 def _layout(path: Path) -> tuple[str, list[_Stretch], list[str]]:
-    """How `bvh_dataset` reads `path`: the layout, the stretches, notes."""
+    """How `gesture_prims.bvh_dataset` reads `path`: the layout, the stretches, notes."""
     if path.is_file():
         return "file", [_Stretch(path, path.name, path.stem)], []
     if not path.is_dir():
@@ -902,7 +908,7 @@ def _file_angles(
     joints: Mapping[str, str] | None,
     twist: str,
 ):
-    """`(times, angles of the set, motion)` of one BVH file (see `bvh_dataset`)."""
+    """`(times, angles of the set, motion)` of one BVH file (see `gesture_prims.bvh_dataset`)."""
     bvh = load_bvh(path)
     try:
         motion = bvh_limb_angles(bvh, LIMBS, joints, twist=twist)
@@ -912,63 +918,64 @@ def _file_angles(
         return bvh.times, angles, angles
 
 
-def bvh_dataset(
+@dataclasses.dataclass(frozen=True)
+class _BvhRecordings:
+    """What `gesture_prims.bvh_dataset` builds from: the `path` read, its `layout` (``"file"``,
+    ``"manifest"`` or ``"folders"``), one `Recording` per usable stretch, the files and
+    stretches that could not be used (`skipped`) and the `notes` (files left out)."""
+
+    path: Path
+    layout: str
+    recordings: list[Recording]
+    skipped: list[Skipped]
+    notes: list[str]
+
+
+def _stretch_recording(
+    s: _Stretch, times: np.ndarray, angles: np.ndarray, motion: np.ndarray
+) -> Recording | Skipped:
+    """The `Recording` of one stretch of a loaded file, or why it cannot be one (frames
+    past the file's end)."""
+    frames = np.arange(times.shape[0])
+    if s.span is not None:
+        start, stop = s.span
+        if stop > times.shape[0]:
+            return Skipped(
+                s.file,
+                f"{MANIFEST} line {s.line}: frames "
+                f"[{start}, {stop}) run past the file's "
+                f"{times.shape[0]} frames",
+            )
+        times, angles, motion, frames = (x[start:stop] for x in (times, angles, motion, frames))
+    return Recording(
+        s.gesture,
+        s.subject,
+        s.source,
+        times,
+        angles,
+        frames,
+        motion=motion,
+        repetition=s.repetition,
+    )
+
+
+def _bvh_recordings(
     path: str | os.PathLike,
-    n: int = 100,
-    limbs: Sequence[str] | str = DEFAULT_LIMBS,
-    spacing: str = "time",
-    params=None,
-    joints: Mapping[str, str] | None = None,
-    twist: str = "rotations",
-    **overrides,
-) -> Dataset:
-    """A dataset from BVH motion capture: every repetition `segment_gestures` finds.
-
-    **Arguments:**
-
-    - `path`, one of:
-      - a folder with a ``manifest.csv``: one row per labelled file or stretch, columns
-        ``file`` (the .bvh file, relative to the folder), ``gesture`` (its name),
-        optionally ``subject``, ``repetition`` and ``start``, ``stop`` (`[start, stop)`
-        frames of the file, 0-based MOTION lines, both empty for the whole file). A file
-        may have several rows (several stretches, of one or several gestures); each
-        stretch is cut into repetitions on its own, so it should start and end at rest;
-        a row with a ``repetition`` number is one repetition as it is (not cut). Files in
-        the folder that the manifest does not name are left out (noted in
-        ``meta["extra"]["notes"]``);
-      - a single ``.bvh`` file of repetitions of one gesture, named after the file stem;
-      - a folder without a manifest: each ``.bvh`` file in it is one gesture named after
-        its stem, and each sub-folder holding ``.bvh`` files is one gesture named after
-        the sub-folder, its files the gesture's takes (``wave/take1.bvh``,
-        ``wave/take2.bvh``). A CMU-style name such as ``02_05.bvh`` is a take, not a
-        gesture: label such files with a manifest.
-    - `n`, `spacing`, `params`, `**overrides`: as for `build_dataset` (samples per
-      repetition, their spacing, the `SegmentParams`).
-    - `limbs`: the limb set whose angles the dataset holds (`D = 4 x L`); the recordings
-      are cut by the motion of all four limbs (`Recording.motion`), so that a kick is
-      found while the dataset keeps one arm, or, for a skeleton without all four (an
-      upper body), by the set's own.
-    - `joints`, `twist`: as for `bvh_limb_angles`, for every file.
-
-    Frame times come from each file's Frame Time. The manifest's `source` is the file
-    (relative to the folder), `start`/`stop` its frames. Files that cannot be read (or
-    lack a joint), stretches past a file's end and recordings in which no gesture is
-    found are in the dataset's `skipped`, with the reason; the others are used.
-
-    **Returns:** an in-memory `Dataset`; `save_dataset` writes it. Raises `InputError`
-    for a missing path, a malformed manifest, or when no file gives a repetition.
-    """
-    limbs = check_limbs(limbs)
-    if twist not in TWIST_SOURCES:
-        raise InputError(f"twist: expected one of {TWIST_SOURCES}, got {twist!r}")
-    check_int("n", n, lo=2)
+    limbs: tuple[str, ...],
+    joints: Mapping[str, str] | None,
+    twist: str,
+) -> _BvhRecordings:
+    """The recordings of `gesture_prims.bvh_dataset`'s `path` (see there for the
+    layouts), each file read once: `limbs` a checked limb set, `joints` and `twist` as
+    for `bvh_limb_angles`. Raises `InputError` for a missing path, a malformed manifest,
+    or when no file gives a recording."""
     joints = _check_joints(joints)
     path = Path(check_path("path", path))
     layout, stretches, notes = _layout(path)
     cols = limb_columns(limbs)
     loaded: dict[Path, tuple | Skipped] = {}
     skipped: list[Skipped] = []
-    recordings = []
+    recordings: list[Recording] = []
     for s in stretches:
         got = loaded.get(s.file)
         if got is None:
@@ -980,50 +987,12 @@ def bvh_dataset(
             loaded[s.file] = got
         if isinstance(got, Skipped):
             continue
-        times, angles, motion = got
-        frames = np.arange(times.shape[0])
-        if s.span is not None:
-            start, stop = s.span
-            if stop > times.shape[0]:
-                skipped.append(
-                    Skipped(
-                        s.file,
-                        f"{MANIFEST} line {s.line}: frames "
-                        f"[{start}, {stop}) run past the file's "
-                        f"{times.shape[0]} frames",
-                    )
-                )
-                continue
-            times, angles, motion, frames = (x[start:stop] for x in (times, angles, motion, frames))
-        recordings.append(
-            Recording(
-                s.gesture,
-                s.subject,
-                s.source,
-                times,
-                angles,
-                frames,
-                motion=motion,
-                repetition=s.repetition,
-            )
-        )
+        rec = _stretch_recording(s, *got)
+        if isinstance(rec, Skipped):
+            skipped.append(rec)
+        else:
+            recordings.append(rec)
     if not recordings:
         why = f" ({skipped[0].path}: {skipped[0].reason})" if skipped else ""
         raise InputError(f"{path}: no BVH recording could be used{why}")
-    ds = build_dataset(
-        recordings,
-        n=n,
-        spacing=spacing,
-        params=params,
-        limbs=limbs,
-        skip_bad=True,
-        extra={
-            "source": "BVH",
-            "path": str(path),
-            "layout": layout,
-            "twist": twist,
-            "notes": notes,
-        },
-        **overrides,
-    )
-    return dataclasses.replace(ds, skipped=tuple(skipped) + ds.skipped)
+    return _BvhRecordings(path, layout, recordings, skipped, notes)

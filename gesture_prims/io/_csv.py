@@ -21,7 +21,7 @@ my_data/
   limbs ``right_arm``, ``left_arm``, ``right_leg``, ``left_leg``), each limb's four
   once, in any order. The header says which limbs a file holds. At least `MIN_ROWS`
   frames.
-- ``manifest.csv`` (the same columns as a BVH folder's, `bvh_dataset`): ``file`` (the
+- ``manifest.csv`` (the same columns as a BVH folder's, `gesture_prims.bvh_dataset`): ``file`` (the
   CSV file, relative to the folder) and ``gesture`` (its name), optionally ``subject``,
   ``repetition`` and ``start``, ``stop``. A row with a ``repetition`` number is a file
   that is one repetition (as it is); a row without is a recording of repetitions, cut
@@ -30,11 +30,13 @@ my_data/
   file, both empty for the whole file.
 - Every CSV file of the folder (and its sub-folders) must be named in the manifest.
 
-`csv_dataset` checks everything and raises `InputError` naming the file, the line
-and what was expected (a wrong header, a cell that is not a number, a time not after
-the one before, too few frames, a file the manifest names but the folder lacks, a CSV
-file the manifest does not name), or, with ``skip_bad``, leaves such files out and
-names them in the dataset's `skipped`. The dataset is built by `build_dataset`.
+`gesture_prims.csv_dataset` reads such a folder here (`_csv_recordings`): it checks
+everything and raises `InputError` naming the file, the line and what was expected (a
+wrong header, a cell that is not a number, a time not after the one before, too few
+frames, a file the manifest names but the folder lacks, a CSV file the manifest does
+not name), or, with ``skip_bad``, leaves such files out and names them in the
+dataset's `skipped`; then `gesture_prims.build_dataset` cuts and resamples the
+recordings.
 
 Plain Python/NumPy; nothing here runs under jit.
 """
@@ -44,17 +46,17 @@ import dataclasses
 import io
 import math
 import os
-from collections.abc import Sequence
+from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
 
 import numpy as np
 from jaxtyping import Float
 
+from .._checks import check_path
 from .._errors import InputError
-from .._checks import check_int, check_path
-from ..kinematics import ANGLE_NAMES, LIMBS, check_limbs, limb_columns
-from ._bvh import MANIFEST, _read_bvh_manifest, _Stretch, bvh_dataset
-from ._dataset import Dataset, Recording, build_dataset, msrc12_dataset
+from ..kinematics import ANGLE_NAMES, LIMBS, limb_columns
+from ._bvh import MANIFEST, _read_bvh_manifest, _Stretch
+from ._dataset import Recording
 from ._msrc12 import Skipped, is_msrc12_name
 
 TIME_COLUMN = "time"
@@ -237,37 +239,7 @@ def _recording(
     )
 
 
-def csv_dataset(
-    folder: str | os.PathLike,
-    n: int = 100,
-    limbs: Sequence[str] | str | None = None,
-    spacing: str = "time",
-    params=None,
-    skip_bad: bool = False,
-    **overrides,
-) -> Dataset:
-    """A dataset from a folder of CSV angle files and its ``manifest.csv`` (see the module
-    docstring for the format).
-
-    **Arguments:**
-
-    - `folder`: the folder holding ``manifest.csv`` and the files it names.
-    - `n`, `spacing`, `params`, `**overrides`: as for `build_dataset` (samples per
-      repetition, their spacing, the `SegmentParams` that cut the recordings).
-    - `limbs`: the limb set the dataset holds (`D = 4 x L`), which every file must
-      hold; None: the limbs of the files' headers, the same in every file.
-    - `skip_bad`: False: the first unusable file (or manifest row) raises `InputError`
-      naming it, the line and what was expected; True: such files are left out and
-      named in the dataset's `skipped`, the others used.
-
-    **Returns:** an in-memory `Dataset` (``meta["extra"]["source"]`` ``"CSV"``); the
-    manifest's `source` is each file relative to the folder, `start`/`stop` its frames.
-    Raises `InputError` for a missing folder or manifest, a malformed manifest, or
-    when no file gives a repetition.
-    """
-    folder = Path(check_path("folder", folder))
-    check_int("n", n, lo=2)
-    limbs = None if limbs is None else check_limbs(limbs)
+def _check_csv_folder(folder: Path) -> None:
     if not folder.is_dir():
         raise InputError(
             f"{folder}: folder not found; expected a folder of CSV files with a {MANIFEST}"
@@ -277,17 +249,16 @@ def csv_dataset(
             f"{folder}: no {MANIFEST}; expected one naming each CSV file's "
             "gesture (columns file, gesture, subject, repetition)"
         )
-    stretches = _read_bvh_manifest(folder)
-    skipped: list[Skipped] = []
 
-    def bad(path: Path, err: InputError) -> None:
-        if not skip_bad:
-            raise err
-        skipped.append(Skipped(path, str(err).replace(f"{path}: ", "")))
 
+def _manifest_misfits(
+    folder: Path, stretches: Sequence[_Stretch]
+) -> Iterator[tuple[Path, InputError]]:
+    """The manifest's rows that name a file other than CSV, then the folder's CSV files
+    that no row names: each file with what is wrong."""
     for s in stretches:
         if s.file.suffix.lower() != ".csv":
-            bad(
+            yield (
                 s.file,
                 InputError(
                     f"{folder / MANIFEST}: line {s.line}: names {s.source}; expected a .csv file"
@@ -296,13 +267,23 @@ def csv_dataset(
     named = {s.file.resolve() for s in stretches}
     for p in _csv_files(folder):
         if p.resolve() not in named:
-            bad(
+            yield (
                 p,
                 InputError(
                     f"{p}: not named in {folder / MANIFEST}; expected a row for "
                     "every CSV file of the folder (or the file moved out of it)"
                 ),
             )
+
+
+def _stretch_recordings(
+    stretches: Sequence[_Stretch],
+    folder: Path,
+    limbs: tuple[str, ...] | None,
+    bad: Callable[[Path, InputError], None],
+) -> tuple[list[Recording], tuple[str, tuple[str, ...]] | None]:
+    """The `Recording` of every CSV stretch (a file that failed once is not read again;
+    `bad` is told of each failure) and the first file used with its limbs."""
     recordings, first, failed = [], None, set()
     for s in stretches:
         if s.file.suffix.lower() != ".csv" or s.file in failed:
@@ -315,20 +296,42 @@ def csv_dataset(
             continue
         first = first or (s.source, held)
         recordings.append(rec)
+    return recordings, first
+
+
+@dataclasses.dataclass(frozen=True)
+class _CsvRecordings:
+    """What `gesture_prims.csv_dataset` builds from: one `Recording` per manifest row
+    used, the dataset's `limbs` (as asked, or the first file's) and the files left out
+    (`skipped`, with ``skip_bad``)."""
+
+    recordings: list[Recording]
+    limbs: tuple[str, ...]
+    skipped: list[Skipped]
+
+
+def _csv_recordings(folder: Path, limbs: tuple[str, ...] | None, skip_bad: bool) -> _CsvRecordings:
+    """The recordings of a CSV folder and its manifest (the module docstring): `limbs` a
+    checked limb set or None (the files' own); `skip_bad` as for
+    `gesture_prims.csv_dataset`. Raises `InputError` for a missing folder or manifest, a
+    malformed manifest, the first unusable file (without `skip_bad`), or when no file
+    can be used."""
+    _check_csv_folder(folder)
+    stretches = _read_bvh_manifest(folder)
+    skipped: list[Skipped] = []
+
+    def bad(path: Path, err: InputError) -> None:
+        if not skip_bad:
+            raise err
+        skipped.append(Skipped(path, str(err).replace(f"{path}: ", "")))
+
+    for path, err in _manifest_misfits(folder, stretches):
+        bad(path, err)
+    recordings, first = _stretch_recordings(stretches, folder, limbs, bad)
     if not recordings or first is None:  # (first: set with the first recording)
         why = f" ({skipped[0].path}: {skipped[0].reason})" if skipped else ""
         raise InputError(f"{folder}: no CSV file could be used{why}")
-    ds = build_dataset(
-        recordings,
-        n=n,
-        spacing=spacing,
-        params=params,
-        limbs=limbs or first[1],
-        skip_bad=skip_bad,
-        extra={"source": "CSV", "folder": str(folder)},
-        **overrides,
-    )
-    return dataclasses.replace(ds, skipped=tuple(skipped) + ds.skipped)
+    return _CsvRecordings(recordings, limbs or first[1], skipped)
 
 
 def own_data_kind(path: str | os.PathLike) -> str | None:
@@ -361,57 +364,3 @@ def own_data_kind(path: str | os.PathLike) -> str | None:
     if any(p.suffix.lower() in (".csv", ".tagstream") and is_msrc12_name(p) for p in files):
         return "msrc12"
     return None
-
-
-def own_dataset(
-    path: str | os.PathLike,
-    n: int = 100,
-    limbs: Sequence[str] | str | None = None,
-    spacing: str = "time",
-    skip_bad: bool = False,
-    **overrides,
-) -> tuple[str, Dataset]:
-    """A dataset from one's own data, whichever kind `path` is (`own_data_kind`): a CSV
-    folder with its manifest (`csv_dataset`), BVH (`bvh_dataset`) or an MSRC-12 folder
-    (`msrc12_dataset`).
-
-    **Arguments:**
-
-    - `path`: the folder (or one ``.bvh`` file).
-    - `n`, `spacing`, `**overrides`: samples per repetition, their spacing, the
-      `SegmentParams` fields.
-    - `limbs`: the dataset's limb set; None: the files' own (CSV) or the paper's one
-      right arm (BVH, MSRC-12).
-    - `skip_bad`: False: an unusable file raises `InputError` naming it and what was
-      expected; True: such files are left out (the dataset's `skipped`).
-
-    **Returns:** `(kind, dataset)`, the kind ``"csv"``, ``"bvh"`` or ``"msrc12"``.
-    """
-    path = Path(check_path("path", path))
-    if not path.exists():
-        raise InputError(
-            f"{path}: not found; expected a folder of CSV files with a "
-            f"{MANIFEST}, a BVH folder or file, or an MSRC-12 folder"
-        )
-    kind = own_data_kind(path)
-    if kind is None:
-        raise InputError(
-            f"{path}: not a folder of CSV files with a {MANIFEST} (columns "
-            "file, gesture, subject, repetition), of .bvh files, or of MSRC-12 "
-            ".csv/.tagstream files"
-        )
-    if kind == "csv":
-        return kind, csv_dataset(
-            path, n=n, limbs=limbs, spacing=spacing, skip_bad=skip_bad, **overrides
-        )
-    limbs = ("right_arm",) if limbs is None else limbs
-    build = bvh_dataset if kind == "bvh" else msrc12_dataset
-    ds = build(path, n=n, limbs=limbs, spacing=spacing, **overrides)
-    if ds.skipped and not skip_bad:
-        first = ds.skipped[0]
-        more = f" ({len(ds.skipped) - 1} more unusable)" if len(ds.skipped) > 1 else ""
-        raise InputError(
-            f"{first.path}: {first.reason}{more}; expected every file usable "
-            "(or leave the unusable ones out)"
-        )
-    return kind, ds

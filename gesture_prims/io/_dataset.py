@@ -48,19 +48,15 @@ import numpy as np
 
 from .._errors import InputError
 from .._files import write_bytes_atomic, write_json_atomic
-from .._segment import _params, segment_gestures, split_repetitions
-from .._checks import check_int
 from .._version import __version__
 from ..kinematics import (
     DEFAULT_LIMBS,
-    LIMBS,
     check_limbs,
     limb_angle_names,
-    limb_columns,
     limb_periods,
     limbs_from_angle_names,
 )
-from ._msrc12 import Skipped, load_msrc12_folder, tag_segments
+from ._msrc12 import Skipped
 
 FORMAT = "gesture-prims dataset"
 FORMAT_VERSION = 1
@@ -541,7 +537,7 @@ def _meta(
 
 @dataclasses.dataclass(frozen=True, eq=False)
 class Recording:
-    """One continuous recording to cut into repetitions with `build_dataset`.
+    """One continuous recording to cut into repetitions with `gesture_prims.build_dataset`.
 
     - `gesture`: the gesture's name; `subject`: who; `source`: where it came from.
     - `times`: `(T,)` seconds; `angles`: `(T, D)` degrees, the dataset's limb set.
@@ -567,192 +563,3 @@ class Recording:
     motion: np.ndarray | None = None
     segments: np.ndarray | None = None
     repetition: int | None = None
-
-
-def build_dataset(
-    recordings: Iterable[Recording],
-    n: int = 100,
-    spacing: str = "time",
-    params=None,
-    extra: dict | None = None,
-    limbs: Sequence[str] | str = DEFAULT_LIMBS,
-    skip_bad: bool = False,
-    **overrides,
-) -> Dataset:
-    """Segment continuous recordings, resample every repetition and stack them by gesture.
-
-    **Arguments:**
-
-    - `recordings`: `Recording`s; several may share a gesture (different subjects).
-    - `n`: samples per repetition; `spacing`: ``"time"`` or ``"arclength"`` (see
-      `gesture_prims.resample`).
-    - `params`, `**overrides`: the `gesture_prims.SegmentParams` for
-      `segment_gestures`; they are recorded in ``meta["extra"]["segment_params"]``.
-    - `extra`: more metadata for ``meta["extra"]``.
-    - `limbs`: the limb set of the recordings' `angles` (`D = 4 x L`).
-    - `skip_bad`: False: a recording in which no gesture is found raises `InputError`
-      naming its source; True: it goes to the dataset's `skipped` with the reason.
-
-    **Returns:** an in-memory `Dataset` (`folder` None), gestures in order of first
-    appearance, repetitions in recording order; save it with `save_dataset`.
-    """
-    limbs = check_limbs(limbs)
-    n = check_int("n", n, lo=2)
-    p = _params(params, overrides)
-    if spacing not in SPACINGS:
-        raise InputError(f"spacing: expected one of {SPACINGS}, got {spacing!r}")
-    if isinstance(recordings, str | bytes | os.PathLike) or not hasattr(recordings, "__iter__"):
-        raise InputError(
-            f"recordings: expected an iterable of Recording, got {type(recordings).__name__}"
-        )
-    by_gesture: dict[str, list[np.ndarray]] = {}
-    rows: list[ManifestRow] = []
-    skipped: list[Skipped] = []
-    for i, rec in enumerate(recordings):
-        if not isinstance(rec, Recording):
-            raise InputError(
-                f"recordings[{i}]: expected a Recording (gesture, subject, "
-                f"source, times, angles), got {type(rec).__name__}"
-            )
-        try:
-            angles = np.asarray(rec.angles)
-            if angles.ndim != 2 or angles.shape[1] != 4 * len(limbs):
-                raise InputError(
-                    f"angles: expected shape (T, {4 * len(limbs)}), the limbs "
-                    f"{list(limbs)}, got {angles.shape}"
-                )
-            motion = angles if rec.motion is None else np.asarray(rec.motion)
-            if rec.segments is not None:
-                segs = np.asarray(rec.segments)
-            elif rec.repetition is not None:  # the whole recording is one repetition
-                segs = np.array([[0, angles.shape[0]]])
-            else:
-                segs = segment_gestures(rec.times, motion, p)
-            if segs.shape[0] == 0:
-                raise InputError("no gesture found in the recording")
-            x, segs = split_repetitions(rec.times, angles, segs, n=n, spacing=spacing)
-        except InputError as err:
-            if not skip_bad:
-                raise InputError(f"{rec.source}: {err}") from err
-            skipped.append(Skipped(Path(rec.source), str(err)))
-            continue
-        reps = by_gesture.setdefault(rec.gesture, [])
-        frames = np.arange(len(rec.times)) if rec.frames is None else np.asarray(rec.frames)
-        for k, (a, b) in enumerate(segs):
-            number = k + 1 if rec.repetition is None else rec.repetition
-            rows.append(
-                ManifestRow(
-                    rec.gesture,
-                    len(reps),
-                    rec.subject,
-                    number,
-                    rec.source,
-                    int(frames[a]),
-                    int(frames[b - 1]) + 1,
-                )
-            )
-            reps.append(x[k])
-    if not by_gesture:
-        why = f" ({skipped[0].path}: {skipped[0].reason})" if skipped else ""
-        raise InputError(
-            f"recordings: expected at least one recording with gestures, got none{why}"
-        )
-    names = tuple(by_gesture)
-    counts = np.array([len(v) for v in by_gesture.values()], np.int64)
-    X = np.full((len(names), int(counts.max()), n, 4 * len(limbs)), np.nan)
-    for g, reps in enumerate(by_gesture.values()):
-        X[g, : len(reps)] = np.stack(reps)
-    info = {"segment_params": dataclasses.asdict(p), **dict(extra or {})}
-    _check_degrees(X, counts, "X", limbs)
-    return Dataset(
-        X=X,
-        names=names,
-        counts=counts,
-        manifest=tuple(rows),
-        meta=_meta(len(names), X.shape[1], n, spacing, info, limbs),
-        skipped=tuple(skipped),
-    )
-
-
-def msrc12_dataset(
-    folder: str | os.PathLike,
-    n: int = 100,
-    limbs: Sequence[str] | str = DEFAULT_LIMBS,
-    spacing: str = "time",
-    params=None,
-    per_subject: bool = False,
-    gesture: int | Sequence[int] | None = None,
-    subjects: Sequence[str] | None = None,
-    segmentation: str = "motion",
-    **overrides,
-) -> Dataset:
-    """A dataset from a folder of MSRC-12 recordings: one gesture per MSRC gesture id,
-    every subject's repetitions as found by `segment_gestures` (or by the tags).
-
-    **Arguments:**
-
-    - `folder`: the folder of csv + tagstream pairs (e.g. the published
-      ``MicrosoftGestureDataset-RC/data``).
-    - `n`, `spacing`, `params`, `**overrides`: as for `build_dataset`.
-    - `limbs`: the limb set whose angles the dataset holds; the recordings are cut by
-      the motion of every limb (`Recording.motion`), whichever limbs the gesture uses.
-    - `per_subject`: one gesture per gesture id and subject, named
-      ``"G3 Push right/p05"``, instead of one per gesture id over all subjects.
-    - `gesture`, `subjects`: only this gesture id (or these ids), only these subjects.
-    - `segmentation`: ``"motion"`` (`segment_gestures` on every limb's motion) or
-      ``"tags"``: one repetition per action point of the tagstream, between the
-      midpoints with its neighbours (`tag_segments`); a file with no tag in its
-      frames is skipped.
-
-    Gesture names are ``"G<id> <name>"``, e.g. ``"G3 Push right"``; the manifest's
-    `source` is the csv file name and `start`/`stop` its 0-based lines. Files that
-    cannot be loaded, or in which no gesture is found, are in the dataset's
-    `skipped`; tags dropped from a file are in ``meta["extra"]["notes"]``.
-    """
-    limbs = check_limbs(limbs)
-    check_int("n", n, lo=2)
-    if segmentation not in ("motion", "tags"):
-        raise InputError(f"segmentation: expected 'motion' or 'tags', got {segmentation!r}")
-    found = load_msrc12_folder(folder, limbs=LIMBS, gesture=gesture, subjects=subjects)
-    cols = limb_columns(limbs)
-    recs = sorted(found.recordings, key=lambda r: (r.gesture, r.subject, r.name))
-
-    def name(r) -> str:
-        base = f"G{r.gesture} {r.gesture_name}"
-        return f"{base}/{r.subject}" if per_subject else base
-
-    segments, no_tags = {}, []  # by tags: each file's segments, or why it has none
-    if segmentation == "tags":
-        for r in recs:
-            try:
-                segments[r.path] = tag_segments(r.tag_frames, len(r.times))
-            except InputError as err:
-                no_tags.append(Skipped(r.path, str(err)))
-        recs = [r for r in recs if r.path in segments]
-    ds = build_dataset(
-        (
-            Recording(
-                name(r),
-                r.subject,
-                r.path.name,
-                r.times,
-                r.angles[:, cols],
-                r.frames,
-                motion=r.angles,
-                segments=segments.get(r.path),
-            )
-            for r in recs
-        ),
-        n=n,
-        spacing=spacing,
-        params=params,
-        limbs=limbs,
-        skip_bad=True,
-        extra={
-            "source": "MSRC-12",
-            "folder": str(Path(folder)),
-            "notes": [f"{x.path.name}: {x.reason}" for x in found.notes],
-        },
-        **overrides,
-    )
-    return dataclasses.replace(ds, skipped=found.skipped + tuple(no_tags) + ds.skipped)

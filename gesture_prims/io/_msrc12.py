@@ -42,8 +42,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .._errors import InputError
 from .._checks import check_int, check_path
+from .._errors import InputError
 from ..kinematics import (
     DEFAULT_LIMBS,
     check_limbs,

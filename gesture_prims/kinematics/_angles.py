@@ -54,8 +54,8 @@ barely depend on the twist below it, so the round trip to positions stays exact.
 import numpy as np
 from jaxtyping import Bool, Float
 
-from .._errors import InputError
 from .._checks import check_bool, check_int, check_number, real_array
+from .._errors import InputError
 
 ANGLE_NAMES = ("elevation", "azimuth", "twist", "flexion")
 MIN_FLEXION = 1.0  # degrees: below this the forearm does not define the twist

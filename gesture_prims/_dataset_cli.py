@@ -1,9 +1,10 @@
 """The ``dataset build`` command: one's own data (CSV, BVH, MSRC-12) into a dataset folder.
 
 `add_commands` adds it to the `gesture-prims` parser (``gesture-prims dataset build SRC
---out DS``); it sets ``func(args) -> int``. The dataset (`save_dataset`) is what
-``gesture-prims run`` reads with ``dataset.source = "dataset"``, ``dataset.path = DS``,
-and what ``reprocess`` finds.
+--out DS``); it sets ``func(args) -> int``. The data are read by `gesture_prims.io`,
+cut, resampled and stacked by `gesture_prims.own_dataset`. The dataset (`save_dataset`)
+is what ``gesture-prims run`` reads with ``dataset.source = "dataset"``,
+``dataset.path = DS``, and what ``reprocess`` finds.
 
 Exit status: 0 done, 1 done with files left out (``--skip-bad``; each named on stderr),
 2 bad input (one line on stderr naming the file, the line and what was expected).
@@ -17,11 +18,12 @@ import shutil
 import sys
 from pathlib import Path
 
-from .._errors import InputError
-from .._files import describe_input
-from ..kinematics import check_limbs
-from ._csv import own_dataset
-from ._dataset import DATA_FILE, META_FILE, save_dataset
+from ._datasets import own_dataset
+from ._errors import InputError
+from ._files import describe_input
+from .io import save_dataset
+from .io._dataset import DATA_FILE, META_FILE
+from .kinematics import check_limbs
 
 EPILOG = """\
 SRC is one of:

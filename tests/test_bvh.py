@@ -4,11 +4,11 @@ files written here."""
 import numpy as np
 import pytest
 
+from gesture_prims import bvh_dataset
 from gesture_prims._errors import InputError
 from gesture_prims.io import (
     bvh_arm_angles,
     bvh_arm_joints,
-    bvh_dataset,
     bvh_limb_angles,
     bvh_limb_joints,
     load_bvh,

@@ -8,16 +8,9 @@ import pytest
 from conftest import MSRC12, needs_msrc12, random_gestures
 from test_segment import make_stream
 
+from gesture_prims import build_dataset, msrc12_dataset
 from gesture_prims._errors import InputError
-from gesture_prims.io import (
-    Dataset,
-    ManifestRow,
-    Recording,
-    build_dataset,
-    load_dataset,
-    msrc12_dataset,
-    save_dataset,
-)
+from gesture_prims.io import Dataset, ManifestRow, Recording, load_dataset, save_dataset
 
 
 def _data(rng, g=3, r=5, n=20, counts=(5, 3, 4)):

@@ -26,7 +26,7 @@ def _shared_and_simulated_gestures():
     with tempfile.TemporaryDirectory() as work:
         sets = list(load_repetitions(cfg, Path(work)).x)
     if MSRC12.is_dir():
-        ds = gp.io.msrc12_dataset(MSRC12, n=40)
+        ds = gp.msrc12_dataset(MSRC12, n=40)
         sets += [ds.repetitions(g) for g in range(len(ds.names))]
     return sets
 

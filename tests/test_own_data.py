@@ -18,10 +18,11 @@ import numpy as np
 import pytest
 from test_bvh import RATE, _gesture_frames, write_bvh
 
+from gesture_prims import csv_dataset
 from gesture_prims._cli import main
 from gesture_prims._errors import InputError
 from gesture_prims._reprocess import find_inputs
-from gesture_prims.io import csv_dataset, load_dataset, own_data_kind, read_angle_csv
+from gesture_prims.io import load_dataset, own_data_kind, read_angle_csv
 
 README = Path(__file__).resolve().parent.parent / "README.md"
 SECTION = "## Your own recordings"

@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 from conftest import MSRC12, needs_msrc12
 
-from gesture_prims import InputError
+from gesture_prims import InputError, msrc12_dataset
 from gesture_prims._config import ConfigError, build_config
-from gesture_prims.io import load_msrc12_folder, msrc12_dataset, tag_segments
+from gesture_prims.io import load_msrc12_folder, tag_segments
 
 
 def _loop(tags, t):

@@ -234,31 +234,21 @@ def _parse_joint(tok: _Tokens, name: str, parent: int, joints: list) -> None:
             )
 
 
-def load_bvh(path: str | os.PathLike) -> BvhMotion:
-    """Read a BVH file and compute every joint's world position and orientation.
-
-    **Arguments:**
-
-    - `path`: the ``.bvh`` file.
-
-    **Returns:** a `BvhMotion`.
-
-    Raises `InputError` naming the file (and line) for a missing file, a malformed
-    HIERARCHY, an unknown channel, a frame count or frame length that does not match,
-    a value that is not a number, or NaN.
-    """
-    path = Path(check_path("path", path))
+def _bvh_lines(path: Path) -> list[str]:
+    """The lines of the BVH file `path` (a UTF-8 text file)."""
     if not path.is_file():
         raise InputError(f"{path}: BVH file not found")
     try:
         text = path.read_text(encoding="utf-8", errors="strict")
     except UnicodeDecodeError as e:
         raise InputError(f"{path}: expected a text BVH file, byte {e.start} is not UTF-8") from e
-    lines = text.splitlines()
-    motion_at = next((i for i, line in enumerate(lines) if line.strip().upper() == "MOTION"), None)
-    if motion_at is None:
-        raise InputError(f"{path}: no MOTION section; expected HIERARCHY ... MOTION ...")
-    tok = _Tokens(path, lines[:motion_at])
+    return text.splitlines()
+
+
+def _hierarchy(path: Path, lines: list[str]) -> list:
+    """The joints `(name, parent, offset, channels)` of the HIERARCHY section `lines`,
+    parents before children."""
+    tok = _Tokens(path, lines)
     tok.expect("HIERARCHY")
     tok.expect("ROOT")
     joints: list = []
@@ -268,7 +258,11 @@ def load_bvh(path: str | os.PathLike) -> BvhMotion:
             f"{path}: line {tok.line() + 1}: expected MOTION after the root joint, got "
             f"{tok.peek()!r} (only one ROOT is supported)"
         )
+    return joints
 
+
+def _motion_header(path: Path, lines: list[str], motion_at: int) -> tuple[int, float]:
+    """The frame count and the seconds per frame, from the two lines after MOTION."""
     header = [line.strip() for line in lines[motion_at + 1 : motion_at + 3]]
     m_frames = re.fullmatch(r"Frames:\s*(\d+)", header[0] if header else "", re.IGNORECASE)
     m_time = re.fullmatch(
@@ -286,8 +280,14 @@ def load_bvh(path: str | os.PathLike) -> BvhMotion:
         raise InputError(f"{path}: Frame Time {m_time.group(1)!r} is not a number") from None
     if not (np.isfinite(frame_time) and frame_time > 0):
         raise InputError(f"{path}: expected a Frame Time > 0 seconds, got {frame_time}")
+    return n_frames, frame_time
 
-    n_channels = sum(len(j[3]) for j in joints)
+
+def _motion_values(
+    path: Path, lines: list[str], motion_at: int, n_frames: int, n_channels: int
+) -> np.ndarray:
+    """`(n_frames, n_channels)` channel values of the frame lines after the MOTION header
+    (blank lines skipped), each checked: the count, the width, numbers, finite."""
     rows = [line.split() for line in lines[motion_at + 3 :]]
     first = motion_at + 4
     numbered = [(first + i, r) for i, r in enumerate(rows) if r]
@@ -305,17 +305,46 @@ def load_bvh(path: str | os.PathLike) -> BvhMotion:
     try:
         values = np.array([r for _, r in numbered], dtype=np.float64).reshape(n_frames, n_channels)
     except ValueError:
-        for line_no, row in numbered:
-            for v in row:
-                try:
-                    float(v)
-                except ValueError:
-                    raise InputError(f"{path}: line {line_no}: {v!r} is not a number") from None
+        _raise_not_a_number(path, numbered)
         raise  # pragma: no cover
     if not np.all(np.isfinite(values)):
         line_no = numbered[int(np.argwhere(~np.isfinite(values))[0, 0])][0]
         raise InputError(f"{path}: line {line_no}: NaN or infinite channel value")
+    return values
 
+
+def _raise_not_a_number(path: Path, numbered: list[tuple[int, list[str]]]) -> None:
+    """Name the first value of the frame lines `(line number, values)` that is not a
+    number."""
+    for line_no, row in numbered:
+        for v in row:
+            try:
+                float(v)
+            except ValueError:
+                raise InputError(f"{path}: line {line_no}: {v!r} is not a number") from None
+
+
+def load_bvh(path: str | os.PathLike) -> BvhMotion:
+    """Read a BVH file and compute every joint's world position and orientation.
+
+    **Arguments:**
+
+    - `path`: the ``.bvh`` file.
+
+    **Returns:** a `BvhMotion`.
+
+    Raises `InputError` naming the file (and line) for a missing file, a malformed
+    HIERARCHY, an unknown channel, a frame count or frame length that does not match,
+    a value that is not a number, or NaN.
+    """
+    path = Path(check_path("path", path))
+    lines = _bvh_lines(path)
+    motion_at = next((i for i, line in enumerate(lines) if line.strip().upper() == "MOTION"), None)
+    if motion_at is None:
+        raise InputError(f"{path}: no MOTION section; expected HIERARCHY ... MOTION ...")
+    joints = _hierarchy(path, lines[:motion_at])
+    n_frames, frame_time = _motion_header(path, lines, motion_at)
+    values = _motion_values(path, lines, motion_at, n_frames, sum(len(j[3]) for j in joints))
     positions, rotations = _forward_kinematics(joints, values)
     return BvhMotion(
         path=path,
@@ -814,14 +843,10 @@ def _frame(value: str, what: str) -> int | None:
     return int(value)
 
 
-def _read_bvh_manifest(folder: Path) -> list[_Stretch]:
-    path = folder / MANIFEST
-    try:
-        text = path.read_text(encoding="utf-8-sig")
-    except UnicodeDecodeError as e:
-        raise InputError(f"{path}: not UTF-8 text (byte {e.start})") from None
-    reader = csv.DictReader(io.StringIO(text))
-    header = [h.strip() for h in (reader.fieldnames or [])]
+def _manifest_header(path: Path, fieldnames: Sequence[str] | None) -> list[str]:
+    """The manifest's columns, checked: ``file`` and ``gesture``, optionally ``subject``,
+    ``repetition`` and both of ``start``, ``stop``, each once."""
+    header = [h.strip() for h in (fieldnames or [])]
     unknown = sorted(set(header) - set(MANIFEST_COLUMNS))
     missing = [c for c in ("file", "gesture") if c not in header]
     if unknown or missing or len(set(header)) != len(header):
@@ -833,45 +858,72 @@ def _read_bvh_manifest(folder: Path) -> list[_Stretch]:
         raise InputError(
             f"{path}: line 1: header {header}; expected both start and stop, or neither"
         )
-    rows = []
-    for line, rec in enumerate(reader, start=2):
-        if None in rec or any(v is None for v in rec.values()):
-            raise InputError(f"{path}: line {line}: expected {len(header)} columns")
-        rec = {k.strip(): v.strip() for k, v in rec.items()}
-        if not any(rec.values()):
-            continue
-        where = f"{path}: line {line}"
-        if not rec["file"] or not rec["gesture"]:
-            raise InputError(f"{where}: expected a file and a gesture name, got {rec}")
-        start = _frame(rec.get("start", ""), f"{where}: start")
-        stop = _frame(rec.get("stop", ""), f"{where}: stop")
-        if start is None and stop is None:
-            span = None
-        elif start is not None and stop is not None and start < stop:
-            span = (start, stop)
-        else:
-            raise InputError(
-                f"{where}: start {rec.get('start')!r}, stop {rec.get('stop')!r}; "
-                "expected both empty (the whole file) or start < stop"
-            )
-        number = rec.get("repetition", "")
-        if number and not re.fullmatch(r"[1-9]\d*", number):
-            raise InputError(
-                f"{where}: repetition {number!r}; expected the repetition's "
-                "number (an integer >= 1), or empty for a recording to cut"
-            )
-        number = int(number) if number else None
-        rows.append(
-            _Stretch(
-                folder / rec["file"],
-                Path(rec["file"]).as_posix(),
-                rec["gesture"],
-                rec.get("subject", ""),
-                span,
-                line,
-                number,
-            )
+    return header
+
+
+def _row_span(rec: Mapping[str, str], where: str) -> tuple[int, int] | None:
+    """A row's `[start, stop)` frames, None for the whole file."""
+    start = _frame(rec.get("start", ""), f"{where}: start")
+    stop = _frame(rec.get("stop", ""), f"{where}: stop")
+    if start is None and stop is None:
+        return None
+    if start is not None and stop is not None and start < stop:
+        return (start, stop)
+    raise InputError(
+        f"{where}: start {rec.get('start')!r}, stop {rec.get('stop')!r}; "
+        "expected both empty (the whole file) or start < stop"
+    )
+
+
+def _row_repetition(rec: Mapping[str, str], where: str) -> int | None:
+    """A row's repetition number (an integer >= 1), None for a recording to cut."""
+    number = rec.get("repetition", "")
+    if number and not re.fullmatch(r"[1-9]\d*", number):
+        raise InputError(
+            f"{where}: repetition {number!r}; expected the repetition's "
+            "number (an integer >= 1), or empty for a recording to cut"
         )
+    return int(number) if number else None
+
+
+def _manifest_stretch(
+    folder: Path, path: Path, line: int, rec: dict, width: int
+) -> _Stretch | None:
+    """The `_Stretch` of the manifest's `line` (`rec` its cells by column, `width` the
+    header's columns), None for a blank row."""
+    if None in rec or any(v is None for v in rec.values()):
+        raise InputError(f"{path}: line {line}: expected {width} columns")
+    rec = {k.strip(): v.strip() for k, v in rec.items()}
+    if not any(rec.values()):
+        return None
+    where = f"{path}: line {line}"
+    if not rec["file"] or not rec["gesture"]:
+        raise InputError(f"{where}: expected a file and a gesture name, got {rec}")
+    span = _row_span(rec, where)
+    return _Stretch(
+        folder / rec["file"],
+        Path(rec["file"]).as_posix(),
+        rec["gesture"],
+        rec.get("subject", ""),
+        span,
+        line,
+        _row_repetition(rec, where),
+    )
+
+
+def _read_bvh_manifest(folder: Path) -> list[_Stretch]:
+    path = folder / MANIFEST
+    try:
+        text = path.read_text(encoding="utf-8-sig")
+    except UnicodeDecodeError as e:
+        raise InputError(f"{path}: not UTF-8 text (byte {e.start})") from None
+    reader = csv.DictReader(io.StringIO(text))
+    width = len(_manifest_header(path, reader.fieldnames))
+    rows = [
+        row
+        for line, rec in enumerate(reader, start=2)
+        if (row := _manifest_stretch(folder, path, line, rec, width)) is not None
+    ]
     if not rows:
         raise InputError(f"{path}: no rows; expected one row per labelled file or stretch")
     return rows

@@ -103,6 +103,43 @@ def _header_limbs(names: Sequence[str], where: str) -> tuple[tuple[str, ...], np
     return limbs, cols
 
 
+def _angle_text(path: Path) -> str:
+    """The text of the angle file `path` (UTF-8, a byte-order mark allowed)."""
+    try:
+        return path.read_text(encoding="utf-8-sig")
+    except FileNotFoundError:
+        raise InputError(f"{path}: file not found") from None
+    except UnicodeDecodeError as e:
+        raise InputError(
+            f"{path}: not UTF-8 text (byte {e.start}); expected a CSV file of times and angles"
+        ) from None
+    except OSError as e:
+        raise InputError(f"{path}: cannot read ({e.strerror})") from None
+
+
+def _frame_values(path: Path, number: int, header: list[str], cells: list[str]) -> list[float]:
+    """The numbers of the frame line `number`: one finite number per `header` column."""
+    if len(cells) != len(header):
+        raise InputError(
+            f"{path}: line {number}: {len(cells)} cells; expected {len(header)}, "
+            "one per header column"
+        )
+    values = []
+    for name, cell in zip(header, cells, strict=True):
+        try:
+            v = float(cell)
+        except ValueError:
+            v = math.nan
+        if not math.isfinite(v):
+            unit = "seconds" if name.strip() == TIME_COLUMN else "degrees"
+            raise InputError(
+                f"{path}: line {number}: column {name.strip()!r} is "
+                f"{cell!r}; expected a finite number ({unit})"
+            )
+        values.append(v)
+    return values
+
+
 def read_angle_csv(path: str | os.PathLike) -> AngleTable:
     """Read and check one angle file (see the module docstring).
 
@@ -117,17 +154,7 @@ def read_angle_csv(path: str | os.PathLike) -> AngleTable:
     before, fewer than `MIN_ROWS` frames.
     """
     path = Path(check_path("path", path))
-    try:
-        text = path.read_text(encoding="utf-8-sig")
-    except FileNotFoundError:
-        raise InputError(f"{path}: file not found") from None
-    except UnicodeDecodeError as e:
-        raise InputError(
-            f"{path}: not UTF-8 text (byte {e.start}); expected a CSV file of times and angles"
-        ) from None
-    except OSError as e:
-        raise InputError(f"{path}: cannot read ({e.strerror})") from None
-    lines = csv.reader(io.StringIO(text))
+    lines = csv.reader(io.StringIO(_angle_text(path)))
     header = next(lines, None)
     if not header or header[0].strip() != TIME_COLUMN:
         raise InputError(
@@ -136,29 +163,11 @@ def read_angle_csv(path: str | os.PathLike) -> AngleTable:
             "time,elevation,azimuth,twist,flexion"
         )
     limbs, cols = _header_limbs(header[1:], str(path))
-    width = len(header)
     rows = []
     for number, cells in enumerate(lines, start=2):
         if not cells or not any(c.strip() for c in cells):
             continue
-        if len(cells) != width:
-            raise InputError(
-                f"{path}: line {number}: {len(cells)} cells; expected {width}, "
-                "one per header column"
-            )
-        values = []
-        for name, cell in zip(header, cells, strict=True):
-            try:
-                v = float(cell)
-            except ValueError:
-                v = math.nan
-            if not math.isfinite(v):
-                unit = "seconds" if name.strip() == TIME_COLUMN else "degrees"
-                raise InputError(
-                    f"{path}: line {number}: column {name.strip()!r} is "
-                    f"{cell!r}; expected a finite number ({unit})"
-                )
-            values.append(v)
+        values = _frame_values(path, number, header, cells)
         if rows and not values[0] > rows[-1][1][0]:
             raise InputError(
                 f"{path}: line {number}: time {values[0]:g} s is not after "

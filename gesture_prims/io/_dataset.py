@@ -387,7 +387,8 @@ def save_dataset(
     return folder
 
 
-def _read_meta(path: Path) -> dict:
+def _read_json(path: Path) -> dict:
+    """The JSON object in `path`."""
     if not path.is_file():
         raise InputError(f"{path}: missing; expected the dataset's {META_FILE}")
     try:
@@ -396,15 +397,12 @@ def _read_meta(path: Path) -> dict:
         raise InputError(f"{path}: not valid JSON ({e})") from None
     if not isinstance(meta, dict):
         raise InputError(f"{path}: expected a JSON object, got {type(meta).__name__}")
-    if meta.get("format") != FORMAT:
-        raise InputError(f"{path}: format is {meta.get('format')!r}; expected {FORMAT!r}")
-    if meta.get("format_version") != FORMAT_VERSION:
-        raise InputError(
-            f"{path}: format_version is {meta.get('format_version')!r}; this "
-            f"version of gesture-prims reads version {FORMAT_VERSION}"
-        )
-    if meta.get("units") != "degrees":
-        raise InputError(f"{path}: units is {meta.get('units')!r}; expected 'degrees'")
+    return meta
+
+
+def _meta_limbs(meta: dict, path: Path) -> tuple[str, ...]:
+    """The limb set of ``meta.json`` (absent: the paper's one right arm), checked against
+    its ``angle_names``."""
     raw = meta.get("limbs", list(DEFAULT_LIMBS))
     if not isinstance(raw, list) or not all(isinstance(x, str) for x in raw):
         raise InputError(f"{path}: limbs is {raw!r}; expected a list of limb names")
@@ -422,7 +420,21 @@ def _read_meta(path: Path) -> dict:
             f"{path}: angle_names is {names!r}; expected "
             f"{list(limb_angle_names(limbs))} for the limbs {list(limbs)}"
         )
-    meta["limbs"] = list(limbs)
+    return limbs
+
+
+def _read_meta(path: Path) -> dict:
+    meta = _read_json(path)
+    if meta.get("format") != FORMAT:
+        raise InputError(f"{path}: format is {meta.get('format')!r}; expected {FORMAT!r}")
+    if meta.get("format_version") != FORMAT_VERSION:
+        raise InputError(
+            f"{path}: format_version is {meta.get('format_version')!r}; this "
+            f"version of gesture-prims reads version {FORMAT_VERSION}"
+        )
+    if meta.get("units") != "degrees":
+        raise InputError(f"{path}: units is {meta.get('units')!r}; expected 'degrees'")
+    meta["limbs"] = list(_meta_limbs(meta, path))
     if meta.get("spacing") not in SPACINGS:
         raise InputError(f"{path}: spacing is {meta.get('spacing')!r}; expected one of {SPACINGS}")
     return meta

@@ -200,6 +200,30 @@ def _parse_fast(text: str) -> tuple[np.ndarray, np.ndarray] | None:
     return stamps.astype(np.int64), np.ascontiguousarray(joints)
 
 
+def _timestamps(path: Path, rows: list[list[str]]) -> np.ndarray:
+    """`(F,)` int64 microseconds, the first value of each line."""
+    try:
+        return np.array([row[0] for row in rows], dtype=np.int64)
+    except ValueError:
+        i = next(i for i, row in enumerate(rows) if not re.fullmatch(r"[+-]?\d+", row[0]))
+        raise InputError(
+            f"{path}: line {i + 1}: timestamp {rows[i][0]!r} is not an integer number of "
+            "microseconds"
+        ) from None
+
+
+def _raise_not_a_number(path: Path, rows: list[list[str]]) -> None:
+    """Name the first joint coordinate of the lines `rows` that is not a number."""
+    for i, row in enumerate(rows):
+        for j, v in enumerate(row[1:]):
+            try:
+                float(v)
+            except ValueError:
+                raise InputError(
+                    f"{path}: line {i + 1}, column {j + 2}: {v!r} is not a number"
+                ) from None
+
+
 def read_msrc12_csv(path: str | os.PathLike) -> tuple[np.ndarray, np.ndarray]:
     """Parse one MSRC-12 ``.csv`` file as it is, no frame dropped.
 
@@ -226,25 +250,11 @@ def read_msrc12_csv(path: str | os.PathLike) -> tuple[np.ndarray, np.ndarray]:
                 f"{path}: line {i + 1} has {len(row)} values; expected {N_COLUMNS} "
                 "(a timestamp and 20 joints x (x, y, z, w))"
             )
-    try:
-        stamps = np.array([row[0] for row in rows], dtype=np.int64)
-    except ValueError:
-        i = next(i for i, row in enumerate(rows) if not re.fullmatch(r"[+-]?\d+", row[0]))
-        raise InputError(
-            f"{path}: line {i + 1}: timestamp {rows[i][0]!r} is not an integer number of "
-            "microseconds"
-        ) from None
+    stamps = _timestamps(path, rows)
     try:
         values = np.array([row[1:] for row in rows], dtype=np.float64)
     except ValueError:
-        for i, row in enumerate(rows):
-            for j, v in enumerate(row[1:]):
-                try:
-                    float(v)
-                except ValueError:
-                    raise InputError(
-                        f"{path}: line {i + 1}, column {j + 2}: {v!r} is not a number"
-                    ) from None
+        _raise_not_a_number(path, rows)
         raise  # pragma: no cover
     if not np.all(np.isfinite(values)):
         i = int(np.argwhere(~np.isfinite(values))[0, 0])

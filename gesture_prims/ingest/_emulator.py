@@ -166,6 +166,34 @@ class SentRecord:
         return matrix_quaternion(self.rotation)
 
 
+def _check_faults(garbage_every: int, truncate_every: int, status, vanish_mode: str) -> None:
+    """The fault settings of `FastrakEmulator` (the counts already integers)."""
+    if not isinstance(status, str):
+        raise InputError(f"status: expected a space or an ASCII letter, got {status!r}")
+    if garbage_every < 0:
+        raise InputError(f"garbage_every: expected 0 (off) or N >= 1, got {garbage_every}")
+    if truncate_every < 0 or truncate_every == 1:
+        raise InputError(f"truncate_every: expected 0 (off) or N >= 2, got {truncate_every}")
+    if len(status) != 1 or ord(status) > 127 or ord(status) not in STATUS_CHARS:
+        raise InputError(f"status: expected a space or an ASCII letter, got {status!r}")
+    if vanish_mode not in ("close", "mute"):
+        raise InputError(f"vanish_mode: expected 'close' or 'mute', got {vanish_mode!r}")
+
+
+def _check_silences(silences) -> list[tuple[float, float]]:
+    """`(start, seconds)` of each silence, stream seconds: start >= 0, seconds > 0."""
+    out = []
+    for spec in silences:
+        try:
+            start, length = (float(x) for x in spec)
+        except (TypeError, ValueError):
+            raise InputError(f"silences: expected (start, seconds) pairs, got {spec!r}") from None
+        if not (start >= 0 and length > 0):
+            raise InputError(f"silences: expected start >= 0 and seconds > 0, got {spec!r}")
+        out.append((start, length))
+    return out
+
+
 def _sanitise_garbage(data: bytes) -> bytes:
     return re.sub(rb"0(?=[1-4])", b"o", data)
 
@@ -220,27 +248,8 @@ class FastrakEmulator:
             vanish_at = check_number("vanish_at", vanish_at, lo=0.0)
         if duration is not None:
             duration = check_number("duration", duration, lo=0.0, lo_open=True)
-        if not isinstance(status, str):
-            raise InputError(f"status: expected a space or an ASCII letter, got {status!r}")
-        if garbage_every < 0:
-            raise InputError(f"garbage_every: expected 0 (off) or N >= 1, got {garbage_every}")
-        if truncate_every < 0 or truncate_every == 1:
-            raise InputError(f"truncate_every: expected 0 (off) or N >= 2, got {truncate_every}")
-        if len(status) != 1 or ord(status) > 127 or ord(status) not in STATUS_CHARS:
-            raise InputError(f"status: expected a space or an ASCII letter, got {status!r}")
-        if vanish_mode not in ("close", "mute"):
-            raise InputError(f"vanish_mode: expected 'close' or 'mute', got {vanish_mode!r}")
-        self.silences = []
-        for spec in silences:
-            try:
-                start, length = (float(x) for x in spec)
-            except (TypeError, ValueError):
-                raise InputError(
-                    f"silences: expected (start, seconds) pairs, got {spec!r}"
-                ) from None
-            if not (start >= 0 and length > 0):
-                raise InputError(f"silences: expected start >= 0 and seconds > 0, got {spec!r}")
-            self.silences.append((start, length))
+        _check_faults(garbage_every, truncate_every, status, vanish_mode)
+        self.silences = _check_silences(silences)
         self.rate = float(rate)
         self.plugged = check_stations(stations)
         self.motion = motion if motion is not None else arm_motion
@@ -379,19 +388,14 @@ class FastrakEmulator:
         return b"2 E*ERROR*" + command.replace(b"\r", b"") + b"*ERROR* EC -99\r\n"
 
     def _handle(self, command: bytes) -> None:
+        """One command from the host: the output commands here, the settings in
+        `_handle_setting`."""
         self.commands.append(command)
         head = command[:1]
         if head == b"c":
             self.continuous = False
         elif head == b"C":
-            if not self.continuous:  # while streaming it changes nothing
-                if self._stream0 is None:
-                    self._stream0 = time.monotonic()
-                    now = 0.0
-                else:
-                    now = self.stream_time()
-                self._next_frame = max(self._next_frame, math.ceil(now * self.rate))
-                self.continuous = True
+            self._start_continuous()
         elif head == b"P":
             k = round(self.stream_time() * self.rate)
             self._queue_frame(k, k / self.rate, faults=False)
@@ -401,7 +405,26 @@ class FastrakEmulator:
             self.units = "inches" if head == b"U" else "cm"
         elif head == b"S":
             self._queue(self._status_record())
-        elif head in (b"\x19", b"W"):  # re-initialise / factory defaults
+        else:
+            self._handle_setting(command, head)
+
+    def _start_continuous(self) -> None:
+        """``C``: continuous output from the next frame due (the stream clock starts at
+        the first); while streaming it changes nothing."""
+        if self.continuous:
+            return
+        if self._stream0 is None:
+            self._stream0 = time.monotonic()
+            now = 0.0
+        else:
+            now = self.stream_time()
+        self._next_frame = max(self._next_frame, math.ceil(now * self.rate))
+        self.continuous = True
+
+    def _handle_setting(self, command: bytes, head: bytes) -> None:
+        """The commands that change a setting (or nothing); an unknown one is an error
+        record."""
+        if head in (b"\x19", b"W"):  # re-initialise / factory defaults
             self._reset_state()
         elif head in (b"t", b"Y", b"\x0b"):
             pass  # extended-mode toggle, tracking mode, save configuration: nothing to do
@@ -785,43 +808,58 @@ class FastrakEmulator:
     def _serve(self) -> None:
         try:
             while not self._stop.is_set():
-                if (
-                    self.vanish_at is not None
-                    and self._stream0 is not None
-                    and self.stream_time() >= self.vanish_at
-                ):
-                    if not self.vanished:
-                        # every frame due before the vanishing goes out, however late
-                        # this loop got here (a loaded machine): the count is the rate's
-                        self._make_frames()
-                        if self.vanish_mode == "mute":
-                            self._write_all()
-                    self.vanished = True
-                    if self.vanish_mode == "close":
-                        self._drain_then_close()
+                if self._vanishing():
+                    if not self._vanished_turn():
                         return
-                    # mute: hold the port, swallow what the host writes, answer nothing
-                    self._out.clear()
-                    readable, _, _ = select.select([self._master], [], [], 0.05)
-                    if readable:
-                        try:
-                            os.read(self._master, 4096)
-                        except OSError:
-                            pass
                     continue
-                wait = 0.05
-                if self.continuous and self._stream0 is not None:
-                    due = self._next_frame / self.rate - self.stream_time()
-                    wait = min(wait, max(0.0, due / self.time_scale))
-                writers = [self._master] if self._out else []
-                readable, _, _ = select.select([self._master], writers, [], wait)
-                if readable:
-                    self._read_commands()
-                self._make_frames()
-                if self._out:
-                    self._write()
+                self._serving_turn()
         except BaseException as err:  # surfaced through .error; the thread must not hang
             self.error = err
+
+    def _vanishing(self) -> bool:
+        """True once the stream clock has reached `vanish_at`."""
+        return (
+            self.vanish_at is not None
+            and self._stream0 is not None
+            and self.stream_time() >= self.vanish_at
+        )
+
+    def _vanished_turn(self) -> bool:
+        """One turn of the serving loop after `vanish_at`; False once the pty is closed."""
+        if not self.vanished:
+            # every frame due before the vanishing goes out, however late
+            # this loop got here (a loaded machine): the count is the rate's
+            self._make_frames()
+            if self.vanish_mode == "mute":
+                self._write_all()
+        self.vanished = True
+        if self.vanish_mode == "close":
+            self._drain_then_close()
+            return False
+        # mute: hold the port, swallow what the host writes, answer nothing
+        self._out.clear()
+        readable, _, _ = select.select([self._master], [], [], 0.05)
+        if readable:
+            try:
+                os.read(self._master, 4096)
+            except OSError:
+                pass
+        return True
+
+    def _serving_turn(self) -> None:
+        """One turn of the serving loop: wait for a command, the next frame due or room to
+        write (at most 50 ms), then read, make the frames due and write."""
+        wait = 0.05
+        if self.continuous and self._stream0 is not None:
+            due = self._next_frame / self.rate - self.stream_time()
+            wait = min(wait, max(0.0, due / self.time_scale))
+        writers = [self._master] if self._out else []
+        readable, _, _ = select.select([self._master], writers, [], wait)
+        if readable:
+            self._read_commands()
+        self._make_frames()
+        if self._out:
+            self._write()
 
     def _write_all(self, stall: float = 5.0) -> None:
         """Write everything queued, waiting while the host reads (up to `stall` wall

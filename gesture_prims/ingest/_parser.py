@@ -693,6 +693,62 @@ def _plausible_rows(item: Item, values: np.ndarray) -> np.ndarray:
     return ok
 
 
+def _header_starts(buf: np.ndarray) -> np.ndarray:
+    """The offsets in the bytes `buf` of every ``0`` that two bytes later has a status
+    character: where a record's header may start."""
+    status_ok = np.zeros(256, bool)
+    status_ok[list(STATUS_CHARS)] = True
+    k = np.arange(max(buf.shape[0] - 2, 0))
+    return np.flatnonzero((buf[k] == 48) & status_ok[buf[k + 2]])
+
+
+def _fixed_bytes(item: Item) -> list[tuple[int, int]]:
+    """`(offset, byte)` of the bytes every ASCII encoding of `item` holds: its space, its
+    CR LF, or the decimal point of each fixed-point field."""
+    if item.kind == "space":
+        return [(0, 32)]
+    if item.kind == "crlf":
+        return [(0, 13), (1, 10)]
+    point = 4 if item.decimals == 2 else 2
+    return [(point + 7 * j, 46) for j in range(item.n)]
+
+
+def _window_values(windows: np.ndarray, layout) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+    """Which of the `(W, length)` record windows are valid records of `layout`, and the
+    values of each quantity in every window."""
+    ok = np.ones(windows.shape[0], bool)
+    values: dict[str, np.ndarray] = {}
+    for item, off, size, _ in layout:
+        if item.kind == "space":
+            ok &= windows[:, off] == 32
+        elif item.kind == "crlf":
+            ok &= (windows[:, off] == 13) & (windows[:, off + 1] == 10)
+        else:
+            fields = windows[:, off : off + size].reshape(-1, item.n, 7)
+            good, v = (_ascii_fields2 if item.decimals == 2 else _ascii_fields4)(fields)
+            ok &= np.all(good, axis=1) & _plausible_rows(item, v)
+            assert item.quantity is not None  # a data item, not a separator
+            values.setdefault(item.quantity, v)
+    return ok, values
+
+
+def _station_windows(
+    buf: np.ndarray, heads: np.ndarray, digit: int, layout, length: int
+) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+    """The starts of the valid windows of one station (`digit` its ASCII digit, `layout`
+    its items, `length` its record's bytes) among the header starts `heads`, and their
+    values by quantity."""
+    starts = heads[buf[heads + 1] == digit]
+    starts = starts[starts + length <= buf.shape[0]]
+    # the fixed bytes first (decimal points, CR LF), then whole windows of what is left
+    for item, off, _, _ in layout:
+        for at, byte in _fixed_bytes(item):
+            starts = starts[buf[starts + off + at] == byte]
+    windows = buf[starts[:, None] + np.arange(length)]
+    ok, values = _window_values(windows, layout)
+    return starts[ok], {q: v[ok] for q, v in values.items()}
+
+
 def _ascii_arrays(parser: RecordParser, data: bytes) -> RecordArrays | None:
     """The records of the complete ASCII stream `data` without a Python loop per record,
     or None where they are not simply its valid windows (or a list holds other than
@@ -705,43 +761,13 @@ def _ascii_arrays(parser: RecordParser, data: bytes) -> RecordArrays | None:
     if not kinds <= {"space", "crlf", "fixed"}:
         return None
     buf = np.frombuffer(data, np.uint8)
-    status_ok = np.zeros(256, bool)
-    status_ok[list(STATUS_CHARS)] = True
-    n_buf = buf.shape[0]
-    k = np.arange(max(n_buf - 2, 0))
-    heads = np.flatnonzero((buf[k] == 48) & status_ok[buf[k + 2]])
+    heads = _header_starts(buf)
     quantities = _quantities(parser)
     parts = []
     for digit, layout in parser._layout.items():
         length = parser.lengths[digit - 48]
-        starts = heads[buf[heads + 1] == digit]
-        starts = starts[starts + length <= n_buf]
-        # the fixed bytes first (decimal points, CR LF), then whole windows of what is left
-        for item, off, _, _ in layout:
-            if item.kind == "space":
-                fixed = [(0, 32)]
-            elif item.kind == "crlf":
-                fixed = [(0, 13), (1, 10)]
-            else:
-                point = 4 if item.decimals == 2 else 2
-                fixed = [(point + 7 * j, 46) for j in range(item.n)]
-            for at, byte in fixed:
-                starts = starts[buf[starts + off + at] == byte]
-        windows = buf[starts[:, None] + np.arange(length)]
-        ok = np.ones(starts.shape[0], bool)
-        values: dict[str, np.ndarray] = {}
-        for item, off, size, _ in layout:
-            if item.kind == "space":
-                ok &= windows[:, off] == 32
-            elif item.kind == "crlf":
-                ok &= (windows[:, off] == 13) & (windows[:, off + 1] == 10)
-            else:
-                fields = windows[:, off : off + size].reshape(-1, item.n, 7)
-                good, v = (_ascii_fields2 if item.decimals == 2 else _ascii_fields4)(fields)
-                ok &= np.all(good, axis=1) & _plausible_rows(item, v)
-                assert item.quantity is not None  # a data item, not a separator
-                values.setdefault(item.quantity, v)
-        parts.append((starts[ok], digit - 48, length, {q: v[ok] for q, v in values.items()}))
+        starts, values = _station_windows(buf, heads, digit, layout, length)
+        parts.append((starts, digit - 48, length, values))
     starts = np.concatenate([p[0] for p in parts])
     order = np.argsort(starts, kind="stable")
     station = np.concatenate([np.full(p[0].shape, p[1], np.int64) for p in parts])[order]
@@ -802,6 +828,39 @@ def encode_frames(
     """
     stations = check_stations(stations)
     items = check_station_items(items, stations, "ascii")[stations[0]]
+    arrays = _frame_arrays(stations, positions, angles, rotations)
+    cache: dict[str, dict] = {}  # the orientation quantities, computed once if needed
+    parts, values = [], []
+    for i, s in enumerate(stations):
+        parts.append(b"0" + str(s).encode() + b" ")
+        for code in items:
+            item = ITEMS[code]
+            if item.kind in ("space", "crlf"):
+                parts.append(b" " if item.kind == "space" else b"\r\n")
+                continue
+            if item.kind != "fixed":
+                raise InputError(
+                    f"items: encode_frames writes fixed-point ASCII items "
+                    f"(0-7, 11), got item {code}"
+                )
+            source = _item_source(item, code, arrays, cache)
+            fmt = b"%7.2f" if item.decimals == 2 else b"%7.4f"
+            parts.append(fmt * item.n)
+            values.append(
+                np.clip(
+                    np.asarray(source, float)[:, i, :],
+                    -_ASCII_MAX[item.decimals],
+                    _ASCII_MAX[item.decimals],
+                )
+            )
+    table = np.concatenate(values, axis=1)
+    fmt = b"".join(parts)
+    return [fmt % tuple(row) for row in table.tolist()]
+
+
+def _frame_arrays(stations: tuple[int, ...], positions, angles, rotations) -> dict:
+    """The given ones of `positions` `(T, S, 3)`, `angles` `(T, S, 3)`, `rotations`
+    `(T, S, 3, 3)` as float arrays by name, checked: `S` the stations, one `T`."""
     arrays = {}
     for name, value, tail in (
         ("positions", positions, (3,)),
@@ -824,50 +883,26 @@ def encode_frames(
             f"positions, angles, rotations: expected one number of frames T, got "
             f"{ {k: a.shape for k, a in arrays.items()} }"
         )
-    positions, angles = arrays.get("positions"), arrays.get("angles")
+    return arrays
+
+
+def _item_source(item: Item, code: int, arrays: dict, cache: dict[str, dict]):
+    """The `(T, S, n)` values of a fixed-point item's quantity: the positions, the
+    angles (without rotations), or the orientation from the rotations or angles
+    (`_frame_orientation`, kept in `cache`)."""
+    q = item.quantity
     rotations = arrays.get("rotations")
-    orient = None
-    parts, values = [], []
-    for i, s in enumerate(stations):
-        parts.append(b"0" + str(s).encode() + b" ")
-        for code in items:
-            item = ITEMS[code]
-            if item.kind == "space":
-                parts.append(b" ")
-                continue
-            if item.kind == "crlf":
-                parts.append(b"\r\n")
-                continue
-            if item.kind != "fixed":
-                raise InputError(
-                    f"items: encode_frames writes fixed-point ASCII items "
-                    f"(0-7, 11), got item {code}"
-                )
-            q = item.quantity
-            if q in ("position", "relative"):
-                source = positions
-            elif q == "angles" and rotations is None:
-                source = angles
-            else:
-                if orient is None:
-                    orient = _frame_orientation(angles, rotations)
-                source = orient[q]
-            if source is None:
-                raise InputError(
-                    f"{q}: expected (T, S, {item.n}) values for output-list item {code}"
-                )
-            fmt = b"%7.2f" if item.decimals == 2 else b"%7.4f"
-            parts.append(fmt * item.n)
-            values.append(
-                np.clip(
-                    np.asarray(source, float)[:, i, :],
-                    -_ASCII_MAX[item.decimals],
-                    _ASCII_MAX[item.decimals],
-                )
-            )
-    table = np.concatenate(values, axis=1)
-    fmt = b"".join(parts)
-    return [fmt % tuple(row) for row in table.tolist()]
+    if q in ("position", "relative"):
+        source = arrays.get("positions")
+    elif q == "angles" and rotations is None:
+        source = arrays.get("angles")
+    else:
+        if "orient" not in cache:
+            cache["orient"] = _frame_orientation(arrays.get("angles"), rotations)
+        source = cache["orient"][q]
+    if source is None:
+        raise InputError(f"{q}: expected (T, S, {item.n}) values for output-list item {code}")
+    return source
 
 
 def _frame_orientation(angles, rotations) -> dict:

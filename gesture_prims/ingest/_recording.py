@@ -372,6 +372,56 @@ class Recorder:
         finally:
             session.close()
 
+    def _read_until_done(
+        self, parser, writer, t0, duration, stop, progress, progress_every, status, seen
+    ) -> tuple[str, str | None]:
+        """Read and record chunks until the `duration` has passed, `stop` is set, Ctrl-C
+        or the device is lost: the stop reason and the error. `status` and `seen` (each
+        station's last status character and arrival time) are updated as records come."""
+        session = self.session
+        last_progress = t0
+        records_at_progress = 0
+        while not stop.is_set():
+            now = time.monotonic()
+            if duration is not None and now - t0 >= duration:
+                return "duration", None
+            try:
+                t, data = session.read_chunk()
+            except DeviceLost as err:
+                return "device_lost", str(err)
+            except KeyboardInterrupt:
+                break
+            self._take_chunk(parser, writer, t, t - t0, data, status, seen)
+            if progress is not None and t - last_progress >= progress_every:
+                rate = (parser.n_records - records_at_progress) / (t - last_progress)
+                progress(
+                    Progress(
+                        t - t0,
+                        self.n_bytes,
+                        parser.n_records,
+                        rate,
+                        dict(status),
+                        {s: t - v for s, v in seen.items()},
+                        session.watchdog_fires,
+                    )
+                )
+                last_progress, records_at_progress = t, parser.n_records
+        return "stopped", None
+
+    def _take_chunk(self, parser, writer, t, since, data, status, seen) -> None:
+        """One chunk read at `t` (`since` seconds into the recording): written to raw.bin
+        and the index and parsed for the records' stations (an empty read only ticks the
+        index)."""
+        if data:
+            writer.append(since, data)
+            self.n_bytes, self.n_chunks = writer.n_bytes, writer.n_chunks
+            for rec in parser.feed(data):
+                status[rec.station] = rec.status
+                seen[rec.station] = t
+            self.n_records = parser.n_records
+        else:
+            writer.tick(since)
+
     def _stream(self, duration, stop, progress, progress_every) -> RecordingSummary:
         session = self.session
         parser = RecordParser(session.format, session.items, session.stations, session.units)
@@ -382,47 +432,14 @@ class Recorder:
         seen = {s: -math.inf for s in session.stations}
         elapsed = 0.0
         try:
-            last_progress = t0
-            records_at_progress = 0
             try:
                 session.start()
             except DeviceLost as err:
                 reason, error = "device_lost", str(err)
-            while reason != "device_lost" and not stop.is_set():
-                now = time.monotonic()
-                if duration is not None and now - t0 >= duration:
-                    reason = "duration"
-                    break
-                try:
-                    t, data = session.read_chunk()
-                except DeviceLost as err:
-                    reason, error = "device_lost", str(err)
-                    break
-                except KeyboardInterrupt:
-                    break
-                if data:
-                    writer.append(t - t0, data)
-                    self.n_bytes, self.n_chunks = writer.n_bytes, writer.n_chunks
-                    for rec in parser.feed(data):
-                        status[rec.station] = rec.status
-                        seen[rec.station] = t
-                    self.n_records = parser.n_records
-                else:
-                    writer.tick(t - t0)
-                if progress is not None and t - last_progress >= progress_every:
-                    rate = (parser.n_records - records_at_progress) / (t - last_progress)
-                    progress(
-                        Progress(
-                            t - t0,
-                            self.n_bytes,
-                            parser.n_records,
-                            rate,
-                            dict(status),
-                            {s: t - v for s, v in seen.items()},
-                            session.watchdog_fires,
-                        )
-                    )
-                    last_progress, records_at_progress = t, parser.n_records
+            if reason != "device_lost":
+                reason, error = self._read_until_done(
+                    parser, writer, t0, duration, stop, progress, progress_every, status, seen
+                )
             elapsed = time.monotonic() - t0
             if reason != "device_lost":
                 try:

@@ -1,6 +1,7 @@
 """Tests of the dataset format: save/load round trips and every check on load."""
 
 import csv
+import dataclasses
 import json
 
 import numpy as np
@@ -8,8 +9,9 @@ import pytest
 from conftest import MSRC12, needs_msrc12, random_gestures
 from test_segment import make_stream
 
-from gesture_prims import build_dataset, msrc12_dataset
+from gesture_prims import SegmentParams, build_dataset, msrc12_dataset
 from gesture_prims._errors import InputError
+from gesture_prims._segment import segment_params
 from gesture_prims.io import Dataset, ManifestRow, Recording, load_dataset, save_dataset
 
 
@@ -242,6 +244,31 @@ def test_build_dataset_from_continuous_recordings(tmp_path):
     with pytest.raises(InputError, match="quiet.csv: no gesture"):
         t = np.arange(100) / 25.0
         build_dataset([Recording("x", "a", "quiet.csv", t, np.tile([-88.0, 0, 0, 10], (100, 1)))])
+
+
+@pytest.mark.unchecked  # a dict on purpose, where the annotation says SegmentParams
+def test_segment_params_refuse_what_is_not_segment_params():
+    with pytest.raises(InputError, match="params: expected a SegmentParams or None, got dict"):
+        segment_params({"start_speed": 30.0})
+    with pytest.raises(InputError, match="params: expected a SegmentParams or None, got dict"):
+        build_dataset([], params={"start_speed": 30.0})
+
+
+def test_segment_params_resolved_once_and_recorded():
+    p = SegmentParams(stop_speed=15.0)
+    assert segment_params() == SegmentParams() and segment_params(p) is p
+    assert segment_params(p, start_speed=30.0) == dataclasses.replace(p, start_speed=30.0)
+    with pytest.raises(InputError, match=r"unknown parameter\(s\) \['start_sped'\]"):
+        segment_params(p, start_sped=30.0)
+    times, angles, _ = make_stream(np.random.default_rng(0), 25.0, n_gestures=3)
+    ds = build_dataset(
+        [Recording("wave", "a", "w.csv", times, angles)], n=20, params=p, start_speed=30.0
+    )
+    assert ds.meta["extra"]["segment_params"] == {
+        **dataclasses.asdict(SegmentParams()),
+        "stop_speed": 15.0,
+        "start_speed": 30.0,
+    }
 
 
 @needs_msrc12

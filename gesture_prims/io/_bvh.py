@@ -63,7 +63,8 @@ takes its zero from a fixed axis of the upper joint (the local axis most
 perpendicular to the bone), so the files of one skeleton still agree with each other.
 ``twist="positions"`` computes it from positions only, like the position-only sources.
 
-Datasets of BVH files: `bvh_dataset` (see there for the layouts and the manifest).
+Datasets of BVH files: `gesture_prims.bvh_dataset` (see there for the layouts and the
+manifest), from the recordings read here (`_bvh_recordings`).
 """
 
 import csv
@@ -76,8 +77,8 @@ from pathlib import Path
 
 import numpy as np
 
+from .._checks import check_number, check_path
 from .._errors import InputError
-from .._validate import check_int, check_number, check_path
 from ..kinematics import (
     DEFAULT_LIMBS,
     LIMBS,
@@ -87,7 +88,7 @@ from ..kinematics import (
     limb_set_angles,
     torso_frame_from_joints,
 )
-from ._dataset import Dataset, Recording, build_dataset
+from ._dataset import Recording
 from ._msrc12 import Skipped
 
 _ROT = {"xrotation": 0, "yrotation": 1, "zrotation": 2}
@@ -233,31 +234,21 @@ def _parse_joint(tok: _Tokens, name: str, parent: int, joints: list) -> None:
             )
 
 
-def load_bvh(path: str | os.PathLike) -> BvhMotion:
-    """Read a BVH file and compute every joint's world position and orientation.
-
-    **Arguments:**
-
-    - `path`: the ``.bvh`` file.
-
-    **Returns:** a `BvhMotion`.
-
-    Raises `InputError` naming the file (and line) for a missing file, a malformed
-    HIERARCHY, an unknown channel, a frame count or frame length that does not match,
-    a value that is not a number, or NaN.
-    """
-    path = Path(check_path("path", path))
+def _bvh_lines(path: Path) -> list[str]:
+    """The lines of the BVH file `path` (a UTF-8 text file)."""
     if not path.is_file():
         raise InputError(f"{path}: BVH file not found")
     try:
         text = path.read_text(encoding="utf-8", errors="strict")
     except UnicodeDecodeError as e:
         raise InputError(f"{path}: expected a text BVH file, byte {e.start} is not UTF-8") from e
-    lines = text.splitlines()
-    motion_at = next((i for i, line in enumerate(lines) if line.strip().upper() == "MOTION"), None)
-    if motion_at is None:
-        raise InputError(f"{path}: no MOTION section; expected HIERARCHY ... MOTION ...")
-    tok = _Tokens(path, lines[:motion_at])
+    return text.splitlines()
+
+
+def _hierarchy(path: Path, lines: list[str]) -> list:
+    """The joints `(name, parent, offset, channels)` of the HIERARCHY section `lines`,
+    parents before children."""
+    tok = _Tokens(path, lines)
     tok.expect("HIERARCHY")
     tok.expect("ROOT")
     joints: list = []
@@ -267,7 +258,11 @@ def load_bvh(path: str | os.PathLike) -> BvhMotion:
             f"{path}: line {tok.line() + 1}: expected MOTION after the root joint, got "
             f"{tok.peek()!r} (only one ROOT is supported)"
         )
+    return joints
 
+
+def _motion_header(path: Path, lines: list[str], motion_at: int) -> tuple[int, float]:
+    """The frame count and the seconds per frame, from the two lines after MOTION."""
     header = [line.strip() for line in lines[motion_at + 1 : motion_at + 3]]
     m_frames = re.fullmatch(r"Frames:\s*(\d+)", header[0] if header else "", re.IGNORECASE)
     m_time = re.fullmatch(
@@ -285,8 +280,14 @@ def load_bvh(path: str | os.PathLike) -> BvhMotion:
         raise InputError(f"{path}: Frame Time {m_time.group(1)!r} is not a number") from None
     if not (np.isfinite(frame_time) and frame_time > 0):
         raise InputError(f"{path}: expected a Frame Time > 0 seconds, got {frame_time}")
+    return n_frames, frame_time
 
-    n_channels = sum(len(j[3]) for j in joints)
+
+def _motion_values(
+    path: Path, lines: list[str], motion_at: int, n_frames: int, n_channels: int
+) -> np.ndarray:
+    """`(n_frames, n_channels)` channel values of the frame lines after the MOTION header
+    (blank lines skipped), each checked: the count, the width, numbers, finite."""
     rows = [line.split() for line in lines[motion_at + 3 :]]
     first = motion_at + 4
     numbered = [(first + i, r) for i, r in enumerate(rows) if r]
@@ -304,17 +305,46 @@ def load_bvh(path: str | os.PathLike) -> BvhMotion:
     try:
         values = np.array([r for _, r in numbered], dtype=np.float64).reshape(n_frames, n_channels)
     except ValueError:
-        for line_no, row in numbered:
-            for v in row:
-                try:
-                    float(v)
-                except ValueError:
-                    raise InputError(f"{path}: line {line_no}: {v!r} is not a number") from None
+        _raise_not_a_number(path, numbered)
         raise  # pragma: no cover
     if not np.all(np.isfinite(values)):
         line_no = numbered[int(np.argwhere(~np.isfinite(values))[0, 0])][0]
         raise InputError(f"{path}: line {line_no}: NaN or infinite channel value")
+    return values
 
+
+def _raise_not_a_number(path: Path, numbered: list[tuple[int, list[str]]]) -> None:
+    """Name the first value of the frame lines `(line number, values)` that is not a
+    number."""
+    for line_no, row in numbered:
+        for v in row:
+            try:
+                float(v)
+            except ValueError:
+                raise InputError(f"{path}: line {line_no}: {v!r} is not a number") from None
+
+
+def load_bvh(path: str | os.PathLike) -> BvhMotion:
+    """Read a BVH file and compute every joint's world position and orientation.
+
+    **Arguments:**
+
+    - `path`: the ``.bvh`` file.
+
+    **Returns:** a `BvhMotion`.
+
+    Raises `InputError` naming the file (and line) for a missing file, a malformed
+    HIERARCHY, an unknown channel, a frame count or frame length that does not match,
+    a value that is not a number, or NaN.
+    """
+    path = Path(check_path("path", path))
+    lines = _bvh_lines(path)
+    motion_at = next((i for i, line in enumerate(lines) if line.strip().upper() == "MOTION"), None)
+    if motion_at is None:
+        raise InputError(f"{path}: no MOTION section; expected HIERARCHY ... MOTION ...")
+    joints = _hierarchy(path, lines[:motion_at])
+    n_frames, frame_time = _motion_header(path, lines, motion_at)
+    values = _motion_values(path, lines, motion_at, n_frames, sum(len(j[3]) for j in joints))
     positions, rotations = _forward_kinematics(joints, values)
     return BvhMotion(
         path=path,
@@ -442,6 +472,12 @@ TWIST_SOURCES = ("rotations", "positions")
 MAX_BONE_SPREAD = 2.0
 """Degrees: with ``twist="rotations"``, the upper segment must keep its direction in the
 upper joint's frame within this (the joint turns with the segment)."""
+
+
+def _check_twist(twist: str) -> str:
+    if twist not in TWIST_SOURCES:
+        raise InputError(f"twist: expected one of {TWIST_SOURCES}, got {twist!r}")
+    return twist
 
 
 def _short(name: str) -> str:
@@ -695,8 +731,7 @@ def bvh_limb_angles(
     """
     _check_bvh(bvh)
     limbs = check_limbs(limbs)
-    if twist not in TWIST_SOURCES:
-        raise InputError(f"twist: expected one of {TWIST_SOURCES}, got {twist!r}")
+    _check_twist(twist)
     min_flexion = check_number("min_flexion", min_flexion, lo=0.0)
     idx = bvh_limb_joints(bvh, limbs, joints)
     p = bvh.positions
@@ -781,7 +816,7 @@ def bvh_arm_angles(
 MANIFEST = "manifest.csv"
 MANIFEST_COLUMNS = ("file", "gesture", "subject", "repetition", "start", "stop")
 """The ``manifest.csv`` columns of a folder of one's own files (BVH here, CSV in
-`gesture_prims.io.csv_dataset`); ``file`` and ``gesture`` are required. A row with a
+`gesture_prims.csv_dataset`); ``file`` and ``gesture`` are required. A row with a
 ``repetition`` number names a file (or stretch) that is one repetition; without, a
 recording that is cut into repetitions."""
 
@@ -808,14 +843,10 @@ def _frame(value: str, what: str) -> int | None:
     return int(value)
 
 
-def _read_bvh_manifest(folder: Path) -> list[_Stretch]:
-    path = folder / MANIFEST
-    try:
-        text = path.read_text(encoding="utf-8-sig")
-    except UnicodeDecodeError as e:
-        raise InputError(f"{path}: not UTF-8 text (byte {e.start})") from None
-    reader = csv.DictReader(io.StringIO(text))
-    header = [h.strip() for h in (reader.fieldnames or [])]
+def _manifest_header(path: Path, fieldnames: Sequence[str] | None) -> list[str]:
+    """The manifest's columns, checked: ``file`` and ``gesture``, optionally ``subject``,
+    ``repetition`` and both of ``start``, ``stop``, each once."""
+    header = [h.strip() for h in (fieldnames or [])]
     unknown = sorted(set(header) - set(MANIFEST_COLUMNS))
     missing = [c for c in ("file", "gesture") if c not in header]
     if unknown or missing or len(set(header)) != len(header):
@@ -827,45 +858,72 @@ def _read_bvh_manifest(folder: Path) -> list[_Stretch]:
         raise InputError(
             f"{path}: line 1: header {header}; expected both start and stop, or neither"
         )
-    rows = []
-    for line, rec in enumerate(reader, start=2):
-        if None in rec or any(v is None for v in rec.values()):
-            raise InputError(f"{path}: line {line}: expected {len(header)} columns")
-        rec = {k.strip(): v.strip() for k, v in rec.items()}
-        if not any(rec.values()):
-            continue
-        where = f"{path}: line {line}"
-        if not rec["file"] or not rec["gesture"]:
-            raise InputError(f"{where}: expected a file and a gesture name, got {rec}")
-        start = _frame(rec.get("start", ""), f"{where}: start")
-        stop = _frame(rec.get("stop", ""), f"{where}: stop")
-        if start is None and stop is None:
-            span = None
-        elif start is not None and stop is not None and start < stop:
-            span = (start, stop)
-        else:
-            raise InputError(
-                f"{where}: start {rec.get('start')!r}, stop {rec.get('stop')!r}; "
-                "expected both empty (the whole file) or start < stop"
-            )
-        number = rec.get("repetition", "")
-        if number and not re.fullmatch(r"[1-9]\d*", number):
-            raise InputError(
-                f"{where}: repetition {number!r}; expected the repetition's "
-                "number (an integer >= 1), or empty for a recording to cut"
-            )
-        number = int(number) if number else None
-        rows.append(
-            _Stretch(
-                folder / rec["file"],
-                Path(rec["file"]).as_posix(),
-                rec["gesture"],
-                rec.get("subject", ""),
-                span,
-                line,
-                number,
-            )
+    return header
+
+
+def _row_span(rec: Mapping[str, str], where: str) -> tuple[int, int] | None:
+    """A row's `[start, stop)` frames, None for the whole file."""
+    start = _frame(rec.get("start", ""), f"{where}: start")
+    stop = _frame(rec.get("stop", ""), f"{where}: stop")
+    if start is None and stop is None:
+        return None
+    if start is not None and stop is not None and start < stop:
+        return (start, stop)
+    raise InputError(
+        f"{where}: start {rec.get('start')!r}, stop {rec.get('stop')!r}; "
+        "expected both empty (the whole file) or start < stop"
+    )
+
+
+def _row_repetition(rec: Mapping[str, str], where: str) -> int | None:
+    """A row's repetition number (an integer >= 1), None for a recording to cut."""
+    number = rec.get("repetition", "")
+    if number and not re.fullmatch(r"[1-9]\d*", number):
+        raise InputError(
+            f"{where}: repetition {number!r}; expected the repetition's "
+            "number (an integer >= 1), or empty for a recording to cut"
         )
+    return int(number) if number else None
+
+
+def _manifest_stretch(
+    folder: Path, path: Path, line: int, rec: dict, width: int
+) -> _Stretch | None:
+    """The `_Stretch` of the manifest's `line` (`rec` its cells by column, `width` the
+    header's columns), None for a blank row."""
+    if None in rec or any(v is None for v in rec.values()):
+        raise InputError(f"{path}: line {line}: expected {width} columns")
+    rec = {k.strip(): v.strip() for k, v in rec.items()}
+    if not any(rec.values()):
+        return None
+    where = f"{path}: line {line}"
+    if not rec["file"] or not rec["gesture"]:
+        raise InputError(f"{where}: expected a file and a gesture name, got {rec}")
+    span = _row_span(rec, where)
+    return _Stretch(
+        folder / rec["file"],
+        Path(rec["file"]).as_posix(),
+        rec["gesture"],
+        rec.get("subject", ""),
+        span,
+        line,
+        _row_repetition(rec, where),
+    )
+
+
+def _read_bvh_manifest(folder: Path) -> list[_Stretch]:
+    path = folder / MANIFEST
+    try:
+        text = path.read_text(encoding="utf-8-sig")
+    except UnicodeDecodeError as e:
+        raise InputError(f"{path}: not UTF-8 text (byte {e.start})") from None
+    reader = csv.DictReader(io.StringIO(text))
+    width = len(_manifest_header(path, reader.fieldnames))
+    rows = [
+        row
+        for line, rec in enumerate(reader, start=2)
+        if (row := _manifest_stretch(folder, path, line, rec, width)) is not None
+    ]
     if not rows:
         raise InputError(f"{path}: no rows; expected one row per labelled file or stretch")
     return rows
@@ -876,7 +934,7 @@ def _bvh_files(folder: Path) -> list[Path]:
 
 
 def _layout(path: Path) -> tuple[str, list[_Stretch], list[str]]:
-    """How `bvh_dataset` reads `path`: the layout, the stretches, notes."""
+    """How `gesture_prims.bvh_dataset` reads `path`: the layout, the stretches, notes."""
     if path.is_file():
         return "file", [_Stretch(path, path.name, path.stem)], []
     if not path.is_dir():
@@ -902,7 +960,7 @@ def _file_angles(
     joints: Mapping[str, str] | None,
     twist: str,
 ):
-    """`(times, angles of the set, motion)` of one BVH file (see `bvh_dataset`)."""
+    """`(times, angles of the set, motion)` of one BVH file (see `gesture_prims.bvh_dataset`)."""
     bvh = load_bvh(path)
     try:
         motion = bvh_limb_angles(bvh, LIMBS, joints, twist=twist)
@@ -912,63 +970,64 @@ def _file_angles(
         return bvh.times, angles, angles
 
 
-def bvh_dataset(
+@dataclasses.dataclass(frozen=True)
+class _BvhRecordings:
+    """What `gesture_prims.bvh_dataset` builds from: the `path` read, its `layout` (``"file"``,
+    ``"manifest"`` or ``"folders"``), one `Recording` per usable stretch, the files and
+    stretches that could not be used (`skipped`) and the `notes` (files left out)."""
+
+    path: Path
+    layout: str
+    recordings: list[Recording]
+    skipped: list[Skipped]
+    notes: list[str]
+
+
+def _stretch_recording(
+    s: _Stretch, times: np.ndarray, angles: np.ndarray, motion: np.ndarray
+) -> Recording | Skipped:
+    """The `Recording` of one stretch of a loaded file, or why it cannot be one (frames
+    past the file's end)."""
+    frames = np.arange(times.shape[0])
+    if s.span is not None:
+        start, stop = s.span
+        if stop > times.shape[0]:
+            return Skipped(
+                s.file,
+                f"{MANIFEST} line {s.line}: frames "
+                f"[{start}, {stop}) run past the file's "
+                f"{times.shape[0]} frames",
+            )
+        times, angles, motion, frames = (x[start:stop] for x in (times, angles, motion, frames))
+    return Recording(
+        s.gesture,
+        s.subject,
+        s.source,
+        times,
+        angles,
+        frames,
+        motion=motion,
+        repetition=s.repetition,
+    )
+
+
+def _bvh_recordings(
     path: str | os.PathLike,
-    n: int = 100,
-    limbs: Sequence[str] | str = DEFAULT_LIMBS,
-    spacing: str = "time",
-    params=None,
-    joints: Mapping[str, str] | None = None,
-    twist: str = "rotations",
-    **overrides,
-) -> Dataset:
-    """A dataset from BVH motion capture: every repetition `segment_gestures` finds.
-
-    **Arguments:**
-
-    - `path`, one of:
-      - a folder with a ``manifest.csv``: one row per labelled file or stretch, columns
-        ``file`` (the .bvh file, relative to the folder), ``gesture`` (its name),
-        optionally ``subject``, ``repetition`` and ``start``, ``stop`` (`[start, stop)`
-        frames of the file, 0-based MOTION lines, both empty for the whole file). A file
-        may have several rows (several stretches, of one or several gestures); each
-        stretch is cut into repetitions on its own, so it should start and end at rest;
-        a row with a ``repetition`` number is one repetition as it is (not cut). Files in
-        the folder that the manifest does not name are left out (noted in
-        ``meta["extra"]["notes"]``);
-      - a single ``.bvh`` file of repetitions of one gesture, named after the file stem;
-      - a folder without a manifest: each ``.bvh`` file in it is one gesture named after
-        its stem, and each sub-folder holding ``.bvh`` files is one gesture named after
-        the sub-folder, its files the gesture's takes (``wave/take1.bvh``,
-        ``wave/take2.bvh``). A CMU-style name such as ``02_05.bvh`` is a take, not a
-        gesture: label such files with a manifest.
-    - `n`, `spacing`, `params`, `**overrides`: as for `build_dataset` (samples per
-      repetition, their spacing, the `SegmentParams`).
-    - `limbs`: the limb set whose angles the dataset holds (`D = 4 x L`); the recordings
-      are cut by the motion of all four limbs (`Recording.motion`), so that a kick is
-      found while the dataset keeps one arm, or, for a skeleton without all four (an
-      upper body), by the set's own.
-    - `joints`, `twist`: as for `bvh_limb_angles`, for every file.
-
-    Frame times come from each file's Frame Time. The manifest's `source` is the file
-    (relative to the folder), `start`/`stop` its frames. Files that cannot be read (or
-    lack a joint), stretches past a file's end and recordings in which no gesture is
-    found are in the dataset's `skipped`, with the reason; the others are used.
-
-    **Returns:** an in-memory `Dataset`; `save_dataset` writes it. Raises `InputError`
-    for a missing path, a malformed manifest, or when no file gives a repetition.
-    """
-    limbs = check_limbs(limbs)
-    if twist not in TWIST_SOURCES:
-        raise InputError(f"twist: expected one of {TWIST_SOURCES}, got {twist!r}")
-    check_int("n", n, lo=2)
+    limbs: tuple[str, ...],
+    joints: Mapping[str, str] | None,
+    twist: str,
+) -> _BvhRecordings:
+    """The recordings of `gesture_prims.bvh_dataset`'s `path` (see there for the
+    layouts), each file read once: `limbs` a checked limb set, `joints` and `twist` as
+    for `bvh_limb_angles`. Raises `InputError` for a missing path, a malformed manifest,
+    or when no file gives a recording."""
     joints = _check_joints(joints)
     path = Path(check_path("path", path))
     layout, stretches, notes = _layout(path)
     cols = limb_columns(limbs)
     loaded: dict[Path, tuple | Skipped] = {}
     skipped: list[Skipped] = []
-    recordings = []
+    recordings: list[Recording] = []
     for s in stretches:
         got = loaded.get(s.file)
         if got is None:
@@ -980,50 +1039,12 @@ def bvh_dataset(
             loaded[s.file] = got
         if isinstance(got, Skipped):
             continue
-        times, angles, motion = got
-        frames = np.arange(times.shape[0])
-        if s.span is not None:
-            start, stop = s.span
-            if stop > times.shape[0]:
-                skipped.append(
-                    Skipped(
-                        s.file,
-                        f"{MANIFEST} line {s.line}: frames "
-                        f"[{start}, {stop}) run past the file's "
-                        f"{times.shape[0]} frames",
-                    )
-                )
-                continue
-            times, angles, motion, frames = (x[start:stop] for x in (times, angles, motion, frames))
-        recordings.append(
-            Recording(
-                s.gesture,
-                s.subject,
-                s.source,
-                times,
-                angles,
-                frames,
-                motion=motion,
-                repetition=s.repetition,
-            )
-        )
+        rec = _stretch_recording(s, *got)
+        if isinstance(rec, Skipped):
+            skipped.append(rec)
+        else:
+            recordings.append(rec)
     if not recordings:
         why = f" ({skipped[0].path}: {skipped[0].reason})" if skipped else ""
         raise InputError(f"{path}: no BVH recording could be used{why}")
-    ds = build_dataset(
-        recordings,
-        n=n,
-        spacing=spacing,
-        params=params,
-        limbs=limbs,
-        skip_bad=True,
-        extra={
-            "source": "BVH",
-            "path": str(path),
-            "layout": layout,
-            "twist": twist,
-            "notes": notes,
-        },
-        **overrides,
-    )
-    return dataclasses.replace(ds, skipped=tuple(skipped) + ds.skipped)
+    return _BvhRecordings(path, layout, recordings, skipped, notes)

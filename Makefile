@@ -34,8 +34,7 @@ PYTEST_WORKERS ?= 2
 # dtypes, by beartype; an int is a float, PEP 484's tower, as pyright reads them), which
 # also make NumPy-style dtype promotion strict (tests/conftest.py); tests marked
 # `unchecked` feed wrong types on purpose or drive the emulator in real time. On in
-# `make test`; `make test-slow` runs without them until its tests are through them.
-# CHECKS= turns them off.
+# `make test` and `make test-slow`; CHECKS= turns them off.
 CHECKS ?= --jaxtyping-packages="gesture_prims,beartype.beartype(conf=beartype.BeartypeConf(is_pep484_tower=True))"
 
 test: lint
@@ -44,7 +43,7 @@ test: lint
 # the tests marked `slow`: the command-line kill-and-resume runs, the property tests
 # over random gesture sets, every limb set and boundary (about 30 min of worker time)
 test-slow: $(STAMP)
-	$(BIN)/python -m pytest -q -n $(PYTEST_WORKERS) --dist loadfile -m slow
+	$(BIN)/python -m pytest -q -n $(PYTEST_WORKERS) --dist loadfile -m slow $(CHECKS)
 
 demo: $(STAMP)
 	$(BIN)/gesture-prims run configs/paper.toml --out runs/paper

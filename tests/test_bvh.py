@@ -833,13 +833,13 @@ def test_dataset_of_an_upper_body_skeleton(tmp_path):
 
 
 @pytest.mark.slow
-def test_gesture_prims_run_on_a_bvh_folder_end_to_end(tmp_path):
-    """A config with `source = "bvh"` through `gesture-prims run`: two gestures named in a
-    manifest, both arms' and a leg's angles (D = 12), every placement method, the report
-    and its figures."""
+def test_gesture_prims_run_on_a_bvh_folder_end_to_end(tmp_path, capsys):
+    """A config with `source = "bvh"` through `gesture-prims run` (the console script's
+    own function, in this process): two gestures named in a manifest, both arms' and a
+    leg's angles (D = 12), every placement method, the report and its figures."""
     import json
-    import subprocess
-    import sys
+
+    from gesture_prims._cli import main
 
     folder = tmp_path / "mocap"
     folder.mkdir()
@@ -853,7 +853,7 @@ def test_gesture_prims_run_on_a_bvh_folder_end_to_end(tmp_path):
     config.write_text(
         '[dataset]\nsource = "bvh"\npath = "mocap"\n'
         'limbs = ["right_arm", "left_arm", "right_leg"]\n'
-        "[resampling]\nn = 40\n"
+        "[resampling]\nn = 30\n"
         # 5 repetitions of 12 angles: the "det" density's covariance is
         # singular, which this plumbing test accepts on purpose
         "[primitives]\nk_max = 4\nexhaustive_k = 2\nn_starts = 2\n"
@@ -861,13 +861,7 @@ def test_gesture_prims_run_on_a_bvh_folder_end_to_end(tmp_path):
         '[output]\nfigure_gesture = "raise front"\n'
     )
     out = tmp_path / "out"
-    proc = subprocess.run(
-        [sys.executable, "-m", "gesture_prims", "run", str(config), "--out", str(out)],
-        capture_output=True,
-        text=True,
-        timeout=600,
-    )
-    assert proc.returncode == 0, proc.stderr
+    assert main(["run", str(config), "--out", str(out)]) == 0, capsys.readouterr().err
     res = json.loads((out / "results.json").read_text())
     assert res["limbs"] == ["right_arm", "left_arm", "right_leg"]
     assert [(g["name"], g["repetitions"]) for g in res["gestures"]] == [

@@ -1,11 +1,13 @@
-"""The command line: real subprocesses, one-line errors, exit status 2."""
+"""The command line: the `primitives` command against the API (through the console
+script's own function, `main`, in this process), one-line errors and exit status 2 (one
+real process, as a shell sees it)."""
 
 import json
 import subprocess
 import sys
 
 import numpy as np
-from conftest import random_gestures
+from conftest import CANON_G, CANON_N, CANON_R, random_gestures
 
 import gesture_prims as gp
 from gesture_prims._cli import main
@@ -17,18 +19,17 @@ def _run(*args):
     )
 
 
-def test_primitives_command_matches_the_api(tmp_path, rng):
-    x = random_gestures(rng, 2, 6, 30)
+def test_primitives_command_matches_the_api(tmp_path, rng, capsys):
+    x = random_gestures(rng, CANON_G, CANON_R, CANON_N)
     np.savez(tmp_path / "x.npz", X=x)
     out = tmp_path / "out"
-    proc = _run(
-        "primitives", str(tmp_path / "x.npz"), "--out", str(out), "-k", "3", "--method", "greedy"
-    )
-    assert proc.returncode == 0, proc.stderr
+    args = ["primitives", str(tmp_path / "x.npz"), "--out", str(out), "-k", "3"]
+    assert main([*args, "--method", "greedy"]) == 0, capsys.readouterr().err
     got = json.loads((out / "primitives.json").read_text())
     st = gp.trajectory_stats(x)
     res = gp.find_primitives(st.mean, gp.density_weights(st.cov), n_primitives=3, method="greedy")
-    for g in range(2):
+    assert len(got["gestures"]) == CANON_G
+    for g in range(CANON_G):
         assert got["gestures"][g]["indices"] == np.asarray(res.indices[g]).tolist()
         np.testing.assert_allclose(got["gestures"][g]["error_curve"], res.error_curve[g])
     assert not list(out.glob(".*.tmp"))  # no temporary left behind

@@ -1,5 +1,7 @@
 """Faults in the middle of batch runs: corrupt, truncated, empty and deleted inputs, and a
-SIGKILL, for `reprocess`, `recognise` and `run` over a folder (real subprocesses).
+SIGKILL, for `reprocess`, `recognise` and `run` over a folder. A run that is killed, or
+that faults land in while it runs, is a real subprocess; the others go through the console
+script's own function (`main`) in this process, which reuses its compiled programs.
 
 Each bad unit (a recording of a set) is named on stderr with the reason, everything else is
 processed and written, a set that lost a member says how many it used, the exit status is
@@ -14,11 +16,14 @@ import shutil
 import signal
 import subprocess
 import sys
+import types
 from pathlib import Path
 
 import numpy as np
 import pytest
 from conftest import MSRC12
+
+from gesture_prims._cli import main
 
 TINY = [
     "primitives.k_max=2",
@@ -30,13 +35,13 @@ TINY = [
 ]
 
 
-def _cli(*args, timeout=300):
-    return subprocess.run(
-        [sys.executable, "-m", "gesture_prims", *args],
-        capture_output=True,
-        text=True,
-        timeout=timeout,
-    )
+def _cli(capsys, *args) -> types.SimpleNamespace:
+    """`gesture-prims ARGS` in this process: its exit status, stdout and stderr
+    (`returncode`, `stdout`, `stderr`)."""
+    capsys.readouterr()  # what came before is not this command's
+    code = main(list(args))
+    captured = capsys.readouterr()
+    return types.SimpleNamespace(returncode=code, stdout=captured.out, stderr=captured.err)
 
 
 def _start_until(args: list[str], marker: str, ended: str) -> tuple[subprocess.Popen, str]:
@@ -108,7 +113,7 @@ def _faults(inputs: Path) -> None:
 
 
 @pytest.mark.slow
-def test_reprocess_faults_mid_run_sigkill_and_resume(recording_set, tmp_path):
+def test_reprocess_faults_mid_run_sigkill_and_resume(recording_set, tmp_path, capsys):
     from gesture_prims.io import save_dataset
 
     inputs = tmp_path / "inputs"
@@ -222,7 +227,7 @@ def test_reprocess_faults_mid_run_sigkill_and_resume(recording_set, tmp_path):
 
     # 3. the resume redoes only the set that changed, and retries the input that failed
     stamps = {p: p.stat().st_mtime_ns for p in out.rglob("*") if p.is_file()}
-    fixed = _cli(*args[3:])
+    fixed = _cli(capsys, *args[3:])
     assert fixed.returncode == 1, fixed.stderr
     assert (
         f"1 processed, {n_in - 1} up to date, 1 failed, {n_bad - 1} file(s) skipped" in fixed.stdout
@@ -264,7 +269,7 @@ def test_recognise_names_a_bad_recording_and_uses_the_others(recording_set, tmp_
         "--quiet",
         "resampling.n=20",
     ]
-    proc = _cli(*args)
+    proc = _cli(capsys, *args)
     assert proc.returncode == 1, proc.stderr
     assert "Traceback" not in proc.stderr
     lines = proc.stderr.strip().splitlines()
@@ -277,9 +282,6 @@ def test_recognise_names_a_bad_recording_and_uses_the_others(recording_set, tmp_
     assert "## Inputs skipped (1)" in (out / "recognition.md").read_text()
     written = _tree(out)
     # every recording bad: one line, status 2, the outputs of the run before untouched
-    # (in this process: the command's code, without a second start of JAX)
-    from gesture_prims._cli import main
-
     for s in ("s1", "s3"):
         (data / "recordings" / s / "meta.json").write_text("")
     assert main(args) == 2
@@ -290,7 +292,9 @@ def test_recognise_names_a_bad_recording_and_uses_the_others(recording_set, tmp_
 
 
 @pytest.mark.slow
-def test_run_over_a_folder_isolates_recordings_and_the_repetition_rule(recording_set, tmp_path):
+def test_run_over_a_folder_isolates_recordings_and_the_repetition_rule(
+    recording_set, tmp_path, capsys
+):
     """`run` on a recording set with two bad recordings of three: one subject's 3
     repetitions are too few for the "det" density (D + 1 = 5): an error naming a gesture
     and its count, unless primitives.allow_singular = true."""
@@ -301,13 +305,15 @@ def test_run_over_a_folder_isolates_recordings_and_the_repetition_rule(recording
     config = tmp_path / "c.toml"
     config.write_text(f'[dataset]\nsource = "recordings"\npath = "{data}"\n')
     out = tmp_path / "out"
-    proc = _cli("run", str(config), "--out", str(out), *TINY)
+    proc = _cli(capsys, "run", str(config), "--out", str(out), *TINY)
     assert proc.returncode == 2 and "Traceback" not in proc.stderr
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1 and "no gesture has 5 or more repetitions (of 8)" in lines[0]
     assert "3 repetition(s) of 4 angles" in lines[0] and "allow_singular" in lines[0]
     assert not out.exists() or not (out / "results.json").exists()
-    proc = _cli("run", str(config), "--out", str(out), *TINY, "primitives.allow_singular=true")
+    proc = _cli(
+        capsys, "run", str(config), "--out", str(out), *TINY, "primitives.allow_singular=true"
+    )
     assert proc.returncode == 1, proc.stderr
     assert "Traceback" not in proc.stderr
     lines = proc.stderr.strip().splitlines()
@@ -354,7 +360,7 @@ def test_the_repetition_rule_in_the_pipeline():
 
 
 @pytest.mark.slow
-def test_reprocess_killed_while_writing_and_an_output_that_cannot_be_written(tmp_path):
+def test_reprocess_killed_while_writing_and_an_output_that_cannot_be_written(tmp_path, capsys):
     """SIGKILL as soon as the first results.json lands (the write loop), with one input's
     output folder blocked by a file: every output is whole or absent, the blocked input
     is named and the others written, and each resume writes only what is missing."""
@@ -397,7 +403,7 @@ def test_reprocess_killed_while_writing_and_an_output_that_cannot_be_written(tmp
         if p.name not in ("results.json", "report.md") and not p.name.endswith(".tmp")
     ]
 
-    resumed = _cli(*args[3:])
+    resumed = _cli(capsys, *args[3:])
     assert resumed.returncode == 1 and "Traceback" not in resumed.stderr, resumed.stderr
     blocked = [line for line in _lines(resumed.stderr) if line.startswith("failed ")]
     assert blocked == [f"failed {out / 'set5'}: " + blocked[0].split(": ", 1)[1]]
@@ -412,7 +418,7 @@ def test_reprocess_killed_while_writing_and_an_output_that_cannot_be_written(tmp
 
     (out / "set5").unlink()
     stamps = {p: p.stat().st_mtime_ns for p in out.rglob("*") if p.is_file()}
-    last = _cli(*args[3:])
+    last = _cli(capsys, *args[3:])
     assert last.returncode == 0, last.stderr
     assert "1 processed, 7 up to date, 0 failed" in last.stdout, last.stdout
     assert all(p.stat().st_mtime_ns == t for p, t in stamps.items())  # nothing rewritten

@@ -1,5 +1,7 @@
 """`gesture-prims run` resumes: each (variant, gesture)'s primitives are kept as soon as
-placed, so a rerun places only what it lacks (real subprocesses, a SIGKILL, a fixed file).
+placed, so a rerun places only what it lacks (a SIGKILL of a real subprocess, a fixed
+file). Every run that is not killed goes through the console script's own function
+(`main`) in this process, so the runs after the first reuse its compiled programs.
 
 The unit is a gesture of a variant: an MSRC-12 file holds one gesture of one person, so a
 bad file changes one gesture's mean and a fixed one is placed again alone. A resumed run's
@@ -11,11 +13,14 @@ import shutil
 import signal
 import subprocess
 import sys
+import types
 from pathlib import Path
 
 import numpy as np
 import pytest
 from conftest import MSRC12, needs_msrc12
+
+from gesture_prims._cli import main
 
 SMALL = [
     "primitives.k_max=2",
@@ -28,23 +33,13 @@ SMALL = [
 VARIANTS = ["greedy/none", "local/none", "greedy/det", "local/det"]
 
 
-def _run(config: Path, out: Path, *extra):
-    return subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "gesture_prims",
-            "run",
-            str(config),
-            "--out",
-            str(out),
-            *SMALL,
-            *extra,
-        ],
-        capture_output=True,
-        text=True,
-        timeout=300,
-    )
+def _run(capsys, config: Path, out: Path, *extra) -> types.SimpleNamespace:
+    """`gesture-prims run CONFIG --out OUT` with `SMALL` and `extra` in this process:
+    its exit status, stdout and stderr (`returncode`, `stdout`, `stderr`)."""
+    capsys.readouterr()  # what came before is not this run's
+    code = main(["run", str(config), "--out", str(out), *SMALL, *extra])
+    captured = capsys.readouterr()
+    return types.SimpleNamespace(returncode=code, stdout=captured.out, stderr=captured.err)
 
 
 def _steps(stdout: str) -> dict[str, str]:
@@ -86,7 +81,7 @@ def _config(tmp_path: Path, data: Path) -> Path:
 
 
 @pytest.mark.slow
-def test_a_fixed_file_places_its_gesture_again_and_nothing_else(msrc12, tmp_path):
+def test_a_fixed_file_places_its_gesture_again_and_nothing_else(msrc12, tmp_path, capsys):
     config = _config(tmp_path, msrc12)
     bad = msrc12 / "P2_2_1_p09.csv"
     good = bad.read_bytes()
@@ -98,7 +93,7 @@ def test_a_fixed_file_places_its_gesture_again_and_nothing_else(msrc12, tmp_path
     (msrc12 / "P2_2_8_p25.tagstream").write_bytes(b"")
     (msrc12 / "P2_2_10_p09.csv").unlink()
     out = tmp_path / "out"
-    first = _run(config, out)
+    first = _run(capsys, config, out)
     assert first.returncode == 1, first.stderr
     assert "Traceback" not in first.stderr
     named = {
@@ -118,7 +113,7 @@ def test_a_fixed_file_places_its_gesture_again_and_nothing_else(msrc12, tmp_path
     before = _numbers(out)
 
     # the same inputs again: nothing placed, the same numbers
-    again = _run(config, out)
+    again = _run(capsys, config, out)
     assert again.returncode == 1, again.stderr
     assert _steps(again.stdout) == dict.fromkeys(VARIANTS, "(up to date)")
     assert _numbers(out) == before
@@ -127,7 +122,7 @@ def test_a_fixed_file_places_its_gesture_again_and_nothing_else(msrc12, tmp_path
 
     # the file fixed: its gesture (one of four) is placed again, the others are kept
     bad.write_bytes(good)
-    fixed = _run(config, out)
+    fixed = _run(capsys, config, out)
     assert fixed.returncode == 1, fixed.stderr  # the other three faults stay
     assert _steps(fixed.stdout) == dict.fromkeys(
         VARIANTS, "(1 of 4 gestures placed, the others kept)"
@@ -140,13 +135,13 @@ def test_a_fixed_file_places_its_gesture_again_and_nothing_else(msrc12, tmp_path
     old = [g for g in before["gestures"] if g["name"] == changed[0]["name"]]
     assert changed[0]["repetitions"] > old[0]["repetitions"]
     fresh = tmp_path / "fresh"
-    assert _run(config, fresh).returncode == 1
+    assert _run(capsys, config, fresh).returncode == 1
     assert _numbers(fresh) == resumed
     assert not [p for p in out.rglob("*.tmp")]
 
 
 @pytest.mark.slow
-def test_a_run_killed_mid_way_resumes_with_the_variants_it_lacks(msrc12, tmp_path):
+def test_a_run_killed_mid_way_resumes_with_the_variants_it_lacks(msrc12, tmp_path, capsys):
     config = _config(tmp_path, msrc12)
     out = tmp_path / "out"
     proc = subprocess.Popen(
@@ -168,32 +163,38 @@ def test_a_run_killed_mid_way_resumes_with_the_variants_it_lacks(msrc12, tmp_pat
     done = _steps("".join(seen))
     assert list(done)[:2] == ["greedy/none", "local/none"]
 
-    resumed = _run(config, out)
+    resumed = _run(capsys, config, out)
     assert resumed.returncode == 0, resumed.stderr
     steps = _steps(resumed.stdout)
     assert steps["greedy/none"] == steps["local/none"] == "(up to date)"
     assert steps["local/det"] == ""  # not reached before the kill: placed whole
     assert not [p for p in out.rglob("*.tmp")]
     fresh = tmp_path / "fresh"
-    assert _run(config, fresh).returncode == 0
+    assert _run(capsys, config, fresh).returncode == 0
     assert _numbers(out) == _numbers(fresh)
 
 
 @pytest.mark.slow
-def test_a_changed_setting_is_placed_again(msrc12, tmp_path):
+def test_a_changed_setting_is_placed_again(msrc12, tmp_path, capsys):
     """The key holds every setting the placement reads: another boundary (not-a-knot, not
     the default natural) is not served from the store."""
     config = _config(tmp_path, msrc12)
     out = tmp_path / "out"
-    assert _run(config, out, 'primitives.methods=["greedy"]').returncode == 0
-    other = _run(config, out, 'primitives.methods=["greedy"]', 'primitives.boundary="not-a-knot"')
+    assert _run(capsys, config, out, 'primitives.methods=["greedy"]').returncode == 0
+    other = _run(
+        capsys, config, out, 'primitives.methods=["greedy"]', 'primitives.boundary="not-a-knot"'
+    )
     assert other.returncode == 0, other.stderr
     steps = _steps(other.stdout)
     assert steps == {"greedy/none": "", "greedy/det": ""}
     fresh = tmp_path / "fresh"
     assert (
         _run(
-            config, fresh, 'primitives.methods=["greedy"]', 'primitives.boundary="not-a-knot"'
+            capsys,
+            config,
+            fresh,
+            'primitives.methods=["greedy"]',
+            'primitives.boundary="not-a-knot"',
         ).returncode
         == 0
     )

@@ -1,10 +1,17 @@
-"""Config validation, `gesture-prims run` (results.json schema), and `reprocess`."""
+"""Config validation, `gesture-prims run` (results.json schema), and `reprocess`.
 
+The runs go through the console script's own function (`main`) in this process, so each
+compiled program serves every later run of the worker; real processes only where the
+process is the point (an exit status as a shell sees it, devices set at start-up)."""
+
+import contextlib
+import io
 import json
 import math
 import re
 import subprocess
 import sys
+import types
 from pathlib import Path
 
 import numpy as np
@@ -20,17 +27,27 @@ SMALL = [
     "primitives.k_max=4",
     "primitives.exhaustive_k=1",
     "primitives.n_starts=2",
-    "resampling.n=40",
+    "resampling.n=30",
 ]
 
 
 def _cli(*args, timeout=600):
+    """`gesture-prims ARGS` as a real process."""
     return subprocess.run(
         [sys.executable, "-m", "gesture_prims", *args],
         capture_output=True,
         text=True,
         timeout=timeout,
     )
+
+
+def _main(*args) -> types.SimpleNamespace:
+    """`gesture-prims ARGS` in this process: its exit status, stdout and stderr
+    (`returncode`, `stdout`, `stderr`), as `_cli` gives them."""
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        code = main(list(args))
+    return types.SimpleNamespace(returncode=code, stdout=out.getvalue(), stderr=err.getvalue())
 
 
 def test_paper_config_mirrors_the_paper():
@@ -122,15 +139,7 @@ def test_overrides_are_applied_together_then_checked(tmp_path):
 @pytest.fixture(scope="module")
 def small_run(tmp_path_factory):
     out = tmp_path_factory.mktemp("run") / "paper"
-    proc = _cli(
-        "run",
-        "configs/paper.toml",
-        "--out",
-        str(out),
-        "--cache-dir",
-        str(out.parent / "cache"),
-        *SMALL,
-    )
+    proc = _main("run", "configs/paper.toml", "--out", str(out), *SMALL)
     assert proc.returncode == 0, proc.stderr
     return out, proc
 
@@ -205,13 +214,13 @@ def test_reprocess_resume_and_corrupt_input(small_run, tmp_path):
 
     shutil.copytree(run_out / "data", inputs / "lab")
     rng = np.random.default_rng(0)
-    x = rng.normal(size=(2, 6, 40, 4)).cumsum(axis=2)
+    x = rng.normal(size=(2, 6, 30, 4)).cumsum(axis=2)
     save_dataset(inputs / "saved", x, ["a", "b"])
     (inputs / "broken").mkdir()
     (inputs / "broken" / "dataset.npz").write_bytes(b"this is not a zip file")
     out = tmp_path / "out"
     args = ["reprocess", str(inputs), "--out", str(out), *SMALL]
-    first = _cli(*args)
+    first = _main(*args)
     assert first.returncode == 1  # one input failed
     assert "broken" in first.stderr and "Traceback" not in first.stderr
     assert "2 processed, 0 up to date, 1 failed" in first.stdout
@@ -220,14 +229,15 @@ def test_reprocess_resume_and_corrupt_input(small_run, tmp_path):
     saved = json.loads((out / "saved" / "results.json").read_text())
     assert [g["name"] for g in saved["gestures"]] == ["a", "b"]
     stamps = {p: p.stat().st_mtime_ns for p in out.rglob("*") if p.is_file()}
-    second = _cli(*args)
+    second = _main(*args)
     assert "0 processed, 2 up to date, 1 failed" in second.stdout
     assert {p: p.stat().st_mtime_ns for p in out.rglob("*") if p.is_file()} == stamps
     # a changed config is a new key: reprocessed
-    third = _cli("reprocess", str(inputs), "--out", str(out), *SMALL, "primitives.k_max=3")
+    third = _main("reprocess", str(inputs), "--out", str(out), *SMALL, "primitives.k_max=3")
     assert "2 processed" in third.stdout
     assert not list(out.rglob("*.tmp"))
-    # the gestures sharded over two CPU devices: the numbers of one device
+    # the gestures sharded over two CPU devices: the numbers of one device (a real
+    # process: the host's device count is fixed when JAX starts)
     two = tmp_path / "two"
     fourth = _cli(
         "reprocess",
@@ -278,10 +288,10 @@ def test_reprocess_an_msrc12_folder_names_and_skips_its_bad_files(tmp_path):
         'primitives.methods=["greedy", "local"]',
         'primitives.densities=["det"]',
         "primitives.exhaustive_k=0",
-        "resampling.n=40",
+        "resampling.n=30",
         'dataset.limbs=["right_arm", "left_arm"]',
     ]
-    first = _cli(*args)
+    first = _main(*args)
     assert first.returncode == 1, first.stderr
     assert "Traceback" not in first.stderr
     for name in ("P1_1_12A_p19.csv", "P1_2_5_p04.tagstream"):
@@ -304,11 +314,11 @@ def test_reprocess_an_msrc12_folder_names_and_skips_its_bad_files(tmp_path):
         assert len(g["variants"]["local/det"]["rms_degrees"]) == 5
     report = (out / "MicrosoftGestureDataset-RC__data" / "report.md").read_text()
     assert "## Inputs skipped (2)" in report and "P1_1_12A_p19.csv" in report
-    second = _cli(*args)
+    second = _main(*args)
     assert second.returncode == 1 and "0 processed, 1 up to date" in second.stdout
     assert "P1_1_12A_p19.csv" in second.stderr
     # one gesture per gesture and subject
-    third = _cli(*args, "dataset.per_subject=true")
+    third = _main(*args, "dataset.per_subject=true")
     res = json.loads((out / "MicrosoftGestureDataset-RC__data" / "results.json").read_text())
     assert third.returncode == 1 and len(res["gestures"]) == 12
     assert res["gestures"][0]["name"] == "G1 lift outstretched arms/p05"

@@ -7,6 +7,7 @@ import types
 
 import numpy as np
 import pytest
+from conftest import CANON_N
 
 from gesture_prims import InputError
 from gesture_prims import _poses_figure as pf
@@ -118,8 +119,10 @@ NAMES = ["move_left", "Raise Hand!", "kick"]
 K = 4
 
 
-def _analysis(d: int, n: int = 41) -> Analysis:
-    """Three gestures of `d` angles, greedy and local with the det density, K = 4."""
+def _analysis(d: int, n: int = CANON_N) -> Analysis:
+    """Three gestures of `d` angles, greedy and local with the det density, K = 4, on `n`
+    samples (the canonical test size: the figures' reconstructions compile the programs
+    other tests of the worker use)."""
     g = len(NAMES)
     t = np.linspace(0, 1, n)
     base = np.stack(
@@ -199,9 +202,7 @@ def _png_size(path) -> tuple[int, int]:
     return struct.unpack(">II", data[16:24])
 
 
-@pytest.mark.parametrize(
-    "limbs", [("right_arm",), pytest.param(("right_arm", "left_leg"), marks=pytest.mark.slow)]
-)
+@pytest.mark.parametrize("limbs", [("right_arm",), ("right_arm", "left_leg")])
 def test_draw_figures_writes_every_png(mpl, tmp_path, limbs):
     from gesture_prims._figures import draw_figures
 
@@ -233,7 +234,6 @@ def test_draw_figures_writes_every_png(mpl, tmp_path, limbs):
     assert sorted(x.name for x in (tmp_path / "figures").iterdir()) == names
 
 
-@pytest.mark.slow
 def test_draw_figures_takes_the_limbs_argument_over_the_config(mpl, tmp_path):
     from gesture_prims._figures import draw_figures
 

@@ -32,6 +32,7 @@ FAST = [
     "primitives.exhaustive_k=0",
     "primitives.densities=['none']",
     "output.figures=false",
+    "resampling.n=30",  # the canonical test size (tests/conftest.py)
 ]
 
 
@@ -160,12 +161,12 @@ def test_limbs_come_from_the_header_in_any_column_order(tmp_path):
     raw = np.loadtxt(d / "k1.csv", delimiter=",", skiprows=1)
     # the package's order: right_arm's four, then left_leg's elevation, azimuth, twist, flexion
     np.testing.assert_array_equal(table.angles, raw[:, [5, 6, 7, 8, 2, 3, 4, 1]])
-    ds = csv_dataset(d, n=20)
-    assert ds.limbs == ("right_arm", "left_leg") and ds.X.shape == (1, 2, 20, 8)
-    leg_only = csv_dataset(d, n=20, limbs="left_leg")
+    ds = csv_dataset(d, n=30)
+    assert ds.limbs == ("right_arm", "left_leg") and ds.X.shape == (1, 2, 30, 8)
+    leg_only = csv_dataset(d, n=30, limbs="left_leg")
     np.testing.assert_allclose(leg_only.X[0], ds.X[0][..., 4:])
     with pytest.raises(InputError, match=r"k1.csv: line 1: holds the limbs.*left_arm"):
-        csv_dataset(d, n=20, limbs="left_arm")
+        csv_dataset(d, n=30, limbs="left_arm")
 
 
 def _bad_case(d: Path, case: str):
@@ -219,7 +220,7 @@ def test_bad_files_name_the_file_the_line_and_what_was_expected(tmp_path, case):
     d = _folder(tmp_path)
     match = _bad_case(d, case)
     with pytest.raises(InputError, match=match):
-        csv_dataset(d, n=20)
+        csv_dataset(d, n=30)
 
 
 @pytest.mark.parametrize("case", ["header", "cell", "time", "rows", "missing", "unnamed"])
@@ -239,19 +240,19 @@ def test_skip_bad_names_each_file_and_uses_the_others(tmp_path, capsys):
     _bad_case(d, "cell")
     shutil.copy(d / "r1.csv", d / "stray.csv")
     out = tmp_path / "ds"
-    assert main(["dataset", "build", str(d), "--out", str(out), "--skip-bad", "--n", "20"]) == 1
+    assert main(["dataset", "build", str(d), "--out", str(out), "--skip-bad", "--n", "30"]) == 1
     err = capsys.readouterr().err.splitlines()
     assert any(re.match(r"skipped .*a2\.csv: line 5: column 'flexion'", e) for e in err)
     assert any(re.match(r"skipped .*stray\.csv: not named", e) for e in err)
     ds = load_dataset(out)
-    assert ds.counts.tolist() == [5, 2] and ds.X.shape[2] == 20
+    assert ds.counts.tolist() == [5, 2] and ds.X.shape[2] == 30
     assert "a2.csv" not in {r.source for r in ds.manifest}
 
 
 def test_dataset_build_replaces_a_dataset_but_no_other_folder(tmp_path, capsys):
     d = _folder(tmp_path)
     out = tmp_path / "ds"
-    assert main(["dataset", "build", str(d), "--out", str(out), "--n", "20"]) == 0
+    assert main(["dataset", "build", str(d), "--out", str(out), "--n", "30"]) == 0
     line = capsys.readouterr().out
     assert "2 gestures, 8 repetitions (wave 6, raise 2) from csv" in line
     meta = json.loads((out / "meta.json").read_text())

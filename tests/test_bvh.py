@@ -3,7 +3,6 @@ files written here."""
 
 import numpy as np
 import pytest
-from conftest import CANON_N
 
 from gesture_prims._errors import InputError
 from gesture_prims.io import (
@@ -631,6 +630,7 @@ def test_rotation_twist_needs_the_joint_that_holds_the_segment(tmp_path):
 # --- datasets -------------------------------------------------------------------------
 
 RATE = 60.0
+N_SAMPLES = 30  # per repetition: the canonical test size (conftest.CANON_N), shared compiles
 
 
 def _gesture_frames(kind, reps, rest_s=1.0, dur_s=1.2, lead_s=1.0):
@@ -664,10 +664,10 @@ def _gesture_frames(kind, reps, rest_s=1.0, dur_s=1.2, lead_s=1.0):
 def test_dataset_from_one_file_of_repetitions(tmp_path):
     frames, spans = _gesture_frames("front", 4)
     path = write_bvh(tmp_path / "raise_front.bvh", frames, frame_time=1 / RATE)
-    ds = bvh_dataset(path, n=CANON_N, limbs=("right_arm", "right_leg"))
+    ds = bvh_dataset(path, n=N_SAMPLES, limbs=("right_arm", "right_leg"))
     assert ds.names == ("raise_front",)
     assert ds.counts.tolist() == [4]
-    assert ds.X.shape == (1, 4, CANON_N, 8)
+    assert ds.X.shape == (1, 4, N_SAMPLES, 8)
     assert ds.limbs == ("right_arm", "right_leg")
     assert ds.meta["extra"]["source"] == "BVH" and ds.meta["extra"]["layout"] == "file"
     assert ds.skipped == ()
@@ -684,7 +684,7 @@ def test_dataset_from_one_file_of_repetitions(tmp_path):
         assert row.source == "raise_front.bvh" and row.gesture == "raise_front"
         assert abs(row.start - a) <= 0.2 * RATE and abs(row.stop - b) <= 0.2 * RATE
     # the default limb set: the paper's one arm
-    assert bvh_dataset(path, n=CANON_N).X.shape == (1, 4, CANON_N, 4)
+    assert bvh_dataset(path, n=N_SAMPLES).X.shape == (1, 4, N_SAMPLES, 4)
 
 
 def test_dataset_from_a_manifest_folder_with_a_bad_file(tmp_path):
@@ -706,10 +706,10 @@ def test_dataset_from_a_manifest_folder_with_a_bad_file(tmp_path):
         "missing.bvh,side,s3,,\n"
         f"a.bvh,side,s1,0,{len(a) + 5}\n"
     )
-    ds = bvh_dataset(tmp_path, n=CANON_N, limbs=("right_arm",))
+    ds = bvh_dataset(tmp_path, n=N_SAMPLES, limbs=("right_arm",))
     assert ds.names == ("front", "side")
     assert ds.counts.tolist() == [5, 2]
-    assert ds.X.shape == (2, 5, CANON_N, 4)
+    assert ds.X.shape == (2, 5, N_SAMPLES, 4)
     assert np.isnan(ds.X[1, 2:]).all()
     rows = {(r.gesture, r.index): r for r in ds.manifest}
     assert rows["front", 0].source == "a.bvh" and rows["front", 0].subject == "s1"
@@ -736,7 +736,7 @@ def test_dataset_from_a_folder_without_manifest(tmp_path):
     (tmp_path / "raise").mkdir()
     write_bvh(tmp_path / "raise" / "take1.bvh", side, frame_time=1 / RATE)
     write_bvh(tmp_path / "raise" / "take2.bvh", side, frame_time=1 / RATE)
-    ds = bvh_dataset(tmp_path, n=CANON_N)
+    ds = bvh_dataset(tmp_path, n=N_SAMPLES)
     assert dict(zip(ds.names, ds.counts.tolist(), strict=True)) == {"wave": 3, "raise": 4}
     assert {r.source for r in ds.manifest} == {"wave.bvh", "raise/take1.bvh", "raise/take2.bvh"}
     assert ds.meta["extra"]["layout"] == "folders"
@@ -781,10 +781,10 @@ def test_dataset_of_a_still_limb_is_cut_by_the_moving_ones(tmp_path):
     gesture still has the four repetitions (of a standing leg)."""
     frames, _ = _gesture_frames("front", 4)
     path = write_bvh(tmp_path / "raise.bvh", frames, frame_time=1 / RATE)
-    ds = bvh_dataset(path, n=CANON_N, limbs="left_leg")
-    assert ds.counts.tolist() == [4] and ds.X.shape == (1, 4, CANON_N, 4)
+    ds = bvh_dataset(path, n=N_SAMPLES, limbs="left_leg")
+    assert ds.counts.tolist() == [4] and ds.X.shape == (1, 4, N_SAMPLES, 4)
     np.testing.assert_allclose(ds.X[..., 0], -90.0, atol=1e-6)
-    arm = bvh_dataset(path, n=CANON_N)  # the default limb set cuts the same repetitions
+    arm = bvh_dataset(path, n=N_SAMPLES)  # the default limb set cuts the same repetitions
     assert [r.start for r in ds.manifest] == [r.start for r in arm.manifest]
 
 
@@ -827,10 +827,10 @@ def test_dataset_of_an_upper_body_skeleton(tmp_path):
     path = write_bvh(
         tmp_path / "upper.bvh", frames, frame_time=1 / RATE, skeleton=upper, end_sites=ends
     )
-    ds = bvh_dataset(path, n=CANON_N, limbs=("right_arm", "left_arm"))
-    assert ds.counts.tolist() == [3] and ds.X.shape == (1, 3, CANON_N, 8)
+    ds = bvh_dataset(path, n=N_SAMPLES, limbs=("right_arm", "left_arm"))
+    assert ds.counts.tolist() == [3] and ds.X.shape == (1, 3, N_SAMPLES, 8)
     with pytest.raises(InputError, match="right knee") as err:
-        bvh_dataset(path, n=CANON_N, limbs="right_leg")
+        bvh_dataset(path, n=N_SAMPLES, limbs="right_leg")
     assert "upper.bvh" in str(err.value)
 
 

@@ -256,7 +256,7 @@ def test_msrc12_dataset(tmp_path):
     from gesture_prims.io import load_msrc12_folder
 
     recs = load_msrc12_folder(MSRC12)
-    ds = msrc12_dataset(MSRC12, n=40)
+    ds = msrc12_dataset(MSRC12, n=30)  # the canonical test size (conftest.CANON_N)
     ids = sorted({r.gesture for r in recs})
     assert ds.names == tuple(
         f"G{g} {next(r.gesture_name for r in recs if r.gesture == g)}" for g in ids
@@ -265,7 +265,7 @@ def test_msrc12_dataset(tmp_path):
     # untagged lift before the first tag of P2_2_1_p05 is a repetition too)
     tags = np.array([sum(len(r.tag_frames) for r in recs if r.gesture == g) for g in ids])
     assert np.all(np.abs(ds.counts - tags) <= np.ceil(0.05 * tags)), (ds.counts, tags)
-    assert ds.X.shape == (len(ids), ds.counts.max(), 40, 4) and ds.skipped == ()
+    assert ds.X.shape == (len(ids), ds.counts.max(), 30, 4) and ds.skipped == ()
     for m in ds.manifest:
         assert m.source.endswith(".csv") and m.subject.startswith("p") and m.stop > m.start
     loaded = load_dataset(

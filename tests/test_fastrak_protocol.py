@@ -138,7 +138,7 @@ def cases(draw, fmt):
 @pytest.mark.parametrize("fmt", ["ascii", "binary"])
 def test_property_any_lists_encode_then_parse(fmt):
     @settings(
-        max_examples=80,
+        max_examples=40,  # each example parses a random stream under the run-time checks
         deadline=None,
         suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much],
     )

@@ -59,7 +59,8 @@ def test_tags_need_msrc12_in_the_config():
 
 @needs_msrc12
 def test_msrc12_by_tags_gives_one_repetition_per_action_point():
-    ds = msrc12_dataset(MSRC12, segmentation="tags", gesture=[1, 10])
+    # n: the canonical test size (conftest.CANON_N); the cuts do not depend on it
+    ds = msrc12_dataset(MSRC12, segmentation="tags", gesture=[1, 10], n=30)
     recs = {r.path.name: r for r in load_msrc12_folder(MSRC12, gesture=[1, 10])}
     rows = {}
     for row in ds.manifest:
@@ -73,5 +74,5 @@ def test_msrc12_by_tags_gives_one_repetition_per_action_point():
         assert got == [(int(frames[a]), int(frames[b - 1]) + 1) for a, b in want]
         for (a, b), tag in zip(want, sorted(rec.tag_frames), strict=True):
             assert a <= tag < b
-    motion = msrc12_dataset(MSRC12, gesture=[1, 10])
+    motion = msrc12_dataset(MSRC12, gesture=[1, 10], n=30)
     assert ds.X.shape[1:] == motion.X.shape[1:] and ds.names == motion.names

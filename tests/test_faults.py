@@ -243,7 +243,6 @@ def test_reprocess_faults_mid_run_sigkill_and_resume(recording_set, tmp_path, ca
     assert not list(out.rglob("*.tmp"))
 
 
-@pytest.mark.slow
 def test_recognise_names_a_bad_recording_and_uses_the_others(recording_set, tmp_path, capsys):
     data = tmp_path / "set"
     shutil.copytree(recording_set, data)
@@ -291,7 +290,6 @@ def test_recognise_names_a_bad_recording_and_uses_the_others(recording_set, tmp_
     assert _tree(out) == written
 
 
-@pytest.mark.slow
 def test_run_over_a_folder_isolates_recordings_and_the_repetition_rule(
     recording_set, tmp_path, capsys
 ):

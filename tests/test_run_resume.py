@@ -174,7 +174,6 @@ def test_a_run_killed_mid_way_resumes_with_the_variants_it_lacks(msrc12, tmp_pat
     assert _numbers(out) == _numbers(fresh)
 
 
-@pytest.mark.slow
 def test_a_changed_setting_is_placed_again(msrc12, tmp_path, capsys):
     """The key holds every setting the placement reads: another boundary (not-a-knot, not
     the default natural) is not served from the store."""

@@ -78,7 +78,11 @@ def _frames_sent(emu: FastrakEmulator, stations):
 def test_sixty_seconds_four_stations_nothing_dropped(tmp_path):
     emu = FastrakEmulator(rate=30, time_scale=20, duration=60.0)
     with emu:
-        summary, wall = _record(emu, tmp_path / "rec")
+        # 3 s of wall time when the emulator's thread gets the CPU it asks for; a machine
+        # at load 15 once starved it past the helper's limits. Starved, it is late, never
+        # lossy (frames are due by the stream clock): wait for it, and keep the watchdog
+        # from asking a late unit for its status in the middle of the stream
+        summary, wall = _record(emu, tmp_path / "rec", limit=180.0, watchdog=30.0, give_up=90.0)
     rec = load_recording(tmp_path / "rec")
     print(
         f"\n60 s at 30 Hz x 4 stations: sent {len(emu.complete_records())} records, "

@@ -97,40 +97,52 @@ def remove_stale_temporaries(folder: str | os.PathLike, names) -> list[Path]:
     return removed
 
 
+def _feed_leaf(h, p) -> bool:
+    """Feed one leaf part (bytes, a string, an array, a number or None) to the hash `h`,
+    each with its type tag and length or dtype and shape; False if `p` is no leaf."""
+    if isinstance(p, bytes | bytearray | memoryview):
+        h.update(b"b%d:" % len(p))
+        h.update(p)
+    elif isinstance(p, str):
+        data = p.encode()
+        h.update(b"s%d:" % len(data))
+        h.update(data)
+    elif isinstance(p, np.ndarray | np.generic):
+        a = np.ascontiguousarray(p)
+        _feed(h, f"a{a.dtype.str}{a.shape}")
+        _feed(h, a.tobytes())
+    elif p is None or isinstance(p, bool | int | float):
+        _feed(h, f"v{p!r}")
+    else:
+        return False
+    return True
+
+
+def _feed(h, p) -> None:
+    """Feed part `p` to the hash `h`: a leaf (`_feed_leaf`), or a list, tuple or dict
+    (its length, then each item; a dict's keys sorted, each key before its value)."""
+    if _feed_leaf(h, p):
+        return
+    if isinstance(p, list | tuple):
+        _feed(h, f"l{len(p)}")
+        for q in p:
+            _feed(h, q)
+    elif isinstance(p, dict):
+        _feed(h, f"d{len(p)}")
+        for k in sorted(p):
+            _feed(h, str(k))
+            _feed(h, p[k])
+    else:
+        raise TypeError(f"content_key: cannot key a {type(p).__name__}")
+
+
 def content_key(*parts) -> str:
     """A SHA-256 hex digest of `parts`: bytes, strings, NumPy arrays (their dtype, shape
     and bytes), numbers, None, and lists, tuples and dicts of these. Equal parts give
     equal keys; any change to a byte, a shape or a setting gives another."""
     h = hashlib.sha256()
-
-    def feed(p) -> None:
-        if isinstance(p, bytes | bytearray | memoryview):
-            h.update(b"b%d:" % len(p))
-            h.update(p)
-        elif isinstance(p, str):
-            data = p.encode()
-            h.update(b"s%d:" % len(data))
-            h.update(data)
-        elif isinstance(p, np.ndarray | np.generic):
-            a = np.ascontiguousarray(p)
-            feed(f"a{a.dtype.str}{a.shape}")
-            feed(a.tobytes())
-        elif p is None or isinstance(p, bool | int | float):
-            feed(f"v{p!r}")
-        elif isinstance(p, list | tuple):
-            feed(f"l{len(p)}")
-            for q in p:
-                feed(q)
-        elif isinstance(p, dict):
-            feed(f"d{len(p)}")
-            for k in sorted(p):
-                feed(str(k))
-                feed(p[k])
-        else:
-            raise TypeError(f"content_key: cannot key a {type(p).__name__}")
-
     for part in parts:
-        feed(part)
+        _feed(h, part)
     return h.hexdigest()
 
 

@@ -337,6 +337,39 @@ def resample(
     return samples, sample_times
 
 
+def _check_repetitions(
+    times_list, angles_list
+) -> list[tuple[np.ndarray | Array, np.ndarray | Array]]:
+    """Validate `resample_many`'s `R` repetitions (each named by its place in the lists,
+    all of one `D`); returns `[(times (T_r,), angles (T_r, D))]`."""
+    for name, value in (("times_list", times_list), ("angles_list", angles_list)):
+        if isinstance(value, str | bytes) or not hasattr(value, "__iter__"):
+            raise InputError(
+                f"{name}: expected a sequence of arrays, one per repetition, got "
+                f"{type(value).__name__}"
+            )
+    times_list, angles_list = list(times_list), list(angles_list)
+    if len(times_list) != len(angles_list):
+        raise InputError(
+            f"angles_list: expected one angle array per times array, got {len(angles_list)} "
+            f"angle arrays for {len(times_list)} times arrays"
+        )
+    if not times_list:
+        raise InputError("times_list: expected at least one repetition, got none")
+    reps = [
+        _check_repetition(ti, ai, label=f"_list[{r}]")
+        for r, (ti, ai) in enumerate(zip(times_list, angles_list, strict=True))
+    ]
+    d = reps[0][1].shape[1]
+    for r, (_, a) in enumerate(reps):
+        if a.shape[1] != d:
+            raise InputError(
+                f"angles_list[{r}]: expected D = {d} angles like angles_list[0], "
+                f"got shape {a.shape}"
+            )
+    return reps
+
+
 def resample_many(
     times_list: Sequence[Float[ArrayLike, " _T"]],  # ragged: each its own T
     angles_list: Sequence[Float[ArrayLike, "_T D"]],
@@ -365,31 +398,7 @@ def resample_many(
     one vmapped call.
     """
     _check_options(n, spacing, boundary)
-    for name, value in (("times_list", times_list), ("angles_list", angles_list)):
-        if isinstance(value, str | bytes) or not hasattr(value, "__iter__"):
-            raise InputError(
-                f"{name}: expected a sequence of arrays, one per repetition, got "
-                f"{type(value).__name__}"
-            )
-    times_list, angles_list = list(times_list), list(angles_list)
-    if len(times_list) != len(angles_list):
-        raise InputError(
-            f"angles_list: expected one angle array per times array, got {len(angles_list)} "
-            f"angle arrays for {len(times_list)} times arrays"
-        )
-    if not times_list:
-        raise InputError("times_list: expected at least one repetition, got none")
-    reps = [
-        _check_repetition(ti, ai, label=f"_list[{r}]")
-        for r, (ti, ai) in enumerate(zip(times_list, angles_list, strict=True))
-    ]
-    d = reps[0][1].shape[1]
-    for r, (_, a) in enumerate(reps):
-        if a.shape[1] != d:
-            raise InputError(
-                f"angles_list[{r}]: expected D = {d} angles like angles_list[0], "
-                f"got shape {a.shape}"
-            )
+    reps = _check_repetitions(times_list, angles_list)
     with jax.numpy_dtype_promotion("standard"):  # the target dtype, chosen explicitly
         dtype = jnp.result_type(*[a.dtype for rep in reps for a in rep], jnp.float32)
     counts = [rep[0].shape[0] for rep in reps]

@@ -5,10 +5,11 @@ statistics nor the primitives; the alignment follows DESIGN.md's rule, checked a
 plain NumPy loop; the core gives the reference's primitives for every limb-set size.
 """
 
+import jax
 import numpy as np
 import pytest
 import reference as ref
-from conftest import random_gestures
+from conftest import CANON_G, CANON_N, random_gestures
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -53,7 +54,7 @@ def _with_twist_spread(rng, g, r, n, d):
 def test_alignment_is_the_rule(d, rng):
     period = limb_periods(LIMB_SETS[d])
     x = _with_twist_spread(rng, 3, d + 2, 30, d)
-    stats = gp.trajectory_stats(x, period=period)
+    stats = jax.tree.map(np.asarray, gp.trajectory_stats(x, period=period))  # on the host
     for g in range(3):
         mean, cov = ref.stats(_aligned_loop(x[g], period))
         np.testing.assert_allclose(stats.mean[g], mean, atol=1e-9)
@@ -69,7 +70,7 @@ def test_alignment_is_the_rule(d, rng):
 def test_whole_turns_change_nothing(seed, d):
     rng = np.random.default_rng(seed)
     period = limb_periods(LIMB_SETS[d])
-    x = _with_twist_spread(rng, 2, d + 2, 24, d)
+    x = _with_twist_spread(rng, CANON_G, d + 2, CANON_N, d)  # the shapes of the test below
     turns = rng.integers(-5, 6, size=x.shape[:2] + (1, d))
     turns[..., [p is None for p in period]] = 0
     shifted = x + 360.0 * turns
@@ -103,15 +104,18 @@ def test_period_is_checked():
 )
 @pytest.mark.parametrize("local", [False, True])
 def test_core_matches_the_reference_for_every_limb_set(d, local, rng):
-    x = random_gestures(rng, 2, d + 3, 40, d)
+    # the canonical size (tests/conftest.py) at every D: its compiled placements serve the
+    # suite's other tests of that size (D = 4) and test_whole_turns_change_nothing (D = 8, 16)
+    x = random_gestures(rng, CANON_G, d + 2, CANON_N, d)
     stats = gp.trajectory_stats(x)
     beta = gp.density_weights(stats.cov, "diag")
     w = (1.0 / d,) * d
     res = gp.find_primitives(
         stats.mean, beta, n_primitives=6, method="local" if local else "greedy", weights=w
     )
-    for g in range(2):
+    indices, error_curve = np.asarray(res.indices), np.asarray(res.error_curve)  # on the host
+    for g in range(CANON_G):
         mean, cov = ref.stats(x[g])
         idx, curve, _ = ref.select(mean, ref.density(cov, "diag"), 6, w=w, local=local)
-        np.testing.assert_array_equal(np.sort(res.indices[g]), np.sort(idx))
-        np.testing.assert_allclose(res.error_curve[g], curve, rtol=1e-8)
+        np.testing.assert_array_equal(np.sort(indices[g]), np.sort(idx))
+        np.testing.assert_allclose(error_curve[g], curve, rtol=1e-8)

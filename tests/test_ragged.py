@@ -2,17 +2,18 @@
 and default weights that follow D (issue 17).
 
 Every padded computation is compared with the same computation on each gesture alone,
-its real repetitions only, and the statistics with a plain NumPy loop. Shapes are small
-and shared: N = 12 samples, D = 4 angles, 3 gestures of up to 7 repetitions.
+its real repetitions only, and the statistics with a plain NumPy loop. Shapes are shared:
+3 gestures of up to 7 repetitions at the canonical N and D of tests/conftest.py, so the
+placements compiled for the suite's other tests of that size serve these too.
 """
 
 import numpy as np
 import pytest
-from conftest import random_gestures
+from conftest import CANON_D, CANON_G, CANON_N, random_gestures
 
 import gesture_prims as gp
 
-N, D, R = 12, 4, 7
+N, D, R = CANON_N, CANON_D, 7
 COUNTS = (7, 5, 6)
 PERIOD = (None, None, 360.0, None)
 RTOL = 1e-12
@@ -168,17 +169,15 @@ def test_fit_takes_a_padded_dataset(ragged):
         gp.recognition.fit(bad, names, **kw)
 
 
-@pytest.mark.parametrize(
-    "d", [3, pytest.param(4, marks=pytest.mark.slow), pytest.param(8, marks=pytest.mark.slow)]
-)
+@pytest.mark.parametrize("d", [3, 4, pytest.param(8, marks=pytest.mark.slow)])
 def test_default_weights_are_one_over_d(d):
     """With no `weights`, every function weighs the D angles of its data 1/D: the same
     numbers as passing them, for D other than one limb's 4 too."""
-    x = random_gestures(np.random.default_rng(d), 2, d + 2, N, d)
+    x = random_gestures(np.random.default_rng(d), CANON_G, d + 2, N, d)  # D = 4: canonical
     st = gp.trajectory_stats(x)
     beta = gp.density_weights(st.cov, "diag")
     w = (1.0 / d,) * d
-    times = np.array([[0.3, 0.6], [0.2, 0.7]])
+    times = np.array([[0.3, 0.6], [0.2, 0.7], [0.4, 0.9]])
     recon = gp.reconstruct(st.mean, times)
     e_ref = np.sum(
         np.asarray(beta) / d * (np.asarray(st.mean) - np.asarray(recon)) ** 2, axis=(-2, -1)
@@ -190,7 +189,7 @@ def test_default_weights_are_one_over_d(d):
         ref = gp.find_primitives(st.mean, beta, n_primitives=2, method=method, weights=w)
         np.testing.assert_array_equal(got.indices, ref.indices)
         np.testing.assert_allclose(got.error_curve, ref.error_curve, rtol=RTOL)
-    labels = ["a"] * (d + 2) + ["b"] * (d + 2)
+    labels = [name for name in "abc" for _ in range(d + 2)]
     flat = x.reshape(-1, N, d)
     got = gp.recognition.fit(flat, labels, n_primitives=2, method="greedy", calibrate=False)
     ref = gp.recognition.fit(

@@ -151,8 +151,16 @@ def test_arclength_rejects_a_repetition_that_does_not_move():
     with pytest.raises(InputError, match="arc-length resampling is undefined.*does not move"):
         resample(times, still, spacing="arclength")
     moving = still + np.linspace(0.0, 1.0, 12)[:, None]
+    # 6 repetitions, one of 100 frames: the batch shape of test_resample_many_rows_equal_resample
+    # (8 rows of bucket 128), whose compiled program serves this call too
+    long_times = np.linspace(0.0, 1.0, 100)
+    long_moving = np.outer(long_times, [1.0, 2.0, 3.0, 4.0])
     with pytest.raises(InputError, match=r"angles_list\[1\].*does not move"):
-        resample_many([times, times], [moving, still], spacing="arclength")
+        resample_many(
+            [times, times] + [long_times] * 4,
+            [moving, still] + [long_moving] * 4,
+            spacing="arclength",
+        )
 
 
 def test_float32_inputs_stay_float32():
@@ -180,9 +188,11 @@ def test_one_compilation_serves_every_length_in_a_bucket():
 def test_one_compilation_serves_batches_of_different_lengths():
     rng = np.random.default_rng(7)
     before = rs._resample_batch._cache_size()
-    for longest in (20, 41, 60):
-        reps = [_repetition(rng, t, n_angles=3) for t in (longest, 7, 2)]
-        resample_many([r[0] for r in reps], [r[1] for r in reps], n=37)
+    # 6 repetitions of bucket 128 (8 rows): the shape of test_resample_many_rows_equal_resample,
+    # which this compilation serves too
+    for longest in (65, 100, 128):
+        reps = [_repetition(rng, t) for t in (longest, 7, 2, 3, 17, 64)]
+        resample_many([r[0] for r in reps], [r[1] for r in reps])
     assert rs._resample_batch._cache_size() - before <= 1
 
 

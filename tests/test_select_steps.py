@@ -1,6 +1,7 @@
 """The named steps of the greedy and local selection (`gesture_prims._select`), each alone
 against a plain NumPy/SciPy loop (`reference`'s independent spline): one gesture, a
-capacity of 4 primitives with 3 placed (so one knot slot and one piece are padding)."""
+capacity of 4 primitives with 3 placed (so one knot slot and one piece are padding). Each
+step is called jitted, one compiled program (op by op its operations compile one by one)."""
 
 import functools
 
@@ -180,14 +181,14 @@ def _search():
 
 def test_a_move_changes_the_knot_and_its_place_in_the_order():
     search = _search()
-    moved = S._moved(search, jnp.asarray(3), jnp.asarray(21, jnp.int32))
+    moved = jax.jit(S._moved)(search, jnp.asarray(3), jnp.asarray(21, jnp.int32))
     assert list(np.asarray(moved.knots)) == [0, 5, 6, 21, 29, 0]
     assert list(np.asarray(moved.order)) == [21, 5, 6, -1]
     np.testing.assert_array_equal(np.asarray(moved.sums), np.asarray(search.sums))
 
 
 def test_a_finished_k_is_recorded_in_the_curve_and_the_index_sets():
-    recorded = S._recorded(_search(), jnp.asarray(2.5))
+    recorded = jax.jit(S._recorded)(_search(), jnp.asarray(2.5))
     curve = np.asarray(recorded.curve)
     assert curve[3] == 2.5 and np.all(np.isnan(np.delete(curve, 3)))
     per_k = np.asarray(recorded.per_k)
@@ -199,7 +200,7 @@ def test_a_greedy_step_inserts_the_pick_and_shifts_the_later_pieces_sums():
     search = _search()
     lam = np.zeros(N)
     lam[12] = 1.0
-    grown, pos = S._grown(search, jnp.asarray(lam))
+    grown, pos = jax.jit(S._grown)(search, jnp.asarray(lam))
     assert list(np.asarray(grown.knots)) == [0, 5, 6, 12, 20, 29]
     assert list(np.asarray(grown.order)) == [20, 5, 6, 12]
     assert int(grown.n_knots) == 6 and int(pos) == 3  # splits piece 2 = [6, 20]
@@ -209,8 +210,8 @@ def test_a_greedy_step_inserts_the_pick_and_shifts_the_later_pieces_sums():
 
 
 def test_widening_pads_every_field_with_its_empty_value():
-    search = jax.tree.map(lambda a: a[None], _search())
-    wide = S._widen(search, 2 * CAP)
+    search = jax.tree.map(lambda a: jnp.asarray(np.asarray(a)[None]), _search())
+    wide = jax.jit(S._widen, static_argnums=1)(search, 2 * CAP)
     assert wide.knots.shape == (1, 2 * CAP + 2) and not np.any(np.asarray(wide.knots)[0, -4:])
     assert np.all(np.asarray(wide.order)[0, CAP:] == -1)
     assert wide.per_k.shape == (1, 2 * CAP, 2 * CAP) and np.all(np.asarray(wide.per_k) == -1)

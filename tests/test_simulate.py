@@ -1,8 +1,5 @@
 """The simulator, and the kinematics acceptance on all eight simulated gestures."""
 
-import subprocess
-import sys
-
 import numpy as np
 import pytest
 
@@ -94,14 +91,13 @@ def test_same_seed_same_bytes(tmp_path):
 
 
 def test_simulate_command(tmp_path, capsys):
+    # through the console script's own function, in this process (tests/test_cli.py runs
+    # the command-line process itself)
     args = ["simulate", "--out", str(tmp_path / "d"), "--subjects", "1", "--reps", "1"]
-    proc = subprocess.run(
-        [sys.executable, "-m", "gesture_prims", *args], capture_output=True, text=True, timeout=120
-    )
-    assert proc.returncode == 0 and "1 subjects" in proc.stdout
+    assert main(args) == 0
+    assert "1 subjects" in capsys.readouterr().out
     assert (tmp_path / "d" / "recordings" / "s1" / "raw.bin").stat().st_size > 0
-    # again into the same folder, through the console script's own function (no second
-    # process): refused
+    # again into the same folder: refused
     assert main(args) == 2
     assert "already holds" in capsys.readouterr().err
 

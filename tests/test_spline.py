@@ -41,24 +41,24 @@ def test_one_dimensional_values(rng):
     x = np.array([0.0, 0.3, 0.5, 1.0])
     y = rng.normal(size=4)
     t = np.linspace(0, 1, 11)
-    np.testing.assert_allclose(
-        gp.cubic_spline(x, y, t), CubicSpline(x, y, bc_type="natural")(t), atol=1e-12
-    )
+    got = cubic_spline_jit(x, y, t)  # `gp.cubic_spline` compiled: op by op, ~60 programs
+    assert got.shape == (11,)
+    np.testing.assert_allclose(got, CubicSpline(x, y, bc_type="natural")(t), atol=1e-12)
 
 
-@pytest.mark.parametrize(
-    "boundary", [pytest.param("natural", marks=pytest.mark.slow), "not-a-knot"]
-)
+@pytest.mark.parametrize("boundary", ["natural", "not-a-knot"])
 def test_gradient_with_respect_to_knot_times(boundary, rng):
-    """d/dx of the spline's values matches central finite differences."""
+    """d/dx of the spline's values matches central finite differences (`f` and its
+    gradient compiled once each: run op by op they compile a few hundred small programs)."""
     x = np.array([0.0, 0.21, 0.38, 0.64, 0.8, 1.0])
     y = rng.normal(size=(6, 2))
     t = np.linspace(0.0, 1.0, 41)
 
+    @jax.jit
     def f(x):
         return (gp.cubic_spline(x, y, t, boundary=boundary) ** 2).sum()
 
-    grad = np.asarray(jax.grad(f)(x))
+    grad = np.asarray(jax.jit(jax.grad(f))(x))
     h = 1e-6
     for i in range(1, 5):
         e = np.zeros(6)

@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from _cli_runs import fold_done, main_captured, recognise_args, recognise_process
 from conftest import random_gestures
 
 from gesture_prims.io import save_dataset
@@ -38,17 +39,21 @@ def _command(*args) -> list[str]:
 
 def _interrupt(proc: subprocess.Popen, ready, what: str) -> tuple[str, str]:
     """SIGINT to `proc` once `ready()` holds; its stdout and stderr (bytes as text, no
-    newline translation: a "\\r" stays one)."""
+    newline translation: a "\\r" stays one; or the text of a process piped as text)."""
     deadline = time.monotonic() + 240
     while not ready():
-        assert proc.poll() is None, (
-            f"{what} ended before it was interrupted: " + proc.communicate()[1].decode()
+        assert proc.poll() is None, f"{what} ended before it was interrupted: " + _text(
+            proc.communicate()[1]
         )
         assert time.monotonic() < deadline, f"{what}: not ready in 240 s"
         time.sleep(0.05)
     proc.send_signal(signal.SIGINT)
     out, err = proc.communicate(timeout=120)
-    return out.decode(), err.decode()
+    return _text(out), _text(err)
+
+
+def _text(piped: bytes | str) -> str:
+    return piped if isinstance(piped, str) else piped.decode()
 
 
 def _no_temporaries(out: Path) -> list[Path]:
@@ -170,39 +175,19 @@ def test_a_simulation_interrupted_leaves_no_half_dataset(tmp_path):
 
 @pytest.mark.slow  # 50-60 s on 2 shared cores
 def test_ctrl_c_in_recognise_keeps_the_folds_done_and_the_rerun_resumes(tmp_path):
+    """tests/_cli_runs.py's tiny `recognise` (as tests/test_recognise_resume.py's), a real
+    process, interrupted after its first fold; the rerun in this process."""
+    from gesture_prims.simulate import simulate_dataset
+
     data = tmp_path / "sim"
-    assert (
-        subprocess.run(
-            _command("simulate", "--out", str(data), "--subjects", "3", "--reps", "5"),
-            capture_output=True,
-            timeout=300,
-        ).returncode
-        == 0
-    )
+    simulate_dataset(data, subjects=3, reps=5, seed=0)  # `gesture-prims simulate --reps 5`
     out = tmp_path / "out"
-    tiny = [
-        "recognition.k_max=2",
-        "recognition.table_k=2",
-        'recognition.methods=["greedy"]',
-        'recognition.densities=["none"]',
-        "recognition.uniform=false",
-        "recognition.trajectory=false",
-        "recognition.n_starts=1",
-        "--no-stream",
-        "--no-open-set",
-        "--no-figure",
-        "resampling.n=20",
-    ]
-    proc = subprocess.Popen(
-        _command("recognise", str(data), "--out", str(out), *tiny),
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-    )
+    proc = recognise_process(data, out)
     seen: list[str] = []
 
     def first_fold_done() -> bool:
-        seen.append(proc.stdout.readline().decode())
-        return any(line.strip().startswith("fold s1:") for line in seen)
+        seen.append(proc.stdout.readline())
+        return fold_done(seen, "s1")
 
     _, stderr = _interrupt(proc, first_fold_done, "recognise")
     assert proc.returncode == 130, stderr
@@ -212,12 +197,7 @@ def test_ctrl_c_in_recognise_keeps_the_folds_done_and_the_rerun_resumes(tmp_path
     ), stderr
     assert not (out / "recognition.json").exists() and not _no_temporaries(out)
 
-    again = subprocess.run(
-        _command("recognise", str(data), "--out", str(out), *tiny),
-        capture_output=True,
-        text=True,
-        timeout=300,
-    )
-    assert again.returncode == 0, again.stderr
-    assert "fold s1: up to date" in again.stdout and "fold s3:" in again.stdout
+    rc, stdout, stderr = main_captured(recognise_args(data, out))
+    assert rc == 0, stderr
+    assert "fold s1: up to date" in stdout and "fold s3:" in stdout
     assert (out / "recognition.json").is_file() and not _no_temporaries(out)

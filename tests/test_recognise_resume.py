@@ -4,15 +4,14 @@ whose data or settings changed. Real runs, no mocks: a second identical run, a r
 with SIGKILL after its first fold and resumed, and inputs broken (corrupt, cut short,
 emptied, deleted) and fixed between runs.
 
-One tiny config throughout (greedy/none, k <= 2, N = 20, the DTW baseline on; the
-trajectory baselines, open set, streaming and figure off) on a simulated set of 3
-subjects (s1-s3) x 8 gestures x 3 repetitions, so the folds are s1, s2, s3 and little
-compiles: the first run of the module compiles, the others reuse its programs (in this
-process, or through the session's persistent cache in the subprocesses)."""
+One tiny config throughout (tests/_cli_runs.py's `TINY_RECOGNISE`: greedy/none, k <= 2,
+N = 20, the DTW baseline on; the trajectory baselines, open set, streaming and figure
+off), shared with tests/test_interrupt.py, on a simulated set of 3 subjects (s1-s3) x 8
+gestures x 3 repetitions, so the folds are s1, s2, s3 and little compiles: the first run
+of the module compiles, the later runs in this process reuse its programs (the
+subprocesses compile their own: the persistent cache is off in the tests)."""
 
-import contextlib
 import hashlib
-import io
 import json
 import os
 import shutil
@@ -23,36 +22,10 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from _cli_runs import main_captured, read_until_fold, recognise_args, recognise_process
 
-from gesture_prims._cli import main
-
-TINY = [
-    "recognition.k_max=2",
-    "recognition.table_k=2",
-    'recognition.methods=["greedy"]',
-    'recognition.densities=["none"]',
-    "recognition.uniform=false",
-    "recognition.trajectory=false",
-    "recognition.n_starts=1",
-    "--no-stream",
-    "--no-open-set",
-    "--no-figure",
-    "resampling.n=20",
-]
 FOLDS = ("s1", "s2", "s3")
 RAW = Path("recordings") / "s2" / "raw.bin"
-
-
-def _args(data: Path, out: Path, *extra: str) -> list[str]:
-    return ["recognise", str(data), "--out", str(out), *TINY, *extra]
-
-
-def _main(args: list[str]) -> tuple[int, str, str]:
-    """The command in this process: exit status, stdout, stderr."""
-    stdout, stderr = io.StringIO(), io.StringIO()
-    with contextlib.redirect_stdout(stdout), contextlib.redirect_stderr(stderr):
-        rc = main(args)
-    return rc, stdout.getvalue(), stderr.getvalue()
 
 
 def _tree(folder: Path, skip: str = "\0") -> dict[str, str]:
@@ -112,7 +85,7 @@ def base(tmp_path_factory):
     data = root / "set"
     simulate_dataset(data, subjects=3, reps=3, seed=1)
     out = root / "out"
-    rc, stdout, stderr = _main(_args(data, out))
+    rc, stdout, stderr = main_captured(recognise_args(data, out))
     assert rc == 0, stderr
     assert _computed(stdout) == list(FOLDS)
     assert "DTW, 72 x 72 distances: " in stdout and "up to date" not in stdout
@@ -124,7 +97,7 @@ def test_a_second_identical_run_recomputes_no_fold(base, tmp_path):
     """Every fold from the store; then one fold's unit damaged: only that one computed."""
     out = tmp_path / "out"
     shutil.copytree(base["out"], out)
-    rc, stdout, stderr = _main(_args(base["data"], out))
+    rc, stdout, stderr = main_captured(recognise_args(base["data"], out))
     assert rc == 0, stderr
     assert sorted(_fold_lines(stdout)) == list(FOLDS) and _computed(stdout) == []
     assert "DTW" not in stdout  # every fold found: the distances are not needed
@@ -141,7 +114,7 @@ def test_a_second_identical_run_recomputes_no_fold(base, tmp_path):
 
     unit = Checkpoints(out / ".checkpoints" / "recognition")._path("recognition fold s2")
     unit.write_bytes(unit.read_bytes()[:-100])
-    rc, stdout, stderr = _main(_args(base["data"], out))
+    rc, stdout, stderr = main_captured(recognise_args(base["data"], out))
     assert rc == 0, stderr
     assert _computed(stdout) == ["s2"]
     assert "DTW, 72 x 72 distances: up to date" in stdout
@@ -158,18 +131,8 @@ def test_sigkill_after_a_fold_then_resume(base, tmp_path):
     outputs = _tree(out, skip=".checkpoints")
     inputs = _tree(data)
     changed = ["recognition.reject_scale=2.0"]
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "gesture_prims", *_args(data, out, *changed)],
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-        cwd=tmp_path,
-    )
-    seen = []
-    while not any(line.strip().startswith("fold s1:") for line in seen):
-        line = proc.stdout.readline()
-        assert line, f"recognise ended before its first fold: {seen} {proc.stderr.read()}"
-        seen.append(line)
+    proc = recognise_process(data, out, *changed, cwd=tmp_path)
+    seen = read_until_fold(proc, "s1")
     if proc.poll() is not None:  # two folds and the outputs in the moment after the line
         proc.communicate(timeout=60)
         pytest.skip("the run finished before the kill could land (a starved test process)")
@@ -181,7 +144,7 @@ def test_sigkill_after_a_fold_then_resume(base, tmp_path):
     assert not list(out.rglob("*.tmp"))
 
     resumed = subprocess.run(
-        [sys.executable, "-m", "gesture_prims", *_args(data, out, *changed)],
+        [sys.executable, "-m", "gesture_prims", *recognise_args(data, out, *changed)],
         capture_output=True,
         text=True,
         timeout=300,
@@ -197,7 +160,7 @@ def test_sigkill_after_a_fold_then_resume(base, tmp_path):
     assert "DTW, 72 x 72 distances: up to date" in resumed.stdout  # the band did not change
 
     fresh = tmp_path / "fresh"
-    rc, stdout, stderr = _main(_args(data, fresh, *changed))
+    rc, stdout, stderr = main_captured(recognise_args(data, fresh, *changed))
     assert rc == 0, stderr
     assert _computed(stdout) == list(FOLDS)
     res = _result(out)
@@ -246,7 +209,7 @@ def test_inputs_broken_and_fixed_between_runs(base, tmp_path):
             (data / RAW).write_bytes(good)
         elif how is not None:
             _break(data, how, good)
-        rc, stdout, stderr = _main(_args(data, out))
+        rc, stdout, stderr = main_captured(recognise_args(data, out))
         assert "Traceback" not in stderr
         return rc, stdout, stderr.strip().splitlines(), _result(out)
 

@@ -9,6 +9,7 @@ import json
 
 import numpy as np
 import pytest
+from _cli_runs import small_msrc12_recognise
 from conftest import MSRC12, needs_msrc12
 
 from gesture_prims import InputError
@@ -293,35 +294,15 @@ def test_folder_loader_keeps_the_selected_gestures():
 
 @pytest.mark.slow
 @needs_msrc12
-def test_small_real_run_person_folds(tmp_path, capsys):
+def test_small_real_run_person_folds(tmp_path_factory):
     """configs/msrc12_iconic.toml on the shared subset (3 people; its iconic gestures are
     G8 and G10): 3 folds of people, per repetition and per sequence. Small and with few
     programs to compile (one placement variant, k <= 3, N = 40, no trajectory baseline:
-    its per-sequence path is the DTW baseline's): about 1.5 minutes, most of it compiling."""
-    from gesture_prims._cli import main
-
-    out = tmp_path / "out"
-    rc = main(
-        [
-            "recognise",
-            "configs/msrc12_iconic.toml",
-            "--data",
-            str(MSRC12),
-            "recognition.n_person_folds=3",
-            "recognition.k_max=3",
-            "recognition.table_k=2",
-            'recognition.methods=["greedy"]',
-            'recognition.densities=["det"]',
-            "recognition.n_starts=1",
-            "recognition.trajectory=false",
-            "resampling.n=40",
-            "recognition.neighbours=[0,1]",
-            "--no-figure",
-            "--out",
-            str(out),
-        ]
-    )
-    assert rc == 0
+    its per-sequence path is the DTW baseline's): about 1.5 minutes, most of it compiling,
+    the run shared with tests/test_reports.py (tests/_cli_runs.py)."""
+    run = small_msrc12_recognise(tmp_path_factory, MSRC12)
+    assert run.rc == 0, run.stderr
+    out = run.out
     res = json.loads((out / "recognition.json").read_text())
     assert [c.split()[0] for c in res["classes"]] == ["G8", "G10"]
     assert "3 folds of people" in res["protocol"]
@@ -379,7 +360,7 @@ def test_small_real_run_person_folds(tmp_path, capsys):
     text = (out / "recognition.md").read_text()
     assert "per sequence" in text and "f1: p05" in text
     assert "uniform selected-NN: in each fold the count" in text
-    assert "per sequence" in capsys.readouterr().out
+    assert "per sequence" in run.stdout
 
 
 def test_data_folder_option_is_checked(tmp_path, capsys):

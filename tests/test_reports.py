@@ -9,6 +9,7 @@ import re
 
 import numpy as np
 import pytest
+from _cli_runs import small_msrc12_recognise
 from conftest import MSRC12, needs_msrc12
 
 from gesture_prims._config import Config
@@ -391,40 +392,18 @@ def test_recognition_summary_lines_equal_the_table_entries():
 
 @pytest.mark.slow
 @needs_msrc12
-def test_recognise_prints_the_summary_of_recognition_md(tmp_path, capsys):
-    """A small real `recognise` run (as tests/test_recognition_protocols.py's): its printed
-    line is recognition.md's summary, every number the table's. About 1.5 minutes."""
-
-    from gesture_prims._cli import main
-
-    out = tmp_path / "out"
-    rc = main(
-        [
-            "recognise",
-            "configs/msrc12_iconic.toml",
-            "--data",
-            str(MSRC12),
-            "recognition.n_person_folds=3",
-            "recognition.k_max=3",
-            "recognition.table_k=2",
-            'recognition.methods=["greedy"]',
-            'recognition.densities=["det"]',
-            "recognition.n_starts=1",
-            "recognition.trajectory=false",
-            "resampling.n=40",
-            "recognition.neighbours=[0,1]",
-            "--no-figure",
-            "--quiet",
-            "--out",
-            str(out),
-        ]
-    )
-    assert rc == 0
+def test_recognise_prints_the_summary_of_recognition_md(tmp_path_factory):
+    """A small real `recognise` run (tests/_cli_runs.py, shared with
+    tests/test_recognition_protocols.py): its printed line is recognition.md's summary,
+    every number the table's. About 1.5 minutes, or nothing after the other file."""
+    run = small_msrc12_recognise(tmp_path_factory, MSRC12)
+    assert run.rc == 0, run.stderr
+    out = run.out
     res = json.loads((out / "recognition.json").read_text())
     text = (out / "recognition.md").read_text()
     lines = summary_lines(res)
     _check_summary_against_tables(res, text, lines)
-    printed = capsys.readouterr().out.strip().splitlines()[-1]
+    printed = run.stdout.strip().splitlines()[-1]
     assert "; ".join(lines) in printed
 
 

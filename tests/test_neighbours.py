@@ -82,21 +82,33 @@ def _pair(model, c, a, b, train=None):
     return total / len(times)
 
 
+@pytest.fixture(scope="module")
+def train():
+    """The training set of the module, `_data()`: every fit below has its shapes (24
+    repetitions of 3 subjects, K = 3), so each compiled program serves the later fits."""
+    return _data()
+
+
+@pytest.fixture(scope="module")
+def gauss(train):
+    """The Gaussian model (no neighbours) of `train`, uniform times, K = 3."""
+    x, y, g = train
+    return fit(x, y, n_primitives=3, method="uniform", groups=g)
+
+
 @pytest.mark.parametrize("metric", ["pooled", "class"])
 @pytest.mark.parametrize("n", [1, 3])
-def test_scores_are_the_mean_of_the_nearest_training_distances(n, metric):
-    x, y, g = _data()
-    model = fit(
-        x[:-4], y[:-4], n_primitives=3, method="uniform", groups=g[:-4], neighbours=n, metric=metric
-    )
+def test_scores_are_the_mean_of_the_nearest_training_distances(train, n, metric):
+    x, y, g = train
+    model = fit(x, y, n_primitives=3, method="uniform", groups=g, neighbours=n, metric=metric)
     assert model.metric == metric
-    test = x[-4:]
+    test = _data(5, subjects=1, reps=2)[0]  # a fourth subject: 2 repetitions of each class
     got = model.scores(test)
-    pooled = (x[:-4], y[:-4]) if metric == "pooled" else None
+    pooled = (x, y) if metric == "pooled" else None
     for c, name in enumerate(model.classes):
-        train = x[:-4][y[:-4] == name]
+        own = x[y == name]
         for m, rep in enumerate(test):
-            d = sorted(_pair(model, c, rep, r, pooled) for r in train)
+            d = sorted(_pair(model, c, rep, r, pooled) for r in own)
             assert got[m, c] == pytest.approx(np.mean(d[:n]), rel=1e-9, abs=1e-9)
 
 
@@ -118,10 +130,10 @@ def test_thresholds_from_the_held_out_nearest_distances():
     model = fit(
         x,
         y,
-        n_primitives=2,
+        n_primitives=3,
         method="uniform",
         groups=g,
-        neighbours=2,
+        neighbours=3,
         reject_quantile=0.9,
         reject_scale=1.5,
     )
@@ -130,35 +142,39 @@ def test_thresholds_from_the_held_out_nearest_distances():
         held = []
         for i in own:
             d = sorted(_pair(model, c, x[i], x[j], (x, y)) for j in own if g[j] != g[i])
-            held.append(np.mean(d[:2]))
+            held.append(np.mean(d[:3]))
         assert float(model.threshold[c]) == pytest.approx(1.5 * np.quantile(held, 0.9), rel=1e-9)
 
 
-def test_with_neighbours_is_a_refit_with_them_and_zero_is_the_gaussian_model():
-    x, y, g = _data(2)
-    gauss = fit(x, y, n_primitives=3, method="uniform", groups=g)
+def test_with_neighbours_is_a_refit_with_them_and_zero_is_the_gaussian_model(train, gauss):
+    x, y, g = train
     near = fit(x, y, n_primitives=3, method="uniform", groups=g, neighbours=1)
     np.testing.assert_allclose(gauss.with_neighbours(1).scores(x), near.scores(x), rtol=1e-12)
     np.testing.assert_allclose(near.with_neighbours(0).scores(x), gauss.scores(x), rtol=1e-12)
     assert near.at_k(2).neighbours == 1
 
 
+@pytest.fixture(scope="module")
+def trajectory(train):
+    x, y, _ = train
+    return fit_trajectory(x, y)
+
+
 @pytest.mark.parametrize("bad", [-1, True, 1.5, 12])
 @pytest.mark.unchecked
-def test_neighbours_are_checked(bad):
-    x, y, g = _data()
+def test_neighbours_are_checked(train, trajectory, bad):
+    x, y, g = train
     with pytest.raises(InputError, match=r"^neighbours: expected an integer from 0 to 11"):
         fit(x, y, n_primitives=2, method="uniform", groups=g, neighbours=bad)
     with pytest.raises(InputError, match="full-trajectory"):
-        fit_trajectory(x, y).with_neighbours(1)
+        trajectory.with_neighbours(1)
 
 
 @pytest.mark.parametrize("bad", ["own", None, 1])
 @pytest.mark.unchecked
-def test_metric_is_checked(bad):
-    x, y, g = _data()
+def test_metric_is_checked(train, gauss, bad):
+    x, y, g = train
     with pytest.raises(InputError, match=r"^metric: expected one of \['pooled', 'class'\]"):
         fit(x, y, n_primitives=2, method="uniform", groups=g, neighbours=1, metric=bad)
-    model = fit(x, y, n_primitives=2, method="uniform", groups=g)
     with pytest.raises(InputError, match=r"^metric: expected one of"):
-        model.with_neighbours(1, metric=bad if bad is not None else "x")
+        gauss.with_neighbours(1, metric=bad if bad is not None else "x")

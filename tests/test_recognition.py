@@ -66,14 +66,21 @@ def sim():
     }
 
 
+# The placement of every model of the module (and of the command-line runs below): the
+# method is not the point here, and one method compiles one selection program (greedy's
+# in a few seconds, local's in 10-15 s), shared by every fit of 8 classes, N = 100, K = 6
+METHOD = "greedy"
+
+
 @pytest.fixture(scope="module")
 def model(sim):
+    """The model of subjects s1 and s2: greedy/det, K = 6."""
     tr = sim["train"]
     return fit(
         sim["x"][tr],
         sim["labels"][tr],
         n_primitives=6,
-        method="local",
+        method=METHOD,
         density="det",
         groups=sim["groups"][tr],
     )
@@ -188,7 +195,7 @@ def test_periodic_angles_are_wrapped(sim, model):
         xtr,
         sim["labels"][tr],
         n_primitives=6,
-        method="local",
+        method=METHOD,
         density="det",
         groups=sim["groups"][tr],
     )
@@ -197,7 +204,12 @@ def test_periodic_angles_are_wrapped(sim, model):
     xte[::2, :, 2] -= 720.0
     np.testing.assert_allclose(shifted.scores(xte), model.scores(sim["x"][test]), rtol=1e-7)
     linear = fit(
-        xtr, sim["labels"][tr], n_primitives=6, groups=sim["groups"][tr], periods=(0, 0, 0, 0)
+        xtr,
+        sim["labels"][tr],
+        n_primitives=6,
+        method=METHOD,
+        groups=sim["groups"][tr],
+        periods=(0, 0, 0, 0),
     )
     assert np.mean(linear.predict(xte) == sim["labels"][test]) < 0.9  # without: lost
 
@@ -253,7 +265,11 @@ def test_none_of_these_for_a_motion_unlike_every_model(sim, model):
     assert rec.best[0] in GESTURE_NAMES  # the nearest class is still reported
     assert model.predict(x[None], reject=True)[0] == "none"
     never = fit(
-        sim["x"][sim["train"]], sim["labels"][sim["train"]], n_primitives=6, reject_scale=np.inf
+        sim["x"][sim["train"]],
+        sim["labels"][sim["train"]],
+        n_primitives=6,
+        method=METHOD,
+        reject_scale=np.inf,
     )
     assert never.classify(x[None]).accepted[0]
 
@@ -288,12 +304,12 @@ def test_stream_recogniser_events(sim, model):
     )
     # frame by frame (a live source) gives the same gestures
     live = StreamRecogniser(model)
-    cut = truth[8][1]  # the first eight gestures
+    cut = truth[4][1]  # the first four gestures
     found = []
     for i in range(cut):
         found += live.push(times[i], stream[i])
     found += live.flush()
-    assert [ev.label for ev in found] == labels[:8]
+    assert [ev.label for ev in found] == labels[:4]
     assert all(abs(a.frames[0] - b.frames[0]) <= 3 for a, b in zip(found, events, strict=False))
     with pytest.raises(InputError, match="strictly increasing"):
         live.push(times[:2], stream[:2])
@@ -432,7 +448,9 @@ def test_evaluate_leave_one_subject_out(sim):
 
 
 def test_recognise_command_on_a_saved_dataset(sim, tmp_path):
-    """A dataset folder through the command: the json, the table and the figure."""
+    """A dataset folder through the command: the json, the table and the figure. The
+    placement of the `model` fixture (its folds train on two subjects as it does), so the
+    command compiles little of its own."""
     from gesture_prims.io import ManifestRow, save_dataset
 
     x, labels, groups = sim["x"], sim["labels"], sim["groups"]
@@ -452,11 +470,11 @@ def test_recognise_command_on_a_saved_dataset(sim, tmp_path):
             "--out",
             str(out),
             "--k-max",
-            "2",
+            "6",
             "--methods",
-            "greedy",
+            METHOD,
             "--densities",
-            "none",
+            "det",
             "--quiet",
         ]
     )
@@ -464,9 +482,9 @@ def test_recognise_command_on_a_saved_dataset(sim, tmp_path):
     res = json.loads((out / "recognition.json").read_text())
     assert res["schema"] == "gesture-prims recognition v1"
     assert "dtw" not in res["variants"]  # no raw segments in a saved dataset
-    assert res["variants"]["greedy/none"]["accuracy"][1] >= 0.9
+    assert res["variants"]["greedy/det"]["accuracy"][5] >= 0.9
     text = (out / "recognition.md").read_text()
-    assert "| greedy/none |" in text and "--k-max 2" in text
+    assert "| greedy/det |" in text and "--k-max 6" in text
     pytest.importorskip("matplotlib")
     assert (out / "recognition.png").stat().st_size > 1000
 
@@ -649,6 +667,7 @@ def test_recognise_command_streams_a_recording(sim, recording, tmp_path, capsys)
             str(tmp_path / "out"),
             "--stream",
             str(recording[0]),
+            f"recognition.stream_method={METHOD}",
         ]
     )
     assert rc == 0

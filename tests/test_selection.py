@@ -85,6 +85,20 @@ def _reference(x, y, g, model, grid_n, grid_s, n_folds, min_std=1.0):
     return right / len(y)
 
 
+@pytest.fixture(scope="module")
+def data():
+    """The data of the module, `_data()`: 4 subjects x 3 classes x 3 repetitions."""
+    return _data()
+
+
+@pytest.fixture(scope="module")
+def model(data):
+    """The uniform model of `data`, K = 2, uncalibrated: the selections below have its
+    shapes, and four folds of 27 training repetitions, so they share compiled programs."""
+    x, y, g = data
+    return fit(x, y, n_primitives=2, method="uniform", groups=g, calibrate=False)
+
+
 @pytest.mark.slow
 def test_the_inner_accuracy_and_the_choice_match_a_loop_over_the_folds():
     x, y, g = _data()
@@ -104,19 +118,13 @@ def test_the_inner_accuracy_and_the_choice_match_a_loop_over_the_folds():
     assert want.max() > want.min()
 
 
-def test_folds_are_the_subjects_not_the_calibration_codes():
+def test_folds_are_the_subjects_not_the_calibration_codes(data, model):
     """The per-class calibration codes number each class's subjects from 0 by first
     appearance; the selection's groups are the subjects themselves, the same in every
     class: reordering the repetitions changes nothing."""
-    x, y, g = _data(1)
+    x, y, g = data
     order = np.random.default_rng(2).permutation(len(y))
-    a = select_neighbours(
-        fit(x, y, n_primitives=2, method="uniform", groups=g, calibrate=False),
-        (1, 3),
-        (0.1, 0.9),
-        n_folds=4,
-        calibrate=False,
-    )[1]
+    a = select_neighbours(model, (1, 3), (0.1, 0.9), n_folds=4, calibrate=False)[1]
     b = select_neighbours(
         fit(x[order], y[order], n_primitives=2, method="uniform", groups=g[order], calibrate=False),
         (1, 3),
@@ -127,14 +135,23 @@ def test_folds_are_the_subjects_not_the_calibration_codes():
     np.testing.assert_array_equal(a.accuracy, b.accuracy)
 
 
-def test_with_neighbours_shrinkage_is_a_refit_with_it():
-    x, y, g = _data(3)
-    refit = fit(x, y, n_primitives=3, method="uniform", groups=g, shrinkage=0.7, neighbours=2)
-    model = fit(x, y, n_primitives=3, method="uniform", groups=g)
-    np.testing.assert_allclose(
-        model.with_neighbours(2, shrinkage=0.7).scores(x), refit.scores(x), rtol=1e-12
+def test_with_neighbours_shrinkage_is_a_refit_with_it(data, model):
+    """The scores of `with_neighbours(n, shrinkage=s)` are a fit's with them (both
+    uncalibrated: the calibration sets the thresholds, not the scores)."""
+    x, y, g = data
+    refit = fit(
+        x,
+        y,
+        n_primitives=2,
+        method="uniform",
+        groups=g,
+        shrinkage=0.7,
+        neighbours=2,
+        calibrate=False,
     )
-    assert model.with_neighbours(2, shrinkage=0.7).shrinkage == 0.7
+    near = model.with_neighbours(2, shrinkage=0.7, calibrate=False)
+    np.testing.assert_allclose(near.scores(x), refit.scores(x), rtol=1e-12)
+    assert near.shrinkage == 0.7
 
 
 @pytest.mark.parametrize(
@@ -150,27 +167,24 @@ def test_with_neighbours_shrinkage_is_a_refit_with_it():
     ],
 )
 @pytest.mark.unchecked
-def test_bad_grids_are_refused(kwargs, match):
-    x, y, g = _data()
-    model = fit(x, y, n_primitives=2, method="uniform", groups=g, calibrate=False)
+def test_bad_grids_are_refused(model, kwargs, match):
     with pytest.raises(InputError, match=match):
         select_neighbours(model, **kwargs)
 
 
-def test_shrinkage_of_with_neighbours_is_checked():
-    x, y, g = _data()
-    model = fit(x, y, n_primitives=2, method="uniform", groups=g, calibrate=False)
+def test_shrinkage_of_with_neighbours_is_checked(model):
     with pytest.raises(InputError, match=r"^shrinkage: expected a number in \[0, 1\]"):
         model.with_neighbours(1, shrinkage=-0.1)
 
 
 def test_without_groups_the_repetitions_are_dealt_in_turn():
     """Without subjects each repetition is its own, numbered class by class in the
-    model's order: the loop with those numbers as subjects."""
+    model's order: the loop with those numbers as subjects (four folds of 27 training
+    repetitions, as the subjects' folds above)."""
     x, y, _ = _data(4)
     model = fit(x, y, n_primitives=2, method="uniform", calibrate=False)
     order = np.concatenate([np.flatnonzero(y == c) for c in model.classes])
     fake = np.empty(len(y), object)
     fake[order] = [f"r{i:04d}" for i in range(len(y))]
-    _, sel = select_neighbours(model, (1, 2), (0.5,), n_folds=3, calibrate=False)
-    np.testing.assert_array_equal(sel.accuracy, _reference(x, y, fake, model, (1, 2), (0.5,), 3))
+    _, sel = select_neighbours(model, (1, 3), (0.5,), n_folds=4, calibrate=False)
+    np.testing.assert_array_equal(sel.accuracy, _reference(x, y, fake, model, (1, 3), (0.5,), 4))

@@ -99,15 +99,13 @@ def model(data):
     return fit(x, y, n_primitives=2, method="uniform", groups=g, calibrate=False)
 
 
-@pytest.mark.slow
-def test_the_inner_accuracy_and_the_choice_match_a_loop_over_the_folds():
-    x, y, g = _data()
-    model = fit(x, y, n_primitives=3, method="uniform", groups=g, calibrate=False)
-    grid_n, grid_s = (1, 2, 4), (0.0, 0.5, 1.0)
-    chosen, sel = select_neighbours(model, grid_n, grid_s, n_folds=2, calibrate=False)
-    want = _reference(x, y, g, model, grid_n, grid_s, 2)
+def test_the_inner_accuracy_and_the_choice_match_a_loop_over_the_folds(data, model):
+    x, y, g = data
+    grid_n, grid_s = (1, 2, 3), (0.0, 0.5, 1.0)
+    chosen, sel = select_neighbours(model, grid_n, grid_s, n_folds=4, calibrate=False)
+    want = _reference(x, y, g, model, grid_n, grid_s, 4)
     np.testing.assert_array_equal(sel.accuracy, want)
-    assert isinstance(sel, Selection) and sel.n_folds == 2
+    assert isinstance(sel, Selection) and sel.n_folds == 4
     i, j = np.unravel_index(np.argmax(want), want.shape)
     assert (sel.shrinkage, sel.neighbours) == (grid_s[i], grid_n[j])
     assert (chosen.neighbours, chosen.shrinkage) == (grid_n[j], grid_s[i])
@@ -137,7 +135,8 @@ def test_folds_are_the_subjects_not_the_calibration_codes(data, model):
 
 def test_with_neighbours_shrinkage_is_a_refit_with_it(data, model):
     """The scores of `with_neighbours(n, shrinkage=s)` are a fit's with them (both
-    uncalibrated: the calibration sets the thresholds, not the scores)."""
+    uncalibrated: the calibration sets the thresholds, not the scores; 3 nearest, as the
+    grids above, whose programs it reuses)."""
     x, y, g = data
     refit = fit(
         x,
@@ -146,10 +145,10 @@ def test_with_neighbours_shrinkage_is_a_refit_with_it(data, model):
         method="uniform",
         groups=g,
         shrinkage=0.7,
-        neighbours=2,
+        neighbours=3,
         calibrate=False,
     )
-    near = model.with_neighbours(2, shrinkage=0.7, calibrate=False)
+    near = model.with_neighbours(3, shrinkage=0.7, calibrate=False)
     np.testing.assert_allclose(near.scores(x), refit.scores(x), rtol=1e-12)
     assert near.shrinkage == 0.7
 

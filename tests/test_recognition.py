@@ -115,8 +115,9 @@ def test_fit_predict_scores_shapes_and_labels(sim, model):
 
 
 def test_held_out_subject_accuracy(sim, model):
-    # Measured (seed 7): 100 % for local/det at k = 6 and for the full trajectory, 87.5 % at
-    # k = 1; eight classes, chance 12.5 %. The margins leave room for other platforms.
+    # Measured (seed 7): 100 % for greedy/det at k = 6 (local/det: 100 % too) and for the
+    # full trajectory, 90.6 % at k = 1 (local: 87.5 %); eight classes, chance 12.5 %. The
+    # margins leave room for other platforms.
     test = ~sim["train"]
     truth = sim["labels"][test]
     assert np.mean(model.predict(sim["x"][test]) == truth) >= 0.9
@@ -218,8 +219,8 @@ def test_periodic_angles_are_wrapped(sim, model):
 def test_time_tolerance_helps_on_speed_warped_repetitions(sim, model):
     """A repetition performed faster in its first half and slower in its second (or the
     reverse): without the tolerance its distance to its own class grows; the tolerance
-    takes most of that back. Measured medians (seed 7, warp 0.05): 0.50 of the distance
-    without tolerance."""
+    takes most of that back. Measured medians (seed 7, warp 0.05): 0.44 of the distance
+    without tolerance (0.50 with local/det)."""
     test = ~sim["train"]
     x, truth = sim["x"][test], sim["labels"][test]
     t = np.linspace(0.0, 1.0, x.shape[1])
@@ -433,14 +434,15 @@ def test_evaluate_leave_one_subject_out(sim):
     )
     # the model fixture's shapes (8 classes, 8 repetitions each, K = 6), so little compiles
     rcfg = RecognitionConfig(
-        k_max=6, table_k=6, methods=("local",), densities=("det",), open_set=True
+        k_max=6, table_k=6, methods=(METHOD,), densities=("det",), open_set=True
     )
     res = evaluate(data, rcfg, log=lambda *a: None)
     assert res["protocol"] == "leave-one-subject-out" and len(res["folds"]) == 3
     v = res["variants"]
-    assert set(v) == {"local/det", "uniform", "trajectory", "trajectory+tolerance", "dtw"}
-    assert len(v["local/det"]["accuracy"]) == 6
-    assert v["local/det"]["accuracy"][5] >= 0.9 and v["dtw"]["accuracy"] >= 0.9
+    placed = f"{METHOD}/det"
+    assert set(v) == {placed, "uniform", "trajectory", "trajectory+tolerance", "dtw"}
+    assert len(v[placed]["accuracy"]) == 6
+    assert v[placed]["accuracy"][5] >= 0.9 and v["dtw"]["accuracy"] >= 0.9
     assert np.sum(v["trajectory"]["confusion"]) == len(sim["labels"])
     assert res["open_set"]["of"] == len(sim["labels"]) and res["open_set"]["rate"] >= 0.8
     s = res["stream"]["total"]

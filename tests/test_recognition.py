@@ -469,6 +469,7 @@ def test_recognise_command_on_a_saved_dataset(sim, tmp_path):
             "recognise",
             str(tmp_path / "data"),
             "recognition.open_set=false",
+            "recognition.trajectory=false",  # tested above, and two programs of their own
             "--out",
             str(out),
             "--k-max",
@@ -484,6 +485,7 @@ def test_recognise_command_on_a_saved_dataset(sim, tmp_path):
     res = json.loads((out / "recognition.json").read_text())
     assert res["schema"] == "gesture-prims recognition v1"
     assert "dtw" not in res["variants"]  # no raw segments in a saved dataset
+    assert set(res["variants"]) == {f"{METHOD}/det", "uniform"}
     assert res["variants"]["greedy/det"]["accuracy"][5] >= 0.9
     text = (out / "recognition.md").read_text()
     assert "| greedy/det |" in text and "--k-max 6" in text

@@ -138,19 +138,11 @@ def test_with_neighbours_shrinkage_is_a_refit_with_it(data, model):
     uncalibrated: the calibration sets the thresholds, not the scores; 3 nearest, as the
     grids above, whose programs it reuses)."""
     x, y, g = data
-    refit = fit(
-        x,
-        y,
-        n_primitives=2,
-        method="uniform",
-        groups=g,
-        shrinkage=0.7,
-        neighbours=3,
-        calibrate=False,
-    )
-    near = model.with_neighbours(3, shrinkage=0.7, calibrate=False)
-    np.testing.assert_allclose(near.scores(x), refit.scores(x), rtol=1e-12)
-    assert near.shrinkage == 0.7
+    near = {"neighbours": 3, "shrinkage": 0.7, "calibrate": False}
+    refit = fit(x, y, n_primitives=2, method="uniform", groups=g, **near)
+    again = model.with_neighbours(**near)
+    np.testing.assert_allclose(again.scores(x), refit.scores(x), rtol=1e-12)
+    assert again.shrinkage == 0.7 and again.neighbours == 3
 
 
 @pytest.mark.parametrize(

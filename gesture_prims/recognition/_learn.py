@@ -205,18 +205,20 @@ class _Problem(eqx.Module):
     softmin: Float[Array, ""]
 
 
-def _cardinal(n: int) -> Float[Array, "4 N-1 N"]:
+def _cardinal(n: int) -> Float[Array, "4 pieces N"]:
     """Piece polynomials (powers of the offset from the left sample) of the natural cubic
-    splines through the N unit vectors: the spline through samples `y` is
+    splines through the N = `n` unit vectors (pieces = N - 1): the spline through samples `y` is
     `_basis(t) @ y` (`_model._spline_at`'s interpolation, linear in the samples)."""
     grid = sample_grid(n)
     eye = jnp.eye(n)
     return jnp.stack(piece_polynomials(grid, eye, spline_moments(grid, eye, n)))
 
 
-def _eval(coef: Float[Array, "4 N-1 D"], grid, t: Float[Array, " P"]) -> Float[Array, "P D"]:
-    """A spline given by its piece polynomials at times `t` in [0, 1] (uniform grid: the
-    piece is the floor)."""
+def _eval(
+    coef: Float[Array, "4 pieces D"], grid: Float[Array, " N"], t: Float[Array, " P"]
+) -> Float[Array, "P D"]:
+    """A spline given by its piece polynomials at times `t` in [0, 1] on the N = pieces + 1
+    samples `grid` (uniform: the piece is the floor)."""
     pieces = coef.shape[1]
     i = jnp.clip(jnp.floor(t * pieces).astype(jnp.int32), 0, pieces - 1)
     dx = (t - grid[i])[:, None]

@@ -655,9 +655,13 @@ def test_recognise_recording_replay_and_follow(model, recording):
 
 
 def test_recognise_command_streams_a_recording(sim, recording, tmp_path, capsys):
+    """The command fits the stream's model on a saved dataset (the `model` fixture's
+    subjects s1 and s2 and placement, so it compiles nothing of its own) and replays the
+    recording."""
     from gesture_prims.io import ManifestRow, save_dataset
 
-    x, labels, groups = sim["x"], sim["labels"], sim["groups"]
+    tr = sim["train"]
+    x, labels, groups = sim["x"][tr], sim["labels"][tr], sim["groups"][tr]
     stacked = np.stack([x[labels == g] for g in GESTURE_NAMES])
     rows = [
         ManifestRow(g, i, str(s)) for g in GESTURE_NAMES for i, s in enumerate(groups[labels == g])

@@ -460,8 +460,8 @@ def _sweep(p: _Problem, t, anchor, k, kmask, table, grid, temperature, penalty, 
 # --- the parametrisation and the solve -------------------------------------------------------
 
 
-def _to_times(a: Float[Array, "C K+1"], k, gap) -> Float[Array, "C K"]:
-    """Ordered times from gap logits (slots past k: 0.5, ignored)."""
+def _to_times(a: Float[Array, "C gaps"], k, gap) -> Float[Array, "C gaps-1"]:
+    """Ordered times `(C, K)` from gap logits `(C, K + 1)` (slots past k: 0.5, ignored)."""
     slots = a.shape[-1]
     active = jnp.arange(slots) <= k
     z = jnp.where(active, a, -jnp.inf)

@@ -434,7 +434,12 @@ def test_evaluate_leave_one_subject_out(sim):
     )
     # the model fixture's shapes (8 classes, 8 repetitions each, K = 6), so little compiles
     rcfg = RecognitionConfig(
-        k_max=6, table_k=6, methods=(METHOD,), densities=("det",), open_set=True
+        k_max=6,
+        table_k=6,
+        methods=(METHOD,),
+        densities=("det",),
+        open_set=True,
+        stream_method=METHOD,
     )
     res = evaluate(data, rcfg, log=lambda *a: None)
     assert res["protocol"] == "leave-one-subject-out" and len(res["folds"]) == 3

@@ -356,7 +356,7 @@ def _distances(
     """`d_c'` of every loss repetition `(c, l)`: the mean of `_per_primitive` over the
     active primitives."""
     best = _per_primitive(p, jnp.where(kmask, t, 0.5), hard)
-    return jnp.sum(jnp.where(kmask, best, 0.0), axis=-1) / jnp.sum(kmask)
+    return jnp.sum(jnp.where(kmask, best, 0.0), axis=-1) / jnp.sum(kmask, dtype=best.dtype)
 
 
 def _own(d: Float[Array, "C L C"]) -> Float[Array, "C L"]:
@@ -370,14 +370,14 @@ def _cross_entropy(d: Float[Array, "C L C ..."], valid, temperature) -> Float[Ar
     own = jnp.moveaxis(jnp.diagonal(logits, axis1=0, axis2=2), -1, 0)  # (C, L, ...)
     ce = jax.nn.logsumexp(logits, axis=2) - own
     valid = valid.reshape(valid.shape + (1,) * (ce.ndim - 2))
-    return jnp.sum(jnp.where(valid, ce, 0.0), axis=(0, 1)) / jnp.sum(valid)
+    return jnp.sum(jnp.where(valid, ce, 0.0), axis=(0, 1)) / jnp.sum(valid, dtype=ce.dtype)
 
 
 def _loss(t, p: _Problem, kmask, temperature, t0, penalty):
     """The loss `L` at times `t` `(C, K)` (slots past k ignored)."""
     ce = _cross_entropy(_distances(p, t, kmask), p.loss_valid, temperature)
     shift = jnp.where(kmask, (t - t0) / DISPLACEMENT_SCALE, 0.0)
-    return ce + penalty * jnp.sum(shift * shift) / (t.shape[0] * jnp.sum(kmask))
+    return ce + penalty * jnp.sum(shift * shift) / (t.shape[0] * jnp.sum(kmask, dtype=t.dtype))
 
 
 @jax.jit
@@ -388,7 +388,7 @@ def _report(p: _Problem, t, kmask, temperature, t0, penalty):
     t = jnp.where(kmask, t, 0.5)
     soft = _per_primitive(p, t)
     hard = _per_primitive(p, t, hard=True)
-    nk = jnp.sum(kmask)
+    nk = jnp.sum(kmask, dtype=soft.dtype)  # the count as a float: strict promotion
     d_soft = jnp.sum(jnp.where(kmask, soft, 0.0), axis=-1) / nk
     d_hard = jnp.sum(jnp.where(kmask, hard, 0.0), axis=-1) / nk
     shift = jnp.where(kmask, (t - t0) / DISPLACEMENT_SCALE, 0.0)
@@ -429,7 +429,7 @@ def _sweep(p: _Problem, t, anchor, k, kmask, table, grid, temperature, penalty, 
     move costs a cross-entropy per grid time, no statistics. Times stay `gap` apart."""
     cur = _per_primitive(p, jnp.where(kmask, t, 0.5))  # (C, L, C', K)
     n_c, n_k = t.shape
-    nk = jnp.sum(kmask)
+    nk = jnp.sum(kmask, dtype=t.dtype)
     scale = penalty / (n_c * nk * DISPLACEMENT_SCALE**2)
 
     def body(i, state):

@@ -215,7 +215,6 @@ def test_periodic_angles_are_wrapped(sim, model):
     assert np.mean(linear.predict(xte) == sim["labels"][test]) < 0.9  # without: lost
 
 
-@pytest.mark.slow
 def test_time_tolerance_helps_on_speed_warped_repetitions(sim, model):
     """A repetition performed faster in its first half and slower in its second (or the
     reverse): without the tolerance its distance to its own class grows; the tolerance

@@ -53,9 +53,23 @@ def _circular_mean(v):
     return np.where(PERIODS > 0, circ, v.mean(0))
 
 
+_POOLED: dict = {}
+
+
 def _pooled_prec(x, y, t, shrinkage=0.1, min_std=1.0):
     """The regularised inverse of the within-class covariance at time `t`, pooled over
-    the classes: each class's configurations about its own (circular) mean."""
+    the classes: each class's configurations about its own (circular) mean. Computed
+    once per training set and time (the loops below ask for it for every pair)."""
+    key = (id(x), id(y), float(t), shrinkage, min_std)
+    hit = _POOLED.get(key)
+    if hit is not None and hit[0] is x and hit[1] is y:  # the same arrays, not a reused id
+        return hit[2]
+    prec = _pooled_prec_uncached(x, y, t, shrinkage, min_std)
+    _POOLED[key] = (x, y, prec)
+    return prec
+
+
+def _pooled_prec_uncached(x, y, t, shrinkage, min_std):
     scatter, n = np.zeros((D, D)), 0
     for name in dict.fromkeys(y):
         at = np.array([_at(r, t) for r in x[y == name]])

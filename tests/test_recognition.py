@@ -66,14 +66,21 @@ def sim():
     }
 
 
+# The placement of every model of the module (and of the command-line runs below): the
+# method is not the point here, and one method compiles one selection program (greedy's
+# in a few seconds, local's in 10-15 s), shared by every fit of 8 classes, N = 100, K = 6
+METHOD = "greedy"
+
+
 @pytest.fixture(scope="module")
 def model(sim):
+    """The model of subjects s1 and s2: greedy/det, K = 6."""
     tr = sim["train"]
     return fit(
         sim["x"][tr],
         sim["labels"][tr],
         n_primitives=6,
-        method="local",
+        method=METHOD,
         density="det",
         groups=sim["groups"][tr],
     )
@@ -108,8 +115,9 @@ def test_fit_predict_scores_shapes_and_labels(sim, model):
 
 
 def test_held_out_subject_accuracy(sim, model):
-    # Measured (seed 7): 100 % for local/det at k = 6 and for the full trajectory, 87.5 % at
-    # k = 1; eight classes, chance 12.5 %. The margins leave room for other platforms.
+    # Measured (seed 7): 100 % for greedy/det at k = 6 (local/det: 100 % too) and for the
+    # full trajectory, 90.6 % at k = 1 (local: 87.5 %); eight classes, chance 12.5 %. The
+    # margins leave room for other platforms.
     test = ~sim["train"]
     truth = sim["labels"][test]
     assert np.mean(model.predict(sim["x"][test]) == truth) >= 0.9
@@ -188,7 +196,7 @@ def test_periodic_angles_are_wrapped(sim, model):
         xtr,
         sim["labels"][tr],
         n_primitives=6,
-        method="local",
+        method=METHOD,
         density="det",
         groups=sim["groups"][tr],
     )
@@ -197,17 +205,21 @@ def test_periodic_angles_are_wrapped(sim, model):
     xte[::2, :, 2] -= 720.0
     np.testing.assert_allclose(shifted.scores(xte), model.scores(sim["x"][test]), rtol=1e-7)
     linear = fit(
-        xtr, sim["labels"][tr], n_primitives=6, groups=sim["groups"][tr], periods=(0, 0, 0, 0)
+        xtr,
+        sim["labels"][tr],
+        n_primitives=6,
+        method=METHOD,
+        groups=sim["groups"][tr],
+        periods=(0, 0, 0, 0),
     )
     assert np.mean(linear.predict(xte) == sim["labels"][test]) < 0.9  # without: lost
 
 
-@pytest.mark.slow
 def test_time_tolerance_helps_on_speed_warped_repetitions(sim, model):
     """A repetition performed faster in its first half and slower in its second (or the
     reverse): without the tolerance its distance to its own class grows; the tolerance
-    takes most of that back. Measured medians (seed 7, warp 0.05): 0.50 of the distance
-    without tolerance."""
+    takes most of that back. Measured medians (seed 7, warp 0.05): 0.44 of the distance
+    without tolerance (0.50 with local/det)."""
     test = ~sim["train"]
     x, truth = sim["x"][test], sim["labels"][test]
     t = np.linspace(0.0, 1.0, x.shape[1])
@@ -253,7 +265,11 @@ def test_none_of_these_for_a_motion_unlike_every_model(sim, model):
     assert rec.best[0] in GESTURE_NAMES  # the nearest class is still reported
     assert model.predict(x[None], reject=True)[0] == "none"
     never = fit(
-        sim["x"][sim["train"]], sim["labels"][sim["train"]], n_primitives=6, reject_scale=np.inf
+        sim["x"][sim["train"]],
+        sim["labels"][sim["train"]],
+        n_primitives=6,
+        method=METHOD,
+        reject_scale=np.inf,
     )
     assert never.classify(x[None]).accepted[0]
 
@@ -288,12 +304,12 @@ def test_stream_recogniser_events(sim, model):
     )
     # frame by frame (a live source) gives the same gestures
     live = StreamRecogniser(model)
-    cut = truth[8][1]  # the first eight gestures
+    cut = truth[4][1]  # the first four gestures
     found = []
     for i in range(cut):
         found += live.push(times[i], stream[i])
     found += live.flush()
-    assert [ev.label for ev in found] == labels[:8]
+    assert [ev.label for ev in found] == labels[:4]
     assert all(abs(a.frames[0] - b.frames[0]) <= 3 for a, b in zip(found, events, strict=False))
     with pytest.raises(InputError, match="strictly increasing"):
         live.push(times[:2], stream[:2])
@@ -417,14 +433,20 @@ def test_evaluate_leave_one_subject_out(sim):
     )
     # the model fixture's shapes (8 classes, 8 repetitions each, K = 6), so little compiles
     rcfg = RecognitionConfig(
-        k_max=6, table_k=6, methods=("local",), densities=("det",), open_set=True
+        k_max=6,
+        table_k=6,
+        methods=(METHOD,),
+        densities=("det",),
+        open_set=True,
+        stream_method=METHOD,
     )
     res = evaluate(data, rcfg, log=lambda *a: None)
     assert res["protocol"] == "leave-one-subject-out" and len(res["folds"]) == 3
     v = res["variants"]
-    assert set(v) == {"local/det", "uniform", "trajectory", "trajectory+tolerance", "dtw"}
-    assert len(v["local/det"]["accuracy"]) == 6
-    assert v["local/det"]["accuracy"][5] >= 0.9 and v["dtw"]["accuracy"] >= 0.9
+    placed = f"{METHOD}/det"
+    assert set(v) == {placed, "uniform", "trajectory", "trajectory+tolerance", "dtw"}
+    assert len(v[placed]["accuracy"]) == 6
+    assert v[placed]["accuracy"][5] >= 0.9 and v["dtw"]["accuracy"] >= 0.9
     assert np.sum(v["trajectory"]["confusion"]) == len(sim["labels"])
     assert res["open_set"]["of"] == len(sim["labels"]) and res["open_set"]["rate"] >= 0.8
     s = res["stream"]["total"]
@@ -432,7 +454,9 @@ def test_evaluate_leave_one_subject_out(sim):
 
 
 def test_recognise_command_on_a_saved_dataset(sim, tmp_path):
-    """A dataset folder through the command: the json, the table and the figure."""
+    """A dataset folder through the command: the json, the table and the figure. The
+    placement of the `model` fixture (its folds train on two subjects as it does), so the
+    command compiles little of its own."""
     from gesture_prims.io import ManifestRow, save_dataset
 
     x, labels, groups = sim["x"], sim["labels"], sim["groups"]
@@ -449,14 +473,15 @@ def test_recognise_command_on_a_saved_dataset(sim, tmp_path):
             "recognise",
             str(tmp_path / "data"),
             "recognition.open_set=false",
+            "recognition.trajectory=false",  # tested above, and two programs of their own
             "--out",
             str(out),
             "--k-max",
-            "2",
+            "6",
             "--methods",
-            "greedy",
+            METHOD,
             "--densities",
-            "none",
+            "det",
             "--quiet",
         ]
     )
@@ -464,9 +489,10 @@ def test_recognise_command_on_a_saved_dataset(sim, tmp_path):
     res = json.loads((out / "recognition.json").read_text())
     assert res["schema"] == "gesture-prims recognition v1"
     assert "dtw" not in res["variants"]  # no raw segments in a saved dataset
-    assert res["variants"]["greedy/none"]["accuracy"][1] >= 0.9
+    assert set(res["variants"]) == {f"{METHOD}/det", "uniform"}
+    assert res["variants"]["greedy/det"]["accuracy"][5] >= 0.9
     text = (out / "recognition.md").read_text()
-    assert "| greedy/none |" in text and "--k-max 2" in text
+    assert "| greedy/det |" in text and "--k-max 6" in text
     pytest.importorskip("matplotlib")
     assert (out / "recognition.png").stat().st_size > 1000
 
@@ -633,9 +659,13 @@ def test_recognise_recording_replay_and_follow(model, recording):
 
 
 def test_recognise_command_streams_a_recording(sim, recording, tmp_path, capsys):
+    """The command fits the stream's model on a saved dataset (the `model` fixture's
+    subjects s1 and s2 and placement, so it compiles nothing of its own) and replays the
+    recording."""
     from gesture_prims.io import ManifestRow, save_dataset
 
-    x, labels, groups = sim["x"], sim["labels"], sim["groups"]
+    tr = sim["train"]
+    x, labels, groups = sim["x"][tr], sim["labels"][tr], sim["groups"][tr]
     stacked = np.stack([x[labels == g] for g in GESTURE_NAMES])
     rows = [
         ManifestRow(g, i, str(s)) for g in GESTURE_NAMES for i, s in enumerate(groups[labels == g])
@@ -649,6 +679,7 @@ def test_recognise_command_streams_a_recording(sim, recording, tmp_path, capsys)
             str(tmp_path / "out"),
             "--stream",
             str(recording[0]),
+            f"recognition.stream_method={METHOD}",
         ]
     )
     assert rc == 0

@@ -205,18 +205,20 @@ class _Problem(eqx.Module):
     softmin: Float[Array, ""]
 
 
-def _cardinal(n: int) -> Float[Array, "4 N-1 N"]:
+def _cardinal(n: int) -> Float[Array, "4 pieces N"]:
     """Piece polynomials (powers of the offset from the left sample) of the natural cubic
-    splines through the N unit vectors: the spline through samples `y` is
+    splines through the N = `n` unit vectors (pieces = N - 1): the spline through samples `y` is
     `_basis(t) @ y` (`_model._spline_at`'s interpolation, linear in the samples)."""
     grid = sample_grid(n)
     eye = jnp.eye(n)
     return jnp.stack(piece_polynomials(grid, eye, spline_moments(grid, eye, n)))
 
 
-def _eval(coef: Float[Array, "4 N-1 D"], grid, t: Float[Array, " P"]) -> Float[Array, "P D"]:
-    """A spline given by its piece polynomials at times `t` in [0, 1] (uniform grid: the
-    piece is the floor)."""
+def _eval(
+    coef: Float[Array, "4 pieces D"], grid: Float[Array, " N"], t: Float[Array, " P"]
+) -> Float[Array, "P D"]:
+    """A spline given by its piece polynomials at times `t` in [0, 1] on the N = pieces + 1
+    samples `grid` (uniform: the piece is the floor)."""
     pieces = coef.shape[1]
     i = jnp.clip(jnp.floor(t * pieces).astype(jnp.int32), 0, pieces - 1)
     dx = (t - grid[i])[:, None]
@@ -354,7 +356,7 @@ def _distances(
     """`d_c'` of every loss repetition `(c, l)`: the mean of `_per_primitive` over the
     active primitives."""
     best = _per_primitive(p, jnp.where(kmask, t, 0.5), hard)
-    return jnp.sum(jnp.where(kmask, best, 0.0), axis=-1) / jnp.sum(kmask)
+    return jnp.sum(jnp.where(kmask, best, 0.0), axis=-1) / jnp.sum(kmask, dtype=best.dtype)
 
 
 def _own(d: Float[Array, "C L C"]) -> Float[Array, "C L"]:
@@ -368,14 +370,14 @@ def _cross_entropy(d: Float[Array, "C L C ..."], valid, temperature) -> Float[Ar
     own = jnp.moveaxis(jnp.diagonal(logits, axis1=0, axis2=2), -1, 0)  # (C, L, ...)
     ce = jax.nn.logsumexp(logits, axis=2) - own
     valid = valid.reshape(valid.shape + (1,) * (ce.ndim - 2))
-    return jnp.sum(jnp.where(valid, ce, 0.0), axis=(0, 1)) / jnp.sum(valid)
+    return jnp.sum(jnp.where(valid, ce, 0.0), axis=(0, 1)) / jnp.sum(valid, dtype=ce.dtype)
 
 
 def _loss(t, p: _Problem, kmask, temperature, t0, penalty):
     """The loss `L` at times `t` `(C, K)` (slots past k ignored)."""
     ce = _cross_entropy(_distances(p, t, kmask), p.loss_valid, temperature)
     shift = jnp.where(kmask, (t - t0) / DISPLACEMENT_SCALE, 0.0)
-    return ce + penalty * jnp.sum(shift * shift) / (t.shape[0] * jnp.sum(kmask))
+    return ce + penalty * jnp.sum(shift * shift) / (t.shape[0] * jnp.sum(kmask, dtype=t.dtype))
 
 
 @jax.jit
@@ -386,7 +388,7 @@ def _report(p: _Problem, t, kmask, temperature, t0, penalty):
     t = jnp.where(kmask, t, 0.5)
     soft = _per_primitive(p, t)
     hard = _per_primitive(p, t, hard=True)
-    nk = jnp.sum(kmask)
+    nk = jnp.sum(kmask, dtype=soft.dtype)  # the count as a float: strict promotion
     d_soft = jnp.sum(jnp.where(kmask, soft, 0.0), axis=-1) / nk
     d_hard = jnp.sum(jnp.where(kmask, hard, 0.0), axis=-1) / nk
     shift = jnp.where(kmask, (t - t0) / DISPLACEMENT_SCALE, 0.0)
@@ -427,7 +429,7 @@ def _sweep(p: _Problem, t, anchor, k, kmask, table, grid, temperature, penalty, 
     move costs a cross-entropy per grid time, no statistics. Times stay `gap` apart."""
     cur = _per_primitive(p, jnp.where(kmask, t, 0.5))  # (C, L, C', K)
     n_c, n_k = t.shape
-    nk = jnp.sum(kmask)
+    nk = jnp.sum(kmask, dtype=t.dtype)
     scale = penalty / (n_c * nk * DISPLACEMENT_SCALE**2)
 
     def body(i, state):
@@ -458,8 +460,8 @@ def _sweep(p: _Problem, t, anchor, k, kmask, table, grid, temperature, penalty, 
 # --- the parametrisation and the solve -------------------------------------------------------
 
 
-def _to_times(a: Float[Array, "C K+1"], k, gap) -> Float[Array, "C K"]:
-    """Ordered times from gap logits (slots past k: 0.5, ignored)."""
+def _to_times(a: Float[Array, "C gaps"], k, gap) -> Float[Array, "C gaps-1"]:
+    """Ordered times `(C, K)` from gap logits `(C, K + 1)` (slots past k: 0.5, ignored)."""
     slots = a.shape[-1]
     active = jnp.arange(slots) <= k
     z = jnp.where(active, a, -jnp.inf)

@@ -68,7 +68,7 @@ import functools
 import itertools
 from collections.abc import Callable
 from math import comb
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, NamedTuple
 
 import equinox as eqx
 import jax
@@ -391,6 +391,92 @@ def _queue(
     return out
 
 
+class _Phase(NamedTuple):
+    """One phase of `refine_batch`'s solve: which problems it solves (`pick`: one of
+    ``"every"``, ``"survivors"``, ``"best"``), to which tolerance, with which step
+    cap, and whether it keeps the codes of the phase before."""
+
+    pick: str
+    rtol: float | Float[Array, ""]
+    max_steps: int | Int[Array, ""]
+    keep_code: bool
+
+
+def _phases(options: Gradient, n_starts: int) -> list[_Phase]:
+    """The phases of `refine_batch` for `options` with `n_starts` starts per k: every
+    start to `options.rtol`; with a race (`race_steps > 0` and more starts than
+    survivors), first every start for `race_steps` steps and then the survivors for the
+    rest; with Levenberg-Marquardt, last the best end of each (gesture, k) to
+    `polish_rtol`, keeping the codes of its first solve."""
+    race = options.race_steps > 0 and n_starts > options.survivors
+    first_cap = options.race_steps if race else options.max_steps
+    phases = [_Phase("every", options.rtol, first_cap, False)]
+    if race:
+        rest = options.max_steps - options.race_steps
+        phases.append(_Phase("survivors", options.rtol, rest, False))
+    if options.polishes:
+        phases.append(_Phase("best", options.polish_rtol, options.max_steps, True))
+    return phases
+
+
+def _padded_order(
+    problem: Int[Array, " M"], n_problems: int
+) -> tuple[Int[Array, " P"], Int[Array, ""]]:
+    """`(order (P,), count)` of a queue over the `M` problems `problem`: the order
+    zero-padded to all `P = n_problems` problems."""
+    return (
+        jnp.zeros(n_problems, jnp.int32).at[: problem.shape[0]].set(problem),
+        jnp.asarray(problem.shape[0], jnp.int32),
+    )
+
+
+def _pick_survivors(
+    e: Float[Array, "B S K"], code: Int[Array, " P"], survivors: int
+) -> Int[Array, " M"]:
+    """Successive halving: the flat problem indices `(B * survivors * K,)` of the local
+    start (start 0) and the `survivors - 1` lowest-E others of each (gesture, k) that
+    had not ended, from E `e` `(B, S, K)` at the ends of the first phase and its codes
+    `code` `(B * S * K,)` (a start left out keeps its end, with the code
+    nonlinear_max_steps_reached)."""
+    import optimistix as optx
+
+    n_starts = e.shape[1]
+    running = (code == result_code(optx.RESULTS.nonlinear_max_steps_reached)).reshape(e.shape)
+    first = jnp.arange(n_starts, dtype=jnp.int32)[None, :, None] == 0
+    key = jnp.where(first, -jnp.inf, jnp.where(running & jnp.isfinite(e), e, jnp.inf))
+    return problem_index(jnp.argsort(key, axis=1)[:, :survivors], n_starts)
+
+
+def _pick_best(e: Float[Array, "B S K"], code: Int[Array, " P"]) -> Int[Array, " M"]:
+    """The flat problem index `(B * K,)` of the lowest-E usable end of every
+    (gesture, k), from E `e` `(B, S, K)` at the ends and their codes `code`
+    `(B * S * K,)`."""
+    key = jnp.where(usable(code).reshape(e.shape) & jnp.isfinite(e), e, jnp.inf)
+    return problem_index(jnp.argmin(key, axis=1)[:, None], e.shape[1])
+
+
+def _finish(
+    z: Float[Array, " C+1"],
+    t0: Float[Array, " C"],
+    k: Int[Array, ""],
+    code: Int[Array, ""],
+    args: tuple,
+    gap: float,
+    boundary: Boundary,
+) -> tuple[Float[Array, " C"], Float[Array, ""], Bool[Array, ""]]:
+    """One problem's result from its solve's end `z` (parameters), its start times `t0`
+    (NaN past `k`) and its code: the times `(C,)` (NaN past k), E, and whether the start
+    was kept. `args` is the problem's `(mean, sqrt_wbeta, mean_moments, k)`."""
+    mean, sqrt_wbeta, mean_moments, _ = args
+    e0 = _times_energy(t0, k, mean, sqrt_wbeta, mean_moments, boundary)
+    e1 = jnp.sum(_residuals(z, args, gap, boundary) ** 2)
+    # a solve that ran out of steps still moved downhill: keep its end if it is better
+    ok = usable(code) & jnp.isfinite(e1) & (e1 < e0)
+    times = jnp.where(ok, params_to_knots(z, k, gap)[1:-1], t0)
+    times = jnp.where(jnp.arange(t0.shape[0], dtype=jnp.int32) < k, times, jnp.nan)
+    return times, jnp.where(ok, e1, e0), ~ok
+
+
 def refine_batch(
     mean: Float[Array, "B N D"],
     wbeta: Float[Array, "B N D"],
@@ -424,8 +510,6 @@ def refine_batch(
     with a race, first every start for `race_steps` steps and then the survivors; with
     Levenberg-Marquardt, last the best end of each (gesture, k) to `polish_rtol`.
     """
-    import optimistix as optx
-
     b, n_starts, k_max, cap = start.shape
     n = mean.shape[1]
     gap = min_gap(n)
@@ -452,59 +536,34 @@ def refine_batch(
         r = _residuals(z, args, gap, boundary)
         return (jnp.sum(r**2) if options.minimises else r), None
 
-    def pad(problem):  # (order (P,), count) of a queue over `problem`
-        return (
-            jnp.zeros(n_problems, jnp.int32).at[: problem.shape[0]].set(problem),
-            jnp.asarray(problem.shape[0], jnp.int32),
-        )
-
     def every(z, code):
         return jnp.arange(n_problems, dtype=jnp.int32), jnp.asarray(n_problems, jnp.int32)
 
     def survivors(z, code):
-        # successive halving: the local start (start 0) and the `survivors - 1`
-        # lowest-E others of each (gesture, k) that had not ended go on (a start left
-        # out keeps its end, with the code nonlinear_max_steps_reached)
         e = energy(z).reshape(shape)
-        running = (code == result_code(optx.RESULTS.nonlinear_max_steps_reached)).reshape(shape)
-        first = jnp.arange(n_starts, dtype=jnp.int32)[None, :, None] == 0
-        key = jnp.where(first, -jnp.inf, jnp.where(running & jnp.isfinite(e), e, jnp.inf))
-        return pad(problem_index(jnp.argsort(key, axis=1)[:, : options.survivors], n_starts))
+        return _padded_order(_pick_survivors(e, code, options.survivors), n_problems)
 
-    def best(z, code):  # the lowest-E usable end of every (gesture, k)
-        e = energy(z)
-        key = jnp.where(usable(code) & jnp.isfinite(e), e, jnp.inf).reshape(shape)
-        return pad(problem_index(jnp.argmin(key, axis=1)[:, None], n_starts))
+    def best(z, code):
+        return _padded_order(_pick_best(energy(z).reshape(shape), code), n_problems)
 
-    # the phases: (which problems, rtol, step cap, whether the phase keeps the codes)
-    race = options.race_steps > 0 and n_starts > options.survivors
-    phases = [(every, options.rtol, options.race_steps if race else options.max_steps, False)]
-    if race:
-        phases.append((survivors, options.rtol, options.max_steps - options.race_steps, False))
-    if options.polishes:
-        phases.append((best, options.polish_rtol, options.max_steps, True))
-    rtols = jnp.stack([jnp.asarray(p[1], mean.dtype) for p in phases])
-    caps = jnp.stack([jnp.asarray(p[2], jnp.int32) for p in phases])
-    keeps = jnp.asarray([p[3] for p in phases])
+    picks = {"every": every, "survivors": survivors, "best": best}
+    phases = _phases(options, n_starts)
+    rtols = jnp.stack([jnp.asarray(p.rtol, mean.dtype) for p in phases])
+    caps = jnp.stack([jnp.asarray(p.max_steps, jnp.int32) for p in phases])
+    keeps = jnp.asarray([p.keep_code for p in phases])
     slots = queue_slots(n_problems)
 
     def phase(i, out):
-        order, count = jax.lax.switch(i, [p[0] for p in phases], out[0], out[1])
+        order, count = jax.lax.switch(i, [picks[p.pick] for p in phases], out[0], out[1])
         solver = options.optimistix_solver(rtol=rtols[i])
         return _queue(solver, fn, load, caps[i], slots, out, order, count, keeps[i])
 
     zeros = jnp.zeros(n_problems, jnp.int32)
     z, code, steps = jax.lax.fori_loop(0, len(phases), phase, (z0, zeros, zeros))
 
-    def finish(z, t0, k, code, g):
+    def finish(zp, t0, k, c, g):
         args = (mean[g], sqrt_wbeta[g], mean_moments[g], k)
-        e0 = _times_energy(t0, k, mean[g], sqrt_wbeta[g], mean_moments[g], boundary)
-        e1 = jnp.sum(_residuals(z, args, gap, boundary) ** 2)
-        # a solve that ran out of steps still moved downhill: keep its end if it is better
-        ok = usable(code) & jnp.isfinite(e1) & (e1 < e0)
-        times = jnp.where(ok, params_to_knots(z, k, gap)[1:-1], t0)
-        times = jnp.where(jnp.arange(cap, dtype=jnp.int32) < k, times, jnp.nan)
-        return times, jnp.where(ok, e1, e0), ~ok
+        return _finish(zp, t0, k, c, args, gap, boundary)
 
     times, e, kept = jax.vmap(finish)(z, flat_start, ks, code, gesture)
     return (

@@ -195,34 +195,51 @@ class Gradient(AbstractMethod):
     survivors: int = eqx.field(default=3, static=True)
 
     def __check_init__(self):
+        self._check_solver()
+        self._check_counts()
+        for name in ("rtol", "atol", "polish_rtol"):
+            _check_tolerance(name, getattr(self, name))
+        if self.rtol == 0 and self.atol == 0:
+            raise InputError(
+                "rtol, atol: expected at least one > 0 (else no solve ends before max_steps)"
+            )
+
+    def _check_solver(self) -> None:
+        """`solver`: a name of `SOLVERS`, or a hashable optimistix solver object whose
+        state is arrays only, with the named solvers' tolerances left at their defaults
+        (an object's tolerances are its own)."""
         if isinstance(self.solver, str):
             if self.solver not in SOLVERS:
                 raise InputError(
                     f"solver: expected one of {SOLVERS} or an optimistix solver object, "
                     f"got {self.solver!r}"
                 )
-        elif not _is_solver_object(self.solver):
+            return
+        if not _is_solver_object(self.solver):
             raise InputError(
                 f"solver: expected one of {SOLVERS} or an optimistix least-squares solver "
                 f"or minimiser (optx.BFGS(...), ...), got {self.solver!r}"
             )
-        else:
-            try:
-                hash(self.solver)
-            except TypeError:
+        try:
+            hash(self.solver)
+        except TypeError:
+            raise InputError(
+                f"solver: expected a hashable solver (float tolerances, not arrays), "
+                f"got {self.solver!r}"
+            ) from None
+        _check_solver_state(self.solver)
+        defaults = {"rtol": 1e-6, "atol": 0.0, "polish_rtol": POLISH_RTOL}
+        for name, default in defaults.items():
+            if getattr(self, name) != default:
                 raise InputError(
-                    f"solver: expected a hashable solver (float tolerances, not arrays), "
-                    f"got {self.solver!r}"
-                ) from None
-            _check_solver_state(self.solver)
-            defaults = {"rtol": 1e-6, "atol": 0.0, "polish_rtol": POLISH_RTOL}
-            for name, default in defaults.items():
-                if getattr(self, name) != default:
-                    raise InputError(
-                        f"{name}: the tolerances of a solver object are its own: expected "
-                        f"them on the solver ({type(self.solver).__name__}(rtol=..., "
-                        f"atol=...)), got {name}={getattr(self, name)!r} beside it"
-                    )
+                    f"{name}: the tolerances of a solver object are its own: expected "
+                    f"them on the solver ({type(self.solver).__name__}(rtol=..., "
+                    f"atol=...)), got {name}={getattr(self, name)!r} beside it"
+                )
+
+    def _check_counts(self) -> None:
+        """The counts: `n_starts`, `max_steps` and `survivors` positive integers, `seed`
+        an integer, `race_steps` an integer in `[0, max_steps)`."""
         for name in ("n_starts", "max_steps", "survivors"):
             _check_positive_int(name, getattr(self, name))
         if not _is_int(self.seed):
@@ -233,12 +250,6 @@ class Gradient(AbstractMethod):
             raise InputError(
                 f"race_steps: expected fewer than max_steps = {self.max_steps}, "
                 f"got {self.race_steps}"
-            )
-        for name in ("rtol", "atol", "polish_rtol"):
-            _check_tolerance(name, getattr(self, name))
-        if self.rtol == 0 and self.atol == 0:
-            raise InputError(
-                "rtol, atol: expected at least one > 0 (else no solve ends before max_steps)"
             )
 
     @property

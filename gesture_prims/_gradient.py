@@ -456,7 +456,7 @@ def _pick_best(e: Float[Array, "B S K"], code: Int[Array, " P"]) -> Int[Array, "
 
 
 def _finish(
-    z: Float[Array, " C+1"],
+    z: Float[Array, " Q"],
     t0: Float[Array, " C"],
     k: Int[Array, ""],
     code: Int[Array, ""],
@@ -464,8 +464,8 @@ def _finish(
     gap: float,
     boundary: Boundary,
 ) -> tuple[Float[Array, " C"], Float[Array, ""], Bool[Array, ""]]:
-    """One problem's result from its solve's end `z` (parameters), its start times `t0`
-    (NaN past `k`) and its code: the times `(C,)` (NaN past k), E, and whether the start
+    """One problem's result from its solve's end `z` (parameters `(C + 1,)`), its start
+    times `t0` `(C,)` (NaN past `k`) and its code: the times `(C,)` (NaN past k), E, and whether the start
     was kept. `args` is the problem's `(mean, sqrt_wbeta, mean_moments, k)`."""
     mean, sqrt_wbeta, mean_moments, _ = args
     e0 = _times_energy(t0, k, mean, sqrt_wbeta, mean_moments, boundary)

@@ -1,5 +1,6 @@
 """Gradient-refined continuous placement and the exhaustive optimum."""
 
+import functools
 import itertools
 
 import jax
@@ -8,7 +9,7 @@ import numpy as np
 import optimistix as optx
 import pytest
 import reference as ref
-from conftest import random_gestures
+from conftest import CANON_D, CANON_G, CANON_N, CANON_R, random_gestures
 
 import gesture_prims as gp
 from gesture_prims._gradient import (
@@ -19,22 +20,42 @@ from gesture_prims._gradient import (
     times_to_params,
 )
 
+# The shared problem of the gradient tests: the canonical size (tests/conftest.py), K
+# primitives, the default `Gradient()`; its programs (the local search, the seeds, the
+# refinement's work queue) compile once per boundary for the whole file (and for
+# tests/test_methods.py's, of the same size, in the same worker).
+B, N, K = CANON_G, CANON_N, 4
 
-def _problem(rng, kind="det", g=4, n=40):
-    x = random_gestures(rng, g, 6, n)
+
+def _problem(rng, kind="det", g=B, n=N):
+    x = random_gestures(rng, g, CANON_R, n, CANON_D)
     st = gp.trajectory_stats(x)
     return st.mean, gp.density_weights(st.cov, kind)
 
 
-@pytest.mark.slow
+@functools.cache
+def _solved(kind: str, boundary: str):
+    """The shared problem with density `kind` (the same gestures for every kind), its
+    local and its default gradient solution at K: `(mean, beta, local, gradient)`."""
+    mean, beta = _problem(np.random.default_rng(12345), kind)
+    loc = gp.find_primitives(mean, beta, n_primitives=K, method="local", boundary=boundary)
+    grad = gp.find_primitives(mean, beta, n_primitives=K, method="gradient", boundary=boundary)
+    return mean, beta, loc, grad
+
+
+# natural in the quick suite (the shared programs: no new compilation), not-a-knot with
+# the other not-a-knot runs
 @pytest.mark.parametrize(
-    "kind,boundary", [("det", "natural"), ("none", "not-a-knot"), ("diag", "natural")]
+    "kind,boundary",
+    [
+        ("det", "natural"),
+        pytest.param("none", "not-a-knot", marks=pytest.mark.slow),
+        ("diag", "natural"),
+    ],
 )
-def test_gradient_never_worse_than_local(kind, boundary, rng):
-    mean, beta = _problem(rng, kind)
-    k = 6
-    loc = gp.find_primitives(mean, beta, n_primitives=k, method="local", boundary=boundary)
-    grad = gp.find_primitives(mean, beta, n_primitives=k, method="gradient", boundary=boundary)
+def test_gradient_never_worse_than_local(kind, boundary):
+    mean, beta, loc, grad = _solved(kind, boundary)
+    k = K
     e_loc, e_grad = np.asarray(loc.error_curve), np.asarray(grad.error_curve)
     assert np.all(e_grad <= e_loc * (1 + 1e-12))
     assert np.mean(e_grad[:, 1:] < e_loc[:, 1:] * (1 - 1e-6)) > 0.5  # it does improve
@@ -44,10 +65,10 @@ def test_gradient_never_worse_than_local(kind, boundary, rng):
         np.testing.assert_allclose(gp.total_error(mean, recon, beta), e_grad[:, i + 1], rtol=1e-9)
     t = np.asarray(grad.times)
     assert np.all((t > 0) & (t < 1))
-    gaps = np.diff(np.concatenate([np.zeros((4, 1)), np.sort(t, 1), np.ones((4, 1))], 1), axis=1)
-    assert np.all(gaps >= min_gap(40) * (1 - 1e-9))
-    assert grad.kept_start.shape == (4, k) and grad.solver_result.shape == (4, k)
-    assert np.array_equal(np.asarray(grad.indices), np.floor(t * 39 + 0.5).astype(int))
+    gaps = np.diff(np.concatenate([np.zeros((B, 1)), np.sort(t, 1), np.ones((B, 1))], 1), axis=1)
+    assert np.all(gaps >= min_gap(N) * (1 - 1e-9))
+    assert grad.kept_start.shape == (B, k) and grad.solver_result.shape == (B, k)
+    assert np.array_equal(np.asarray(grad.indices), np.floor(t * (N - 1) + 0.5).astype(int))
     # a solve cut at its first step cannot move (max_steps is traced: no new compilation):
     # where no other start begins lower the local start is kept, exactly, and flagged
     cut = gp.find_primitives(
@@ -68,19 +89,16 @@ def test_gradient_never_worse_than_local(kind, boundary, rng):
     assert np.all(np.asarray(cut.error_curve)[:, 1:] <= e_loc[:, 1:] * (1 + 1e-12))
 
 
-# natural in the quick suite: its gradient run of four gestures of N = 40 (the local
-# search, then the refinement) is compiled once for this test, `_one_start` and
-# test_a_gesture_alone_gets_its_result_in_the_batch
+# natural in the quick suite: the shared gradient run (`_solved`)
 @pytest.mark.parametrize(
     "boundary", ["natural", pytest.param("not-a-knot", marks=pytest.mark.slow)]
 )
-def test_gradient_reaches_the_discrete_optimum_for_small_k(boundary, rng):
+def test_gradient_reaches_the_discrete_optimum_for_small_k(boundary):
     """For k <= 2 every sample subset is a seed, so the discrete optimum is a start and the
     result is at most its E (by construction); for k = 3 the seeds come from a grid of
     every few samples and reach it on most gestures."""
-    mean, beta = _problem(rng, "det")  # the shapes of the tests above: no new compilation
+    mean, beta, _, grad = _solved("det", boundary)
     ex = gp.find_primitives(mean, beta, n_primitives=3, method="exhaustive", boundary=boundary)
-    grad = gp.find_primitives(mean, beta, n_primitives=6, method="gradient", boundary=boundary)
     e_grad, e_ex = np.asarray(grad.error_curve[:, 1:4]), np.asarray(ex.error_curve[:, 1:])
     assert np.all(e_grad[:, :2] <= e_ex[:, :2] * (1 + 1e-12))
     assert np.mean(e_grad[:, 2] <= e_ex[:, 2] * (1 + 1e-9)) >= 0.75
@@ -129,26 +147,25 @@ def test_seed_grid_search_matches_a_plain_loop(rng):
 
 
 @pytest.mark.slow
-def test_solver_second_order_term_saves_steps(rng):
+def test_solver_second_order_term_saves_steps():
     """Levenberg-Marquardt with the secant estimate of the second-order term reaches the
     same minima as without it (from the local solutions: one basin) in fewer steps in
     all, every solve before the step cap."""
     from gesture_prims import _gradient as G
     from gesture_prims._solver import CholeskyLevenbergMarquardt
 
-    mean, beta = _problem(rng, "det", g=4, n=40)
+    mean, beta, loc, _ = _solved("det", "natural")
     wbeta = np.asarray(beta) * 0.25
-    loc = gp.find_primitives(mean, beta, n_primitives=5, method="local")
     times = np.sort(np.asarray(loc.times_per_k), axis=-1)
-    gap = min_gap(40)
-    grid = jnp.arange(40) / 39
+    gap = min_gap(N)
+    grid = jnp.arange(N) / (N - 1)
 
     def fn(q, args):
         return G._residuals(q, args, gap, "natural"), None
 
     @jax.jit
     def solve(t0, mean, wbeta, k, secant):
-        args = (mean, jnp.sqrt(wbeta), G.spline_moments(grid, mean, 40, "natural"), k)
+        args = (mean, jnp.sqrt(wbeta), G.spline_moments(grid, mean, N, "natural"), k)
         q0 = G.times_to_params(t0, k, gap, G.START_FLOOR * gap)
         out = {}
         for name, sec in (("plain", False), ("secant", True)):
@@ -166,8 +183,8 @@ def test_solver_second_order_term_saves_steps(rng):
         return out
 
     total = {"plain": 0, "secant": 0}
-    for g in range(4):
-        for k in range(2, 6):
+    for g in range(B):
+        for k in range(2, K + 1):
             t0 = np.full(10, np.nan)
             t0[:k] = times[g, k - 1, :k]
             out = solve(jnp.asarray(t0), jnp.asarray(mean[g]), jnp.asarray(wbeta[g]), k, 0)
@@ -218,32 +235,42 @@ def test_nearest_samples_are_distinct_interior_samples(rng):
         got = row[~np.isnan(t)]
         assert len(set(got)) == got.size and np.all((got >= 1) & (got <= n - 2))
         assert np.all(np.abs(got - t[~np.isnan(t)] * (n - 1)) <= 1.0)
-    # random sets of times a sample apart: distinct, nearest up to ties, order kept
-    for _ in range(40):
+    # random sets of times a sample apart: distinct, nearest up to ties, order kept (40
+    # sets of k <= 9, NaN padded: one batch, one compilation)
+    ks, qs, perms = [], np.zeros((40, 10)), []
+    for row in range(40):
         k = int(rng.integers(1, 10))
-        q = rng.normal(size=k + 1)
-        t = np.asarray(params_to_knots(jnp.asarray(q), k, h))[1 : k + 1]
-        perm = rng.permutation(k)
-        got = np.asarray(nearest_samples(t[perm], n))
+        qs[row, : k + 1] = rng.normal(size=k + 1)  # the padding past k is unused
+        ks.append(k)
+        perms.append(rng.permutation(k))
+    knots = np.asarray(jax.vmap(params_to_knots, (0, 0, None))(qs, jnp.asarray(ks, jnp.int32), h))
+    times = np.full((40, 9), np.nan)
+    for row, (k, perm) in enumerate(zip(ks, perms, strict=True)):
+        times[row, :k] = knots[row, 1 : k + 1][perm]
+    idx = np.asarray(nearest_samples(times, n))
+    for k, got, t in zip(ks, idx, times, strict=True):
+        assert np.all(got[k:] == -1)
+        got, t = got[:k], t[:k]
         assert len(set(got)) == k and np.all((got >= 1) & (got <= n - 2))
-        assert np.all(np.abs(got - t[perm] * (n - 1)) <= 0.5 + 1e-9)
+        assert np.all(np.abs(got - t * (n - 1)) <= 0.5 + 1e-9)
 
 
 def test_error_gradient_with_respect_to_times_matches_finite_differences(rng):
-    mean, beta = _problem(rng, "det", g=1, n=40)
+    mean, beta = _problem(rng, "det", g=1)
     mean, beta = mean[0], beta[0]
+    t = jnp.array([0.13, 0.37, 0.52, 0.81])
+    h = 1e-6
+    # the points t and t +- h e_i, E and its gradient at each in one program per boundary
+    shifts = np.concatenate([np.zeros((1, 4)), h * np.eye(4), -h * np.eye(4)])
     for boundary in ("natural", "not-a-knot"):
 
         def energy(t, boundary=boundary):
             return gp.total_error(mean, gp.reconstruct(mean, t, boundary), beta)
 
-        t = jnp.array([0.13, 0.37, 0.52, 0.81])
-        grad = np.asarray(jax.grad(energy)(t))
-        h = 1e-6
+        e, grads = jax.jit(jax.vmap(jax.value_and_grad(energy)))(t + shifts)
+        e, grad = np.asarray(e), np.asarray(grads[0])
         for i in range(4):
-            e = np.zeros(4)
-            e[i] = h
-            fd = (energy(t + e) - energy(t - e)) / (2 * h)
+            fd = (e[1 + i] - e[5 + i]) / (2 * h)
             assert abs(grad[i] - fd) <= 1e-5 * max(1.0, abs(float(fd)))
 
 
@@ -274,14 +301,14 @@ def test_exhaustive_matches_brute_force(boundary, rng):
 
 
 @pytest.mark.parametrize(
-    "boundary", [pytest.param("natural", marks=pytest.mark.slow), "not-a-knot"]
+    "boundary", ["natural", pytest.param("not-a-knot", marks=pytest.mark.slow)]
 )
 def test_piece_tables_give_the_error_of_every_subset(boundary, rng, monkeypatch):
     """E from the per-piece sums (O(k) a subset) is E of the spline evaluated on the grid,
     for random subsets of every size the exhaustive search uses, gesture blocks too."""
     from gesture_prims import _exhaustive
 
-    n, g = 30, 5
+    n, g = N, B
     mean, beta = _problem(rng, "diag", g=g, n=n)
     wbeta = np.asarray(beta) * 0.25
     w = np.full(4, 0.25)
@@ -309,10 +336,10 @@ def test_piece_tables_give_the_error_of_every_subset(boundary, rng, monkeypatch)
             ]
             np.testing.assert_allclose(got[j], want, rtol=1e-11)
     # blocks of gestures give the result of one block
-    monkeypatch.setattr(_exhaustive, "GESTURE_BLOCK", 2)  # three blocks of gestures
-    full = _exhaustive.exhaustive_primitives(jnp.asarray(mean), jnp.asarray(wbeta), 2, boundary)
+    monkeypatch.setattr(_exhaustive, "GESTURE_BLOCK", 1)  # three blocks of gestures
+    full = _exhaustive.exhaustive_primitives(jnp.asarray(mean), jnp.asarray(wbeta), 3, boundary)
     monkeypatch.setattr(_exhaustive, "GESTURE_BLOCK", 100)
-    one = _exhaustive.exhaustive_primitives(jnp.asarray(mean), jnp.asarray(wbeta), 2, boundary)
+    one = _exhaustive.exhaustive_primitives(jnp.asarray(mean), jnp.asarray(wbeta), 3, boundary)
     np.testing.assert_array_equal(full[0], one[0])
     np.testing.assert_allclose(full[1], one[1], rtol=1e-13)  # other batch shapes: rounding
 
@@ -323,44 +350,41 @@ def test_exhaustive_refuses_large_problems(rng):
         gp.find_primitives(mean, beta, n_primitives=6, method="exhaustive")
 
 
-def _one_start(mean, beta, k=6):
-    """The local solution of `mean` as the only start, `(B, 1, k, 10)`, and `w beta`."""
-    loc = gp.find_primitives(mean, beta, n_primitives=k, method="local")
+def _local_starts(kind="det", n_starts=8):
+    """The shared problem's local solution as every one of `n_starts` starts,
+    `(B, n_starts, K, 10)` (the shape of the default `Gradient()` at K: its compiled
+    work queue), and `(mean, w beta, local)`."""
+    mean, beta, loc, _ = _solved(kind, "natural")
     start = np.sort(np.asarray(loc.times_per_k), axis=-1)
-    start = np.pad(start, ((0, 0), (0, 0), (0, 10 - k)), constant_values=np.nan)[:, None]
-    return start, np.asarray(beta) * 0.25, loc
+    start = np.pad(start, ((0, 0), (0, 0), (0, 10 - K)), constant_values=np.nan)[:, None]
+    return np.repeat(start, n_starts, axis=1), (mean, np.asarray(beta) * 0.25, loc)
 
 
-@pytest.mark.slow
-def test_vmapped_solve_compiles_once(rng):
-    """Four gestures x every k in one solve: one compilation, reused for new data and for
-    other tolerances and step caps (traced, not static)."""
-    mean, beta = _problem(rng, "det")
-    start, wbeta, _ = _one_start(mean, beta)
-    refine_times(mean, wbeta, start, "natural", gp.Gradient(n_starts=1))
+def test_vmapped_solve_compiles_once():
+    """Every gesture x start x k in one solve: one compilation, reused for new data and
+    for other tolerances and step caps (traced, not static)."""
+    start, (mean, wbeta, _) = _local_starts()
+    refine_times(mean, wbeta, start, "natural", gp.Gradient())
     before = refine_times._cache_size()
-    refine_times(
-        mean * 1.1, wbeta, start, "natural", gp.Gradient(n_starts=1, rtol=1e-3, max_steps=50)
-    )
+    refine_times(mean * 1.1, wbeta, start, "natural", gp.Gradient(rtol=1e-3, max_steps=50))
     assert refine_times._cache_size() == before
 
 
 @pytest.mark.slow
-def test_both_solvers_and_bad_options(rng):
-    mean, beta = _problem(rng, "none")
-    loc = gp.find_primitives(mean, beta, n_primitives=6, method="local")
+def test_both_solvers_and_bad_options():
+    mean, beta, loc, _ = _solved("none", "natural")
     for solver in ("levenberg-marquardt", "bfgs"):
-        res = gp.find_primitives(mean, beta, n_primitives=6, method=gp.Gradient(solver=solver))
+        res = gp.find_primitives(mean, beta, n_primitives=K, method=gp.Gradient(solver=solver))
         assert np.all(np.asarray(res.error_curve) <= np.asarray(loc.error_curve) * (1 + 1e-12))
     with pytest.raises(gp.InputError, match="solver"):
-        gp.find_primitives(mean, beta, n_primitives=6, method=gp.Gradient(solver="adam"))
+        gp.find_primitives(mean, beta, n_primitives=K, method=gp.Gradient(solver="adam"))
     with pytest.raises(gp.InputError, match="n_starts"):
-        gp.find_primitives(mean, beta, n_primitives=6, method=gp.Gradient(n_starts=0))
+        gp.find_primitives(mean, beta, n_primitives=K, method=gp.Gradient(n_starts=0))
     # the gradient's options live in Gradient(...) only: no shorthands beside it
     with pytest.raises(TypeError, match="n_starts"):
-        gp.find_primitives(mean, beta, n_primitives=6, method=gp.Gradient(), n_starts=2)  # type: ignore[call-arg]  (old call on purpose)
+        gp.find_primitives(mean, beta, n_primitives=K, method=gp.Gradient(), n_starts=2)  # type: ignore[call-arg]  (old call on purpose)
     with pytest.raises(TypeError, match="solver"):
-        gp.find_primitives(mean, beta, n_primitives=6, method="local", solver="bfgs")  # type: ignore[call-arg]  (old call on purpose)
+        gp.find_primitives(mean, beta, n_primitives=K, method="local", solver="bfgs")  # type: ignore[call-arg]  (old call on purpose)
     for bad in (
         dict(rtol=-1.0),
         dict(atol=float("nan")),
@@ -377,25 +401,27 @@ def test_both_solvers_and_bad_options(rng):
     assert gp.solver_message(0) == ""
 
 
-def test_options_reach_the_solver(rng):
+def test_options_reach_the_solver():
     """The step cap and the tolerances are the solver's: a cap of 2 steps stops every
-    start there (its code says so) and a loose tolerance takes fewer steps."""
-    mean, beta = _problem(rng, "det")
-    start, wbeta, loc = _one_start(mean, beta)
+    start there (its code says so) and a loose tolerance takes fewer steps. (Every start
+    is the local solution: the default's shapes and static options, one compilation.)"""
+    start, (mean, wbeta, loc) = _local_starts()
     capped = optx.RESULTS.nonlinear_max_steps_reached._value
     steps = {}
     for name, options in (
-        ("cap", gp.Gradient(n_starts=1, max_steps=2)),
-        ("tight", gp.Gradient(n_starts=1, rtol=1e-10)),
-        ("loose", gp.Gradient(n_starts=1, rtol=1e-2)),
+        ("cap", gp.Gradient(max_steps=2)),
+        ("tight", gp.Gradient(rtol=1e-10)),
+        ("loose", gp.Gradient(rtol=1e-2)),
     ):
         _, e, code, _, st = (
             np.asarray(a) for a in refine_times(mean, wbeta, start, "natural", options)
         )
         steps[name] = st
         assert np.all(e <= np.asarray(loc.error_curve)[:, None, 1:] * (1 + 1e-12))
-        if name == "cap":  # the start's solve and the polish of the best, 2 steps each
-            assert np.all(st == 4) and np.all(code == capped)
+        if name == "cap":  # every start's solve, 2 steps, and the polish of the best of
+            # each (gesture, k), 2 steps more: one of the equal starts
+            assert np.all(code == capped)
+            assert np.all((st == 2) | (st == 4)) and np.all(np.sum(st == 4, axis=1) == 1)
     assert steps["loose"].sum() < steps["tight"].sum()
     assert np.all(steps["tight"] < 128)
 
@@ -468,20 +494,19 @@ def test_local_search_does_not_move_on_rounding():
     assert np.all(np.asarray(curve)[0, :6] < 1e-20)
 
 
-def test_a_gesture_alone_gets_its_result_in_the_batch(rng):
+def test_a_gesture_alone_gets_its_result_in_the_batch():
     """DESIGN.md: a gesture gets the numbers of its row whatever batch it is in (the random
-    starts are drawn per seed and k, not per batch): the same four gestures in reverse
-    order, and one gesture repeated in place of the others (same shapes: one compile)."""
-    mean, beta = _problem(rng, "det")
-    batch = gp.find_primitives(mean, beta, n_primitives=6, method="gradient")
-    for order in ([3, 2, 1, 0], [2, 2, 2, 2]):
+    starts are drawn per seed and k, not per batch): the same gestures in reverse order,
+    and one gesture repeated in place of the others (same shapes: no new compilation)."""
+    mean, beta, _, batch = _solved("det", "natural")
+    for order in ([2, 1, 0], [1, 1, 1]):
         other = gp.find_primitives(
-            np.asarray(mean)[order], np.asarray(beta)[order], n_primitives=6, method="gradient"
+            np.asarray(mean)[order], np.asarray(beta)[order], n_primitives=K, method="gradient"
         )
-        row = order.index(2)
+        row = order.index(1)
         np.testing.assert_allclose(
-            np.asarray(other.error_curve[row]), np.asarray(batch.error_curve[2]), rtol=1e-9
+            np.asarray(other.error_curve[row]), np.asarray(batch.error_curve[1]), rtol=1e-9
         )
         np.testing.assert_allclose(
-            np.asarray(other.times_per_k[row]), np.asarray(batch.times_per_k[2]), atol=1e-9
+            np.asarray(other.times_per_k[row]), np.asarray(batch.times_per_k[1]), atol=1e-9
         )

@@ -7,7 +7,7 @@ import jax
 import numpy as np
 import optimistix as optx
 import pytest
-from conftest import random_gestures
+from conftest import CANON_D, CANON_G, CANON_N, CANON_R, random_gestures
 
 import gesture_prims as gp
 from gesture_prims import _config, _methods
@@ -19,12 +19,14 @@ from gesture_prims._stats import DENSITIES
 from gesture_prims._validate import BOUNDARIES
 from gesture_prims.recognition import _model
 
-N, K = 16, 3
+# the canonical size (tests/conftest.py) and tests/test_gradient.py's K: the programs of
+# each method compile once for both files in a worker
+N, K, K_EXHAUSTIVE = CANON_N, 4, 3
 
 
 @pytest.fixture(scope="module")
 def data():
-    x = random_gestures(np.random.default_rng(7), 3, 6, N)
+    x = random_gestures(np.random.default_rng(7), CANON_G, CANON_R, N, CANON_D)
     st = gp.trajectory_stats(x)
     return np.asarray(st.mean), np.asarray(gp.density_weights(st.cov))
 
@@ -48,7 +50,7 @@ def _same(a: gp.Primitives, b: gp.Primitives) -> None:
 )
 def test_a_method_object_gives_the_numbers_of_its_name(data, name, obj):
     mean, beta = data
-    k = 2 if name == "exhaustive" else K
+    k = K_EXHAUSTIVE if name == "exhaustive" else K
     by_name = gp.find_primitives(mean, beta, n_primitives=k, method=name)
     by_object = gp.find_primitives(mean, beta, n_primitives=k, method=obj)
     _same(by_name, by_object)
@@ -123,11 +125,13 @@ def test_bad_method_names_the_choices(data):
 
 def test_exhaustive_limit_is_an_option(data):
     mean, beta = data
+    k = K_EXHAUSTIVE
     with pytest.raises(gp.InputError, match=r"exceed the limit of 20 \(Exhaustive"):
-        gp.find_primitives(mean, beta, n_primitives=2, method=gp.Exhaustive(max_subsets=20))
-    # C(14, 1) + C(14, 2) = 105 subsets at N = 16, k <= 2: exactly at the limit runs
-    res = gp.find_primitives(mean, beta, n_primitives=2, method=gp.Exhaustive(max_subsets=105))
-    assert res.indices.shape == (3, 2)
+        gp.find_primitives(mean, beta, n_primitives=k, method=gp.Exhaustive(max_subsets=20))
+    # C(28, 1) + C(28, 2) + C(28, 3) = 3682 subsets at N = 30, k <= 3: exactly at the
+    # limit runs
+    res = gp.find_primitives(mean, beta, n_primitives=k, method=gp.Exhaustive(max_subsets=3682))
+    assert res.indices.shape == (CANON_G, k)
 
 
 def test_methods_are_immutable_and_hashable():

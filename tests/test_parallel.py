@@ -37,10 +37,10 @@ SCRIPT = textwrap.dedent("""
         out[method] = {"indices": np.asarray(res.indices).tolist(),
                        "curve": np.asarray(res.error_curve).tolist(),
                        "result_devices": len(res.error_curve.sharding.device_set)}
-    # a batch with two leading axes, float32
+    # a batch with two leading axes, float32 (greedy: the cheapest program to compile)
     res = gp.find_primitives_sharded(np.asarray(st.mean[:6], np.float32).reshape(2, 3, 30, 4),
                                      np.asarray(beta[:6], np.float32).reshape(2, 3, 30, 4),
-                                     n_primitives=3, method="local", mesh=jax.devices())
+                                     n_primitives=3, method="greedy", mesh=jax.devices())
     out["float32"] = {"dtype": str(res.error_curve.dtype), "shape": list(res.indices.shape),
                       "indices": np.asarray(res.indices).reshape(6, 3).tolist()}
     print(json.dumps(out))
@@ -152,12 +152,11 @@ CACHE_SCRIPT = textwrap.dedent("""
     import gesture_prims as gp
     x = np.random.default_rng(0).normal(size=(2, 6, 20, 4)).cumsum(axis=2)
     st = gp.trajectory_stats(x)
-    gp.find_primitives(st.mean, gp.density_weights(st.cov), n_primitives=3, method="local")
+    gp.find_primitives(st.mean, gp.density_weights(st.cov), n_primitives=3, method="greedy")
     print(len(hits))
 """)
 
 
-@pytest.mark.slow
 def test_compilation_cache_is_written_then_hit(tmp_path):
     cache = tmp_path / "cache"
     run = [sys.executable, "-c", CACHE_SCRIPT, str(cache)]

@@ -83,7 +83,6 @@ def test_default_folder_is_under_home(tmp_path):
     assert entries(folder)
 
 
-@pytest.mark.slow
 @pytest.mark.parametrize("value", ["off", "NONE"])
 def test_disable_value_leaves_the_cache_off(tmp_path, value):
     out = run(tmp_path, {"GESTURE_PRIMS_CACHE": value})
@@ -112,7 +111,6 @@ def test_users_jax_cache_set_in_python_is_left_alone(tmp_path):
     assert not (tmp_path / "ours").exists()
 
 
-@pytest.mark.slow
 @pytest.mark.parametrize("where", ["env", "home"])
 def test_unusable_folder_warns_once_and_runs_without_cache(tmp_path, where):
     blocker = tmp_path / "a-file"
@@ -132,7 +130,8 @@ def test_unusable_folder_warns_once_and_runs_without_cache(tmp_path, where):
 
 
 # The selection of `find_primitives` in a fresh process: which functions JAX traced, and
-# the result, written to the .npy file named by the second argument.
+# the result, written to the .npy file named by the second argument. The smallest
+# problem (one gesture of N = 8, k = 2): the programs kept do not depend on its size.
 EXPORT_SCRIPT = textwrap.dedent("""
     import json, sys
     import numpy as np
@@ -143,16 +142,18 @@ EXPORT_SCRIPT = textwrap.dedent("""
         if name == "/jax/core/compile/jaxpr_trace_duration" else None)
     import gesture_prims as gp
     rng = np.random.default_rng(3)
-    x = np.cumsum(rng.normal(size=(2, 6, 12, 4)), axis=2)
+    x = np.cumsum(rng.normal(size=(1, 6, 8, 4)), axis=2)
     st = gp.trajectory_stats(x)
     method = gp.Gradient(n_starts=2) if sys.argv[1] == "gradient" else sys.argv[1]
-    res = gp.find_primitives(st.mean, gp.density_weights(st.cov), n_primitives=3, method=method)
+    res = gp.find_primitives(st.mean, gp.density_weights(st.cov), n_primitives=2, method=method)
     np.save(sys.argv[2], np.asarray(res.times_per_k))
     print(json.dumps({"traced": traced}))
 """)
 
 
-def _selection(tmp_path, cache, method, out, **env) -> dict:
+def _start_selection(tmp_path, cache, method, out, **env) -> subprocess.Popen:
+    """`EXPORT_SCRIPT` started in a fresh process with the cache folder `cache` (or
+    "off"), HOME under `tmp_path` and `env` added; `_selection_result` waits for it."""
     base = {
         k: v
         for k, v in os.environ.items()
@@ -165,15 +166,27 @@ def _selection(tmp_path, cache, method, out, **env) -> dict:
         PYTHONPATH=os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")]),
         **env,
     )
-    proc = subprocess.run(
+    return subprocess.Popen(
         [sys.executable, "-c", EXPORT_SCRIPT, method, str(out)],
-        capture_output=True,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
         text=True,
         env=base,
-        timeout=300,
     )
-    assert proc.returncode == 0, proc.stderr
-    return json.loads(proc.stdout.strip().splitlines()[-1])
+
+
+def _selection_result(proc: subprocess.Popen) -> dict:
+    try:
+        out, err = proc.communicate(timeout=300)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        raise
+    assert proc.returncode == 0, err
+    return json.loads(out.strip().splitlines()[-1])
+
+
+def _selection(tmp_path, cache, method, out, **env) -> dict:
+    return _selection_result(_start_selection(tmp_path, cache, method, out, **env))
 
 
 # the kept programs of each method (in the order they run) and their artifacts' count
@@ -190,8 +203,20 @@ def test_a_second_process_loads_the_programs_instead_of_tracing_them(tmp_path, m
 
     kept_names, count = KEPT[method]
     cache = tmp_path / "cache"
-    plain = _selection(tmp_path, "off", method, tmp_path / "plain.npy")
-    first = _selection(tmp_path, str(cache), method, tmp_path / "first.npy")
+    mine = tmp_path / "mine"  # a cache the user set up for JAX: nothing of ours added
+    # the processes that do not read each other's files run side by side
+    started = [
+        _start_selection(tmp_path, "off", method, tmp_path / "plain.npy"),
+        _start_selection(tmp_path, str(cache), method, tmp_path / "first.npy"),
+        _start_selection(
+            tmp_path,
+            str(tmp_path / "ours"),
+            method,
+            tmp_path / "mine.npy",
+            JAX_COMPILATION_CACHE_DIR=str(mine),
+        ),
+    ]
+    plain, first, _ = (_selection_result(p) for p in started)
     for name in kept_names:
         assert name in plain["traced"] and name in first["traced"], name
     kept = sorted((cache / "exported").glob("*.jaxexport"), key=lambda p: p.stat().st_mtime)
@@ -202,14 +227,6 @@ def test_a_second_process_loads_the_programs_instead_of_tracing_them(tmp_path, m
     third = _selection(tmp_path, str(cache), method, tmp_path / "third.npy")
     assert kept_names[-1] in third["traced"]  # made again
     assert kept[-1].stat().st_size > 100
-    mine = tmp_path / "mine"  # a cache the user set up for JAX: nothing of ours added
-    _selection(
-        tmp_path,
-        str(tmp_path / "ours"),
-        method,
-        tmp_path / "mine.npy",
-        JAX_COMPILATION_CACHE_DIR=str(mine),
-    )
     assert mine.is_dir() and not (mine / "exported").exists()
     assert not (tmp_path / "ours").exists()
     ref = np.load(tmp_path / "plain.npy")

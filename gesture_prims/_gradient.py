@@ -465,8 +465,9 @@ def _finish(
     boundary: Boundary,
 ) -> tuple[Float[Array, " C"], Float[Array, ""], Bool[Array, ""]]:
     """One problem's result from its solve's end `z` (parameters `(C + 1,)`), its start
-    times `t0` `(C,)` (NaN past `k`) and its code: the times `(C,)` (NaN past k), E, and whether the start
-    was kept. `args` is the problem's `(mean, sqrt_wbeta, mean_moments, k)`."""
+    times `t0` `(C,)` (NaN past `k`) and its code: the times `(C,)` (NaN past k), E, and
+    whether the start was kept. `args` is the problem's `(mean, sqrt_wbeta,
+    mean_moments, k)`."""
     mean, sqrt_wbeta, mean_moments, _ = args
     e0 = _times_energy(t0, k, mean, sqrt_wbeta, mean_moments, boundary)
     e1 = jnp.sum(_residuals(z, args, gap, boundary) ** 2)

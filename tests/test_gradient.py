@@ -371,11 +371,18 @@ def test_vmapped_solve_compiles_once():
 
 
 @pytest.mark.slow
-def test_both_solvers_and_bad_options():
+def test_both_solvers():
     mean, beta, loc, _ = _solved("none", "natural")
     for solver in ("levenberg-marquardt", "bfgs"):
         res = gp.find_primitives(mean, beta, n_primitives=K, method=gp.Gradient(solver=solver))
         assert np.all(np.asarray(res.error_curve) <= np.asarray(loc.error_curve) * (1 + 1e-12))
+
+
+@pytest.mark.unchecked  # wrong types on purpose: the package's own checks
+def test_bad_gradient_options_name_the_option():
+    """Refused when `Gradient(...)` is built or `find_primitives` called, before any work
+    (so any arrays of the right shapes will do)."""
+    mean, beta = np.zeros((1, N, 4)), np.ones((1, N, 4))
     with pytest.raises(gp.InputError, match="solver"):
         gp.find_primitives(mean, beta, n_primitives=K, method=gp.Gradient(solver="adam"))
     with pytest.raises(gp.InputError, match="n_starts"):
@@ -444,8 +451,9 @@ def test_work_queue_gives_each_problem_its_own_solve(rng):
     moments = jax.vmap(lambda m: G.spline_moments(grid, m, n, "natural"))(jnp.asarray(mean))
     sqrt_wbeta = jnp.sqrt(jnp.asarray(wbeta))
     flat = jnp.asarray(starts.reshape(-1, k_max))
-    gesture = jnp.arange(flat.shape[0]) // (2 * k_max)
-    ks = jnp.arange(flat.shape[0]) % k_max + 1
+    problems = jnp.arange(flat.shape[0], dtype=jnp.int32)  # int32 counts, as the package's
+    gesture = problems // (2 * k_max)
+    ks = problems % k_max + 1
     q0 = jax.vmap(lambda t, k: G.times_to_params(t, k, gap, G.START_FLOOR * gap))(flat, ks)
 
     def fn(q, args):

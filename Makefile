@@ -24,10 +24,11 @@ lint: $(STAMP)
 	$(BIN)/basedpyright -p pyproject.toml --pythonpath $(BIN)/python
 
 # two pytest workers (one per core; each file's tests stay on one worker, so module
-# fixtures run once): 9.5 min here on 2 cores, under the 10-min budget because the
-# heaviest tests are marked slow (the selection compiles in 10-15 s and the gradient
-# queue in 10 s per shape, and the tests use many shapes); PYTEST_WORKERS=0 runs
-# in-process. The compilation cache is off in the tests (tests/conftest.py).
+# fixtures run once and a program compiled for the canonical test size, tests/conftest.py,
+# serves every later test of that worker). Most of the time is XLA compilation (the
+# local search compiles in 10-20 s per shape, the gradient queue in 10-15 s); the tests
+# that still need minutes are marked slow. PYTEST_WORKERS=0 runs in-process. The
+# compilation cache is off in the tests (tests/conftest.py).
 PYTEST_WORKERS ?= 2
 
 # jaxtyping's run-time checks of every annotated function of the package (shapes and
@@ -40,8 +41,9 @@ CHECKS ?= --jaxtyping-packages="gesture_prims,beartype.beartype(conf=beartype.Be
 test: lint
 	$(BIN)/python -m pytest -q -n $(PYTEST_WORKERS) --dist loadfile -m "not slow" $(CHECKS)
 
-# the tests marked `slow`: the command-line kill-and-resume runs, the property tests
-# over random gesture sets, every limb set and boundary (about 30 min of worker time)
+# the tests marked `slow` (47): the command-line kill-and-resume runs, the MSRC-12 and
+# BVH folders end to end, four devices, the gradient on every density and boundary, the
+# D = 8 and 16 limb sets: 12 min here on 2 cores, so not in .ci/run (its 10-min budget)
 test-slow: $(STAMP)
 	$(BIN)/python -m pytest -q -n $(PYTEST_WORKERS) --dist loadfile -m slow $(CHECKS)
 

@@ -80,7 +80,7 @@ def _close(a, b, rtol=1e-10):
             assert abs(u - v) <= rtol * max(1.0, abs(v)), (u, v)
 
 
-@pytest.mark.slow  # 3 min: every method compiled for four devices (`make test-slow`)
+@pytest.mark.slow  # 1.5 min: every method compiled for four devices (`make test-slow`)
 def test_four_devices_give_the_numbers_of_one():
     runs = _start(4), _start(1)  # side by side
     four, one = (_result(p) for p in runs)

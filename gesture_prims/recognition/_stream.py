@@ -29,7 +29,7 @@ from jaxtyping import ArrayLike, Float
 from .._errors import InputError
 from .._recordings import recording_angles
 from .._resample import Spacing, resample
-from .._segment import SegmentParams, _params, segment_gestures, segment_signals
+from .._segment import SegmentParams, segment_gestures, segment_params, segment_signals
 from .._validate import Boundary, check_path
 
 
@@ -93,7 +93,7 @@ class StreamRecogniser:
                 f"without {', '.join(missing)}"
             )
         self.model = model
-        self.params = _params(params, overrides)
+        self.params = segment_params(params, **overrides)
         for name, value in (("window_s", window_s), ("settle_s", settle_s), ("hop_s", hop_s)):
             if not (np.isfinite(value) and value >= 0):
                 raise InputError(f"{name}: expected seconds >= 0, got {value!r}")

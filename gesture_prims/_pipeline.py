@@ -44,7 +44,6 @@ from ._stages import (
     StatsParams,
     stage_params,
 )
-from ._stages import data_params as data_params  # where the data stage's callers found it
 from ._stats import density_weights, trajectory_stats
 from ._validate import Boundary
 from ._version import __version__
